@@ -1,0 +1,42 @@
+# quad_ftc: `make demo` and `make test` set themselves up on first use (a .venv with the
+# pinned dependencies and the package), then run. Later runs reuse the venv.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.quad_ftc-installed
+
+# Every ROS 2 process started from here stays on this host unless the caller says otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: all venv demo test lint bench clean
+
+all: test
+
+$(STAMP): requirements.txt constraints.txt setup.py package.xml
+	@$(PYTHON) -c 'import sys; assert sys.version_info[:2] == (3, 11), \
+	  "quad_ftc needs Python 3.11 (the ROS 2 Jazzy wheels are cp311), got " + sys.version' 
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip==23.2.1
+	$(PY) -m pip install --quiet -r requirements.txt
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	@# setup.cfg puts executables where `ros2 run` looks (lib/quad_ftc/); the CLI also
+	@# belongs on the venv's PATH.
+	ln -sf ../lib/quad_ftc/quad-ftc $(VENV)/bin/quad-ftc
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/quad-ftc sim --case case2 --controller nasmc --controller masmc
+
+test: $(STAMP)
+	$(PY) -m pytest
+
+lint: $(STAMP)
+	$(PY) -m pytest test/test_flake8.py
+
+bench: $(STAMP)
+	$(PY) bench/bench_offline.py
+
+clean:
+	rm -rf $(VENV) build install log .pytest_cache

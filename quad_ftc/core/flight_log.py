@@ -1,0 +1,81 @@
+"""A flight's time series, one row per attitude-loop tick: what metrics are computed from.
+
+The offline runner fills it directly; the bag scorer rebuilds it from recorded topics.
+Both then go through the same ``quad_ftc.core.metrics.scorecard``.
+"""
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+
+@dataclass
+class FlightLog:
+    """Arrays indexed by tick k (time t_s[k]); angles in rad, SI units throughout.
+
+    Row k holds the state sampled at t_s[k] and the commands computed from it, which the
+    plant then held over [t_s[k], t_s[k+1]).
+    """
+
+    t_s: np.ndarray                  # (n,)
+    state: np.ndarray                # (n, 12): quad_ftc.core.dynamics layout
+    position_ref_m: np.ndarray       # (n, 3)
+    attitude_ref_rad: np.ndarray     # (n, 3): roll, pitch, yaw setpoint used by the law
+    thrust_cmd_n: np.ndarray         # (n,): U1
+    torque_cmd_n_m: np.ndarray       # (n, 3): U_roll, U_pitch, U_yaw from the law
+    rotor_force_cmd_n: np.ndarray    # (n, 4): F1..F4 commanded
+    effectiveness: np.ndarray        # (n, 4): 1 - gamma per rotor, as applied
+    surface: np.ndarray              # (n, 3): s_i
+    switching_gain: np.ndarray       # (n, 3): Gamma_hat_i
+    fault_estimate: np.ndarray       # (n, 3): W^T V [rad/s^2] (zeros for NASMC)
+    regulates_xy: bool = True        # False in cases 1-2 (x, y not regulated)
+
+    def __len__(self):
+        return len(self.t_s)
+
+    def array_fields(self):
+        """Names of the per-tick arrays."""
+        return [f.name for f in fields(self) if f.name != 'regulates_xy']
+
+    def equals(self, other, atol=0.0):
+        """Tell whether every array matches ``other`` within ``atol`` (0: bit-identical)."""
+        for name in self.array_fields():
+            a, b = getattr(self, name), getattr(other, name)
+            if a.shape != b.shape:
+                return False
+            if atol == 0.0:
+                if not np.array_equal(a, b):
+                    return False
+            elif not np.allclose(a, b, rtol=0.0, atol=atol):
+                return False
+        return self.regulates_xy == other.regulates_xy
+
+
+# Column widths of a flat row, in FlightLog field order.
+_WIDTHS = (1, 12, 3, 3, 1, 3, 4, 4, 3, 3, 3)
+
+
+class FlightLogBuilder:
+    """Collects one flat tuple per tick (cheap), converts to arrays once at the end."""
+
+    def __init__(self, regulates_xy):
+        self.regulates_xy = regulates_xy
+        self._rows = []
+
+    def append(self, t_s, state, position_ref_m, attitude_ref_rad, thrust_cmd_n,
+               torque_cmd_n_m, rotor_force_cmd_n, effectiveness, telemetry):
+        """One tick: tuples of floats; ``telemetry`` is s, Gamma_hat, W^T V (9 floats)."""
+        self._rows.append((t_s,) + state + position_ref_m + attitude_ref_rad
+                          + (thrust_cmd_n,) + torque_cmd_n_m + rotor_force_cmd_n
+                          + effectiveness + telemetry)
+
+    def build(self):
+        """Return the FlightLog of every appended row."""
+        table = np.array(self._rows, dtype=np.float64).reshape(-1, sum(_WIDTHS))
+        arrays = []
+        column = 0
+        for width in _WIDTHS:
+            block = table[:, column:column + width]
+            arrays.append(block[:, 0].copy() if width == 1 else block.copy())
+            column += width
+        return FlightLog(*arrays, regulates_xy=self.regulates_xy)

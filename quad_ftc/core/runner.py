@@ -1,0 +1,84 @@
+"""The offline closed loop: the one place the step order of a tick is written.
+
+Each attitude-loop tick k (time t_k = k * T_att):
+  1. sample the plant state at t_k,
+  2. run the position loop when due (every ``position_every`` ticks),
+  3. run the attitude law (setpoint extrapolated to t_k) and allocate rotor thrusts,
+  4. apply the actuator faults active at t_k,
+  5. integrate the plant over [t_k, t_k+1) in ``physics_substeps`` RK4 steps.
+The node graph follows the same order over topics (plant_sim publishes 1 and does 4-5,
+position_controller does 2, attitude_controller 3), so both give the same numbers.
+"""
+
+import time
+
+from quad_ftc.core.control.attitude import AttitudeController, CONTROL_LAWS
+from quad_ftc.core.control.position import PositionController
+from quad_ftc.core.dynamics import Plant, ROLL, VX, X, YAW
+from quad_ftc.core.flight_log import FlightLogBuilder
+from quad_ftc.core.timing import period_ns, stamp_to_s
+
+
+def make_attitude_controller(controller, vehicle, flight):
+    """Build the configured law (nominal vehicle: the controller never knows the mismatch)."""
+    law = CONTROL_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
+                                       1.0 / flight.attitude_rate_hz)
+    return AttitudeController(law, vehicle)
+
+
+def make_position_controller(case, vehicle, flight):
+    """Build the PID position loop for ``case`` (x, y unregulated in roll-profile cases)."""
+    return PositionController(flight.position_gains, vehicle.mass_kg, vehicle.gravity_m_s2,
+                              1.0 / flight.position_rate_hz, case.reference.regulates_xy)
+
+
+def make_plant(case, vehicle, flight):
+    """Build the simulated vehicle; the case's inertia scale applies to the plant only."""
+    return Plant(vehicle.with_inertia_scale(case.inertia_scale), 1.0 / flight.physics_rate_hz,
+                 case.initial_state)
+
+
+def tick_count(case, flight):
+    """Count the attitude ticks in the case's duration."""
+    return int(round(case.duration_s * flight.attitude_rate_hz))
+
+
+class ClosedLoop:
+    """Plant, faults, position loop and attitude law wired in one process."""
+
+    def __init__(self, case, controller, flight, vehicle):
+        self.case = case
+        self.flight = flight
+        self.plant = make_plant(case, vehicle, flight)
+        self.position = make_position_controller(case, vehicle, flight)
+        self.attitude = make_attitude_controller(controller, vehicle, flight)
+        self.tick_period_ns = period_ns(flight.attitude_rate_hz)
+        self.setpoint = None
+        self.reference = None
+        self.log = FlightLogBuilder(case.reference.regulates_xy)
+
+    def step(self, k):
+        """Run tick ``k`` (see the module docstring for the order)."""
+        t_s = stamp_to_s(k * self.tick_period_ns)
+        x = tuple(self.plant.state.tolist())                               # 1. sample
+        if k % self.flight.position_every == 0:                            # 2. position
+            self.reference = self.case.reference.sample(t_s)
+            self.setpoint = self.position.update(t_s, x[X:X + 3], x[VX:VX + 3], x[YAW],
+                                                 self.reference)
+        forces = self.attitude.update(t_s, x[ROLL:ROLL + 3], x[ROLL + 6:ROLL + 9],
+                                      self.setpoint)                       # 3. attitude
+        effectiveness = self.case.faults.effectiveness(t_s)                # 4. faults
+        self.plant.step(forces, effectiveness, self.flight.physics_substeps)  # 5. integrate
+        self.log.append(t_s, x, self.reference.position_m, self.attitude.reference[0],
+                        self.setpoint.thrust_n, self.attitude.torques_n_m, forces,
+                        effectiveness, tuple(self.attitude.law.telemetry.tolist()))
+
+
+def run_case(case, controller, flight, vehicle):
+    """Fly ``case`` offline; return (FlightLog, wall time [s])."""
+    loop = ClosedLoop(case, controller, flight, vehicle)
+    start = time.perf_counter()
+    for k in range(tick_count(case, flight)):
+        loop.step(k)
+    wall_s = time.perf_counter() - start
+    return loop.log.build(), wall_s

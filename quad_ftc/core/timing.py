@@ -1,0 +1,26 @@
+"""Tick timing shared by the offline runner and the node graph.
+
+Time is counted in integer nanoseconds, as ROS stamps are, and converted to seconds in one
+place: a controller in another process recovers exactly the same float from the stamp of
+the state message as the offline runner computes from the tick index.
+"""
+
+NS_PER_S = 1_000_000_000
+
+
+def period_ns(rate_hz):
+    """Return the period of ``rate_hz`` in whole ns; the rate must divide 1 s exactly."""
+    period = NS_PER_S / rate_hz
+    if abs(period - round(period)) > 1e-6:
+        raise ValueError(f'rate {rate_hz:g} Hz has no whole-nanosecond period')
+    return round(period)
+
+
+def tick_stamp_ns(k, tick_period_ns):
+    """Stamp of tick ``k`` [ns]."""
+    return k * tick_period_ns
+
+
+def stamp_to_s(stamp_ns):
+    """Seconds from a nanosecond stamp (the only conversion used anywhere)."""
+    return stamp_ns / NS_PER_S

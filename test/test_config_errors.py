@@ -1,0 +1,124 @@
+"""Bad input: one clear line naming the file and the field, exit status 2, no traceback."""
+
+from pathlib import Path
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from quad_ftc.cli import main
+from quad_ftc.core.config import ConfigError
+from quad_ftc.core.paths import config_dir
+from quad_ftc.core.scenario import load_case
+
+CASE2 = (config_dir() / 'cases' / 'case2.yaml').read_text()
+MASMC = (config_dir() / 'masmc.yaml').read_text()
+FLIGHT = (config_dir() / 'flight.yaml').read_text()
+VEHICLE = (config_dir() / 'vehicle.yaml').read_text()
+
+
+def _write(tmp_path, name, text):
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+# (which option, file text, the words the one-line message must contain)
+BAD_INPUTS = [
+    ('case', CASE2.replace('loss: 0.5', 'loss: 1.5'), ['faults[0].loss', '<= 1', '1.5']),
+    ('case', CASE2.replace('rotor: 2', 'rotor: 5'), ['faults[0].rotor', '1, 2, 3, 4']),
+    ('case', CASE2.replace('duration_s: 30.0', 'duration_s: -30.0'),
+     ['duration_s', '> 0']),
+    ('case', CASE2.replace('duration_s:', 'duraton_s:'),
+     ['duraton_s', 'unknown key', "did you mean 'duration_s'"]),
+    ('case', CASE2.replace('onset_s: 14.0', 'onset: 14.0'), ['faults[0].onset', 'unknown']),
+    ('case', CASE2.replace('- [10.0, 0.0]', '- [1.0, 0.0]'),
+     ['reference.roll_steps_deg[2]', 'must not decrease', '1 after 5']),
+    ('case', CASE2 + '\n  - {rotor: 1, loss: 0.2, onset_s: 5.0, end_s: 2.0}\n',
+     ['faults[1].end_s', 'after onset_s']),
+    ('case', 'name: [unclosed\n', ['malformed YAML', 'line']),
+    ('case', '- just\n- a list\n', ['expected a mapping']),
+    ('case', CASE2.replace('inertia_scale: 1.2', "inertia_scale: 'big'"),
+     ['inertia_scale', 'expected a number']),
+    ('controller', MASMC.replace('[50.0, 50.0, 50.0]          # beta_i',
+                                 '[50.0, -50.0, 50.0]          # beta_i'),
+     ['reaching_gain_beta[1]', '>= 0', '-50']),
+    ('controller', MASMC.replace('controller: masmc', 'controller: pid'),
+     ['controller', 'nasmc, masmc', 'pid']),
+    ('controller', MASMC.replace('surface_slope_c:', 'surface_slope:'),
+     ['surface_slope', "did you mean 'surface_slope_c'"]),
+    ('controller', MASMC.replace('rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]',
+                                 'rbf_widths: [1.0, 1.0]'),
+     ['rbf_widths', 'one width per centre']),
+    ('controller', 'controller: masmc\n', ['ros__parameters']),
+    ('flight', FLIGHT.replace('physics_rate_hz: 1000.0', 'physics_rate_hz: -1000.0'),
+     ['physics_rate_hz', '> 0']),
+    ('flight', FLIGHT.replace('attitude_rate_hz: 500.0', 'attitude_rate_hz: 300.0'),
+     ['attitude_rate_hz', 'whole multiple']),
+    ('flight', FLIGHT.replace('position_kp: [6.0, 6.0, 6.0]', 'position_kp: [6.0, 6.0]'),
+     ['position_kp', 'expected 3 numbers']),
+    ('vehicle', VEHICLE.replace('mass_kg: 0.65', 'mass_kg: -0.65'), ['mass_kg', '> 0']),
+    ('vehicle', VEHICLE.replace('rotor_thrust_max_n: 6.0', 'rotor_thrust_max_n: 1.0'),
+     ['rotor_thrust_max_n', 'cannot lift']),
+]
+
+
+@pytest.mark.parametrize('option, text, words', BAD_INPUTS,
+                         ids=[f'{i:02d}-{b[0]}' for i, b in enumerate(BAD_INPUTS)])
+def test_bad_configuration_is_one_clear_line(tmp_path, capsys, option, text, words):
+    bad = _write(tmp_path, f'bad_{option}.yaml', text)
+    argv = ['sim', '--case', str(bad) if option == 'case' else 'case1']
+    if option != 'case':
+        argv += [f'--{option}', str(bad)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert str(bad) in err, f'the message must name the file: {err}'
+    for word in words:
+        assert word in err, f'{word!r} missing from: {err}'
+
+
+def test_unknown_case_and_controller_names_list_the_known_ones(capsys):
+    assert main(['sim', '--case', 'case9']) == 2
+    assert 'case1, case2, case3, case4' in capsys.readouterr().err
+    assert main(['sim', '--case', 'case1', '--controller', 'smc']) == 2
+    err = capsys.readouterr().err
+    assert "unknown controller 'smc'" in err and 'masmc' in err
+
+
+def test_a_missing_file_is_named(capsys, tmp_path):
+    missing = tmp_path / 'nope.yaml'
+    assert main(['sim', '--case', str(missing)]) == 2
+    assert str(missing) in capsys.readouterr().err
+
+
+def test_the_library_raises_config_error_too(tmp_path):
+    bad = _write(tmp_path, 'c.yaml', CASE2.replace('loss: 0.5', 'loss: -0.1'))
+    with pytest.raises(ConfigError, match=r'faults\[0\]\.loss: must be >= 0'):
+        load_case(bad)
+
+
+def test_the_real_command_prints_no_traceback(tmp_path):
+    bad = _write(tmp_path, 'bad.yaml', CASE2.replace('rotor: 2', 'rotor: 0'))
+    done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'sim', '--case', str(bad)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert 'Traceback' not in done.stderr
+    assert done.stderr.strip() == (f'quad-ftc: error: {bad}: faults[0].rotor: expected one '
+                                   f'of 1, 2, 3, 4, got 0')
+    assert done.stdout == ''
+
+
+def test_json_scorecard_has_the_documented_keys():
+    out = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'sim', '--case', 'case1',
+                          '--controller', 'nasmc', '--json'], capture_output=True, text=True,
+                         timeout=120, check=True, cwd=Path(__file__).parents[1])
+    import json
+    card = json.loads(out.stdout)
+    for key in ('case', 'controller', 'sim_time_s', 'wall_time_s', 'roll_rmse_pre_fault_deg',
+                'roll_rmse_post_fault_deg', 'roll_peak_error_post_fault_deg',
+                'recovery_time_s', 'altitude_drop_m', 'position_rmse_m'):
+        assert key in card
+    assert card['case'] == 'case1' and card['controller'] == 'nasmc'
+    assert card['sim_time_s'] == 30.0
