@@ -6,6 +6,7 @@ field and exit with status 2; no traceback.
 
 import argparse
 import json
+from pathlib import Path
 import sys
 
 from quad_ftc import __version__
@@ -23,20 +24,68 @@ class UserError(Exception):
 
 
 def _simulate(args):
-    vehicle = load_vehicle(args.vehicle)
-    flight = load_flight(args.flight)
-    case = load_case(args.case)
-    controllers = [load_controller(c) for c in args.controller or ['masmc']]
+    case, controllers, flight, vehicle = _resolve(args)
     cards = []
     for controller in controllers:
         log, wall_s = run_case(case, controller, flight, vehicle)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
                                has_network=controller.law == 'masmc'))
-    if args.json:
+    _print_cards(cards, args.json)
+    return 0 if all(c['finite'] for c in cards) else 1
+
+
+def _resolve(args):
+    """Validate the files before anything starts; return (case, controller, flight, vehicle)."""
+    vehicle = load_vehicle(args.vehicle)
+    flight = load_flight(args.flight)
+    case = load_case(args.case)
+    controllers = [load_controller(c) for c in args.controller or ['masmc']]
+    return case, controllers, flight, vehicle
+
+
+def _print_cards(cards, as_json):
+    if as_json:
         print(json.dumps(cards[0] if len(cards) == 1 else cards, indent=2))
     else:
         print(format_scorecards(cards))
-    return 0 if all(c['finite'] for c in cards) else 1
+
+
+def _fly(args):
+    from quad_ftc.analysis.bag_log import read_flight
+    from quad_ftc.bag import BagError, validate_bag
+    from quad_ftc.launcher import default_flight_file, default_out, fly, FlightError, FlightPlan
+    case, controllers, _, vehicle = _resolve(args)
+    if len(controllers) != 1:
+        raise UserError('fly takes one --controller')
+    controller = controllers[0]
+    out = Path(args.out) if args.out else default_out(case.name, controller.law)
+    if out.exists():
+        raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plan = FlightPlan(Path(case.source).resolve(), Path(controller.source).resolve(),
+                      Path(args.flight).resolve() if args.flight else default_flight_file(),
+                      out.resolve(), Path(args.vehicle).resolve() if args.vehicle else None,
+                      lockstep=not args.free_running, real_time_factor=args.real_time_factor)
+    print(f'flying {case.name} with {controller.law} through the node graph '
+          f'(ROS_DOMAIN_ID {args.domain_id if args.domain_id is not None else "auto"}) ...',
+          file=sys.stderr)
+    try:
+        wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+    except FlightError as exc:
+        raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
+    try:
+        summary = validate_bag(out)
+        flight = read_flight(out)
+    except BagError as exc:
+        raise UserError(f'the bag is not valid: {exc}') from None
+    card = scorecard(flight.log, vehicle, case.name, controller.law, wall_s,
+                     has_network=controller.law == 'masmc')
+    card['bag'] = str(out)
+    card['bag_messages'] = summary['messages']
+    _print_cards([card], args.json)
+    print(f'bag: {out} ({summary["messages"]} messages), node logs: {out}.logs/',
+          file=sys.stderr)
+    return 0 if card['finite'] else 1
 
 
 def build_parser():
@@ -58,7 +107,33 @@ def build_parser():
     sim.add_argument('--json', action='store_true',
                      help='print the scorecard as JSON (a list if several controllers)')
     sim.set_defaults(run=_simulate)
+
+    fly = commands.add_parser('fly', help='fly a case through the ROS 2 node graph, record '
+                                          'it to an MCAP bag and print its scorecard')
+    _case_options(fly)
+    fly.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
+    fly.add_argument('--domain-id', type=int, choices=range(0, 102), metavar='0..101',
+                     help='ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID or a free '
+                          'pick)')
+    fly.add_argument('--timeout', type=float, default=None,
+                     help='give up after this many wall seconds')
+    fly.add_argument('--free-running', action='store_true',
+                     help='no lockstep: the plant runs on a wall timer (live use)')
+    fly.add_argument('--real-time-factor', type=float, default=1.0,
+                     help='with --free-running: simulated seconds per wall second')
+    fly.set_defaults(run=_fly)
     return parser
+
+
+def _case_options(sub):
+    sub.add_argument('--case', required=True,
+                     help='a name under config/cases/ (case1..case4) or a YAML path')
+    sub.add_argument('--controller', action='append',
+                     help='nasmc, masmc or a parameter file (default: masmc)')
+    sub.add_argument('--flight', help='loop rates and position gains (default: '
+                                      'config/flight.yaml)')
+    sub.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
+    sub.add_argument('--json', action='store_true', help='print the scorecard as JSON')
 
 
 def main(argv=None):

@@ -3,10 +3,20 @@
 Kept free of imports so setup.py can read it before any dependency is installed.
 """
 
-# Console scripts: name -> 'module:function'. ROS nodes are marked by NODES below.
+# Console scripts that are not ROS nodes: name -> 'module:function'.
 CONSOLE_SCRIPTS = {
     'quad-ftc': 'quad_ftc.cli:main',
 }
 
-# ROS 2 node executables (`ros2 run quad_ftc NAME`), in launch order.
-NODES = {}
+# ROS 2 node executables (`ros2 run quad_ftc NAME`), in the order the launcher starts them:
+# the recorder first, so it sees every message; the plant last (it waits for the rest).
+NODES = {
+    'recorder': 'quad_ftc.nodes.recorder:main',
+    'fault_injector': 'quad_ftc.nodes.fault_injector:main',
+    'attitude_controller': 'quad_ftc.nodes.attitude_controller:main',
+    'position_controller': 'quad_ftc.nodes.position_controller:main',
+    'plant_sim': 'quad_ftc.nodes.plant_sim:main',
+}
+
+# Nodes that run on simulation time (every node but the clock source).
+SIM_TIME_NODES = ('recorder', 'fault_injector', 'attitude_controller', 'position_controller')

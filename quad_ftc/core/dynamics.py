@@ -58,6 +58,14 @@ def allocate(u1, u_roll, u_pitch, u_yaw, arm_length_m, thrust_coefficient, drag_
 
 
 @jit
+def clamp_thrust(force_n, rotor_thrust_max_n):
+    """Clamp a thrust command to what a rotor gives, [0, max]; NaN gives 0 (motor off)."""
+    if not force_n > 0.0:   # also catches NaN from a controller that has failed
+        return 0.0
+    return min(force_n, rotor_thrust_max_n)
+
+
+@jit
 def residual_rotor_speed(forces_n, thrust_coefficient, rotor_thrust_max_n):
     """Omega = -Omega1 + Omega2 - Omega3 + Omega4 [rad/s] (eq. 1), from commanded thrusts.
 
@@ -66,9 +74,15 @@ def residual_rotor_speed(forces_n, thrust_coefficient, rotor_thrust_max_n):
     """
     omega = 0.0
     for i in range(4):
-        speed = math.sqrt(min(max(forces_n[i], 0.0), rotor_thrust_max_n) / thrust_coefficient)
+        speed = math.sqrt(clamp_thrust(forces_n[i], rotor_thrust_max_n) / thrust_coefficient)
         omega += speed if i % 2 == 1 else -speed
     return omega
+
+
+def rotor_speeds_rad_s(forces_n, thrust_coefficient, rotor_thrust_max_n):
+    """Rotor speeds Omega_i = sqrt(F_i / b) [rad/s] of thrust commands (clamped)."""
+    return [math.sqrt(clamp_thrust(f, rotor_thrust_max_n) / thrust_coefficient)
+            for f in forces_n]
 
 
 @jit
@@ -109,14 +123,15 @@ def advance(x, forces_cmd_n, effectiveness, dt_s, n_steps, p):
     """Integrate the plant in place for ``n_steps`` RK4 steps of ``dt_s``.
 
     The rotor thrusts are held over the interval (zero-order hold, as a motor driver holds
-    its last command). Commands are clamped to [0, rotor_thrust_max_n]; each rotor then
+    its last command). Commands are clamped to [0, rotor_thrust_max_n] (``clamp_thrust``);
+    each rotor then
     delivers ``effectiveness[i] * F_i`` (eq. 5, effectiveness = 1 - gamma). Returns the
     true wrench applied: (U1, U_roll, U_pitch, U_yaw).
     """
     omega_res = residual_rotor_speed(forces_cmd_n, p[7], p[15])
     f = np.empty(4)
     for i in range(4):
-        f[i] = effectiveness[i] * min(max(forces_cmd_n[i], 0.0), p[15])
+        f[i] = effectiveness[i] * clamp_thrust(forces_cmd_n[i], p[15])
     arm = p[2]
     u1 = f[0] + f[1] + f[2] + f[3]
     u_roll = arm * (f[3] - f[1])

@@ -1,8 +1,10 @@
 """The offline closed loop: the one place the step order of a tick is written.
 
 Each attitude-loop tick k (time t_k = k * T_att):
-  1. sample the plant state at t_k,
-  2. run the position loop when due (every ``position_every`` ticks),
+  1. sample the plant state at t_k (as the controllers see it through nav_msgs/Odometry:
+     ``frames.observed_state``),
+  2. run the position loop when due (every ``position_every`` ticks); its setpoint goes
+     through the quaternion of its message (``frames.observed_angles``),
   3. run the attitude law (setpoint extrapolated to t_k) and allocate rotor thrusts,
   4. apply the actuator faults active at t_k,
   5. integrate the plant over [t_k, t_k+1) in ``physics_substeps`` RK4 steps.
@@ -10,12 +12,14 @@ The node graph follows the same order over topics (plant_sim publishes 1 and doe
 position_controller does 2, attitude_controller 3), so both give the same numbers.
 """
 
+from dataclasses import replace
 import time
 
 from quad_ftc.core.control.attitude import AttitudeController, CONTROL_LAWS
 from quad_ftc.core.control.position import PositionController
 from quad_ftc.core.dynamics import Plant, ROLL, VX, X, YAW
 from quad_ftc.core.flight_log import FlightLogBuilder
+from quad_ftc.core.frames import observed_angles, observed_state
 from quad_ftc.core.timing import period_ns, stamp_to_s
 
 
@@ -60,11 +64,12 @@ class ClosedLoop:
     def step(self, k):
         """Run tick ``k`` (see the module docstring for the order)."""
         t_s = stamp_to_s(k * self.tick_period_ns)
-        x = tuple(self.plant.state.tolist())                               # 1. sample
+        x = observed_state(self.plant.state)                               # 1. sample
         if k % self.flight.position_every == 0:                            # 2. position
             self.reference = self.case.reference.sample(t_s)
-            self.setpoint = self.position.update(t_s, x[X:X + 3], x[VX:VX + 3], x[YAW],
-                                                 self.reference)
+            setpoint = self.position.update(t_s, x[X:X + 3], x[VX:VX + 3], x[YAW],
+                                            self.reference)
+            self.setpoint = replace(setpoint, angles_rad=observed_angles(setpoint.angles_rad))
         forces = self.attitude.update(t_s, x[ROLL:ROLL + 3], x[ROLL + 6:ROLL + 9],
                                       self.setpoint)                       # 3. attitude
         effectiveness = self.case.faults.effectiveness(t_s)                # 4. faults

@@ -1,0 +1,1 @@
+"""Post-flight analysis from bags (no rclpy): flight logs, scorecards."""

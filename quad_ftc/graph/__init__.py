@@ -1,0 +1,1 @@
+"""The node graph as data (no rclpy): topics, QoS, types, who publishes and subscribes."""

@@ -1,0 +1,114 @@
+"""The one table of the graph's topics: name, type, QoS, units, frame, publisher, readers.
+
+Nodes take names, types and QoS from here (quad_ftc/ros/qos.py turns a row into an rclpy
+QoSProfile); the recorder records every row with its QoS; the bag scorer reads the rows it
+needs; the README's topic table is checked against this one by a test.
+
+Lockstep topics keep a deep reliable history (LOCKSTEP_DEPTH): the recorder may lag the
+lockstep loop by up to that many ticks (plant_sim holds the loop when it lags more), and
+nothing is dropped.
+"""
+
+from dataclasses import dataclass
+
+LOCKSTEP_DEPTH = 1000   # ticks a reader may lag without loss (2 s of flight at 500 Hz)
+RECORDER_WINDOW_TICKS = 500   # plant_sim waits when the recorder is further behind
+
+# Frame ids (REP 103 / 105): ENU world 'odom', FLU body 'base_link'.
+WORLD_FRAME = 'odom'
+BODY_FRAME = 'base_link'
+ROTOR_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A QoS in words: reliability, durability, history depth."""
+
+    reliability: str = 'reliable'       # 'reliable' | 'best_effort'
+    durability: str = 'volatile'        # 'volatile' | 'transient_local'
+    depth: int = LOCKSTEP_DEPTH
+
+    def describe(self):
+        """Short text for docs and logs."""
+        return f'{self.reliability}, {self.durability}, keep last {self.depth}'
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One row of the table."""
+
+    name: str
+    msgtype: str          # ROS 2 interface name, e.g. 'nav_msgs/msg/Odometry'
+    publisher: str
+    subscribers: tuple
+    qos: Qos
+    units: str
+    frame: str
+    meaning: str
+    per_tick: bool = True   # published once per attitude tick in lockstep
+
+
+LATCHED = Qos(durability='transient_local')
+
+TOPICS = (
+    Topic('/clock', 'rosgraph_msgs/msg/Clock', 'plant_sim',
+          ('recorder', 'every use_sim_time node'), Qos(), 's', '-',
+          'simulation time, the only clock source; every clock_every_ticks ticks (default 5, '
+          '100 Hz): nodes are driven by the state stamp, not by it', per_tick=False),
+    Topic('/quad/state', 'nav_msgs/msg/Odometry', 'plant_sim',
+          ('position_controller', 'attitude_controller', 'fault_injector', 'recorder'), Qos(),
+          'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
+          'vehicle state at t_k: pose in odom (quaternion from ZYX Euler), twist in '
+          'base_link (REP 105); covariances unused (zero)'),
+    Topic('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState', 'fault_injector',
+          ('plant_sim', 'recorder'), LATCHED, '1 (fraction)', '-',
+          'per rotor (name rotor_1..rotor_4) position = effectiveness 1 - gamma_i applied '
+          'over [t_k, t_k+1); latched'),
+    Topic('/quad/attitude_setpoint', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
+          'position_controller', ('attitude_controller', 'recorder'), LATCHED,
+          'm, m/s, m/s^2, rad, rad/s, rad/s^2', WORLD_FRAME,
+          'one point, joint base_link: translation/linear = position reference and its '
+          'derivatives; rotation = attitude setpoint (ZYX Euler as quaternion), '
+          'angular = Euler-angle rates and accelerations of the setpoint', per_tick=False),
+    Topic('/quad/thrust_setpoint', 'geometry_msgs/msg/Vector3Stamped', 'position_controller',
+          ('attitude_controller', 'recorder'), LATCHED, 'N', BODY_FRAME,
+          'collective thrust U1 (eq. 33) on z; latched with the attitude setpoint, so a '
+          'restarted attitude_controller finds the setpoint in force', per_tick=False),
+    Topic('/quad/rotor_cmd', 'sensor_msgs/msg/JointState', 'attitude_controller',
+          ('plant_sim', 'recorder'), Qos(), 'N, rad/s', '-',
+          'per rotor (rotor_1..rotor_4) effort = commanded thrust F_i, velocity = rotor '
+          'speed sqrt(F_i / b) of that command'),
+    Topic('/quad/attitude_controller/torque_cmd', 'geometry_msgs/msg/WrenchStamped',
+          'attitude_controller', ('recorder',), Qos(), 'N, N m', BODY_FRAME,
+          'force.z = U1, torque = (U_roll, U_pitch, U_yaw) from the law'),
+    Topic('/quad/attitude_controller/sliding_surface', 'geometry_msgs/msg/Vector3Stamped',
+          'attitude_controller', ('recorder',), Qos(), 'rad/s', '-',
+          's_i = e_i\' + c_i e_i for roll, pitch, yaw (x, y, z)'),
+    Topic('/quad/attitude_controller/switching_gain', 'geometry_msgs/msg/Vector3Stamped',
+          'attitude_controller', ('recorder',), Qos(), 'rad/s^2', '-',
+          'adaptive switching gain Gamma_hat_i (roll, pitch, yaw)'),
+    Topic('/quad/attitude_controller/fault_estimate', 'geometry_msgs/msg/Vector3Stamped',
+          'attitude_controller', ('recorder',), Qos(), 'rad/s^2', '-',
+          'the RBF network output W_i^T V(z): its estimate of the fault term (zero for '
+          'NASMC)'),
+    Topic('/quad/fault_injector/status', 'diagnostic_msgs/msg/DiagnosticArray',
+          'fault_injector', ('recorder',), Qos(durability='transient_local', depth=100),
+          '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '
+          'loss, with gamma); on every change and every simulated second', per_tick=False),
+    Topic('/quad/provenance', 'std_msgs/msg/String', 'every quad_ftc node',
+          ('recorder',), Qos(durability='transient_local', depth=20), '-', '-',
+          'YAML: node name, package version, every parameter value; once at start-up',
+          per_tick=False),
+    Topic('/quad/recorder/progress', 'rosgraph_msgs/msg/Clock', 'recorder', ('plant_sim',),
+          Qos(depth=10), 's', '-',
+          'the last tick every lockstep topic has been recorded up to: plant_sim holds the '
+          'loop when the recorder falls RECORDER_WINDOW_TICKS behind', per_tick=False),
+)
+
+BY_NAME = {t.name: t for t in TOPICS}
+RECORDED = tuple(t for t in TOPICS if t.name != '/quad/recorder/progress')
+
+
+def topic(name):
+    """Return the row of topic ``name``."""
+    return BY_NAME[name]

@@ -1,0 +1,184 @@
+"""``quad-ftc fly``: the node graph as separate processes, the bag, the scorecard.
+
+Each node is started as its own process from the same executables ``ros2 run`` starts
+(``<prefix>/lib/quad_ftc/NAME``). The launcher waits for plant_sim to finish the flight,
+stops the others with SIGINT (the recorder last, so it drains), validates the bag and
+scores it. If any node fails, it stops the rest and says which.
+"""
+
+from dataclasses import dataclass, field
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+
+from quad_ftc.core.paths import config_dir
+from quad_ftc.node_list import NODES, SIM_TIME_NODES
+
+STOP_TIMEOUT_S = 10.0
+
+
+class FlightError(Exception):
+    """The flight failed; the message names the node."""
+
+
+def executable(name):
+    """Path of node executable ``name`` where ``ros2 run`` looks for it.
+
+    ament's index first (a colcon install), then this Python environment's
+    lib/quad_ftc/ (an editable or pip install, setup.cfg's script_dir).
+    """
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_prefix, PackageNotFoundError
+        try:
+            candidates.append(Path(get_package_prefix('quad_ftc')) / 'lib' / 'quad_ftc' / name)
+        except (PackageNotFoundError, OSError):   # OSError: no AMENT_PREFIX_PATH at all
+            pass
+    except ImportError:
+        pass
+    candidates.append(Path(sys.prefix) / 'lib' / 'quad_ftc' / name)
+    for path in candidates:
+        if path.is_file() and os.access(path, os.X_OK):
+            return [str(path)]
+    # Last resort: the module itself (same code, not the installed script).
+    module = NODES[name].split(':')[0]
+    return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
+
+
+def ros_environment(domain_id=None, base=None):
+    """The environment for every node: LOCALHOST discovery unless the caller set a range."""
+    env = dict(os.environ if base is None else base)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    elif 'ROS_DOMAIN_ID' not in env:
+        env['ROS_DOMAIN_ID'] = str(random.Random(os.getpid()).randint(1, 101))
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+@dataclass
+class FlightPlan:
+    """What to fly and where to record it."""
+
+    case_file: Path
+    controller_file: Path
+    flight_file: Path
+    out: Path
+    vehicle_file: Path = None
+    lockstep: bool = True
+    real_time_factor: float = 1.0
+    extra: dict = field(default_factory=dict)   # node -> ['-p', 'k:=v', ...]
+
+    def arguments(self, name):
+        """``--ros-args`` of node ``name``."""
+        args = ['--ros-args', '-p', f'use_sim_time:={"true" if name in SIM_TIME_NODES else "false"}',
+                '--params-file', str(self.flight_file)]
+        if name == 'attitude_controller':
+            args += ['--params-file', str(self.controller_file)]
+        if name in ('plant_sim', 'fault_injector', 'position_controller'):
+            args += ['-p', f'case:={self.case_file}']
+        if self.vehicle_file and name in ('plant_sim', 'position_controller',
+                                          'attitude_controller'):
+            args += ['-p', f'vehicle_file:={self.vehicle_file}']
+        if name == 'plant_sim':
+            args += ['-p', 'wait_for_recorder:=true',
+                     '-p', f'lockstep:={"true" if self.lockstep else "false"}',
+                     '-p', f'real_time_factor:={self.real_time_factor}']
+        if name == 'recorder':
+            args += ['-p', f'out:={self.out}']
+        return args + list(self.extra.get(name, ()))
+
+
+class Graph:
+    """The running node processes; ends them all, by PID, whatever happens."""
+
+    def __init__(self, plan, env, log_dir):
+        self.plan = plan
+        self.env = env
+        self.log_dir = Path(log_dir)
+        self.processes = {}
+
+    def start(self, names=tuple(NODES)):
+        """Start ``names`` in order, each with its log file."""
+        self.log_dir.mkdir(parents=True, exist_ok=True)
+        for name in names:
+            log = open(self.log_dir / f'{name}.log', 'w')
+            self.processes[name] = subprocess.Popen(
+                executable(name) + self.plan.arguments(name), env=self.env, stdout=log,
+                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+            log.close()
+
+    def poll(self):
+        """{name: return code} of the processes that have ended."""
+        return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
+
+    def stop(self, names, timeout_s=STOP_TIMEOUT_S):
+        """SIGINT ``names``, then SIGKILL what is still up after ``timeout_s``."""
+        live = [n for n in names if n in self.processes and self.processes[n].poll() is None]
+        for name in live:
+            self.processes[name].send_signal(signal.SIGINT)
+        deadline = time.monotonic() + timeout_s
+        for name in live:
+            try:
+                self.processes[name].wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                self.processes[name].kill()
+                self.processes[name].wait()
+
+    def stop_all(self):
+        """Stop every node, the recorder last (it drains what is still in flight)."""
+        self.stop([n for n in self.processes if n != 'recorder'])
+        self.stop(['recorder'])
+
+    def log_tail(self, name, lines=5):
+        """The last lines of a node's log."""
+        try:
+            text = (self.log_dir / f'{name}.log').read_text().strip().splitlines()
+        except OSError:
+            return ''
+        return '\n'.join(text[-lines:])
+
+
+def fly(plan, domain_id=None, timeout_s=None, on_start=None):
+    """Fly ``plan`` through the graph; return the wall time [s]. Raises FlightError."""
+    env = ros_environment(domain_id)
+    graph = Graph(plan, env, Path(str(plan.out) + '.logs'))
+    start = time.monotonic()
+    try:
+        graph.start()
+        if on_start:
+            on_start(graph)
+        while True:
+            ended = graph.poll()
+            if 'plant_sim' in ended and ended['plant_sim'] == 0:
+                break
+            failed = {n: rc for n, rc in ended.items()}
+            if failed:
+                name, rc = next(iter(failed.items()))
+                how = (f'was killed by signal {-rc}' if rc < 0 else f'exited with status {rc}')
+                raise FlightError(f'{name} {how} {time.monotonic() - start:.1f} s into the '
+                                  f'flight; its log ({graph.log_dir / (name + ".log")}) ends:\n'
+                                  f'{graph.log_tail(name)}')
+            if timeout_s and time.monotonic() - start > timeout_s:
+                raise FlightError(f'the flight did not finish in {timeout_s:g} s (plant_sim '
+                                  f'log: {graph.log_tail("plant_sim", 2)})')
+            time.sleep(0.05)
+        return time.monotonic() - start
+    finally:
+        graph.stop_all()
+
+
+def default_out(case_name, controller_name):
+    """bags/<case>_<controller>_<wall time> (bags/ of the working directory)."""
+    stamp = time.strftime('%Y%m%d_%H%M%S')
+    return Path('bags') / f'{case_name}_{controller_name}_{stamp}'
+
+
+def default_flight_file():
+    """config/flight.yaml."""
+    return config_dir() / 'flight.yaml'

@@ -1,0 +1,1 @@
+"""The graph's executables: thin rclpy nodes around quad_ftc.core."""

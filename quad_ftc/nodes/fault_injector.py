@@ -1,0 +1,102 @@
+"""fault_injector: owns the fault schedule and publishes each tick's rotor effectiveness.
+
+The schedule comes from the case file (``case``); on top of it, ``rotor_N_loss`` (gamma in
+[0, 1]) injects a fault at run time (``ros2 param set /fault_injector rotor_2_loss 0.5``),
+effective from the next tick. Each tick (the stamp of /quad/state) gets one latched JointState (position =
+1 - gamma per rotor); a DiagnosticArray with one status per rotor goes out on every change
+and every simulated second.
+"""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+
+from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.faults import ROTOR_COUNT
+from quad_ftc.core.scenario import load_case
+from quad_ftc.core.timing import NS_PER_S, stamp_to_s
+from quad_ftc.graph.topics import ROTOR_NAMES
+from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
+from quad_ftc.ros.messages import joint_state
+
+FIELDS = {
+    'case': Field('str', default='case1'),
+    **{f'rotor_{i}_loss': Field('float', default=0.0, minimum=0.0, maximum=1.0)
+       for i in range(1, ROTOR_COUNT + 1)},
+}
+DESCRIPTIONS = {
+    'case': 'case name or YAML path whose faults: list is the schedule',
+    **{f'rotor_{i}_loss': f'extra loss of effectiveness gamma on rotor {i}, in [0, 1], applied '
+                          f'at run time from the next tick on top of the schedule'
+       for i in range(1, ROTOR_COUNT + 1)},
+}
+
+
+class FaultInjector(QuadNode):
+    """Per-tick effectiveness = schedule(t) x (1 - runtime loss)."""
+
+    node_name = 'fault_injector'
+    read_only = ('case',)
+
+    def __init__(self):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+        self.effectiveness_pub = self.publisher_for('/quad/rotor_effectiveness')
+        self.status_pub = self.publisher_for('/quad/fault_injector/status')
+        self.subscribe('/quad/state', self._on_state, raw=True)
+        self.last = None
+        self.last_status_ns = None
+        self.last_tick_ns = -1
+        self.publish_provenance({'case_file': str(self.config['case'].source)})
+
+    def validate(self, values):
+        """Load the case's schedule; the runtime losses are range-checked by ROS."""
+        config = dict(values)
+        try:
+            config['case'] = load_case(values['case'])
+        except ConfigError as exc:
+            raise ConfigError(f'{self.node_name}: {exc}') from None
+        return config
+
+    def apply_config(self, config):
+        """Log a runtime injection (it applies from the next tick)."""
+        losses = [config[f'rotor_{i}_loss'] for i in range(1, ROTOR_COUNT + 1)]
+        self.get_logger().warning(f'runtime losses now {losses} (from the next tick)')
+
+    def effectiveness_at(self, t_s):
+        """Return each rotor's effectiveness at ``t_s``: the schedule times runtime losses."""
+        scheduled = self.config['case'].faults.effectiveness(t_s)
+        return tuple(e * (1.0 - self.config[f'rotor_{i + 1}_loss'])
+                     for i, e in enumerate(scheduled))
+
+    def _on_state(self, data):
+        t_ns = cdr_stamp_ns(data)   # only the stamp is needed: no deserialization
+        if t_ns == self.last_tick_ns:
+            return   # a republished tick
+        self.last_tick_ns = t_ns
+        effectiveness = self.effectiveness_at(stamp_to_s(t_ns))
+        self.effectiveness_pub.publish(joint_state(t_ns, position=effectiveness))
+        if (effectiveness != self.last or self.last_status_ns is None
+                or t_ns - self.last_status_ns >= NS_PER_S or t_ns < self.last_status_ns):
+            self._publish_status(t_ns, effectiveness)
+        self.last = effectiveness
+
+    def _publish_status(self, t_ns, effectiveness):
+        msg = DiagnosticArray()
+        set_stamp(msg.header.stamp, t_ns)
+        for name, eff in zip(ROTOR_NAMES, effectiveness):
+            loss = 1.0 - eff
+            if loss <= 0.0:
+                level, text = DiagnosticStatus.OK, 'healthy'
+            elif loss < 1.0:
+                level, text = DiagnosticStatus.WARN, f'loss of effectiveness {loss:.3f}'
+            else:
+                level, text = DiagnosticStatus.ERROR, 'total loss'
+            msg.status.append(DiagnosticStatus(
+                level=level, name=f'{self.node_name}: {name}', message=text,
+                hardware_id=name, values=[KeyValue(key='gamma', value=repr(loss)),
+                                          KeyValue(key='effectiveness', value=repr(eff))]))
+        self.status_pub.publish(msg)
+        self.last_status_ns = t_ns
+
+
+def main(args=None):
+    """Entry point of ``ros2 run quad_ftc fault_injector``."""
+    return run(FaultInjector, args)

@@ -1,0 +1,91 @@
+"""position_controller: the PID position loop and the attitude/thrust inversion (eq. 32-33).
+
+Driven by the state message and its stamp (never a timer): on every tick that is a
+position-loop tick it samples the case's reference at the stamp, runs the core
+PositionController and publishes the attitude and thrust setpoints. In cases 1-2 it holds
+altitude and passes the filtered roll reference.
+"""
+
+from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.runner import make_position_controller
+from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
+from quad_ftc.core.timing import period_ns, stamp_to_s
+from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.ros.common import QuadNode, run
+from quad_ftc.ros.messages import setpoint_messages, state_from_odometry
+
+FIELDS = {
+    'case': Field('str', default='case1'),
+    'vehicle_file': Field('str', default=''),
+    **FLIGHT_FIELDS,
+}
+DESCRIPTIONS = {
+    'case': 'case name or YAML path whose reference: is tracked',
+    'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml)',
+    'position_rate_hz': 'position-loop rate [Hz]; attitude_rate_hz is a whole multiple of it',
+    'position_kp': 'PID proportional gains x, y, z [1/s^2]',
+    'position_kd': 'PID derivative gains x, y, z [1/s]',
+    'position_ki': 'PID integral gains x, y, z [1/s^3]',
+}
+
+
+class PositionControllerNode(QuadNode):
+    """Thin wrapper: Odometry in, setpoints out."""
+
+    node_name = 'position_controller'
+    read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz')
+
+    def __init__(self):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+        self.setpoint_pub = self.publisher_for('/quad/attitude_setpoint')
+        self.thrust_pub = self.publisher_for('/quad/thrust_setpoint')
+        self.subscribe('/quad/state', self._on_state)
+        self._reset()
+        self.publish_provenance({'case_file': str(self.config['case'].source)})
+
+    def validate(self, values):
+        """Load the case, the vehicle and the loop rates and gains."""
+        where = f'{self.node_name}:'
+        config = dict(values)
+        config['flight'] = flight_from_parameters({k: values[k] for k in FLIGHT_FIELDS}, where)
+        try:
+            config['case'] = load_case(values['case'])
+            config['vehicle'] = load_vehicle(values['vehicle_file'] or None)
+        except ConfigError as exc:
+            raise ConfigError(f'{where} {exc}') from None
+        return config
+
+    def apply_config(self, config):
+        """Gains take effect at once; the loop keeps its integral."""
+        integral = self.loop.error_integral_m_s
+        self._reset()
+        self.loop.error_integral_m_s = integral
+
+    def _reset(self):
+        config = self.config
+        self.loop = make_position_controller(config['case'], config['vehicle'], config['flight'])
+        self.period_ns = period_ns(config['flight'].attitude_rate_hz)
+        self.every = config['flight'].position_every
+        self.last_ns = -1
+
+    def _on_state(self, msg):
+        t_ns, x = state_from_odometry(msg)
+        if t_ns == self.last_ns:
+            return   # the plant republished a tick
+        if t_ns < self.last_ns:
+            self.get_logger().warning('time went backwards: a new flight, resetting')
+            self._reset()
+        self.last_ns = t_ns
+        if (t_ns // self.period_ns) % self.every:
+            return
+        t_s = stamp_to_s(t_ns)
+        reference = self.config['case'].reference.sample(t_s)
+        setpoint = self.loop.update(t_s, x[0:3], x[6:9], x[5], reference)
+        trajectory, thrust = setpoint_messages(t_ns, setpoint, reference)
+        self.thrust_pub.publish(thrust)
+        self.setpoint_pub.publish(trajectory)
+
+
+def main(args=None):
+    """Entry point of ``ros2 run quad_ftc position_controller``."""
+    return run(PositionControllerNode, args)

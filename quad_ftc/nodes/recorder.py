@@ -1,0 +1,155 @@
+"""recorder: records every graph topic into a rosbag2 MCAP directory under bags/.
+
+Messages arrive serialized (raw subscriptions, never decoded) and are written with their
+header stamp as log time, sorted by (stamp, topic) once every lockstep topic has reached
+that stamp, so a bag's order is the simulation's, not the scheduler's. Its progress goes
+back to plant_sim, which holds the loop when the recorder falls behind: nothing is lost.
+Provenance (each node's parameters, the case file, package version, git revision) goes into
+the bag's metadata. SIGINT/SIGTERM drain what is in flight and close the bag.
+"""
+
+import os
+from pathlib import Path
+import subprocess
+import time
+
+from rosgraph_msgs.msg import Clock
+import yaml
+
+from quad_ftc import __version__
+from quad_ftc.bag import BagError, BagWriter, QosSpec, TopicSpec
+from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.graph.topics import RECORDED
+from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
+
+FIELDS = {
+    'out': Field('str', default=''),
+    'progress_every_ticks': Field('int', default=25, minimum=1),
+}
+DESCRIPTIONS = {
+    'out': 'bag directory to create (must not exist); "" = bags/flight_<wall time>',
+    'progress_every_ticks': 'report progress to plant_sim every this many ticks',
+}
+_PER_TICK = tuple(t.name for t in RECORDED if t.per_tick)
+_ORDER = {t.name: i for i, t in enumerate(RECORDED)}
+
+
+def git_revision():
+    """The package checkout's git revision (with -dirty), or 'unknown'."""
+    here = Path(__file__).resolve().parent
+    try:
+        rev = subprocess.run(['git', '-C', str(here), 'rev-parse', 'HEAD'], capture_output=True,
+                             text=True, timeout=5)
+        if rev.returncode:
+            return 'unknown'
+        dirty = subprocess.run(['git', '-C', str(here), 'status', '--porcelain',
+                                '--untracked-files=no'], capture_output=True, text=True,
+                               timeout=5).stdout.strip()
+        return rev.stdout.strip() + ('-dirty' if dirty else '')
+    except (OSError, subprocess.SubprocessError):
+        return 'unknown'
+
+
+class Recorder(QuadNode):
+    """Raw subscriptions on every recorded topic, into one BagWriter."""
+
+    node_name = 'recorder'
+    read_only = ('out',)
+
+    def __init__(self):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+        out = self.config['out'] or os.path.join(
+            'bags', time.strftime('flight_%Y%m%d_%H%M%S'))
+        specs = [TopicSpec(t.name, t.msgtype, QosSpec(t.qos.reliability, t.qos.durability,
+                                                       t.qos.depth)) for t in RECORDED]
+        try:
+            self.writer = BagWriter(out, specs, metadata={
+                'quad_ftc/package_version': __version__,
+                'quad_ftc/git_revision': git_revision()})
+        except BagError as exc:
+            raise ConfigError(f'{self.node_name}: out: {exc}') from None
+        self.has_case = False
+        self.path = out
+        self.pending = []                       # (t_ns, topic order, seq, topic, data)
+        self.last_ns = {name: -1 for name in _PER_TICK}
+        self.seq = 0
+        self.ticks_seen = 0
+        self.last_receive_wall = time.monotonic()
+        self.progress_pub = self.publisher_for('/quad/recorder/progress')
+        for row in RECORDED:
+            self.subscribe(row.name, self._callback(row.name), raw=True)
+        self.subscribe('/quad/provenance', self._on_provenance)
+        self.publish_provenance()
+        self.get_logger().info(f'recording {len(RECORDED)} topics into {out}')
+
+    def _callback(self, name):
+        per_tick = name in self.last_ns
+
+        def on_message(data):
+            t_ns = cdr_stamp_ns(data)
+            self.last_receive_wall = time.monotonic()
+            if per_tick:
+                if t_ns == self.last_ns[name]:
+                    return   # a tick plant_sim republished: recorded once
+                self.last_ns[name] = t_ns
+            self.seq += 1
+            self.pending.append((t_ns, _ORDER[name], self.seq, name, data))
+            if name == '/quad/state':
+                self.ticks_seen += 1
+                if self.ticks_seen % self.config['progress_every_ticks'] == 0:
+                    self._write_complete()
+            elif per_tick and len(self.pending) > 20000:
+                self._write_complete()
+        return on_message
+
+    def _write_complete(self):
+        """Write, in order, everything up to the tick every lockstep topic has reached."""
+        complete_ns = min(self.last_ns.values())
+        if complete_ns < 0:
+            return
+        ready = [p for p in self.pending if p[0] <= complete_ns]
+        if ready:
+            self.pending = [p for p in self.pending if p[0] > complete_ns]
+            for t_ns, _, _, name, data in sorted(ready):
+                self.writer.write_raw(name, t_ns, data)
+        msg = Clock()
+        set_stamp(msg.clock, complete_ns)
+        self.progress_pub.publish(msg)
+
+    def _on_provenance(self, msg):
+        try:
+            info = yaml.safe_load(msg.data)
+            node = info['node']
+        except (yaml.YAMLError, KeyError, TypeError):
+            self.get_logger().warning('ignoring malformed provenance')
+            return
+        self.writer.set_custom_data(f'quad_ftc/parameters{node}', msg.data)
+        case_file = info.get('case_file')
+        if case_file and not self.has_case:
+            try:
+                self.writer.set_custom_data('quad_ftc/case_yaml', Path(case_file).read_text())
+                self.writer.set_custom_data('quad_ftc/case_file', case_file)
+                self.has_case = True
+            except OSError as exc:
+                self.get_logger().warning(f'cannot read the case file {case_file}: {exc}')
+
+    def drain(self, spin_once):
+        """Take what is still in flight (until 0.3 s of silence, at most 5 s)."""
+        start = time.monotonic()
+        while (time.monotonic() - self.last_receive_wall < 0.3
+               and time.monotonic() - start < 5.0):
+            spin_once(0.05)
+
+    def on_shutdown(self):
+        """Write every pending message in order and close the bag."""
+        for t_ns, _, _, name, data in sorted(self.pending):
+            self.writer.write_raw(name, t_ns, data)
+        self.pending = []
+        self.writer.close()
+        self.get_logger().info(f'closed {self.path}: {self.writer.message_count} messages')
+
+
+def main(args=None):
+    """Entry point of ``ros2 run quad_ftc recorder``."""
+    return run(Recorder, args)
+

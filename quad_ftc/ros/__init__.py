@@ -1,0 +1,1 @@
+"""The rclpy layer: thin nodes around the core, and what they share."""

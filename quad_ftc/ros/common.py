@@ -1,0 +1,225 @@
+"""What every quad_ftc node shares.
+
+Topics and QoS from the one table, parameters declared from the core's own field specs,
+the spin loop, signals, provenance.
+"""
+
+import importlib
+import math
+import signal
+import struct
+import sys
+
+import rclpy
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from std_msgs.msg import String
+import yaml
+
+from quad_ftc import __version__
+from quad_ftc.core.config import ConfigError
+from quad_ftc.graph.topics import topic
+
+EXIT_CONFIG_ERROR = 2
+
+
+def message_class(msgtype):
+    """Import the message class of ``'pkg/msg/Name'``."""
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def qos_profile(qos):
+    """An rclpy QoSProfile from a table row's Qos."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
+        reliability=(ReliabilityPolicy.RELIABLE if qos.reliability == 'reliable'
+                     else ReliabilityPolicy.BEST_EFFORT),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == 'transient_local'
+                    else DurabilityPolicy.VOLATILE))
+
+
+def stamp_ns(stamp):
+    """Nanoseconds of a builtin_interfaces/Time."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def cdr_stamp_ns(data):
+    """Stamp [ns] of a serialized stamped message, whose first field is a builtin Time.
+
+    Lets raw subscribers (the recorder, the fault injector) read the time without
+    deserializing the message.
+    """
+    little_endian = data[1] == 1   # CDR encapsulation header: 0x00 0x01 = CDR_LE
+    sec, nanosec = struct.unpack_from('<iI' if little_endian else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+def set_stamp(stamp, t_ns):
+    """Write ``t_ns`` into a builtin_interfaces/Time."""
+    stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+
+
+_KINDS = {
+    'float': (Parameter.Type.DOUBLE, 0.0),
+    'int': (Parameter.Type.INTEGER, 0),
+    'bool': (Parameter.Type.BOOL, False),
+    'str': (Parameter.Type.STRING, ''),
+    'floats': (Parameter.Type.DOUBLE_ARRAY, [0.0]),
+}
+
+
+class QuadNode(Node):
+    """A node whose parameters are the core's Field specs and whose topics are the table's.
+
+    ``validate(values)`` (overridden) turns the complete parameter dict into the node's
+    configuration or raises ConfigError; it runs at start-up and on every runtime set, so a
+    bad file or a bad ``ros2 param set`` is refused with the core's own message and the node
+    keeps its previous values.
+    """
+
+    read_only = ()   # parameters that cannot change once the node runs
+
+    def __init__(self, name, fields, descriptions, **kwargs):
+        super().__init__(name, **kwargs)
+        self.done = False
+        self.exit_code = 0
+        self._fields = fields
+        self._publishers_by_topic = {}
+        for key, field in fields.items():
+            self._declare(key, field, descriptions.get(key, ''))
+        self.config = self.validate(self.parameter_values())
+        self._pending_config = None
+        self.add_on_set_parameters_callback(self._on_set)
+        self.add_post_set_parameters_callback(self._post_set)
+
+    def _declare(self, key, field, description):
+        ptype, fallback = _KINDS[field.kind]
+        descriptor = ParameterDescriptor(name=key, type=ptype.value, description=description,
+                                         read_only=key in self.read_only)
+        if field.kind == 'float' and field.minimum is not None:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(field.minimum),
+                to_value=float(field.maximum) if field.maximum is not None else math.inf)]
+        if field.kind == 'int' and field.choices:
+            descriptor.integer_range = [IntegerRange(from_value=min(field.choices),
+                                                     to_value=max(field.choices), step=1)]
+        default = field.default if field.default is not None else fallback
+        if field.kind == 'floats':
+            default = [float(v) for v in default]
+        self.declare_parameter(key, default, descriptor)
+
+    def parameter_values(self, overrides=()):
+        """Every declared parameter as a plain dict (``overrides``: pending Parameters)."""
+        values = {key: self.get_parameter(key).value for key in self._fields}
+        for param in overrides:
+            if param.name in values:
+                values[param.name] = param.value
+        for key, field in self._fields.items():   # arrays come back as array('d')
+            if field.kind == 'floats':
+                values[key] = [float(v) for v in values[key]]
+        return values
+
+    def validate(self, values):
+        """Build the node's configuration from ``values`` or raise ConfigError."""
+        return values
+
+    def _on_set(self, params):
+        try:
+            new_config = self.validate(self.parameter_values(params))
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._pending_config = new_config
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, _params):
+        if self._pending_config is not None:
+            self.config, self._pending_config = self._pending_config, None
+            self.apply_config(self.config)
+
+    def apply_config(self, config):
+        """Take a validated runtime change into effect (override where it matters)."""
+
+    def publisher_for(self, name):
+        """A publisher on table topic ``name`` with its type and QoS."""
+        row = topic(name)
+        pub = self.create_publisher(message_class(row.msgtype), row.name, qos_profile(row.qos))
+        self._publishers_by_topic[name] = pub
+        return pub
+
+    def subscribe(self, name, callback, raw=False):
+        """A subscription to table topic ``name`` with its type and QoS."""
+        row = topic(name)
+        return self.create_subscription(message_class(row.msgtype), row.name, callback,
+                                        qos_profile(row.qos), raw=raw)
+
+    def publish_provenance(self, extra=None):
+        """Publish this node's parameters (latched) for the recorder's bag metadata."""
+        pub = self.publisher_for('/quad/provenance')
+        info = {'node': self.get_fully_qualified_name(), 'package_version': __version__,
+                'parameters': self.parameter_values()}
+        info['parameters']['use_sim_time'] = self.get_parameter('use_sim_time').value
+        info.update(extra or {})
+        pub.publish(String(data=yaml.safe_dump(info, sort_keys=True)))
+
+    def peers(self, name, kind):
+        """Node names publishing (``kind='pub'``) or subscribing to table topic ``name``."""
+        infos = (self.get_publishers_info_by_topic(name) if kind == 'pub'
+                 else self.get_subscriptions_info_by_topic(name))
+        return {info.node_name for info in infos}
+
+    def flush_publishers(self, timeout_s=2.0):
+        """Wait until every reliable reader has acknowledged what this node published."""
+        from rclpy.duration import Duration
+        for pub in self._publishers_by_topic.values():
+            try:
+                pub.wait_for_all_acked(Duration(seconds=timeout_s))
+            except Exception:   # noqa: B902 - best effort on the way out
+                pass
+
+    def drain(self, spin_once):
+        """Take messages still in flight after a stop request (override where it matters)."""
+
+    def on_shutdown(self):
+        """Run before the node is destroyed (override; default: flush publishers)."""
+        self.flush_publishers()
+
+
+def run(node_class, args=None):
+    """Start ``node_class`` and spin it until it is done or told to stop (SIGINT/SIGTERM).
+
+    rclpy's own signal handlers are off: a signal only ends the loop, so ``on_shutdown``
+    still has a live context (to flush publishers, drain and close a bag). The
+    EventsExecutor is always spun with a finite timeout (without one it ignores signals).
+    """
+    rclpy.init(args=args if args is not None else sys.argv,
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = []
+
+    def request_stop(signum, _frame):
+        stop.append(signum)
+
+    signal.signal(signal.SIGINT, request_stop)
+    signal.signal(signal.SIGTERM, request_stop)
+    node = None
+    try:
+        try:
+            node = node_class()
+        except ConfigError as exc:
+            print(f'[{node_class.node_name}] error: {exc}', file=sys.stderr)
+            return EXIT_CONFIG_ERROR
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while not stop and not node.done and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+        node.drain(lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))
+        node.on_shutdown()
+        return node.exit_code
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
