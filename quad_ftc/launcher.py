@@ -19,6 +19,16 @@ from quad_ftc.core.paths import config_dir
 from quad_ftc.node_list import NODES, SIM_TIME_NODES
 
 STOP_TIMEOUT_S = 10.0
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent():
+    """In the child: get SIGTERM if the launcher dies, so no node outlives it (Linux)."""
+    try:
+        import ctypes
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:
+        pass
 
 
 class FlightError(Exception):
@@ -102,16 +112,35 @@ class Graph:
         self.env = env
         self.log_dir = Path(log_dir)
         self.processes = {}
+        self.before_stop = None   # called once the flight is over, before any stop
 
-    def start(self, names=tuple(NODES)):
-        """Start ``names`` in order, each with its log file."""
+    def start(self, names=tuple(NODES), ready_timeout_s=30.0):
+        """Start ``names`` one after the other, each once the previous one is ready.
+
+        One at a time because Fast DDS hands out participant ids (and so the localhost
+        discovery ports) first come, first served: processes racing for them can miss each
+        other's announcements, and then a reader never matches its writer.
+        """
         self.log_dir.mkdir(parents=True, exist_ok=True)
         for name in names:
-            log = open(self.log_dir / f'{name}.log', 'w')
-            self.processes[name] = subprocess.Popen(
-                executable(name) + self.plan.arguments(name), env=self.env, stdout=log,
-                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
-            log.close()
+            log_path = self.log_dir / f'{name}.log'
+            with open(log_path, 'w') as log:
+                self.processes[name] = subprocess.Popen(
+                    executable(name) + self.plan.arguments(name), env=self.env, stdout=log,
+                    stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
+                    preexec_fn=_die_with_parent)
+            self._wait_ready(name, log_path, ready_timeout_s)
+
+    def _wait_ready(self, name, log_path, timeout_s):
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.processes[name].poll() is not None:
+                return   # the main loop reports it
+            if f'[{name}]: ready' in log_path.read_text():
+                return
+            time.sleep(0.02)
+        raise FlightError(f'{name} did not come up in {timeout_s:g} s; its log ends:\n'
+                          f'{self.log_tail(name)}')
 
     def poll(self):
         """{name: return code} of the processes that have ended."""
@@ -149,6 +178,7 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None):
     env = ros_environment(domain_id)
     graph = Graph(plan, env, Path(str(plan.out) + '.logs'))
     start = time.monotonic()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:
         graph.start()
         if on_start:
@@ -170,7 +200,15 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None):
             time.sleep(0.05)
         return time.monotonic() - start
     finally:
+        if graph.before_stop:
+            graph.before_stop()
         graph.stop_all()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_interrupt(signum, _frame):
+    """SIGTERM ends the flight like Ctrl-C: the nodes are stopped, the bag closed."""
+    raise KeyboardInterrupt(f'signal {signum}')
 
 
 def default_out(case_name, controller_name):

@@ -1,6 +1,7 @@
 """Shared fixtures: offline flights of the four cases, run once per session."""
 
 import functools
+import os
 
 import pytest
 
@@ -25,3 +26,15 @@ def offline_flight(case_name, controller_name):
 def vehicle():
     """Load the default vehicle."""
     return load_vehicle()
+
+
+_DOMAINS = iter(range(20 + os.getpid() % 30, 90))
+
+
+@pytest.fixture
+def domain_id(monkeypatch):
+    """A ROS_DOMAIN_ID of this test's own, LOCALHOST discovery, set for this process too."""
+    domain = next(_DOMAINS)
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return domain

@@ -19,9 +19,7 @@ from quad_ftc.core.timing import stamp_to_s
 NEEDED = ('/quad/state', '/quad/rotor_cmd', '/quad/rotor_effectiveness',
           '/quad/attitude_setpoint', '/quad/thrust_setpoint',
           '/quad/attitude_controller/torque_cmd')
-OPTIONAL = ('/quad/attitude_controller/sliding_surface',
-            '/quad/attitude_controller/switching_gain',
-            '/quad/attitude_controller/fault_estimate')
+OPTIONAL = ('/quad/attitude_controller/internals',)
 
 
 @dataclass
@@ -38,11 +36,6 @@ class BagFlight:
 
 def _ns(stamp):
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def _vector(msg):
-    v = msg.vector
-    return (v.x, v.y, v.z)
 
 
 def _provenance(custom):
@@ -90,7 +83,7 @@ def _assemble(path, per_topic, custom, counts):
                              if s in per_topic['/quad/thrust_setpoint'])
     effectiveness = per_topic['/quad/rotor_effectiveness']
     torques = per_topic['/quad/attitude_controller/torque_cmd']
-    optional = [per_topic[t] for t in OPTIONAL]
+    internals = per_topic['/quad/attitude_controller/internals']
     rows = {name: [] for name in ('t', 'state', 'pos_ref', 'att_ref', 'thrust', 'torque',
                                   'forces', 'eff', 'tele')}
     held_eff = (1.0, 1.0, 1.0, 1.0)
@@ -127,8 +120,9 @@ def _assemble(path, per_topic, custom, counts):
         if t_ns in effectiveness:
             held_eff = tuple(effectiveness[t_ns].position)
         rows['eff'].append(held_eff)
-        rows['tele'].append(sum((_vector(o[t_ns]) if t_ns in o else (0.0, 0.0, 0.0)
-                                 for o in optional), ()))
+        law = internals.get(t_ns)
+        rows['tele'].append(tuple(law.position) + tuple(law.velocity) + tuple(law.effort)
+                            if law is not None else (0.0,) * 9)
     tele = np.array(rows['tele'], dtype=np.float64).reshape(-1, 9)
     case_name, regulates_xy, controller = _provenance(custom)
     pos_ref = np.array(rows['pos_ref'])

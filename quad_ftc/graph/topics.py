@@ -18,6 +18,7 @@ RECORDER_WINDOW_TICKS = 500   # plant_sim waits when the recorder is further beh
 WORLD_FRAME = 'odom'
 BODY_FRAME = 'base_link'
 ROTOR_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')
+AXIS_NAMES = ('roll', 'pitch', 'yaw')
 
 
 @dataclass(frozen=True)
@@ -81,18 +82,14 @@ TOPICS = (
     Topic('/quad/attitude_controller/torque_cmd', 'geometry_msgs/msg/WrenchStamped',
           'attitude_controller', ('recorder',), Qos(), 'N, N m', BODY_FRAME,
           'force.z = U1, torque = (U_roll, U_pitch, U_yaw) from the law'),
-    Topic('/quad/attitude_controller/sliding_surface', 'geometry_msgs/msg/Vector3Stamped',
-          'attitude_controller', ('recorder',), Qos(), 'rad/s', '-',
-          's_i = e_i\' + c_i e_i for roll, pitch, yaw (x, y, z)'),
-    Topic('/quad/attitude_controller/switching_gain', 'geometry_msgs/msg/Vector3Stamped',
-          'attitude_controller', ('recorder',), Qos(), 'rad/s^2', '-',
-          'adaptive switching gain Gamma_hat_i (roll, pitch, yaw)'),
-    Topic('/quad/attitude_controller/fault_estimate', 'geometry_msgs/msg/Vector3Stamped',
-          'attitude_controller', ('recorder',), Qos(), 'rad/s^2', '-',
-          'the RBF network output W_i^T V(z): its estimate of the fault term (zero for '
-          'NASMC)'),
+    Topic('/quad/attitude_controller/internals', 'sensor_msgs/msg/JointState',
+          'attitude_controller', ('recorder',), Qos(), 'rad/s, rad/s^2, rad/s^2', '-',
+          'per axis (name roll, pitch, yaw): position = sliding surface s_i = e_i\' + c_i e_i, '
+          'velocity = switching gain Gamma_hat_i, effort = the RBF network output W_i^T V '
+          '(its fault estimate; zero for NASMC). One message, not three, to keep the '
+          'attitude loop\'s per-tick cost down'),
     Topic('/quad/fault_injector/status', 'diagnostic_msgs/msg/DiagnosticArray',
-          'fault_injector', ('recorder',), Qos(durability='transient_local', depth=100),
+          'fault_injector', ('recorder',), LATCHED,
           '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '
           'loss, with gamma); on every change and every simulated second', per_tick=False),
     Topic('/quad/provenance', 'std_msgs/msg/String', 'every quad_ftc node',
@@ -106,7 +103,9 @@ TOPICS = (
 )
 
 BY_NAME = {t.name: t for t in TOPICS}
-RECORDED = tuple(t for t in TOPICS if t.name != '/quad/recorder/progress')
+# The recorder's own plumbing is not flight data: provenance goes into the bag's metadata.
+RECORDED = tuple(t for t in TOPICS
+                 if t.name not in ('/quad/recorder/progress', '/quad/provenance'))
 
 
 def topic(name):

@@ -15,8 +15,8 @@ from quad_ftc.core.scenario import (CONTROLLER_FIELDS, controller_from_parameter
 from quad_ftc.core.timing import period_ns, stamp_to_s
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.ros.common import QuadNode, run, stamp_ns
-from quad_ftc.ros.messages import (joint_state, setpoint_from_messages, state_from_odometry,
-                                   vector3_stamped, wrench_stamped)
+from quad_ftc.ros.messages import (joint_state, law_internals, setpoint_from_messages,
+                                   state_from_odometry, wrench_stamped)
 
 FIELDS = {
     **{k: f for k, f in CONTROLLER_FIELDS.items() if k != 'controller'},
@@ -48,9 +48,7 @@ class AttitudeControllerNode(QuadNode):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
         self.rotor_pub = self.publisher_for('/quad/rotor_cmd')
         self.torque_pub = self.publisher_for('/quad/attitude_controller/torque_cmd')
-        self.surface_pub = self.publisher_for('/quad/attitude_controller/sliding_surface')
-        self.gain_pub = self.publisher_for('/quad/attitude_controller/switching_gain')
-        self.estimate_pub = self.publisher_for('/quad/attitude_controller/fault_estimate')
+        self.internals_pub = self.publisher_for('/quad/attitude_controller/internals')
         self.subscribe('/quad/state', self._on_state)
         self.subscribe('/quad/attitude_setpoint', self._on_setpoint)
         self.subscribe('/quad/thrust_setpoint', self._on_thrust)
@@ -135,10 +133,7 @@ class AttitudeControllerNode(QuadNode):
         speeds = rotor_speeds_rad_s(forces, v.thrust_coefficient_n_s2, v.rotor_thrust_max_n)
         self.rotor_pub.publish(joint_state(t_ns, velocity=speeds, effort=forces))
         self.torque_pub.publish(wrench_stamped(t_ns, setpoint.thrust_n, c.torques_n_m))
-        law = c.law
-        self.surface_pub.publish(vector3_stamped(t_ns, law.surface.tolist()))
-        self.gain_pub.publish(vector3_stamped(t_ns, law.gamma_hat.tolist()))
-        self.estimate_pub.publish(vector3_stamped(t_ns, law.fault_estimate.tolist()))
+        self.internals_pub.publish(law_internals(t_ns, c.law))
 
 
 def main(args=None):

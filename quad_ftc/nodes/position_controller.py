@@ -6,12 +6,14 @@ PositionController and publishes the attitude and thrust setpoints. In cases 1-2
 altitude and passes the filtered roll reference.
 """
 
+from nav_msgs.msg import Odometry
 from quad_ftc.core.config import ConfigError, Field
 from quad_ftc.core.runner import make_position_controller
 from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
 from quad_ftc.core.timing import period_ns, stamp_to_s
 from quad_ftc.core.vehicle import load_vehicle
-from quad_ftc.ros.common import QuadNode, run
+from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run
+from rclpy.serialization import deserialize_message
 from quad_ftc.ros.messages import setpoint_messages, state_from_odometry
 
 FIELDS = {
@@ -39,7 +41,7 @@ class PositionControllerNode(QuadNode):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
         self.setpoint_pub = self.publisher_for('/quad/attitude_setpoint')
         self.thrust_pub = self.publisher_for('/quad/thrust_setpoint')
-        self.subscribe('/quad/state', self._on_state)
+        self.subscribe('/quad/state', self._on_state, raw=True)
         self._reset()
         self.publish_provenance({'case_file': str(self.config['case'].source)})
 
@@ -68,8 +70,8 @@ class PositionControllerNode(QuadNode):
         self.every = config['flight'].position_every
         self.last_ns = -1
 
-    def _on_state(self, msg):
-        t_ns, x = state_from_odometry(msg)
+    def _on_state(self, data):
+        t_ns = cdr_stamp_ns(data)   # 4 of 5 ticks need only the stamp
         if t_ns == self.last_ns:
             return   # the plant republished a tick
         if t_ns < self.last_ns:
@@ -78,6 +80,7 @@ class PositionControllerNode(QuadNode):
         self.last_ns = t_ns
         if (t_ns // self.period_ns) % self.every:
             return
+        _, x = state_from_odometry(deserialize_message(data, Odometry))
         t_s = stamp_to_s(t_ns)
         reference = self.config['case'].reference.sample(t_s)
         setpoint = self.loop.update(t_s, x[0:3], x[6:9], x[5], reference)

@@ -13,6 +13,7 @@ from pathlib import Path
 import subprocess
 import time
 
+from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 import yaml
 
@@ -50,6 +51,11 @@ def git_revision():
         return 'unknown'
 
 
+def SteadyClock():   # noqa: N802 - reads like the clock type it makes
+    """A monotonic wall clock for timers that must run while simulated time stands still."""
+    return RosClock(clock_type=ClockType.STEADY_TIME)
+
+
 class Recorder(QuadNode):
     """Raw subscriptions on every recorded topic, into one BagWriter."""
 
@@ -73,12 +79,15 @@ class Recorder(QuadNode):
         self.pending = []                       # (t_ns, topic order, seq, topic, data)
         self.last_ns = {name: -1 for name in _PER_TICK}
         self.seq = 0
-        self.ticks_seen = 0
+        self.unreported = 0   # messages since the last progress report
+        self.report_every = self.config['progress_every_ticks'] * len(_PER_TICK)
         self.last_receive_wall = time.monotonic()
         self.progress_pub = self.publisher_for('/quad/recorder/progress')
         for row in RECORDED:
             self.subscribe(row.name, self._callback(row.name), raw=True)
         self.subscribe('/quad/provenance', self._on_provenance)
+        # On wall time: when plant_sim holds the loop for us, simulated time stands still.
+        self.create_timer(0.05, self._report_if_new, clock=SteadyClock())
         self.publish_provenance()
         self.get_logger().info(f'recording {len(RECORDED)} topics into {out}')
 
@@ -94,13 +103,14 @@ class Recorder(QuadNode):
                 self.last_ns[name] = t_ns
             self.seq += 1
             self.pending.append((t_ns, _ORDER[name], self.seq, name, data))
-            if name == '/quad/state':
-                self.ticks_seen += 1
-                if self.ticks_seen % self.config['progress_every_ticks'] == 0:
-                    self._write_complete()
-            elif per_tick and len(self.pending) > 20000:
+            self.unreported += 1
+            if self.unreported >= self.report_every:
                 self._write_complete()
         return on_message
+
+    def _report_if_new(self):
+        if self.unreported:
+            self._write_complete()
 
     def _write_complete(self):
         """Write, in order, everything up to the tick every lockstep topic has reached."""
@@ -112,6 +122,7 @@ class Recorder(QuadNode):
             self.pending = [p for p in self.pending if p[0] > complete_ns]
             for t_ns, _, _, name, data in sorted(ready):
                 self.writer.write_raw(name, t_ns, data)
+        self.unreported = 0
         msg = Clock()
         set_stamp(msg.clock, complete_ns)
         self.progress_pub.publish(msg)

@@ -214,6 +214,7 @@ def run(node_class, args=None):
             return EXIT_CONFIG_ERROR
         executor = EventsExecutor()
         executor.add_node(node)
+        node.get_logger().info('ready')
         while not stop and not node.done and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)
         node.drain(lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))

@@ -12,7 +12,7 @@ from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.frames import (euler_to_quaternion, odometry_to_state,
                                   quaternion_to_euler, state_to_odometry)
 from quad_ftc.core.timing import stamp_to_s
-from quad_ftc.graph.topics import BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
+from quad_ftc.graph.topics import AXIS_NAMES, BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 from quad_ftc.ros.common import set_stamp, stamp_ns
 
 
@@ -48,11 +48,11 @@ def state_from_odometry(msg):
         (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z))
 
 
-def joint_state(t_ns, position=(), velocity=(), effort=()):
-    """A JointState over the four rotors."""
+def joint_state(t_ns, position=(), velocity=(), effort=(), names=ROTOR_NAMES):
+    """A JointState over ``names`` (default: the four rotors)."""
     msg = JointState()
     set_stamp(msg.header.stamp, t_ns)
-    msg.name = list(ROTOR_NAMES)
+    msg.name = list(names)
     msg.position = [float(v) for v in position]
     msg.velocity = [float(v) for v in velocity]
     msg.effort = [float(v) for v in effort]
@@ -96,13 +96,10 @@ def setpoint_from_messages(traj, thrust):
                             (w.x, w.y, w.z), (a.x, a.y, a.z), thrust.vector.z)
 
 
-def vector3_stamped(t_ns, values, frame_id=''):
-    """A Vector3Stamped of three floats."""
-    msg = Vector3Stamped()
-    set_stamp(msg.header.stamp, t_ns)
-    msg.header.frame_id = frame_id
-    msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in values)
-    return msg
+def law_internals(t_ns, law):
+    """The law's telemetry as one JointState over roll, pitch, yaw (see the topic table)."""
+    return joint_state(t_ns, position=law.surface.tolist(), velocity=law.gamma_hat.tolist(),
+                       effort=law.fault_estimate.tolist(), names=AXIS_NAMES)
 
 
 def wrench_stamped(t_ns, thrust_n, torques_n_m):

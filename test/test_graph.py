@@ -1,0 +1,190 @@
+"""Graph flights: the real executables in separate processes, an isolated domain each."""
+
+import os
+from pathlib import Path
+import signal
+import threading
+import time
+
+from conftest import offline_flight
+import numpy as np
+import pytest
+
+from quad_ftc.analysis.bag_log import read_flight
+from quad_ftc.bag import open_bag, validate_bag
+from quad_ftc.core.metrics import scorecard
+from quad_ftc.core.paths import config_dir
+from quad_ftc.core.scenario import load_case, load_controller
+from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.graph.topics import RECORDED
+from quad_ftc.launcher import default_flight_file, fly, FlightError, FlightPlan
+
+pytestmark = pytest.mark.graph
+
+HOVER_CASE = """
+name: hover
+duration_s: {duration}
+reference:
+  kind: roll_profile
+  position_m: [0.0, 0.0, 1.0]
+  roll_steps_deg: [[0.0, 0.0]]
+initial_state: {{position_m: [0.0, 0.0, 1.0]}}
+faults: []
+"""
+
+
+def _plan(tmp_path, case, controller='masmc', name='bag'):
+    case_file = Path(case) if os.path.isabs(str(case)) else config_dir() / 'cases' / \
+        f'{case}.yaml'
+    return FlightPlan(case_file, config_dir() / f'{controller}.yaml', default_flight_file(),
+                      tmp_path / name)
+
+
+def _graph_card(bag, case_name, controller):
+    flight = read_flight(bag)
+    card = scorecard(flight.log, load_vehicle(), case_name, controller,
+                     has_network=controller == 'masmc')
+    return flight, card
+
+
+def _assert_same_card(graph, offline):
+    for key, value in offline.items():
+        if key != 'wall_time_s':
+            assert graph[key] == value, key
+
+
+def _expected_counts(case_name, ticks):
+    """What the protocol publishes: per tick, per position tick, per status change."""
+    every = 5   # 500 Hz attitude ticks / 100 Hz position loop
+    per_position_tick = len(range(0, ticks, every))
+    return {'/quad/state': ticks, '/quad/rotor_cmd': ticks,
+            '/quad/rotor_effectiveness': ticks,
+            '/quad/attitude_controller/torque_cmd': ticks,
+            '/quad/attitude_controller/internals': ticks,
+            '/quad/attitude_setpoint': per_position_tick,
+            '/quad/thrust_setpoint': per_position_tick,
+            '/clock': per_position_tick}
+
+
+@pytest.mark.parametrize('case', ['case1', 'case3'])
+def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, case):
+    fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=600)
+    summary = validate_bag(tmp_path / 'bag')
+    offline_log, offline_card = offline_flight(case, 'masmc')
+    flight, card = _graph_card(tmp_path / 'bag', case, 'masmc')
+    # Same core, same step order, same conversions: equal to far better than 1e-9.
+    assert flight.log.state.shape == offline_log.state.shape
+    assert np.max(np.abs(flight.log.state - offline_log.state)) <= 1e-9
+    assert flight.log.equals(offline_log)   # in fact bit-identical
+    _assert_same_card(card, offline_card)
+    # Lossless: every message the protocol publishes is in the bag, once.
+    for name, count in _expected_counts(case, len(offline_log)).items():
+        assert summary['topics'][name] == count, name
+    # A status on every change of effectiveness and every simulated second.
+    schedule, last, last_ns, statuses = load_case(case).faults, None, None, 0
+    for k in range(len(offline_log)):
+        eff = schedule.effectiveness(k * 0.002)
+        if eff != last or last_ns is None or k * 2_000_000 - last_ns >= 1_000_000_000:
+            statuses, last_ns = statuses + 1, k * 2_000_000
+        last = eff
+    assert summary['topics']['/quad/fault_injector/status'] == statuses
+    assert set(summary['topics']) == {t.name for t in RECORDED}
+
+
+def test_controller_swap_by_parameter_file_gives_nasmc(tmp_path, domain_id):
+    fly(_plan(tmp_path, 'case1', 'nasmc'), domain_id=domain_id, timeout_s=300)
+    flight, card = _graph_card(tmp_path / 'bag', 'case1', 'nasmc')
+    _, offline_card = offline_flight('case1', 'nasmc')
+    _assert_same_card(card, offline_card)
+    assert flight.controller_name == 'nasmc' and not np.any(flight.log.fault_estimate)
+    with open_bag(tmp_path / 'bag') as bag:
+        params = bag.custom_data['quad_ftc/parameters/attitude_controller']
+    assert 'controller: nasmc' in params
+
+
+def test_two_graph_flights_give_identical_decoded_bags(tmp_path, domain_id):
+    case = tmp_path / 'hover.yaml'
+    case.write_text(HOVER_CASE.format(duration=2.0).replace(
+        'faults: []', 'faults: [{rotor: 3, loss: 0.3, onset_s: 0.5, ramp_s: 0.4}]'))
+    decoded = []
+    for name in ('a', 'b'):
+        fly(_plan(tmp_path, case, name=name), domain_id=domain_id, timeout_s=120)
+        with open_bag(tmp_path / name) as bag:
+            # Per topic, in log-time order: a bag is a set of timed streams (the order of
+            # the streams' interleaving in the file is the scheduler's).
+            decoded.append(sorted((topic, t, repr(msg)) for topic, t, msg in bag.decoded()))
+    assert len(decoded[0]) > 5 * 1000
+    assert decoded[0] == decoded[1]
+
+
+def _set_parameter(node_name, name, value, timeout_s=10.0):
+    """Set one double parameter of a running node from this process, like ros2 param set."""
+    import rclpy
+    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
+    rclpy.init()
+    try:
+        node = rclpy.create_node('test_param_client')
+        client = node.create_client(SetParameters, f'/{node_name}/set_parameters')
+        assert client.wait_for_service(timeout_sec=timeout_s)
+        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
+            type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
+        future = client.call_async(request)
+        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        return future.result().results[0]
+    finally:
+        rclpy.try_shutdown()
+
+
+def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path, domain_id):
+    case = tmp_path / 'hover.yaml'
+    case.write_text(HOVER_CASE.format(duration=8.0))
+    results = {}
+
+    def inject(graph):
+        def worker():
+            time.sleep(2.0)   # the flight is under way
+            results['bad'] = _set_parameter('fault_injector', 'rotor_2_loss', 1.5)
+            results['good'] = _set_parameter('fault_injector', 'rotor_2_loss', 0.3)
+        thread = threading.Thread(target=worker, daemon=True)
+        thread.start()
+        results['thread'] = thread
+
+    fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=120, on_start=inject)
+    results['thread'].join(timeout=30)
+    assert not results['bad'].successful
+    assert 'rotor_2_loss' in results['bad'].reason or 'range' in results['bad'].reason
+    assert results['good'].successful
+    flight = read_flight(tmp_path / 'bag')
+    eff = flight.log.effectiveness[:, 1]
+    changes = np.nonzero(np.diff(eff))[0]
+    assert len(changes) == 1, 'one switch from healthy to the injected loss'
+    k = changes[0] + 1
+    assert np.all(eff[:k] == 1.0) and np.all(eff[k:] == pytest.approx(0.7))
+    assert 0.0 < flight.log.t_s[k] < 7.9   # injected while flying, not before
+    # The plant felt it from that tick on: rotor 2 (right) lost thrust, roll went positive.
+    roll = flight.log.state[:, 3]
+    assert np.max(np.abs(roll[:k])) < 1e-9 and np.max(roll[k:]) > 1e-3
+    with open_bag(tmp_path / 'bag') as bag:
+        statuses = [msg for _, _, msg in bag.decoded(topics=['/quad/fault_injector/status'])]
+    assert any(s.status[1].level == 1 and 'loss' in s.status[1].message   # WARN
+               for s in statuses)
+
+
+def test_killing_a_controller_ends_the_flight_naming_it(tmp_path, domain_id):
+    case = tmp_path / 'hover.yaml'
+    case.write_text(HOVER_CASE.format(duration=120.0))
+
+    def kill_later(graph):
+        def worker():
+            time.sleep(4.0)
+            os.kill(graph.processes['attitude_controller'].pid, signal.SIGKILL)
+        threading.Thread(target=worker, daemon=True).start()
+
+    start = time.monotonic()
+    with pytest.raises(FlightError, match=r'attitude_controller was killed by signal 9'):
+        fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=120, on_start=kill_later)
+    assert time.monotonic() - start < 4.0 + 15.0
+    flight = read_flight(tmp_path / 'bag')   # the partial bag is readable and scores
+    assert 0.1 < flight.log.t_s[-1] < 120.0
+    validate_bag(tmp_path / 'bag')
