@@ -67,11 +67,15 @@ def _fly(args):
                       out.resolve(), Path(args.vehicle).resolve() if args.vehicle else None,
                       lockstep=not args.free_running, real_time_factor=args.real_time_factor)
     print(f'flying {case.name} with {controller.law} through the node graph '
-          f'(ROS_DOMAIN_ID {args.domain_id if args.domain_id is not None else "auto"}) ...',
-          file=sys.stderr)
+          f'({"one process" if args.composed else "one process per node"}, ROS_DOMAIN_ID '
+          f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
     try:
-        wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
-    except FlightError as exc:
+        if args.composed:
+            from quad_ftc.ros.composed import fly_composed
+            wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+        else:
+            wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+    except (FlightError, RuntimeError, TimeoutError) as exc:
         raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
     try:
         summary = validate_bag(out)
@@ -117,6 +121,9 @@ def build_parser():
                           'pick)')
     fly.add_argument('--timeout', type=float, default=None,
                      help='give up after this many wall seconds')
+    fly.add_argument('--composed', action='store_true',
+                     help='every node in this one process (like a component container): '
+                          'same nodes and topics, about 3x faster')
     fly.add_argument('--free-running', action='store_true',
                      help='no lockstep: the plant runs on a wall timer (live use)')
     fly.add_argument('--real-time-factor', type=float, default=1.0,

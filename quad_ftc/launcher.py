@@ -60,7 +60,7 @@ def executable(name):
 
 
 def ros_environment(domain_id=None, base=None):
-    """The environment for every node: LOCALHOST discovery unless the caller set a range."""
+    """Build every node's environment: LOCALHOST discovery unless the caller set a range."""
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if domain_id is not None:
@@ -86,7 +86,8 @@ class FlightPlan:
 
     def arguments(self, name):
         """``--ros-args`` of node ``name``."""
-        args = ['--ros-args', '-p', f'use_sim_time:={"true" if name in SIM_TIME_NODES else "false"}',
+        sim_time = 'true' if name in SIM_TIME_NODES else 'false'
+        args = ['--ros-args', '-p', f'use_sim_time:={sim_time}',
                 '--params-file', str(self.flight_file)]
         if name == 'attitude_controller':
             args += ['--params-file', str(self.controller_file)]
@@ -165,7 +166,7 @@ class Graph:
         self.stop(['recorder'])
 
     def log_tail(self, name, lines=5):
-        """The last lines of a node's log."""
+        """Return the last lines of a node's log."""
         try:
             text = (self.log_dir / f'{name}.log').read_text().strip().splitlines()
         except OSError:
@@ -187,9 +188,8 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None):
             ended = graph.poll()
             if 'plant_sim' in ended and ended['plant_sim'] == 0:
                 break
-            failed = {n: rc for n, rc in ended.items()}
-            if failed:
-                name, rc = next(iter(failed.items()))
+            if ended:
+                name, rc = next(iter(ended.items()))
                 how = (f'was killed by signal {-rc}' if rc < 0 else f'exited with status {rc}')
                 raise FlightError(f'{name} {how} {time.monotonic() - start:.1f} s into the '
                                   f'flight; its log ({graph.log_dir / (name + ".log")}) ends:\n'

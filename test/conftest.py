@@ -33,7 +33,7 @@ _DOMAINS = iter(range(20 + os.getpid() % 30, 90))
 
 @pytest.fixture
 def domain_id(monkeypatch):
-    """A ROS_DOMAIN_ID of this test's own, LOCALHOST discovery, set for this process too."""
+    """Give the test a ROS_DOMAIN_ID of its own and LOCALHOST discovery (this process too)."""
     domain = next(_DOMAINS)
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')

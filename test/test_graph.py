@@ -9,15 +9,14 @@ import time
 from conftest import offline_flight
 import numpy as np
 import pytest
-
 from quad_ftc.analysis.bag_log import read_flight
 from quad_ftc.bag import open_bag, validate_bag
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.paths import config_dir
-from quad_ftc.core.scenario import load_case, load_controller
+from quad_ftc.core.scenario import load_case
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import RECORDED
-from quad_ftc.launcher import default_flight_file, fly, FlightError, FlightPlan
+from quad_ftc.launcher import default_flight_file, FlightError, FlightPlan, fly
 
 pytestmark = pytest.mark.graph
 
@@ -54,7 +53,7 @@ def _assert_same_card(graph, offline):
 
 
 def _expected_counts(case_name, ticks):
-    """What the protocol publishes: per tick, per position tick, per status change."""
+    """Count what the protocol publishes: per tick and per position tick."""
     every = 5   # 500 Hz attitude ticks / 100 Hz position loop
     per_position_tick = len(range(0, ticks, every))
     return {'/quad/state': ticks, '/quad/rotor_cmd': ticks,

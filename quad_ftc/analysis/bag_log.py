@@ -8,13 +8,12 @@ use: a bag recorded with plain ``ros2 bag record`` of these topics scores too.
 from dataclasses import dataclass
 
 import numpy as np
-import yaml
-
 from quad_ftc.bag import BagError, open_bag
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.flight_log import FlightLog
 from quad_ftc.core.frames import odometry_to_state, quaternion_to_euler
 from quad_ftc.core.timing import stamp_to_s
+import yaml
 
 NEEDED = ('/quad/state', '/quad/rotor_cmd', '/quad/rotor_effectiveness',
           '/quad/attitude_setpoint', '/quad/thrust_setpoint',

@@ -84,10 +84,10 @@ TOPICS = (
           'force.z = U1, torque = (U_roll, U_pitch, U_yaw) from the law'),
     Topic('/quad/attitude_controller/internals', 'sensor_msgs/msg/JointState',
           'attitude_controller', ('recorder',), Qos(), 'rad/s, rad/s^2, rad/s^2', '-',
-          'per axis (name roll, pitch, yaw): position = sliding surface s_i = e_i\' + c_i e_i, '
+          "per axis (name roll, pitch, yaw): position = sliding surface s_i = e_i' + c_i e_i, "
           'velocity = switching gain Gamma_hat_i, effort = the RBF network output W_i^T V '
           '(its fault estimate; zero for NASMC). One message, not three, to keep the '
-          'attitude loop\'s per-tick cost down'),
+          "attitude loop's per-tick cost down"),
     Topic('/quad/fault_injector/status', 'diagnostic_msgs/msg/DiagnosticArray',
           'fault_injector', ('recorder',), LATCHED,
           '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '

@@ -34,7 +34,7 @@ DESCRIPTIONS = {
     'rbf_centres': 'MASMC RBF centres c_k, shared by e and e_dot [rad, rad/s]',
     'rbf_widths': 'MASMC RBF widths b_k, one per centre',
     'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml); nominal inertia',
-    'attitude_rate_hz': 'attitude-loop rate [Hz]: the law\'s dt',
+    'attitude_rate_hz': "attitude-loop rate [Hz]: the law's dt",
 }
 
 
@@ -44,8 +44,8 @@ class AttitudeControllerNode(QuadNode):
     node_name = 'attitude_controller'
     read_only = ('vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz')
 
-    def __init__(self):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+    def __init__(self, **node_options):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         self.rotor_pub = self.publisher_for('/quad/rotor_cmd')
         self.torque_pub = self.publisher_for('/quad/attitude_controller/torque_cmd')
         self.internals_pub = self.publisher_for('/quad/attitude_controller/internals')
@@ -70,7 +70,7 @@ class AttitudeControllerNode(QuadNode):
         return config
 
     def apply_config(self, config):
-        """A runtime change of gains restarts the law (its adaptive state is reset)."""
+        """Restart the law on a runtime change of gains (its adaptive state is reset)."""
         self.get_logger().warning('parameters changed: the law restarts from its initial '
                                   'state')
         self._reset(keep_inputs=True)

@@ -2,9 +2,9 @@
 
 The schedule comes from the case file (``case``); on top of it, ``rotor_N_loss`` (gamma in
 [0, 1]) injects a fault at run time (``ros2 param set /fault_injector rotor_2_loss 0.5``),
-effective from the next tick. Each tick (the stamp of /quad/state) gets one latched JointState (position =
-1 - gamma per rotor); a DiagnosticArray with one status per rotor goes out on every change
-and every simulated second.
+effective from the next tick. Each tick (the stamp of /quad/state) gets one latched
+JointState (position = 1 - gamma per rotor); a DiagnosticArray with one status per rotor
+goes out on every change and every simulated second.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -36,8 +36,8 @@ class FaultInjector(QuadNode):
     node_name = 'fault_injector'
     read_only = ('case',)
 
-    def __init__(self):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+    def __init__(self, **node_options):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         self.effectiveness_pub = self.publisher_for('/quad/rotor_effectiveness')
         self.status_pub = self.publisher_for('/quad/fault_injector/status')
         self.subscribe('/quad/state', self._on_state, raw=True)

@@ -12,8 +12,6 @@ and ends the flight with an error if an input's publisher disappears.
 
 import time
 
-from rosgraph_msgs.msg import Clock
-
 from quad_ftc.core.config import ConfigError, Field
 from quad_ftc.core.runner import make_plant, tick_count
 from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
@@ -22,6 +20,7 @@ from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
 from quad_ftc.ros.messages import OdometryWriter
+from rosgraph_msgs.msg import Clock
 
 FIELDS = {
     'case': Field('str', default='case1'),
@@ -38,7 +37,7 @@ DESCRIPTIONS = {
     'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml)',
     'physics_rate_hz': 'RK4 step rate [Hz], a whole multiple of attitude_rate_hz',
     'attitude_rate_hz': 'lockstep tick rate [Hz] (the attitude loop)',
-    'lockstep': 'wait for every tick\'s inputs (true) or free-run on a wall timer (false)',
+    'lockstep': "wait for every tick's inputs (true) or free-run on a wall timer (false)",
     'real_time_factor': 'free-running speed, simulated seconds per wall second',
     'input_timeout_s': 'wall seconds without an input before checking its publisher is alive',
     'wait_for_recorder': 'start only with a recorder and hold the loop when it lags',
@@ -55,8 +54,8 @@ class PlantSim(QuadNode):
     read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz',
                  'lockstep', 'wait_for_recorder')
 
-    def __init__(self):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+    def __init__(self, **node_options):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         case, vehicle, flight = self.config['case'], self.config['vehicle'], self.config['flight']
         self.plant = make_plant(case, vehicle, flight)
         self.substeps = flight.physics_substeps
@@ -208,4 +207,3 @@ class PlantSim(QuadNode):
 def main(args=None):
     """Entry point of ``ros2 run quad_ftc plant_sim``."""
     return run(PlantSim, args)
-

@@ -13,8 +13,8 @@ from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_c
 from quad_ftc.core.timing import period_ns, stamp_to_s
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run
-from rclpy.serialization import deserialize_message
 from quad_ftc.ros.messages import setpoint_messages, state_from_odometry
+from rclpy.serialization import deserialize_message
 
 FIELDS = {
     'case': Field('str', default='case1'),
@@ -37,8 +37,8 @@ class PositionControllerNode(QuadNode):
     node_name = 'position_controller'
     read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz')
 
-    def __init__(self):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+    def __init__(self, **node_options):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         self.setpoint_pub = self.publisher_for('/quad/attitude_setpoint')
         self.thrust_pub = self.publisher_for('/quad/thrust_setpoint')
         self.subscribe('/quad/state', self._on_state, raw=True)

@@ -13,15 +13,14 @@ from pathlib import Path
 import subprocess
 import time
 
-from rclpy.clock import Clock as RosClock, ClockType
-from rosgraph_msgs.msg import Clock
-import yaml
-
 from quad_ftc import __version__
 from quad_ftc.bag import BagError, BagWriter, QosSpec, TopicSpec
 from quad_ftc.core.config import ConfigError, Field
 from quad_ftc.graph.topics import RECORDED
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
+from rclpy.clock import Clock as RosClock, ClockType
+from rosgraph_msgs.msg import Clock
+import yaml
 
 FIELDS = {
     'out': Field('str', default=''),
@@ -36,7 +35,7 @@ _ORDER = {t.name: i for i, t in enumerate(RECORDED)}
 
 
 def git_revision():
-    """The package checkout's git revision (with -dirty), or 'unknown'."""
+    """Return the package checkout's git revision (with -dirty), or 'unknown'."""
     here = Path(__file__).resolve().parent
     try:
         rev = subprocess.run(['git', '-C', str(here), 'rev-parse', 'HEAD'], capture_output=True,
@@ -52,7 +51,7 @@ def git_revision():
 
 
 def SteadyClock():   # noqa: N802 - reads like the clock type it makes
-    """A monotonic wall clock for timers that must run while simulated time stands still."""
+    """Make a monotonic wall clock, for timers that run while simulated time stands still."""
     return RosClock(clock_type=ClockType.STEADY_TIME)
 
 
@@ -62,12 +61,13 @@ class Recorder(QuadNode):
     node_name = 'recorder'
     read_only = ('out',)
 
-    def __init__(self):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS)
+    def __init__(self, **node_options):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         out = self.config['out'] or os.path.join(
             'bags', time.strftime('flight_%Y%m%d_%H%M%S'))
-        specs = [TopicSpec(t.name, t.msgtype, QosSpec(t.qos.reliability, t.qos.durability,
-                                                       t.qos.depth)) for t in RECORDED]
+        specs = [TopicSpec(t.name, t.msgtype,
+                           QosSpec(t.qos.reliability, t.qos.durability, t.qos.depth))
+                 for t in RECORDED]
         try:
             self.writer = BagWriter(out, specs, metadata={
                 'quad_ftc/package_version': __version__,
@@ -163,4 +163,3 @@ class Recorder(QuadNode):
 def main(args=None):
     """Entry point of ``ros2 run quad_ftc recorder``."""
     return run(Recorder, args)
-

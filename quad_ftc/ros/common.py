@@ -10,19 +10,19 @@ import signal
 import struct
 import sys
 
+from quad_ftc import __version__
+from quad_ftc.core.config import ConfigError
+from quad_ftc.graph.topics import topic
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 import rclpy
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
 from std_msgs.msg import String
 import yaml
-
-from quad_ftc import __version__
-from quad_ftc.core.config import ConfigError
-from quad_ftc.graph.topics import topic
 
 EXIT_CONFIG_ERROR = 2
 
@@ -34,7 +34,7 @@ def message_class(msgtype):
 
 
 def qos_profile(qos):
-    """An rclpy QoSProfile from a table row's Qos."""
+    """Make an rclpy QoSProfile from a table row's Qos."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
         reliability=(ReliabilityPolicy.RELIABLE if qos.reliability == 'reliable'
@@ -145,14 +145,14 @@ class QuadNode(Node):
         """Take a validated runtime change into effect (override where it matters)."""
 
     def publisher_for(self, name):
-        """A publisher on table topic ``name`` with its type and QoS."""
+        """Create a publisher on table topic ``name`` with its type and QoS."""
         row = topic(name)
         pub = self.create_publisher(message_class(row.msgtype), row.name, qos_profile(row.qos))
         self._publishers_by_topic[name] = pub
         return pub
 
     def subscribe(self, name, callback, raw=False):
-        """A subscription to table topic ``name`` with its type and QoS."""
+        """Subscribe to table topic ``name`` with its type and QoS."""
         row = topic(name)
         return self.create_subscription(message_class(row.msgtype), row.name, callback,
                                         qos_profile(row.qos), raw=raw)
@@ -189,6 +189,17 @@ class QuadNode(Node):
         self.flush_publishers()
 
 
+def node_class(name):
+    """Find the QuadNode subclass of executable ``name`` (from quad_ftc.node_list)."""
+    from quad_ftc.node_list import NODES
+    module = importlib.import_module(NODES[name].split(':')[0])
+    for value in vars(module).values():
+        if isinstance(value, type) and issubclass(value, QuadNode) and \
+                getattr(value, 'node_name', None) == name:
+            return value
+    raise LookupError(f'no node class for {name}')
+
+
 def run(node_class, args=None):
     """Start ``node_class`` and spin it until it is done or told to stop (SIGINT/SIGTERM).
 
@@ -209,7 +220,7 @@ def run(node_class, args=None):
     try:
         try:
             node = node_class()
-        except ConfigError as exc:
+        except (ConfigError, InvalidParameterValueException) as exc:
             print(f'[{node_class.node_name}] error: {exc}', file=sys.stderr)
             return EXIT_CONFIG_ERROR
         executor = EventsExecutor()

@@ -5,15 +5,14 @@ The field mapping of every topic is in quad_ftc/graph/topics.py and the README.
 
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
 from nav_msgs.msg import Odometry
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
-
 from quad_ftc.core.control.position import AttitudeSetpoint
-from quad_ftc.core.frames import (euler_to_quaternion, odometry_to_state,
-                                  quaternion_to_euler, state_to_odometry)
+from quad_ftc.core.frames import (euler_to_quaternion, odometry_to_state, quaternion_to_euler,
+                                  state_to_odometry)
 from quad_ftc.core.timing import stamp_to_s
 from quad_ftc.graph.topics import AXIS_NAMES, BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 from quad_ftc.ros.common import set_stamp, stamp_ns
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 
 class OdometryWriter:
@@ -49,7 +48,7 @@ def state_from_odometry(msg):
 
 
 def joint_state(t_ns, position=(), velocity=(), effort=(), names=ROTOR_NAMES):
-    """A JointState over ``names`` (default: the four rotors)."""
+    """Make a JointState over ``names`` (default: the four rotors)."""
     msg = JointState()
     set_stamp(msg.header.stamp, t_ns)
     msg.name = list(names)
@@ -86,7 +85,7 @@ def setpoint_messages(t_ns, setpoint, reference):
 
 
 def setpoint_from_messages(traj, thrust):
-    """AttitudeSetpoint from the two setpoint messages (angles via the quaternion)."""
+    """Rebuild the AttitudeSetpoint from its two messages (angles via the quaternion)."""
     point = traj.points[0]
     r = point.transforms[0].rotation
     w = point.velocities[0].angular
@@ -97,13 +96,13 @@ def setpoint_from_messages(traj, thrust):
 
 
 def law_internals(t_ns, law):
-    """The law's telemetry as one JointState over roll, pitch, yaw (see the topic table)."""
+    """Pack the law's telemetry in one JointState over roll, pitch, yaw (topic table)."""
     return joint_state(t_ns, position=law.surface.tolist(), velocity=law.gamma_hat.tolist(),
                        effort=law.fault_estimate.tolist(), names=AXIS_NAMES)
 
 
 def wrench_stamped(t_ns, thrust_n, torques_n_m):
-    """WrenchStamped in base_link: force.z = U1 [N], torque = the law's torques [N m]."""
+    """Make a WrenchStamped in base_link: force.z = U1 [N], torque = the law's [N m]."""
     msg = WrenchStamped()
     set_stamp(msg.header.stamp, t_ns)
     msg.header.frame_id = BODY_FRAME

@@ -1,0 +1,57 @@
+"""The whole graph in one process: the same node classes, topics and QoS, one executor.
+
+Like a ROS 2 component container: no process boundary, so a tick costs far less. Used by
+``quad-ftc fly --composed`` and by the single-process node tests. Each node gets exactly the
+``--ros-args`` that ``quad-ftc fly`` gives its process.
+"""
+
+import os
+import signal
+import time
+
+from quad_ftc.node_list import NODES
+from quad_ftc.ros.common import node_class
+import rclpy
+from rclpy.experimental import EventsExecutor
+
+
+def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None):
+    """Fly ``plan`` with every node in this process; return the wall time [s]."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if discovery_range:
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range
+    if domain_id is not None:
+        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+    context = rclpy.Context()
+    rclpy.init(args=[], context=context,
+               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = []
+    previous = {s: signal.signal(s, lambda signum, _f: stop.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    nodes = {}
+    executor = EventsExecutor(context=context)
+    start = time.monotonic()
+    try:
+        for name in NODES:
+            nodes[name] = node_class(name)(cli_args=plan.arguments(name), context=context)
+            executor.add_node(nodes[name])
+        plant = nodes['plant_sim']
+        while not stop and not plant.done:
+            executor.spin_once(timeout_sec=0.05)
+            if timeout_s and time.monotonic() - start > timeout_s:
+                raise TimeoutError(f'the flight did not finish in {timeout_s:g} s')
+        if stop:
+            raise KeyboardInterrupt
+        if plant.exit_code:
+            raise RuntimeError('plant_sim ended the flight with an error (see its log)')
+        return time.monotonic() - start
+    finally:
+        spin = (lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))
+        for name in reversed(list(nodes)):   # the recorder last: it drains the rest
+            nodes[name].drain(spin)
+            nodes[name].on_shutdown()
+            nodes[name].destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=context)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

@@ -1,0 +1,100 @@
+"""Nodes in one process: parameters, validation, and a composed flight (real rclpy/DDS)."""
+
+from pathlib import Path
+
+from conftest import offline_flight
+import pytest
+from quad_ftc.analysis.bag_log import read_flight
+from quad_ftc.core.config import ConfigError
+from quad_ftc.core.paths import config_dir
+from quad_ftc.launcher import default_flight_file, FlightPlan
+from quad_ftc.nodes.attitude_controller import AttitudeControllerNode
+from quad_ftc.nodes.fault_injector import FaultInjector
+from quad_ftc.nodes.plant_sim import PlantSim
+from quad_ftc.ros.composed import fly_composed
+import rclpy
+from rclpy.exceptions import InvalidParameterValueException
+from rclpy.parameter import Parameter
+
+CONFIG = config_dir()
+
+
+@pytest.fixture
+def context(domain_id, monkeypatch):
+    """Give the test an rclpy context of its own; nothing leaves this process (range OFF)."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _args(*files, **params):
+    args = ['--ros-args']
+    for f in files:
+        args += ['--params-file', str(f)]
+    for k, v in params.items():
+        args += ['-p', f'{k}:={v}']
+    return args
+
+
+def test_the_parameter_file_alone_chooses_the_law(context):
+    for name in ('nasmc', 'masmc'):
+        node = AttitudeControllerNode(cli_args=_args(CONFIG / 'flight.yaml',
+                                                     CONFIG / f'{name}.yaml'), context=context)
+        try:
+            assert node.controller.law.name == name
+            assert list(node.get_parameter('reaching_gain_beta').value) == [50.0] * 3
+            assert node.get_parameter('use_sim_time').value is False   # not set here
+        finally:
+            node.destroy_node()
+
+
+def test_a_bad_parameter_file_is_refused_naming_the_parameter(context, tmp_path):
+    bad = tmp_path / 'bad.yaml'
+    bad.write_text((CONFIG / 'masmc.yaml').read_text().replace(
+        'reaching_gain_beta: [50.0, 50.0, 50.0]', 'reaching_gain_beta: [50.0, -1.0, 50.0]'))
+    with pytest.raises(ConfigError, match=r'attitude_controller: reaching_gain_beta\[1\]: '
+                                          r'must be >= 0, got -1'):
+        AttitudeControllerNode(cli_args=_args(bad), context=context)
+    with pytest.raises(InvalidParameterValueException, match='rotor_2_loss'):
+        FaultInjector(cli_args=_args(rotor_2_loss=1.5), context=context)
+
+
+def test_a_bad_runtime_set_is_refused_and_the_node_keeps_its_values(context):
+    node = AttitudeControllerNode(cli_args=_args(CONFIG / 'masmc.yaml'), context=context)
+    try:
+        law = node.controller.law
+        result = node.set_parameters([Parameter('surface_slope_c', Parameter.Type.DOUBLE_ARRAY,
+                                                [5.0, 5.0, -5.0])])[0]
+        assert not result.successful
+        assert 'surface_slope_c[2]' in result.reason and '> 0' in result.reason
+        assert list(node.get_parameter('surface_slope_c').value) == [5.0, 5.0, 5.0]
+        assert node.controller.law is law   # untouched
+        result = node.set_parameters([Parameter('controller', value='nasmc')])[0]
+        assert result.successful and node.controller.law.name == 'nasmc'
+    finally:
+        node.destroy_node()
+
+
+def test_read_only_parameters_cannot_change_in_flight(context):
+    node = PlantSim(cli_args=_args(case='case1'), context=context)
+    try:
+        result = node.set_parameters([Parameter('case', value='case2')])[0]
+        assert not result.successful and 'read-only' in result.reason
+        ok = node.set_parameters([Parameter('real_time_factor', value=2.0)])[0]
+        assert ok.successful
+        bad = node.set_parameters([Parameter('real_time_factor', value=-1.0)])[0]
+        assert not bad.successful and node.get_parameter('real_time_factor').value == 2.0
+    finally:
+        node.destroy_node()
+
+
+def test_a_composed_flight_in_one_process_matches_the_offline_runner(tmp_path, domain_id):
+    plan = FlightPlan(CONFIG / 'cases' / 'case2.yaml', CONFIG / 'nasmc.yaml',
+                      default_flight_file(), Path(tmp_path) / 'bag')
+    fly_composed(plan, domain_id=domain_id, timeout_s=300, discovery_range='OFF')
+    flight = read_flight(tmp_path / 'bag')
+    offline, _ = offline_flight('case2', 'nasmc')
+    assert flight.log.equals(offline)
+    assert flight.controller_name == 'nasmc' and flight.case_name == 'case2'
