@@ -26,8 +26,10 @@ $(STAMP): requirements.txt constraints.txt setup.py package.xml
 
 venv: $(STAMP)
 
+# Case 2 flown through the ROS 2 node graph (one process per node, recorded to MCAP bags
+# under bags/) with each controller; prints both scorecards and where the bags are.
 demo: $(STAMP)
-	$(VENV)/bin/quad-ftc sim --case case2 --controller nasmc --controller masmc
+	$(VENV)/bin/quad-ftc fly --case case2 --controller nasmc --controller masmc
 
 test: $(STAMP)
 	$(PY) -m pytest
@@ -37,6 +39,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/bench_offline.py
+	$(PY) bench/bench_graph.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

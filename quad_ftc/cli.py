@@ -55,41 +55,48 @@ def _fly(args):
     from quad_ftc.bag import BagError, validate_bag
     from quad_ftc.launcher import default_flight_file, default_out, fly, FlightError, FlightPlan
     case, controllers, _, vehicle = _resolve(args)
-    if len(controllers) != 1:
-        raise UserError('fly takes one --controller')
-    controller = controllers[0]
-    out = Path(args.out) if args.out else default_out(case.name, controller.law)
-    if out.exists():
-        raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
-    out.parent.mkdir(parents=True, exist_ok=True)
-    plan = FlightPlan(Path(case.source).resolve(), Path(controller.source).resolve(),
-                      Path(args.flight).resolve() if args.flight else default_flight_file(),
-                      out.resolve(), Path(args.vehicle).resolve() if args.vehicle else None,
-                      lockstep=not args.free_running, real_time_factor=args.real_time_factor)
-    print(f'flying {case.name} with {controller.law} through the node graph '
-          f'({"one process" if args.composed else "one process per node"}, ROS_DOMAIN_ID '
-          f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
-    try:
-        if args.composed:
-            from quad_ftc.ros.composed import fly_composed
-            wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout)
-        else:
-            wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
-    except (FlightError, RuntimeError, TimeoutError) as exc:
-        raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
-    try:
-        summary = validate_bag(out)
-        flight = read_flight(out)
-    except BagError as exc:
-        raise UserError(f'the bag is not valid: {exc}') from None
-    card = scorecard(flight.log, vehicle, case.name, controller.law, wall_s,
-                     has_network=controller.law == 'masmc')
-    card['bag'] = str(out)
-    card['bag_messages'] = summary['messages']
-    _print_cards([card], args.json)
-    print(f'bag: {out} ({summary["messages"]} messages), node logs: {out}.logs/',
-          file=sys.stderr)
-    return 0 if card['finite'] else 1
+    if args.out and len(controllers) > 1:
+        raise UserError('--out names one bag: give one --controller with it')
+    cards = []
+    for controller in controllers:
+        out = Path(args.out) if args.out else default_out(case.name, controller.law)
+        if out.exists():
+            raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
+        out.parent.mkdir(parents=True, exist_ok=True)
+        plan = FlightPlan(Path(case.source).resolve(), Path(controller.source).resolve(),
+                          Path(args.flight).resolve() if args.flight else default_flight_file(),
+                          out.resolve(), Path(args.vehicle).resolve() if args.vehicle else None,
+                          lockstep=not args.free_running,
+                          real_time_factor=args.real_time_factor)
+        how = 'one process' if args.composed else 'one process per node'
+        print(f'flying {case.name} with {controller.law} through the node graph ({how}, '
+              f'ROS_DOMAIN_ID {args.domain_id if args.domain_id is not None else "auto"}) ...',
+              file=sys.stderr)
+        try:
+            if args.composed:
+                from quad_ftc.ros.composed import fly_composed
+                wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+            else:
+                wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+        except (FlightError, RuntimeError, TimeoutError) as exc:
+            raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
+        try:
+            summary = validate_bag(out)
+            flight = read_flight(out)
+        except BagError as exc:
+            raise UserError(f'the bag is not valid: {exc}') from None
+        card = scorecard(flight.log, vehicle, case.name, controller.law, wall_s,
+                         has_network=controller.law == 'masmc')
+        card['bag'] = str(out)
+        card['bag_messages'] = summary['messages']
+        cards.append(card)
+        print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
+              file=sys.stderr)
+    _print_cards(cards, args.json)
+    if not args.json:
+        for card in cards:
+            print(f'{card["controller"]} bag: {card["bag"]}')
+    return 0 if all(c['finite'] for c in cards) else 1
 
 
 def build_parser():

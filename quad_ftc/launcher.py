@@ -18,6 +18,8 @@ import time
 from quad_ftc.core.paths import config_dir
 from quad_ftc.node_list import NODES, SIM_TIME_NODES
 
+EXIT_DISCOVERY_INCOMPLETE = 75   # quad_ftc.nodes.recorder's: restart it before the flight
+
 STOP_TIMEOUT_S = 10.0
 _PR_SET_PDEATHSIG = 1
 
@@ -63,6 +65,8 @@ def ros_environment(domain_id=None, base=None):
     """Build every node's environment: LOCALHOST discovery unless the caller set a range."""
     env = dict(os.environ if base is None else base)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(config_dir() / 'fastdds_localhost.xml')
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     elif 'ROS_DOMAIN_ID' not in env:
@@ -143,6 +147,15 @@ class Graph:
         raise FlightError(f'{name} did not come up in {timeout_s:g} s; its log ends:\n'
                           f'{self.log_tail(name)}')
 
+    def restart(self, name):
+        """Start ``name`` again (its previous log is kept as NAME.log.N)."""
+        log_path = self.log_dir / f'{name}.log'
+        attempt = 1
+        while (self.log_dir / f'{name}.log.{attempt}').exists():
+            attempt += 1
+        log_path.rename(self.log_dir / f'{name}.log.{attempt}')
+        self.start([name])
+
     def poll(self):
         """{name: return code} of the processes that have ended."""
         return {n: p.returncode for n, p in self.processes.items() if p.poll() is not None}
@@ -184,10 +197,15 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None):
         graph.start()
         if on_start:
             on_start(graph)
+        restarts = 0
         while True:
             ended = graph.poll()
             if 'plant_sim' in ended and ended['plant_sim'] == 0:
                 break
+            if ended.get('recorder') == EXIT_DISCOVERY_INCOMPLETE and restarts < 3:
+                restarts += 1   # before any tick: plant_sim waits for a ready recorder
+                graph.restart('recorder')
+                continue
             if ended:
                 name, rc = next(iter(ended.items()))
                 how = (f'was killed by signal {-rc}' if rc < 0 else f'exited with status {rc}')

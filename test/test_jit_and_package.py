@@ -76,3 +76,24 @@ def test_node_list_entries_resolve_to_functions():
     for name, target in {**CONSOLE_SCRIPTS, **NODES}.items():
         module, function = target.split(':')
         assert callable(getattr(importlib.import_module(module), function)), name
+
+
+def test_readme_topic_table_is_the_code_table():
+    from quad_ftc.graph.topics import markdown_table
+    readme = (ROOT / 'README.md').read_text()
+    start = readme.index('<!-- topics:begin -->\n') + len('<!-- topics:begin -->\n')
+    end = readme.index('\n<!-- topics:end -->')
+    assert readme[start:end] == markdown_table()
+
+
+def test_launch_file_starts_every_node_of_the_one_list():
+    import ast
+    source = (ROOT / 'launch' / 'quad_ftc.launch.py').read_text()
+    tree = ast.parse(source)
+    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
+                and node.module == 'quad_ftc.node_list' for alias in node.names}
+    assert {'NODES', 'SIM_TIME_NODES'} <= imported
+    assert 'for name in NODES' in source
+    # The graph's node names are the executables' names (the plant waits for them by name).
+    from quad_ftc.ros.common import node_class
+    assert all(node_class(name).node_name == name for name in NODES)

@@ -111,3 +111,14 @@ RECORDED = tuple(t for t in TOPICS
 def topic(name):
     """Return the row of topic ``name``."""
     return BY_NAME[name]
+
+
+def markdown_table():
+    """Render the table for the README (a test keeps the README's copy equal to it)."""
+    lines = ['| topic | type | units | frame | QoS | publisher | subscribers | fields |',
+             '|---|---|---|---|---|---|---|---|']
+    for t in TOPICS:
+        lines.append(f'| `{t.name}` | `{t.msgtype}` | {t.units} | {t.frame} | '
+                     f'{t.qos.describe()} | {t.publisher} | {", ".join(t.subscribers)} | '
+                     f'{t.meaning} |')
+    return '\n'.join(lines)

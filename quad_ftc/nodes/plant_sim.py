@@ -29,6 +29,7 @@ FIELDS = {
     'lockstep': Field('bool', default=True),
     'real_time_factor': Field('float', default=1.0, minimum=0.0, exclusive_minimum=True),
     'input_timeout_s': Field('float', default=5.0, minimum=0.0, exclusive_minimum=True),
+    'stall_timeout_s': Field('float', default=60.0, minimum=0.0, exclusive_minimum=True),
     'wait_for_recorder': Field('bool', default=False),
     'clock_every_ticks': Field('int', default=5, minimum=1),
 }
@@ -40,6 +41,7 @@ DESCRIPTIONS = {
     'lockstep': "wait for every tick's inputs (true) or free-run on a wall timer (false)",
     'real_time_factor': 'free-running speed, simulated seconds per wall second',
     'input_timeout_s': 'wall seconds without an input before checking its publisher is alive',
+    'stall_timeout_s': 'wall seconds without progress before the flight ends with an error',
     'wait_for_recorder': 'start only with a recorder and hold the loop when it lags',
     'clock_every_ticks': 'publish /clock every this many ticks (5: 100 Hz at 500 Hz ticks); '
                          'each /clock goes to every use_sim_time node, the costliest message',
@@ -65,8 +67,9 @@ class PlantSim(QuadNode):
         self.started = False
         self.forces = None           # rotor command for tick k
         self.effectiveness = {}      # stamp -> effectiveness, for ticks >= k
-        self.recorded_ns = -1        # the recorder's progress
+        self.recorded_ns = None      # the recorder's progress (None: not ready yet)
         self.last_progress_wall = time.monotonic()
+        self.last_step_wall = time.monotonic()
         self.last_warning_wall = 0.0
         self.clock_pub = self.publisher_for('/clock')
         self.state_pub = self.publisher_for('/quad/state')
@@ -99,6 +102,8 @@ class PlantSim(QuadNode):
         for name in INPUTS:
             if topic(name).publisher not in self.peers(name, 'pub'):
                 missing.append(f'{topic(name).publisher} (publisher of {name})')
+        if self.config['wait_for_recorder'] and self.recorded_ns is None:
+            missing.append('recorder (ready: sees every publisher)')
         for name in ('/quad/state',):
             readers = self.peers(name, 'sub')
             for node in topic(name).subscribers:
@@ -114,7 +119,7 @@ class PlantSim(QuadNode):
             missing = self._missing_peers()
             if not missing:
                 self.started = True
-                self.last_progress_wall = now
+                self.last_progress_wall = self.last_step_wall = now
                 self.get_logger().info('every node is up: starting the flight')
                 self._publish_tick()
                 if not self.config['lockstep']:
@@ -127,17 +132,33 @@ class PlantSim(QuadNode):
         if not self.config['lockstep'] or now - self.last_progress_wall < self.config[
                 'input_timeout_s']:
             return
+        t_s = stamp_to_s(self.k * self.period_ns)
         gone = [f'{topic(name).publisher} (no publisher left on {name})' for name in INPUTS
                 if not self.peers(name, 'pub')]
-        if gone:
-            self.get_logger().error(f'flight ended at t = {stamp_to_s(self.k * self.period_ns):g} '
-                                    f's: {", ".join(gone)}')
+        waiting = self._waiting_for()
+        if gone or now - self.last_step_wall > self.config['stall_timeout_s']:
+            reason = ', '.join(gone) or f'no progress in {now - self.last_step_wall:.0f} s, ' \
+                f'waiting for {waiting}'
+            self.get_logger().error(f'flight ended at t = {t_s:g} s: {reason}')
             self.exit_code, self.done = 1, True
             return
-        self.get_logger().warning(f'no inputs for tick {self.k} in '
+        self.get_logger().warning(f'tick {self.k} (t = {t_s:g} s) waits for {waiting} since '
                                   f'{now - self.last_progress_wall:.1f} s: republishing it')
         self.last_progress_wall = now
         self._publish_tick()
+
+    def _waiting_for(self):
+        t_ns = self.k * self.period_ns
+        missing = []
+        if self.forces is None:
+            missing.append('/quad/rotor_cmd')
+        if t_ns not in self.effectiveness:
+            missing.append('/quad/rotor_effectiveness')
+        if self.config['wait_for_recorder'] and (
+                t_ns - (self.recorded_ns or 0) > RECORDER_WINDOW_TICKS * self.period_ns):
+            missing.append(f'the recorder (recorded up to t = '
+                           f'{stamp_to_s(self.recorded_ns or 0):g} s)')
+        return ', '.join(missing) or 'nothing (?)'
 
     # Lockstep --------------------------------------------------------------------------
     def _on_rotor_cmd(self, msg):
@@ -167,7 +188,7 @@ class PlantSim(QuadNode):
             if self.forces is None or t_ns not in self.effectiveness:
                 return
             if self.config['wait_for_recorder'] and (
-                    t_ns - self.recorded_ns > RECORDER_WINDOW_TICKS * self.period_ns):
+                    t_ns - (self.recorded_ns or 0) > RECORDER_WINDOW_TICKS * self.period_ns):
                 return
             self._step(self.forces, self.effectiveness.pop(t_ns))
 
@@ -175,7 +196,7 @@ class PlantSim(QuadNode):
         self.plant.step(forces, effectiveness, self.substeps)
         self.forces = None
         self.k += 1
-        self.last_progress_wall = time.monotonic()
+        self.last_progress_wall = self.last_step_wall = time.monotonic()
         if self.k >= self.n_ticks:
             self.get_logger().info(f'flight complete: {self.k} ticks')
             self.done = True

@@ -25,11 +25,16 @@ import yaml
 FIELDS = {
     'out': Field('str', default=''),
     'progress_every_ticks': Field('int', default=25, minimum=1),
+    'discovery_timeout_s': Field('float', default=15.0, minimum=0.0, exclusive_minimum=True),
 }
 DESCRIPTIONS = {
     'out': 'bag directory to create (must not exist); "" = bags/flight_<wall time>',
     'progress_every_ticks': 'report progress to plant_sim every this many ticks',
+    'discovery_timeout_s': 'wall seconds to see every publisher of the table before giving up',
 }
+# Exit status when discovery stays incomplete: the launcher starts a fresh recorder.
+EXIT_DISCOVERY_INCOMPLETE = 75
+_NAMED_PUBLISHERS = {t.name: t.publisher for t in RECORDED if not t.publisher.startswith('every')}
 _PER_TICK = tuple(t.name for t in RECORDED if t.per_tick)
 _ORDER = {t.name: i for i, t in enumerate(RECORDED)}
 
@@ -68,13 +73,15 @@ class Recorder(QuadNode):
         specs = [TopicSpec(t.name, t.msgtype,
                            QosSpec(t.qos.reliability, t.qos.durability, t.qos.depth))
                  for t in RECORDED]
-        try:
-            self.writer = BagWriter(out, specs, metadata={
-                'quad_ftc/package_version': __version__,
-                'quad_ftc/git_revision': git_revision()})
-        except BagError as exc:
-            raise ConfigError(f'{self.node_name}: out: {exc}') from None
+        if os.path.exists(out):
+            raise ConfigError(f'{self.node_name}: out: {out} exists; a bag is never overwritten')
+        self.specs = specs
+        self.writer = None           # created once every publisher is seen (ready)
+        self.custom = {'quad_ftc/package_version': __version__,
+                       'quad_ftc/git_revision': git_revision()}
+        self.started_wall = time.monotonic()
         self.has_case = False
+        self.warned = set()
         self.path = out
         self.pending = []                       # (t_ns, topic order, seq, topic, data)
         self.last_ns = {name: -1 for name in _PER_TICK}
@@ -89,7 +96,7 @@ class Recorder(QuadNode):
         # On wall time: when plant_sim holds the loop for us, simulated time stands still.
         self.create_timer(0.05, self._report_if_new, clock=SteadyClock())
         self.publish_provenance()
-        self.get_logger().info(f'recording {len(RECORDED)} topics into {out}')
+        self.get_logger().info(f'{len(RECORDED)} topics to record into {out}')
 
     def _callback(self, name):
         per_tick = name in self.last_ns
@@ -108,14 +115,65 @@ class Recorder(QuadNode):
                 self._write_complete()
         return on_message
 
+    def _unseen_publishers(self):
+        return [f'{node} on {name}' for name, node in _NAMED_PUBLISHERS.items()
+                if node not in {i.node_name for i in self.get_publishers_info_by_topic(name)}]
+
+    def _become_ready(self):
+        """Open the bag once every publisher of the table is seen, and tell plant_sim.
+
+        Fast DDS discovery on this machine occasionally leaves one pair of participants
+        half-matched (one node's topics never reach the recorder); a recorder that does not
+        see every publisher exits with EXIT_DISCOVERY_INCOMPLETE and the launcher starts a
+        fresh one before the flight begins.
+        """
+        unseen = self._unseen_publishers()
+        if unseen:
+            if time.monotonic() - self.started_wall > self.config['discovery_timeout_s']:
+                self.get_logger().error('discovery incomplete, cannot see: ' + ', '.join(unseen))
+                self.exit_code, self.done = EXIT_DISCOVERY_INCOMPLETE, True
+            return
+        try:
+            self.writer = BagWriter(self.path, self.specs, metadata=self.custom)
+        except BagError as exc:
+            self.get_logger().error(f'out: {exc}')
+            self.exit_code, self.done = 1, True
+            return
+        self.get_logger().info(f'every publisher seen: recording into {self.path}')
+        msg = Clock()
+        set_stamp(msg.clock, -1)   # nothing recorded yet, and ready
+        self.progress_pub.publish(msg)
+
     def _report_if_new(self):
+        if self.writer is None:
+            if not self.done:
+                self._become_ready()
+            return
+        if self.last_ns['/quad/state'] < 0:   # say "ready" until plant_sim has heard it
+            msg = Clock()
+            set_stamp(msg.clock, -1)
+            self.progress_pub.publish(msg)
         if self.unreported:
             self._write_complete()
+        self._check_silent_topics()
+
+    def _check_silent_topics(self):
+        """Warn (once each) about a lockstep topic that stays silent while the flight runs."""
+        if self.last_ns['/quad/state'] < 200 * 2_000_000:
+            return
+        for name, last in self.last_ns.items():
+            if last < 0 and name not in self.warned:
+                self.warned.add(name)
+                pubs = self.get_publishers_info_by_topic(name)
+                self.get_logger().warning(
+                    f'{name}: nothing received, {len(pubs)} publisher(s) seen: '
+                    + ', '.join(f'{p.node_name} ({p.qos_profile.reliability.name}, '
+                                f'{p.qos_profile.durability.name})' for p in pubs))
 
     def _write_complete(self):
         """Write, in order, everything up to the tick every lockstep topic has reached."""
         complete_ns = min(self.last_ns.values())
-        if complete_ns < 0:
+        if complete_ns < 0 or self.writer is None:
             return
         ready = [p for p in self.pending if p[0] <= complete_ns]
         if ready:
@@ -134,15 +192,20 @@ class Recorder(QuadNode):
         except (yaml.YAMLError, KeyError, TypeError):
             self.get_logger().warning('ignoring malformed provenance')
             return
-        self.writer.set_custom_data(f'quad_ftc/parameters{node}', msg.data)
+        self._set_custom(f'quad_ftc/parameters{node}', msg.data)
         case_file = info.get('case_file')
         if case_file and not self.has_case:
             try:
-                self.writer.set_custom_data('quad_ftc/case_yaml', Path(case_file).read_text())
-                self.writer.set_custom_data('quad_ftc/case_file', case_file)
+                self._set_custom('quad_ftc/case_yaml', Path(case_file).read_text())
+                self._set_custom('quad_ftc/case_file', case_file)
                 self.has_case = True
             except OSError as exc:
                 self.get_logger().warning(f'cannot read the case file {case_file}: {exc}')
+
+    def _set_custom(self, key, value):
+        self.custom[key] = value
+        if self.writer is not None:
+            self.writer.set_custom_data(key, value)
 
     def drain(self, spin_once):
         """Take what is still in flight (until 0.3 s of silence, at most 5 s)."""
@@ -153,6 +216,9 @@ class Recorder(QuadNode):
 
     def on_shutdown(self):
         """Write every pending message in order and close the bag."""
+        if self.writer is None:
+            self.get_logger().warning('no bag written: the recorder never got ready')
+            return
         for t_ns, _, _, name, data in sorted(self.pending):
             self.writer.write_raw(name, t_ns, data)
         self.pending = []

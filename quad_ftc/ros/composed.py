@@ -9,6 +9,7 @@ import os
 import signal
 import time
 
+from quad_ftc.core.paths import config_dir
 from quad_ftc.node_list import NODES
 from quad_ftc.ros.common import node_class
 import rclpy
@@ -18,6 +19,8 @@ from rclpy.experimental import EventsExecutor
 def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None):
     """Fly ``plan`` with every node in this process; return the wall time [s]."""
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    if not os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(config_dir() / 'fastdds_localhost.xml')
     if discovery_range:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range
     if domain_id is not None:
