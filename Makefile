@@ -40,6 +40,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/bench_offline.py
 	$(PY) bench/bench_graph.py
+	$(PY) bench/bench_graph.py --composed
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -2,7 +2,7 @@
 
 Prints the real-time factor, the mean wall time per lockstep tick and each node's CPU time.
 Default: case 3 (100 simulated seconds), MASMC. Target (issue 3): at least 5x real time.
-Run: .venv/bin/python bench/bench_graph.py [--case case3] [--controller masmc]
+Run: .venv/bin/python bench/bench_graph.py [--case case3] [--controller masmc] [--composed]
 """
 
 import argparse
@@ -31,6 +31,8 @@ def main():
     parser.add_argument('--case', default='case3')
     parser.add_argument('--controller', default='masmc')
     parser.add_argument('--domain-id', type=int, default=77)
+    parser.add_argument('--composed', action='store_true',
+                        help='every node in this one process instead of one process each')
     args = parser.parse_args()
     case, controller = load_case(args.case), load_controller(args.controller)
     ticks = tick_count(case, load_flight())
@@ -50,14 +52,20 @@ def main():
         plan = FlightPlan(Path(case.source).resolve(), Path(controller.source).resolve(),
                           default_flight_file(), out)
         start = time.monotonic()
-        wall_s = fly(plan, domain_id=args.domain_id, on_start=sample_cpu)
+        if args.composed:
+            from quad_ftc.ros.composed import fly_composed
+            wall_s = fly_composed(plan, domain_id=args.domain_id)
+        else:
+            wall_s = fly(plan, domain_id=args.domain_id, on_start=sample_cpu)
         total_s = time.monotonic() - start
+    how = 'all nodes in one process' if args.composed else 'one process per node'
     print(f'{case.name} {controller.law}: {case.duration_s:g} s simulated, {ticks} ticks, '
-          f'recorder on')
+          f'recorder on, {how}')
     print(f'flight: {wall_s:.2f} s wall (incl. start-up), {case.duration_s / wall_s:.2f}x real '
           f'time, {wall_s / ticks * 1e6:.0f} us per tick; with shutdown and bag close '
           f'{total_s:.2f} s')
-    print('CPU per node: ' + ', '.join(f'{n} {s:.1f} s' for n, s in sorted(cpu.items())))
+    if cpu:
+        print('CPU per node: ' + ', '.join(f'{n} {s:.1f} s' for n, s in sorted(cpu.items())))
 
 
 if __name__ == '__main__':

@@ -58,7 +58,6 @@ def _expected_counts(case_name, ticks):
     per_position_tick = len(range(0, ticks, every))
     return {'/quad/state': ticks, '/quad/rotor_cmd': ticks,
             '/quad/rotor_effectiveness': ticks,
-            '/quad/attitude_controller/torque_cmd': ticks,
             '/quad/attitude_controller/internals': ticks,
             '/quad/attitude_setpoint': per_position_tick,
             '/quad/thrust_setpoint': per_position_tick,
@@ -112,7 +111,9 @@ def test_two_graph_flights_give_identical_decoded_bags(tmp_path, domain_id):
             # Per topic, in log-time order: a bag is a set of timed streams (the order of
             # the streams' interleaving in the file is the scheduler's).
             decoded.append(sorted((topic, t, repr(msg)) for topic, t, msg in bag.decoded()))
-    assert len(decoded[0]) > 5 * 1000
+    # 1000 ticks: 4 per-tick topics, 3 per position tick, a status per tick of the ramp and
+    # per second, plus one at the onset and one at the ramp's end.
+    assert len(decoded[0]) == 4 * 1000 + 3 * 200 + 202
     assert decoded[0] == decoded[1]
 
 

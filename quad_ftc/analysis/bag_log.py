@@ -16,8 +16,7 @@ from quad_ftc.core.timing import stamp_to_s
 import yaml
 
 NEEDED = ('/quad/state', '/quad/rotor_cmd', '/quad/rotor_effectiveness',
-          '/quad/attitude_setpoint', '/quad/thrust_setpoint',
-          '/quad/attitude_controller/torque_cmd')
+          '/quad/attitude_setpoint', '/quad/thrust_setpoint')
 OPTIONAL = ('/quad/attitude_controller/internals',)
 
 
@@ -81,10 +80,8 @@ def _assemble(path, per_topic, custom, counts):
     setpoint_stamps = sorted(s for s in per_topic['/quad/attitude_setpoint']
                              if s in per_topic['/quad/thrust_setpoint'])
     effectiveness = per_topic['/quad/rotor_effectiveness']
-    torques = per_topic['/quad/attitude_controller/torque_cmd']
     internals = per_topic['/quad/attitude_controller/internals']
-    rows = {name: [] for name in ('t', 'state', 'pos_ref', 'att_ref', 'thrust', 'torque',
-                                  'forces', 'eff', 'tele')}
+    rows = {name: [] for name in ('t', 'state', 'pos_ref', 'att_ref', 'forces', 'eff', 'tele')}
     held_eff = (1.0, 1.0, 1.0, 1.0)
     index = -1
     setpoint = reference = None
@@ -111,10 +108,6 @@ def _assemble(path, per_topic, custom, counts):
             (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z)))
         rows['pos_ref'].append(reference)
         rows['att_ref'].append(setpoint.at(stamp_to_s(t_ns))[0])
-        wrench = torques.get(t_ns)
-        rows['thrust'].append(wrench.wrench.force.z if wrench else setpoint.thrust_n)
-        rows['torque'].append((wrench.wrench.torque.x, wrench.wrench.torque.y,
-                               wrench.wrench.torque.z) if wrench else (np.nan,) * 3)
         rows['forces'].append(tuple(commands[t_ns].effort))
         if t_ns in effectiveness:
             held_eff = tuple(effectiveness[t_ns].position)
@@ -129,7 +122,6 @@ def _assemble(path, per_topic, custom, counts):
     if regulates_xy is None:   # a bag without provenance: cases 1-2 hold x, y and pitch
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
     log = FlightLog(np.array(rows['t']), np.array(rows['state']), pos_ref, att_ref,
-                    np.array(rows['thrust']), np.array(rows['torque']).reshape(-1, 3),
                     np.array(rows['forces']).reshape(-1, 4), np.array(rows['eff']),
                     tele[:, 0:3].copy(), tele[:, 3:6].copy(), tele[:, 6:9].copy(),
                     regulates_xy=regulates_xy)

@@ -8,6 +8,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from quad_ftc.core.dynamics import mix
+
 
 @dataclass
 class FlightLog:
@@ -21,9 +23,7 @@ class FlightLog:
     state: np.ndarray                # (n, 12): quad_ftc.core.dynamics layout
     position_ref_m: np.ndarray       # (n, 3)
     attitude_ref_rad: np.ndarray     # (n, 3): roll, pitch, yaw setpoint used by the law
-    thrust_cmd_n: np.ndarray         # (n,): U1
-    torque_cmd_n_m: np.ndarray       # (n, 3): U_roll, U_pitch, U_yaw from the law
-    rotor_force_cmd_n: np.ndarray    # (n, 4): F1..F4 commanded
+    rotor_force_cmd_n: np.ndarray    # (n, 4): F1..F4 commanded (the wrench is derived)
     effectiveness: np.ndarray        # (n, 4): 1 - gamma per rotor, as applied
     surface: np.ndarray              # (n, 3): s_i
     switching_gain: np.ndarray       # (n, 3): Gamma_hat_i
@@ -32,6 +32,18 @@ class FlightLog:
 
     def __len__(self):
         return len(self.t_s)
+
+    def commanded_wrench(self, vehicle):
+        """(U1 [N], (n, 3) torques [N m]) the rotor commands ask for (mixer of eq. 1).
+
+        Derived from the rotor commands rather than logged, so a bag needs no torque topic
+        and the offline log and the bag agree to the bit.
+        """
+        f = self.rotor_force_cmd_n
+        u1, roll, pitch, yaw = mix(f[:, 0], f[:, 1], f[:, 2], f[:, 3], vehicle.arm_length_m,
+                                   vehicle.thrust_coefficient_n_s2,
+                                   vehicle.drag_torque_coefficient_n_m_s2)
+        return u1, np.column_stack([roll, pitch, yaw])
 
     def array_fields(self):
         """Names of the per-tick arrays."""
@@ -52,7 +64,7 @@ class FlightLog:
 
 
 # Column widths of a flat row, in FlightLog field order.
-_WIDTHS = (1, 12, 3, 3, 1, 3, 4, 4, 3, 3, 3)
+_WIDTHS = (1, 12, 3, 3, 4, 4, 3, 3, 3)
 
 
 class FlightLogBuilder:
@@ -62,11 +74,11 @@ class FlightLogBuilder:
         self.regulates_xy = regulates_xy
         self._rows = []
 
-    def append(self, t_s, state, position_ref_m, attitude_ref_rad, thrust_cmd_n,
-               torque_cmd_n_m, rotor_force_cmd_n, effectiveness, telemetry):
+    def append(self, t_s, state, position_ref_m, attitude_ref_rad, rotor_force_cmd_n,
+               effectiveness, telemetry):
         """One tick: tuples of floats; ``telemetry`` is s, Gamma_hat, W^T V (9 floats)."""
         self._rows.append((t_s,) + state + position_ref_m + attitude_ref_rad
-                          + (thrust_cmd_n,) + torque_cmd_n_m + rotor_force_cmd_n
+                          + rotor_force_cmd_n
                           + effectiveness + telemetry)
 
     def build(self):

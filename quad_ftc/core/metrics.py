@@ -17,7 +17,8 @@ Definitions (all stated once here and in the README):
   (cases 3-4 only: cases 1-2 do not regulate x, y).
 - position RMSE: RMS of |p - p_ref| over the flight [m], cases 3-4 only.
 - control effort: integral of U_i^2 dt per torque axis [N^2 m^2 s]; chattering index: total
-  variation sum |U_i[k+1] - U_i[k]| per axis [N m].
+  variation sum |U_i[k+1] - U_i[k]| per axis [N m]; U_i is what the rotor commands ask for
+  (the mixer applied to F1..F4), the law's torque up to rounding.
 - fault-estimate error: RMS of (W^T V - f) per axis after the first fault [rad/s^2], with
   f = (applied torque - commanded torque) / I_nominal, the fault term of eq. 8-11; None for
   a law without a network.
@@ -138,7 +139,7 @@ def scorecard(log, vehicle, case_name, controller_name, wall_time_s=None, has_ne
     card['position_rmse_m'] = (float(_rms(np.linalg.norm(
         log.state[:, X:X + 3] - log.position_ref_m, axis=1))) if log.regulates_xy else None)
     card['altitude_rmse_m'] = float(_rms(z_err)) if n else None
-    torques = log.torque_cmd_n_m
+    _, torques = log.commanded_wrench(vehicle)
     for i, axis in enumerate(AXES):
         card[f'{axis}_control_effort_n2m2s'] = float(np.sum(np.square(torques[:, i])) * dt)
         card[f'{axis}_chattering_n_m'] = float(np.sum(np.abs(np.diff(torques[:, i]))))

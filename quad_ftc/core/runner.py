@@ -74,8 +74,7 @@ class ClosedLoop:
                                       self.setpoint)                       # 3. attitude
         effectiveness = self.case.faults.effectiveness(t_s)                # 4. faults
         self.plant.step(forces, effectiveness, self.flight.physics_substeps)  # 5. integrate
-        self.log.append(t_s, x, self.reference.position_m, self.attitude.reference[0],
-                        self.setpoint.thrust_n, self.attitude.torques_n_m, forces,
+        self.log.append(t_s, x, self.reference.position_m, self.attitude.reference[0], forces,
                         effectiveness, tuple(self.attitude.law.telemetry.tolist()))
 
 

@@ -79,9 +79,6 @@ TOPICS = (
           ('plant_sim', 'recorder'), Qos(), 'N, rad/s', '-',
           'per rotor (rotor_1..rotor_4) effort = commanded thrust F_i, velocity = rotor '
           'speed sqrt(F_i / b) of that command'),
-    Topic('/quad/attitude_controller/torque_cmd', 'geometry_msgs/msg/WrenchStamped',
-          'attitude_controller', ('recorder',), Qos(), 'N, N m', BODY_FRAME,
-          'force.z = U1, torque = (U_roll, U_pitch, U_yaw) from the law'),
     Topic('/quad/attitude_controller/internals', 'sensor_msgs/msg/JointState',
           'attitude_controller', ('recorder',), Qos(), 'rad/s, rad/s^2, rad/s^2', '-',
           "per axis (name roll, pitch, yaw): position = sliding surface s_i = e_i' + c_i e_i, "

@@ -3,8 +3,9 @@
 ``--params-file config/nasmc.yaml`` or ``config/masmc.yaml``. Driven by the state message
 and its stamp: tick k runs once the state of tick k is here and, on position-loop ticks,
 the setpoint stamped t_k too. It publishes the rotor commands first (the plant is waiting
-for them), then its internals: torques, sliding surfaces, Gamma_hat and the network's
-fault estimate.
+for them), then its internals: sliding surfaces, Gamma_hat and the network's fault
+estimate. (Its torques are the mixer of the rotor commands: no topic of their own, one
+publish less per tick.)
 """
 
 from quad_ftc.core.config import ConfigError, Field
@@ -16,7 +17,7 @@ from quad_ftc.core.timing import period_ns, stamp_to_s
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.ros.common import QuadNode, run, stamp_ns
 from quad_ftc.ros.messages import (joint_state, law_internals, setpoint_from_messages,
-                                   state_from_odometry, wrench_stamped)
+                                   state_from_odometry)
 
 FIELDS = {
     **{k: f for k, f in CONTROLLER_FIELDS.items() if k != 'controller'},
@@ -47,7 +48,6 @@ class AttitudeControllerNode(QuadNode):
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         self.rotor_pub = self.publisher_for('/quad/rotor_cmd')
-        self.torque_pub = self.publisher_for('/quad/attitude_controller/torque_cmd')
         self.internals_pub = self.publisher_for('/quad/attitude_controller/internals')
         self.subscribe('/quad/state', self._on_state)
         self.subscribe('/quad/attitude_setpoint', self._on_setpoint)
@@ -132,7 +132,6 @@ class AttitudeControllerNode(QuadNode):
         v = c.vehicle
         speeds = rotor_speeds_rad_s(forces, v.thrust_coefficient_n_s2, v.rotor_thrust_max_n)
         self.rotor_pub.publish(joint_state(t_ns, velocity=speeds, effort=forces))
-        self.torque_pub.publish(wrench_stamped(t_ns, setpoint.thrust_n, c.torques_n_m))
         self.internals_pub.publish(law_internals(t_ns, c.law))
 
 

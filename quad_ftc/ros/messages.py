@@ -3,7 +3,7 @@
 The field mapping of every topic is in quad_ftc/graph/topics.py and the README.
 """
 
-from geometry_msgs.msg import Transform, Twist, Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Transform, Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.frames import (euler_to_quaternion, odometry_to_state, quaternion_to_euler,
@@ -99,14 +99,3 @@ def law_internals(t_ns, law):
     """Pack the law's telemetry in one JointState over roll, pitch, yaw (topic table)."""
     return joint_state(t_ns, position=law.surface.tolist(), velocity=law.gamma_hat.tolist(),
                        effort=law.fault_estimate.tolist(), names=AXIS_NAMES)
-
-
-def wrench_stamped(t_ns, thrust_n, torques_n_m):
-    """Make a WrenchStamped in base_link: force.z = U1 [N], torque = the law's [N m]."""
-    msg = WrenchStamped()
-    set_stamp(msg.header.stamp, t_ns)
-    msg.header.frame_id = BODY_FRAME
-    msg.wrench.force.z = float(thrust_n)
-    t = msg.wrench.torque
-    t.x, t.y, t.z = (float(v) for v in torques_n_m)
-    return msg
