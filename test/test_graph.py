@@ -111,8 +111,8 @@ def test_two_graph_flights_give_identical_decoded_bags(tmp_path, domain_id):
             # Per topic, in log-time order: a bag is a set of timed streams (the order of
             # the streams' interleaving in the file is the scheduler's).
             decoded.append(sorted((topic, t, repr(msg)) for topic, t, msg in bag.decoded()))
-    # 1000 ticks: 4 per-tick topics, 3 per position tick, a status per tick of the ramp and
-    # per second, plus one at the onset and one at the ramp's end.
+    # 1000 ticks: 4 per-tick topics, 3 per position tick (200), and a status at t = 0, on
+    # each of the ramp's 200 ticks and one simulated second after the last of them.
     assert len(decoded[0]) == 4 * 1000 + 3 * 200 + 202
     assert decoded[0] == decoded[1]
 

@@ -19,6 +19,13 @@ _MIN_COS_PITCH = 1e-9
 
 
 @jit
+def _trig(roll, pitch, yaw):
+    """(sin, cos) of roll, pitch and yaw: the six values both conversions need."""
+    return (math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch), math.sin(yaw),
+            math.cos(yaw))
+
+
+@jit
 def euler_to_quaternion(roll, pitch, yaw):
     """Convert ZYX Euler angles [rad] to a unit quaternion (x, y, z, w)."""
     cr = math.cos(0.5 * roll)
@@ -50,12 +57,7 @@ def state_to_odometry(state):
     roll = state[3]
     pitch = state[4]
     yaw = state[5]
-    sr = math.sin(roll)
-    cr = math.cos(roll)
-    sp = math.sin(pitch)
-    cp = math.cos(pitch)
-    sy = math.sin(yaw)
-    cy = math.cos(yaw)
+    sr, cr, sp, cp, sy, cy = _trig(roll, pitch, yaw)
     qx, qy, qz, qw = euler_to_quaternion(roll, pitch, yaw)
     vx = state[6]
     vy = state[7]
@@ -78,12 +80,7 @@ def state_to_odometry(state):
 def odometry_to_state(fields):
     """Invert ``state_to_odometry``: return the 12-state as a tuple."""
     roll, pitch, yaw = quaternion_to_euler(fields[3], fields[4], fields[5], fields[6])
-    sr = math.sin(roll)
-    cr = math.cos(roll)
-    sp = math.sin(pitch)
-    cp = math.cos(pitch)
-    sy = math.sin(yaw)
-    cy = math.cos(yaw)
+    sr, cr, sp, cp, sy, cy = _trig(roll, pitch, yaw)
     vbx = fields[7]
     vby = fields[8]
     vbz = fields[9]

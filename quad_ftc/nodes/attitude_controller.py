@@ -8,13 +8,11 @@ estimate. (Its torques are the mixer of the rotor commands: no topic of their ow
 publish less per tick.)
 """
 
-from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.config import Field
 from quad_ftc.core.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.runner import make_attitude_controller
-from quad_ftc.core.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
-                                    FLIGHT_FIELDS, flight_from_parameters)
+from quad_ftc.core.scenario import CONTROLLER_FIELDS, controller_from_parameters, FLIGHT_FIELDS
 from quad_ftc.core.timing import period_ns, stamp_to_s
-from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.ros.common import QuadNode, run, stamp_ns
 from quad_ftc.ros.messages import (joint_state, law_internals, setpoint_from_messages,
                                    state_from_odometry)
@@ -58,15 +56,9 @@ class AttitudeControllerNode(QuadNode):
 
     def validate(self, values):
         """Build the law's configuration from the parameters."""
-        where = f'{self.node_name}:'
-        config = dict(values)
+        config = self.load_inputs(values, vehicle=True, flight=True)
         config['controller'] = controller_from_parameters(
-            {k: values[k] for k in CONTROLLER_FIELDS}, where)
-        config['flight'] = flight_from_parameters({k: values[k] for k in FLIGHT_FIELDS}, where)
-        try:
-            config['vehicle'] = load_vehicle(values['vehicle_file'] or None)
-        except ConfigError as exc:
-            raise ConfigError(f'{where} {exc}') from None
+            {k: values[k] for k in CONTROLLER_FIELDS}, f'{self.node_name}:')
         return config
 
     def apply_config(self, config):

@@ -9,9 +9,8 @@ goes out on every change and every simulated second.
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.config import Field
 from quad_ftc.core.faults import ROTOR_COUNT
-from quad_ftc.core.scenario import load_case
 from quad_ftc.core.timing import NS_PER_S, stamp_to_s
 from quad_ftc.graph.topics import ROTOR_NAMES
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
@@ -48,12 +47,7 @@ class FaultInjector(QuadNode):
 
     def validate(self, values):
         """Load the case's schedule; the runtime losses are range-checked by ROS."""
-        config = dict(values)
-        try:
-            config['case'] = load_case(values['case'])
-        except ConfigError as exc:
-            raise ConfigError(f'{self.node_name}: {exc}') from None
-        return config
+        return self.load_inputs(values, case=True)
 
     def apply_config(self, config):
         """Log a runtime injection (it applies from the next tick)."""

@@ -12,11 +12,10 @@ and ends the flight with an error if an input's publisher disappears.
 
 import time
 
-from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.config import Field
 from quad_ftc.core.runner import make_plant, tick_count
-from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
+from quad_ftc.core.scenario import FLIGHT_FIELDS
 from quad_ftc.core.timing import period_ns, stamp_to_s
-from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
 from quad_ftc.ros.messages import OdometryWriter
@@ -85,15 +84,7 @@ class PlantSim(QuadNode):
 
     def validate(self, values):
         """Load the case, the vehicle and the rates named by the parameters."""
-        where = f'{self.node_name}:'
-        config = dict(values)
-        config['flight'] = flight_from_parameters({k: values[k] for k in FLIGHT_FIELDS}, where)
-        try:
-            config['case'] = load_case(values['case'])
-            config['vehicle'] = load_vehicle(values['vehicle_file'] or None)
-        except ConfigError as exc:
-            raise ConfigError(f'{where} {exc}') from None
-        return config
+        return self.load_inputs(values, case=True, vehicle=True, flight=True)
 
     # Start-up and liveness -------------------------------------------------------------
     def _missing_peers(self):

@@ -7,11 +7,10 @@ altitude and passes the filtered roll reference.
 """
 
 from nav_msgs.msg import Odometry
-from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.config import Field
 from quad_ftc.core.runner import make_position_controller
-from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
+from quad_ftc.core.scenario import FLIGHT_FIELDS
 from quad_ftc.core.timing import period_ns, stamp_to_s
-from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run
 from quad_ftc.ros.messages import setpoint_messages, state_from_odometry
 from rclpy.serialization import deserialize_message
@@ -47,15 +46,7 @@ class PositionControllerNode(QuadNode):
 
     def validate(self, values):
         """Load the case, the vehicle and the loop rates and gains."""
-        where = f'{self.node_name}:'
-        config = dict(values)
-        config['flight'] = flight_from_parameters({k: values[k] for k in FLIGHT_FIELDS}, where)
-        try:
-            config['case'] = load_case(values['case'])
-            config['vehicle'] = load_vehicle(values['vehicle_file'] or None)
-        except ConfigError as exc:
-            raise ConfigError(f'{where} {exc}') from None
-        return config
+        return self.load_inputs(values, case=True, vehicle=True, flight=True)
 
     def apply_config(self, config):
         """Gains take effect at once; the loop keeps its integral."""

@@ -12,6 +12,8 @@ import sys
 
 from quad_ftc import __version__
 from quad_ftc.core.config import ConfigError
+from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
+from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import topic
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
@@ -127,6 +129,25 @@ class QuadNode(Node):
     def validate(self, values):
         """Build the node's configuration from ``values`` or raise ConfigError."""
         return values
+
+    def load_inputs(self, values, case=False, vehicle=False, flight=False):
+        """Copy ``values`` and load the case, vehicle and flight rates they name.
+
+        Errors name this node, so a bad file given to one node says which.
+        """
+        where = f'{self.node_name}:'
+        config = dict(values)
+        if flight:
+            config['flight'] = flight_from_parameters(
+                {k: values[k] for k in FLIGHT_FIELDS}, where)
+        try:
+            if case:
+                config['case'] = load_case(values['case'])
+            if vehicle:
+                config['vehicle'] = load_vehicle(values['vehicle_file'] or None)
+        except ConfigError as exc:
+            raise ConfigError(f'{where} {exc}') from None
+        return config
 
     def _on_set(self, params):
         try:
