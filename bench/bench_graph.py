@@ -52,18 +52,25 @@ def main():
         plan = FlightPlan(Path(case.source).resolve(), Path(controller.source).resolve(),
                           default_flight_file(), out)
         start = time.monotonic()
+        stats = {'latency': ''}
         if args.composed:
             from quad_ftc.ros.composed import fly_composed
-            wall_s = fly_composed(plan, domain_id=args.domain_id)
+            wall_s = fly_composed(plan, domain_id=args.domain_id, stats=stats)
         else:
             wall_s = fly(plan, domain_id=args.domain_id, on_start=sample_cpu)
         total_s = time.monotonic() - start
+        plant_log = (Path(str(out) + '.logs') / 'plant_sim.log')
+        if not args.composed and plant_log.exists():
+            done = [line for line in plant_log.read_text().splitlines() if 'tick wall' in line]
+            stats['latency'] = done[-1].split('; ', 1)[-1] if done else ''
     how = 'all nodes in one process' if args.composed else 'one process per node'
     print(f'{case.name} {controller.law}: {case.duration_s:g} s simulated, {ticks} ticks, '
           f'recorder on, {how}')
     print(f'flight: {wall_s:.2f} s wall (incl. start-up), {case.duration_s / wall_s:.2f}x real '
           f'time, {wall_s / ticks * 1e6:.0f} us per tick; with shutdown and bag close '
           f'{total_s:.2f} s')
+    if stats['latency']:
+        print(f'per step: {stats["latency"]}')
     if cpu:
         print('CPU per node: ' + ', '.join(f'{n} {s:.1f} s' for n, s in sorted(cpu.items())))
 

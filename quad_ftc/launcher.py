@@ -7,12 +7,13 @@ scores it. If any node fails, it stops the rest and says which.
 """
 
 from dataclasses import dataclass, field
+import fcntl
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 
 from quad_ftc.core.paths import config_dir
@@ -61,6 +62,28 @@ def executable(name):
     return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
 
 
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'quad_ftc_domains'
+
+
+def claim_domain_id(first=1, last=101):
+    """Take a ROS_DOMAIN_ID no other quad_ftc flight or test on this machine holds.
+
+    Returns (domain id, lock file): the id is ours while the file stays open. Two graphs in
+    one domain would hear each other's /quad/state.
+    """
+    DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
+    start = first + os.getpid() % (last - first + 1)
+    for offset in range(last - first + 1):
+        domain = first + (start - first + offset) % (last - first + 1)
+        lock = open(DOMAIN_LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return domain, lock
+        except OSError:
+            lock.close()
+    raise FlightError(f'every ROS_DOMAIN_ID in {first}..{last} is taken by a quad_ftc run')
+
+
 def ros_environment(domain_id=None, base=None):
     """Build every node's environment: LOCALHOST discovery unless the caller set a range."""
     env = dict(os.environ if base is None else base)
@@ -70,7 +93,8 @@ def ros_environment(domain_id=None, base=None):
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     elif 'ROS_DOMAIN_ID' not in env:
-        env['ROS_DOMAIN_ID'] = str(random.Random(os.getpid()).randint(1, 101))
+        raise FlightError('no ROS_DOMAIN_ID: give one (--domain-id) or claim one '
+                          '(claim_domain_id)')
     env.setdefault('PYTHONUNBUFFERED', '1')
     return env
 
@@ -189,6 +213,9 @@ class Graph:
 
 def fly(plan, domain_id=None, timeout_s=None, on_start=None):
     """Fly ``plan`` through the graph; return the wall time [s]. Raises FlightError."""
+    lock = None
+    if domain_id is None and 'ROS_DOMAIN_ID' not in os.environ:
+        domain_id, lock = claim_domain_id()
     env = ros_environment(domain_id)
     graph = Graph(plan, env, Path(str(plan.out) + '.logs'))
     start = time.monotonic()
@@ -222,6 +249,8 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None):
             graph.before_stop()
         graph.stop_all()
         signal.signal(signal.SIGTERM, previous)
+        if lock:
+            lock.close()
 
 
 def _raise_interrupt(signum, _frame):

@@ -1,7 +1,6 @@
 """Shared fixtures: offline flights of the four cases, run once per session."""
 
 import functools
-import os
 
 import pytest
 
@@ -9,6 +8,7 @@ from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.launcher import claim_domain_id
 
 
 @functools.lru_cache(maxsize=None)
@@ -28,13 +28,14 @@ def vehicle():
     return load_vehicle()
 
 
-_DOMAINS = iter(range(20 + os.getpid() % 30, 90))
-
-
 @pytest.fixture
 def domain_id(monkeypatch):
-    """Give the test a ROS_DOMAIN_ID of its own and LOCALHOST discovery (this process too)."""
-    domain = next(_DOMAINS)
+    """Give the test a ROS_DOMAIN_ID of its own and LOCALHOST discovery (this process too).
+
+    The id is locked for the test's duration, so concurrent test runs never share one.
+    """
+    domain, lock = claim_domain_id(20, 89)
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return domain
+    yield domain
+    lock.close()

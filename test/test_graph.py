@@ -9,6 +9,7 @@ import time
 from conftest import offline_flight
 import numpy as np
 import pytest
+from quad_ftc import __version__
 from quad_ftc.analysis.bag_log import read_flight
 from quad_ftc.bag import open_bag, validate_bag
 from quad_ftc.core.metrics import scorecard
@@ -17,6 +18,7 @@ from quad_ftc.core.scenario import load_case
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import RECORDED
 from quad_ftc.launcher import default_flight_file, FlightError, FlightPlan, fly
+import yaml
 
 pytestmark = pytest.mark.graph
 
@@ -188,3 +190,63 @@ def test_killing_a_controller_ends_the_flight_naming_it(tmp_path, domain_id):
     flight = read_flight(tmp_path / 'bag')   # the partial bag is readable and scores
     assert 0.1 < flight.log.t_s[-1] < 120.0
     validate_bag(tmp_path / 'bag')
+
+
+def test_free_running_flies_on_wall_time(tmp_path, domain_id):
+    case = tmp_path / 'hover.yaml'
+    case.write_text(HOVER_CASE.format(duration=2.0))
+    plan = _plan(tmp_path, case)
+    plan.lockstep, plan.real_time_factor = False, 2.0
+    wall_s = fly(plan, domain_id=domain_id, timeout_s=120)
+    flight = read_flight(tmp_path / 'bag')
+    # 2 simulated seconds at 2x wall: about 1 s of flying after a start-up of a few seconds.
+    assert 1.0 < wall_s < 30.0
+    assert len(flight.log) > 500 and np.all(np.isfinite(flight.log.state))
+    # Hovering with the controller in the loop (inputs taken as they come): no drift.
+    assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.01
+
+
+def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, domain_id):
+    from quad_ftc.launcher import Graph, ros_environment
+    from quad_ftc.node_list import NODES
+    case = tmp_path / 'hover.yaml'
+    case.write_text(HOVER_CASE.format(duration=6.0))
+    plan = _plan(tmp_path, case)
+    plan.extra = {'plant_sim': ['-p', 'input_timeout_s:=1.0']}
+    graph = Graph(plan, ros_environment(domain_id), tmp_path / 'logs')
+    try:
+        graph.start(list(reversed(list(NODES))))   # the plant first: it waits for the rest
+        time.sleep(2.0)
+        graph.processes['position_controller'].kill()
+        graph.processes['position_controller'].wait()
+        graph.start(['position_controller'])        # a fresh one picks the flight up
+        deadline = time.monotonic() + 90.0
+        while graph.processes['plant_sim'].poll() is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert graph.processes['plant_sim'].returncode == 0, graph.log_tail('plant_sim')
+    finally:
+        graph.stop_all()
+    log = (tmp_path / 'logs' / 'plant_sim.log').read_text()
+    assert 'waiting for:' in log and 'flight complete: 3000 ticks' in log
+    flight = read_flight(tmp_path / 'bag')
+    assert len(flight.log) == 3000
+    assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.05
+
+
+def test_the_bag_carries_its_provenance(tmp_path, domain_id):
+    case = tmp_path / 'hover.yaml'
+    case.write_text(HOVER_CASE.format(duration=0.5))
+    fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=120)
+    with open_bag(tmp_path / 'bag') as bag:
+        custom = bag.custom_data
+    assert custom['quad_ftc/case_yaml'] == case.read_text()
+    assert custom['quad_ftc/case_file'] == str(case)
+    assert custom['quad_ftc/package_version'] == __version__
+    assert len(custom['quad_ftc/git_revision']) >= 7
+    for node in ('plant_sim', 'fault_injector', 'position_controller', 'attitude_controller',
+                 'recorder'):
+        params = yaml.safe_load(custom[f'quad_ftc/parameters/{node}'])
+        assert params['node'] == f'/{node}'
+        assert params['parameters']['use_sim_time'] is (node != 'plant_sim')
+    attitude = yaml.safe_load(custom['quad_ftc/parameters/attitude_controller'])['parameters']
+    assert attitude['reaching_gain_beta'] == [50.0, 50.0, 50.0]

@@ -70,6 +70,7 @@ class PlantSim(QuadNode):
         self.last_progress_wall = time.monotonic()
         self.last_step_wall = time.monotonic()
         self.last_warning_wall = 0.0
+        self.tick_wall_s = []        # wall time of each lockstep tick, for the benchmark
         self.clock_pub = self.publisher_for('/clock')
         self.state_pub = self.publisher_for('/quad/state')
         self.odometry = OdometryWriter()
@@ -138,6 +139,18 @@ class PlantSim(QuadNode):
         self.last_progress_wall = now
         self._publish_tick()
 
+    def latency_summary(self):
+        """Wall time per lockstep tick (publish of tick k to publish of tick k+1)."""
+        if not self.tick_wall_s:
+            return 'no ticks'
+        ticks = sorted(self.tick_wall_s[1:] or self.tick_wall_s)
+
+        def pct(q):
+            return ticks[min(len(ticks) - 1, int(q * len(ticks)))] * 1e6
+
+        return (f'tick wall time median {pct(0.5):.0f} us, p90 {pct(0.9):.0f} us, '
+                f'p99 {pct(0.99):.0f} us, max {ticks[-1] * 1e6:.0f} us')
+
     def _waiting_for(self):
         t_ns = self.k * self.period_ns
         missing = []
@@ -187,10 +200,12 @@ class PlantSim(QuadNode):
         self.plant.step(forces, effectiveness, self.substeps)
         self.forces = None
         self.k += 1
-        self.last_progress_wall = self.last_step_wall = time.monotonic()
+        now = time.monotonic()
+        self.tick_wall_s.append(now - self.last_step_wall)
+        self.last_progress_wall = self.last_step_wall = now
         if self.k >= self.n_ticks:
-            self.get_logger().info(f'flight complete: {self.k} ticks')
             self.done = True
+            self.get_logger().info(f'flight complete: {self.k} ticks; {self.latency_summary()}')
             return
         self._publish_tick()
 

@@ -10,19 +10,26 @@ import signal
 import time
 
 from quad_ftc.core.paths import config_dir
+from quad_ftc.launcher import claim_domain_id
 from quad_ftc.node_list import NODES
 from quad_ftc.ros.common import node_class
 import rclpy
 from rclpy.experimental import EventsExecutor
 
 
-def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None):
-    """Fly ``plan`` with every node in this process; return the wall time [s]."""
+def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, stats=None):
+    """Fly ``plan`` with every node in this process; return the wall time [s].
+
+    ``stats``, a dict, receives plant_sim's per-tick wall-time summary under 'latency'.
+    """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if not os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
         os.environ['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(config_dir() / 'fastdds_localhost.xml')
     if discovery_range:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range
+    lock = None
+    if domain_id is None and 'ROS_DOMAIN_ID' not in os.environ:
+        domain_id, lock = claim_domain_id()
     if domain_id is not None:
         os.environ['ROS_DOMAIN_ID'] = str(domain_id)
     context = rclpy.Context()
@@ -47,6 +54,8 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None):
             raise KeyboardInterrupt
         if plant.exit_code:
             raise RuntimeError('plant_sim ended the flight with an error (see its log)')
+        if stats is not None:
+            stats['latency'] = plant.latency_summary()
         return time.monotonic() - start
     finally:
         spin = (lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))
@@ -58,3 +67,5 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None):
         rclpy.try_shutdown(context=context)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if lock:
+            lock.close()
