@@ -119,40 +119,56 @@ def test_two_graph_flights_give_identical_decoded_bags(tmp_path, domain_id):
     assert decoded[0] == decoded[1]
 
 
-def _set_parameter(node_name, name, value, timeout_s=10.0):
-    """Set one double parameter of a running node from this process, like ros2 param set."""
-    import rclpy
-    from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-    rclpy.init()
-    try:
-        node = rclpy.create_node('test_param_client')
-        client = node.create_client(SetParameters, f'/{node_name}/set_parameters')
-        assert client.wait_for_service(timeout_sec=timeout_s)
+class ParameterClient:
+    """Sets parameters of a running node from this process, like ``ros2 param set``."""
+
+    def __init__(self, node_name, timeout_s=30.0):
+        import rclpy
+        from rcl_interfaces.srv import SetParameters
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('test_param_client', context=self.context)
+        self.client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
+        assert self.client.wait_for_service(timeout_sec=timeout_s), 'no parameter service'
+
+    def set_double(self, name, value, timeout_s=10.0):
+        import rclpy
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import SetParameters
         request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
             type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
-        future = client.call_async(request)
-        rclpy.spin_until_future_complete(node, future, timeout_sec=timeout_s)
+        future = self.client.call_async(request)
+        executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
+        executor.add_node(self.node)
+        executor.spin_until_future_complete(future, timeout_sec=timeout_s)
+        executor.remove_node(self.node)
         return future.result().results[0]
-    finally:
-        rclpy.try_shutdown()
+
+    def close(self):
+        import rclpy
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
 
 def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path, domain_id):
     case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=8.0))
+    case.write_text(HOVER_CASE.format(duration=20.0))
     results = {}
 
     def inject(graph):
         def worker():
-            time.sleep(2.0)   # the flight is under way
-            results['bad'] = _set_parameter('fault_injector', 'rotor_2_loss', 1.5)
-            results['good'] = _set_parameter('fault_injector', 'rotor_2_loss', 0.3)
+            client = ParameterClient('fault_injector')   # discovery first, then act
+            try:
+                time.sleep(1.0)   # the flight is under way (it lasts about 10 s of wall time)
+                results['bad'] = client.set_double('rotor_2_loss', 1.5)
+                results['good'] = client.set_double('rotor_2_loss', 0.3)
+            finally:
+                client.close()
         thread = threading.Thread(target=worker, daemon=True)
         thread.start()
         results['thread'] = thread
 
-    fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=120, on_start=inject)
+    fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=180, on_start=inject)
     results['thread'].join(timeout=30)
     assert not results['bad'].successful
     assert 'rotor_2_loss' in results['bad'].reason or 'range' in results['bad'].reason
@@ -163,7 +179,7 @@ def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path
     assert len(changes) == 1, 'one switch from healthy to the injected loss'
     k = changes[0] + 1
     assert np.all(eff[:k] == 1.0) and np.all(eff[k:] == pytest.approx(0.7))
-    assert 0.0 < flight.log.t_s[k] < 7.9   # injected while flying, not before
+    assert 0.0 < flight.log.t_s[k] < 19.9   # injected while flying, not before
     # The plant felt it from that tick on: rotor 2 (right) lost thrust, roll went positive.
     roll = flight.log.state[:, 3]
     assert np.max(np.abs(roll[:k])) < 1e-9 and np.max(roll[k:]) > 1e-3
