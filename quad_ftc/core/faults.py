@@ -39,11 +39,6 @@ class RotorFault:
             return self.loss * (t_s - self.onset_s) / self.ramp_s
         return self.loss
 
-    def as_dict(self):
-        """Plain dict in the case-file form."""
-        return {'rotor': self.rotor, 'loss': self.loss, 'onset_s': self.onset_s,
-                'ramp_s': self.ramp_s, 'end_s': self.end_s}
-
 
 def fault_from_mapping(data, where):
     """Validate one fault entry of a case file."""
@@ -70,7 +65,3 @@ class FaultSchedule:
     def onsets_s(self):
         """Onset times of the faults, in order."""
         return [f.onset_s for f in self.faults]
-
-    def with_fault(self, fault):
-        """Return a new schedule with ``fault`` added (runtime injection)."""
-        return FaultSchedule(self.faults + (fault,))

@@ -24,8 +24,6 @@ Definitions (all stated once here and in the README):
   a law without a network.
 """
 
-import math
-
 import numpy as np
 
 from quad_ftc.core.dynamics import mix, ROLL, X, Z
@@ -152,13 +150,6 @@ def scorecard(log, vehicle, case_name, controller_name, wall_time_s=None, has_ne
                      'altitude_band_m': ALTITUDE_BAND_M, 'fault_window_s': FAULT_WINDOW_S}
     card['finite'] = bool(np.all(np.isfinite(log.state)))
     return card
-
-
-def is_close(a, b, rel=1e-9):
-    """Scorecard values equal within ``rel`` (None equals None)."""
-    if a is None or b is None:
-        return a is b
-    return math.isclose(a, b, rel_tol=rel, abs_tol=1e-12)
 
 
 # Rows of the text scorecard: (key, label, format).

@@ -215,14 +215,6 @@ class FlightConfig:
         """Attitude steps per position step."""
         return round(self.attitude_rate_hz / self.position_rate_hz)
 
-    def as_parameters(self):
-        """Return the ROS parameter form."""
-        g = self.position_gains
-        return {'physics_rate_hz': self.physics_rate_hz,
-                'attitude_rate_hz': self.attitude_rate_hz,
-                'position_rate_hz': self.position_rate_hz,
-                'position_kp': list(g.kp), 'position_kd': list(g.kd), 'position_ki': list(g.ki)}
-
 
 def _integer_ratio(high, low):
     ratio = high / low

@@ -16,11 +16,6 @@ def period_ns(rate_hz):
     return round(period)
 
 
-def tick_stamp_ns(k, tick_period_ns):
-    """Stamp of tick ``k`` [ns]."""
-    return k * tick_period_ns
-
-
 def stamp_to_s(stamp_ns):
     """Seconds from a nanosecond stamp (the only conversion used anywhere)."""
     return stamp_ns / NS_PER_S

@@ -45,10 +45,6 @@ class VehicleParams:
         """Return this vehicle with Ix, Iy, Iz times ``scale`` (case 2's mismatch)."""
         return replace(self, inertia_kg_m2=tuple(scale * i for i in self.inertia_kg_m2))
 
-    def as_dict(self):
-        """Plain dict (lists for tuples), for provenance and ROS parameters."""
-        return {k: list(v) if isinstance(v, tuple) else v for k, v in self.__dict__.items()}
-
 
 def vehicle_from_mapping(data, where):
     """Build VehicleParams from a mapping; errors name ``where``."""
