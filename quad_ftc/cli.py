@@ -11,7 +11,7 @@ import sys
 
 from quad_ftc import __version__
 from quad_ftc.core.config import ConfigError
-from quad_ftc.core.metrics import format_scorecards, scorecard
+from quad_ftc.core.metrics import format_comparison, format_scorecards, scorecard
 from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
@@ -99,6 +99,53 @@ def _fly(args):
     return 0 if all(c['finite'] for c in cards) else 1
 
 
+def _bag_card(path):
+    """Score one bag from its topics (with the vehicle its provenance names)."""
+    import yaml
+    from quad_ftc.analysis.bag_log import read_flight
+    from quad_ftc.bag import BagError
+    try:
+        flight = read_flight(path)
+    except BagError as exc:
+        raise UserError(str(exc)) from None
+    vehicle_file = None
+    plant = flight.custom_data.get('quad_ftc/parameters/plant_sim')
+    if plant:
+        vehicle_file = (yaml.safe_load(plant).get('parameters') or {}).get('vehicle_file') or None
+    card = scorecard(flight.log, load_vehicle(vehicle_file), flight.case_name,
+                     flight.controller_name, None, has_network=flight.has_network)
+    card['bag'] = str(path)
+    return card
+
+
+def _score(args):
+    cards = [_bag_card(path) for path in args.bags]
+    _print_cards(cards, args.json)
+    return 0
+
+
+def _compare(args):
+    cards = [_bag_card(args.bag_a), _bag_card(args.bag_b)]
+    if args.json:
+        print(json.dumps({'a': cards[0], 'b': cards[1], 'b_minus_a': {
+            k: cards[1][k] - cards[0][k] for k in cards[0]
+            if isinstance(cards[0][k], float) and isinstance(cards[1].get(k), float)}},
+            indent=2))
+    else:
+        print(format_comparison(*cards))
+    return 0
+
+
+def _bag_repair(args):
+    from quad_ftc.bag import BagError, repair_bag
+    try:
+        recovered = repair_bag(args.bag, args.out)
+    except BagError as exc:
+        raise UserError(str(exc)) from None
+    print(f'{args.out or args.bag}: recovered {recovered} messages into a valid bag')
+    return 0
+
+
 def build_parser():
     """Build the argument parser (sub-commands)."""
     parser = argparse.ArgumentParser(
@@ -136,6 +183,27 @@ def build_parser():
     fly.add_argument('--real-time-factor', type=float, default=1.0,
                      help='with --free-running: simulated seconds per wall second')
     fly.set_defaults(run=_fly)
+
+    score = commands.add_parser('score', help='score recorded flights from their topics alone')
+    score.add_argument('bags', nargs='+', metavar='BAG', help='bag directories')
+    score.add_argument('--json', action='store_true',
+                       help='print the scorecard(s) as JSON (a list if several bags)')
+    score.set_defaults(run=_score)
+
+    compare = commands.add_parser('compare', help="two bags' scorecards side by side, "
+                                                  'with differences')
+    compare.add_argument('bag_a', metavar='BAG_A')
+    compare.add_argument('bag_b', metavar='BAG_B')
+    compare.add_argument('--json', action='store_true')
+    compare.set_defaults(run=_compare)
+
+    bag = commands.add_parser('bag', help='bag tools')
+    bag_commands = bag.add_subparsers(dest='bag_command', required=True)
+    repair = bag_commands.add_parser('repair', help='rewrite a truncated bag into a valid one '
+                                                    'with every complete chunk')
+    repair.add_argument('bag', metavar='BAG')
+    repair.add_argument('--out', help='write the repaired bag here (default: in place)')
+    repair.set_defaults(run=_bag_repair)
     return parser
 
 

@@ -196,3 +196,15 @@ def format_scorecards(cards):
             lines.append(label.ljust(label_width) + '  ' + '  '.join(
                 ('n/a' if v is None else f'{v:.4f}').rjust(w) for v, w in zip(values, widths)))
     return '\n'.join(lines)
+
+
+def format_comparison(card_a, card_b):
+    """Two scorecards side by side with B - A for every numeric row."""
+    table = format_scorecards([card_a, card_b]).splitlines()
+    out = [table[0] + '   B - A'.rjust(14)]
+    for line, (key, _, fmt) in zip(table[1:], SCORECARD_ROWS):
+        a, b = card_a.get(key), card_b.get(key)
+        diff = '' if a is None or b is None else fmt.format(b - a)
+        out.append(line + diff.rjust(14))
+    out.extend(table[1 + len(SCORECARD_ROWS):])
+    return '\n'.join(out)

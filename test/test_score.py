@@ -1,0 +1,134 @@
+"""Scoring recorded bags: score, compare, bag repair, and every kind of bad bag."""
+
+import json
+import os
+from pathlib import Path
+import shutil
+
+import pytest
+from quad_ftc.bag import BagWriter, TopicSpec
+from quad_ftc.cli import main
+from quad_ftc.core.metrics import scorecard
+from quad_ftc.core.paths import config_dir
+from quad_ftc.core.runner import run_case
+from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
+from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.launcher import claim_domain_id, default_flight_file, FlightPlan
+from quad_ftc.ros.composed import fly_composed
+import yaml
+
+CASE = {'name': 'short', 'duration_s': 3.0,
+        'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
+                      'roll_steps_deg': [[0.0, 0.0], [0.5, 5.0]]},
+        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
+        'faults': [{'rotor': 2, 'loss': 0.4, 'onset_s': 1.0}]}
+
+
+@pytest.fixture(scope='module')
+def flights(tmp_path_factory):
+    """Two recorded flights of one short case (MASMC, NASMC), flown in one process."""
+    tmp = tmp_path_factory.mktemp('flights')
+    case_file = tmp / 'short.yaml'
+    case_file.write_text(yaml.safe_dump(CASE))
+    domain, lock = claim_domain_id(20, 89)
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    bags = {}
+    try:
+        for law in ('masmc', 'nasmc'):
+            plan = FlightPlan(case_file, config_dir() / f'{law}.yaml', default_flight_file(),
+                              tmp / law)
+            fly_composed(plan, domain_id=domain, timeout_s=120, discovery_range='OFF')
+            bags[law] = tmp / law
+    finally:
+        lock.close()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return bags
+
+
+def _offline_card(law):
+    vehicle = load_vehicle()
+    log, _ = run_case(case_from_mapping(CASE, 'short.yaml'), load_controller(law),
+                      load_flight(), vehicle)
+    return scorecard(log, vehicle, 'short', law, None, has_network=law == 'masmc')
+
+
+def test_score_of_a_bag_is_the_flights_scorecard(flights, capsys):
+    assert main(['score', str(flights['masmc']), '--json']) == 0
+    card = json.loads(capsys.readouterr().out)
+    offline = _offline_card('masmc')
+    for key, value in offline.items():
+        assert card[key] == value, key
+    assert card['case'] == 'short' and card['controller'] == 'masmc'
+
+
+def test_several_bags_give_one_table_and_compare_shows_differences(flights, capsys):
+    assert main(['score', str(flights['nasmc']), str(flights['masmc'])]) == 0
+    table = capsys.readouterr().out
+    assert 'short nasmc' in table and 'short masmc' in table
+    assert main(['compare', str(flights['nasmc']), str(flights['masmc']), '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    a, b = _offline_card('nasmc'), _offline_card('masmc')
+    key = 'roll_rmse_post_fault_deg'
+    assert out['b_minus_a'][key] == pytest.approx(b[key] - a[key], rel=1e-12)
+    assert out['b_minus_a'][key] < 0.0   # MASMC does better
+    assert main(['compare', str(flights['nasmc']), str(flights['masmc'])]) == 0
+    assert 'B - A' in capsys.readouterr().out
+
+
+def _one_line_error(capsys, argv, *words):
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    err = captured.err.strip()
+    assert len(err.splitlines()) == 1 and 'Traceback' not in captured.err, err
+    for word in words:
+        assert word in err, err
+    return err
+
+
+def test_bad_bags_get_one_clear_line(flights, tmp_path, capsys):
+    _one_line_error(capsys, ['score', str(tmp_path / 'nope')], 'bag not found')
+    (tmp_path / 'empty').mkdir()
+    _one_line_error(capsys, ['score', str(tmp_path / 'empty')], 'not a bag')
+    # Truncated: a recorder killed before close leaves no metadata.yaml and no summary.
+    cut = tmp_path / 'cut'
+    shutil.copytree(flights['masmc'], cut)
+    (cut / 'metadata.yaml').unlink()
+    mcap = next(cut.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) * 2 // 3])
+    _one_line_error(capsys, ['score', str(cut)], 'truncated', 'bag repair')
+    # A flipped byte inside a chunk: the chunk CRC catches it.
+    bad = tmp_path / 'bad'
+    shutil.copytree(flights['masmc'], bad)
+    mcap = next(bad.glob('*.mcap'))
+    data = bytearray(mcap.read_bytes())
+    data[len(data) // 3] ^= 0xFF
+    mcap.write_bytes(bytes(data))
+    _one_line_error(capsys, ['score', str(bad)], 'CRC')
+    # A bag of other topics.
+    other = tmp_path / 'other'
+    with BagWriter(other, [TopicSpec('/chatter', 'std_msgs/msg/String')]):
+        pass
+    _one_line_error(capsys, ['score', str(other)], 'missing topic', '/quad/state')
+
+
+def test_bag_repair_recovers_every_complete_chunk_and_the_bag_scores(
+        flights, tmp_path, capsys):
+    cut = tmp_path / 'cut'
+    shutil.copytree(flights['nasmc'], cut)
+    (cut / 'metadata.yaml').unlink()
+    mcap = next(cut.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) * 2 // 3])
+    assert main(['bag', 'repair', str(cut), '--out', str(tmp_path / 'fixed')]) == 0
+    out = capsys.readouterr().out
+    recovered = int(out.split('recovered ')[1].split()[0])
+    assert 0 < recovered < 7000   # 1500 ticks x 4 topics + the rest, minus the lost chunk
+    assert main(['score', str(tmp_path / 'fixed'), '--json']) == 0
+    card = json.loads(capsys.readouterr().out)
+    assert 0.0 < card['sim_time_s'] < 3.0
+    assert Path(tmp_path / 'fixed' / 'metadata.yaml').is_file()
