@@ -50,53 +50,80 @@ def _print_cards(cards, as_json):
         print(format_scorecards(cards))
 
 
-def _fly(args):
+def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label):
+    """Fly one plan through the graph, validate and score its bag."""
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.bag import BagError, validate_bag
-    from quad_ftc.launcher import default_flight_file, default_out, fly, FlightError, FlightPlan
-    case, controllers, _, vehicle = _resolve(args)
+    from quad_ftc.launcher import fly, FlightError, FlightPlan
+    if out.exists():
+        raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),
+                      Path(flight_file).resolve(), out.resolve(),
+                      Path(vehicle_file).resolve() if vehicle_file else None,
+                      lockstep=not args.free_running, real_time_factor=args.real_time_factor)
+    how = 'one process' if args.composed else 'one process per node'
+    print(f'flying {label} through the node graph ({how}, ROS_DOMAIN_ID '
+          f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
+    try:
+        if args.composed:
+            from quad_ftc.ros.composed import fly_composed
+            wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+        else:
+            wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+    except (FlightError, RuntimeError, TimeoutError) as exc:
+        raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
+    try:
+        summary = validate_bag(out)
+        flight = read_flight(out)
+    except BagError as exc:
+        raise UserError(f'the bag is not valid: {exc}') from None
+    card = scorecard(flight.log, load_vehicle(vehicle_file), flight.case_name,
+                     flight.controller_name, wall_s, has_network=flight.has_network)
+    card['bag'] = str(out)
+    card['bag_messages'] = summary['messages']
+    print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
+          file=sys.stderr)
+    return card
+
+
+def _fly(args):
+    from quad_ftc.launcher import default_flight_file, default_out
+    case, controllers, _, _ = _resolve(args)
     if args.out and len(controllers) > 1:
         raise UserError('--out names one bag: give one --controller with it')
-    cards = []
-    for controller in controllers:
-        out = Path(args.out) if args.out else default_out(case.name, controller.law)
-        if out.exists():
-            raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
-        out.parent.mkdir(parents=True, exist_ok=True)
-        plan = FlightPlan(Path(case.source).resolve(), Path(controller.source).resolve(),
-                          Path(args.flight).resolve() if args.flight else default_flight_file(),
-                          out.resolve(), Path(args.vehicle).resolve() if args.vehicle else None,
-                          lockstep=not args.free_running,
-                          real_time_factor=args.real_time_factor)
-        how = 'one process' if args.composed else 'one process per node'
-        print(f'flying {case.name} with {controller.law} through the node graph ({how}, '
-              f'ROS_DOMAIN_ID {args.domain_id if args.domain_id is not None else "auto"}) ...',
-              file=sys.stderr)
-        try:
-            if args.composed:
-                from quad_ftc.ros.composed import fly_composed
-                wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout)
-            else:
-                wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
-        except (FlightError, RuntimeError, TimeoutError) as exc:
-            raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
-        try:
-            summary = validate_bag(out)
-            flight = read_flight(out)
-        except BagError as exc:
-            raise UserError(f'the bag is not valid: {exc}') from None
-        card = scorecard(flight.log, vehicle, case.name, controller.law, wall_s,
-                         has_network=controller.law == 'masmc')
-        card['bag'] = str(out)
-        card['bag_messages'] = summary['messages']
-        cards.append(card)
-        print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
-              file=sys.stderr)
+    cards = [_fly_one(args, case.source, controller.source,
+                      args.flight or default_flight_file(), args.vehicle,
+                      Path(args.out) if args.out else default_out(case.name, controller.law),
+                      f'{case.name} with {controller.law}')
+             for controller in controllers]
     _print_cards(cards, args.json)
     if not args.json:
         for card in cards:
             print(f'{card["controller"]} bag: {card["bag"]}')
     return 0 if all(c['finite'] for c in cards) else 1
+
+
+def _rerun(args):
+    import tempfile
+    from quad_ftc.analysis.provenance import scenario_files
+    from quad_ftc.bag import BagError, open_bag
+    from quad_ftc.launcher import default_out
+    try:
+        with open_bag(args.bag) as bag:
+            custom = dict(bag.custom_data)
+        with tempfile.TemporaryDirectory() as tmp:
+            case_file, flight_file, recorded, vehicle = scenario_files(custom, args.bag, tmp)
+            controller = load_controller(args.controller) if args.controller else \
+                load_controller(recorded)
+            case = load_case(case_file)
+            out = Path(args.out) if args.out else default_out(case.name, controller.law)
+            card = _fly_one(args, case_file, controller.source, flight_file, vehicle,
+                            out, f'{case.name} (from {args.bag}) with {controller.law}')
+    except BagError as exc:
+        raise UserError(str(exc)) from None
+    _print_cards([card], args.json)
+    return 0 if card['finite'] else 1
 
 
 def _bag_card(path):
@@ -170,19 +197,18 @@ def build_parser():
                                           'it to an MCAP bag and print its scorecard')
     _case_options(fly)
     fly.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
-    fly.add_argument('--domain-id', type=int, choices=range(0, 102), metavar='0..101',
-                     help='ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID or a free '
-                          'pick)')
-    fly.add_argument('--timeout', type=float, default=None,
-                     help='give up after this many wall seconds')
-    fly.add_argument('--composed', action='store_true',
-                     help='every node in this one process (like a component container): '
-                          'same nodes and topics, about 3x faster')
-    fly.add_argument('--free-running', action='store_true',
-                     help='no lockstep: the plant runs on a wall timer (live use)')
-    fly.add_argument('--real-time-factor', type=float, default=1.0,
-                     help='with --free-running: simulated seconds per wall second')
+    _graph_options(fly)
     fly.set_defaults(run=_fly)
+
+    rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
+                                              'fault, same reference) with another controller')
+    rerun.add_argument('bag', metavar='BAG')
+    rerun.add_argument('--controller', help='nasmc, masmc or a parameter file (default: the '
+                                            'recorded controller and gains)')
+    rerun.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
+    rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
+    _graph_options(rerun)
+    rerun.set_defaults(run=_rerun)
 
     score = commands.add_parser('score', help='score recorded flights from their topics alone')
     score.add_argument('bags', nargs='+', metavar='BAG', help='bag directories')
@@ -205,6 +231,21 @@ def build_parser():
     repair.add_argument('--out', help='write the repaired bag here (default: in place)')
     repair.set_defaults(run=_bag_repair)
     return parser
+
+
+def _graph_options(sub):
+    sub.add_argument('--domain-id', type=int, choices=range(0, 102), metavar='0..101',
+                     help='ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID or a free '
+                          'pick)')
+    sub.add_argument('--timeout', type=float, default=None,
+                     help='give up after this many wall seconds')
+    sub.add_argument('--composed', action='store_true',
+                     help='every node in this one process (like a component container): '
+                          'same nodes and topics, about 3x faster')
+    sub.add_argument('--free-running', action='store_true',
+                     help='no lockstep: the plant runs on a wall timer (live use)')
+    sub.add_argument('--real-time-factor', type=float, default=1.0,
+                     help='with --free-running: simulated seconds per wall second')
 
 
 def _case_options(sub):

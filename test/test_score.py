@@ -132,3 +132,26 @@ def test_bag_repair_recovers_every_complete_chunk_and_the_bag_scores(
     card = json.loads(capsys.readouterr().out)
     assert 0.0 < card['sim_time_s'] < 3.0
     assert Path(tmp_path / 'fixed' / 'metadata.yaml').is_file()
+
+
+def test_rerun_reproduces_the_recorded_flight_and_swaps_the_controller(
+        flights, tmp_path, domain_id, capfd):
+    # capfd, not capsys: rclpy's EventsExecutor enables faulthandler on the real stderr.
+    assert main(['score', str(flights['masmc']), '--json']) == 0
+    original = json.loads(capfd.readouterr().out)
+    # The recorded controller and gains: the same flight again, to the bit.
+    assert main(['rerun', str(flights['masmc']), '--composed', '--json',
+                 '--out', str(tmp_path / 'again')]) == 0
+    again = json.loads(capfd.readouterr().out)
+    for key, value in original.items():
+        if key not in ('bag', 'wall_time_s'):
+            assert again[key] == value, key
+    # Counterfactual: the same fault and reference, flown by NASMC.
+    assert main(['rerun', str(flights['masmc']), '--controller', 'nasmc', '--composed',
+                 '--json', '--out', str(tmp_path / 'nasmc')]) == 0
+    swapped = json.loads(capfd.readouterr().out)
+    offline = _offline_card('nasmc')
+    assert swapped['controller'] == 'nasmc'
+    for key, value in offline.items():
+        if key != 'wall_time_s':
+            assert swapped[key] == value, key
