@@ -150,36 +150,42 @@ class ParameterClient:
         rclpy.try_shutdown(context=self.context)
 
 
+def _wait_for_log(path, text, timeout_s=60.0):
+    deadline = time.monotonic() + timeout_s
+    while text not in path.read_text():
+        assert time.monotonic() < deadline, f'{path.name} never said {text!r}'
+        time.sleep(0.05)
+
+
 def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path, domain_id):
+    from quad_ftc.launcher import Graph, ros_environment
     case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=20.0))
-    results = {}
-
-    def inject(graph):
-        def worker():
-            client = ParameterClient('fault_injector')   # discovery first, then act
-            try:
-                time.sleep(1.0)   # the flight is under way (it lasts about 10 s of wall time)
-                results['bad'] = client.set_double('rotor_2_loss', 1.5)
-                results['good'] = client.set_double('rotor_2_loss', 0.3)
-            finally:
-                client.close()
-        thread = threading.Thread(target=worker, daemon=True)
-        thread.start()
-        results['thread'] = thread
-
-    fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=180, on_start=inject)
-    results['thread'].join(timeout=30)
-    assert not results['bad'].successful
-    assert 'rotor_2_loss' in results['bad'].reason or 'range' in results['bad'].reason
-    assert results['good'].successful
+    case.write_text(HOVER_CASE.format(duration=120.0))   # longer than the test: no race
+    graph = Graph(_plan(tmp_path, case), ros_environment(domain_id), tmp_path / 'logs')
+    try:
+        graph.start()
+        client = ParameterClient('fault_injector')
+        try:
+            _wait_for_log(tmp_path / 'logs' / 'plant_sim.log', 'starting the flight')
+            time.sleep(0.5)   # the flight is under way
+            bad = client.set_double('rotor_2_loss', 1.5)
+            good = client.set_double('rotor_2_loss', 0.3)
+        finally:
+            client.close()
+        time.sleep(1.0)   # let the fault act for a while
+        assert graph.processes['plant_sim'].poll() is None, 'still flying when injected'
+    finally:
+        graph.stop_all()   # SIGINT: the recorder drains and closes the bag
+    assert not bad.successful
+    assert 'rotor_2_loss' in bad.reason or 'range' in bad.reason
+    assert good.successful
     flight = read_flight(tmp_path / 'bag')
     eff = flight.log.effectiveness[:, 1]
     changes = np.nonzero(np.diff(eff))[0]
     assert len(changes) == 1, 'one switch from healthy to the injected loss'
     k = changes[0] + 1
     assert np.all(eff[:k] == 1.0) and np.all(eff[k:] == pytest.approx(0.7))
-    assert 0.0 < flight.log.t_s[k] < 19.9   # injected while flying, not before
+    assert 0.0 < flight.log.t_s[k] < flight.log.t_s[-1]   # injected while flying
     # The plant felt it from that tick on: rotor 2 (right) lost thrust, roll went positive.
     roll = flight.log.state[:, 3]
     assert np.max(np.abs(roll[:k])) < 1e-9 and np.max(roll[k:]) > 1e-3
@@ -195,7 +201,8 @@ def test_killing_a_controller_ends_the_flight_naming_it(tmp_path, domain_id):
 
     def kill_later(graph):
         def worker():
-            time.sleep(4.0)
+            _wait_for_log(graph.log_dir / 'plant_sim.log', 'starting the flight')
+            time.sleep(2.0)
             os.kill(graph.processes['attitude_controller'].pid, signal.SIGKILL)
         threading.Thread(target=worker, daemon=True).start()
 
