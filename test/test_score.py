@@ -89,17 +89,24 @@ def _one_line_error(capsys, argv, *words):
     return err
 
 
+def _truncated_copy(bag, dst):
+    """Copy ``bag`` as a recorder killed before close leaves it: no metadata.yaml, no summary.
+
+    The last third of the MCAP file is cut off, so the final chunks are lost.
+    """
+    shutil.copytree(bag, dst)
+    (dst / 'metadata.yaml').unlink()
+    mcap = next(dst.glob('*.mcap'))
+    data = mcap.read_bytes()
+    mcap.write_bytes(data[:len(data) * 2 // 3])
+    return dst
+
+
 def test_bad_bags_get_one_clear_line(flights, tmp_path, capsys):
     _one_line_error(capsys, ['score', str(tmp_path / 'nope')], 'bag not found')
     (tmp_path / 'empty').mkdir()
     _one_line_error(capsys, ['score', str(tmp_path / 'empty')], 'not a bag')
-    # Truncated: a recorder killed before close leaves no metadata.yaml and no summary.
-    cut = tmp_path / 'cut'
-    shutil.copytree(flights['masmc'], cut)
-    (cut / 'metadata.yaml').unlink()
-    mcap = next(cut.glob('*.mcap'))
-    data = mcap.read_bytes()
-    mcap.write_bytes(data[:len(data) * 2 // 3])
+    cut = _truncated_copy(flights['masmc'], tmp_path / 'cut')
     _one_line_error(capsys, ['score', str(cut)], 'truncated', 'bag repair')
     # A flipped byte inside a chunk: the chunk CRC catches it.
     bad = tmp_path / 'bad'
@@ -118,12 +125,7 @@ def test_bad_bags_get_one_clear_line(flights, tmp_path, capsys):
 
 def test_bag_repair_recovers_every_complete_chunk_and_the_bag_scores(
         flights, tmp_path, capsys):
-    cut = tmp_path / 'cut'
-    shutil.copytree(flights['nasmc'], cut)
-    (cut / 'metadata.yaml').unlink()
-    mcap = next(cut.glob('*.mcap'))
-    data = mcap.read_bytes()
-    mcap.write_bytes(data[:len(data) * 2 // 3])
+    cut = _truncated_copy(flights['nasmc'], tmp_path / 'cut')
     assert main(['bag', 'repair', str(cut), '--out', str(tmp_path / 'fixed')]) == 0
     out = capsys.readouterr().out
     recovered = int(out.split('recovered ')[1].split()[0])

@@ -96,13 +96,12 @@ class PlantSim(QuadNode):
                 missing.append(f'{topic(name).publisher} (publisher of {name})')
         if self.config['wait_for_recorder'] and self.recorded_ns is None:
             missing.append('recorder (ready: sees every publisher)')
-        for name in ('/quad/state',):
-            readers = self.peers(name, 'sub')
-            for node in topic(name).subscribers:
-                if node == 'recorder' and not self.config['wait_for_recorder']:
-                    continue
-                if not node.startswith('every') and node not in readers:
-                    missing.append(f'{node} (reader of {name})')
+        readers = self.peers('/quad/state', 'sub')   # tick 0's state must reach them all
+        for node in topic('/quad/state').subscribers:
+            if node == 'recorder' and not self.config['wait_for_recorder']:
+                continue
+            if node not in readers:
+                missing.append(f'{node} (reader of /quad/state)')
         return missing
 
     def _watchdog(self):
