@@ -8,6 +8,11 @@ STAMP := $(VENV)/.quad_ftc-installed
 # Every ROS 2 process started from here stays on this host unless the caller says otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
+# The report test renders the HTML page in Debian's Chromium (headless); installed here on
+# first use, like the venv, so a fresh machine needs nothing by hand.
+CHROMIUM := /usr/bin/chromium
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
 .PHONY: all venv demo test lint bench clean
 
 all: test
@@ -26,12 +31,17 @@ $(STAMP): requirements.txt constraints.txt setup.py package.xml
 
 venv: $(STAMP)
 
-# Case 2 flown through the ROS 2 node graph (one process per node, recorded to MCAP bags
-# under bags/) with each controller; prints both scorecards and where the bags are.
-demo: $(STAMP)
-	$(VENV)/bin/quad-ftc fly --case case2 --controller nasmc --controller masmc
+$(CHROMIUM):
+	$(SUDO) apt-get update -qq
+	DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq chromium
 
-test: $(STAMP)
+# Case 2 flown through the ROS 2 node graph (one process per node, recorded to MCAP bags
+# under bags/) with each controller; prints both scorecards, where the bags are, and the
+# report (figures overlaying both laws, one HTML page) drawn from the two bags.
+demo: $(STAMP)
+	$(VENV)/bin/quad-ftc fly --case case2 --controller nasmc --controller masmc --report
+
+test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest
 
 lint: $(STAMP)
@@ -41,6 +51,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_offline.py
 	$(PY) bench/bench_graph.py
 	$(PY) bench/bench_graph.py --composed
+	$(PY) bench/bench_score.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -11,7 +11,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 # One list of executables for setup.py, the launcher and the launch file.
 executables = runpy.run_path(os.path.join(HERE, PACKAGE, 'node_list.py'))
 version = runpy.run_path(os.path.join(HERE, PACKAGE, '__init__.py'))['__version__']
-scripts = dict(executables['CONSOLE_SCRIPTS'], **executables['NODES'])
+scripts = dict(executables['CONSOLE_SCRIPTS'], **executables['NODES'], **executables['TOOLS'])
 
 setup(
     name=PACKAGE,

@@ -10,6 +10,7 @@ from pathlib import Path
 import sys
 
 from quad_ftc import __version__
+from quad_ftc.analysis.replay import add_replay_arguments
 from quad_ftc.core.config import ConfigError
 from quad_ftc.core.metrics import format_comparison, format_scorecards, scorecard
 from quad_ftc.core.runner import run_case
@@ -101,6 +102,13 @@ def _fly(args):
     if not args.json:
         for card in cards:
             print(f'{card["controller"]} bag: {card["bag"]}')
+    if args.report is not None:
+        from quad_ftc.analysis.report import write_report
+        bags = [card['bag'] for card in cards]
+        out = Path(args.report) if args.report else Path(bags[0]).with_name(
+            Path(bags[0]).name + '.report')
+        page, _, _ = write_report(bags, out)
+        print(f'report: {page}', file=sys.stderr if args.json else sys.stdout)
     return 0 if all(c['finite'] for c in cards) else 1
 
 
@@ -128,25 +136,27 @@ def _rerun(args):
 
 def _bag_card(path):
     """Score one bag from its topics (with the vehicle its provenance names)."""
-    import yaml
     from quad_ftc.analysis.bag_log import read_flight
+    from quad_ftc.analysis.provenance import vehicle_file_of
     from quad_ftc.bag import BagError
     try:
         flight = read_flight(path)
     except BagError as exc:
         raise UserError(str(exc)) from None
-    vehicle_file = None
-    plant = flight.custom_data.get('quad_ftc/parameters/plant_sim')
-    if plant:
-        vehicle_file = (yaml.safe_load(plant).get('parameters') or {}).get('vehicle_file') or None
-    card = scorecard(flight.log, load_vehicle(vehicle_file), flight.case_name,
-                     flight.controller_name, None, has_network=flight.has_network)
+    card = scorecard(flight.log, load_vehicle(vehicle_file_of(flight.custom_data)),
+                     flight.case_name, flight.controller_name, None,
+                     has_network=flight.has_network)
     card['bag'] = str(path)
     return card
 
 
 def _score(args):
-    cards = [_bag_card(path) for path in args.bags]
+    from quad_ftc.analysis.progress import Progress
+    cards = []
+    with Progress(len(args.bags), 'scoring') as bar:
+        for path in args.bags:
+            cards.append(_bag_card(path))
+            bar.advance()
     _print_cards(cards, args.json)
     return 0
 
@@ -161,6 +171,31 @@ def _compare(args):
     else:
         print(format_comparison(*cards))
     return 0
+
+
+def _report(args):
+    from quad_ftc.analysis.report import write_report
+    from quad_ftc.bag import BagError
+    out = Path(args.out) if args.out else Path(args.bags[0]).with_name(
+        Path(args.bags[0]).name + '.report')
+    if out.exists() and not out.is_dir():
+        raise UserError(f'--out {out} exists and is not a directory')
+    try:
+        page, figures, cards = write_report(args.bags, out)
+    except BagError as exc:
+        raise UserError(str(exc)) from None
+    count = sum(len(f) for f in figures.values())
+    print(f'report: {page} ({count} figures in {out}/, scorecards.json, scorecards.txt)')
+    return 0
+
+
+def _replay(args):
+    from quad_ftc.bag import BagError
+    from quad_ftc.nodes.bag_replay import run_replay
+    try:
+        return run_replay(args)
+    except BagError as exc:
+        raise UserError(str(exc)) from None
 
 
 def _bag_repair(args):
@@ -197,6 +232,9 @@ def build_parser():
                                           'it to an MCAP bag and print its scorecard')
     _case_options(fly)
     fly.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
+    fly.add_argument('--report', nargs='?', const='', metavar='DIR',
+                     help='then write the report of the flights (figures, HTML page) into '
+                          'DIR (default: FIRST_BAG.report)')
     _graph_options(fly)
     fly.set_defaults(run=_fly)
 
@@ -222,6 +260,20 @@ def build_parser():
     compare.add_argument('bag_b', metavar='BAG_B')
     compare.add_argument('--json', action='store_true')
     compare.set_defaults(run=_compare)
+
+    report = commands.add_parser('report', help="the paper's figures and one self-contained "
+                                                'HTML page from bags (same-case bags '
+                                                'overlaid)')
+    report.add_argument('bags', nargs='+', metavar='BAG', help='bag directories')
+    report.add_argument('--out', help='directory for the PNGs and report.html (default: '
+                                      'FIRST_BAG.report next to the first bag)')
+    report.set_defaults(run=_report)
+
+    replay = commands.add_parser('replay', help='republish a bag with its recorded QoS and '
+                                                '/clock from bag time (for use_sim_time '
+                                                'nodes, RViz, PlotJuggler)')
+    add_replay_arguments(replay)
+    replay.set_defaults(run=_replay)
 
     bag = commands.add_parser('bag', help='bag tools')
     bag_commands = bag.add_subparsers(dest='bag_command', required=True)

@@ -17,7 +17,7 @@ import tempfile
 import time
 
 from quad_ftc.core.paths import config_dir
-from quad_ftc.node_list import NODES, SIM_TIME_NODES
+from quad_ftc.node_list import NODES, SIM_TIME_NODES, TOOLS
 
 EXIT_DISCOVERY_INCOMPLETE = 75   # quad_ftc.nodes.recorder's: restart it before the flight
 
@@ -58,7 +58,7 @@ def executable(name):
         if path.is_file() and os.access(path, os.X_OK):
             return [str(path)]
     # Last resort: the module itself (same code, not the installed script).
-    module = NODES[name].split(':')[0]
+    module = {**NODES, **TOOLS}[name].split(':')[0]
     return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
 
 

@@ -18,5 +18,11 @@ NODES = {
     'plant_sim': 'quad_ftc.nodes.plant_sim:main',
 }
 
+# ROS 2 node executables that are tools, not part of a flight: installed like the nodes
+# (`ros2 run quad_ftc NAME`), never started by `quad-ftc fly` or the launch file.
+TOOLS = {
+    'bag_replay': 'quad_ftc.nodes.bag_replay:main',
+}
+
 # Nodes that run on simulation time (every node but the clock source).
 SIM_TIME_NODES = ('recorder', 'fault_injector', 'attitude_controller', 'position_controller')

@@ -39,3 +39,32 @@ def domain_id(monkeypatch):
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     yield domain
     lock.close()
+
+
+def fly_composed_bags(out_dir, flights):
+    """Record real graph flights (every node in this process): {name: bag directory}.
+
+    ``flights`` is ``[(name, case file, controller name)]``. The flights run on a claimed
+    domain with discovery OFF (one process needs none), and the environment is restored.
+    """
+    import os
+    from quad_ftc.core.paths import config_dir
+    from quad_ftc.launcher import default_flight_file, FlightPlan
+    from quad_ftc.ros.composed import fly_composed
+    domain, lock = claim_domain_id(20, 89)
+    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    bags = {}
+    try:
+        for name, case_file, law in flights:
+            plan = FlightPlan(case_file, config_dir() / f'{law}.yaml', default_flight_file(),
+                              out_dir / name)
+            fly_composed(plan, domain_id=domain, timeout_s=300, discovery_range='OFF')
+            bags[name] = out_dir / name
+    finally:
+        lock.close()
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return bags

@@ -18,7 +18,8 @@ import time
 
 import pytest
 
-from quad_ftc.node_list import CONSOLE_SCRIPTS, NODES, SIM_TIME_NODES
+from quad_ftc.launcher import claim_domain_id
+from quad_ftc.node_list import CONSOLE_SCRIPTS, NODES, SIM_TIME_NODES, TOOLS
 
 pytestmark = pytest.mark.graph
 
@@ -26,7 +27,8 @@ PACKAGE = 'quad_ftc'
 CHECKOUT = Path(__file__).resolve().parents[1]
 SOURCES = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'quad_ftc', 'config', 'launch')
 COLCON = Path(sys.executable).parent / 'colcon'
-DOMAIN_ID = 80 + os.getpid() % 10
+# Claimed (a lock file) for the whole test session, so no concurrent run shares it.
+DOMAIN_ID, _DOMAIN_LOCK = claim_domain_id(20, 89)
 READY_TIMEOUT_S = 30.0
 EXIT_TIMEOUT_S = 15.0
 
@@ -112,7 +114,7 @@ def test_the_package_prefix_is_the_workspace_install(installed):
 
 def test_every_executable_and_data_file_is_installed(installed):
     prefix = installed['prefix']
-    for name in list(NODES) + list(CONSOLE_SCRIPTS):
+    for name in list(NODES) + list(TOOLS) + list(CONSOLE_SCRIPTS):
         exe = prefix / 'lib' / PACKAGE / name
         assert exe.is_file(), f'{exe} not installed'
         assert os.access(exe, os.X_OK), f'{exe} is not executable'
@@ -159,6 +161,19 @@ def test_installed_node_starts_and_stops_on_sigint(installed, name):
         if proc is not None and proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             proc.wait()
+
+
+def test_installed_bag_replay_refuses_a_missing_bag_in_one_line(installed):
+    # A tool, not a flight node: it needs a bag, so without one it stops at once, exit 2.
+    exe = installed['prefix'] / 'lib' / PACKAGE / 'bag_replay'
+    missing = installed['tmp'] / 'no_such_bag'
+    result = subprocess.run(
+        _sourced(installed['setup_bash'], [exe, '--ros-args', '-p', f'bag:={missing}']),
+        cwd=installed['tmp'], env=_env(), stdin=subprocess.DEVNULL, capture_output=True,
+        text=True, timeout=60)
+    assert result.returncode == 2, result.stdout + result.stderr
+    assert result.stderr.strip() == f'[bag_replay] error: {missing}: bag not found (no such ' \
+        'directory)', result.stderr
 
 
 def test_installed_cli_finds_the_installed_config(installed):

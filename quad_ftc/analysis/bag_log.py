@@ -6,12 +6,15 @@ use: a bag recorded with plain ``ros2 bag record`` of these topics scores too.
 """
 
 from dataclasses import dataclass
+import functools
 
 import numpy as np
+from quad_ftc.analysis import cdr
+from quad_ftc.analysis.cdr import JOINT_ARRAYS
 from quad_ftc.bag import BagError, open_bag
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.flight_log import FlightLog
-from quad_ftc.core.frames import odometry_to_state, quaternion_to_euler
+from quad_ftc.core.frames import odometry_to_state_arrays, quaternion_to_euler_arrays
 from quad_ftc.core.timing import stamp_to_s
 import yaml
 
@@ -30,10 +33,6 @@ class BagFlight:
     has_network: bool
     custom_data: dict
     message_counts: dict
-
-
-def _ns(stamp):
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
 def _provenance(custom):
@@ -56,73 +55,162 @@ def _provenance(custom):
     return case_name, regulates_xy, controller
 
 
-def read_flight(path, allow_truncated=False):
-    """Read a bag in one pass, decoding only the topics the scorecard needs."""
+# What the scorer reads from each topic: (type, JointState arrays, row width).
+_READS = {
+    '/quad/state': (cdr.ODOMETRY, None, None),
+    '/quad/rotor_cmd': (cdr.JOINT_STATE, ('effort',), 4),
+    '/quad/rotor_effectiveness': (cdr.JOINT_STATE, ('position',), 4),
+    '/quad/attitude_setpoint': (cdr.TRAJECTORY, None, None),
+    '/quad/thrust_setpoint': (cdr.VECTOR3_STAMPED, None, None),
+    '/quad/attitude_controller/internals': (cdr.JOINT_STATE, JOINT_ARRAYS, 9),
+}
+# Stamps below this convert to seconds exactly alike as int64 arrays and as Python ints.
+_EXACT_NS = 2**53
+
+
+@dataclass
+class TopicRows:
+    """One topic's messages, one per stamp: the last one in file order, as a dict would keep.
+
+    ``stamps_ns`` sorted ascending; ``values`` the decoded row of each; ``usable`` whether
+    it has the fields the scorer needs.
+    """
+
+    stamps_ns: np.ndarray
+    values: np.ndarray
+    usable: np.ndarray
+
+    @classmethod
+    def of(cls, parts, width):
+        """Merge decoded batches (in file order) and keep the last message of each stamp."""
+        if not parts:
+            return cls(np.zeros(0, dtype=np.int64), np.zeros((0, width)),
+                       np.zeros(0, dtype=bool))
+        stamps, values, usable = (np.concatenate(p) for p in zip(*parts))
+        unique, first_reversed = np.unique(stamps[::-1], return_index=True)
+        last = len(stamps) - 1 - first_reversed
+        return cls(unique, values[last], usable[last])
+
+    def find(self, stamps_ns):
+        """(index, found) of each stamp in ``stamps_ns`` among this topic's stamps."""
+        index = np.searchsorted(self.stamps_ns, stamps_ns)
+        clipped = np.minimum(index, max(len(self.stamps_ns) - 1, 0))
+        found = (index < len(self.stamps_ns)) & (self.stamps_ns[clipped] == stamps_ns) \
+            if len(self.stamps_ns) else np.zeros(len(stamps_ns), dtype=bool)
+        return clipped, found
+
+
+def _seconds(stamps_ns):
+    """stamp_to_s of every stamp, to the bit as it converts one Python int."""
+    if len(stamps_ns) and np.max(np.abs(stamps_ns)) >= _EXACT_NS:
+        return np.array([stamp_to_s(int(t)) for t in stamps_ns], dtype=np.float64)
+    return stamp_to_s(stamps_ns.astype(np.int64))
+
+
+def read_topics(path, allow_truncated=False):
+    """Read a bag in one pass and decode only the fields the scorecard needs.
+
+    Returns ({topic: TopicRows}, custom_data, {topic: message count}).
+    """
     with open_bag(path, allow_truncated=allow_truncated) as bag:
         missing = [t for t in NEEDED if t not in bag.topics]
         if missing:
             raise BagError(f'{path}: not a quad_ftc flight: missing topic(s) '
                            f'{", ".join(missing)}')
-        per_topic = {t: {} for t in NEEDED + OPTIONAL}
-        for topic, _, msg in bag.decoded(topics=NEEDED + OPTIONAL):
-            per_topic[topic][_ns(msg.header.stamp)] = msg
+        topics = [t for t in NEEDED + OPTIONAL if t in bag.topics]
+        for topic in topics:
+            msgtype = bag.topics[topic].msgtype
+            if msgtype != _READS[topic][0]:
+                raise BagError(f'{path}: topic {topic} has type {msgtype}, expected '
+                               f'{_READS[topic][0]}')
+        decoders = {t: functools.partial(bag.decode, t) for t in topics}
+        parts = {t: [] for t in topics}
+        for buffer, spans in bag.message_batches(topics):
+            for topic, (starts, ends) in spans.items():
+                msgtype, arrays, width = _READS[topic]
+                parts[topic].append(cdr.decode(msgtype, buffer, starts, ends,
+                                               decoders[topic], arrays, width))
         custom = dict(bag.custom_data)
         counts = {name: info.count for name, info in bag.topics.items()}
-    return _assemble(path, per_topic, custom, counts)
+    rows = {t: TopicRows.of(parts.get(t, []), cdr.columns(*_READS[t]))
+            for t in NEEDED + OPTIONAL}
+    return rows, custom, counts
 
 
-def _assemble(path, per_topic, custom, counts):
-    states = per_topic['/quad/state']
-    commands = per_topic['/quad/rotor_cmd']
-    ticks = sorted(t for t in states if t in commands)   # a cut flight ends on a full tick
-    if not ticks:
+def read_flight(path, allow_truncated=False):
+    """Read a bag in one pass, decoding only the topics the scorecard needs."""
+    rows, custom, counts = read_topics(path, allow_truncated)
+    with np.errstate(all='ignore'):   # a tumbling flight's inf and NaN, silent as floats are
+        return _assemble(path, rows, custom, counts)
+
+
+def _check_usable(path, topic, rows, used, what):
+    bad = np.flatnonzero(~rows.usable[used])
+    if len(bad):
+        t_ns = int(rows.stamps_ns[used[bad[0]]])
+        raise BagError(f'{path}: {topic} at {stamp_to_s(t_ns):g} s: {what}')
+
+
+def _assemble(path, rows, custom, counts):
+    """Build the FlightLog of every complete tick, as the per-tick loop it replaced did.
+
+    A tick is a stamp with both a state and a rotor command (a cut flight ends on a full
+    tick); the setpoint in force is the last one (attitude and thrust both) stamped at or
+    before it, extrapolated to the tick; the effectiveness is held from the last tick that
+    had one; internals missing at a tick are zeros.
+    """
+    states, commands = rows['/quad/state'], rows['/quad/rotor_cmd']
+    ticks_ns, state_at, command_at = np.intersect1d(states.stamps_ns, commands.stamps_ns,
+                                                    assume_unique=True, return_indices=True)
+    if not len(ticks_ns):
         raise BagError(f'{path}: no complete tick (state and rotor command) in the bag')
-    setpoint_stamps = sorted(s for s in per_topic['/quad/attitude_setpoint']
-                             if s in per_topic['/quad/thrust_setpoint'])
-    effectiveness = per_topic['/quad/rotor_effectiveness']
-    internals = per_topic['/quad/attitude_controller/internals']
-    rows = {name: [] for name in ('t', 'state', 'pos_ref', 'att_ref', 'forces', 'eff', 'tele')}
-    held_eff = (1.0, 1.0, 1.0, 1.0)
-    index = -1
-    setpoint = reference = None
-    for t_ns in ticks:
-        while index + 1 < len(setpoint_stamps) and setpoint_stamps[index + 1] <= t_ns:
-            index += 1
-            stamp = setpoint_stamps[index]
-            traj = per_topic['/quad/attitude_setpoint'][stamp]
-            point = traj.points[0]
-            r, w, a = (point.transforms[0].rotation, point.velocities[0].angular,
-                       point.accelerations[0].angular)
-            setpoint = AttitudeSetpoint(
-                stamp_to_s(stamp), quaternion_to_euler(r.x, r.y, r.z, r.w), (w.x, w.y, w.z),
-                (a.x, a.y, a.z), per_topic['/quad/thrust_setpoint'][stamp].vector.z)
-            tr = point.transforms[0].translation
-            reference = (tr.x, tr.y, tr.z)
-        if setpoint is None:
-            raise BagError(f'{path}: tick {stamp_to_s(t_ns):g} s has no attitude setpoint')
-        odom = states[t_ns]
-        p, o = odom.pose.pose.position, odom.pose.pose.orientation
-        v, w = odom.twist.twist.linear, odom.twist.twist.angular
-        rows['t'].append(stamp_to_s(t_ns))
-        rows['state'].append(odometry_to_state(
-            (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z)))
-        rows['pos_ref'].append(reference)
-        rows['att_ref'].append(setpoint.at(stamp_to_s(t_ns))[0])
-        rows['forces'].append(tuple(commands[t_ns].effort))
-        if t_ns in effectiveness:
-            held_eff = tuple(effectiveness[t_ns].position)
-        rows['eff'].append(held_eff)
-        law = internals.get(t_ns)
-        rows['tele'].append(tuple(law.position) + tuple(law.velocity) + tuple(law.effort)
-                            if law is not None else (0.0,) * 9)
-    tele = np.array(rows['tele'], dtype=np.float64).reshape(-1, 9)
+    attitude, thrust = rows['/quad/attitude_setpoint'], rows['/quad/thrust_setpoint']
+    setpoint_ns, attitude_at, thrust_at = np.intersect1d(
+        attitude.stamps_ns, thrust.stamps_ns, assume_unique=True, return_indices=True)
+    in_force = np.searchsorted(setpoint_ns, ticks_ns, side='right') - 1
+    if in_force[0] < 0:
+        raise BagError(f'{path}: tick {stamp_to_s(int(ticks_ns[0])):g} s has no attitude '
+                       'setpoint')
+    used = np.unique(in_force)
+    _check_usable(path, '/quad/attitude_setpoint', attitude, attitude_at[used],
+                  'no point with a transform, a velocity and an acceleration')
+    _check_usable(path, '/quad/rotor_cmd', commands, command_at,
+                  'expected 4 effort values (rotor thrusts)')
+    t_s = _seconds(ticks_ns)
+    trajectory = attitude.values[attitude_at[used]]
+    setpoint = AttitudeSetpoint(
+        _seconds(setpoint_ns[used]),
+        quaternion_to_euler_arrays(*trajectory[:, 3:7].T), tuple(trajectory[:, 7:10].T),
+        tuple(trajectory[:, 10:13].T), thrust.values[thrust_at[used], 2])
+    # Row k of the setpoint arrays is setpoint used[k]; each tick takes the one in force.
+    held = np.searchsorted(used, in_force)
+    in_force_at_tick = AttitudeSetpoint(
+        setpoint.stamp_s[held], tuple(a[held] for a in setpoint.angles_rad),
+        tuple(r[held] for r in setpoint.rates_rad_s),
+        tuple(a[held] for a in setpoint.accelerations_rad_s2), setpoint.thrust_n[held])
+    att_ref = np.column_stack(in_force_at_tick.at(t_s)[0])
+    pos_ref = np.ascontiguousarray(trajectory[held, 0:3])
+
+    effectiveness = rows['/quad/rotor_effectiveness']
+    eff_at, has_eff = effectiveness.find(ticks_ns)
+    _check_usable(path, '/quad/rotor_effectiveness', effectiveness, eff_at[has_eff],
+                  'expected 4 position values (rotor effectiveness)')
+    # Tick k holds the effectiveness of the last tick at or before it that had a message.
+    last = np.maximum.accumulate(np.where(has_eff, np.arange(len(ticks_ns)), -1))
+    eff = np.ones((len(ticks_ns), 4))
+    eff[last >= 0] = effectiveness.values[eff_at[last[last >= 0]]]
+    internals = rows['/quad/attitude_controller/internals']
+    law_at, has_law = internals.find(ticks_ns)
+    _check_usable(path, '/quad/attitude_controller/internals', internals, law_at[has_law],
+                  'expected 3 position, velocity and effort values (roll, pitch, yaw)')
+    tele = np.zeros((len(ticks_ns), 9))
+    tele[has_law] = internals.values[law_at[has_law]]
+
     case_name, regulates_xy, controller = _provenance(custom)
-    pos_ref = np.array(rows['pos_ref'])
-    att_ref = np.array(rows['att_ref'])
     if regulates_xy is None:   # a bag without provenance: cases 1-2 hold x, y and pitch
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
-    log = FlightLog(np.array(rows['t']), np.array(rows['state']), pos_ref, att_ref,
-                    np.array(rows['forces']).reshape(-1, 4), np.array(rows['eff']),
+    log = FlightLog(t_s, odometry_to_state_arrays(states.values[state_at]), pos_ref, att_ref,
+                    np.ascontiguousarray(commands.values[command_at]), eff,
                     tele[:, 0:3].copy(), tele[:, 3:6].copy(), tele[:, 6:9].copy(),
                     regulates_xy=regulates_xy)
     has_network = bool(np.any(log.fault_estimate != 0.0)) if controller is None \

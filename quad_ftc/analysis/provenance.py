@@ -44,3 +44,14 @@ def scenario_files(custom, bag_path, out_dir):
                                 {k: attitude[k] for k in CONTROLLER_FIELDS})
     vehicle = plant.get('vehicle_file') or None
     return case_file, flight_file, controller_file, vehicle
+
+
+def vehicle_file_of(custom):
+    """Return the vehicle file plant_sim flew with (None: the default vehicle)."""
+    text = custom.get('quad_ftc/parameters/plant_sim')
+    if not text:
+        return None
+    try:
+        return (yaml.safe_load(text).get('parameters') or {}).get('vehicle_file') or None
+    except (yaml.YAMLError, AttributeError):
+        return None

@@ -2,13 +2,17 @@
 
 Written for speed on many small messages: records inside a chunk are walked with
 ``struct.unpack_from`` on the decompressed bytes and a message is only sliced out when its
-channel was asked for.
+channel was asked for. The fastest path (:func:`iter_record_blocks`, :func:`indexed_positions`)
+reads the file in large blocks and finds the messages of a chunk from its message index
+records, checked against the chunk, without visiting each record in Python.
 """
 
 from dataclasses import dataclass, field
 import os
 import struct
 import zlib
+
+import numpy as np
 
 from ._format import BagError
 
@@ -35,6 +39,7 @@ _U16 = struct.Struct('<H')
 _U32 = struct.Struct('<I')
 _U64 = struct.Struct('<Q')
 _MSG_HEAD = struct.Struct('<HIQQ')
+_RECORD_CID = struct.Struct('<BQH')   # opcode, length, first field of a message
 _CHUNK_HEAD = struct.Struct('<QQQI')
 _STATS_HEAD = struct.Struct('<QHIIIIQQI')
 _FOOTER = struct.Struct('<BQQQI')
@@ -192,10 +197,12 @@ def _decompress(compression, data, size):
     raise BagError(f'unsupported chunk compression {compression!r}')
 
 
-def chunk_records(body, where, check_crc=True):
+def chunk_records(body, where, check_crc=True, as_view=False):
     """Return (header fields, decompressed records) of a chunk body; verify its CRC.
 
     ``where`` names the chunk in error messages, e.g. ``chunk 3 at byte offset 1234 of x``.
+    ``as_view`` returns the records of an uncompressed chunk as a memoryview of ``body``
+    instead of a copy.
     """
     try:
         start, end, usize, crc = _CHUNK_HEAD.unpack_from(body, 0)
@@ -206,7 +213,10 @@ def chunk_records(body, where, check_crc=True):
     pos += 8
     if pos + csize > len(body):
         raise BagError(f'{where}: chunk data runs past the end of the chunk record')
-    data = _decompress(compression, body[pos:pos + csize], usize)
+    if as_view and compression == '':
+        data = memoryview(body)[pos:pos + csize]
+    else:
+        data = _decompress(compression, body[pos:pos + csize], usize)
     if len(data) != usize:
         raise BagError(f'{where}: decompressed size {len(data)} != recorded {usize}')
     if check_crc and crc:
@@ -255,6 +265,119 @@ def walk_chunk(data, where, schemas, channels, wanted, out, counts=None):
             schema = parse_schema(data, body)
             schemas[schema.sid] = schema
         pos = end
+
+
+def walk_positions(data, where, schemas, channels, start=0, stop=None):
+    """(record offsets, channel ids) of every message record in ``data[start:stop]``.
+
+    Two lists, in file order. Like :func:`walk_chunk` it adds the schema and channel
+    records it finds and raises BagError on a record that does not fit, but slices out no
+    payload: the caller decodes a whole batch of messages with array operations.
+    """
+    pos = start
+    stop = len(data) if stop is None else stop
+    unpack_head = _RECORD_CID.unpack_from
+    offsets = []
+    cids = []
+    while pos < stop:
+        if pos + 11 <= stop:
+            op, length, cid = unpack_head(data, pos)
+        else:
+            # Under 11 bytes left: only a record with a body of 0 to 1 bytes fits.
+            try:
+                op, length = _OP_LEN.unpack_from(data, pos)
+            except struct.error:
+                raise BagError(f'{where}: record header cut off at chunk offset {pos}') from None
+            cid = None
+        end = pos + 9 + length
+        if end > stop:
+            raise BagError(f'{where}: record at chunk offset {pos} runs past the chunk end')
+        if op == OP_MESSAGE:
+            if length < 22:
+                raise BagError(f'{where}: message record at chunk offset {pos} too short')
+            if cid not in channels:
+                raise BagError(f'{where}: message refers to unknown channel {cid}')
+            offsets.append(pos)
+            cids.append(cid)
+        elif op == OP_CHANNEL:
+            chan = parse_channel(data, pos + 9)
+            channels[chan.cid] = chan
+        elif op == OP_SCHEMA:
+            schema = parse_schema(data, pos + 9)
+            schemas[schema.sid] = schema
+        pos = end
+    return offsets, cids
+
+
+def parse_message_index(body):
+    """(channel id, record offsets as int64) of a message index record; None if malformed."""
+    if len(body) < 6:
+        return None
+    cid, size = struct.unpack_from('<HI', body, 0)
+    if size % 16 or 6 + size > len(body):
+        return None
+    pairs = np.frombuffer(body, dtype='<u8', count=size // 8, offset=6).reshape(-1, 2)
+    return cid, pairs[:, 1].astype(np.int64)
+
+
+def _gather(u8, offsets, dtype):
+    """Return the little-endian ``dtype`` value at each byte offset (any alignment)."""
+    dtype = np.dtype(dtype)
+    return u8[offsets[:, None] + np.arange(dtype.itemsize)].view(dtype).ravel()
+
+
+def indexed_positions(data, where, schemas, channels, indexes):
+    """(record offsets, channel ids, record lengths) of every message record of a chunk.
+
+    The message index records written after a chunk list where each message record is;
+    reading them replaces a record-by-record walk. They are not covered by the chunk CRC, so
+    they are checked against the chunk: each indexed offset must hold a message record of its
+    channel, the records must not overlap, and what lies between them (schema and channel
+    records) is walked and must hold no message. Returns None when the indexes are missing or
+    do not account for every message (the caller walks the chunk instead).
+    """
+    parsed = [parse_message_index(body) for body in indexes]
+    if not parsed or any(p is None for p in parsed):
+        return None
+    offsets = np.concatenate([p[1] for p in parsed])
+    cids = np.concatenate([np.full(len(p[1]), p[0], dtype=np.int64) for p in parsed])
+    order = np.argsort(offsets, kind='stable')
+    offsets, cids = offsets[order], cids[order]
+    size = len(data)
+    if len(offsets) and (offsets[0] < 0 or offsets[-1] + 31 > size):
+        return None
+    u8 = np.frombuffer(data, dtype=np.uint8)
+    lengths = _gather(u8, offsets + 1, '<u8').astype(np.int64)
+    ends = offsets + 9 + lengths
+    if (np.any(u8[offsets] != OP_MESSAGE) or np.any(lengths < 22) or np.any(ends > size)
+            or np.any(_gather(u8, offsets + 9, '<u2') != cids)
+            or np.any(ends[:-1] > offsets[1:])):
+        return None
+    gap_starts = np.concatenate([[0], ends])
+    gap_stops = np.concatenate([offsets, [size]])
+    for start, stop in zip(gap_starts[gap_starts < gap_stops].tolist(),
+                           gap_stops[gap_starts < gap_stops].tolist()):
+        if walk_positions(data, where, schemas, channels, start, stop)[0]:
+            return None
+    for cid in np.unique(cids).tolist():
+        if cid not in channels:
+            raise BagError(f'{where}: message refers to unknown channel {cid}')
+    return offsets, cids, lengths
+
+
+def record_lengths(buffer, record_offsets):
+    """Return the body length of the record at each of ``record_offsets`` (int64)."""
+    offsets = np.asarray(record_offsets, dtype=np.int64)
+    return _gather(np.frombuffer(buffer, dtype=np.uint8), offsets + 1, '<u8').astype(np.int64)
+
+
+def payload_spans(record_offsets, record_lengths):
+    """(start, end) byte offsets of the CDR payloads of message records, as int64 arrays.
+
+    A payload follows the 9-byte record header and the 22-byte message header (channel,
+    sequence, log and publish time).
+    """
+    return record_offsets + 31, record_offsets + 9 + record_lengths
 
 
 # ---------------------------------------------------------------------------------------------
@@ -327,6 +450,8 @@ def read_record_at(f, offset, expect_op, name):
     if op != expect_op:
         raise BagError(f'{name}: record at byte offset {offset} has opcode 0x{op:02x}, '
                        f'expected 0x{expect_op:02x}')
+    if offset + 9 + length > file_size(f):
+        raise BagError(f'{name}: record at byte offset {offset} is cut off')
     body = f.read(length)
     if len(body) != length:
         raise BagError(f'{name}: record at byte offset {offset} is cut off')
@@ -339,6 +464,7 @@ def iter_data_records(f, name, end_offset=None):
     Stops at the DataEnd record, at ``end_offset`` or at the end of the file. A record cut off
     by the end of the file stops the iteration with ``('truncated', offset, None)``.
     """
+    size = file_size(f)
     f.seek(0)
     if f.read(8) != MAGIC:
         raise BagError(f'{name}: not an MCAP file (bad magic)')
@@ -353,6 +479,11 @@ def iter_data_records(f, name, end_offset=None):
             yield 'truncated', offset, None
             return
         op, length = _OP_LEN.unpack(head)
+        if offset + 9 + length > size:
+            # Cut off, or a corrupted length: either way nothing after it can be located,
+            # and reading the claimed length could ask for exabytes.
+            yield 'truncated', offset, None
+            return
         body = read(length)
         if len(body) != length:
             yield 'truncated', offset, None
@@ -361,6 +492,70 @@ def iter_data_records(f, name, end_offset=None):
         if op in (OP_DATA_END, OP_FOOTER):
             return
         offset += 9 + length
+
+
+def iter_record_blocks(f, name, end_offset=None, block_bytes=64 * 1024 * 1024):
+    """Yield (block, [(op, offset, body_start, body_end)]) over the top-level records.
+
+    The records of :func:`iter_data_records`, read about ``block_bytes`` at a time: each block
+    is one bytes object and a record's body is ``block[body_start:body_end]``, so chunk data
+    needs no copy of its own. A block ends before a chunk record, not between a chunk and the
+    message index records after it (unless that chunk is the block's first record). A record
+    cut off by the end of the file ends the last list with ``('truncated', offset, 0, 0)``.
+    """
+    f.seek(0)
+    if f.read(8) != MAGIC:
+        raise BagError(f'{name}: not an MCAP file (bad magic)')
+    size = file_size(f)
+    limit = size if end_offset is None else end_offset
+    offset = 8
+    while offset < limit:
+        f.seek(offset)
+        block = f.read(min(block_bytes, limit - offset))
+        records, pos, done = _complete_records(block, offset)
+        if not records:
+            # The record at ``offset`` is larger than a block, or cut off: read it alone.
+            f.seek(offset)
+            block = f.read(9)
+            op, length = _OP_LEN.unpack(block) if len(block) == 9 else (None, 0)
+            if op is None or offset + 9 + length > size:   # never read past the file
+                yield b'', [('truncated', offset, 0, 0)]
+                return
+            block += f.read(length)
+            records, pos, done = [(op, offset, 9, len(block))], len(block), \
+                op in (OP_DATA_END, OP_FOOTER)
+        elif not done and offset + len(block) < limit:
+            chunks = [i for i, record in enumerate(records) if record[0] == OP_CHUNK]
+            if chunks and chunks[-1] > 0:
+                pos = records[chunks[-1]][1] - offset
+                del records[chunks[-1]:]
+        elif not done and pos < len(block):
+            records.append(('truncated', offset + pos, 0, 0))
+            done = True
+        yield block, records
+        if done:
+            return
+        offset += pos
+
+
+def _complete_records(block, offset):
+    """Return ([(op, offset, body_start, body_end)], bytes spanned, data section ended).
+
+    Only the records that lie whole in ``block`` are listed.
+    """
+    records = []
+    pos = 0
+    unpack = _OP_LEN.unpack_from
+    while pos + 9 <= len(block):
+        op, length = unpack(block, pos)
+        end = pos + 9 + length
+        if end > len(block):
+            break
+        records.append((op, offset + pos, pos + 9, end))
+        pos = end
+        if op in (OP_DATA_END, OP_FOOTER):
+            return records, pos, True
+    return records, pos, False
 
 
 def file_size(f):

@@ -19,7 +19,7 @@ import warnings
 import zlib
 
 from mcap import __version__ as _MCAP_VERSION
-from mcap.writer import CompressionType, Writer as _McapWriter
+import numpy as np
 
 from . import _mcap as m
 from ._format import (
@@ -40,8 +40,11 @@ ROSBAG2_RECORD = 'rosbag2'
 CUSTOM_DATA_RECORD = 'quad_ftc_custom_data'
 METADATA_FILE = 'metadata.yaml'
 _U64_MAX = 2**64 - 1
-_COMPRESSION = {'': CompressionType.NONE, 'zstd': CompressionType.ZSTD,
-                'lz4': CompressionType.LZ4}
+#: Bytes of chunk records :meth:`BagReader.message_batches` gathers into one buffer.
+BATCH_BYTES = 64 * 1024 * 1024
+# Chunk compression names -> mcap.writer.CompressionType member names. The writer module is
+# imported by BagWriter alone: a reader does not need it and it costs start-up time.
+_COMPRESSION = {'': 'NONE', 'zstd': 'ZSTD', 'lz4': 'LZ4'}
 
 
 @functools.lru_cache(maxsize=1)
@@ -137,6 +140,7 @@ class BagWriter:
     def __init__(self, path, topics, metadata=None, chunk_size=DEFAULT_CHUNK_SIZE, *,
                  compression='', typestore=None, _raw_topics=None, _file_name=None):
         """Create the directory, start the MCAP file and register every topic."""
+        from mcap.writer import CompressionType, Writer as _McapWriter
         self.path = Path(path)
         if self.path.exists() or self.path.is_symlink():
             raise BagError(f'{self.path}: already exists; a bag is written to a new directory')
@@ -172,7 +176,7 @@ class BagWriter:
         self.path.mkdir(parents=True)
         self._sink = _Sink(self.mcap_path)
         self._mcap = _McapWriter(self._sink, chunk_size=2**62,
-                                 compression=_COMPRESSION[compression],
+                                 compression=CompressionType[_COMPRESSION[compression]],
                                  enable_crcs=True, enable_data_crcs=True)
         self._mcap.start(profile='ros2', library=LIBRARY)
         schema_ids = {}
@@ -481,12 +485,23 @@ def _open_file(file_path, allow_truncated, bag_dir):
                 info.end = stats['message_end_time']
         f.seek(8)
         op, length = struct.unpack('<BQ', f.read(9))
+        # A damaged byte outside the CRC-checked chunks and summary must give an error, not
+        # a huge read or a decode exception.
         if op == m.OP_HEADER:
-            info.profile, info.library = m.parse_header(f.read(length))
+            try:
+                if 17 + length > size:
+                    raise struct.error('past the end of the file')
+                info.profile, info.library = m.parse_header(f.read(length))
+            except (struct.error, UnicodeDecodeError):
+                raise BagError(f'{file_path}: malformed header record') from None
         for offset, _, rec_name in summary.metadata_indexes:
             if rec_name in (ROSBAG2_RECORD, CUSTOM_DATA_RECORD):
-                body = m.read_record_at(f, offset, m.OP_METADATA, file_path.name)
-                info.metadata_records.append(m.parse_metadata(body))
+                body = m.read_record_at(f, offset, m.OP_METADATA, str(file_path))
+                try:
+                    info.metadata_records.append(m.parse_metadata(body))
+                except (struct.error, UnicodeDecodeError):
+                    raise BagError(f'{file_path}: malformed metadata record at byte offset '
+                                   f'{offset}') from None
     return info
 
 
@@ -521,7 +536,8 @@ class BagReader:
     def __init__(self, path, allow_truncated=False, typestore=None):
         """Open the bag, read its summary (or scan it when truncated) and metadata."""
         self.path, self.metadata, files = _resolve(path)
-        self._ts = typestore or jazzy_typestore()
+        # Resolved on the first decode: building the typestore costs more than a fast read.
+        self._given_ts = typestore
         self._private_ts = None
         self._files = [_open_file(p, allow_truncated, self.path) for p in files]
         self.truncated = not all(f.complete for f in self._files)
@@ -580,6 +596,18 @@ class BagReader:
         for topic, log_time, _, _, data in self.records(topics):
             yield topic, log_time, data
 
+    def message_batches(self, topics=None, batch_bytes=BATCH_BYTES):
+        """Yield (buffer, {topic: (starts, ends)}) over the bag, in file order.
+
+        The fast path of :meth:`records` for array decoding: each batch is one buffer holding
+        the records of consecutive chunks (about ``batch_bytes`` of them, or one chunk if it
+        is larger), with the byte range of every wanted message's CDR payload in it as two
+        int64 arrays per topic, in file order. Nothing is sliced or decoded per message.
+        """
+        wanted = self._wanted(topics)
+        for info in self._files:
+            yield from _file_batches(info, wanted, batch_bytes)
+
     def decoded(self, topics=None):
         """Yield (topic, timestamp_ns, message) decoded with rosbags, only for ``topics``."""
         wanted = self._wanted(topics)
@@ -601,7 +629,7 @@ class BagReader:
         if info is None:
             raise BagError(f'{self.path}: unknown topic {topic!r}')
         msgtype = info.msgtype
-        typestore = self._ts
+        typestore = self._given_ts or jazzy_typestore()
         if msgtype not in typestore.fielddefs:
             typestore = self._typestore_with(msgtype)
         deserialize = typestore.deserialize_cdr
@@ -690,6 +718,103 @@ def _file_records(info, wanted, skip_bad_chunks=False):
                 return
 
 
+def _file_batches(info, wanted, batch_bytes):
+    """Yield (buffer, {topic: (starts, ends)}) of one file; see BagReader.message_batches."""
+    name = str(info.path)   # errors name the bag directory too
+    schemas = dict(info.schemas)
+    channels = dict(info.channels)
+    end_offset = info.summary.summary_start if info.complete else None
+    nchunk = 0
+    found = {}   # channel id -> messages seen
+    with open(info.path, 'rb') as f:
+        for block, records in m.iter_record_blocks(f, name, end_offset, batch_bytes):
+            view = memoryview(block)
+            # (buffer, start in it, length, record offsets, channel ids, record lengths)
+            pieces = []
+            chunk = None  # the chunk whose message index records may follow
+            for op, offset, start, end in records:
+                if op == m.OP_MESSAGE_INDEX and chunk is not None:
+                    chunk[4].append(view[start:end])
+                    continue
+                if chunk is not None:
+                    pieces.append(_chunk_piece(chunk, schemas, channels))
+                    chunk = None
+                if op == m.OP_CHUNK:
+                    where = f'{name}: chunk {nchunk} at byte offset {offset}'
+                    nchunk += 1
+                    _, data = m.chunk_records(view[start:end], where, as_view=True)
+                    if isinstance(data, memoryview):   # uncompressed: a view into the block
+                        (compression_length,) = m._U32.unpack_from(view, start + 28)
+                        chunk = (block, start + 40 + compression_length, data, where, [])
+                    else:
+                        chunk = (data, 0, data, where, [])
+                elif op == m.OP_MESSAGE:
+                    record = bytes(view[start - 9:end])
+                    (cid,) = m._U16.unpack_from(record, 9)
+                    pieces.append((record, 0, len(record), np.zeros(1, dtype=np.int64),
+                                   np.full(1, cid, dtype=np.int64),
+                                   np.full(1, end - start, dtype=np.int64)))
+                elif op == m.OP_CHANNEL:
+                    chan = m.parse_channel(view[start:end])
+                    channels[chan.cid] = chan
+                elif op == 'truncated':
+                    if info.complete:
+                        raise BagError(f'{name}: record at byte offset {offset} is cut off')
+            if chunk is not None:
+                pieces.append(_chunk_piece(chunk, schemas, channels))
+            for piece in pieces:
+                ids, n = np.unique(piece[4], return_counts=True)
+                for cid, count in zip(ids.tolist(), n.tolist()):
+                    found[cid] = found.get(cid, 0) + count
+            if pieces:
+                yield _batch(pieces, channels, wanted)
+    # A damaged record header can hide a whole chunk from the pass: the summary's counts
+    # (or the scan's, for a truncated file) must all be found.
+    for cid, count in info.counts.items():
+        if cid in channels and (wanted is None or channels[cid].topic in wanted) \
+                and found.get(cid, 0) != count:
+            raise BagError(f'{name}: {channels[cid].topic}: {found.get(cid, 0)} messages '
+                           f'found, the summary counts {count}: the file is damaged')
+
+
+def _chunk_piece(chunk, schemas, channels):
+    """Return the piece of one chunk: where its messages are, from its indexes or a walk."""
+    buffer, start, data, where, indexes = chunk
+    positions = m.indexed_positions(data, where, schemas, channels, indexes)
+    if positions is None:
+        offsets, cids = (np.asarray(column, dtype=np.int64)
+                         for column in m.walk_positions(data, where, schemas, channels))
+        positions = offsets, cids, m.record_lengths(data, offsets)
+    return (buffer, start, len(data)) + positions
+
+
+def _batch(pieces, channels, wanted):
+    """Return (buffer, {topic: (starts, ends)}) of the pieces of one block.
+
+    The buffer is the block itself when every piece lies in it (uncompressed chunks), else
+    the pieces joined; the payload spans of each wanted topic are in file order.
+    """
+    if all(piece[0] is pieces[0][0] for piece in pieces):
+        buffer, bases = pieces[0][0], [piece[1] for piece in pieces]
+    else:
+        buffer = b''.join(memoryview(piece[0])[piece[1]:piece[1] + piece[2]]
+                          for piece in pieces)
+        bases = np.cumsum([0] + [piece[2] for piece in pieces[:-1]]).tolist()
+    offsets = np.concatenate([piece[3] + base for piece, base in zip(pieces, bases)])
+    cids = np.concatenate([piece[4] for piece in pieces])
+    lengths = np.concatenate([piece[5] for piece in pieces])
+    by_topic = {}
+    for cid in np.unique(cids).tolist():
+        topic = channels[cid].topic
+        if wanted is None or topic in wanted:
+            by_topic.setdefault(topic, []).append(cid)
+    spans = {}
+    for topic, ids in by_topic.items():
+        mine = np.isin(cids, ids)
+        spans[topic] = m.payload_spans(offsets[mine], lengths[mine])
+    return buffer, spans
+
+
 def open_bag(path, allow_truncated=False, typestore=None):
     """Open a bag directory (or one .mcap file) for reading; see :class:`BagReader`."""
     return BagReader(path, allow_truncated=allow_truncated, typestore=typestore)
@@ -699,8 +824,19 @@ def open_bag(path, allow_truncated=False, typestore=None):
 # Validation
 # =============================================================================================
 
+# What parsing a corrupted record can raise before a check of ours names the problem.
+_CORRUPTION = (struct.error, UnicodeDecodeError, OverflowError, ValueError, IndexError)
+
+
+def _corrupted(path, exc):
+    return BagError(f'{path}: corrupted record ({type(exc).__name__}: {exc})')
+
+
 def validate_bag(path):
     """Check a bag as ``mcapcheck -rosbag2`` does and more; raise BagError on the first problem.
+
+    A record too damaged to parse is reported as a BagError naming the file.
+
 
     Checks: every record parses; profile ros2; cdr channels with ros2msg schemas; a CRC on
     every chunk, matching; data-section and summary CRCs matching; offered_qos_profiles on
@@ -718,7 +854,10 @@ def validate_bag(path):
     types = {}
     nchunks = 0
     for file_path in files:
-        counts, chunks = _validate_file(file_path, types)
+        try:
+            counts, chunks = _validate_file(file_path, types)
+        except _CORRUPTION as exc:
+            raise _corrupted(file_path, exc) from None
         nchunks += chunks
         for topic, n in counts.items():
             topics[topic] = topics.get(topic, 0) + n
@@ -949,8 +1088,11 @@ def repair_bag(src, dst=None):
         with open(file_path, 'rb') as f:
             if f.read(8) != m.MAGIC:
                 raise BagError(f'{file_path}: not an MCAP file (bad magic)')
-            _scan_file(f, info, on_bad_chunk=skipped.append)
-            _merge_summary_channels(f, info)
+            try:
+                _scan_file(f, info, on_bad_chunk=skipped.append)
+                _merge_summary_channels(f, info)
+            except _CORRUPTION as exc:
+                raise _corrupted(file_path, exc) from None
         infos.append(info)
     for exc in skipped:
         warnings.warn(f'repair skipped a corrupted chunk: {exc}', stacklevel=2)

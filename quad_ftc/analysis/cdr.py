@@ -1,0 +1,351 @@
+"""The CDR of the few message types the scorer reads, decoded many messages at a time.
+
+A bag holds tens of thousands of small messages per topic; decoding each into a message
+object costs about 10 us, so a 100 s flight took seconds. Here every field offset is worked
+out for all the messages of a batch at once from their actual string and sequence lengths
+(XCDR1, little-endian, 8-byte alignment relative to the end of the 4-byte encapsulation
+header, as rmw and rosbags write it), and the float64 fields are read with one gather per
+field group. Any message this cannot vouch for (big-endian, another encapsulation, a length
+running past its payload, a missing string terminator, trailing bytes) is decoded by the
+caller's message decoder (rosbags) instead, which also reports what is wrong with it.
+
+Each decoder returns ``(stamps_ns, values, usable)``: the header stamps (int64 ns), one
+float64 row of the wanted fields per message, and whether a message has those fields
+(a JointState with the wrong number of values, a trajectory without a point).
+"""
+
+import numpy as np
+
+ODOMETRY = 'nav_msgs/msg/Odometry'
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+TRAJECTORY = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
+VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
+JOINT_ARRAYS = ('position', 'velocity', 'effort')
+
+_F8 = np.dtype('<f8')
+_I4 = np.dtype('<i4')
+_U4 = np.dtype('<u4')
+# Bytes after the child_frame_id: pose (7), its covariance (36), twist (6), its covariance.
+_ODOMETRY_TAIL = 8 * (7 + 36 + 6 + 36)
+_TWIST_AT = 8 * (7 + 36)
+
+
+class _Cursor:
+    """Field offsets of n messages in one buffer, advanced field by field, all at once.
+
+    ``ok`` is cleared for a message as soon as a field of it does not fit its payload; its
+    later offsets are then meaningless (reads are clipped to the buffer) and its values are
+    discarded. Messages are ordered by where their body starts modulo 8 (``key``), so that
+    the messages whose aligned fields share an address residue form one slice: each is read
+    through one zero-copy view of the buffer at that residue.
+    """
+
+    def __init__(self, u8, base, end, key):
+        self.u8 = u8
+        self.base = base        # absolute offset of the CDR body (after encapsulation)
+        self.end = end          # absolute end of each payload
+        self.key = key          # sorted: (base % 4) * 2 + (base % 8) // 4
+        self.ok = np.ones(len(base), dtype=bool)
+        self._bounds = None
+        self._views = {}
+
+    @classmethod
+    def over(cls, buffer, starts, ends):
+        """Return (a cursor at each message body, the order of the messages in it).
+
+        ``ok`` is set where the encapsulation is little-endian CDR.
+        """
+        u8 = np.frombuffer(buffer, dtype=np.uint8)
+        base = np.asarray(starts, dtype=np.int64) + 4
+        key = (base % 4) * 2 + (base % 8) // 4
+        order = np.argsort(key, kind='stable')
+        starts, ends = base[order] - 4, np.asarray(ends, dtype=np.int64)[order]
+        cursor = cls(u8, base[order], ends, key[order])
+        if len(u8) >= 2:
+            at = np.minimum(starts, len(u8) - 2)
+            cursor.ok = (ends - starts >= 4) & (u8[at] == 0) & (u8[at + 1] == 1)
+        else:
+            cursor.ok = np.zeros(len(starts), dtype=bool)
+        return cursor, order
+
+    def subset(self, rows):
+        """Return a cursor over the messages ``rows`` (ascending).
+
+        Its ``ok`` starts set: the caller merges it back.
+        """
+        if len(rows) == len(self.base):
+            sub = _Cursor(self.u8, self.base, self.end, self.key)
+            sub._bounds, sub._views = self._bounds, self._views
+            return sub
+        sub = _Cursor(self.u8, self.base[rows], self.end[rows], self.key[rows])
+        sub._views = self._views
+        return sub
+
+    def __len__(self):
+        return len(self.base)
+
+    # -- reading ---------------------------------------------------------------------------
+
+    def _groups(self, itemsize):
+        """Return [(address residue, slice of messages)] for ``itemsize``-aligned reads."""
+        if self._bounds is None:
+            self._bounds = np.searchsorted(self.key, np.arange(9)).tolist()
+        bounds = self._bounds
+        if itemsize == 8:
+            return [(key // 2 + 4 * (key % 2), slice(bounds[key], bounds[key + 1]))
+                    for key in range(8) if bounds[key] < bounds[key + 1]]
+        return [(r, slice(bounds[2 * r], bounds[2 * r + 2])) for r in range(4)
+                if bounds[2 * r] < bounds[2 * r + 2]]
+
+    def _view(self, dtype, residue):
+        view = self._views.get((dtype, residue))
+        if view is None:
+            view = np.frombuffer(self.u8, dtype=dtype, offset=residue,
+                                 count=(len(self.u8) - residue) // dtype.itemsize)
+            self._views[dtype, residue] = view
+        return view
+
+    def read(self, pos, dtype, count=1):
+        """Return the ``count`` values of ``dtype`` at each message's ``pos``, (n, count).
+
+        ``pos`` is aligned to the item size relative to the body; reads are clipped to the
+        buffer, never past it.
+        """
+        item = dtype.itemsize
+        out = np.zeros((len(pos), count), dtype=dtype)
+        limit = len(self.u8) - item * count
+        if limit < 0 or not len(pos):
+            return out
+        pos = np.clip(pos, 0, limit)
+        steps = np.arange(count)
+        for residue, rows in self._groups(item):
+            index = (pos[rows] - residue) // item
+            view = self._view(dtype, residue)
+            out[rows] = view[index[:, None] + steps] if count > 1 else view[index][:, None]
+        return out
+
+    def fits(self, pos, size):
+        """Clear ``ok`` where ``size`` bytes at ``pos`` run past the payload."""
+        self.ok &= pos + size <= self.end
+
+    def align(self, pos, alignment):
+        """Round ``pos`` up to ``alignment`` relative to the body."""
+        return self.base + ((pos - self.base + alignment - 1) & -alignment)
+
+    def uint32(self, pos):
+        """Return the uint32 at ``pos`` (already 4-aligned) as int64."""
+        self.fits(pos, 4)
+        return self.read(pos, _U4)[:, 0].astype(np.int64)
+
+    def float64(self, pos, count):
+        """Return the (n, count) float64 at ``pos`` (already 8-aligned)."""
+        self.fits(pos, 8 * count)
+        return self.read(pos, _F8, count)
+
+    # -- CDR constructs ----------------------------------------------------------------------
+
+    def string(self, pos):
+        """Skip a CDR string: a uint32 length counting the NUL, then the bytes.
+
+        Returns the offset after it.
+        """
+        at = self.align(pos, 4)
+        length = self.uint32(at)
+        after = at + 4 + length
+        self.ok &= (length >= 1) & (after <= self.end)
+        last = np.clip(after - 1, 0, len(self.u8) - 1)
+        self.ok &= self.u8[last] == 0
+        return after
+
+    def count(self, pos, minimum):
+        """Return (offset after, length) of the sequence length at ``pos`` (0 if not ok).
+
+        ``minimum`` bytes per element bound it, as rosbags checks, so a corrupted length
+        cannot make a loop over elements run long.
+        """
+        at = self.align(pos, 4)
+        size = self.uint32(at)
+        self.ok &= at + 4 + size * minimum <= self.end
+        return at + 4, np.where(self.ok, size, 0)
+
+    def strings(self, pos):
+        """Skip a sequence of strings; return the offset after it."""
+        pos, size = self.count(pos, 5)
+        for index in range(int(size.max(initial=0))):
+            rows = np.flatnonzero(size > index)
+            sub = self.subset(rows)
+            pos[rows] = sub.string(pos[rows])
+            self.ok[rows] &= sub.ok
+        return pos
+
+    def doubles(self, pos):
+        """Return (first element, length, offset after) of a float64 sequence at ``pos``."""
+        pos, size = self.count(pos, 8)
+        data = np.where(size > 0, self.align(pos, 8), pos)   # CDR aligns only a non-empty one
+        self.fits(data, 8 * size)
+        return data, size, data + 8 * size
+
+    def structs(self, pos, size_bytes):
+        """Return (first, length, offset after) of a sequence of 8-aligned structs."""
+        pos, size = self.count(pos, 1)
+        data = np.where(size > 0, self.align(pos, 8), pos)
+        self.fits(data, size_bytes * size)
+        return data, size, data + size_bytes * size
+
+    def header(self):
+        """Return (stamps [ns], offset after frame_id) of the std_msgs/Header."""
+        self.fits(self.base, 8)
+        sec = self.read(self.base, _I4)[:, 0].astype(np.int64)
+        nanosec = self.read(self.base + 4, _U4)[:, 0].astype(np.int64)
+        return sec * 1_000_000_000 + nanosec, self.string(self.base + 8)
+
+    def finish(self, pos):
+        """Clear ``ok`` where bytes follow the message (rosbags refuses more than padding)."""
+        self.ok &= pos + 3 >= self.end
+
+
+# -- per type: the vectorized decoder and the row of a decoded message ---------------------------
+
+def _odometry(cursor):
+    stamps, pos = cursor.header()
+    pos = cursor.string(pos)                       # child_frame_id
+    pose = cursor.align(pos, 8)
+    cursor.fits(pose, _ODOMETRY_TAIL)
+    values = np.hstack([cursor.read(pose, _F8, 7), cursor.read(pose + _TWIST_AT, _F8, 6)])
+    cursor.finish(pose + _ODOMETRY_TAIL)
+    return stamps, values, cursor.ok.copy()
+
+
+def _odometry_row(msg):
+    pose, twist = msg.pose.pose, msg.twist.twist
+    p, o, v, w = pose.position, pose.orientation, twist.linear, twist.angular
+    return (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z), True
+
+
+def _vector3_stamped(cursor):
+    stamps, pos = cursor.header()
+    vector = cursor.align(pos, 8)
+    values = cursor.float64(vector, 3)
+    cursor.finish(vector + 24)
+    return stamps, values, cursor.ok.copy()
+
+
+def _vector3_stamped_row(msg):
+    return (msg.vector.x, msg.vector.y, msg.vector.z), True
+
+
+def _joint_state(cursor, arrays, width):
+    stamps, pos = cursor.header()
+    pos = cursor.strings(pos)                       # name
+    spans = {}
+    for name in JOINT_ARRAYS:
+        data, size, pos = cursor.doubles(pos)
+        spans[name] = (data, size)
+    cursor.finish(pos)
+    sizes = np.column_stack([spans[name][1] for name in arrays])
+    usable = cursor.ok & (sizes.sum(axis=1) == width)
+    values = np.zeros((len(cursor), width))
+    rows = np.flatnonzero(usable)
+    if len(rows):
+        layouts = np.unique(sizes[rows], axis=0) if np.any(sizes[rows] != sizes[rows[0]]) \
+            else sizes[rows[:1]]
+        for layout in layouts:
+            group = rows[np.all(sizes[rows] == layout, axis=1)]
+            sub = cursor.subset(group)
+            column = 0
+            for name, size in zip(arrays, layout):
+                if size:
+                    values[group, column:column + size] = sub.read(spans[name][0][group], _F8,
+                                                                   int(size))
+                column += size
+    return stamps, values, usable
+
+
+def _joint_state_row(msg, arrays, width):
+    row = np.concatenate([np.asarray(getattr(msg, name), dtype=np.float64) for name in arrays])
+    return (row, True) if len(row) == width else (np.zeros(width), False)
+
+
+def _trajectory(cursor):
+    stamps, pos = cursor.header()
+    pos = cursor.strings(pos)                       # joint_names
+    pos, points = cursor.count(pos, 1)
+    first = {}
+    for index in range(int(points.max(initial=0))):
+        rows = np.flatnonzero(points > index)
+        sub = cursor.subset(rows)
+        at = sub.align(pos[rows], 4)
+        parts = []
+        for size_bytes in (56, 48, 48):              # transforms, velocities, accelerations
+            data, size, at = sub.structs(at, size_bytes)
+            parts.append((data, size))
+        at = sub.align(at, 4)                       # time_from_start
+        sub.fits(at, 8)
+        pos[rows] = at + 8
+        cursor.ok[rows] &= sub.ok
+        if index == 0:
+            first = {'rows': rows, 'parts': parts}
+    cursor.finish(pos)
+    n = len(cursor)
+    values = np.zeros((n, 13))
+    usable = np.zeros(n, dtype=bool)
+    if first:
+        rows = first['rows']
+        (transform, n_t), (velocity, n_v), (acceleration, n_a) = first['parts']
+        has = cursor.ok[rows] & (n_t > 0) & (n_v > 0) & (n_a > 0)
+        rows = rows[has]
+        usable[rows] = True
+        sub = cursor.subset(rows)
+        values[rows] = np.hstack([sub.read(transform[has], _F8, 7),
+                                  sub.read(velocity[has] + 24, _F8, 3),
+                                  sub.read(acceleration[has] + 24, _F8, 3)])
+    return stamps, values, usable
+
+
+def _trajectory_row(msg):
+    try:
+        point = msg.points[0]
+        t, r = point.transforms[0].translation, point.transforms[0].rotation
+        w, a = point.velocities[0].angular, point.accelerations[0].angular
+    except IndexError:
+        return (0.0,) * 13, False
+    return (t.x, t.y, t.z, r.x, r.y, r.z, r.w, w.x, w.y, w.z, a.x, a.y, a.z), True
+
+
+_DECODERS = {ODOMETRY: (_odometry, _odometry_row, 13),
+             VECTOR3_STAMPED: (_vector3_stamped, _vector3_stamped_row, 3),
+             JOINT_STATE: (_joint_state, _joint_state_row, None),
+             TRAJECTORY: (_trajectory, _trajectory_row, 13)}
+
+
+def columns(msgtype, arrays=None, width=None):
+    """Return the width of a decoded row of ``msgtype``.
+
+    Odometry 13 (position, quaternion x y z w, linear, angular velocity), Vector3Stamped 3,
+    JointState ``width`` (its ``arrays`` concatenated), MultiDOFJointTrajectory 13 (the first
+    point's translation, rotation x y z w, angular velocity and angular acceleration).
+    """
+    return width if msgtype == JOINT_STATE else _DECODERS[msgtype][2]
+
+
+def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=None):
+    """Decode the messages at ``buffer[starts[i]:ends[i]]``: (stamps_ns, values, usable).
+
+    ``decode_message(bytes)`` decodes one message (rosbags) where the vectorized path
+    cannot; it raises on a malformed one. For a JointState, ``arrays`` (of position,
+    velocity, effort) are concatenated into rows of ``width`` values.
+    """
+    fast, row_of, _ = _DECODERS[msgtype]
+    options = {'arrays': tuple(arrays), 'width': width} if msgtype == JOINT_STATE else {}
+    cursor, order = _Cursor.over(buffer, starts, ends)
+    n = len(cursor)
+    stamps = np.zeros(n, dtype=np.int64)
+    values = np.zeros((n, columns(msgtype, arrays, width)))
+    usable = np.zeros(n, dtype=bool)
+    if n:
+        stamps[order], values[order], usable[order] = fast(cursor, **options)
+    for i in order[~cursor.ok].tolist():
+        msg = decode_message(bytes(buffer[starts[i]:ends[i]]))
+        stamps[i] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        values[i], usable[i] = row_of(msg, **options)
+    return stamps, values, usable
