@@ -66,12 +66,17 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     how = 'one process' if args.composed else 'one process per node'
     print(f'flying {label} through the node graph ({how}, ROS_DOMAIN_ID '
           f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
+    from quad_ftc.analysis.progress import Progress
     try:
-        if args.composed:
-            from quad_ftc.ros.composed import fly_composed
-            wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout)
-        else:
-            wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout)
+        with Progress(1.0, label) as bar:
+            if args.composed:
+                from quad_ftc.ros.composed import fly_composed
+                wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout,
+                                      progress=bar)
+            else:
+                wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout,
+                             progress=bar)
+            bar.update(1.0)
     except (FlightError, RuntimeError, TimeoutError) as exc:
         raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
     try:

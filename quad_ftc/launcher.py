@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import fcntl
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import sys
@@ -211,8 +212,28 @@ class Graph:
         return '\n'.join(text[-lines:])
 
 
-def fly(plan, domain_id=None, timeout_s=None, on_start=None):
-    """Fly ``plan`` through the graph; return the wall time [s]. Raises FlightError."""
+_PROGRESS_LINE = re.compile(rb'\[plant_sim\]: flight progress: (\d+)/(\d+) ticks')
+
+
+def flight_fraction(log_path):
+    """How far the flight is (0..1), from the last progress line in plant_sim's log."""
+    try:
+        with open(log_path, 'rb') as log:
+            log.seek(max(0, os.fstat(log.fileno()).st_size - 4096))
+            found = _PROGRESS_LINE.findall(log.read())
+    except OSError:
+        return 0.0
+    if not found:
+        return 0.0
+    done, total = found[-1]
+    return int(done) / max(int(total), 1)
+
+
+def fly(plan, domain_id=None, timeout_s=None, on_start=None, progress=None):
+    """Fly ``plan`` through the graph; return the wall time [s]. Raises FlightError.
+
+    ``progress`` (an analysis.progress.Progress of total 1) follows the flight.
+    """
     lock = None
     if domain_id is None and 'ROS_DOMAIN_ID' not in os.environ:
         domain_id, lock = claim_domain_id()
@@ -242,6 +263,8 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None):
             if timeout_s and time.monotonic() - start > timeout_s:
                 raise FlightError(f'the flight did not finish in {timeout_s:g} s (plant_sim '
                                   f'log: {graph.log_tail("plant_sim", 2)})')
+            if progress is not None and progress.enabled:
+                progress.update(flight_fraction(graph.log_dir / 'plant_sim.log'))
             time.sleep(0.05)
         return time.monotonic() - start
     finally:

@@ -68,3 +68,20 @@ def fly_composed_bags(out_dir, flights):
             else:
                 os.environ[k] = v
     return bags
+
+
+def short_case(name, duration_s, fault_onset_s, roll_step_s):
+    """Return a case 1-2 in small: hover at 1 m, a 5 deg roll step, rotor 2 loses 40 %."""
+    return {'name': name, 'duration_s': duration_s,
+            'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
+                          'roll_steps_deg': [[0.0, 0.0], [roll_step_s, 5.0]]},
+            'initial_state': {'position_m': [0.0, 0.0, 1.0]},
+            'faults': [{'rotor': 2, 'loss': 0.4, 'onset_s': fault_onset_s}]}
+
+
+def fly_short_case(out_dir, case, laws=('masmc',)):
+    """Write ``case`` (a mapping) to a file and fly it with each law: {law: bag directory}."""
+    import yaml
+    case_file = out_dir / f'{case["name"]}.yaml'
+    case_file.write_text(yaml.safe_dump(case))
+    return fly_composed_bags(out_dir, [(law, case_file, law) for law in laws])

@@ -8,25 +8,18 @@ A corruption that changes the numbers without an error would be the worst outcom
 import json
 import shutil
 
-from conftest import fly_composed_bags
+from conftest import fly_short_case, short_case
 import pytest
 from quad_ftc.cli import main
 import yaml
 
-CASE = {'name': 'tiny', 'duration_s': 1.0,
-        'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
-                      'roll_steps_deg': [[0.0, 0.0], [0.2, 5.0]]},
-        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
-        'faults': [{'rotor': 2, 'loss': 0.4, 'onset_s': 0.5}]}
+CASE = short_case('tiny', duration_s=1.0, fault_onset_s=0.5, roll_step_s=0.2)
 
 
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
     """Record a real one-second flight (MASMC) through the graph, in one process."""
-    tmp = tmp_path_factory.mktemp('tiny')
-    case_file = tmp / 'tiny.yaml'
-    case_file.write_text(yaml.safe_dump(CASE))
-    return fly_composed_bags(tmp, [('tiny', case_file, 'masmc')])['tiny']
+    return fly_short_case(tmp_path_factory.mktemp('tiny'), CASE)['masmc']
 
 
 def _score(path, capfd):

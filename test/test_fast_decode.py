@@ -9,7 +9,7 @@ decodes and what the old loop built, on a real flight and on messages of every l
 import math
 import shutil
 
-from conftest import fly_composed_bags
+from conftest import fly_short_case, short_case
 import numpy as np
 import pytest
 from quad_ftc.analysis import cdr
@@ -22,15 +22,10 @@ from quad_ftc.core.flight_log import FlightLog
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.timing import stamp_to_s
 from rosbags.serde import SerdeError
-import yaml
 
 TS = jazzy_typestore()
 T = TS.types
-CASE = {'name': 'fast', 'duration_s': 1.0,
-        'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
-                      'roll_steps_deg': [[0.0, 0.0], [0.2, 5.0]]},
-        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
-        'faults': [{'rotor': 2, 'loss': 0.4, 'onset_s': 0.5}]}
+CASE = short_case('fast', duration_s=1.0, fault_onset_s=0.5, roll_step_s=0.2)
 # Frame ids and joint names of every length modulo 8 (and a multi-byte one): each shifts the
 # fields after it to another alignment.
 NAMES = ['', 'a', 'od', 'map', 'odom', 'world', 'base_l', 'rotor_1', 'base_link',
@@ -40,10 +35,7 @@ NAMES = ['', 'a', 'od', 'map', 'odom', 'world', 'base_l', 'rotor_1', 'base_link'
 @pytest.fixture(scope='module')
 def flight_bag(tmp_path_factory):
     """Fly one second (MASMC, a fault at 0.5 s) through the composed graph to a bag."""
-    tmp = tmp_path_factory.mktemp('fast')
-    case_file = tmp / 'fast.yaml'
-    case_file.write_text(yaml.safe_dump(CASE))
-    return fly_composed_bags(tmp, [('fast', case_file, 'masmc')])['fast']
+    return fly_short_case(tmp_path_factory.mktemp('fast'), CASE)['masmc']
 
 
 # -- the old implementation, kept as the reference -------------------------------------------

@@ -1,5 +1,6 @@
 """Graph flights: the real executables in separate processes, an isolated domain each."""
 
+import io
 import os
 from pathlib import Path
 import signal
@@ -11,13 +12,15 @@ import numpy as np
 import pytest
 from quad_ftc import __version__
 from quad_ftc.analysis.bag_log import read_flight
+from quad_ftc.analysis.progress import Progress
 from quad_ftc.bag import open_bag, validate_bag
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.paths import config_dir
 from quad_ftc.core.scenario import load_case
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import RECORDED
-from quad_ftc.launcher import default_flight_file, FlightError, FlightPlan, fly
+from quad_ftc.launcher import (default_flight_file, flight_fraction, FlightError, FlightPlan,
+                               fly)
 import yaml
 
 pytestmark = pytest.mark.graph
@@ -91,8 +94,22 @@ def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, case):
     assert set(summary['topics']) == {t.name for t in RECORDED}
 
 
+class _Terminal(io.StringIO):
+    def isatty(self):
+        return True
+
+
 def test_controller_swap_by_parameter_file_gives_nasmc(tmp_path, domain_id):
-    fly(_plan(tmp_path, 'case1', 'nasmc'), domain_id=domain_id, timeout_s=300)
+    terminal = _Terminal()
+    bar = Progress(1.0, 'flying', stream=terminal, min_interval_s=0.0)
+    fly(_plan(tmp_path, 'case1', 'nasmc'), domain_id=domain_id, timeout_s=300, progress=bar)
+    # The bar followed plant_sim's progress lines (one per tenth of the 15 000 ticks).
+    log = Path(str(tmp_path / 'bag') + '.logs') / 'plant_sim.log'
+    assert log.read_text().count('flight progress: ') == 9
+    assert flight_fraction(log) == pytest.approx(0.9)
+    shown = [int(f.split('] ')[1].split('%')[0]) for f in terminal.getvalue().split('\r')
+             if '%' in f]
+    assert shown == sorted(shown) and shown[-1] == 90 and len(set(shown)) >= 5, shown
     flight, card = _graph_card(tmp_path / 'bag', 'case1', 'nasmc')
     _, offline_card = offline_flight('case1', 'nasmc')
     _assert_same_card(card, offline_card)

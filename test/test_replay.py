@@ -32,26 +32,19 @@ import sys
 import threading
 import time
 
+from conftest import fly_short_case, short_case
 import pytest
 from quad_ftc.analysis.replay import (clock_cdr, clock_times_ns, load_plan, plan_replay,
                                       ReplayOptions, Schedule)
 from quad_ftc.bag import BagError, BagWriter, open_bag, TopicSpec
 from quad_ftc.cli import main
 from quad_ftc.core.config import ConfigError
-from quad_ftc.core.paths import config_dir
 from quad_ftc.graph.topics import RECORDED
-from quad_ftc.launcher import (claim_domain_id, default_flight_file, executable, FlightPlan,
-                               ros_environment)
-from quad_ftc.ros.composed import fly_composed
-import yaml
+from quad_ftc.launcher import executable, ros_environment
 
 pytestmark = pytest.mark.graph
 
-CASE = {'name': 'replay', 'duration_s': 2.0,
-        'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
-                      'roll_steps_deg': [[0.0, 0.0], [0.5, 5.0]]},
-        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
-        'faults': [{'rotor': 2, 'loss': 0.4, 'onset_s': 1.0}]}
+CASE = short_case('replay', duration_s=2.0, fault_onset_s=1.0, roll_step_s=0.5)
 NS = 1_000_000_000
 MIN_WAIT_MS = 0.2
 
@@ -59,24 +52,7 @@ MIN_WAIT_MS = 0.2
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
     """Fly a 2 s flight (a rotor fault at 1 s) in this process; return its bag."""
-    tmp = tmp_path_factory.mktemp('replay')
-    case_file = tmp / 'replay.yaml'
-    case_file.write_text(yaml.safe_dump(CASE))
-    domain, lock = claim_domain_id(20, 89)
-    keys = ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')
-    saved = {k: os.environ.get(k) for k in keys}
-    try:
-        plan = FlightPlan(case_file, config_dir() / 'masmc.yaml', default_flight_file(),
-                          tmp / 'flight')
-        fly_composed(plan, domain_id=domain, timeout_s=120, discovery_range='OFF')
-    finally:
-        lock.close()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    return tmp / 'flight'
+    return fly_short_case(tmp_path_factory.mktemp('replay'), CASE)['masmc']
 
 
 @pytest.fixture(scope='module')
@@ -487,6 +463,7 @@ def test_every_message_once_at_1x_on_time_with_clock_from_bag_time(bag, recorded
     assert f'replay done: {sum(expected.values())} messages' in replay.output, replay.output
     assert re.search(r'/quad/state +1000', replay.output), replay.output
     assert re.search(r'/clock +201 \(generated from bag time\)', replay.output)
+    assert 'replaying [' not in replay.output   # the progress bar is for terminals only
     assert achieved_rate(replay) == pytest.approx(1.0, rel=0.02), replay.output
     print(f'1x: {figures}')
 

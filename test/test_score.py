@@ -1,52 +1,25 @@
 """Scoring recorded bags: score, compare, bag repair, and every kind of bad bag."""
 
 import json
-import os
 from pathlib import Path
 import shutil
 
+from conftest import fly_short_case, short_case
 import pytest
 from quad_ftc.bag import BagWriter, TopicSpec
 from quad_ftc.cli import main
 from quad_ftc.core.metrics import scorecard
-from quad_ftc.core.paths import config_dir
 from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
-from quad_ftc.launcher import claim_domain_id, default_flight_file, FlightPlan
-from quad_ftc.ros.composed import fly_composed
-import yaml
 
-CASE = {'name': 'short', 'duration_s': 3.0,
-        'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
-                      'roll_steps_deg': [[0.0, 0.0], [0.5, 5.0]]},
-        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
-        'faults': [{'rotor': 2, 'loss': 0.4, 'onset_s': 1.0}]}
+CASE = short_case('short', duration_s=3.0, fault_onset_s=1.0, roll_step_s=0.5)
 
 
 @pytest.fixture(scope='module')
 def flights(tmp_path_factory):
     """Two recorded flights of one short case (MASMC, NASMC), flown in one process."""
-    tmp = tmp_path_factory.mktemp('flights')
-    case_file = tmp / 'short.yaml'
-    case_file.write_text(yaml.safe_dump(CASE))
-    domain, lock = claim_domain_id(20, 89)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
-    bags = {}
-    try:
-        for law in ('masmc', 'nasmc'):
-            plan = FlightPlan(case_file, config_dir() / f'{law}.yaml', default_flight_file(),
-                              tmp / law)
-            fly_composed(plan, domain_id=domain, timeout_s=120, discovery_range='OFF')
-            bags[law] = tmp / law
-    finally:
-        lock.close()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-    return bags
+    return fly_short_case(tmp_path_factory.mktemp('flights'), CASE, ('masmc', 'nasmc'))
 
 
 def _offline_card(law):

@@ -27,6 +27,7 @@ class Progress:
         self.done = 0.0
         self._start = time.monotonic()
         self._last_draw = -1.0
+        self._drawn = -1.0
 
     def advance(self, amount=1.0):
         """Count ``amount`` more units done."""
@@ -38,7 +39,8 @@ class Progress:
         if not self.enabled:
             return
         now = time.monotonic()
-        if now - self._last_draw >= self.min_interval_s or self.done >= self.total:
+        finished = self.done >= self.total and self._drawn < self.total   # drawn once at 100%
+        if finished or now - self._last_draw >= self.min_interval_s:
             self._last_draw = now
             self._draw(now)
 
@@ -51,13 +53,15 @@ class Progress:
                 f'{100.0 * fraction:3.0f}% {now - self._start:.1f} s')
 
     def _draw(self, now):
+        self._drawn = self.done
         self.stream.write('\r' + self.line(now))
         self.stream.flush()
 
     def close(self):
         """Finish the line (a terminal keeps the final bar; others saw nothing)."""
         if self.enabled:
-            self._draw(time.monotonic())
+            if self._drawn != self.done:
+                self._draw(time.monotonic())
             self.stream.write('\n')
             self.stream.flush()
             self.enabled = False

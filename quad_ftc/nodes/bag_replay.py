@@ -19,6 +19,7 @@ import sys
 import threading
 import time
 
+from quad_ftc.analysis.progress import Progress
 from quad_ftc.analysis.replay import (DEFAULT_CLOCK_HZ, DEFAULT_DELAY_S,
                                       DISCOVERY_TIMEOUT_S, load_plan, NS_PER_S,
                                       PARAMETER_FLAGS, RATE_MAX, RATE_MIN, ReplayOptions,
@@ -131,10 +132,11 @@ class BagReplay(Node):
                 return
             time.sleep(0.01)
 
-    def replay(self, stop, out=sys.stdout):
+    def replay(self, stop, out=sys.stdout, progress=None):
         """Publish the plan on its schedule until it ends (or forever with loop) or ``stop``.
 
-        Returns the summary lines.
+        ``progress`` (an analysis.progress.Progress of total 1) follows each pass through the
+        bag. Returns the summary lines.
         """
         plan = self.plan
         deadline = time.monotonic() + self.options.delay_s
@@ -152,6 +154,8 @@ class BagReplay(Node):
         counts = dict.fromkeys(plan.topics, 0)
         passes, covered_ns, last_wall_ns = 0, 0, wall0_ns
         monotonic_ns, sleep = time.monotonic_ns, time.sleep
+        show = progress.update if progress is not None and progress.enabled else None
+        window_ns = max(1, plan.end_ns - plan.start_ns)
         while not stop:
             offset_ns = passes * schedule.span_ns - plan.start_ns
             last_t_ns = plan.start_ns
@@ -166,6 +170,8 @@ class BagReplay(Node):
                 publish[topic](data)
                 counts[topic] += 1
                 last_t_ns = t_ns
+                if show is not None:
+                    show((t_ns - plan.start_ns) / window_ns)
             last_wall_ns = monotonic_ns()
             # Bag time on the schedule: whole spans (gap included) of the passes before.
             covered_ns = passes * schedule.span_ns + last_t_ns - plan.start_ns
@@ -205,7 +211,7 @@ def set_ros_environment(domain_id=None):
         os.environ[key] = env[key]
 
 
-def _run(make_node, args, out=sys.stdout):
+def _run(make_node, args, out=sys.stdout, progress=None):
     """Start rclpy, make the node, replay, print the summary; Ctrl-C (SIGINT/SIGTERM) stops.
 
     Returns the exit status. ConfigError and BagError from ``make_node`` propagate, after
@@ -233,7 +239,9 @@ def _run(make_node, args, out=sys.stdout):
         thread.start()
         node.get_logger().info('ready')
         node.wait_for_subscribers(stop)
-        lines = node.replay(stop, out)
+        lines = node.replay(stop, out, progress)
+        if progress is not None:
+            progress.close()   # the bar's line ends before the summary is printed
         if node.options.hold and not stop:
             print('\n'.join(lines), file=out, flush=True)
             print('holding: the latched topics stay up until Ctrl-C', file=out, flush=True)
@@ -266,7 +274,7 @@ def run_replay(args):
     set_ros_environment(args.domain_id)
     return _run(lambda context: BagReplay(
         plan=plan, context=context, parameter_overrides=BagReplay.parameter_overrides(options)),
-        ['quad-ftc'])
+        ['quad-ftc'], progress=Progress(1.0, 'replaying'))
 
 
 def main(args=None):

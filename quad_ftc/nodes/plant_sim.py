@@ -195,10 +195,19 @@ class PlantSim(QuadNode):
                 return
             self._step(self.forces, self.effectiveness.pop(t_ns))
 
+    def _log_progress(self):
+        # Every tenth of the flight: a person tailing the log, and `quad-ftc fly`'s progress
+        # bar (it reads this line from the log), see how far the flight is.
+        if self.k % max(1, self.n_ticks // 10) == 0 and self.k < self.n_ticks:
+            self.get_logger().info(
+                f'flight progress: {self.k}/{self.n_ticks} ticks '
+                f'({stamp_to_s(self.k * self.period_ns):.1f} s simulated)')
+
     def _step(self, forces, effectiveness):
         self.plant.step(forces, effectiveness, self.substeps)
         self.forces = None
         self.k += 1
+        self._log_progress()
         now = time.monotonic()
         self.tick_wall_s.append(now - self.last_step_wall)
         self.last_progress_wall = self.last_step_wall = now
@@ -224,6 +233,7 @@ class PlantSim(QuadNode):
         effectiveness = next(iter(self.effectiveness.values()), (1.0,) * 4)
         self.plant.step(forces, effectiveness, self.substeps)
         self.k += 1
+        self._log_progress()
         if self.k >= self.n_ticks:
             self.done = True
             return

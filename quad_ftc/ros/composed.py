@@ -17,10 +17,12 @@ import rclpy
 from rclpy.experimental import EventsExecutor
 
 
-def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, stats=None):
+def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, stats=None,
+                 progress=None):
     """Fly ``plan`` with every node in this process; return the wall time [s].
 
-    ``stats``, a dict, receives plant_sim's per-tick wall-time summary under 'latency'.
+    ``stats``, a dict, receives plant_sim's per-tick wall-time summary under 'latency';
+    ``progress`` (an analysis.progress.Progress of total 1) follows the flight.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     if not os.environ.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
@@ -46,8 +48,11 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, sta
             nodes[name] = node_class(name)(cli_args=plan.arguments(name), context=context)
             executor.add_node(nodes[name])
         plant = nodes['plant_sim']
+        show = progress is not None and progress.enabled
         while not stop and not plant.done:
             executor.spin_once(timeout_sec=0.05)
+            if show:
+                progress.update(plant.k / plant.n_ticks)
             if timeout_s and time.monotonic() - start > timeout_s:
                 raise TimeoutError(f'the flight did not finish in {timeout_s:g} s')
         if stop:
