@@ -37,7 +37,9 @@ CAPTIONS = {
     'control_inputs': 'U1 [N] and the torques U2..U4 [N m] the rotor commands ask for.',
     'fault_estimate': "The network's fault estimate W^T V (eq. 24-26, solid) against the true "
                       'fault term f_i of eq. 8-11 (dashed; each bag has its own, as it depends '
-                      'on what its controller commanded).',
+                      'on what its controller commanded). The network learns f_i + xi_i (the '
+                      'drag and whatever else the known terms d_i leave out), so it also moves '
+                      'in manoeuvres before any fault.',
 }
 FIGURES = tuple(CAPTIONS)
 # Seconds shown around each fault in the position zooms: the dip and most of the recovery.
