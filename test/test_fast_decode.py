@@ -458,13 +458,15 @@ def test_a_chunk_hidden_by_a_damaged_opcode_is_an_error(flight_bag, tmp_path):
         read_flight(damaged)
 
 
-def test_scoring_does_not_load_rosbags_or_the_mcap_writer(flight_bag):
+def test_scoring_does_not_load_rosbags_numba_or_the_mcap_writer(flight_bag):
     import subprocess
     import sys
-    code = ('import sys; from quad_ftc.analysis.bag_log import read_flight; '
-            f'read_flight({str(flight_bag)!r}); '
+    # The whole `quad-ftc score` command: numba (0.2-0.3 s to import) only loads when a
+    # kernel is called, and scoring calls none.
+    code = ('import sys; from quad_ftc.cli import main; '
+            f'main(["score", {str(flight_bag)!r}]); '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in '
-            '("rosbags", "rclpy", "matplotlib") or m == "mcap.writer"))')
+            '("rosbags", "rclpy", "matplotlib", "numba") or m == "mcap.writer"))')
     out = subprocess.run([sys.executable, '-c', code], check=True, capture_output=True,
                          text=True).stdout
-    assert out.strip() == '[]'
+    assert out.strip().splitlines()[-1] == '[]'

@@ -1,25 +1,63 @@
-"""Optional numba compilation of the few hot numeric kernels.
+"""Optional numba compilation of the few hot numeric kernels, on first use.
 
 The plant's RK4 step is the one place plain Python is too slow (about 40x real time at
 1 kHz). ``jit`` compiles it with numba when available; ``QUAD_FTC_NO_JIT=1`` runs the same
 source as plain Python (slower, same equations) for debugging.
+
+numba itself is imported only when a kernel is first called: importing it costs about
+0.2-0.3 s, which commands that never simulate (``score``, ``compare``, ``report``,
+``replay``) would otherwise pay for nothing.
 """
 
+import functools
+import importlib.util
 import os
+import sys
 
-try:
-    if os.environ.get('QUAD_FTC_NO_JIT') == '1':
-        raise ImportError('disabled by QUAD_FTC_NO_JIT')
-    import numba
-except ImportError:  # pragma: no cover - numba is a pinned dependency
-    numba = None
+JIT_ENABLED = (os.environ.get('QUAD_FTC_NO_JIT') != '1'
+               and importlib.util.find_spec('numba') is not None)
 
-JIT_ENABLED = numba is not None
+
+class Kernel:
+    """A function compiled by numba on its first call; ``py_func`` is the plain source."""
+
+    def __init__(self, function):
+        """Wrap ``function``; nothing is imported or compiled yet."""
+        functools.update_wrapper(self, function)
+        self.py_func = function
+        self._dispatcher = None
+
+    def dispatcher(self):
+        """Return the numba dispatcher, compiling (or loading from the cache) on first use."""
+        if self._dispatcher is None:
+            import numba
+            module_globals = self.py_func.__globals__
+            # numba compiles a call to another kernel only if that global is a numba
+            # dispatcher when it types this function: the callees this function names are
+            # compiled first and their globals swapped for their dispatchers.
+            for name in self.py_func.__code__.co_names:
+                callee = module_globals.get(name)
+                if isinstance(callee, Kernel) and callee is not self:
+                    module_globals[name] = callee.dispatcher()
+            # fastmath stays off: IEEE semantics keep runs bit-identical across processes.
+            self._dispatcher = numba.njit(cache=True, fastmath=False)(self.py_func)
+            # Hot loops call kernels by module global (``advance`` once a tick): every
+            # quad_ftc module's name for this kernel now means the dispatcher itself, so a
+            # call costs what an eager @njit's does, not an extra Python frame.
+            for module in list(sys.modules.values()):
+                names = getattr(module, '__dict__', None)
+                if names is None or not getattr(module, '__name__', '').startswith('quad_ftc'):
+                    continue
+                for name, value in list(names.items()):
+                    if value is self:
+                        names[name] = self._dispatcher
+        return self._dispatcher
+
+    def __call__(self, *args, **kwargs):
+        """Call the compiled kernel."""
+        return self.dispatcher()(*args, **kwargs)
 
 
 def jit(function):
-    """Compile ``function`` in nopython mode, cached on disk; identity without numba."""
-    if numba is None:
-        return function
-    # fastmath stays off: IEEE semantics keep runs bit-identical across processes.
-    return numba.njit(cache=True, fastmath=False)(function)
+    """Compile ``function`` in nopython mode on first call, cached on disk; identity if off."""
+    return Kernel(function) if JIT_ENABLED else function
