@@ -58,16 +58,6 @@ class Kernel:
         return self.dispatcher()(*args, **kwargs)
 
 
-def import_compiler():
-    """Import numba now (if enabled), so a kernel's first call pays only its cache load.
-
-    Nodes call it before they say "ready": in a free-running flight the plant does not wait,
-    and a controller importing numba at its first state would miss the first half second.
-    """
-    if JIT_ENABLED:
-        import numba  # noqa: F401
-
-
 def jit(function):
     """Compile ``function`` in nopython mode on first call, cached on disk; identity if off."""
     return Kernel(function) if JIT_ENABLED else function

@@ -86,3 +86,29 @@ def run_case(case, controller, flight, vehicle):
         loop.step(k)
     wall_s = time.perf_counter() - start
     return loop.log.build(), wall_s
+
+
+def warm_up_kernels():
+    """Compile (or load from numba's disk cache) every kernel a flight calls, now.
+
+    Flies a two-tick hover with each law and converts one rotor command, on the default
+    vehicle and rates (kernels are specialised on argument types, not values). A node calls
+    this before it says "ready": otherwise its first tick pays the cache load, about 0.2 s
+    and more on a loaded machine, which in a free-running flight is control lost.
+    """
+    from quad_ftc.core.dynamics import rotor_speeds_rad_s
+    from quad_ftc.core.jit import JIT_ENABLED
+    from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
+    from quad_ftc.core.vehicle import load_vehicle
+    if not JIT_ENABLED:
+        return
+    vehicle, flight = load_vehicle(), load_flight()
+    hover = case_from_mapping({
+        'name': 'warm-up', 'duration_s': 2.0 / flight.attitude_rate_hz,
+        'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
+                      'roll_steps_deg': [[0.0, 0.0]]},
+        'initial_state': {'position_m': [0.0, 0.0, 1.0]}, 'faults': []}, '<warm-up>')
+    for law in CONTROL_LAWS:
+        run_case(hover, load_controller(law), flight, vehicle)
+    rotor_speeds_rad_s((vehicle.hover_thrust_n / 4.0,) * 4, vehicle.thrust_coefficient_n_s2,
+                       vehicle.rotor_thrust_max_n)

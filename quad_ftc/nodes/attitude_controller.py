@@ -42,6 +42,7 @@ class AttitudeControllerNode(QuadNode):
 
     node_name = 'attitude_controller'
     read_only = ('vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz')
+    warms_kernels = True
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)

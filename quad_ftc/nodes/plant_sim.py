@@ -54,6 +54,7 @@ class PlantSim(QuadNode):
     node_name = 'plant_sim'
     read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz',
                  'lockstep', 'wait_for_recorder')
+    warms_kernels = True
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)

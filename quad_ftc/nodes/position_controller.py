@@ -35,6 +35,7 @@ class PositionControllerNode(QuadNode):
 
     node_name = 'position_controller'
     read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz')
+    warms_kernels = True
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)

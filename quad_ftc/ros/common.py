@@ -12,7 +12,7 @@ import sys
 
 from quad_ftc import __version__
 from quad_ftc.core.config import ConfigError
-from quad_ftc.core.jit import import_compiler
+from quad_ftc.core.runner import warm_up_kernels
 from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import topic
@@ -86,10 +86,12 @@ class QuadNode(Node):
     """
 
     read_only = ()   # parameters that cannot change once the node runs
+    warms_kernels = False   # True: the node calls the core's compiled kernels on each tick
 
     def __init__(self, name, fields, descriptions, **kwargs):
         super().__init__(name, **kwargs)
-        import_compiler()   # before "ready", not at the first tick (see core/jit.py)
+        if self.warms_kernels:
+            warm_up_kernels()   # before "ready", not at the first tick (see core/runner.py)
         self.done = False
         self.exit_code = 0
         self._fields = fields
