@@ -108,11 +108,7 @@ def _fly(args):
         for card in cards:
             print(f'{card["controller"]} bag: {card["bag"]}')
     if args.report is not None:
-        from quad_ftc.analysis.report import write_report
-        bags = [card['bag'] for card in cards]
-        out = Path(args.report) if args.report else Path(bags[0]).with_name(
-            Path(bags[0]).name + '.report')
-        page, _, _ = write_report(bags, out)
+        page, _ = _write_report([card['bag'] for card in cards], args.report)
         print(f'report: {page}', file=sys.stderr if args.json else sys.stdout)
     return 0 if all(c['finite'] for c in cards) else 1
 
@@ -141,18 +137,12 @@ def _rerun(args):
 
 def _bag_card(path):
     """Score one bag from its topics (with the vehicle its provenance names)."""
-    from quad_ftc.analysis.bag_log import read_flight
-    from quad_ftc.analysis.provenance import vehicle_file_of
+    from quad_ftc.analysis.bag_log import score_bag
     from quad_ftc.bag import BagError
     try:
-        flight = read_flight(path)
+        return score_bag(path)[2]
     except BagError as exc:
         raise UserError(str(exc)) from None
-    card = scorecard(flight.log, load_vehicle(vehicle_file_of(flight.custom_data)),
-                     flight.case_name, flight.controller_name, None,
-                     has_network=flight.has_network)
-    card['bag'] = str(path)
-    return card
 
 
 def _score(args):
@@ -178,19 +168,27 @@ def _compare(args):
     return 0
 
 
-def _report(args):
-    from quad_ftc.analysis.report import write_report
+def _write_report(bags, out_dir):
+    """Write the report of ``bags`` into ``out_dir`` (default beside the first bag).
+
+    Returns (page, figure count).
+    """
+    from quad_ftc.analysis.report import default_report_dir, write_report
     from quad_ftc.bag import BagError
-    out = Path(args.out) if args.out else Path(args.bags[0]).with_name(
-        Path(args.bags[0]).name + '.report')
+    out = Path(out_dir) if out_dir else default_report_dir(bags[0])
     if out.exists() and not out.is_dir():
-        raise UserError(f'--out {out} exists and is not a directory')
+        raise UserError(f'{out} exists and is not a directory (the report needs one)')
     try:
-        page, figures, cards = write_report(args.bags, out)
+        page, figures, _ = write_report(bags, out)
     except BagError as exc:
         raise UserError(str(exc)) from None
-    count = sum(len(f) for f in figures.values())
-    print(f'report: {page} ({count} figures in {out}/, scorecards.json, scorecards.txt)')
+    return page, sum(len(f) for f in figures.values())
+
+
+def _report(args):
+    page, count = _write_report(args.bags, args.out)
+    print(f'report: {page} ({count} figures in {page.parent}/, scorecards.json, '
+          'scorecards.txt)')
     return 0
 
 

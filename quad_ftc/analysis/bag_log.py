@@ -217,3 +217,20 @@ def _assemble(path, rows, custom, counts):
         else controller == 'masmc'
     return BagFlight(log, case_name or 'unknown', controller or
                      ('masmc' if has_network else 'nasmc'), has_network, custom, counts)
+
+
+def score_bag(path):
+    """Read a bag and score it: (BagFlight, the vehicle its provenance names, scorecard).
+
+    The one way a bag is scored (``quad-ftc score``, ``compare``, ``report``); the card's
+    ``bag`` is the path and its wall time None (a bag does not know how long it took).
+    """
+    from quad_ftc.analysis.provenance import vehicle_file_of
+    from quad_ftc.core.metrics import scorecard
+    from quad_ftc.core.vehicle import load_vehicle
+    flight = read_flight(path)
+    vehicle = load_vehicle(vehicle_file_of(flight.custom_data))
+    card = scorecard(flight.log, vehicle, flight.case_name, flight.controller_name, None,
+                     has_network=flight.has_network)
+    card['bag'] = str(path)
+    return flight, vehicle, card

@@ -16,6 +16,7 @@ import math
 import struct
 
 from quad_ftc.core.config import ConfigError
+from quad_ftc.core.timing import NS_PER_S
 from quad_ftc.graph.topics import LOCKSTEP_DEPTH
 
 RATE_MIN = 0.1
@@ -32,7 +33,6 @@ DEFAULT_CLOCK_HZ = 100.0
 CLOCK_HZ_MAX = 1000.0
 DEFAULT_DELAY_S = 0.5
 DISCOVERY_TIMEOUT_S = 10.0
-NS_PER_S = 1_000_000_000
 _CDR_LE = b'\x00\x01\x00\x00'   # CDR encapsulation header, little endian
 
 

@@ -21,11 +21,9 @@ from pathlib import Path
 
 import numpy as np
 from quad_ftc.analysis.progress import Progress
-from quad_ftc.analysis.provenance import vehicle_file_of
 from quad_ftc.core.dynamics import PITCH, ROLL, X, YAW, Z
 from quad_ftc.core.metrics import (ATTITUDE_BAND_DEG, fault_onsets, format_scorecards,
-                                   scorecard, SCORECARD_ROWS, true_fault_term)
-from quad_ftc.core.vehicle import load_vehicle
+                                   SCORECARD_ROWS, true_fault_term)
 
 # Figure name -> caption in the HTML page.
 CAPTIONS = {
@@ -63,14 +61,10 @@ class ReportedFlight:
 
 def load_flights(bags, progress=None):
     """Read and score each bag once (the one reader and the one scorecard)."""
-    from quad_ftc.analysis.bag_log import read_flight
+    from quad_ftc.analysis.bag_log import score_bag
     flights = []
     for bag in bags:
-        flight = read_flight(bag)
-        vehicle = load_vehicle(vehicle_file_of(flight.custom_data))
-        card = scorecard(flight.log, vehicle, flight.case_name, flight.controller_name, None,
-                         has_network=flight.has_network)
-        card['bag'] = str(bag)
+        flight, vehicle, card = score_bag(bag)
         flights.append(ReportedFlight(Path(bag), flight.controller_name, flight, vehicle,
                                       card))
         if progress is not None:
@@ -387,6 +381,12 @@ def write_html(path, groups, figures):
             + f'\n<script>{_LOAD_CHECK}</script>\n</body></html>\n')
     Path(path).write_text(page, encoding='utf-8')
     return path
+
+
+def default_report_dir(first_bag):
+    """``FIRST_BAG.report``, beside the first bag: where a report goes unless told."""
+    first_bag = Path(first_bag)
+    return first_bag.with_name(first_bag.name + '.report')
 
 
 def write_report(bags, out_dir, stream=None):

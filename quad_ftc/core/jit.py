@@ -31,14 +31,13 @@ class Kernel:
         """Return the numba dispatcher, compiling (or loading from the cache) on first use."""
         if self._dispatcher is None:
             import numba
-            module_globals = self.py_func.__globals__
             # numba compiles a call to another kernel only if that global is a numba
-            # dispatcher when it types this function: the callees this function names are
-            # compiled first and their globals swapped for their dispatchers.
+            # dispatcher when it types this function: the kernels this function names get
+            # theirs first (each puts it in place of itself, below).
             for name in self.py_func.__code__.co_names:
-                callee = module_globals.get(name)
+                callee = self.py_func.__globals__.get(name)
                 if isinstance(callee, Kernel) and callee is not self:
-                    module_globals[name] = callee.dispatcher()
+                    callee.dispatcher()
             # fastmath stays off: IEEE semantics keep runs bit-identical across processes.
             self._dispatcher = numba.njit(cache=True, fastmath=False)(self.py_func)
             # Hot loops call kernels by module global (``advance`` once a tick): every
