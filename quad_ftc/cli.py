@@ -1,7 +1,11 @@
-"""The ``quad-ftc`` command line: run cases offline (and, later, fly, score, report).
+"""The ``quad-ftc`` command line: fly cases offline or through the graph, and analyse bags.
+
+Offline (sim) and through the node graph (fly); score, compare, report, replay and rerun
+recorded flights.
 
 User errors (a bad file, an unknown case, a bad value) print one line naming the file and
-field and exit with status 2; no traceback.
+field and exit with status 2; no traceback. A flight that ran exits 0 whatever its outcome
+(a crash is a result, not an error); ``--fail-on-loss`` exits 1 when an outcome is a loss.
 """
 
 import argparse
@@ -12,12 +16,14 @@ import sys
 from quad_ftc import __version__
 from quad_ftc.analysis.replay import add_replay_arguments
 from quad_ftc.core.config import ConfigError
-from quad_ftc.core.metrics import format_comparison, format_scorecards, scorecard
+from quad_ftc.core.control.attitude import CONTROL_LAWS
+from quad_ftc.core.metrics import format_comparison, format_scorecards, lost_control, scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
 
 EXIT_USER_ERROR = 2
+EXIT_LOST_CONTROL = 1   # with --fail-on-loss
 
 
 class UserError(Exception):
@@ -30,9 +36,15 @@ def _simulate(args):
     for controller in controllers:
         log, wall_s = run_case(case, controller, flight, vehicle)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
-                               has_network=controller.law == 'masmc'))
+                               has_network=CONTROL_LAWS[controller.law].uses_network))
     _print_cards(cards, args.json)
-    return 0 if all(c['finite'] for c in cards) else 1
+    return _exit_status(args, cards)
+
+
+def _exit_status(args, cards):
+    """0 for flights that ran; EXIT_LOST_CONTROL if asked to fail on a lost flight."""
+    return EXIT_LOST_CONTROL if getattr(args, 'fail_on_loss', False) and lost_control(cards) \
+        else 0
 
 
 def _resolve(args):
@@ -40,13 +52,15 @@ def _resolve(args):
     vehicle = load_vehicle(args.vehicle)
     flight = load_flight(args.flight)
     case = load_case(args.case)
+    check_run_length(case, flight)
     controllers = [load_controller(c) for c in args.controller or ['masmc']]
     return case, controllers, flight, vehicle
 
 
 def _print_cards(cards, as_json):
     if as_json:
-        print(json.dumps(cards[0] if len(cards) == 1 else cards, indent=2))
+        # Strict JSON: the scorecard holds no NaN or Infinity (they are null), checked here.
+        print(json.dumps(cards[0] if len(cards) == 1 else cards, indent=2, allow_nan=False))
     else:
         print(format_scorecards(cards))
 
@@ -110,7 +124,7 @@ def _fly(args):
     if args.report is not None:
         page, _ = _write_report([card['bag'] for card in cards], args.report)
         print(f'report: {page}', file=sys.stderr if args.json else sys.stdout)
-    return 0 if all(c['finite'] for c in cards) else 1
+    return _exit_status(args, cards)
 
 
 def _rerun(args):
@@ -132,7 +146,7 @@ def _rerun(args):
     except BagError as exc:
         raise UserError(str(exc)) from None
     _print_cards([card], args.json)
-    return 0 if card['finite'] else 1
+    return _exit_status(args, [card])
 
 
 def _bag_card(path):
@@ -153,7 +167,7 @@ def _score(args):
             cards.append(_bag_card(path))
             bar.advance()
     _print_cards(cards, args.json)
-    return 0
+    return _exit_status(args, cards)
 
 
 def _compare(args):
@@ -162,7 +176,7 @@ def _compare(args):
         print(json.dumps({'a': cards[0], 'b': cards[1], 'b_minus_a': {
             k: cards[1][k] - cards[0][k] for k in cards[0]
             if isinstance(cards[0][k], float) and isinstance(cards[1].get(k), float)}},
-            indent=2))
+            indent=2, allow_nan=False))
     else:
         print(format_comparison(*cards))
     return 0
@@ -229,6 +243,7 @@ def build_parser():
     sim.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
     sim.add_argument('--json', action='store_true',
                      help='print the scorecard as JSON (a list if several controllers)')
+    _fail_on_loss(sim)
     sim.set_defaults(run=_simulate)
 
     fly = commands.add_parser('fly', help='fly a case through the ROS 2 node graph, record '
@@ -239,6 +254,7 @@ def build_parser():
                      help='then write the report of the flights (figures, HTML page) into '
                           'DIR (default: FIRST_BAG.report)')
     _graph_options(fly)
+    _fail_on_loss(fly)
     fly.set_defaults(run=_fly)
 
     rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
@@ -249,12 +265,14 @@ def build_parser():
     rerun.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
     rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
     _graph_options(rerun)
+    _fail_on_loss(rerun)
     rerun.set_defaults(run=_rerun)
 
     score = commands.add_parser('score', help='score recorded flights from their topics alone')
     score.add_argument('bags', nargs='+', metavar='BAG', help='bag directories')
     score.add_argument('--json', action='store_true',
                        help='print the scorecard(s) as JSON (a list if several bags)')
+    _fail_on_loss(score)
     score.set_defaults(run=_score)
 
     compare = commands.add_parser('compare', help="two bags' scorecards side by side, "
@@ -286,6 +304,13 @@ def build_parser():
     repair.add_argument('--out', help='write the repaired bag here (default: in place)')
     repair.set_defaults(run=_bag_repair)
     return parser
+
+
+def _fail_on_loss(sub):
+    sub.add_argument('--fail-on-loss', action='store_true',
+                     help=f'exit with status {EXIT_LOST_CONTROL} if an outcome is lost_altitude, '
+                          'lost_attitude, crashed or diverged (for scripts; default: 0 for '
+                          'every flight that ran)')
 
 
 def _graph_options(sub):
@@ -324,6 +349,12 @@ def main(argv=None):
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # `quad-ftc score A B | head`: the reader left; Python would complain at exit when it
+        # flushes stdout, so point stdout at nothing first.
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == '__main__':

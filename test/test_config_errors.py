@@ -58,7 +58,7 @@ BAD_INPUTS = [
      ['attitude_rate_hz', 'whole multiple']),
     ('flight', FLIGHT.replace('position_kp: [6.0, 6.0, 6.0]', 'position_kp: [6.0, 6.0]'),
      ['position_kp', 'expected 3 numbers']),
-    ('vehicle', VEHICLE.replace('mass_kg: 0.65', 'mass_kg: -0.65'), ['mass_kg', '> 0']),
+    ('vehicle', VEHICLE.replace('mass_kg: 0.65', 'mass_kg: -0.65'), ['mass_kg', '>= 0.001']),
     ('vehicle', VEHICLE.replace('rotor_thrust_max_n: 6.0', 'rotor_thrust_max_n: 1.0'),
      ['rotor_thrust_max_n', 'cannot lift']),
 ]
@@ -122,3 +122,105 @@ def test_json_scorecard_has_the_documented_keys():
         assert key in card
     assert card['case'] == 'case1' and card['controller'] == 'nasmc'
     assert card['sim_time_s'] == 30.0
+
+
+# -- hostile and odd files: still one line, never a traceback, bounded time and memory ------
+
+ODD_INPUTS = [
+    ('case', CASE2.replace('duration_s: 30.0', 'duration_s: 1.0e6'),
+     ['duration_s', 'attitude ticks', 'at most 2000000', 'MB']),
+    ('case', CASE2.replace('duration_s: 30.0', 'duration_s: 0.001').split('faults:')[0],
+     ['duration_s', 'shorter than one attitude tick', '2 ms']),
+    ('flight', FLIGHT.replace('physics_rate_hz: 1000.0', 'physics_rate_hz: 1.0e9'),
+     ['physics_rate_hz', '<= 1e+06']),
+    ('case', CASE2.replace('position_m: [0.0, 0.0, 1.0]', 'position_m: [0.0, 0.0, 1.0e300]', 1),
+     ['reference.position_m[2]', '<= 10000']),
+    ('case', CASE2.replace('inertia_scale: 1.2', 'inertia_scale: 1.0e-320'),
+     ['inertia_scale', '>= 0.001']),
+    ('controller', MASMC.replace('rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]',
+                                 'rbf_widths: [1.0e-200, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]'),
+     ['rbf_widths[0]', '>= 0.001']),
+    ('case', CASE2.replace('duration_s: 30.0\n', 'duration_s: 30.0\nduration_s: 31.0\n'),
+     ['duplicate key', 'duration_s', 'lines']),
+    ('case', CASE2.replace('kind: roll_profile', 'kind: roll_profil'),
+     ['reference.kind', 'roll_profile, waypoints', 'roll_profil']),
+    ('controller', MASMC.replace('[50.0, 50.0, 50.0]          # beta_i',
+                                 '[50, 50, 50]          # beta_i'),
+     ['reaching_gain_beta[0]', 'integer', 'write 50.0']),
+    ('case', CASE2.replace('position_m: [0.0, 0.0, 1.0]', 'position_m: [0.0, 0.0, -1.0]', 1),
+     ['reference.position_m', 'below the ground plane']),
+    ('case', '[' * 100000, ['nested deeper than 64 levels']),
+    ('case', 'a0: &a0 [1, 1, 1, 1, 1, 1, 1, 1, 1]\n' + ''.join(
+        f'a{i}: &a{i} [{", ".join([f"*a{i - 1}"] * 9)}]\n' for i in range(1, 10)),
+     ['aliases expand to more than 100000 values']),
+    ('case', 'name: &x [*x]\n', ['recursive alias']),
+]
+
+
+@pytest.mark.parametrize('option, text, words', ODD_INPUTS,
+                         ids=[f'{i:02d}-{b[0]}' for i, b in enumerate(ODD_INPUTS)])
+def test_odd_and_hostile_files_are_one_short_line(tmp_path, capsys, option, text, words):
+    import resource
+    import time
+    bad = tmp_path / f'odd_{option}.yaml'
+    bad.write_text(text)
+    argv = ['sim', '--case', str(bad) if option == 'case' else 'case1']
+    if option != 'case':
+        argv += [f'--{option}', str(bad)]
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start = time.monotonic()
+    assert main(argv) == 2
+    assert time.monotonic() - start < 5.0
+    # ru_maxrss is in KiB on Linux: an alias bomb must not blow memory up.
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200 * 1024
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and len(err) <= 300, err
+    assert str(bad) in err
+    for word in words:
+        assert word in err, f'{word!r} missing from: {err}'
+
+
+def test_files_that_are_not_text_say_what_they_are(tmp_path, capsys):
+    import os
+    binary = tmp_path / 'binary.yaml'
+    binary.write_bytes(b'name: x\x00\x01\x02')
+    latin = tmp_path / 'latin1.yaml'
+    latin.write_bytes('name: caf\u00e9\n'.encode('latin-1'))
+    empty = tmp_path / 'empty.yaml'
+    empty.write_text('\n  \n')
+    fifo = tmp_path / 'pipe.yaml'
+    os.mkfifo(fifo)
+    folder = tmp_path / 'folder.yaml'
+    folder.mkdir()
+    for path, words in ((binary, ['binary file', 'NUL byte at offset 7']),
+                        (latin, ['not UTF-8 text', '0xe9']),
+                        (empty, ['empty file']),
+                        (fifo, ['FIFO']),
+                        (folder, ['directory']),
+                        (Path('/dev/null'), ['device'])):
+        assert main(['sim', '--case', str(path)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and str(path) in err, err
+        for word in words:
+            assert word in err, f'{word!r} missing from: {err}'
+
+
+def test_unknown_controller_lists_only_controllers(capsys):
+    assert main(['sim', '--case', 'case1', '--controller', 'pid']) == 2
+    err = capsys.readouterr().err
+    assert 'known: masmc, nasmc;' in err
+    for not_a_controller in ('flight', 'vehicle'):
+        assert not_a_controller not in err
+
+
+def test_ros_number_forms_are_numbers(tmp_path, capsys):
+    case = tmp_path / 'sci.yaml'
+    case.write_text(CASE2.replace('duration_s: 30.0', 'duration_s: 3e0')
+                    .replace('onset_s: 14.0', 'onset_s: 1e0'))
+    controller = tmp_path / 'sci_masmc.yaml'
+    controller.write_text(MASMC.replace('[50.0, 50.0, 50.0]          # beta_i',
+                                        '[5e1, 5.0e1, 50.0]          # beta_i'))
+    assert main(['sim', '--case', str(case), '--controller', str(controller), '--json']) == 0
+    import json
+    card = json.loads(capsys.readouterr().out)
+    assert card['sim_time_s'] == 3.0 and card['faults'][0]['onset_s'] == 1.0

@@ -22,8 +22,9 @@ from pathlib import Path
 import numpy as np
 from quad_ftc.analysis.progress import Progress
 from quad_ftc.core.dynamics import PITCH, ROLL, X, YAW, Z
-from quad_ftc.core.metrics import (ATTITUDE_BAND_DEG, fault_onsets, format_scorecards,
-                                   SCORECARD_ROWS, true_fault_term)
+from quad_ftc.core.metrics import (ATTITUDE_BAND_DEG, event_label, EVENT_ROWS, fault_onsets,
+                                   format_scorecards, format_value, SCORECARD_ROWS,
+                                   true_fault_term)
 
 # Figure name -> caption in the HTML page.
 CAPTIONS = {
@@ -285,29 +286,22 @@ def _slug(text):
     return ''.join(c if c.isalnum() or c in '-_' else '_' for c in str(text))
 
 
-def _format_value(value, fmt):
-    return 'n/a' if value is None else fmt.format(value)
-
-
 def _scorecard_table(cards):
     head = ''.join(f'<th>{html.escape(c["case"])}<br>{html.escape(c["controller"])}</th>'
                    for c in cards)
     rows = [f'<tr><th>metric</th>{head}</tr>']
     for key, label, fmt in SCORECARD_ROWS:
-        cells = ''.join(f'<td>{_format_value(c.get(key), fmt)}</td>' for c in cards)
+        cells = ''.join(f'<td>{html.escape(format_value(c.get(key), fmt))}</td>'
+                        for c in cards)
         rows.append(f'<tr><td>{html.escape(label)}</td>{cells}</tr>')
-    for index, fault in enumerate(cards[0]['faults']):
-        rows.append(f'<tr><td colspan="{1 + len(cards)}" class="fault">fault {index + 1}: '
-                    f'rotor {fault["rotor"]}, gamma {fault["loss"]:.2f} at '
-                    f'{fault["onset_s"]:g} s</td></tr>')
-        for key, label in (('peak_attitude_error_deg', 'peak attitude error [deg]'),
-                           ('altitude_drop_m', 'altitude drop [m]'),
-                           ('altitude_recovery_time_s', 'altitude recovery [s]'),
-                           ('horizontal_deviation_m', 'horizontal deviation [m]')):
+    for index, event in enumerate(cards[0]['faults']):
+        rows.append(f'<tr><td colspan="{1 + len(cards)}" class="fault">event {index + 1}: '
+                    f'{html.escape(event_label(event, event["onset_s"]))}</td></tr>')
+        for key, label, fmt in EVENT_ROWS:
             cells = ''.join(
-                '<td>' + _format_value(c['faults'][index][key] if index < len(c['faults'])
-                                       else None, '{:.4f}') + '</td>' for c in cards)
-            rows.append(f'<tr><td>&nbsp;&nbsp;{label}</td>{cells}</tr>')
+                '<td>' + format_value(c['faults'][index][key] if index < len(c['faults'])
+                                      else None, fmt) + '</td>' for c in cards)
+            rows.append(f'<tr><td>&nbsp;&nbsp;{html.escape(label)}</td>{cells}</tr>')
     return '<table class="scorecard">' + '\n'.join(rows) + '</table>'
 
 

@@ -65,25 +65,31 @@ class FlightLog:
 
 # Column widths of a flat row, in FlightLog field order.
 _WIDTHS = (1, 12, 3, 3, 4, 4, 3, 3, 3)
+ROW_FLOATS = sum(_WIDTHS)   # 36 float64 a tick: what bounds a flight's memory
 
 
 class FlightLogBuilder:
-    """Collects one flat tuple per tick (cheap), converts to arrays once at the end."""
+    """Fills a preallocated table, one flat row per tick; converts to a FlightLog at the end.
 
-    def __init__(self, regulates_xy):
+    ``capacity``: the most ticks the flight can have (its tick count); memory is
+    ROW_FLOATS * 8 bytes a tick whatever the flight does.
+    """
+
+    def __init__(self, regulates_xy, capacity):
         self.regulates_xy = regulates_xy
-        self._rows = []
+        self._table = np.empty((int(capacity), ROW_FLOATS))
+        self._n = 0
 
     def append(self, t_s, state, position_ref_m, attitude_ref_rad, rotor_force_cmd_n,
                effectiveness, telemetry):
         """One tick: tuples of floats; ``telemetry`` is s, Gamma_hat, W^T V (9 floats)."""
-        self._rows.append((t_s,) + state + position_ref_m + attitude_ref_rad
-                          + rotor_force_cmd_n
-                          + effectiveness + telemetry)
+        self._table[self._n] = ((t_s,) + state + position_ref_m + attitude_ref_rad
+                                + rotor_force_cmd_n + effectiveness + telemetry)
+        self._n += 1
 
     def build(self):
         """Return the FlightLog of every appended row."""
-        table = np.array(self._rows, dtype=np.float64).reshape(-1, sum(_WIDTHS))
+        table = self._table[:self._n]
         arrays = []
         column = 0
         for width in _WIDTHS:

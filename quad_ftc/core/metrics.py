@@ -1,58 +1,163 @@
 """The scorecard: the one definition of every metric, for the offline runner and bags.
 
-Everything is computed from a FlightLog. Faults are found in the log itself (each tick
-where a rotor's effectiveness drops), so a bag scores the same way as an offline run.
-
-Definitions (all stated once here and in the README):
-- attitude error e = angle - setpoint, per axis, in degrees; RMSE and peak |e| before the
-  first fault and after it.
-- fault window (for peaks): from a fault's onset to the next fault's onset, at most
-  FAULT_WINDOW_S.
-- recovery time (attitude): from the onset until max-axis |e| is within
-  ATTITUDE_BAND_DEG and stays there until the next fault (or the end); None if it never
-  settles.
-- altitude drop: the largest (z_ref - z) in the fault window [m]; altitude recovery time:
-  as above with |z - z_ref| within ALTITUDE_BAND_M.
-- horizontal deviation: the largest |(x, y) - (x_ref, y_ref)| in the fault window [m]
-  (cases 3-4 only: cases 1-2 do not regulate x, y).
-- position RMSE: RMS of |p - p_ref| over the flight [m], cases 3-4 only.
-- control effort: integral of U_i^2 dt per torque axis [N^2 m^2 s]; chattering index: total
-  variation sum |U_i[k+1] - U_i[k]| per axis [N m]; U_i is what the rotor commands ask for
-  (the mixer applied to F1..F4), the law's torque up to rounding.
-- fault-estimate error: RMS of (W^T V - f) per axis after the first fault [rad/s^2], with
-  f = (applied torque - commanded torque) / I_nominal, the fault term of eq. 8-11; None for
-  a law without a network.
+Everything is computed from a FlightLog. Fault events are found in the log itself (the
+effectiveness each tick applied), so a bag scores exactly like an offline run of the same
+flight. The definitions below are rendered into the README (``metric_definitions_markdown``;
+a test keeps the two equal).
 """
+
+import math
 
 import numpy as np
 
-from quad_ftc.core.dynamics import mix, ROLL, X, Z
+from quad_ftc.core.dynamics import mix, PITCH, ROLL, X, YAW, Z
+from quad_ftc.core.termination import CRASHED, DIVERGED, GROUND_TOLERANCE_M, GROUND_Z_M
 
 ATTITUDE_BAND_DEG = 0.1
 ALTITUDE_BAND_M = 0.03
 FAULT_WINDOW_S = 10.0
+# An error must stay inside its band this long to count as settled: a window cut short by
+# the next event (two faults a tick apart) is not a recovery.
+RECOVERY_HOLD_S = 1.0
+# Beyond this angle between the thrust axis and its setpoint, attitude control is lost. The
+# waypoint steps of cases 3-4 ask for 39 deg steps (the eq. 34 filter's reference
+# acceleration jumps at a step), which the loop tracks within a fraction of a second.
+ATTITUDE_LOSS_DEG = 60.0
+ALTITUDE_LOSS_M = 1.0     # more than this below the altitude reference: altitude is lost
 AXES = ('roll', 'pitch', 'yaw')
+# Outcomes, mildest first; a flight's outcome is the most severe that applies.
+OUTCOMES = ('no_fault', 'recovered', 'degraded', 'lost_altitude', 'lost_attitude', CRASHED,
+            DIVERGED)
+LOSS_OUTCOMES = ('lost_altitude', 'lost_attitude', CRASHED, DIVERGED)
+# Effectiveness changes smaller than this are rounding, not a fault.
+_EFFECTIVENESS_TOLERANCE = 1e-12
+
+DEFINITIONS = (
+    ('outcome', 'the most severe of: `diverged` (a non-finite state or rotor command: the '
+     'flight ends at that tick), `crashed` (more than 1 mm below the ground plane z = 0: the '
+     'flight ends there), `lost_attitude` (the thrust axis more than '
+     f'{ATTITUDE_LOSS_DEG:g}° from its setpoint), `lost_altitude` (more than '
+     f'{ALTITUDE_LOSS_M:g} m below the altitude reference), `degraded` (kept control, never '
+     'settled in the attitude band after the last fault event), `recovered` (settled: '
+     '`recovery_time_s` is a number), `no_fault` (kept control, no fault event). '
+     '`outcome_time_s` is when it happened (for `recovered`, when the error entered the band '
+     'for good; null for `degraded` and `no_fault`), `outcome_reason` says what was seen'),
+    ('faults[]', 'fault events, found in the applied effectiveness: a drop on one or more '
+     'rotors on one tick is one `fault` event (a ramp is one event: onset = the last tick '
+     'before the effectiveness starts falling, `losses` = the whole drop until it settles, '
+     '`ramp_s` its duration); a rise is a `fault_end` event. Per event: rotors, losses '
+     '(gamma), the attitude and altitude recovery, peak attitude error, altitude drop and '
+     'horizontal deviation in its window (onset to the next event, at most '
+     f'{FAULT_WINDOW_S:g} s)'),
+    ('{roll,pitch,yaw}_rmse_{pre,post}_fault_deg', 'RMS of angle − setpoint before the first '
+     'fault event / from it to the end; `null` before a fault at t = 0'),
+    ('{axis}_peak_error_{pre,post}_fault_deg', 'largest |angle − setpoint| in the same spans'),
+    ('recovery_time_s', 'from the first fault event until the largest axis error enters the '
+     f'{ATTITUDE_BAND_DEG:g}° band for good (it stays inside to the end of the flight, for at '
+     f'least {RECOVERY_HOLD_S:g} s); `null` if it never does. Per event: until it stays in '
+     'the band to the next event, for at least as long'),
+    ('altitude_drop_m', 'the largest (z_ref − z) in any fault event window'),
+    ('altitude_recovery_time_s', f'as `recovery_time_s`, with |z − z_ref| within '
+     f'{ALTITUDE_BAND_M * 100:g} cm'),
+    ('position_rmse_m', 'RMS of |p − p_ref| over the flight; cases 3-4 only (`null` where x, '
+     'y are not regulated)'),
+    ('altitude_rmse_m', 'RMS of (z_ref − z) over the flight'),
+    ('{axis}_control_effort_n2m2s', '∫ U_axis² dt, U the torque the rotor commands ask for '
+     '(the mixer of F1..F4)'),
+    ('{axis}_chattering_n_m', 'total variation Σ |U[k+1] − U[k]|'),
+    ('{axis}_fault_estimate_rmse_rad_s2', 'after the first fault, RMS of (Ŵᵀ V − f), with '
+     'f = (applied − commanded torque) / I_nominal, the fault term of eq. 8-11; `null` for '
+     'NASMC'),
+    ('sim_time_s, wall_time_s', 'simulated and wall-clock duration of the loop'),
+)
+
+
+def metric_definitions_markdown():
+    """Render the README's table of metric definitions (a test keeps the copy equal)."""
+    lines = ['| key | definition |', '|---|---|']
+    lines += [f'| `{key}` | {text} |' for key, text in DEFINITIONS]
+    return '\n'.join(lines)
+
+
+# -- fault events ------------------------------------------------------------------------
+
+def _runs(ticks):
+    """Split sorted tick indices into runs of consecutive ticks: [(first, last), ...]."""
+    runs = []
+    for k in ticks:
+        if runs and k == runs[-1][1] + 1:
+            runs[-1][1] = k
+        else:
+            runs.append([k, k])
+    return [tuple(r) for r in runs]
+
+
+def fault_events(log):
+    """Every fault event of the log (see DEFINITIONS), in time order.
+
+    Each event is a dict: kind ('fault' | 'fault_end'), onset_k (tick), rotors (1..4),
+    losses (gamma of each rotor's change), ramp_s. Works on the applied effectiveness alone,
+    so the offline log and the bag's give the same events.
+    """
+    eff = np.asarray(log.effectiveness, dtype=np.float64)
+    n = len(eff)
+    dt = float(log.t_s[1] - log.t_s[0]) if n > 1 else 0.0
+    changes = []   # (onset tick, kind, rotor, loss, ramp ticks)
+    for rotor in range(eff.shape[1] if n else 0):
+        e = eff[:, rotor]
+        if e[0] < 1.0 - _EFFECTIVENESS_TOLERANCE:   # a fault already acting at t = 0
+            changes.append((0, 'fault', rotor + 1, 1.0 - e[0], 0))
+        diff = np.diff(e)
+        for kind, ticks in (('fault', np.flatnonzero(diff < -_EFFECTIVENESS_TOLERANCE) + 1),
+                            ('fault_end', np.flatnonzero(diff > _EFFECTIVENESS_TOLERANCE) + 1)):
+            for first, last in _runs(ticks.tolist()):
+                # A ramp from zero loss changes on every tick: its first sample (the onset)
+                # still has the old level, so a multi-tick run began one tick earlier.
+                onset = first - 1 if last > first else first
+                before, after = e[first - 1], e[last]
+                if kind == 'fault':
+                    loss = 1.0 - after / before if before > 0.0 else 0.0
+                else:
+                    loss = 1.0 - before / after if after > 0.0 else 0.0
+                changes.append((onset, kind, rotor + 1, float(loss), last - onset
+                                if last > first else 0))
+    events = {}
+    for onset, kind, rotor, loss, ramp_ticks in sorted(changes):
+        event = events.setdefault((onset, kind), {'kind': kind, 'onset_k': int(onset),
+                                                  'rotors': [], 'losses': [], 'ramp_s': 0.0})
+        event['rotors'].append(int(rotor))
+        event['losses'].append(loss)
+        event['ramp_s'] = max(event['ramp_s'], ramp_ticks * dt)
+    return [events[key] for key in sorted(events, key=lambda k: (k[0], k[1] != 'fault'))]
 
 
 def fault_onsets(log):
-    """(tick index, rotor 1..4) for every tick where a rotor's effectiveness drops."""
-    eff = log.effectiveness
-    events = []
-    if len(eff) < 2:
-        return events
-    drops = np.nonzero(eff[1:] < eff[:-1] - 1e-12)
-    seen = set()
-    for k, rotor in zip(drops[0] + 1, drops[1]):
-        # A ramp drops on every tick: a fault begins where the previous tick was steady.
-        if k - 1 >= 1 and eff[k - 1, rotor] < eff[k - 2, rotor] - 1e-12:
-            continue
-        if (k, rotor) not in seen:
-            seen.add((k, rotor))
-            events.append((int(k), int(rotor) + 1))
-    if eff.shape[0] and np.any(eff[0] < 1.0):
-        events.extend((0, int(r) + 1) for r in np.nonzero(eff[0] < 1.0)[0])
-    return sorted(events)
+    """(tick index, rotor 1..4) of every rotor of every ``fault`` event (figures mark them)."""
+    return [(e['onset_k'], r) for e in fault_events(log) if e['kind'] == 'fault'
+            for r in e['rotors']]
 
+
+def event_label(event, t_s):
+    """One line naming an event: ``fault on rotor 2 (gamma 0.50) at 14 s``."""
+    rotors = ', '.join(f'{r} (gamma {loss:.2f})' for r, loss in
+                       zip(event['rotors'], event['losses']))
+    what = 'fault on' if event['kind'] == 'fault' else 'fault ends on'
+    ramp = f', ramp {event["ramp_s"]:g} s' if event['ramp_s'] else ''
+    plural = 's' if len(event['rotors']) > 1 else ''
+    return f'{what} rotor{plural} {rotors} at {t_s:g} s{ramp}'
+
+
+# Per-event rows of the scorecard tables (text and HTML): (key, label, format).
+EVENT_ROWS = (
+    ('attitude_recovery_time_s', 'attitude recovery [s]', '{:.3f}'),
+    ('peak_attitude_error_deg', 'peak attitude error [deg]', '{:.4f}'),
+    ('altitude_drop_m', 'altitude drop [m]', '{:.4f}'),
+    ('altitude_recovery_time_s', 'altitude recovery [s]', '{:.3f}'),
+    ('horizontal_deviation_m', 'horizontal deviation [m]', '{:.4f}'),
+)
+
+
+# -- building blocks ---------------------------------------------------------------------
 
 def true_fault_term(log, vehicle):
     """f_i of eq. 8-11: (applied - commanded) torque / nominal inertia [rad/s^2], (n, 3)."""
@@ -64,62 +169,148 @@ def true_fault_term(log, vehicle):
     return np.column_stack([roll, pitch, yaw]) / np.asarray(vehicle.inertia_kg_m2)
 
 
+def thrust_axis_error_deg(state, attitude_ref_rad):
+    """Angle between the body z axis and its setpoint's [deg], per tick (yaw-independent).
+
+    The body z axis in the world is R e3 = (c phi s theta c psi + s phi s psi,
+    c phi s theta s psi - s phi c psi, c phi c theta) (the columns of eq. 1's x, y, z rows).
+    """
+    def axis(roll, pitch, yaw):
+        return np.column_stack([
+            np.cos(roll) * np.sin(pitch) * np.cos(yaw) + np.sin(roll) * np.sin(yaw),
+            np.cos(roll) * np.sin(pitch) * np.sin(yaw) - np.sin(roll) * np.cos(yaw),
+            np.cos(roll) * np.cos(pitch)])
+
+    actual = axis(state[:, ROLL], state[:, PITCH], state[:, YAW])
+    wanted = axis(attitude_ref_rad[:, 0], attitude_ref_rad[:, 1], attitude_ref_rad[:, 2])
+    return np.degrees(np.arccos(np.clip(np.sum(actual * wanted, axis=1), -1.0, 1.0)))
+
+
 def _rms(values, axis=0):
     return np.sqrt(np.mean(np.square(values), axis=axis)) if len(values) else None
 
 
-def settling_time_s(t_s, error, band, t0_s, t_end_s):
-    """Time from t0 until |error| stays within ``band`` up to t_end; None if never."""
-    inside = np.abs(error) <= band
+def settling_time_s(t_s, error, band, t0_s, t_end_s, hold_s=RECOVERY_HOLD_S):
+    """Time from t0 until |error| enters ``band`` and stays there up to t_end.
+
+    The stay must last at least ``hold_s`` (an interval cut short is not settled); None
+    if it never does. ``t_end_s`` is exclusive: ticks in [t0, t_end) are looked at.
+    """
     window = (t_s >= t0_s) & (t_s < t_end_s)
-    idx = np.nonzero(window)[0]
+    idx = np.flatnonzero(window)
     if not len(idx):
         return None
-    outside = idx[~inside[idx]]
-    if not len(outside):
-        return 0.0
-    last_out = outside[-1]
-    if last_out == idx[-1]:
+    outside = idx[~(np.abs(error[idx]) <= band)]   # NaN is outside
+    start = outside[-1] + 1 if len(outside) else idx[0]
+    if start > idx[-1] or t_end_s - t_s[start] < hold_s - 1e-9:
         return None
-    return float(t_s[last_out + 1] - t0_s)
+    return float(t_s[start] - t0_s)
 
 
-def _optional(value):
-    return None if value is None else float(value)
+def _finite_or_none(value):
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
 
+
+def _first(mask):
+    hits = np.flatnonzero(mask)
+    return int(hits[0]) if len(hits) else None
+
+
+def flight_outcome(log, events, recovery_time_s, t_end_s):
+    """(outcome, time [s] or None, reason) of a flight; see DEFINITIONS."""
+    t = log.t_s
+    finite = np.all(np.isfinite(log.state), axis=1) & np.all(
+        np.isfinite(log.rotor_force_cmd_n), axis=1)
+    k = _first(~finite)
+    if k is not None:
+        bad = [f'state[{i}]' for i in np.flatnonzero(~np.isfinite(log.state[k]))] + [
+            f'rotor {i + 1} command' for i in np.flatnonzero(~np.isfinite(
+                log.rotor_force_cmd_n[k]))]
+        return DIVERGED, float(t[k]), (f'not finite at t = {t[k]:g} s: '
+                                       f'{", ".join(bad[:4])}{" ..." if len(bad) > 4 else ""}')
+    with np.errstate(invalid='ignore'):
+        k = _first(log.state[:, Z] < GROUND_Z_M - GROUND_TOLERANCE_M)
+    if k is not None:
+        return CRASHED, float(t[k]), (f'z = {log.state[k, Z]:.3f} m at t = {t[k]:g} s: '
+                                      'through the ground plane')
+    tilt = thrust_axis_error_deg(log.state, log.attitude_ref_rad)
+    k = _first(tilt > ATTITUDE_LOSS_DEG)
+    if k is not None:
+        return 'lost_attitude', float(t[k]), (f'thrust axis {tilt[k]:.1f} deg from its '
+                                              f'setpoint at t = {t[k]:g} s (bound '
+                                              f'{ATTITUDE_LOSS_DEG:g} deg)')
+    below = log.position_ref_m[:, Z] - log.state[:, Z]
+    k = _first(below > ALTITUDE_LOSS_M)
+    if k is not None:
+        return 'lost_altitude', float(t[k]), (f'{below[k]:.2f} m below the altitude '
+                                              f'reference at t = {t[k]:g} s (bound '
+                                              f'{ALTITUDE_LOSS_M:g} m)')
+    if not events:
+        return 'no_fault', None, 'no fault event; kept control'
+    if recovery_time_s is None:
+        return 'degraded', None, (f'kept control; the attitude error never stayed within '
+                                  f'{ATTITUDE_BAND_DEG:g} deg for {RECOVERY_HOLD_S:g} s to the '
+                                  'end after the last fault event')
+    settled = float(t[events[0]['onset_k']]) + recovery_time_s
+    return 'recovered', settled, (f'within {ATTITUDE_BAND_DEG:g} deg from t = {settled:g} s '
+                                  'to the end')
+
+
+# -- the scorecard -----------------------------------------------------------------------
 
 def scorecard(log, vehicle, case_name, controller_name, wall_time_s=None, has_network=None):
-    """Every metric of a flight, as a JSON-ready dict (see the module docstring)."""
+    """Every metric of a flight, as a JSON-ready dict (see DEFINITIONS).
+
+    JSON-ready means strict JSON: a value that is not finite (a diverged flight's RMSE) is
+    None, and ``outcome`` says why.
+    """
+    with np.errstate(all='ignore'):   # a diverged flight's inf and NaN become None below
+        card = _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_network)
+    return _strict(card)
+
+
+def _strict(value):
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_strict(v) for v in value]
+    if isinstance(value, float):
+        return _finite_or_none(value)
+    return value
+
+
+def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_network):
     t = log.t_s
     n = len(t)
     dt = float(t[1] - t[0]) if n > 1 else 0.0
     t_end = float(t[-1]) + dt if n else 0.0
     error_deg = np.degrees(log.state[:, ROLL:ROLL + 3] - log.attitude_ref_rad)
-    onsets = fault_onsets(log)
-    first = onsets[0][0] if onsets else n
+    events = fault_events(log)
+    faults = [e for e in events if e['kind'] == 'fault']
+    first = faults[0]['onset_k'] if faults else n
     pre, post = error_deg[:first], error_deg[first:]
     card = {'case': case_name, 'controller': controller_name,
             'sim_time_s': round(t_end, 9), 'wall_time_s': wall_time_s}
     for i, axis in enumerate(AXES):
         for when, part in (('pre', pre), ('post', post)):
-            card[f'{axis}_rmse_{when}_fault_deg'] = _optional(_rms(part[:, i]))
-            card[f'{axis}_peak_error_{when}_fault_deg'] = _optional(
+            card[f'{axis}_rmse_{when}_fault_deg'] = _finite_or_none(_rms(part[:, i]))
+            card[f'{axis}_peak_error_{when}_fault_deg'] = _finite_or_none(
                 np.max(np.abs(part[:, i])) if len(part) else None)
     z_err = log.position_ref_m[:, Z] - log.state[:, Z]
     xy_err = np.hypot(*(log.state[:, X:X + 2] - log.position_ref_m[:, :2]).T)
-    worst_axis = np.max(np.abs(error_deg), axis=1)
-    f_true = true_fault_term(log, vehicle)
-    if has_network is None:
-        has_network = bool(np.any(log.fault_estimate != 0.0))
-    faults = []
-    for j, (k, rotor) in enumerate(onsets):
+    worst_axis = np.max(np.abs(error_deg), axis=1) if n else np.zeros(0)
+    rows = []
+    for j, event in enumerate(events):
+        k = event['onset_k']
         t0 = float(t[k])
-        t_next = float(t[onsets[j + 1][0]]) if j + 1 < len(onsets) else t_end
+        t_next = float(t[events[j + 1]['onset_k']]) if j + 1 < len(events) else t_end
         in_window = (t >= t0) & (t < min(t_next, t0 + FAULT_WINDOW_S))
-        faults.append({
-            'onset_s': t0, 'rotor': rotor,
-            'loss': float(1.0 - log.effectiveness[min(k + 1, n - 1), rotor - 1]
-                          / max(log.effectiveness[k - 1, rotor - 1] if k else 1.0, 1e-12)),
+        rows.append({
+            'kind': event['kind'], 'onset_s': t0, 'rotors': event['rotors'],
+            'losses': event['losses'], 'ramp_s': event['ramp_s'],
             'attitude_recovery_time_s': settling_time_s(t, worst_axis, ATTITUDE_BAND_DEG, t0,
                                                         t_next),
             'peak_attitude_error_deg': float(np.max(worst_axis[in_window])),
@@ -129,15 +320,26 @@ def scorecard(log, vehicle, case_name, controller_name, wall_time_s=None, has_ne
             'horizontal_deviation_m': (float(np.max(xy_err[in_window]))
                                        if log.regulates_xy else None),
         })
-    card['faults'] = faults
-    card['recovery_time_s'] = faults[0]['attitude_recovery_time_s'] if faults else None
-    card['altitude_drop_m'] = max((f['altitude_drop_m'] for f in faults), default=0.0)
-    card['altitude_recovery_time_s'] = (faults[0]['altitude_recovery_time_s'] if faults
-                                        else None)
+    card['faults'] = rows
+    t_first = float(t[events[0]['onset_k']]) if events else None
+    card['recovery_time_s'] = (settling_time_s(t, worst_axis, ATTITUDE_BAND_DEG, t_first, t_end)
+                               if events else None)
+    card['altitude_drop_m'] = max((r['altitude_drop_m'] for r in rows), default=0.0)
+    card['altitude_recovery_time_s'] = (settling_time_s(t, z_err, ALTITUDE_BAND_M, t_first,
+                                                        t_end) if events else None)
+    outcome, outcome_time, reason = flight_outcome(log, events, card['recovery_time_s'], t_end)
+    if outcome != 'recovered' and card['recovery_time_s'] is not None:
+        card['recovery_time_s'] = None   # settled, but control was lost first: not recovered
+    card['outcome'] = outcome
+    card['outcome_time_s'] = outcome_time
+    card['outcome_reason'] = reason
     card['position_rmse_m'] = (float(_rms(np.linalg.norm(
         log.state[:, X:X + 3] - log.position_ref_m, axis=1))) if log.regulates_xy else None)
     card['altitude_rmse_m'] = float(_rms(z_err)) if n else None
     _, torques = log.commanded_wrench(vehicle)
+    f_true = true_fault_term(log, vehicle)
+    if has_network is None:
+        has_network = bool(np.any(log.fault_estimate != 0.0))
     for i, axis in enumerate(AXES):
         card[f'{axis}_control_effort_n2m2s'] = float(np.sum(np.square(torques[:, i])) * dt)
         card[f'{axis}_chattering_n_m'] = float(np.sum(np.abs(np.diff(torques[:, i]))))
@@ -147,13 +349,23 @@ def scorecard(log, vehicle, case_name, controller_name, wall_time_s=None, has_ne
         else:
             card[f'{axis}_fault_estimate_rmse_rad_s2'] = None
     card['bands'] = {'attitude_band_deg': ATTITUDE_BAND_DEG,
-                     'altitude_band_m': ALTITUDE_BAND_M, 'fault_window_s': FAULT_WINDOW_S}
-    card['finite'] = bool(np.all(np.isfinite(log.state)))
+                     'altitude_band_m': ALTITUDE_BAND_M, 'fault_window_s': FAULT_WINDOW_S,
+                     'recovery_hold_s': RECOVERY_HOLD_S,
+                     'attitude_loss_deg': ATTITUDE_LOSS_DEG, 'altitude_loss_m': ALTITUDE_LOSS_M}
+    card['finite'] = bool(np.all(np.isfinite(log.state))
+                          and np.all(np.isfinite(log.rotor_force_cmd_n)))
     return card
+
+
+def lost_control(cards):
+    """Tell whether any scorecard's outcome is a loss (``--fail-on-loss``)."""
+    return any(card['outcome'] in LOSS_OUTCOMES for card in cards)
 
 
 # Rows of the text scorecard: (key, label, format).
 SCORECARD_ROWS = (
+    ('outcome', 'outcome', '{}'),
+    ('outcome_time_s', 'outcome at [s]', '{:.3f}'),
     ('roll_rmse_pre_fault_deg', 'roll RMSE before fault [deg]', '{:.4f}'),
     ('roll_rmse_post_fault_deg', 'roll RMSE after fault [deg]', '{:.4f}'),
     ('roll_peak_error_post_fault_deg', 'roll peak error after fault [deg]', '{:.4f}'),
@@ -171,30 +383,29 @@ SCORECARD_ROWS = (
 )
 
 
+def format_value(value, fmt):
+    """Format a table cell: ``n/a`` for None."""
+    return 'n/a' if value is None else fmt.format(value)
+
+
 def format_scorecards(cards):
     """Scorecards side by side as a plain-text table (one column per card)."""
-    def cell(card, key, fmt):
-        value = card.get(key)
-        return 'n/a' if value is None else fmt.format(value)
-
     headers = [f'{c["case"]} {c["controller"]}' for c in cards]
-    label_width = max(len(label) for _, label, _ in SCORECARD_ROWS)
-    widths = [max(12, len(h)) for h in headers]
+    label_width = max(len(label) for _, label, _ in SCORECARD_ROWS + EVENT_ROWS) + 2
+    widths = [max(14, len(h)) for h in headers]
     lines = [' ' * label_width + '  ' + '  '.join(h.rjust(w) for h, w in zip(headers, widths))]
     for key, label, fmt in SCORECARD_ROWS:
         lines.append(label.ljust(label_width) + '  ' + '  '.join(
-            cell(c, key, fmt).rjust(w) for c, w in zip(cards, widths)))
-    for index, fault in enumerate(cards[0]['faults']):
-        lines.append(f'fault {index + 1}: rotor {fault["rotor"]}, gamma {fault["loss"]:.2f} '
-                     f'at {fault["onset_s"]:g} s')
-        for key, label in (('peak_attitude_error_deg', '  peak attitude error [deg]'),
-                           ('altitude_drop_m', '  altitude drop [m]'),
-                           ('altitude_recovery_time_s', '  altitude recovery [s]'),
-                           ('horizontal_deviation_m', '  horizontal deviation [m]')):
+            format_value(c.get(key), fmt).rjust(w) for c, w in zip(cards, widths)))
+    for header, card in zip(headers, cards):
+        lines.append(f'{header}: {card["outcome"]}: {card["outcome_reason"]}')
+    for index, event in enumerate(cards[0]['faults']):
+        lines.append(f'event {index + 1}: {event_label(event, event["onset_s"])}')
+        for key, label, fmt in EVENT_ROWS:
             values = [c['faults'][index][key] if index < len(c['faults']) else None
                       for c in cards]
-            lines.append(label.ljust(label_width) + '  ' + '  '.join(
-                ('n/a' if v is None else f'{v:.4f}').rjust(w) for v, w in zip(values, widths)))
+            lines.append(('  ' + label).ljust(label_width) + '  ' + '  '.join(
+                format_value(v, fmt).rjust(w) for v, w in zip(values, widths)))
     return '\n'.join(lines)
 
 
@@ -204,7 +415,7 @@ def format_comparison(card_a, card_b):
     out = [table[0] + '   B - A'.rjust(14)]
     for line, (key, _, fmt) in zip(table[1:], SCORECARD_ROWS):
         a, b = card_a.get(key), card_b.get(key)
-        diff = '' if a is None or b is None else fmt.format(b - a)
-        out.append(line + diff.rjust(14))
+        numeric = isinstance(a, float) and isinstance(b, float)
+        out.append(line + (fmt.format(b - a) if numeric else '').rjust(14))
     out.extend(table[1 + len(SCORECARD_ROWS):])
     return '\n'.join(out)

@@ -7,7 +7,9 @@ Each attitude-loop tick k (time t_k = k * T_att):
      through the quaternion of its message (``frames.observed_angles``),
   3. run the attitude law (setpoint extrapolated to t_k) and allocate rotor thrusts,
   4. apply the actuator faults active at t_k,
-  5. integrate the plant over [t_k, t_k+1) in ``physics_substeps`` RK4 steps.
+  5. integrate the plant over [t_k, t_k+1) in ``physics_substeps`` RK4 steps, unless the
+     flight ends at t_k (``termination.end_of_flight``: through the ground plane, or a
+     non-finite state or command); tick k is logged either way.
 The node graph follows the same order over topics (plant_sim publishes 1 and does 4-5,
 position_controller does 2, attitude_controller 3), so both give the same numbers.
 """
@@ -20,6 +22,8 @@ from quad_ftc.core.control.position import PositionController
 from quad_ftc.core.dynamics import Plant, ROLL, VX, X, YAW
 from quad_ftc.core.flight_log import FlightLogBuilder
 from quad_ftc.core.frames import observed_angles, observed_state
+from quad_ftc.core.scenario import check_run_length
+from quad_ftc.core.termination import end_of_flight
 from quad_ftc.core.timing import period_ns, stamp_to_s
 
 
@@ -51,6 +55,7 @@ class ClosedLoop:
     """Plant, faults, position loop and attitude law wired in one process."""
 
     def __init__(self, case, controller, flight, vehicle):
+        check_run_length(case, flight)
         self.case = case
         self.flight = flight
         self.plant = make_plant(case, vehicle, flight)
@@ -59,10 +64,11 @@ class ClosedLoop:
         self.tick_period_ns = period_ns(flight.attitude_rate_hz)
         self.setpoint = None
         self.reference = None
-        self.log = FlightLogBuilder(case.reference.regulates_xy)
+        self.log = FlightLogBuilder(case.reference.regulates_xy, tick_count(case, flight))
+        self.end = None   # (outcome, reason) once the flight has ended early
 
     def step(self, k):
-        """Run tick ``k`` (see the module docstring for the order)."""
+        """Run tick ``k`` (see the module docstring); return (outcome, reason) if it ends."""
         t_s = stamp_to_s(k * self.tick_period_ns)
         x = observed_state(self.plant.state)                               # 1. sample
         if k % self.flight.position_every == 0:                            # 2. position
@@ -73,9 +79,12 @@ class ClosedLoop:
         forces = self.attitude.update(t_s, x[ROLL:ROLL + 3], x[ROLL + 6:ROLL + 9],
                                       self.setpoint)                       # 3. attitude
         effectiveness = self.case.faults.effectiveness(t_s)                # 4. faults
-        self.plant.step(forces, effectiveness, self.flight.physics_substeps)  # 5. integrate
         self.log.append(t_s, x, self.reference.position_m, self.attitude.reference[0], forces,
                         effectiveness, tuple(self.attitude.law.telemetry.tolist()))
+        self.end = end_of_flight(self.plant.state, forces, x)
+        if self.end is None:
+            self.plant.step(forces, effectiveness, self.flight.physics_substeps)  # 5.
+        return self.end
 
 
 def run_case(case, controller, flight, vehicle):
@@ -83,7 +92,8 @@ def run_case(case, controller, flight, vehicle):
     loop = ClosedLoop(case, controller, flight, vehicle)
     start = time.perf_counter()
     for k in range(tick_count(case, flight)):
-        loop.step(k)
+        if loop.step(k):
+            break
     wall_s = time.perf_counter() - start
     return loop.log.build(), wall_s
 

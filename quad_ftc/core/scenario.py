@@ -8,44 +8,60 @@ the flight file (config/flight.yaml) are ROS 2 parameter files (``/**:`` then
 
 from dataclasses import dataclass, field
 import math
+import os
 from pathlib import Path
 
-from quad_ftc.core.config import (ConfigError, Field, join_where, load_yaml_mapping,
-                                  parse_fields, ros_parameters)
+from quad_ftc.core.config import (ConfigError, describe_non_file, Field, join_where,
+                                  load_yaml_mapping, parse_fields, quote, ros_parameters)
 from quad_ftc.core.control.attitude import CONTROL_LAWS, SmcParams
 from quad_ftc.core.control.position import PositionGains
 from quad_ftc.core.faults import fault_from_mapping, FaultSchedule
 from quad_ftc.core.paths import config_dir
 from quad_ftc.core.reference import RollProfileReference, WaypointReference
+from quad_ftc.core.termination import GROUND_Z_M
 from quad_ftc.core.timing import period_ns
 
 _NONNEG = {'minimum': 0.0}
 _POSITIVE = {'minimum': 0.0, 'exclusive_minimum': True}
+# Bounds that keep every derived quantity finite (a reference of 1e300 m or an inertia scale
+# of 1e-320 would overflow the math, not describe a flight).
+MAX_DISTANCE_M = 1e4
+MAX_SPEED_M_S = 1e3
+MAX_RATE_RAD_S = 1e3
+MAX_TIME_S = 1e7
+MAX_ROLL_STEP_DEG = 90.0
+_POSITION = {'minimum': -MAX_DISTANCE_M, 'maximum': MAX_DISTANCE_M}
 
 CASE_FIELDS = {
     'name': Field('str', required=True),
     'description': Field('str', default=''),
-    'duration_s': Field('float', required=True, **_POSITIVE),
-    'inertia_scale': Field('float', default=1.0, **_POSITIVE),
+    'duration_s': Field('float', required=True, maximum=MAX_TIME_S, **_POSITIVE),
+    'inertia_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3),
     'reference': Field('any', required=True),
     'initial_state': Field('any', default={}),
     'faults': Field('any', default=[]),
 }
 INITIAL_STATE_FIELDS = {
-    'position_m': Field('floats', default=(0.0, 0.0, 0.0), length=3),
-    'velocity_m_s': Field('floats', default=(0.0, 0.0, 0.0), length=3),
-    'euler_rad': Field('floats', default=(0.0, 0.0, 0.0), length=3),
-    'euler_rate_rad_s': Field('floats', default=(0.0, 0.0, 0.0), length=3),
+    'position_m': Field('floats', default=(0.0, 0.0, 0.0), length=3, **_POSITION),
+    'velocity_m_s': Field('floats', default=(0.0, 0.0, 0.0), length=3,
+                          minimum=-MAX_SPEED_M_S, maximum=MAX_SPEED_M_S),
+    'euler_rad': Field('floats', default=(0.0, 0.0, 0.0), length=3, minimum=-math.pi,
+                       maximum=math.pi),
+    'euler_rate_rad_s': Field('floats', default=(0.0, 0.0, 0.0), length=3,
+                              minimum=-MAX_RATE_RAD_S, maximum=MAX_RATE_RAD_S),
 }
+REFERENCE_KINDS = ('roll_profile', 'waypoints')
 ROLL_PROFILE_FIELDS = {
-    'kind': Field('str', required=True, choices=('roll_profile', 'waypoints')),
-    'position_m': Field('floats', required=True, length=3),
+    'kind': Field('str', required=True, choices=REFERENCE_KINDS),
+    'position_m': Field('floats', required=True, length=3, **_POSITION),
     'roll_steps_deg': Field('any', required=True),   # [[t_s, roll_deg], ...]
 }
 WAYPOINT_FIELDS = {
-    'kind': Field('str', required=True, choices=('roll_profile', 'waypoints')),
+    'kind': Field('str', required=True, choices=REFERENCE_KINDS),
     'waypoints': Field('any', required=True),        # [[t_s, x, y, z], ...]
 }
+# The eq. 1 attitude state is singular at pitch +-90 deg (gimbal lock).
+MAX_INITIAL_PITCH_RAD = math.radians(89.0)
 
 
 @dataclass(frozen=True)
@@ -63,15 +79,24 @@ class Case:
     raw: dict = field(default_factory=dict, compare=False)   # the file, for provenance
 
 
-def _time_rows(rows, width, where, what):
-    """Validate a list of [t_s, v1, ...] rows with non-decreasing, non-negative times."""
+MAX_ROWS = 10_000   # waypoints or roll steps in one reference
+
+
+def _time_rows(rows, width, where, what, bound):
+    """Validate [t_s, v1, ...] rows: non-decreasing times in [0, MAX_TIME_S], |v| <= bound."""
     if not isinstance(rows, list) or not rows:
         raise ConfigError(f'{where}: expected a non-empty list of [{what}]')
+    if len(rows) > MAX_ROWS:
+        raise ConfigError(f'{where}: {len(rows)} rows; at most {MAX_ROWS}')
     out = []
     last_t = -math.inf
+    values_field = Field('floats', length=width - 1, minimum=-bound, maximum=bound)
     for i, row in enumerate(rows):
         spot = f'{where}[{i}]'
-        values = Field('floats', length=width).parse(row, spot)
+        if not isinstance(row, (list, tuple)) or len(row) != width:
+            Field('floats', length=width).parse(row, spot)   # raises the usual message
+        values = (Field('float', maximum=MAX_TIME_S).parse(row[0], f'{spot}[0]'),
+                  *values_field.parse(list(row[1:]), spot))
         if values[0] < 0.0:
             raise ConfigError(f'{spot}: time must be >= 0, got {values[0]:g}')
         if values[0] < last_t:
@@ -85,16 +110,27 @@ def _time_rows(rows, width, where, what):
 def _reference_from_mapping(data, start_m, where):
     if not isinstance(data, dict) or 'kind' not in data:
         raise ConfigError(f'{where}: expected a mapping with kind: roll_profile or waypoints')
-    if data['kind'] == 'roll_profile':
+    kind = Field('str', choices=REFERENCE_KINDS).parse(data['kind'], join_where(where, 'kind'))
+    if kind == 'roll_profile':
         values = parse_fields(data, ROLL_PROFILE_FIELDS, where)
+        _above_ground(values['position_m'], join_where(where, 'position_m'))
         rows = _time_rows(values['roll_steps_deg'], 2, join_where(where, 'roll_steps_deg'),
-                          't_s, roll_deg')
+                          't_s, roll_deg', MAX_ROLL_STEP_DEG)
         return RollProfileReference(values['position_m'],
                                     [(t, math.radians(deg)) for t, deg in rows])
     values = parse_fields(data, WAYPOINT_FIELDS, where)
     rows = _time_rows(values['waypoints'], 4, join_where(where, 'waypoints'),
-                      't_s, x_m, y_m, z_m')
+                      't_s, x_m, y_m, z_m', MAX_DISTANCE_M)
+    for i, row in enumerate(rows):
+        _above_ground(row[1:], f'{join_where(where, "waypoints")}[{i}]')
     return WaypointReference(start_m, [(r[0], r[1:]) for r in rows])
+
+
+def _above_ground(position_m, where):
+    """Refuse a position below the ground plane (z < 0: quad_ftc.core.termination)."""
+    if position_m[2] < GROUND_Z_M:
+        raise ConfigError(f'{where}: z = {position_m[2]:g} m is below the ground plane '
+                          f'(z = {GROUND_Z_M:g} m)')
 
 
 def case_from_mapping(data, source):
@@ -106,8 +142,20 @@ def case_from_mapping(data, source):
     faults_where = join_where(where, 'faults')
     if not isinstance(values['faults'], list):
         raise ConfigError(f'{faults_where}: expected a list of faults')
+    if len(values['faults']) > MAX_ROWS:
+        raise ConfigError(f'{faults_where}: {len(values["faults"])} faults; at most {MAX_ROWS}')
     faults = [fault_from_mapping(f, f'{faults_where}[{i}]')
               for i, f in enumerate(values['faults'])]
+    for i, fault in enumerate(faults):
+        if fault.onset_s >= values['duration_s']:
+            raise ConfigError(f'{faults_where}[{i}].onset_s: {fault.onset_s:g} s is not '
+                              f'before the end of the flight (duration_s '
+                              f'{values["duration_s"]:g} s): the fault would never act')
+    _above_ground(init['position_m'], join_where(where, 'initial_state.position_m'))
+    if abs(init['euler_rad'][1]) > MAX_INITIAL_PITCH_RAD:
+        raise ConfigError(f'{join_where(where, "initial_state.euler_rad")}[1]: pitch '
+                          f'{init["euler_rad"][1]:g} rad is within 1 deg of +-90 deg, where '
+                          'the Euler-angle model of eq. 1 is singular')
     reference = _reference_from_mapping(values['reference'], init['position_m'],
                                         join_where(where, 'reference'))
     initial_state = (init['position_m'] + init['euler_rad'] + init['velocity_m_s']
@@ -117,18 +165,25 @@ def case_from_mapping(data, source):
                 raw=data)
 
 
-def resolve_config_file(name_or_path, folder, what):
-    """Resolve a bare name (``case2``) under config/``folder``, or a YAML path."""
+def resolve_config_file(name_or_path, folder, what, known=None):
+    """Resolve a bare name (``case2``) under config/``folder``, or a YAML path.
+
+    ``known``: the names to offer when ``name_or_path`` is neither (default: every YAML
+    file in the folder).
+    """
     path = Path(name_or_path)
-    if path.suffix in ('.yaml', '.yml') or path.exists():
-        if not path.is_file():
-            raise ConfigError(f'{path}: no such {what} file')
+    if path.suffix in ('.yaml', '.yml') or os.path.lexists(path) or os.sep in str(path):
+        problem = describe_non_file(path)
+        if problem:
+            raise ConfigError(f'{path}: {problem}' + (f' (no such {what} file)'
+                                                      if problem == 'no such file' else ''))
         return path
     candidate = config_dir() / folder / f'{name_or_path}.yaml'
     if not candidate.is_file():
-        known = sorted(p.stem for p in (config_dir() / folder).glob('*.yaml'))
-        raise ConfigError(f'unknown {what} {name_or_path!r} (known: {", ".join(known)}; '
-                          f'or give a path to a YAML file)')
+        if known is None:
+            known = sorted(p.stem for p in (config_dir() / folder).glob('*.yaml'))
+        raise ConfigError(f'unknown {what} {quote(str(name_or_path))} (known: '
+                          f'{", ".join(known)}; or give a path to a YAML file)')
     return candidate
 
 
@@ -139,18 +194,25 @@ def load_case(name_or_path):
 
 
 # Controller parameter files (ROS 2 form). Names are the attitude_controller's parameters.
+MAX_GAIN = 1e6
+MAX_RBF_CENTRES = 64     # per-tick cost grows with them: 3 x K exp() a tick
+RBF_WIDTH_MIN = 1e-3     # 1 / (2 b^2) = 5e5: beyond it the network sees a delta, not a bump
+_GAIN = {'minimum': 0.0, 'maximum': MAX_GAIN}
 CONTROLLER_FIELDS = {
     'controller': Field('str', required=True, choices=tuple(CONTROL_LAWS)),
-    'surface_slope_c': Field('floats', default=SmcParams.c, length=3, **_POSITIVE),
-    'reaching_gain_beta': Field('floats', default=SmcParams.beta, length=3, **_NONNEG),
+    'surface_slope_c': Field('floats', default=SmcParams.c, length=3, maximum=MAX_GAIN,
+                             **_POSITIVE),
+    'reaching_gain_beta': Field('floats', default=SmcParams.beta, length=3, **_GAIN),
     'switching_adaptation_alpha2': Field('floats', default=SmcParams.alpha2, length=3,
-                                         **_NONNEG),
+                                         **_GAIN),
     'switching_gain_initial': Field('floats', default=SmcParams.gamma_hat_initial, length=3,
-                                    **_NONNEG),
+                                    **_GAIN),
     'network_adaptation_alpha1': Field('floats', default=SmcParams.alpha1, length=3,
-                                       **_NONNEG),
-    'rbf_centres': Field('floats', default=SmcParams.rbf_centres),
-    'rbf_widths': Field('floats', default=SmcParams.rbf_widths, **_POSITIVE),
+                                       **_GAIN),
+    'rbf_centres': Field('floats', default=SmcParams.rbf_centres, max_length=MAX_RBF_CENTRES,
+                         minimum=-1e3, maximum=1e3),
+    'rbf_widths': Field('floats', default=SmcParams.rbf_widths, max_length=MAX_RBF_CENTRES,
+                        minimum=RBF_WIDTH_MIN, maximum=1e3),
 }
 
 
@@ -164,9 +226,9 @@ class ControllerConfig:
     parameters: dict    # the ROS parameter values as given (complete)
 
 
-def controller_from_parameters(params, where):
+def controller_from_parameters(params, where, ros_types=False):
     """Validate attitude_controller parameters (a ros__parameters mapping)."""
-    values = parse_fields(params, CONTROLLER_FIELDS, where)
+    values = parse_fields(params, CONTROLLER_FIELDS, where, ros_types)
     if len(values['rbf_centres']) != len(values['rbf_widths']):
         raise ConfigError(f'{join_where(where, "rbf_widths")}: expected one width per centre '
                           f'({len(values["rbf_centres"])}), got {len(values["rbf_widths"])}')
@@ -178,21 +240,29 @@ def controller_from_parameters(params, where):
     return ControllerConfig(values['controller'], smc, where.rstrip(':'), values)
 
 
+def known_controllers():
+    """Names of the controller parameter files under config/ (``--controller NAME``)."""
+    return sorted(law for law in CONTROL_LAWS if (config_dir() / f'{law}.yaml').is_file())
+
+
 def load_controller(name_or_path):
     """Load ``nasmc``/``masmc`` (config/NAME.yaml) or a parameter file path."""
-    path = resolve_config_file(name_or_path, '.', 'controller')
+    path = resolve_config_file(name_or_path, '.', 'controller', known_controllers())
     data = load_yaml_mapping(path)
-    return controller_from_parameters(ros_parameters(data, path), f'{path}:')
+    return controller_from_parameters(ros_parameters(data, path), f'{path}:', ros_types=True)
 
 
 # Loop rates and position gains, shared by every node (config/flight.yaml).
+MAX_PHYSICS_RATE_HZ = 1e6
+MIN_RATE_HZ = 1e-3
+_RATE = {'minimum': MIN_RATE_HZ, 'maximum': MAX_PHYSICS_RATE_HZ}
 FLIGHT_FIELDS = {
-    'physics_rate_hz': Field('float', default=1000.0, **_POSITIVE),
-    'attitude_rate_hz': Field('float', default=500.0, **_POSITIVE),
-    'position_rate_hz': Field('float', default=100.0, **_POSITIVE),
-    'position_kp': Field('floats', default=PositionGains.kp, length=3, **_NONNEG),
-    'position_kd': Field('floats', default=PositionGains.kd, length=3, **_NONNEG),
-    'position_ki': Field('floats', default=PositionGains.ki, length=3, **_NONNEG),
+    'physics_rate_hz': Field('float', default=1000.0, **_RATE),
+    'attitude_rate_hz': Field('float', default=500.0, **_RATE),
+    'position_rate_hz': Field('float', default=100.0, **_RATE),
+    'position_kp': Field('floats', default=PositionGains.kp, length=3, **_GAIN),
+    'position_kd': Field('floats', default=PositionGains.kd, length=3, **_GAIN),
+    'position_ki': Field('floats', default=PositionGains.ki, length=3, **_GAIN),
 }
 
 
@@ -221,9 +291,9 @@ def _integer_ratio(high, low):
     return abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1
 
 
-def flight_from_parameters(params, where):
+def flight_from_parameters(params, where, ros_types=False):
     """Validate the flight parameters (rates and position gains)."""
-    v = parse_fields(params, FLIGHT_FIELDS, where)
+    v = parse_fields(params, FLIGHT_FIELDS, where, ros_types)
     if not _integer_ratio(v['physics_rate_hz'], v['attitude_rate_hz']):
         raise ConfigError(f'{join_where(where, "attitude_rate_hz")}: physics_rate_hz '
                           f'({v["physics_rate_hz"]:g}) must be a whole multiple of it '
@@ -246,4 +316,35 @@ def load_flight(path=None):
     """Load config/flight.yaml (or ``path``)."""
     path = Path(path) if path else config_dir() / 'flight.yaml'
     data = load_yaml_mapping(path)
-    return flight_from_parameters(ros_parameters(data, path), f'{path}:')
+    return flight_from_parameters(ros_parameters(data, path), f'{path}:', ros_types=True)
+
+
+# What one flight may ask for. A flight log keeps FLIGHT_LOG_BYTES_PER_TICK per attitude
+# tick (36 float64: core/flight_log.py), so the tick cap bounds memory; the RK4 cap bounds
+# compute time (about 0.1-0.2 us a step compiled, 10x that as plain Python).
+MAX_ATTITUDE_TICKS = 2_000_000           # 4000 s at the default 500 Hz
+MAX_PHYSICS_STEPS = 50_000_000
+FLIGHT_LOG_BYTES_PER_TICK = 36 * 8
+
+
+def check_run_length(case, flight):
+    """Refuse a flight of no tick, or one too long to hold in memory or to integrate.
+
+    Raises ConfigError naming the case file's duration_s and the limit.
+    """
+    where = join_where(f'{case.source}:', 'duration_s')
+    ticks = case.duration_s * flight.attitude_rate_hz
+    tick_ms = 1e3 / flight.attitude_rate_hz
+    if round(ticks) < 1:
+        raise ConfigError(f'{where}: {case.duration_s:g} s is shorter than one attitude tick '
+                          f'({tick_ms:g} ms at {flight.attitude_rate_hz:g} Hz): the flight '
+                          'would run no tick')
+    if ticks > MAX_ATTITUDE_TICKS:
+        raise ConfigError(f'{where}: {case.duration_s:g} s at {flight.attitude_rate_hz:g} Hz '
+                          f'is {ticks:.3g} attitude ticks; at most {MAX_ATTITUDE_TICKS} (a '
+                          f'flight log of {FLIGHT_LOG_BYTES_PER_TICK} bytes a tick: '
+                          f'{MAX_ATTITUDE_TICKS * FLIGHT_LOG_BYTES_PER_TICK / 1e6:.0f} MB)')
+    steps = case.duration_s * flight.physics_rate_hz
+    if steps > MAX_PHYSICS_STEPS:
+        raise ConfigError(f'{where}: {case.duration_s:g} s at {flight.physics_rate_hz:g} Hz '
+                          f'is {steps:.3g} RK4 steps; at most {MAX_PHYSICS_STEPS}')

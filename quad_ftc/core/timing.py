@@ -11,6 +11,8 @@ NS_PER_S = 1_000_000_000
 def period_ns(rate_hz):
     """Return the period of ``rate_hz`` in whole ns; the rate must divide 1 s exactly."""
     period = NS_PER_S / rate_hz
+    if not 1.0 <= period <= 1e18:   # 1 GHz to 30 years: beyond, no int64 stamp holds it
+        raise ValueError(f'rate {rate_hz:g} Hz has a period outside 1 ns to 1e18 ns')
     if abs(period - round(period)) > 1e-6:
         raise ValueError(f'rate {rate_hz:g} Hz has no whole-nanosecond period')
     return round(period)

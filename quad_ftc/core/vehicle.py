@@ -5,19 +5,23 @@ from dataclasses import dataclass, replace
 from quad_ftc.core.config import ConfigError, Field, load_yaml_mapping, parse_fields
 from quad_ftc.core.paths import config_dir
 
-_POSITIVE = {'minimum': 0.0, 'exclusive_minimum': True}
-_NONNEG = {'minimum': 0.0}
+# Bounds wide enough for any multirotor from a 10 g micro to a 1 t cargo drone, narrow
+# enough that 1 / I, b / d and friends stay finite.
 VEHICLE_FIELDS = {
-    'mass_kg': Field('float', required=True, **_POSITIVE),
-    'gravity_m_s2': Field('float', required=True, **_POSITIVE),
-    'arm_length_m': Field('float', required=True, **_POSITIVE),
-    'inertia_kg_m2': Field('floats', required=True, length=3, **_POSITIVE),
-    'rotor_inertia_kg_m2': Field('float', required=True, **_NONNEG),
-    'thrust_coefficient_n_s2': Field('float', required=True, **_POSITIVE),
-    'drag_torque_coefficient_n_m_s2': Field('float', required=True, **_POSITIVE),
-    'translational_drag_n_s_m': Field('floats', required=True, length=3, **_NONNEG),
-    'rotational_drag_n_m_s': Field('floats', required=True, length=3, **_NONNEG),
-    'rotor_thrust_max_n': Field('float', required=True, **_POSITIVE),
+    'mass_kg': Field('float', required=True, minimum=1e-3, maximum=1e3),
+    'gravity_m_s2': Field('float', required=True, minimum=0.0, exclusive_minimum=True,
+                          maximum=100.0),
+    'arm_length_m': Field('float', required=True, minimum=1e-3, maximum=10.0),
+    'inertia_kg_m2': Field('floats', required=True, length=3, minimum=1e-7, maximum=1e4),
+    'rotor_inertia_kg_m2': Field('float', required=True, minimum=0.0, maximum=10.0),
+    'thrust_coefficient_n_s2': Field('float', required=True, minimum=1e-12, maximum=1.0),
+    'drag_torque_coefficient_n_m_s2': Field('float', required=True, minimum=1e-12,
+                                            maximum=1.0),
+    'translational_drag_n_s_m': Field('floats', required=True, length=3, minimum=0.0,
+                                      maximum=1e3),
+    'rotational_drag_n_m_s': Field('floats', required=True, length=3, minimum=0.0,
+                                   maximum=1e3),
+    'rotor_thrust_max_n': Field('float', required=True, minimum=1e-3, maximum=1e5),
 }
 
 

@@ -13,8 +13,10 @@ and ends the flight with an error if an input's publisher disappears.
 import time
 
 from quad_ftc.core.config import Field
+from quad_ftc.core.frames import observed_state
 from quad_ftc.core.runner import make_plant, tick_count
-from quad_ftc.core.scenario import FLIGHT_FIELDS
+from quad_ftc.core.scenario import check_run_length, FLIGHT_FIELDS
+from quad_ftc.core.termination import end_of_flight
 from quad_ftc.core.timing import period_ns, stamp_to_s
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
@@ -86,7 +88,25 @@ class PlantSim(QuadNode):
 
     def validate(self, values):
         """Load the case, the vehicle and the rates named by the parameters."""
-        return self.load_inputs(values, case=True, vehicle=True, flight=True)
+        config = self.load_inputs(values, case=True, vehicle=True, flight=True)
+        check_run_length(config['case'], config['flight'])
+        return config
+
+    def _ends_here(self, forces):
+        """End the flight at tick k if the core says so (a crash, divergence): no integration.
+
+        The same rule and the same tick as the offline runner (core/termination.py); a crash
+        is a result, not an error, so the node exits 0.
+        """
+        state = self.plant.state
+        end = end_of_flight(state, forces, observed_state(state))
+        if end is None:
+            return False
+        outcome, reason = end
+        self.get_logger().warning(f'flight ended at t = {stamp_to_s(self.k * self.period_ns):g}'
+                                  f' s (tick {self.k}): {outcome}: {reason}')
+        self.done = True
+        return True
 
     # Start-up and liveness -------------------------------------------------------------
     def _missing_peers(self):
@@ -205,6 +225,8 @@ class PlantSim(QuadNode):
                 f'({stamp_to_s(self.k * self.period_ns):.1f} s simulated)')
 
     def _step(self, forces, effectiveness):
+        if self._ends_here(forces):
+            return
         self.plant.step(forces, effectiveness, self.substeps)
         self.forces = None
         self.k += 1
@@ -232,6 +254,8 @@ class PlantSim(QuadNode):
         hover = self.config['vehicle'].hover_thrust_n / 4.0
         forces = self.forces if self.forces is not None else (hover,) * 4
         effectiveness = next(iter(self.effectiveness.values()), (1.0,) * 4)
+        if self._ends_here(forces):
+            return
         self.plant.step(forces, effectiveness, self.substeps)
         self.k += 1
         self._log_progress()

@@ -19,7 +19,8 @@ from quad_ftc.graph.topics import topic
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
-from rclpy.exceptions import InvalidParameterValueException
+from rclpy._rclpy_pybind11 import RCLError, RCLInvalidROSArgsError
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -232,8 +233,13 @@ def run(node_class, args=None):
     still has a live context (to flush publishers, drain and close a bag). The
     EventsExecutor is always spun with a finite timeout (without one it ignores signals).
     """
-    rclpy.init(args=args if args is not None else sys.argv,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args if args is not None else sys.argv,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    except RCLError as exc:   # e.g. a --params-file rcl cannot parse
+        message = ' '.join(str(exc).split(', at /')[0].split())
+        print(f'[{node_class.node_name}] error: {message}', file=sys.stderr)
+        return EXIT_CONFIG_ERROR
     stop = []
 
     def request_stop(signum, _frame):
@@ -245,8 +251,11 @@ def run(node_class, args=None):
     try:
         try:
             node = node_class()
-        except (ConfigError, InvalidParameterValueException) as exc:
-            print(f'[{node_class.node_name}] error: {exc}', file=sys.stderr)
+        except (ConfigError, InvalidParameterValueException, InvalidParameterTypeException,
+                RCLInvalidROSArgsError) as exc:
+            # A bad parameter file or value: one line, as quad-ftc prints it.
+            message = ' '.join(str(exc).split(', at /')[0].split())
+            print(f'[{node_class.node_name}] error: {message}', file=sys.stderr)
             return EXIT_CONFIG_ERROR
         executor = EventsExecutor()
         executor.add_node(node)

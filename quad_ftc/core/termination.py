@@ -1,0 +1,42 @@
+"""When a flight ends before its duration: the ground plane and numerical divergence.
+
+One rule for the offline runner and plant_sim alike (both call ``end_of_flight`` on the
+plant's state and the rotor command of the tick, before integrating it), so a crash ends a
+graph flight on the same tick as ``quad-ftc sim``; the scorecard (core/metrics.py) then
+finds the same tick in the log and names the outcome.
+
+- The ground is the plane z = GROUND_Z_M (ENU, z up); cases 3-4 start on it. Eq. 1 has no
+  contact force, so a vehicle more than GROUND_TOLERANCE_M below the plane is falling
+  through it: a crash, and the flight ends there.
+- A non-finite state or rotor command (a tumbling vehicle's rates overflowing, a law
+  dividing by zero) cannot be integrated further: the flight has diverged.
+"""
+
+import math
+
+GROUND_Z_M = 0.0
+# Rounding in a hover on the ground moves z by ~1e-15 m; 1 mm below it is falling.
+GROUND_TOLERANCE_M = 1e-3
+CRASHED = 'crashed'
+DIVERGED = 'diverged'
+
+
+def end_of_flight(state, forces_n, observed=None):
+    """``(outcome, reason)`` if the flight ends at this tick, else None.
+
+    ``state``: the plant's 12-state at t_k (quad_ftc.core.dynamics layout); ``forces_n``:
+    the rotor command for [t_k, t_k+1); ``observed``: the state as the controllers saw it
+    (after the Odometry round trip), checked for finiteness too.
+    """
+    observed = () if observed is None else observed
+    # A finite sum means every term is finite (inf and NaN propagate): one check a tick.
+    if not math.isfinite(sum(state) + sum(forces_n) + sum(observed)):
+        for what, values in (('state', state), ('rotor command', forces_n),
+                             ('observed state', observed)):
+            for i, value in enumerate(values):
+                if not math.isfinite(value):
+                    return DIVERGED, f'{what}[{i}] = {value!r} (not finite)'
+    z_m = state[2]
+    if z_m < GROUND_Z_M - GROUND_TOLERANCE_M:
+        return CRASHED, f'z = {z_m:.3f} m: through the ground plane (z = {GROUND_Z_M:g} m)'
+    return None
