@@ -105,17 +105,22 @@ def test_fail_on_loss_passes_a_recovered_flight(capsys):
 
 def test_termination_rule():
     state = [0.0] * 12
-    assert end_of_flight(state, (1.0,) * 4) is None
+    healthy = (1.0,) * 4
+
+    def end(state, forces=healthy):
+        return end_of_flight(state, forces, state)
+
+    assert end(state) is None
     state[2] = -0.5 * GROUND_TOLERANCE_M      # touching the ground is not a crash
-    assert end_of_flight(state, (1.0,) * 4) is None
+    assert end(state) is None
     state[2] = -2 * GROUND_TOLERANCE_M
-    assert end_of_flight(state, (1.0,) * 4)[0] == 'crashed'
+    assert end(state)[0] == 'crashed'
     state[2] = 0.0
-    assert end_of_flight(state, (1.0, math.nan, 1.0, 1.0))[0] == 'diverged'
+    assert end(state, (1.0, math.nan, 1.0, 1.0))[0] == 'diverged'
     state[7] = math.inf
-    assert 'state[7]' in end_of_flight(state, (1.0,) * 4)[1]
+    assert 'state[7]' in end(state)[1]
     # Finite values whose sum overflows are not a divergence.
-    assert end_of_flight([1e308] * 12, (1.0,) * 4) is None
+    assert end([1e308] * 12) is None
 
 
 def test_lost_attitude_and_lost_altitude_are_named_with_their_time():

@@ -47,6 +47,12 @@ def mix(f1, f2, f3, f4, arm_length_m, thrust_coefficient, drag_coefficient):
     return u1, u_roll, u_pitch, u_yaw
 
 
+# The same function compiled, for kernels (``mix`` itself stays plain: the bag scorer calls it
+# on arrays without importing numba).
+mix_compiled = jit(mix)
+
+
+@jit
 def allocate(u1, u_roll, u_pitch, u_yaw, arm_length_m, thrust_coefficient, drag_coefficient):
     """Inverse of ``mix``: (U1, U_roll, U_pitch, U_yaw) to rotor thrusts (F1..F4) [N]."""
     collective = 0.25 * u1
@@ -87,35 +93,35 @@ def rotor_speeds_rad_s(forces_n, thrust_coefficient, rotor_thrust_max_n):
 
 @jit
 def _derivative(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, out):
-    """Paper eq. 1 (with MODEL.md's two typo fixes): dx/dt of the 12-state model."""
-    s_phi = math.sin(x[3])
-    c_phi = math.cos(x[3])
-    s_theta = math.sin(x[4])
-    c_theta = math.cos(x[4])
-    s_psi = math.sin(x[5])
-    c_psi = math.cos(x[5])
-    roll_rate = x[9]
-    pitch_rate = x[10]
-    yaw_rate = x[11]
-    mass = p[0]
-    out[0] = x[6]
-    out[1] = x[7]
-    out[2] = x[8]
-    out[3] = roll_rate
-    out[4] = pitch_rate
-    out[5] = yaw_rate
-    out[6] = (u1 * (c_phi * s_theta * c_psi + s_phi * s_psi) - p[9] * x[6]) / mass
-    out[7] = (u1 * (c_phi * s_theta * s_psi - s_phi * c_psi) - p[10] * x[7]) / mass
-    out[8] = -p[1] + (u1 * c_phi * c_theta - p[11] * x[8]) / mass
-    ix = p[3]
-    iy = p[4]
-    iz = p[5]
-    jr = p[6]
-    out[9] = (u_roll + (iy - iz) * pitch_rate * yaw_rate - jr * pitch_rate * omega_res
-              - p[12] * roll_rate) / ix
-    out[10] = (u_pitch + (iz - ix) * roll_rate * yaw_rate + jr * roll_rate * omega_res
-               - p[13] * pitch_rate) / iy
-    out[11] = (u_yaw + (ix - iy) * roll_rate * pitch_rate - p[14] * yaw_rate) / iz
+    """Paper eq. 1 (with the two typo fixes of docs/model.md): dx/dt of the 12-state model."""
+    s_phi = math.sin(x[ROLL])
+    c_phi = math.cos(x[ROLL])
+    s_theta = math.sin(x[PITCH])
+    c_theta = math.cos(x[PITCH])
+    s_psi = math.sin(x[YAW])
+    c_psi = math.cos(x[YAW])
+    roll_rate = x[ROLL_RATE]
+    pitch_rate = x[PITCH_RATE]
+    yaw_rate = x[YAW_RATE]
+    mass = p[_M]
+    out[X] = x[VX]
+    out[Y] = x[VY]
+    out[Z] = x[VZ]
+    out[ROLL] = roll_rate
+    out[PITCH] = pitch_rate
+    out[YAW] = yaw_rate
+    out[VX] = (u1 * (c_phi * s_theta * c_psi + s_phi * s_psi) - p[_KX] * x[VX]) / mass
+    out[VY] = (u1 * (c_phi * s_theta * s_psi - s_phi * c_psi) - p[_KY] * x[VY]) / mass
+    out[VZ] = -p[_G] + (u1 * c_phi * c_theta - p[_KZ] * x[VZ]) / mass
+    ix = p[_IX]
+    iy = p[_IY]
+    iz = p[_IZ]
+    jr = p[_JR]
+    out[ROLL_RATE] = (u_roll + (iy - iz) * pitch_rate * yaw_rate - jr * pitch_rate * omega_res
+                      - p[_KPHI] * roll_rate) / ix
+    out[PITCH_RATE] = (u_pitch + (iz - ix) * roll_rate * yaw_rate + jr * roll_rate * omega_res
+                       - p[_KTHETA] * pitch_rate) / iy
+    out[YAW_RATE] = (u_yaw + (ix - iy) * roll_rate * pitch_rate - p[_KPSI] * yaw_rate) / iz
 
 
 @jit
@@ -124,24 +130,29 @@ def advance(x, forces_cmd_n, effectiveness, dt_s, n_steps, p):
 
     The rotor thrusts are held over the interval (zero-order hold, as a motor driver holds
     its last command). Commands are clamped to [0, rotor_thrust_max_n] (``clamp_thrust``);
-    each rotor then
-    delivers ``effectiveness[i] * F_i`` (eq. 5, effectiveness = 1 - gamma). Returns the
-    true wrench applied: (U1, U_roll, U_pitch, U_yaw).
+    each rotor then delivers ``effectiveness[i] * F_i`` (eq. 5, effectiveness = 1 - gamma).
+    Returns the true wrench applied: (U1, U_roll, U_pitch, U_yaw).
     """
-    omega_res = residual_rotor_speed(forces_cmd_n, p[7], p[15])
-    f = np.empty(4)
-    for i in range(4):
-        f[i] = effectiveness[i] * clamp_thrust(forces_cmd_n[i], p[15])
-    arm = p[2]
-    u1 = f[0] + f[1] + f[2] + f[3]
-    u_roll = arm * (f[3] - f[1])
-    u_pitch = arm * (f[2] - f[0])
-    u_yaw = p[8] / p[7] * (f[0] - f[1] + f[2] - f[3])
-    k1 = np.empty(12)
-    k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
-    tmp = np.empty(12)
+    return advance_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, p, np.empty((5, 12)))
+
+
+@jit
+def advance_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, p, scratch):
+    """``advance`` with caller-owned work space (5 x 12 floats): the flight kernel's form.
+
+    A loop of many flights then allocates nothing per tick; the arithmetic is identical.
+    """
+    omega_res = residual_rotor_speed(forces_cmd_n, p[_B], p[_FMAX])
+    f0 = effectiveness[0] * clamp_thrust(forces_cmd_n[0], p[_FMAX])
+    f1 = effectiveness[1] * clamp_thrust(forces_cmd_n[1], p[_FMAX])
+    f2 = effectiveness[2] * clamp_thrust(forces_cmd_n[2], p[_FMAX])
+    f3 = effectiveness[3] * clamp_thrust(forces_cmd_n[3], p[_FMAX])
+    u1, u_roll, u_pitch, u_yaw = mix_compiled(f0, f1, f2, f3, p[_L], p[_B], p[_D])
+    k1 = scratch[0]
+    k2 = scratch[1]
+    k3 = scratch[2]
+    k4 = scratch[3]
+    tmp = scratch[4]
     half = 0.5 * dt_s
     sixth = dt_s / 6.0
     for _ in range(n_steps):

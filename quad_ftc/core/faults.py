@@ -7,8 +7,12 @@ independent damages each keep their fraction).
 """
 
 from dataclasses import dataclass
+import math
+
+import numpy as np
 
 from quad_ftc.core.config import ConfigError, Field, parse_fields
+from quad_ftc.core.jit import jit
 
 ROTOR_COUNT = 4
 
@@ -33,11 +37,42 @@ class RotorFault:
 
     def loss_at(self, t_s):
         """Gamma of this fault at time ``t_s`` [s]."""
-        if t_s < self.onset_s or (self.end_s is not None and t_s >= self.end_s):
-            return 0.0
-        if self.ramp_s > 0.0 and t_s < self.onset_s + self.ramp_s:
-            return self.loss * (t_s - self.onset_s) / self.ramp_s
-        return self.loss
+        return fault_loss(t_s, self.loss, self.onset_s, self.ramp_s,
+                          math.inf if self.end_s is None else self.end_s)
+
+
+@jit
+def fault_loss(t_s, loss, onset_s, ramp_s, end_s):
+    """Gamma of one fault at ``t_s``: 0 before onset and from end_s, a linear ramp between."""
+    if t_s < onset_s or t_s >= end_s:
+        return 0.0
+    if ramp_s > 0.0 and t_s < onset_s + ramp_s:
+        return loss * (t_s - onset_s) / ramp_s
+    return loss
+
+
+@jit
+def schedule_effectiveness(t_s, rotor_index, loss, onset_s, ramp_s, end_s):
+    """Each rotor's thrust factor 1 - gamma at ``t_s`` (a 4-tuple), faults combined by product.
+
+    The faults are arrays (rotor_index 0..3), in the order FaultSchedule sorts them.
+    """
+    e0 = 1.0
+    e1 = 1.0
+    e2 = 1.0
+    e3 = 1.0
+    for j in range(len(rotor_index)):
+        factor = 1.0 - fault_loss(t_s, loss[j], onset_s[j], ramp_s[j], end_s[j])
+        r = rotor_index[j]
+        if r == 0:
+            e0 *= factor
+        elif r == 1:
+            e1 *= factor
+        elif r == 2:
+            e2 *= factor
+        else:
+            e3 *= factor
+    return e0, e1, e2, e3
 
 
 def fault_from_mapping(data, where):
@@ -54,13 +89,17 @@ class FaultSchedule:
 
     def __init__(self, faults=()):
         self.faults = tuple(sorted(faults, key=lambda f: (f.onset_s, f.rotor)))
+        # Column arrays, for the compiled per-tick function (and the flight kernel).
+        self.arrays = (np.array([f.rotor - 1 for f in self.faults], dtype=np.int64),
+                       np.array([f.loss for f in self.faults], dtype=np.float64),
+                       np.array([f.onset_s for f in self.faults], dtype=np.float64),
+                       np.array([f.ramp_s for f in self.faults], dtype=np.float64),
+                       np.array([math.inf if f.end_s is None else f.end_s
+                                 for f in self.faults], dtype=np.float64))
 
     def effectiveness(self, t_s):
         """Return each rotor's thrust factor, 1 - gamma, at ``t_s`` (a 4-tuple)."""
-        eff = [1.0, 1.0, 1.0, 1.0]
-        for fault in self.faults:
-            eff[fault.rotor - 1] *= 1.0 - fault.loss_at(t_s)
-        return tuple(eff)
+        return schedule_effectiveness(t_s, *self.arrays)
 
     def onsets_s(self):
         """Onset times of the faults, in order."""

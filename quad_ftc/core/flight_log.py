@@ -89,11 +89,15 @@ class FlightLogBuilder:
 
     def build(self):
         """Return the FlightLog of every appended row."""
-        table = self._table[:self._n]
-        arrays = []
-        column = 0
-        for width in _WIDTHS:
-            block = table[:, column:column + width]
-            arrays.append(block[:, 0].copy() if width == 1 else block.copy())
-            column += width
-        return FlightLog(*arrays, regulates_xy=self.regulates_xy)
+        return table_to_log(self._table[:self._n], self.regulates_xy)
+
+
+def table_to_log(table, regulates_xy):
+    """Split a (ticks, ROW_FLOATS) table (FlightLog field order) into a FlightLog."""
+    arrays = []
+    column = 0
+    for width in _WIDTHS:
+        block = table[:, column:column + width]
+        arrays.append(block[:, 0].copy() if width == 1 else block.copy())
+        column += width
+    return FlightLog(*arrays, regulates_xy=regulates_xy)

@@ -104,9 +104,11 @@ def fault_events(log):
     dt = float(log.t_s[1] - log.t_s[0]) if n > 1 else 0.0
     changes = []   # (onset tick, kind, rotor, loss, ramp ticks)
     for rotor in range(eff.shape[1] if n else 0):
-        e = eff[:, rotor]
+        e = np.ascontiguousarray(eff[:, rotor])
         if e[0] < 1.0 - _EFFECTIVENESS_TOLERANCE:   # a fault already acting at t = 0
             changes.append((0, 'fault', rotor + 1, 1.0 - e[0], 0))
+        if e.min() == e.max():
+            continue   # the usual rotor: never changes
         diff = np.diff(e)
         for kind, ticks in (('fault', np.flatnonzero(diff < -_EFFECTIVENESS_TOLERANCE) + 1),
                             ('fault_end', np.flatnonzero(diff > _EFFECTIVENESS_TOLERANCE) + 1)):
@@ -161,12 +163,18 @@ EVENT_ROWS = (
 
 def true_fault_term(log, vehicle):
     """f_i of eq. 8-11: (applied - commanded) torque / nominal inertia [rad/s^2], (n, 3)."""
+    return np.column_stack(_true_fault_columns(log, vehicle))
+
+
+def _true_fault_columns(log, vehicle):
+    """``true_fault_term``'s three columns, each a contiguous array."""
     forces = np.clip(log.rotor_force_cmd_n, 0.0, vehicle.rotor_thrust_max_n)
     lost = (log.effectiveness - 1.0) * forces
     _, roll, pitch, yaw = mix(lost[:, 0], lost[:, 1], lost[:, 2], lost[:, 3],
                               vehicle.arm_length_m, vehicle.thrust_coefficient_n_s2,
                               vehicle.drag_torque_coefficient_n_m_s2)
-    return np.column_stack([roll, pitch, yaw]) / np.asarray(vehicle.inertia_kg_m2)
+    ix, iy, iz = vehicle.inertia_kg_m2
+    return roll / ix, pitch / iy, yaw / iz
 
 
 def thrust_axis_error_deg(state, attitude_ref_rad):
@@ -196,13 +204,12 @@ def settling_time_s(t_s, error, band, t0_s, t_end_s, hold_s=RECOVERY_HOLD_S):
     The stay must last at least ``hold_s`` (an interval cut short is not settled); None
     if it never does. ``t_end_s`` is exclusive: ticks in [t0, t_end) are looked at.
     """
-    window = (t_s >= t0_s) & (t_s < t_end_s)
-    idx = np.flatnonzero(window)
-    if not len(idx):
+    first, end = np.searchsorted(t_s, (t0_s, t_end_s))   # the ticks are in time order
+    if end <= first:
         return None
-    outside = idx[~(np.abs(error[idx]) <= band)]   # NaN is outside
-    start = outside[-1] + 1 if len(outside) else idx[0]
-    if start > idx[-1] or t_end_s - t_s[start] < hold_s - 1e-9:
+    outside = np.flatnonzero(~(np.abs(error[first:end]) <= band))   # NaN is outside
+    start = first + outside[-1] + 1 if len(outside) else first
+    if start >= end or t_end_s - t_s[start] < hold_s - 1e-9:
         return None
     return float(t_s[start] - t0_s)
 
@@ -219,12 +226,20 @@ def _first(mask):
     return int(hits[0]) if len(hits) else None
 
 
-def flight_outcome(log, events, recovery_time_s, t_end_s):
-    """(outcome, time [s] or None, reason) of a flight; see DEFINITIONS."""
+def _rows_not_finite(array):
+    """Boolean per row: any value not finite (one pass when, as usual, all are)."""
+    if np.isfinite(array).all():
+        return np.zeros(len(array), dtype=bool)
+    return ~np.isfinite(array).all(axis=1)
+
+
+def flight_outcome(log, events, recovery_time_s, t_end_s, error_deg=None):
+    """(outcome, time [s] or None, reason) of a flight; see DEFINITIONS.
+
+    ``error_deg``: the per-axis attitude errors, if the caller has them (a speed-up).
+    """
     t = log.t_s
-    finite = np.all(np.isfinite(log.state), axis=1) & np.all(
-        np.isfinite(log.rotor_force_cmd_n), axis=1)
-    k = _first(~finite)
+    k = _first(_rows_not_finite(log.state) | _rows_not_finite(log.rotor_force_cmd_n))
     if k is not None:
         bad = [f'state[{i}]' for i in np.flatnonzero(~np.isfinite(log.state[k]))] + [
             f'rotor {i + 1} command' for i in np.flatnonzero(~np.isfinite(
@@ -236,10 +251,17 @@ def flight_outcome(log, events, recovery_time_s, t_end_s):
     if k is not None:
         return CRASHED, float(t[k]), (f'z = {log.state[k, Z]:.3f} m at t = {t[k]:g} s: '
                                       'through the ground plane')
-    tilt = thrust_axis_error_deg(log.state, log.attitude_ref_rad)
+    # The angle between the two thrust axes is at most the rotation between the attitudes,
+    # which is at most the sum of the Euler-angle errors (the triangle inequality in SO(3)):
+    # only the ticks where that sum passes the bound need the exact angle.
+    if error_deg is None:
+        error_deg = np.degrees(log.state[:, ROLL:ROLL + 3] - log.attitude_ref_rad)
+    suspect = np.flatnonzero(~(np.abs(error_deg).sum(axis=1) <= ATTITUDE_LOSS_DEG))
+    tilt = thrust_axis_error_deg(log.state[suspect], log.attitude_ref_rad[suspect])
     k = _first(tilt > ATTITUDE_LOSS_DEG)
     if k is not None:
-        return 'lost_attitude', float(t[k]), (f'thrust axis {tilt[k]:.1f} deg from its '
+        k, angle = suspect[k], tilt[k]
+        return 'lost_attitude', float(t[k]), (f'thrust axis {angle:.1f} deg from its '
                                               f'setpoint at t = {t[k]:g} s (bound '
                                               f'{ATTITUDE_LOSS_DEG:g} deg)')
     below = log.position_ref_m[:, Z] - log.state[:, Z]
@@ -287,27 +309,32 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     n = len(t)
     dt = float(t[1] - t[0]) if n > 1 else 0.0
     t_end = float(t[-1]) + dt if n else 0.0
-    error_deg = np.degrees(log.state[:, ROLL:ROLL + 3] - log.attitude_ref_rad)
+    # Per-axis columns, contiguous: each metric below reads whole columns.
+    errors = [np.degrees(log.state[:, ROLL + i] - log.attitude_ref_rad[:, i]) for i in range(3)]
+    error_deg = np.column_stack(errors)
     events = fault_events(log)
     faults = [e for e in events if e['kind'] == 'fault']
     first = faults[0]['onset_k'] if faults else n
     pre, post = error_deg[:first], error_deg[first:]
     card = {'case': case_name, 'controller': controller_name,
             'sim_time_s': round(t_end, 9), 'wall_time_s': wall_time_s}
+    abs_errors = [np.abs(e) for e in errors]
     for i, axis in enumerate(AXES):
-        for when, part in (('pre', pre), ('post', post)):
-            card[f'{axis}_rmse_{when}_fault_deg'] = _finite_or_none(_rms(part[:, i]))
+        for when, part, size in (('pre', slice(0, first), first),
+                                 ('post', slice(first, n), n - first)):
+            card[f'{axis}_rmse_{when}_fault_deg'] = _finite_or_none(_rms(errors[i][part]))
             card[f'{axis}_peak_error_{when}_fault_deg'] = _finite_or_none(
-                np.max(np.abs(part[:, i])) if len(part) else None)
+                np.max(abs_errors[i][part]) if size else None)
     z_err = log.position_ref_m[:, Z] - log.state[:, Z]
-    xy_err = np.hypot(*(log.state[:, X:X + 2] - log.position_ref_m[:, :2]).T)
-    worst_axis = np.max(np.abs(error_deg), axis=1) if n else np.zeros(0)
+    xy_err = (np.hypot(*(log.state[:, X:X + 2] - log.position_ref_m[:, :2]).T)
+              if log.regulates_xy else None)
+    worst_axis = np.maximum(np.maximum(abs_errors[0], abs_errors[1]), abs_errors[2])
     rows = []
     for j, event in enumerate(events):
         k = event['onset_k']
         t0 = float(t[k])
         t_next = float(t[events[j + 1]['onset_k']]) if j + 1 < len(events) else t_end
-        in_window = (t >= t0) & (t < min(t_next, t0 + FAULT_WINDOW_S))
+        in_window = slice(*np.searchsorted(t, (t0, min(t_next, t0 + FAULT_WINDOW_S))))
         rows.append({
             'kind': event['kind'], 'onset_s': t0, 'rotors': event['rotors'],
             'losses': event['losses'], 'ramp_s': event['ramp_s'],
@@ -327,7 +354,8 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     card['altitude_drop_m'] = max((r['altitude_drop_m'] for r in rows), default=0.0)
     card['altitude_recovery_time_s'] = (settling_time_s(t, z_err, ALTITUDE_BAND_M, t_first,
                                                         t_end) if events else None)
-    outcome, outcome_time, reason = flight_outcome(log, events, card['recovery_time_s'], t_end)
+    outcome, outcome_time, reason = flight_outcome(log, events, card['recovery_time_s'], t_end,
+                                                   error_deg)
     if outcome != 'recovered' and card['recovery_time_s'] is not None:
         card['recovery_time_s'] = None   # settled, but control was lost first: not recovered
     card['outcome'] = outcome
@@ -336,16 +364,18 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     card['position_rmse_m'] = (float(_rms(np.linalg.norm(
         log.state[:, X:X + 3] - log.position_ref_m, axis=1))) if log.regulates_xy else None)
     card['altitude_rmse_m'] = float(_rms(z_err)) if n else None
-    _, torques = log.commanded_wrench(vehicle)
-    f_true = true_fault_term(log, vehicle)
+    f = log.rotor_force_cmd_n
+    _, *torques = mix(f[:, 0], f[:, 1], f[:, 2], f[:, 3], vehicle.arm_length_m,
+                      vehicle.thrust_coefficient_n_s2, vehicle.drag_torque_coefficient_n_m_s2)
     if has_network is None:
         has_network = bool(np.any(log.fault_estimate != 0.0))
+    f_true = _true_fault_columns(log, vehicle) if has_network and len(post) else None
     for i, axis in enumerate(AXES):
-        card[f'{axis}_control_effort_n2m2s'] = float(np.sum(np.square(torques[:, i])) * dt)
-        card[f'{axis}_chattering_n_m'] = float(np.sum(np.abs(np.diff(torques[:, i]))))
+        card[f'{axis}_control_effort_n2m2s'] = float(np.sum(np.square(torques[i])) * dt)
+        card[f'{axis}_chattering_n_m'] = float(np.sum(np.abs(np.diff(torques[i]))))
         if has_network and len(post):
             card[f'{axis}_fault_estimate_rmse_rad_s2'] = float(
-                _rms(log.fault_estimate[first:, i] - f_true[first:, i]))
+                _rms(log.fault_estimate[first:, i] - f_true[i][first:]))
         else:
             card[f'{axis}_fault_estimate_rmse_rad_s2'] = None
     card['bands'] = {'attitude_band_deg': ATTITUDE_BAND_DEG,

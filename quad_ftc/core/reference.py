@@ -9,6 +9,10 @@ sample the same numbers at any rate, with no filter state to keep in step.
 from dataclasses import dataclass
 import math
 
+import numpy as np
+
+from quad_ftc.core.jit import jit
+
 # Eq. 34: phi_d'' + 3 phi_d' + 4 phi_d = 4 phi_r.
 EQ34_NATURAL_FREQUENCY_RAD_S = 2.0
 EQ34_DAMPING = 0.75
@@ -31,31 +35,48 @@ class FilteredSteps:
         self._wn2 = natural_frequency_rad_s ** 2
         self._decay = damping * natural_frequency_rad_s
         self._wd = natural_frequency_rad_s * math.sqrt(1.0 - damping ** 2)
-        self._jumps = []   # (t_s, size) of each change of the command
+        jumps = []   # (t_s, size) of each change of the command
         level = self.initial
         for t_s, value in sorted(steps):
             if value != level:
-                self._jumps.append((float(t_s), float(value) - level))
+                jumps.append((float(t_s), float(value) - level))
                 level = float(value)
+        self.jump_t_s = np.array([t for t, _ in jumps], dtype=np.float64)
+        self.jump_size = np.array([size for _, size in jumps], dtype=np.float64)
+
+    @property
+    def constants(self):
+        """(wn^2, zeta wn, damped frequency) of the filter: what ``filter_sample`` takes."""
+        return self._wn2, self._decay, self._wd
 
     def sample(self, t_s):
         """(y, dy/dt, d2y/dt2) at ``t_s``."""
-        y = self.initial
-        dy = 0.0
-        ddy = 0.0
-        decay = self._decay
-        wd = self._wd
-        for t0, size in self._jumps:
-            tau = t_s - t0
-            if tau < 0.0:
-                break
-            envelope = math.exp(-decay * tau)
-            sin_wd = math.sin(wd * tau)
-            cos_wd = math.cos(wd * tau)
-            y += size * (1.0 - envelope * (cos_wd + decay / wd * sin_wd))
-            dy += size * self._wn2 / wd * envelope * sin_wd
-            ddy += size * self._wn2 / wd * envelope * (wd * cos_wd - decay * sin_wd)
-        return y, dy, ddy
+        return filter_sample(t_s, self.initial, self.jump_t_s, self.jump_size, self._wn2,
+                             self._decay, self._wd)
+
+
+@jit
+def filter_sample(t_s, initial, jump_t_s, jump_size, wn2, decay, wd):
+    """The eq. 34 filter's output and derivatives at ``t_s``: a sum of step responses.
+
+    Each jump of the command by ``size`` at ``t0`` adds the step response of
+    y'' + 2 zeta wn y' + wn^2 y = wn^2 r, with decay = zeta wn and wd = wn sqrt(1 - zeta^2).
+    """
+    y = initial
+    dy = 0.0
+    ddy = 0.0
+    for j in range(len(jump_t_s)):
+        tau = t_s - jump_t_s[j]
+        if tau < 0.0:
+            break
+        size = jump_size[j]
+        envelope = math.exp(-decay * tau)
+        sin_wd = math.sin(wd * tau)
+        cos_wd = math.cos(wd * tau)
+        y += size * (1.0 - envelope * (cos_wd + decay / wd * sin_wd))
+        dy += size * wn2 / wd * envelope * sin_wd
+        ddy += size * wn2 / wd * envelope * (wd * cos_wd - decay * sin_wd)
+    return y, dy, ddy
 
 
 @dataclass(frozen=True)

@@ -87,10 +87,21 @@ class ClosedLoop:
         return self.end
 
 
-def run_case(case, controller, flight, vehicle):
-    """Fly ``case`` offline; return (FlightLog, wall time [s])."""
-    loop = ClosedLoop(case, controller, flight, vehicle)
+def run_case(case, controller, flight, vehicle, compiled=None):
+    """Fly ``case`` offline; return (FlightLog, wall time [s]).
+
+    ``compiled``: fly in one compiled call (core/flight_kernel.py; the default where it
+    covers the flight) or tick by tick through ClosedLoop (False). Both give the same log,
+    to the bit.
+    """
+    from quad_ftc.core import flight_kernel
+    if compiled is None:
+        compiled = flight_kernel.supports(controller, flight)
     start = time.perf_counter()
+    if compiled:
+        log, _ = flight_kernel.fly(case, controller, flight, vehicle)
+        return log, time.perf_counter() - start
+    loop = ClosedLoop(case, controller, flight, vehicle)
     for k in range(tick_count(case, flight)):
         if loop.step(k):
             break
@@ -118,7 +129,7 @@ def warm_up_kernels():
         'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
                       'roll_steps_deg': [[0.0, 0.0]]},
         'initial_state': {'position_m': [0.0, 0.0, 1.0]}, 'faults': []}, '<warm-up>')
-    for law in CONTROL_LAWS:
-        run_case(hover, load_controller(law), flight, vehicle)
+    for law in CONTROL_LAWS:   # tick by tick: the per-tick functions the nodes call
+        run_case(hover, load_controller(law), flight, vehicle, compiled=False)
     rotor_speeds_rad_s((vehicle.hover_thrust_n / 4.0,) * 4, vehicle.thrust_coefficient_n_s2,
                        vehicle.rotor_thrust_max_n)

@@ -14,6 +14,8 @@ finds the same tick in the log and names the outcome.
 
 import math
 
+from quad_ftc.core.jit import jit
+
 GROUND_Z_M = 0.0
 # Rounding in a hover on the ground moves z by ~1e-15 m; 1 mm below it is falling.
 GROUND_TOLERANCE_M = 1e-3
@@ -21,22 +23,43 @@ CRASHED = 'crashed'
 DIVERGED = 'diverged'
 
 
-def end_of_flight(state, forces_n, observed=None):
+# end_code's values.
+FLYING, CRASHED_CODE, DIVERGED_CODE = 0, 1, 2
+
+
+@jit
+def end_code(state, forces_n, observed):
+    """FLYING, CRASHED_CODE or DIVERGED_CODE for this tick (the kernels' form of the rule)."""
+    for i in range(len(state)):
+        if not math.isfinite(state[i]):
+            return DIVERGED_CODE
+    for i in range(len(forces_n)):
+        if not math.isfinite(forces_n[i]):
+            return DIVERGED_CODE
+    for i in range(len(observed)):
+        if not math.isfinite(observed[i]):
+            return DIVERGED_CODE
+    if state[2] < GROUND_Z_M - GROUND_TOLERANCE_M:
+        return CRASHED_CODE
+    return FLYING
+
+
+def end_of_flight(state, forces_n, observed):
     """``(outcome, reason)`` if the flight ends at this tick, else None.
 
     ``state``: the plant's 12-state at t_k (quad_ftc.core.dynamics layout); ``forces_n``:
     the rotor command for [t_k, t_k+1); ``observed``: the state as the controllers saw it
     (after the Odometry round trip), checked for finiteness too.
     """
-    observed = () if observed is None else observed
-    # A finite sum means every term is finite (inf and NaN propagate): one check a tick.
-    if not math.isfinite(sum(state) + sum(forces_n) + sum(observed)):
-        for what, values in (('state', state), ('rotor command', forces_n),
-                             ('observed state', observed)):
-            for i, value in enumerate(values):
-                if not math.isfinite(value):
-                    return DIVERGED, f'{what}[{i}] = {value!r} (not finite)'
-    z_m = state[2]
-    if z_m < GROUND_Z_M - GROUND_TOLERANCE_M:
-        return CRASHED, f'z = {z_m:.3f} m: through the ground plane (z = {GROUND_Z_M:g} m)'
-    return None
+    code = end_code(state, tuple(forces_n), tuple(observed))
+    if code == FLYING:
+        return None
+    if code == CRASHED_CODE:
+        return CRASHED, (f'z = {state[2]:.3f} m: through the ground plane (z = '
+                         f'{GROUND_Z_M:g} m)')
+    for what, values in (('state', state), ('rotor command', forces_n),
+                         ('observed state', observed)):
+        for i, value in enumerate(values):
+            if not math.isfinite(value):
+                return DIVERGED, f'{what}[{i}] = {value!r} (not finite)'
+    raise AssertionError('end_code and end_of_flight disagree')

@@ -34,6 +34,7 @@ class FaultInjector(QuadNode):
 
     node_name = 'fault_injector'
     read_only = ('case',)
+    warms_kernels = True   # the schedule is a compiled function (core/faults.py)
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)

@@ -1,0 +1,87 @@
+"""The compiled flight kernel flies exactly the flight ClosedLoop flies, to the bit."""
+
+from hypothesis import given, HealthCheck, settings, strategies as st
+import numpy as np
+import pytest
+from quad_ftc.core import flight_kernel
+from quad_ftc.core.control.position import AttitudeSetpoint
+from quad_ftc.core.jit import JIT_ENABLED
+from quad_ftc.core.runner import run_case
+from quad_ftc.core.scenario import case_from_mapping, load_case, load_controller, load_flight
+from quad_ftc.core.vehicle import load_vehicle
+
+pytestmark = pytest.mark.skipif(not JIT_ENABLED, reason='the kernel is the compiled path')
+
+
+def _both(case, law, flight=None):
+    vehicle, flight = load_vehicle(), flight or load_flight()
+    controller = load_controller(law)
+    ticked, _ = run_case(case, controller, flight, vehicle, compiled=False)
+    compiled, _ = run_case(case, controller, flight, vehicle, compiled=True)
+    return ticked, compiled
+
+
+@pytest.mark.parametrize('case', ['case1', 'case2', 'case3', 'case4'])
+@pytest.mark.parametrize('law', ['nasmc', 'masmc'])
+def test_the_papers_cases_fly_bit_identically(case, law):
+    ticked, compiled = _both(load_case(case), law)
+    assert len(compiled) == len(ticked) == round(load_case(case).duration_s * 500)
+    assert compiled.equals(ticked)
+
+
+def test_a_crash_ends_on_the_same_tick():
+    case = case_from_mapping({
+        'name': 'crash', 'duration_s': 3.0,
+        'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
+                      'roll_steps_deg': [[0.0, 0.0]]},
+        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
+        'faults': [{'rotor': 2, 'loss': 1.0, 'onset_s': 0.5}]}, '<crash>')
+    ticked, compiled = _both(case, 'masmc')
+    assert len(compiled) < 1500 and compiled.equals(ticked)
+
+
+fault = st.fixed_dictionaries({
+    'rotor': st.integers(1, 4), 'loss': st.floats(0.0, 1.0), 'onset_s': st.floats(0.0, 0.9),
+}, optional={'ramp_s': st.floats(0.0, 0.3), 'end_s': st.floats(0.9, 1.5)})
+rows = st.lists(st.tuples(st.floats(0.0, 1.0), st.floats(-2, 2), st.floats(-2, 2),
+                          st.floats(0.0, 2.0)).map(list), min_size=1, max_size=3).map(sorted)
+references = st.one_of(
+    st.fixed_dictionaries({'kind': st.just('roll_profile'),
+                           'position_m': st.just([0.0, 0.0, 1.0]),
+                           'roll_steps_deg': st.lists(st.tuples(st.floats(0.0, 1.0),
+                                                                st.floats(-10, 10)).map(list),
+                                                      min_size=1, max_size=3).map(sorted)}),
+    st.fixed_dictionaries({'kind': st.just('waypoints'), 'waypoints': rows}))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=list(HealthCheck))
+@given(faults=st.lists(fault, max_size=3), reference=references,
+       law=st.sampled_from(['nasmc', 'masmc']), inertia_scale=st.floats(0.7, 1.5),
+       rates=st.sampled_from([(1000.0, 500.0, 100.0), (2000.0, 1000.0, 250.0),
+                              (500.0, 250.0, 50.0)]))
+def test_generated_flights_fly_bit_identically(faults, reference, law, inertia_scale, rates):
+    from quad_ftc.core.scenario import flight_from_parameters
+    case = case_from_mapping({'name': 'generated', 'duration_s': 1.5, 'reference': reference,
+                              'inertia_scale': inertia_scale,
+                              'initial_state': {'position_m': [0.0, 0.0, 1.0]},
+                              'faults': faults}, '<generated>')
+    flight = flight_from_parameters(dict(zip(('physics_rate_hz', 'attitude_rate_hz',
+                                              'position_rate_hz'), rates)), '<flight>:')
+    ticked, compiled = _both(case, law, flight)
+    assert compiled.equals(ticked)
+
+
+@given(stamp=st.floats(0.0, 100.0), dt=st.floats(0.0, 0.02),
+       values=st.lists(st.floats(-3.0, 3.0), min_size=9, max_size=9))
+def test_setpoint_extrapolation_is_the_setpoints_own(stamp, dt, values):
+    setpoint = AttitudeSetpoint(stamp, tuple(values[0:3]), tuple(values[3:6]),
+                                tuple(values[6:9]), 6.0)
+    angles, rates, _ = setpoint.at(stamp + dt)
+    assert flight_kernel._extrapolate(stamp, tuple(values[0:3]), tuple(values[3:6]),
+                                      tuple(values[6:9]), stamp + dt) == (angles, rates)
+    # and on arrays, as the bag scorer calls it: the same floats
+    array_setpoint = AttitudeSetpoint(np.array([stamp]), *(tuple(np.array([v]) for v in
+                                                                 values[i:i + 3])
+                                                           for i in (0, 3, 6)), 6.0)
+    array_angles, _, _ = array_setpoint.at(np.array([stamp + dt]))
+    assert tuple(float(a[0]) for a in array_angles) == angles
