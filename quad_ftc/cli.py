@@ -225,6 +225,143 @@ def _bag_repair(args):
     return 0
 
 
+# -- campaigns ---------------------------------------------------------------------------
+
+def _campaign_run(args):
+    import os
+    from quad_ftc.analysis.progress import Progress
+    from quad_ftc.campaign.run import (CampaignError, ESTIMATED_DRONE_S_PER_WORKER_S,
+                                       run_campaign)
+    from quad_ftc.campaign.spec import load_campaign
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f'--workers {args.workers}: expected at least 1')
+    campaign = load_campaign(args.file)
+    out = Path(args.out) if args.out else Path('campaigns') / campaign.name
+    workers = args.workers or os.cpu_count() or 1
+    seconds = campaign.simulated_seconds()
+    how = f'on the Dask cluster at {args.scheduler}' if args.scheduler else \
+        f'on {workers} local worker{"s" if workers > 1 else ""}'
+    estimate = '' if args.scheduler else \
+        f', about {seconds / (ESTIMATED_DRONE_S_PER_WORKER_S * workers):.0f} s'
+    print(f'campaign {campaign.name}: {len(campaign)} flights, {seconds:.0f} simulated s'
+          f'{estimate} {how}; results in {out}/', file=sys.stderr)
+    try:
+        with Progress(len(campaign), f'campaign {campaign.name}', unit='flights') as bar:
+            table = run_campaign(campaign, out, workers=args.workers,
+                                 scheduler=args.scheduler, progress=bar,
+                                 log=lambda text: print(text, file=sys.stderr))
+    except CampaignError as exc:
+        raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        from quad_ftc.campaign.run import done_rows
+        print(f'quad-ftc: interrupted: {len(done_rows(out))} of {len(campaign)} flights are '
+              f'written in {out}/; run the same command again to finish', file=sys.stderr)
+        return 130
+    print(_outcome_summary(table))
+    print(f'results: {out / "results.parquet"}')
+    return 0
+
+
+def _outcome_summary(table):
+    """Outcome counts per controller, as a small text table."""
+    from collections import Counter
+    from quad_ftc.core.metrics import OUTCOMES
+    counts = Counter(zip(table.column('controller').to_pylist(),
+                         table.column('outcome').to_pylist()))
+    controllers = list(dict.fromkeys(table.column('controller').to_pylist()))
+    seen = [o for o in OUTCOMES if any(counts[(c, o)] for c in controllers)]
+    width = max(len(c) for c in controllers + ['controller'])
+    lines = ['controller'.ljust(width) + ''.join(o.rjust(15) for o in seen)]
+    for c in controllers:
+        lines.append(c.ljust(width) + ''.join(str(counts[(c, o)]).rjust(15) for o in seen))
+    return '\n'.join(lines)
+
+
+def _campaign_row(args, campaign, table):
+    """The row --row or --worst names: (row index, its dict)."""
+    rows = table.to_pylist()
+    if getattr(args, 'worst', None):
+        if args.worst not in table.column_names:
+            raise UserError(f'--worst {args.worst}: not a column of the results (columns: '
+                            f'{", ".join(n for n in table.column_names if n.endswith(("_deg", "_m", "_s")))})')
+        scored = [r for r in rows if isinstance(r[args.worst], (int, float))]
+        if not scored:
+            raise UserError(f'--worst {args.worst}: no row has a value')
+        best = max(scored, key=lambda r: (r[args.worst], -r['row']))
+        return best['row'], best
+    if not 0 <= args.row < len(rows):
+        raise UserError(f'--row {args.row}: the campaign has rows 0..{len(rows) - 1}')
+    return args.row, rows[args.row]
+
+
+def _load_results(directory):
+    import pyarrow.parquet as pq
+    from quad_ftc.campaign.run import CampaignError, load_resolved
+    try:
+        campaign = load_resolved(directory)
+    except CampaignError as exc:
+        raise UserError(str(exc)) from None
+    results = Path(directory) / 'results.parquet'
+    if not results.is_file():
+        raise UserError(f'{directory}: no results.parquet yet (finish the campaign: quad-ftc '
+                        'campaign run)')
+    return campaign, pq.read_table(results)
+
+
+def _write_row_files(campaign, row, out):
+    """Write row ``row``'s case, controller, flight and vehicle files into ``out``."""
+    import yaml
+    scenario = campaign.scenario(row)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {'case': (out / 'case.yaml', scenario.case),
+             'controller': (out / 'controller.yaml',
+                            {'/**': {'ros__parameters': scenario.controller_parameters}}),
+             'flight': (out / 'flight.yaml', {'/**': {'ros__parameters': scenario.flight}}),
+             'vehicle': (out / 'vehicle.yaml', scenario.vehicle)}
+    for path, mapping in files.values():
+        path.write_text(f'# Row {row} of campaign {campaign.name} ({scenario.hash})\n'
+                        + yaml.safe_dump(mapping, sort_keys=False))
+    return {name: path for name, (path, _) in files.items()}
+
+
+def _campaign_case(args):
+    campaign, table = _load_results(args.dir)
+    row, _ = _campaign_row(args, campaign, table)
+    files = _write_row_files(campaign, row, Path(args.out))
+    print(f'row {row}: ' + ', '.join(str(p) for p in files.values()))
+    print(f'quad-ftc sim --case {files["case"]} --controller {files["controller"]} '
+          f'--flight {files["flight"]} --vehicle {files["vehicle"]}')
+    return 0
+
+
+def _campaign_fly(args):
+    campaign, table = _load_results(args.dir)
+    row, expected = _campaign_row(args, campaign, table)
+    files = _write_row_files(campaign, row, Path(args.dir) / 'rows' / f'row_{row}')
+    out = Path(args.out) if args.out else Path(args.dir) / 'rows' / f'row_{row}_bag'
+    card = _fly_one(args, files['case'], files['controller'], files['flight'],
+                    files['vehicle'], out, f'row {row} of campaign {campaign.name}')
+    differ = [k for k, v in expected.items() if k in card and k != 'wall_time_s'
+              and card[k] != v]
+    _print_cards([card], args.json)
+    if differ:
+        print(f'the bag\'s scorecard differs from row {row} in: {", ".join(differ)}',
+              file=sys.stderr)
+        return 1
+    print(f'the bag\'s scorecard equals row {row} of {args.dir}/results.parquet',
+          file=sys.stderr)
+    return 0
+
+
+def _campaign_report(args):
+    from quad_ftc.campaign.report import write_campaign_report
+    campaign, table = _load_results(args.dir)
+    out = Path(args.out) if args.out else Path(args.dir) / 'report'
+    page, count = write_campaign_report(campaign, table, out)
+    print(f'report: {page} ({count} figures)')
+    return 0
+
+
 def build_parser():
     """Build the argument parser (sub-commands)."""
     parser = argparse.ArgumentParser(
@@ -295,6 +432,41 @@ def build_parser():
                                                 'nodes, RViz, PlotJuggler)')
     add_replay_arguments(replay)
     replay.set_defaults(run=_replay)
+
+    campaign = commands.add_parser('campaign', help='fault-tolerance campaigns: thousands of '
+                                                    'flights over faults and model errors')
+    campaign_commands = campaign.add_subparsers(dest='campaign_command', required=True)
+    run = campaign_commands.add_parser('run', help='fly every row of a campaign file (resumes '
+                                                   'where an earlier run stopped)')
+    run.add_argument('file', metavar='FILE', help='a name under config/campaigns/ or a path')
+    run.add_argument('--out', help='results directory (default: campaigns/NAME)')
+    run.add_argument('--workers', type=int, help='local worker processes (default: every '
+                                                 'core)')
+    run.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                     help='run on this Dask distributed scheduler instead of local workers')
+    run.set_defaults(run=_campaign_run)
+    for name, helptext in (('case', "write a row's case, controller, flight and vehicle files "
+                                    '(quad-ftc sim on them reproduces the row)'),
+                           ('fly', 'fly a row through the ROS 2 node graph to a bag and check '
+                                   'its scorecard equals the row')):
+        sub = campaign_commands.add_parser(name, help=helptext)
+        sub.add_argument('dir', metavar='DIR', help='a campaign results directory')
+        which = sub.add_mutually_exclusive_group(required=True)
+        which.add_argument('--row', type=int, help='row index')
+        which.add_argument('--worst', metavar='METRIC',
+                           help='the row with the largest value of this column')
+        if name == 'case':
+            sub.add_argument('--out', required=True, help='directory for the four files')
+            sub.set_defaults(run=_campaign_case)
+        else:
+            sub.add_argument('--out', help='bag directory (default: DIR/rows/row_K_bag)')
+            sub.add_argument('--json', action='store_true')
+            _graph_options(sub)
+            sub.set_defaults(run=_campaign_fly)
+    creport = campaign_commands.add_parser('report', help='envelope figures and one HTML page')
+    creport.add_argument('dir', metavar='DIR', help='a campaign results directory')
+    creport.add_argument('--out', help='report directory (default: DIR/report)')
+    creport.set_defaults(run=_campaign_report)
 
     bag = commands.add_parser('bag', help='bag tools')
     bag_commands = bag.add_subparsers(dest='bag_command', required=True)

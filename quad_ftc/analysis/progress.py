@@ -13,8 +13,13 @@ class Progress:
     """``with Progress(total, 'scoring') as bar: ... bar.advance()``."""
 
     def __init__(self, total, label, stream=None, width=30, min_interval_s=0.1,
-                 enabled=None):
-        """Draw on ``stream`` (default stderr) only if it is a terminal (or ``enabled``)."""
+                 enabled=None, unit=None):
+        """Draw on ``stream`` (default stderr) only if it is a terminal (or ``enabled``).
+
+        ``unit`` (e.g. 'flights'): also show the rate and the time left.
+        """
+        self.unit = unit
+        self._first_done = None
         self.total = max(float(total), 1e-12)
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
@@ -36,6 +41,9 @@ class Progress:
     def update(self, done):
         """Set the units done so far."""
         self.done = min(float(done), self.total)
+        if self._first_done is None:   # what was done before timing began (a resumed run)
+            self._first_done = self.done
+            self._start = time.monotonic()
         if not self.enabled:
             return
         now = time.monotonic()
@@ -49,8 +57,13 @@ class Progress:
         now = time.monotonic() if now is None else now
         fraction = self.done / self.total
         filled = int(round(fraction * self.width))
-        return (f'{self.label} [{"#" * filled}{"." * (self.width - filled)}] '
+        text = (f'{self.label} [{"#" * filled}{"." * (self.width - filled)}] '
                 f'{100.0 * fraction:3.0f}% {now - self._start:.1f} s')
+        if self.unit and self._first_done is not None and now > self._start:
+            rate = (self.done - self._first_done) / (now - self._start)
+            left = (self.total - self.done) / rate if rate > 0 else float('inf')
+            text += f', {rate:.0f} {self.unit}/s, ETA {left:.0f} s'
+        return text
 
     def _draw(self, now):
         self._drawn = self.done

@@ -93,11 +93,15 @@ class FlightLogBuilder:
 
 
 def table_to_log(table, regulates_xy):
-    """Split a (ticks, ROW_FLOATS) table (FlightLog field order) into a FlightLog."""
+    """Split a (ticks, ROW_FLOATS) table (FlightLog field order) into a FlightLog.
+
+    The fields are views of the table (no copy: a campaign scores thousands of logs); every
+    metric reads them element by element, so a view and a copy score alike.
+    """
     arrays = []
     column = 0
     for width in _WIDTHS:
         block = table[:, column:column + width]
-        arrays.append(block[:, 0].copy() if width == 1 else block.copy())
+        arrays.append(block[:, 0] if width == 1 else block)
         column += width
     return FlightLog(*arrays, regulates_xy=regulates_xy)

@@ -227,8 +227,12 @@ def _first(mask):
 
 
 def _rows_not_finite(array):
-    """Boolean per row: any value not finite (one pass when, as usual, all are)."""
-    if np.isfinite(array).all():
+    """Boolean per row: any value not finite (one pass when, as usual, all are).
+
+    A finite sum means every term is finite (inf and NaN propagate); a sum that overflows
+    from finite terms only costs the exact check.
+    """
+    if math.isfinite(float(np.sum(array))):
         return np.zeros(len(array), dtype=bool)
     return ~np.isfinite(array).all(axis=1)
 
@@ -382,8 +386,7 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
                      'altitude_band_m': ALTITUDE_BAND_M, 'fault_window_s': FAULT_WINDOW_S,
                      'recovery_hold_s': RECOVERY_HOLD_S,
                      'attitude_loss_deg': ATTITUDE_LOSS_DEG, 'altitude_loss_m': ALTITUDE_LOSS_M}
-    card['finite'] = bool(np.all(np.isfinite(log.state))
-                          and np.all(np.isfinite(log.rotor_force_cmd_n)))
+    card['finite'] = outcome != DIVERGED
     return card
 
 

@@ -41,9 +41,14 @@ def make_position_controller(case, vehicle, flight):
 
 
 def make_plant(case, vehicle, flight):
-    """Build the simulated vehicle; the case's inertia scale applies to the plant only."""
-    return Plant(vehicle.with_inertia_scale(case.inertia_scale), 1.0 / flight.physics_rate_hz,
-                 case.initial_state)
+    """Build the simulated vehicle; the case's inertia and mass scales are the plant's only.
+
+    (A scale of 1.0 leaves every value as it is, to the bit.)
+    """
+    plant_vehicle = vehicle.with_inertia_scale(case.inertia_scale)
+    if case.mass_scale != 1.0:
+        plant_vehicle = plant_vehicle.with_mass_scale(case.mass_scale)
+    return Plant(plant_vehicle, 1.0 / flight.physics_rate_hz, case.initial_state)
 
 
 def tick_count(case, flight):

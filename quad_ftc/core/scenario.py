@@ -37,6 +37,7 @@ CASE_FIELDS = {
     'description': Field('str', default=''),
     'duration_s': Field('float', required=True, maximum=MAX_TIME_S, **_POSITIVE),
     'inertia_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3),
+    'mass_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3),
     'reference': Field('any', required=True),
     'initial_state': Field('any', default={}),
     'faults': Field('any', default=[]),
@@ -77,6 +78,7 @@ class Case:
     initial_state: tuple         # the 12-state vector of quad_ftc.core.dynamics
     description: str = ''
     raw: dict = field(default_factory=dict, compare=False)   # the file, for provenance
+    mass_scale: float = 1.0      # plant only, like inertia_scale: the law keeps nominal
 
 
 MAX_ROWS = 10_000   # waypoints or roll steps in one reference
@@ -162,7 +164,7 @@ def case_from_mapping(data, source):
                      + init['euler_rate_rad_s'])
     return Case(values['name'], str(source), values['duration_s'], values['inertia_scale'],
                 reference, FaultSchedule(faults), initial_state, values['description'],
-                raw=data)
+                raw=data, mass_scale=values['mass_scale'])
 
 
 def resolve_config_file(name_or_path, folder, what, known=None):

@@ -49,6 +49,10 @@ class VehicleParams:
         """Return this vehicle with Ix, Iy, Iz times ``scale`` (case 2's mismatch)."""
         return replace(self, inertia_kg_m2=tuple(scale * i for i in self.inertia_kg_m2))
 
+    def with_mass_scale(self, scale):
+        """Return this vehicle with its mass times ``scale`` (a payload the law ignores)."""
+        return replace(self, mass_kg=scale * self.mass_kg)
+
 
 def vehicle_from_mapping(data, where):
     """Build VehicleParams from a mapping; errors name ``where``."""

@@ -1,0 +1,1 @@
+"""Fault-tolerance campaigns: spec files, the runner (local or Dask), envelope reports."""

@@ -1,0 +1,342 @@
+"""Running a campaign: batches of rows, locally or on a Dask cluster, landing atomically.
+
+Every row is flown by the compiled flight kernel (core/flight_kernel.py) and scored by the
+one scorecard; only the row of scalars is kept, never the flight log, so memory does not
+grow with the campaign. Rows are computed in batches (contiguous ranges of rows); each
+finished batch is written as its own Parquet file under ``DIR/parts/`` by an atomic rename,
+so an interrupted run (Ctrl-C, SIGKILL, a lost worker) loses nothing already written and
+the same command recomputes only the missing rows. When every row is there, the parts are
+merged into ``DIR/results.parquet`` (sorted by row; again an atomic rename).
+
+Where the rows are computed does not change them: a row depends only on the campaign
+(``Campaign.scenario``), so 1 worker, N local worker processes and a Dask cluster write the
+same table (every column but ``wall_time_s``, which measures the machine).
+"""
+
+import concurrent.futures
+import json
+import multiprocessing
+import os
+from pathlib import Path
+import signal
+import time
+
+from quad_ftc import __version__
+from quad_ftc.campaign.spec import Axis, Base, Campaign, Controller
+from quad_ftc.core.config import ConfigError
+import yaml
+
+# A batch is about this many simulated seconds: long enough that scheduling costs nothing
+# (a Dask task costs about a millisecond), short enough that an interruption loses little.
+BATCH_DRONE_S = 600.0
+# For the estimate printed before a run starts (measured on this project's machine, one
+# worker; bench/bench_campaign.py measures it again).
+ESTIMATED_DRONE_S_PER_WORKER_S = 2000.0
+# Scorecard keys that are not numbers.
+_TEXT_KEYS = ('outcome', 'outcome_reason')
+_BOOL_KEYS = ('finite',)
+_SKIPPED_KEYS = ('case', 'controller', 'bag', 'bands', 'faults')
+
+
+class CampaignError(Exception):
+    """The campaign cannot run as asked (its directory, its cluster); one line."""
+
+
+# -- one batch (runs in the worker) ------------------------------------------------------
+
+def run_batch(campaign, rows):
+    """Fly and score ``rows`` of ``campaign``; return one dict of scalars per row."""
+    from quad_ftc.core.control.attitude import CONTROL_LAWS
+    from quad_ftc.core.metrics import scorecard
+    from quad_ftc.core.runner import run_case
+    out = []
+    for row in rows:
+        scenario, case, controller, flight, vehicle = campaign.build(row)
+        log, wall_s = run_case(case, controller, flight, vehicle)
+        card = scorecard(log, vehicle, case.name, controller.law, wall_s,
+                         has_network=CONTROL_LAWS[controller.law].uses_network)
+        out.append(row_of(campaign, scenario, case, card))
+    return out
+
+
+def row_of(campaign, scenario, case, card):
+    """The results row of a scenario and its scorecard (see ``columns``)."""
+    row = {'row': scenario.row, 'scenario_hash': scenario.hash,
+           'controller': scenario.controller.label, 'law': card['controller'],
+           'case': case.name, 'grid_index': scenario.grid_index,
+           'sample_index': scenario.sample_index}
+    for axis in campaign.axes:
+        row[axis.column] = scenario.values[axis.path]
+    for key, value in card.items():
+        if key not in _SKIPPED_KEYS:
+            row[key] = value
+    row['fault_events'] = len(card['faults'])
+    row['events_json'] = json.dumps(card['faults'], sort_keys=True)
+    return row
+
+
+# -- the table ---------------------------------------------------------------------------
+
+def _axis_type(axis):
+    import pyarrow as pa
+    if axis.kind in ('uniform', 'normal'):
+        return pa.float64()
+    values = list(axis.spec) if axis.kind == 'choice' else axis.grid_values()
+    if all(isinstance(v, bool) for v in values):
+        return pa.bool_()
+    if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
+        return pa.int64()
+    if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
+        return pa.float64()
+    return pa.string()
+
+
+def to_table(campaign, rows):
+    """A pyarrow Table of result rows, with the campaign's fixed schema."""
+    import pyarrow as pa
+    fields = [('row', pa.int64()), ('scenario_hash', pa.string()), ('controller', pa.string()),
+              ('law', pa.string()), ('case', pa.string()), ('grid_index', pa.int64()),
+              ('sample_index', pa.int64())]
+    fields += [(axis.column, _axis_type(axis)) for axis in campaign.axes]
+    named = {name for name, _ in fields}
+    for key in rows[0]:
+        if key in named:
+            continue
+        kind = pa.string() if key in _TEXT_KEYS or key == 'events_json' else \
+            pa.bool_() if key in _BOOL_KEYS else pa.int64() if key == 'fault_events' else \
+            pa.float64()
+        fields.append((key, kind))
+    schema = pa.schema(fields)
+    columns = {name: [r.get(name) for r in rows] for name in schema.names}
+    for name, kind in fields:
+        if kind == pa.float64():
+            columns[name] = [None if v is None else float(v) for v in columns[name]]
+    return pa.Table.from_pydict(columns, schema=schema)
+
+
+def _write_atomically(table, path):
+    import pyarrow.parquet as pq
+    tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')
+    pq.write_table(table, tmp)
+    os.replace(tmp, path)
+
+
+def done_rows(out_dir):
+    """Rows already written (in results.parquet or a part)."""
+    import pyarrow.parquet as pq
+    done = set()
+    files = list((out_dir / 'parts').glob('rows-*.parquet'))
+    if (out_dir / 'results.parquet').is_file():
+        files.append(out_dir / 'results.parquet')
+    for path in files:
+        done.update(pq.read_table(path, columns=['row']).column('row').to_pylist())
+    return done
+
+
+def _merge(campaign, out_dir):
+    """Merge every part into results.parquet, sorted by row, once every row is there."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    parts = sorted((out_dir / 'parts').glob('rows-*.parquet'))
+    tables = [pq.read_table(p) for p in parts]
+    if (out_dir / 'results.parquet').is_file():
+        tables.append(pq.read_table(out_dir / 'results.parquet'))
+    table = pa.concat_tables(tables).sort_by('row')
+    rows = table.column('row').to_pylist()
+    if rows != list(range(len(campaign))):
+        return None
+    _write_atomically(table, out_dir / 'results.parquet')
+    for part in parts:
+        part.unlink()
+    return table
+
+
+# -- the resolved campaign (campaign.yaml) ---------------------------------------------
+
+def resolved(campaign):
+    """What campaign.yaml records: enough to rebuild every row without the original files."""
+    from quad_ftc.nodes.recorder import git_revision
+    return {'name': campaign.name, 'source': campaign.source, 'fingerprint':
+            campaign.fingerprint(), 'rows': len(campaign), 'campaign': campaign.raw,
+            'bases': [b.__dict__ for b in campaign.bases],
+            'controllers': [c.__dict__ for c in campaign.controllers],
+            'package_version': __version__, 'git_revision': git_revision()}
+
+
+def campaign_from_resolved(data, where):
+    """Rebuild the Campaign recorded in a campaign.yaml."""
+    from quad_ftc.campaign.spec import _axis, CAMPAIGN_FIELDS
+    from quad_ftc.core.config import parse_fields
+    try:
+        raw = data['campaign']
+        values = parse_fields(raw, CAMPAIGN_FIELDS, f'{where}: campaign:')
+        axes = {key: [_axis(path, spec, f'{where}: campaign: {key}', key == 'grid')
+                      for path, spec in (values[key] or {}).items()]
+                for key in ('grid', 'random')}
+        return Campaign(data['source'], raw, values['name'], values['description'],
+                        [Base(**b) for b in data['bases']],
+                        [Controller(**c) for c in data['controllers']], values['seed'],
+                        axes['grid'], values['samples'], axes['random'])
+    except (KeyError, TypeError) as exc:
+        raise ConfigError(f'{where}: not a campaign record ({exc})') from None
+
+
+def load_resolved(out_dir):
+    """The Campaign recorded in ``out_dir``/campaign.yaml."""
+    from quad_ftc.core.config import load_yaml_mapping
+    path = Path(out_dir) / 'campaign.yaml'
+    if not path.is_file():
+        raise CampaignError(f'{out_dir}: no campaign.yaml (not a campaign directory)')
+    return campaign_from_resolved(load_yaml_mapping(path), path)
+
+
+def _prepare(campaign, out_dir):
+    """Create (or check) the campaign directory; return the rows still to compute."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record = out_dir / 'campaign.yaml'
+    if record.is_file():
+        recorded = load_resolved(out_dir)
+        if recorded.fingerprint() != campaign.fingerprint():
+            raise CampaignError(f'{out_dir} holds another campaign ({recorded.name}, '
+                                f'{len(recorded)} rows, fingerprint '
+                                f'{recorded.fingerprint()}); choose another --out')
+    elif any(p.name != 'parts' for p in out_dir.iterdir()):
+        raise CampaignError(f'{out_dir} is not empty and holds no campaign.yaml; choose '
+                            'another --out')
+    else:
+        text = yaml.safe_dump(resolved(campaign), sort_keys=False)
+        tmp = record.with_name('.campaign.yaml.tmp')
+        tmp.write_text(text)
+        os.replace(tmp, record)
+    (out_dir / 'parts').mkdir(exist_ok=True)
+    done = done_rows(out_dir)
+    return [row for row in range(len(campaign)) if row not in done]
+
+
+def batches(campaign, rows):
+    """Group ``rows`` (sorted) into contiguous batches of about BATCH_DRONE_S."""
+    per_row = campaign.simulated_seconds() / max(len(campaign), 1)
+    size = max(1, int(BATCH_DRONE_S / max(per_row, 1e-3)))
+    out, current = [], []
+    for row in rows:
+        if current and (row != current[-1] + 1 or len(current) >= size):
+            out.append(current)
+            current = []
+        current.append(row)
+    if current:
+        out.append(current)
+    return out
+
+
+# -- executors ---------------------------------------------------------------------------
+
+class _InProcess:
+    """One worker: this process (no pool, nothing pickled)."""
+
+    def run(self, campaign, work):
+        for rows in work:
+            yield rows, run_batch(campaign, rows)
+
+    def close(self):
+        pass
+
+
+def _worker_init():
+    # The runner handles Ctrl-C; a worker dies with its pool.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _LocalPool:
+    """N local worker processes (spawned: a clean interpreter each, numba loaded once)."""
+
+    def __init__(self, workers):
+        self.pool = concurrent.futures.ProcessPoolExecutor(
+            workers, mp_context=multiprocessing.get_context('spawn'), initializer=_worker_init)
+
+    def run(self, campaign, work):
+        futures = {self.pool.submit(run_batch, campaign, rows): rows for rows in work}
+        for future in concurrent.futures.as_completed(futures):
+            yield futures[future], future.result()
+
+    def close(self):
+        processes = list((getattr(self.pool, '_processes', None) or {}).values())
+        self.pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:   # ours, by handle: an interrupted batch is dropped
+            if process.is_alive():
+                process.terminate()
+            process.join(5.0)
+
+
+class _Dask:
+    """A Dask distributed cluster: the scheduler at ``address``, its workers wherever."""
+
+    def __init__(self, address, timeout_s=30.0):
+        try:
+            from distributed import Client
+            self.client = Client(address, timeout=timeout_s)
+        except (OSError, TimeoutError) as exc:
+            raise CampaignError(f'cannot reach the Dask scheduler at {address}: '
+                                f'{" ".join(str(exc).split())[:160]}') from None
+        if not self.client.scheduler_info().get('workers'):
+            self.client.wait_for_workers(1, timeout=timeout_s)
+
+    def run(self, campaign, work):
+        from distributed import as_completed
+        scattered = self.client.scatter(campaign, broadcast=True)
+        futures = {self.client.submit(run_batch, scattered, rows, pure=False, retries=3,
+                                      key=f'quad_ftc-{campaign.fingerprint()}-{rows[0]}'):
+                   rows for rows in work}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+
+    def close(self):
+        self.client.close()
+
+
+def _interrupted(signum, _frame):
+    raise KeyboardInterrupt(f'signal {signum}')
+
+
+def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None, log=None):
+    """Compute every missing row of ``campaign`` into ``out_dir``; return the results table.
+
+    ``workers``: local worker processes (default: every core); ``scheduler``: a Dask
+    scheduler address (tcp://HOST:PORT), instead of local workers. ``progress``: an
+    analysis.progress.Progress over the campaign's rows. ``log``: a function for one-line
+    messages (default: none). Raises CampaignError; KeyboardInterrupt after what was written
+    is safe on disk.
+    """
+    out_dir = Path(out_dir)
+    missing = _prepare(campaign, out_dir)
+    work = batches(campaign, missing)
+    say = log or (lambda text: None)
+    if scheduler:
+        executor = _Dask(scheduler)
+        where = f'the Dask cluster at {scheduler}'
+    else:
+        workers = workers or os.cpu_count() or 1
+        workers = max(1, min(workers, len(work) or 1))
+        executor = _InProcess() if workers == 1 else _LocalPool(workers)
+        where = f'{workers} local worker{"s" if workers > 1 else ""}'
+    done = len(campaign) - len(missing)
+    if progress is not None:
+        progress.update(done)
+    previous = signal.signal(signal.SIGTERM, _interrupted)
+    start = time.monotonic()
+    try:
+        for rows, results in executor.run(campaign, work):
+            name = f'rows-{rows[0]:07d}-{rows[-1]:07d}.parquet'
+            _write_atomically(to_table(campaign, results), out_dir / 'parts' / name)
+            done += len(rows)
+            if progress is not None:
+                progress.update(done)
+    finally:
+        executor.close()
+        signal.signal(signal.SIGTERM, previous)
+    if missing:
+        say(f'{len(missing)} flights in {time.monotonic() - start:.1f} s on {where}')
+    table = _merge(campaign, out_dir)
+    if table is None:
+        raise CampaignError(f'{out_dir}: rows are missing after the run (run it again to '
+                            'resume)')
+    return table

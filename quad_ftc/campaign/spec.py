@@ -1,0 +1,468 @@
+"""Campaign files: a base scenario, the controllers to compare, and axes to sweep or sample.
+
+A campaign file (``config/campaigns/*.yaml``) reads::
+
+    name: severity
+    base: {case: case1, flight: flight, vehicle: vehicle}   # names or paths
+    controllers: [nasmc, masmc]                              # names or parameter files
+    seed: 2019
+    grid:                                  # the product of these, in this order
+      case.faults[0].rotor: {values: [1, 2, 3, 4]}
+      case.faults[0].loss: {linspace: [0.0, 1.0, 21]}
+    samples: 10                            # draws of the random axes per grid point
+    random:
+      case.inertia_scale: {uniform: [0.8, 1.2]}
+      case.initial_state.euler_rad[0]: {normal: {mean: 0.0, std: 0.05, min: -0.2, max: 0.2}}
+      case.faults[1].rotor: {choice: [1, 3]}
+
+An axis path starts at ``case``, ``controller``, ``flight`` or ``vehicle`` and walks the
+file's keys (``.key``), list items (``[i]``, ``[*]`` for every item; an index one past the
+end appends an item) of that file's mapping. ``case`` alone picks the base case itself (its
+values are names or paths). Rows are every grid point, times ``samples`` draws, times every
+controller, in that order; a row's draws come from a generator seeded by (seed, grid point,
+sample), so a row is the same whoever computes it, wherever.
+"""
+
+from dataclasses import dataclass
+import hashlib
+import itertools
+import json
+import math
+from pathlib import Path
+import re
+
+import numpy as np
+
+from quad_ftc.core.config import (ConfigError, cut, Field, join_where, load_yaml_mapping,
+                                  parse_fields, quote, ros_parameters)
+from quad_ftc.core.paths import config_dir
+from quad_ftc.core.scenario import (case_from_mapping, check_run_length, CONTROLLER_FIELDS,
+                                    controller_from_parameters, FLIGHT_FIELDS,
+                                    flight_from_parameters, known_controllers,
+                                    resolve_config_file)
+from quad_ftc.core.vehicle import vehicle_from_mapping
+
+ROOTS = ('case', 'controller', 'flight', 'vehicle')
+GRID_KINDS = ('values', 'linspace')
+RANDOM_KINDS = ('uniform', 'normal', 'choice')
+MAX_ROWS = 1_000_000
+MAX_AXIS_VALUES = 100_000
+_NORMAL_REDRAWS = 1000    # a truncated normal is drawn until it falls within its bounds
+
+CAMPAIGN_FIELDS = {
+    'name': Field('str', required=True),
+    'description': Field('str', default=''),
+    'base': Field('any', required=True),
+    'controllers': Field('any', default=['masmc']),
+    'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1),
+    'grid': Field('any', default={}),
+    'samples': Field('int', default=1, minimum=1, maximum=MAX_ROWS),
+    'random': Field('any', default={}),
+}
+BASE_FIELDS = {
+    'case': Field('str', required=True),
+    'flight': Field('str', default=''),
+    'vehicle': Field('str', default=''),
+}
+_STEP = re.compile(r'\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+|\*)\]')
+
+
+@dataclass(frozen=True)
+class Axis:
+    """One swept or sampled quantity: a path and its values or distribution."""
+
+    path: str
+    root: str
+    steps: tuple          # ('key', name) | ('index', i) | ('all', None)
+    kind: str             # values | linspace | uniform | normal | choice
+    spec: object          # the values (grid), or the distribution's parameters
+
+    @property
+    def column(self):
+        """The results table's column name for this axis."""
+        return self.path
+
+    def grid_values(self):
+        """Every value of a grid axis, in order."""
+        if self.kind == 'linspace':
+            start, stop, num = self.spec
+            # 12 significant digits: 0.3, not 0.30000000000000004 (values a person reads back)
+            return [float(f'{v:.12g}') for v in np.linspace(start, stop, num)]
+        return list(self.spec)
+
+    def draw(self, rng):
+        """One value of a random axis."""
+        if self.kind == 'uniform':
+            low, high = self.spec
+            return float(rng.uniform(low, high))
+        if self.kind == 'choice':
+            return self.spec[int(rng.integers(len(self.spec)))]
+        mean, std, low, high = self.spec
+        for _ in range(_NORMAL_REDRAWS):
+            value = float(rng.normal(mean, std))
+            if low <= value <= high:
+                return value
+        raise ConfigError(f'{self.path}: normal(mean {mean:g}, std {std:g}) gave no value in '
+                          f'[{low:g}, {high:g}] in {_NORMAL_REDRAWS} draws')
+
+
+@dataclass(frozen=True)
+class Base:
+    """The base files of a scenario: their paths and their mappings."""
+
+    case_file: str
+    case: dict
+    flight_file: str
+    flight: dict          # ros__parameters
+    vehicle_file: str
+    vehicle: dict
+
+
+@dataclass(frozen=True)
+class Controller:
+    """One controller to compare: its label, file and parameters."""
+
+    label: str
+    file: str
+    parameters: dict      # ros__parameters
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One row's resolved files (mappings) and what it was made from."""
+
+    row: int
+    grid_index: int
+    sample_index: int
+    controller: Controller
+    values: dict          # axis path -> value
+    case: dict
+    controller_parameters: dict
+    flight: dict
+    vehicle: dict
+
+    @property
+    def hash(self):
+        """First 16 hex digits of the SHA-256 of the resolved files (canonical JSON)."""
+        text = json.dumps([self.case, self.controller_parameters, self.flight, self.vehicle],
+                          sort_keys=True, separators=(',', ':'))
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+class Campaign:
+    """A validated campaign: its rows, enumerable in order, each buildable on its own."""
+
+    def __init__(self, source, raw, name, description, bases, controllers, seed, grid,
+                 samples, random_axes):
+        self.source = str(source)
+        self.raw = raw
+        self.name = name
+        self.description = description
+        self.bases = bases                # one per value of a ``case`` axis, else one
+        self.controllers = controllers
+        self.seed = seed
+        self.grid = grid
+        self.samples = samples if random_axes else 1
+        self.random = random_axes
+        self.grid_points = math.prod(len(a.grid_values()) for a in grid) if grid else 1
+        self._shared = None   # (grid index, sample index, case, flight, vehicle) of the last
+
+    def __len__(self):
+        """Rows: grid points x samples x controllers."""
+        return self.grid_points * self.samples * len(self.controllers)
+
+    @property
+    def axes(self):
+        """Every axis, grid first."""
+        return self.grid + self.random
+
+    def fingerprint(self):
+        """A hash of everything the rows depend on (the resolved base files included)."""
+        text = json.dumps({'raw': self.raw, 'bases': [b.__dict__ for b in self.bases],
+                           'controllers': [c.__dict__ for c in self.controllers]},
+                          sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    def scenario(self, row):
+        """Build row ``row``'s scenario (mappings, not yet validated)."""
+        if not 0 <= row < len(self):
+            raise IndexError(f'row {row} not in 0..{len(self) - 1}')
+        controller = self.controllers[row % len(self.controllers)]
+        point = row // len(self.controllers)
+        grid_index, sample_index = divmod(point, self.samples)
+        values = {}
+        remainder = grid_index
+        sizes = [len(a.grid_values()) for a in self.grid]
+        indices = []
+        for size in reversed(sizes):          # row-major: the last axis varies fastest
+            remainder, i = divmod(remainder, size)
+            indices.append(i)
+        for axis, i in zip(self.grid, reversed(indices)):
+            values[axis.path] = axis.grid_values()[i]
+        rng = np.random.default_rng([self.seed, grid_index, sample_index])
+        for axis in self.random:
+            values[axis.path] = axis.draw(rng)
+        base = self.bases[0]
+        if 'case' in values:
+            base = next(b for b in self.bases if b.case_file == _base_key(values['case']))
+        files = {'case': _copy(base.case), 'controller': _copy(controller.parameters),
+                 'flight': _copy(base.flight), 'vehicle': _copy(base.vehicle)}
+        for axis in self.axes:
+            if axis.path != 'case':
+                _assign(files[axis.root], axis.steps, values[axis.path], axis.path)
+        # Parameter files are read with ROS 2's types: a double is written as one.
+        _as_doubles(files['controller'], CONTROLLER_FIELDS)
+        _as_doubles(files['flight'], FLIGHT_FIELDS)
+        return Scenario(row, grid_index, sample_index, controller, values, files['case'],
+                        files['controller'], files['flight'], files['vehicle'])
+
+    def build(self, row):
+        """Row ``row`` validated: (Scenario, Case, ControllerConfig, FlightConfig, Vehicle).
+
+        Errors name the campaign file, the row and the axis values that made it. The rows
+        of one grid point and sample (one per controller, consecutive) share their case,
+        flight and vehicle: those are validated once.
+        """
+        scenario = self.scenario(row)
+        where = f'{self.source}: row {row} ({_describe(scenario.values)})'
+        key = (scenario.grid_index, scenario.sample_index)
+        try:
+            if self._shared is None or self._shared[0] != key:
+                case = case_from_mapping(scenario.case, f'{where}: case')
+                flight = flight_from_parameters(scenario.flight, f'{where}: flight:')
+                vehicle = vehicle_from_mapping(scenario.vehicle, f'{where}: vehicle:')
+                check_run_length(case, flight)
+                self._shared = key, case, flight, vehicle
+            _, case, flight, vehicle = self._shared
+            controller = controller_from_parameters(scenario.controller_parameters,
+                                                    f'{where}: controller:')
+        except ConfigError as exc:
+            raise ConfigError(cut(str(exc), 280)) from None
+        return scenario, case, controller, flight, vehicle
+
+    def __getstate__(self):
+        """Pickle without the cache of validated objects (workers rebuild their own)."""
+        return {**self.__dict__, '_shared': None}
+
+    def simulated_seconds(self):
+        """Total simulated time of every row [s] (from the case durations)."""
+        per_base = {b.case_file: float(b.case.get('duration_s') or 0.0) for b in self.bases}
+        duration_axis = next((a for a in self.axes if a.path == 'case.duration_s'), None)
+        if duration_axis is not None and duration_axis in self.grid:
+            mean = float(np.mean([float(v) for v in duration_axis.grid_values()]))
+            return mean * len(self)
+        return float(np.mean(list(per_base.values()))) * len(self)
+
+
+def _as_doubles(params, fields):
+    """Make the integers of double (and double array) parameters floats, in place."""
+    for key, field in fields.items():
+        value = params.get(key)
+        if field.kind == 'float' and isinstance(value, int) and not isinstance(value, bool):
+            params[key] = float(value)
+        elif field.kind == 'floats' and isinstance(value, list):
+            params[key] = [float(v) if isinstance(v, int) and not isinstance(v, bool) else v
+                           for v in value]
+
+
+def _copy(data):
+    """Copy a YAML mapping (dicts, lists, scalars): what deepcopy does, five times faster."""
+    if isinstance(data, dict):
+        return {k: _copy(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_copy(v) for v in data]
+    return data
+
+
+def _base_key(name_or_path):
+    return str(resolve_config_file(name_or_path, 'cases', 'case'))
+
+
+def _describe(values):
+    return ', '.join(f'{k} = {quote(v, 24)}' for k, v in values.items()) or 'the base'
+
+
+def _assign(mapping, steps, value, path):
+    """Set ``value`` at ``steps`` inside ``mapping`` (creating keys, appending items)."""
+    node = mapping
+    for i, (kind, key) in enumerate(steps):
+        last = i == len(steps) - 1
+        if kind == 'all':
+            if not isinstance(node, list):
+                raise ConfigError(f'{path}: [*] needs a list there, found {quote(node)}')
+            if last:
+                node[:] = [value] * len(node)
+            else:
+                for item in node:
+                    _assign(item, steps[i + 1:], value, path)
+            return
+        if kind == 'index':
+            if not isinstance(node, list):
+                raise ConfigError(f'{path}: [{key}] needs a list there, found {quote(node)}')
+            if key > len(node):
+                raise ConfigError(f'{path}: index {key} is past the end of a list of '
+                                  f'{len(node)} (one past the end appends)')
+            if key == len(node):
+                node.append(None)
+        elif not isinstance(node, dict):
+            raise ConfigError(f'{path}: .{key} needs a mapping there, found {quote(node)}')
+        if last:
+            node[key] = value
+            return
+        if (node.get(key) if isinstance(node, dict) else node[key]) is None:
+            node[key] = [] if steps[i + 1][0] in ('index', 'all') else {}
+        node = node[key]
+
+
+def parse_path(path, where):
+    """Split an axis path into (root, steps); errors name ``where``."""
+    if not isinstance(path, str):
+        raise ConfigError(f'{where}: an axis path must be a string, got {quote(path)}')
+    root = re.match(r'[A-Za-z_]*', path).group(0)
+    if root not in ROOTS:
+        raise ConfigError(f'{where}: {quote(path)}: a path starts with one of '
+                          f'{", ".join(ROOTS)}')
+    rest = path[len(root):]
+    steps = []
+    position = 0
+    while position < len(rest):
+        match = _STEP.match(rest, position)
+        if not match:
+            raise ConfigError(f'{where}: {quote(path)}: cannot read the path from '
+                              f'{quote(rest[position:], 20)} (expected .key or [index])')
+        if match.group(1) is not None:
+            steps.append(('key', match.group(1)))
+        elif match.group(2) == '*':
+            steps.append(('all', None))
+        else:
+            steps.append(('index', int(match.group(2))))
+        position = match.end()
+    if root == 'case' and not steps:
+        return root, ()
+    if not steps:
+        raise ConfigError(f'{where}: {quote(path)}: name a field under {root}')
+    return root, tuple(steps)
+
+
+def _number(value, where):
+    return Field('float').parse(value, where)
+
+
+def _axis(path, spec, where, grid):
+    root, steps = parse_path(path, where)
+    spot = join_where(where, path)
+    kinds = GRID_KINDS if grid else RANDOM_KINDS
+    if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in kinds:
+        raise ConfigError(f'{spot}: expected a mapping with one of '
+                          f'{", ".join(kinds)}, got {quote(spec)}')
+    kind, value = next(iter(spec.items()))
+    spot = join_where(spot, kind)
+    if kind in ('values', 'choice'):
+        if not isinstance(value, list) or not value:
+            raise ConfigError(f'{spot}: expected a non-empty list, got {quote(value)}')
+        if len(value) > MAX_AXIS_VALUES:
+            raise ConfigError(f'{spot}: {len(value)} values; at most {MAX_AXIS_VALUES}')
+        return Axis(path, root, steps, kind, tuple(value))
+    if kind == 'linspace':
+        if not isinstance(value, list) or len(value) != 3:
+            raise ConfigError(f'{spot}: expected [start, stop, count], got {quote(value)}')
+        start, stop = _number(value[0], f'{spot}[0]'), _number(value[1], f'{spot}[1]')
+        count = Field('int', minimum=1, maximum=MAX_AXIS_VALUES).parse(value[2], f'{spot}[2]')
+        return Axis(path, root, steps, kind, (start, stop, count))
+    if kind == 'uniform':
+        if not isinstance(value, list) or len(value) != 2:
+            raise ConfigError(f'{spot}: expected [low, high], got {quote(value)}')
+        low, high = _number(value[0], f'{spot}[0]'), _number(value[1], f'{spot}[1]')
+        if not low <= high:
+            raise ConfigError(f'{spot}: low {low:g} is above high {high:g}')
+        return Axis(path, root, steps, kind, (low, high))
+    fields = {'mean': Field('float', required=True),
+              'std': Field('float', required=True, minimum=0.0),
+              'min': Field('float', default=-math.inf), 'max': Field('float', default=math.inf)}
+    if isinstance(value, dict):
+        for bound in ('min', 'max'):
+            if bound in value and value[bound] is not None:
+                fields[bound] = Field('float', required=True)
+    values = parse_fields(value, fields, spot)
+    if not values['min'] <= values['mean'] <= values['max']:
+        raise ConfigError(f'{spot}: mean {values["mean"]:g} is outside [min, max]')
+    return Axis(path, root, steps, kind, (values['mean'], values['std'], values['min'],
+                                          values['max']))
+
+
+def _load_base(case, flight, vehicle, where):
+    case_file = resolve_config_file(case, 'cases', 'case')
+    flight_file = Path(flight) if flight else config_dir() / 'flight.yaml'
+    if flight and not Path(flight).suffix:
+        flight_file = resolve_config_file(flight, '.', 'flight')
+    vehicle_file = Path(vehicle) if vehicle else config_dir() / 'vehicle.yaml'
+    if vehicle and not Path(vehicle).suffix:
+        vehicle_file = resolve_config_file(vehicle, '.', 'vehicle')
+    return Base(str(case_file), load_yaml_mapping(case_file), str(flight_file),
+                ros_parameters(load_yaml_mapping(flight_file), flight_file), str(vehicle_file),
+                load_yaml_mapping(vehicle_file))
+
+
+def campaign_from_mapping(data, source):
+    """Validate a campaign mapping read from ``source``; build every row once to check it."""
+    where = f'{source}:'
+    values = parse_fields(data, CAMPAIGN_FIELDS, where)
+    base_where = join_where(where, 'base')
+    base = parse_fields(values['base'], BASE_FIELDS, base_where)
+    controllers_where = join_where(where, 'controllers')
+    if not isinstance(values['controllers'], list) or not values['controllers']:
+        raise ConfigError(f'{controllers_where}: expected a non-empty list of controller names '
+                          f'or parameter files, got {quote(values["controllers"])}')
+    controllers = []
+    for i, name in enumerate(values['controllers']):
+        if not isinstance(name, str):
+            raise ConfigError(f'{controllers_where}[{i}]: expected a name or a path, got '
+                              f'{quote(name)}')
+        path = resolve_config_file(name, '.', 'controller', known_controllers())
+        params = ros_parameters(load_yaml_mapping(path), path)
+        label = name if name in known_controllers() else Path(name).stem
+        controllers.append(Controller(label, str(path), params))
+    labels = [c.label for c in controllers]
+    if len(set(labels)) != len(labels):
+        raise ConfigError(f'{controllers_where}: a controller is listed twice '
+                          f'({", ".join(labels)})')
+    axes = {}
+    for key, kind in (('grid', True), ('random', False)):
+        spot = join_where(where, key)
+        if not isinstance(values[key], dict):
+            raise ConfigError(f'{spot}: expected a mapping of axis path to its values, got '
+                              f'{quote(values[key])}')
+        axes[key] = [_axis(path, spec, spot, kind) for path, spec in values[key].items()]
+    paths = [a.path for a in axes['grid'] + axes['random']]
+    if len(set(paths)) != len(paths):
+        raise ConfigError(f'{where} an axis is both in grid and random')
+    case_axis = next((a for a in axes['random'] if a.path == 'case'), None)
+    if case_axis:
+        raise ConfigError(f'{join_where(where, "random")}.case: the base case is a grid axis')
+    case_names = [base['case']]
+    grid_case = next((a for a in axes['grid'] if a.path == 'case'), None)
+    if grid_case:
+        case_names = grid_case.grid_values()
+        for i, name in enumerate(case_names):
+            if not isinstance(name, str):
+                raise ConfigError(f'{join_where(where, "grid")}.case.values[{i}]: expected a '
+                                  f'case name or path, got {quote(name)}')
+    try:
+        bases = [_load_base(name, base['flight'], base['vehicle'], base_where)
+                 for name in case_names]
+    except ConfigError as exc:
+        raise ConfigError(f'{base_where}: {exc}') from None
+    campaign = Campaign(source, data, values['name'], values['description'], bases,
+                        controllers, values['seed'], axes['grid'],
+                        values['samples'], axes['random'])
+    if len(campaign) > MAX_ROWS:
+        raise ConfigError(f'{where} {len(campaign)} flights; at most {MAX_ROWS}')
+    for row in range(len(campaign)):
+        campaign.build(row)
+    return campaign
+
+
+def load_campaign(name_or_path):
+    """Load a campaign by name (config/campaigns/NAME.yaml) or path."""
+    path = resolve_config_file(name_or_path, 'campaigns', 'campaign')
+    return campaign_from_mapping(load_yaml_mapping(path), path)
