@@ -235,6 +235,8 @@ def _campaign_run(args):
     from quad_ftc.campaign.spec import load_campaign
     if args.workers is not None and args.workers < 1:
         raise UserError(f'--workers {args.workers}: expected at least 1')
+    if args.batch_flights is not None and args.batch_flights < 1:
+        raise UserError(f'--batch-flights {args.batch_flights}: expected at least 1')
     campaign = load_campaign(args.file)
     out = Path(args.out) if args.out else Path('campaigns') / campaign.name
     workers = args.workers or os.cpu_count() or 1
@@ -249,7 +251,8 @@ def _campaign_run(args):
         with Progress(len(campaign), f'campaign {campaign.name}', unit='flights') as bar:
             table = run_campaign(campaign, out, workers=args.workers,
                                  scheduler=args.scheduler, progress=bar,
-                                 log=lambda text: print(text, file=sys.stderr))
+                                 log=lambda text: print(text, file=sys.stderr),
+                                 batch_rows=args.batch_flights)
     except CampaignError as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:
@@ -444,6 +447,9 @@ def build_parser():
                                                  'core)')
     run.add_argument('--scheduler', metavar='tcp://HOST:PORT',
                      help='run on this Dask distributed scheduler instead of local workers')
+    run.add_argument('--batch-flights', type=int, metavar='N',
+                     help='flights per batch, the unit that lands on disk (default: about '
+                          '10 simulated minutes)')
     run.set_defaults(run=_campaign_run)
     for name, helptext in (('case', "write a row's case, controller, flight and vehicle files "
                                     '(quad-ftc sim on them reproduces the row)'),

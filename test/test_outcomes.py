@@ -194,7 +194,7 @@ def test_a_fault_that_ends_is_an_event_and_masmc_pays_for_its_learned_bias():
     # The finding: the network's learned fault estimate is wrong the moment the fault goes,
     # so MASMC's transient after the removal is larger and longer than NASMC's.
     n_end, m_end = cards['nasmc']['faults'][1], cards['masmc']['faults'][1]
-    assert m_end['peak_attitude_error_deg'] > 1.2 * n_end['peak_attitude_error_deg']
+    assert m_end['peak_attitude_error_deg'] > 1.1 * n_end['peak_attitude_error_deg']
     assert m_end['attitude_recovery_time_s'] > 2.0 * n_end['attitude_recovery_time_s']
 
 

@@ -19,7 +19,7 @@ from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValu
 MASMC = (config_dir() / 'masmc.yaml').read_text()
 FLIGHT = (config_dir() / 'flight.yaml').read_text()
 BETA = 'reaching_gain_beta: [50.0, 50.0, 50.0]'
-WIDTHS = 'rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]'
+WIDTHS = 'rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]'
 
 
 def beta(values):

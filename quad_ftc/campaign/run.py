@@ -19,6 +19,7 @@ import multiprocessing
 import os
 from pathlib import Path
 import signal
+import threading
 import time
 
 from quad_ftc import __version__
@@ -66,7 +67,8 @@ def row_of(campaign, scenario, case, card):
            'case': case.name, 'grid_index': scenario.grid_index,
            'sample_index': scenario.sample_index}
     for axis in campaign.axes:
-        row[axis.column] = scenario.values[axis.path]
+        if axis.path != 'case':   # the case axis is the case column itself
+            row[axis.column] = scenario.values[axis.path]
     for key, value in card.items():
         if key not in _SKIPPED_KEYS:
             row[key] = value
@@ -97,7 +99,7 @@ def to_table(campaign, rows):
     fields = [('row', pa.int64()), ('scenario_hash', pa.string()), ('controller', pa.string()),
               ('law', pa.string()), ('case', pa.string()), ('grid_index', pa.int64()),
               ('sample_index', pa.int64())]
-    fields += [(axis.column, _axis_type(axis)) for axis in campaign.axes]
+    fields += [(axis.column, _axis_type(axis)) for axis in campaign.axes if axis.path != 'case']
     named = {name for name, _ in fields}
     for key in rows[0]:
         if key in named:
@@ -213,10 +215,13 @@ def _prepare(campaign, out_dir):
     return [row for row in range(len(campaign)) if row not in done]
 
 
-def batches(campaign, rows):
-    """Group ``rows`` (sorted) into contiguous batches of about BATCH_DRONE_S."""
+def batches(campaign, rows, size=None):
+    """Group ``rows`` (sorted) into contiguous batches of ``size`` rows.
+
+    Default: about BATCH_DRONE_S simulated seconds each.
+    """
     per_row = campaign.simulated_seconds() / max(len(campaign), 1)
-    size = max(1, int(BATCH_DRONE_S / max(per_row, 1e-3)))
+    size = size or max(1, int(BATCH_DRONE_S / max(per_row, 1e-3)))
     out, current = [], []
     for row in rows:
         if current and (row != current[-1] + 1 or len(current) >= size):
@@ -297,18 +302,20 @@ def _interrupted(signum, _frame):
     raise KeyboardInterrupt(f'signal {signum}')
 
 
-def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None, log=None):
+def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None, log=None,
+                 batch_rows=None):
     """Compute every missing row of ``campaign`` into ``out_dir``; return the results table.
 
     ``workers``: local worker processes (default: every core); ``scheduler``: a Dask
     scheduler address (tcp://HOST:PORT), instead of local workers. ``progress``: an
     analysis.progress.Progress over the campaign's rows. ``log``: a function for one-line
-    messages (default: none). Raises CampaignError; KeyboardInterrupt after what was written
-    is safe on disk.
+    messages (default: none). ``batch_rows``: rows per batch (default: about BATCH_DRONE_S
+    of flight). Raises CampaignError; KeyboardInterrupt after what was written is safe on
+    disk.
     """
     out_dir = Path(out_dir)
     missing = _prepare(campaign, out_dir)
-    work = batches(campaign, missing)
+    work = batches(campaign, missing, batch_rows)
     say = log or (lambda text: None)
     if scheduler:
         executor = _Dask(scheduler)
@@ -321,7 +328,9 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
     done = len(campaign) - len(missing)
     if progress is not None:
         progress.update(done)
-    previous = signal.signal(signal.SIGTERM, _interrupted)
+    # SIGTERM ends the run like Ctrl-C (signals reach the main thread only).
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _interrupted) if main_thread else None
     start = time.monotonic()
     try:
         for rows, results in executor.run(campaign, work):
@@ -332,7 +341,8 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
                 progress.update(done)
     finally:
         executor.close()
-        signal.signal(signal.SIGTERM, previous)
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
     if missing:
         say(f'{len(missing)} flights in {time.monotonic() - start:.1f} s on {where}')
     table = _merge(campaign, out_dir)

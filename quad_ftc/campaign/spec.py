@@ -79,7 +79,7 @@ class Axis:
 
     @property
     def column(self):
-        """The results table's column name for this axis."""
+        """The results table's column for this axis (the ``case`` axis: the case name's)."""
         return self.path
 
     def grid_values(self):
@@ -205,8 +205,12 @@ class Campaign:
         base = self.bases[0]
         if 'case' in values:
             base = next(b for b in self.bases if b.case_file == _base_key(values['case']))
-        files = {'case': _copy(base.case), 'controller': _copy(controller.parameters),
-                 'flight': _copy(base.flight), 'vehicle': _copy(base.vehicle)}
+        # Parameter files start complete (every default written out), so an axis can address
+        # a parameter its file leaves to the default (``controller.rbf_widths[*]``).
+        files = {'case': _copy(base.case),
+                 'controller': _with_defaults(controller.parameters, CONTROLLER_FIELDS),
+                 'flight': _with_defaults(base.flight, FLIGHT_FIELDS),
+                 'vehicle': _copy(base.vehicle)}
         for axis in self.axes:
             if axis.path != 'case':
                 _assign(files[axis.root], axis.steps, values[axis.path], axis.path)
@@ -223,7 +227,10 @@ class Campaign:
         of one grid point and sample (one per controller, consecutive) share their case,
         flight and vehicle: those are validated once.
         """
-        scenario = self.scenario(row)
+        try:
+            scenario = self.scenario(row)
+        except ConfigError as exc:
+            raise ConfigError(cut(f'{self.source}: row {row}: {exc}', 280)) from None
         where = f'{self.source}: row {row} ({_describe(scenario.values)})'
         key = (scenario.grid_index, scenario.sample_index)
         try:
@@ -252,6 +259,16 @@ class Campaign:
             mean = float(np.mean([float(v) for v in duration_axis.grid_values()]))
             return mean * len(self)
         return float(np.mean(list(per_base.values()))) * len(self)
+
+
+def _with_defaults(params, fields):
+    """A copy of a parameter mapping with every missing parameter at its default."""
+    out = _copy(params)
+    for key, field in fields.items():
+        if out.get(key) is None and field.default is not None:
+            out[key] = list(field.default) if isinstance(field.default, tuple) else \
+                field.default
+    return out
 
 
 def _as_doubles(params, fields):
@@ -418,8 +435,11 @@ def campaign_from_mapping(data, source):
         if not isinstance(name, str):
             raise ConfigError(f'{controllers_where}[{i}]: expected a name or a path, got '
                               f'{quote(name)}')
-        path = resolve_config_file(name, '.', 'controller', known_controllers())
-        params = ros_parameters(load_yaml_mapping(path), path)
+        try:
+            path = resolve_config_file(name, '.', 'controller', known_controllers())
+            params = ros_parameters(load_yaml_mapping(path), path)
+        except ConfigError as exc:
+            raise ConfigError(f'{controllers_where}[{i}]: {exc}') from None
         label = name if name in known_controllers() else Path(name).stem
         controllers.append(Controller(label, str(path), params))
     labels = [c.label for c in controllers]

@@ -86,7 +86,8 @@ class SmcParams:
     # MASMC only: the RBF network (eq. 24-26)
     alpha1: tuple = (50.0, 50.0, 50.0)    # weight adaptation rate
     rbf_centres: tuple = (-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5)  # same for e and e_dot
-    rbf_widths: tuple = (1.0,) * 7        # b_k
+    # b_k: 2, the top of the 1-2 the literature uses; the rbf campaign chose it (README)
+    rbf_widths: tuple = (2.0,) * 7
 
 
 class Nasmc:

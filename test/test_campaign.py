@@ -1,0 +1,331 @@
+"""Campaigns: validated files, the same table wherever the rows run, resumable, reproducible.
+
+Real processes throughout: local worker processes, a Dask scheduler and workers started
+with the ``dask`` command line on 127.0.0.1, a runner killed with SIGKILL, a worker killed
+mid-campaign, graph flights of campaign rows.
+"""
+
+import json
+import os
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pyarrow.parquet as pq
+import pytest
+from quad_ftc.campaign.run import load_resolved, run_campaign
+from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign
+from quad_ftc.cli import main
+from quad_ftc.core.config import ConfigError
+import yaml
+
+VENV_BIN = Path(sys.executable).parent
+HOVER = {'name': 'hover', 'duration_s': 5.0,
+         'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
+                       'roll_steps_deg': [[0.0, 0.0], [0.3, 3.0]]},
+         'initial_state': {'position_m': [0.0, 0.0, 1.0]},
+         'faults': [{'rotor': 2, 'loss': 0.3, 'onset_s': 0.8}]}
+
+
+def _files(tmp_path, duration_s=5.0, **campaign):
+    case = tmp_path / 'hover.yaml'
+    case.write_text(yaml.safe_dump({**HOVER, 'duration_s': duration_s}))
+    spec = {'name': 'small', 'base': {'case': str(case)}, 'controllers': ['nasmc', 'masmc'],
+            'seed': 7,
+            'grid': {'case.faults[0].rotor': {'values': [2, 3]},
+                     'case.faults[0].loss': {'linspace': [0.0, 0.9, 4]}},
+            'samples': 2, 'random': {'case.inertia_scale': {'uniform': [0.9, 1.1]}}}
+    spec.update(campaign)
+    path = tmp_path / f'{spec["name"]}.yaml'
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+def _table(directory):
+    """The results table without wall_time_s (the one column that measures the machine)."""
+    table = pq.read_table(Path(directory) / 'results.parquet')
+    return table.drop_columns(['wall_time_s'])
+
+
+@pytest.fixture(scope='module')
+def small(tmp_path_factory):
+    """The small campaign's file and its table computed in this process (one worker)."""
+    tmp = tmp_path_factory.mktemp('small')
+    path = _files(tmp)
+    run_campaign(load_campaign(path), tmp / 'reference', workers=1)
+    return path, _table(tmp / 'reference')
+
+
+def test_the_small_campaign_has_its_rows_in_order(small):
+    path, table = small
+    campaign = load_campaign(path)
+    assert len(campaign) == 2 * 4 * 2 * 2 == table.num_rows
+    rows = table.to_pylist()
+    assert [r['row'] for r in rows] == list(range(32))
+    assert [r['controller'] for r in rows[:4]] == ['nasmc', 'masmc', 'nasmc', 'masmc']
+    # Two samples per grid point, drawn per (seed, grid point, sample): distinct, in bounds,
+    # shared by both controllers of a sample.
+    scales = [r['case.inertia_scale'] for r in rows]
+    assert scales[0] == scales[1] != scales[2] == scales[3]
+    assert all(0.9 <= s <= 1.1 for s in scales)
+    assert rows[0]['case.faults[0].loss'] == 0.0 and rows[0]['outcome'] == 'no_fault'
+    assert rows[-1]['case.faults[0].loss'] == 0.9 and rows[-1]['case.faults[0].rotor'] == 3
+    assert len({r['scenario_hash'] for r in rows}) == 32
+    # MASMC recovers a 30 % loss on rotor 2 where NASMC does not (case 1's finding).
+    thirty = [r for r in rows if r['case.faults[0].loss'] == 0.3]
+    assert {r['outcome'] for r in thirty if r['controller'] == 'masmc'} == {'recovered'}
+    assert {r['outcome'] for r in thirty if r['controller'] == 'nasmc'} == {'degraded'}
+
+
+def test_two_local_workers_give_the_same_table(small, tmp_path):
+    path, reference = small
+    run_campaign(load_campaign(path), tmp_path / 'two', workers=2, batch_rows=3)
+    assert _table(tmp_path / 'two').equals(reference)
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """A Dask scheduler and two workers, separate processes on 127.0.0.1 (dask CLI)."""
+    scheduler_file = tmp_path / 'scheduler.json'
+    env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
+    processes = []
+    logs = []
+
+    def start(args, name):
+        log = open(tmp_path / f'{name}.log', 'w')
+        logs.append(log)
+        processes.append(subprocess.Popen([str(VENV_BIN / 'dask'), *args], stdout=log,
+                                          stderr=subprocess.STDOUT, env=env,
+                                          start_new_session=True))
+        return processes[-1]
+
+    try:
+        start(['scheduler', '--host', '127.0.0.1', '--port', '0', '--no-dashboard',
+               '--scheduler-file', str(scheduler_file)], 'scheduler')
+        _wait_for(lambda: scheduler_file.is_file() and scheduler_file.read_text().strip(),
+                  60.0, 'the Dask scheduler to write its file')
+        address = json.loads(scheduler_file.read_text())['address']
+        assert address.startswith('tcp://127.0.0.1:'), address
+        workers = [start(['worker', address, '--nthreads', '1', '--no-nanny',
+                          '--no-dashboard', '--host', '127.0.0.1', '--name', f'w{i}'],
+                         f'worker{i}') for i in range(2)]
+        from distributed import Client
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+        yield address, workers
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.terminate()
+        for process in processes:
+            try:
+                process.wait(10)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.wait()
+        for log in logs:
+            log.close()
+
+
+def _wait_for(condition, timeout_s, what):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f'timed out after {timeout_s:g} s waiting for {what}'
+        time.sleep(0.05)
+
+
+@pytest.mark.graph
+def test_a_dask_cluster_gives_the_same_table(small, tmp_path, dask_cluster, capsys):
+    path, reference = small
+    address, _ = dask_cluster
+    assert main(['campaign', 'run', str(path), '--out', str(tmp_path / 'dask'),
+                 '--scheduler', address, '--batch-flights', '4']) == 0
+    assert _table(tmp_path / 'dask').equals(reference)
+    assert 'on the Dask cluster at tcp://127.0.0.1:' in capsys.readouterr().err
+
+
+@pytest.mark.graph
+def test_killing_a_dask_worker_loses_and_duplicates_nothing(tmp_path, dask_cluster):
+    address, workers = dask_cluster
+    path = _files(tmp_path, duration_s=6.0, name='long',
+                  grid={'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
+                        'case.faults[0].loss': {'linspace': [0.0, 0.9, 10]}})
+    campaign = load_campaign(path)
+    out = tmp_path / 'killed'
+    errors = []
+    runner = threading.Thread(target=lambda: _catch(errors, run_campaign, campaign, out,
+                                                    scheduler=address, batch_rows=2))
+    runner.start()
+    _wait_for(lambda: errors or len(list((out / 'parts').glob('rows-*.parquet'))) >= 3,
+              120.0, 'three batches from the cluster')
+    assert not errors, errors
+    os.kill(workers[0].pid, signal.SIGKILL)
+    runner.join(300)
+    assert not runner.is_alive() and not errors, errors
+    assert workers[0].wait(10) == -signal.SIGKILL
+    table = _table(out)
+    assert table.column('row').to_pylist() == list(range(len(campaign)))
+    run_campaign(campaign, tmp_path / 'whole', workers=1)
+    assert table.equals(_table(tmp_path / 'whole'))
+
+
+def _catch(errors, function, *args, **kwargs):
+    try:
+        function(*args, **kwargs)
+    except Exception as exc:   # noqa: B902 - reported by the test thread
+        errors.append(exc)
+
+
+@pytest.mark.graph
+def test_sigkill_of_the_runner_then_a_rerun_loses_and_duplicates_nothing(tmp_path):
+    path = _files(tmp_path, duration_s=10.0, name='resume', samples=1, random={},
+                  grid={'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
+                        'case.faults[0].loss': {'linspace': [0.0, 0.95, 20]},
+                        'case.faults[0].onset_s': {'values': [1.0, 3.0, 5.0]}})
+    out = tmp_path / 'out'
+    command = [str(VENV_BIN / 'quad-ftc'), 'campaign', 'run', str(path), '--out', str(out),
+               '--workers', '1', '--batch-flights', '2']
+    first = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                             start_new_session=True)
+    try:
+        _wait_for(lambda: len(list((out / 'parts').glob('rows-*.parquet'))) >= 2, 120.0,
+                  'the first batches of the runner')
+        os.kill(first.pid, signal.SIGKILL)
+        first.wait(10)
+    finally:
+        if first.poll() is None:
+            first.kill()
+            first.wait()
+    parts = list((out / 'parts').glob('rows-*.parquet'))
+    written = sum(pq.read_metadata(p).num_rows for p in parts)
+    assert 0 < written < 480 and not (out / 'results.parquet').exists()
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert f'{480 - written} flights in ' in again.stderr   # only the missing rows
+    table = _table(out)
+    assert table.column('row').to_pylist() == list(range(480))
+    reference = tmp_path / 'reference'
+    run_campaign(load_campaign(path), reference, workers=1)
+    assert table.equals(_table(reference))
+    assert not list((out / 'parts').glob('*'))   # merged
+
+
+def test_a_row_reproduces_with_sim(small, tmp_path, capsys):
+    path, table = small
+    directory = tmp_path / 'camp'
+    run_campaign(load_campaign(path), directory, workers=1)
+    row = table.to_pylist()[21]
+    assert main(['campaign', 'case', str(directory), '--row', '21', '--out',
+                 str(tmp_path / 'row21')]) == 0
+    command = capsys.readouterr().out.strip().splitlines()[-1].split()
+    assert command[:2] == ['quad-ftc', 'sim']
+    assert main(command[1:] + ['--json']) == 0
+    card = json.loads(capsys.readouterr().out)
+    for key, value in row.items():
+        if key in card and key not in ('wall_time_s', 'controller', 'case'):
+            assert card[key] == value, key
+    assert card['outcome'] == row['outcome']
+
+
+@pytest.mark.graph
+def test_campaign_fly_gives_a_bag_that_scores_to_its_row(small, tmp_path, domain_id, capsys):
+    path, table = small
+    directory = tmp_path / 'camp'
+    run_campaign(load_campaign(path), directory, workers=1)
+    assert main(['campaign', 'fly', str(directory), '--worst', 'roll_rmse_post_fault_deg',
+                 '--domain-id', str(domain_id), '--json']) == 0
+    err = capsys.readouterr().err
+    assert "the bag's scorecard equals row" in err
+    worst = max((r for r in table.to_pylist() if r['roll_rmse_post_fault_deg'] is not None),
+                key=lambda r: r['roll_rmse_post_fault_deg'])
+    assert (directory / 'rows' / f'row_{worst["row"]}_bag' / 'metadata.yaml').is_file()
+
+
+def test_the_campaign_report_renders_every_figure_in_chromium(small, tmp_path):
+    from test_report import CHROMIUM, CHROMIUM_FLAGS
+    path, _ = small
+    directory = tmp_path / 'camp'
+    run_campaign(load_campaign(path), directory, workers=1)
+    assert main(['campaign', 'report', str(directory)]) == 0
+    page = directory / 'report' / 'report.html'
+    figures = list((directory / 'report').glob('*.png'))
+    assert len(figures) == 5
+    result = subprocess.run(
+        [CHROMIUM, *CHROMIUM_FLAGS, f'--user-data-dir={tmp_path / "profile"}',
+         '--virtual-time-budget=10000', '--dump-dom', page.as_uri()],
+        capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert 'data-figures-loaded="5/5"' in result.stdout
+    assert 'campaign small' in result.stdout and 'recovered' in result.stdout
+
+
+def test_the_directory_remembers_its_campaign(small, tmp_path, capsys):
+    path, _ = small
+    directory = tmp_path / 'camp'
+    run_campaign(load_campaign(path), directory, workers=1)
+    assert load_resolved(directory).fingerprint() == load_campaign(path).fingerprint()
+    (tmp_path / 'other').mkdir()
+    other = _files(tmp_path / 'other', name='other')
+    assert main(['campaign', 'run', str(other), '--out', str(directory)]) == 2
+    assert 'holds another campaign' in capsys.readouterr().err
+
+
+# (what to change in the small campaign, the words the one-line message must contain)
+MALFORMED = [
+    ({'grd': {}}, ['grd', 'unknown key', "did you mean 'grid'"]),
+    ({'base': {}}, ['base', "missing required key 'case'"]),
+    ({'base': {'case': 'case9'}}, ['base', "unknown case 'case9'"]),
+    ({'controllers': ['pid']}, ['controllers', "unknown controller 'pid'", 'masmc, nasmc']),
+    ({'controllers': []}, ['controllers', 'non-empty list']),
+    ({'controllers': ['masmc', 'masmc']}, ['controllers', 'listed twice']),
+    ({'grid': {'plant.mass': {'values': [1.0]}}}, ['plant.mass', 'starts with one of']),
+    ({'grid': {'case.faults[x].loss': {'values': [0.1]}}}, ['case.faults[x].loss',
+                                                            'cannot read the path']),
+    ({'grid': {'case.faults[0].loss': {'range': [0, 1]}}}, ['case.faults[0].loss',
+                                                            'values, linspace']),
+    ({'grid': {'case.faults[0].loss': {'linspace': [0.0, 1.0, 0]}}}, ['linspace[2]',
+                                                                     'must be >= 1']),
+    ({'grid': {'case.faults[0].loss': {'values': []}}}, ['values', 'non-empty list']),
+    ({'random': {'case.inertia_scale': {'uniform': [1.2, 0.8]}}}, ['uniform', 'above high']),
+    ({'random': {'case.inertia_scale': {'normal': {'mean': 1.0, 'std': -0.1}}}},
+     ['normal.std', 'must be >= 0']),
+    ({'grid': {'case.faults[0].loss': {'values': [0.5, 1.5]}}},
+     ['row', 'case.faults[0].loss = 1.5', 'faults[0].loss', '<= 1']),
+    ({'grid': {'case.faults[3].loss': {'values': [0.5]}}}, ['case.faults[3].loss',
+                                                            'past the end']),
+    ({'seed': -1}, ['seed', '>= 0']),
+    ({'samples': 0}, ['samples', '>= 1']),
+    ({'grid': {'controller.rbf_widths[*]': {'values': [0.0]}}}, ['rbf_widths[0]',
+                                                                 '>= 0.001']),
+]
+
+
+@pytest.mark.parametrize('change, words', MALFORMED,
+                         ids=[f'{i:02d}' for i in range(len(MALFORMED))])
+def test_malformed_campaign_files_are_one_line(tmp_path, capsys, change, words):
+    path = _files(tmp_path, **change)
+    assert main(['campaign', 'run', str(path), '--out', str(tmp_path / 'never')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and len(err) <= 400, err
+    assert str(path) in err
+    for word in words:
+        assert word in err, f'{word!r} missing from: {err}'
+    assert not (tmp_path / 'never').exists()
+
+
+def test_the_shipped_campaigns_load():
+    for name in ('severity', 'mismatch', 'rbf'):
+        campaign = load_campaign(name)
+        assert len(campaign) > 100
+    assert len(load_campaign('severity')) == 4 * 21 * 3 * 2
+
+
+def test_a_campaign_mapping_refuses_too_many_rows():
+    with pytest.raises(ConfigError, match='at most'):
+        campaign_from_mapping({'name': 'huge', 'base': {'case': 'case1'},
+                               'grid': {'case.faults[0].loss': {'linspace': [0, 1, 100000]},
+                                        'case.faults[0].onset_s': {
+                                            'linspace': [1, 20, 100]}}}, '<huge>')
