@@ -53,7 +53,7 @@ BAD_INPUTS = [
      ['rbf_widths', 'one width per centre']),
     ('controller', 'controller: masmc\n', ['ros__parameters']),
     ('flight', FLIGHT.replace('physics_rate_hz: 1000.0', 'physics_rate_hz: -1000.0'),
-     ['physics_rate_hz', '> 0']),
+     ['physics_rate_hz', '>= 0.001']),
     ('flight', FLIGHT.replace('attitude_rate_hz: 500.0', 'attitude_rate_hz: 300.0'),
      ['attitude_rate_hz', 'whole multiple']),
     ('flight', FLIGHT.replace('position_kp: [6.0, 6.0, 6.0]', 'position_kp: [6.0, 6.0]'),

@@ -48,8 +48,8 @@ def test_masmc_network_is_the_paper_rbf():
     e, e_dot = 0.01, 0.02
     s = e_dot + 5.0 * e
     law.update((e, 0.0, 0.0), (e_dot, 0.0, 0.0), ZERO, ZERO, ZERO, ZERO)
-    v = np.array([math.exp(-((e - c) ** 2 + (e_dot - c) ** 2) / 2.0)
-                  for c in params.rbf_centres])
+    v = np.array([math.exp(-((e - c) ** 2 + (e_dot - c) ** 2) / (2.0 * b * b))
+                  for c, b in zip(params.rbf_centres, params.rbf_widths)])
     assert law.weights[0] == pytest.approx(0.002 * 50.0 * s * v, rel=1e-12)   # eq. 28
     assert law.fault_estimate[0] == 0.0   # W(0) = 0: the first estimate is zero
     law.update((e, 0.0, 0.0), (e_dot, 0.0, 0.0), ZERO, ZERO, ZERO, ZERO)
