@@ -1,4 +1,4 @@
-# Vehicle parameters (MODEL.md section 7). The paper takes its vehicle from Nadda & Swarup
+# Vehicle parameters (docs/model.md §9). The paper takes its vehicle from Nadda & Swarup
 # (J. Vib. Control 2018), which prints no table; these are the OS4 quadrotor's
 # (Bouabdallah), the set most of this literature uses. ASSUMED, not the paper's own.
 mass_kg: 0.65

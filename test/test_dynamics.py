@@ -1,4 +1,4 @@
-"""Plant and allocation: closed-form checks and properties (MODEL.md section 1)."""
+"""Plant and allocation: closed-form checks and properties (docs/model.md §1)."""
 
 import math
 

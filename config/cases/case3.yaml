@@ -1,6 +1,6 @@
 # Case 3 of Nguyen & Hong 2019, section 4: gamma_2 = 0.5 at 50 s, then gamma_3 = 0.5 at 70 s.
 # 3-D position tracking through the PID loop. The paper gives no trajectory: these
-# waypoints (MODEL.md section 6) match its figure axes (y = 2 m when the first fault hits,
+# waypoints (docs/model.md §7) match its figure axes (y = 2 m when the first fault hits,
 # x = 0.5 m at the second); each axis goes through the eq. 34 filter.
 name: case3
 description: 'gamma_2 = 0.5 at 50 s, then gamma_3 = 0.5 at 70 s'

@@ -1,4 +1,4 @@
-"""Quadrotor rigid-body dynamics, rotor mixing and the RK4 plant (MODEL.md section 1).
+"""Quadrotor rigid-body dynamics, rotor mixing and the RK4 plant (docs/model.md §1).
 
 Frames: ENU world, FLU body (REP 103); z up, so gravity is -g on z (paper eq. 1). The
 attitude model is the paper's: Euler angles with their rates as the rotational state.

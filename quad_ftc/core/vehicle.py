@@ -1,4 +1,4 @@
-"""Vehicle parameters (MODEL.md section 7), loaded from YAML and validated."""
+"""Vehicle parameters (docs/model.md §9), loaded from YAML and validated."""
 
 from dataclasses import dataclass, replace
 

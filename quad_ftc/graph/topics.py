@@ -1,6 +1,6 @@
 """The one table of the graph's topics: name, type, QoS, units, frame, publisher, readers.
 
-Nodes take names, types and QoS from here (quad_ftc/ros/qos.py turns a row into an rclpy
+Nodes take names, types and QoS from here (quad_ftc/ros/common.py turns a row into an rclpy
 QoSProfile); the recorder records every row with its QoS; the bag scorer reads the rows it
 needs; the README's topic table is checked against this one by a test.
 

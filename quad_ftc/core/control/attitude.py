@@ -19,7 +19,7 @@ AXES = ('roll', 'pitch', 'yaw')
 
 @jit
 def sat(s):
-    """Boundary-layer saturation of the switching term (MODEL.md section 3)."""
+    """Boundary-layer saturation of the switching term (docs/model.md §4)."""
     if s > 1.0:
         return 1.0
     if s < -1.0:

@@ -1,4 +1,4 @@
-"""PID position loop and attitude/thrust inversion (paper eq. 32-33, MODEL.md section 5)."""
+"""PID position loop and attitude/thrust inversion (paper eq. 32-33, docs/model.md §6)."""
 
 from dataclasses import dataclass
 import math

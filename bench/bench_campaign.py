@@ -1,0 +1,128 @@
+"""Campaign speed: one compiled flight, a campaign on every core, and its memory.
+
+    .venv/bin/python bench/bench_campaign.py [--flights N]
+
+Prints:
+- ``quad-ftc sim`` of case 3 with MASMC (100 s): the compiled flight kernel plus the
+  scorecard, best of 5, as a real-time factor and per tick, against the tick-by-tick
+  ClosedLoop in the same process (the ratio is what a noisy machine cannot blur);
+- where a tick goes: the kernel with NASMC (no network) against MASMC (21 exp a tick), the
+  scorecard, and the per-row overhead of building the scenario;
+- the severity campaign (504 flights of 30 s) on 1 and on 2 local workers: simulated
+  drone-seconds per wall second;
+- the runner's RSS before and after a campaign of ``--flights`` short flights (rows only,
+  no flight logs kept).
+"""
+
+import argparse
+import os
+from pathlib import Path
+import resource
+import sys
+import tempfile
+import time
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from quad_ftc.campaign.run import run_batch, run_campaign  # noqa: E402
+from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign  # noqa: E402
+from quad_ftc.core.metrics import scorecard  # noqa: E402
+from quad_ftc.core.runner import run_case  # noqa: E402
+from quad_ftc.core.scenario import load_case, load_controller, load_flight  # noqa: E402
+from quad_ftc.core.vehicle import load_vehicle  # noqa: E402
+
+
+def _best(function, repeats):
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - start)
+    return min(times), sorted(times)[len(times) // 2]
+
+
+def single_flight():
+    vehicle, flight, case = load_vehicle(), load_flight(), load_case('case3')
+    ticks = round(case.duration_s * flight.attitude_rate_hz)
+    print(f'case 3, 100 s, {ticks} ticks, default rates; best / median of 5')
+    results = {}
+    for law in ('nasmc', 'masmc'):
+        controller = load_controller(law)
+        run_case(case, controller, flight, vehicle)   # compile or load the kernels
+        log = run_case(case, controller, flight, vehicle)[0]
+
+        def flown(compiled=True):
+            log, _ = run_case(case, controller, flight, vehicle, compiled=compiled)
+            scorecard(log, vehicle, case.name, law)
+
+        best, median = _best(flown, 5)
+        kernel, _ = _best(lambda: run_case(case, controller, flight, vehicle), 5)
+        card, _ = _best(lambda: scorecard(log, vehicle, case.name, law), 5)
+        ticked, _ = _best(lambda: flown(False), 1)
+        results[law] = kernel
+        print(f'  {law}: sim {case.duration_s / best:.0f}x / {case.duration_s / median:.0f}x '
+              f'real time ({best * 1e3:.1f} ms); kernel {kernel / ticks * 1e6:.3f} us a tick, '
+              f'scorecard {card / ticks * 1e6:.3f} us a tick; tick by tick (ClosedLoop) '
+              f'{ticked * 1e3:.0f} ms: the kernel is {ticked / best:.0f}x faster')
+    print(f'  the RBF network (MASMC - NASMC): '
+          f'{(results["masmc"] - results["nasmc"]) / ticks * 1e6:.3f} us a tick')
+
+
+def campaign_speed():
+    campaign = load_campaign('severity')
+    seconds = campaign.simulated_seconds()
+    rows = list(range(0, len(campaign), 4))
+    run_batch(campaign, rows[:2])
+    start = time.perf_counter()
+    run_batch(campaign, rows)
+    in_process = time.perf_counter() - start
+    print(f'severity: {len(campaign)} flights, {seconds:.0f} drone-s')
+    print(f'  in this process, {len(rows)} rows: '
+          f'{seconds * len(rows) / len(campaign) / in_process:.0f} drone-s per wall s')
+    for workers in (1, 2):
+        with tempfile.TemporaryDirectory() as tmp:
+            start = time.perf_counter()
+            run_campaign(campaign, Path(tmp) / 'out', workers=workers)
+            wall = time.perf_counter() - start
+        print(f'  {workers} worker{"s" if workers > 1 else ""}: {wall:.1f} s, '
+              f'{seconds / wall:.0f} drone-s per wall s (start-up included)')
+
+
+def memory(flights):
+    case = {'name': 'short', 'duration_s': 1.0,
+            'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
+                          'roll_steps_deg': [[0.0, 0.0]]},
+            'initial_state': {'position_m': [0.0, 0.0, 1.0]},
+            'faults': [{'rotor': 2, 'loss': 0.3, 'onset_s': 0.5}]}
+    with tempfile.TemporaryDirectory() as tmp:
+        case_file = Path(tmp) / 'short.yaml'
+        import yaml
+        case_file.write_text(yaml.safe_dump(case))
+        campaign = campaign_from_mapping({
+            'name': 'memory', 'base': {'case': str(case_file)}, 'controllers': ['masmc'],
+            'samples': flights, 'random': {'case.faults[0].loss': {'uniform': [0.0, 0.6]}}},
+            '<memory>')
+        run_batch(campaign, [0])
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        start = time.perf_counter()
+        run_campaign(campaign, Path(tmp) / 'out', workers=1)
+        wall = time.perf_counter() - start
+        after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(f'memory: {flights} flights in {wall:.1f} s; peak RSS {before / 1024:.0f} MiB before, '
+          f'{after / 1024:.0f} MiB after')
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--flights', type=int, default=5000,
+                        help='flights of the memory run (default 5000)')
+    args = parser.parse_args()
+    print(f'machine: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}')
+    single_flight()
+    campaign_speed()
+    memory(args.flights)
+
+
+if __name__ == '__main__':
+    main()
