@@ -329,3 +329,22 @@ def test_a_campaign_mapping_refuses_too_many_rows():
                                'grid': {'case.faults[0].loss': {'linspace': [0, 1, 100000]},
                                         'case.faults[0].onset_s': {
                                             'linspace': [1, 20, 100]}}}, '<huge>')
+
+
+def test_rows_of_the_papers_cases_are_their_offline_scorecards(tmp_path):
+    from conftest import offline_flight
+    path = tmp_path / 'papers.yaml'
+    path.write_text(yaml.safe_dump({'name': 'papers', 'base': {'case': 'case1'},
+                                    'controllers': ['nasmc', 'masmc'],
+                                    'grid': {'case': {'values': ['case1', 'case2', 'case3',
+                                                                 'case4']}}}))
+    run_campaign(load_campaign(path), tmp_path / 'out', workers=1)
+    rows = pq.read_table(tmp_path / 'out' / 'results.parquet').to_pylist()
+    assert [(r['case'], r['controller']) for r in rows] == [
+        (c, law) for c in ('case1', 'case2', 'case3', 'case4') for law in ('nasmc', 'masmc')]
+    for row in rows:
+        card = offline_flight(row['case'], row['controller'])[1]
+        for key, value in card.items():
+            if key in row and key != 'wall_time_s':
+                assert row[key] == value, (row['case'], row['controller'], key)
+        assert json.loads(row['events_json']) == card['faults']

@@ -136,5 +136,5 @@ def warm_up_kernels():
         'initial_state': {'position_m': [0.0, 0.0, 1.0]}, 'faults': []}, '<warm-up>')
     for law in CONTROL_LAWS:   # tick by tick: the per-tick functions the nodes call
         run_case(hover, load_controller(law), flight, vehicle, compiled=False)
-    rotor_speeds_rad_s((vehicle.hover_thrust_n / 4.0,) * 4, vehicle.thrust_coefficient_n_s2,
+    rotor_speeds_rad_s((vehicle.hover_rotor_thrust_n,) * 4, vehicle.thrust_coefficient_n_s2,
                        vehicle.rotor_thrust_max_n)

@@ -18,6 +18,11 @@ def period_ns(rate_hz):
     return round(period)
 
 
+def is_position_tick(t_ns, tick_period_ns, position_every):
+    """Tell whether the tick stamped ``t_ns`` runs the position loop (every Nth tick)."""
+    return (t_ns // tick_period_ns) % position_every == 0
+
+
 def stamp_to_s(stamp_ns):
     """Seconds from a nanosecond stamp (the only conversion used anywhere)."""
     return stamp_ns / NS_PER_S

@@ -45,6 +45,11 @@ class VehicleParams:
         """Total thrust that balances gravity, m g [N]."""
         return self.mass_kg * self.gravity_m_s2
 
+    @property
+    def hover_rotor_thrust_n(self):
+        """Each rotor's share of the hover thrust, m g / 4 [N]."""
+        return self.hover_thrust_n / 4.0
+
     def with_inertia_scale(self, scale):
         """Return this vehicle with Ix, Iy, Iz times ``scale`` (case 2's mismatch)."""
         return replace(self, inertia_kg_m2=tuple(scale * i for i in self.inertia_kg_m2))

@@ -155,7 +155,7 @@ class AttitudeController:
     def __init__(self, law, vehicle):
         self.law = law
         self.vehicle = vehicle
-        hover = vehicle.hover_thrust_n / 4.0
+        hover = vehicle.hover_rotor_thrust_n
         self.forces_n = (hover, hover, hover, hover)
         self.torques_n_m = (0.0, 0.0, 0.0)
         self.reference = None   # (angles_d, rates_d, accels_d) of the last update
