@@ -65,7 +65,7 @@ def fly_kernel(log, n_ticks, tick_period_ns, position_every, substeps, dt_physic
                gamma_hat, weights, kp, kd, ki, dt_position_s, mass_kg, gravity_m_s2,
                regulate_xy, has_roll, position_m, filt_initial, filt_t, filt_size, filt_n,
                filt_consts, fault_rotor, fault_loss, fault_onset, fault_ramp, fault_end):
-    """Fly every tick into ``log`` (n_ticks x ROW_FLOATS); return (ticks written, end code).
+    """Fly every tick into ``log`` (ROW_FLOATS x n_ticks); return (ticks written, end code).
 
     ``state`` (the plant), ``gamma_hat`` and ``weights`` (the law) advance in place.
     """
@@ -110,18 +110,17 @@ def fly_kernel(log, n_ticks, tick_period_ns, position_every, substeps, dt_physic
         eff = schedule_effectiveness(t_s, fault_rotor, fault_loss, fault_onset,   # 4. faults
                                      fault_ramp, fault_end)
         gamma_view[:] = gamma_hat
-        row = log[k]
-        row[0] = t_s
+        log[0, k] = t_s                 # column-major: each column is one array of the log
         for j in range(12):
-            row[1 + j] = x[j]
+            log[1 + j, k] = x[j]
         for j in range(3):
-            row[13 + j] = ref_position[j]
-            row[16 + j] = angles_d[j]
+            log[13 + j, k] = ref_position[j]
+            log[16 + j, k] = angles_d[j]
         for j in range(4):
-            row[19 + j] = forces[j]
-            row[23 + j] = eff[j]
+            log[19 + j, k] = forces[j]
+            log[23 + j, k] = eff[j]
         for j in range(9):
-            row[27 + j] = telemetry[j]
+            log[27 + j, k] = telemetry[j]
         code = end_code(state, forces, x)
         if code != FLYING:
             return k + 1, code
@@ -175,7 +174,7 @@ def fly(case, controller, flight, vehicle):
     position = make_position_controller(case, vehicle, flight)
     law = attitude.law
     n_ticks = tick_count(case, flight)
-    table = np.empty((n_ticks, ROW_FLOATS))
+    table = np.empty((ROW_FLOATS, n_ticks))
     ref_position, initial, filt_t, filt_size, filt_n, consts = _filters(case.reference)
     rotor, loss, onset, ramp, end = case.faults.arrays
     nominal = attitude.vehicle
@@ -191,4 +190,4 @@ def fly(case, controller, flight, vehicle):
         isinstance(case.reference, RollProfileReference),
         ref_position, initial, filt_t, filt_size, filt_n, consts, rotor, loss, onset, ramp,
         end)
-    return table_to_log(table[:written], case.reference.regulates_xy), code
+    return table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True), code

@@ -92,16 +92,22 @@ class FlightLogBuilder:
         return table_to_log(self._table[:self._n], self.regulates_xy)
 
 
-def table_to_log(table, regulates_xy):
-    """Split a (ticks, ROW_FLOATS) table (FlightLog field order) into a FlightLog.
+def table_to_log(table, regulates_xy, column_major=False):
+    """Split a table of ticks (FlightLog field order) into a FlightLog.
 
-    The fields are views of the table (no copy: a campaign scores thousands of logs); every
-    metric reads them element by element, so a view and a copy score alike.
+    ``table`` is (ticks, ROW_FLOATS), copied field by field into contiguous arrays; or, with
+    ``column_major``, (ROW_FLOATS, ticks), whose fields become views with contiguous
+    columns (no copy: what the flight kernel writes, since every metric reads whole
+    columns). Either way the values, and so the scorecard, are the same.
     """
     arrays = []
     column = 0
     for width in _WIDTHS:
-        block = table[:, column:column + width]
-        arrays.append(block[:, 0] if width == 1 else block)
+        if column_major:
+            block = table[column:column + width]
+            arrays.append(block[0] if width == 1 else block.T)
+        else:
+            block = table[:, column:column + width]
+            arrays.append(block[:, 0].copy() if width == 1 else block.copy())
         column += width
     return FlightLog(*arrays, regulates_xy=regulates_xy)

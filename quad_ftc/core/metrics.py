@@ -237,10 +237,11 @@ def _rows_not_finite(array):
     return ~np.isfinite(array).all(axis=1)
 
 
-def flight_outcome(log, events, recovery_time_s, t_end_s, error_deg=None):
+def flight_outcome(log, events, recovery_time_s, t_end_s, abs_error_sum_deg=None):
     """(outcome, time [s] or None, reason) of a flight; see DEFINITIONS.
 
-    ``error_deg``: the per-axis attitude errors, if the caller has them (a speed-up).
+    ``abs_error_sum_deg``: |roll error| + |pitch error| + |yaw error| per tick, if the
+    caller has it (a speed-up).
     """
     t = log.t_s
     k = _first(_rows_not_finite(log.state) | _rows_not_finite(log.rotor_force_cmd_n))
@@ -258,9 +259,10 @@ def flight_outcome(log, events, recovery_time_s, t_end_s, error_deg=None):
     # The angle between the two thrust axes is at most the rotation between the attitudes,
     # which is at most the sum of the Euler-angle errors (the triangle inequality in SO(3)):
     # only the ticks where that sum passes the bound need the exact angle.
-    if error_deg is None:
-        error_deg = np.degrees(log.state[:, ROLL:ROLL + 3] - log.attitude_ref_rad)
-    suspect = np.flatnonzero(~(np.abs(error_deg).sum(axis=1) <= ATTITUDE_LOSS_DEG))
+    if abs_error_sum_deg is None:
+        abs_error_sum_deg = np.abs(np.degrees(log.state[:, ROLL:ROLL + 3]
+                                              - log.attitude_ref_rad)).sum(axis=1)
+    suspect = np.flatnonzero(~(abs_error_sum_deg <= ATTITUDE_LOSS_DEG))
     tilt = thrust_axis_error_deg(log.state[suspect], log.attitude_ref_rad[suspect])
     k = _first(tilt > ATTITUDE_LOSS_DEG)
     if k is not None:
@@ -315,11 +317,10 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     t_end = float(t[-1]) + dt if n else 0.0
     # Per-axis columns, contiguous: each metric below reads whole columns.
     errors = [np.degrees(log.state[:, ROLL + i] - log.attitude_ref_rad[:, i]) for i in range(3)]
-    error_deg = np.column_stack(errors)
     events = fault_events(log)
     faults = [e for e in events if e['kind'] == 'fault']
     first = faults[0]['onset_k'] if faults else n
-    pre, post = error_deg[:first], error_deg[first:]
+    post_ticks = n - first
     card = {'case': case_name, 'controller': controller_name,
             'sim_time_s': round(t_end, 9), 'wall_time_s': wall_time_s}
     abs_errors = [np.abs(e) for e in errors]
@@ -359,7 +360,7 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     card['altitude_recovery_time_s'] = (settling_time_s(t, z_err, ALTITUDE_BAND_M, t_first,
                                                         t_end) if events else None)
     outcome, outcome_time, reason = flight_outcome(log, events, card['recovery_time_s'], t_end,
-                                                   error_deg)
+                                                   abs_errors[0] + abs_errors[1] + abs_errors[2])
     if outcome != 'recovered' and card['recovery_time_s'] is not None:
         card['recovery_time_s'] = None   # settled, but control was lost first: not recovered
     card['outcome'] = outcome
@@ -373,11 +374,11 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
                       vehicle.thrust_coefficient_n_s2, vehicle.drag_torque_coefficient_n_m_s2)
     if has_network is None:
         has_network = bool(np.any(log.fault_estimate != 0.0))
-    f_true = _true_fault_columns(log, vehicle) if has_network and len(post) else None
+    f_true = _true_fault_columns(log, vehicle) if has_network and post_ticks else None
     for i, axis in enumerate(AXES):
         card[f'{axis}_control_effort_n2m2s'] = float(np.sum(np.square(torques[i])) * dt)
         card[f'{axis}_chattering_n_m'] = float(np.sum(np.abs(np.diff(torques[i]))))
-        if has_network and len(post):
+        if has_network and post_ticks:
             card[f'{axis}_fault_estimate_rmse_rad_s2'] = float(
                 _rms(log.fault_estimate[first:, i] - f_true[i][first:]))
         else:
