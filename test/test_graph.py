@@ -3,7 +3,9 @@
 import io
 import os
 from pathlib import Path
+import re
 import signal
+import subprocess
 import threading
 import time
 
@@ -14,13 +16,16 @@ from quad_ftc import __version__
 from quad_ftc.analysis.bag_log import read_flight
 from quad_ftc.analysis.progress import Progress
 from quad_ftc.bag import open_bag, validate_bag
+from quad_ftc.core.frames import odometry_to_state
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.paths import config_dir
-from quad_ftc.core.scenario import load_case
+from quad_ftc.core.runner import make_plant
+from quad_ftc.core.scenario import load_case, load_flight
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import RECORDED
-from quad_ftc.launcher import (default_flight_file, flight_fraction, FlightError, FlightPlan,
-                               fly)
+from quad_ftc.launcher import (claim_domain_id, default_flight_file, flight_fraction,
+                               FlightError, FlightPlan, fly)
+from quad_ftc.nodes.plant_sim import parse_runs
 import yaml
 
 pytestmark = pytest.mark.graph
@@ -66,7 +71,8 @@ def _expected_counts(case_name, ticks):
             '/quad/attitude_controller/internals': ticks,
             '/quad/attitude_setpoint': per_position_tick,
             '/quad/thrust_setpoint': per_position_tick,
-            '/clock': per_position_tick}
+            '/clock': per_position_tick,
+            '/quad/plant_sim/status': 2}   # at t = 0 and at the last tick
 
 
 @pytest.mark.parametrize('case', ['case1', 'case3'])
@@ -92,6 +98,11 @@ def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, case):
         last = eff
     assert summary['topics']['/quad/fault_injector/status'] == statuses
     assert set(summary['topics']) == {t.name for t in RECORDED}
+    # Lockstep: the plant says so, and that no tick went without its command.
+    plant = _plant_statuses(tmp_path / 'bag')
+    assert [(t, v['mode'], v['ticks'], v['late_ticks']) for t, v, _ in plant] == [
+        (0, 'lockstep', '0', '0'),
+        ((len(offline_log) - 1) * 2_000_000, 'lockstep', str(len(offline_log)), '0')]
 
 
 class _Terminal(io.StringIO):
@@ -99,24 +110,57 @@ class _Terminal(io.StringIO):
         return True
 
 
-def test_controller_swap_by_parameter_file_gives_nasmc(tmp_path, domain_id):
+@pytest.fixture(scope='module')
+def nasmc_bag(tmp_path_factory):
+    """Case 1 with NASMC through the graph, its progress bar on a terminal: (bag, bar text).
+
+    Shared by the tests that only read this bag (swap by parameter file, provenance).
+    """
+    out = tmp_path_factory.mktemp('nasmc')
     terminal = _Terminal()
     bar = Progress(1.0, 'flying', stream=terminal, min_interval_s=0.0)
-    fly(_plan(tmp_path, 'case1', 'nasmc'), domain_id=domain_id, timeout_s=300, progress=bar)
+    domain, lock = claim_domain_id(20, 89)
+    try:
+        fly(_plan(out, 'case1', 'nasmc'), domain_id=domain, timeout_s=300, progress=bar)
+    finally:
+        lock.close()
+    return out / 'bag', terminal.getvalue()
+
+
+def test_controller_swap_by_parameter_file_gives_nasmc(nasmc_bag):
+    bag, shown_text = nasmc_bag
     # The bar followed plant_sim's progress lines (one per tenth of the 15 000 ticks).
-    log = Path(str(tmp_path / 'bag') + '.logs') / 'plant_sim.log'
+    log = Path(str(bag) + '.logs') / 'plant_sim.log'
     assert log.read_text().count('flight progress: ') == 9
     assert flight_fraction(log) == pytest.approx(0.9)
-    shown = [int(f.split('] ')[1].split('%')[0]) for f in terminal.getvalue().split('\r')
-             if '%' in f]
+    shown = [int(f.split('] ')[1].split('%')[0]) for f in shown_text.split('\r') if '%' in f]
     assert shown == sorted(shown) and shown[-1] == 90 and len(set(shown)) >= 5, shown
-    flight, card = _graph_card(tmp_path / 'bag', 'case1', 'nasmc')
+    flight, card = _graph_card(bag, 'case1', 'nasmc')
     _, offline_card = offline_flight('case1', 'nasmc')
     _assert_same_card(card, offline_card)
     assert flight.controller_name == 'nasmc' and not np.any(flight.log.fault_estimate)
-    with open_bag(tmp_path / 'bag') as bag:
-        params = bag.custom_data['quad_ftc/parameters/attitude_controller']
+    with open_bag(bag) as reader:
+        params = reader.custom_data['quad_ftc/parameters/attitude_controller']
     assert 'controller: nasmc' in params
+
+
+def test_the_bag_carries_its_provenance(nasmc_bag):
+    bag, _ = nasmc_bag
+    case = config_dir() / 'cases' / 'case1.yaml'
+    with open_bag(bag) as reader:
+        custom = reader.custom_data
+    assert custom['quad_ftc/case_yaml'] == case.read_text()
+    assert custom['quad_ftc/case_file'] == str(case)
+    assert custom['quad_ftc/package_version'] == __version__
+    assert len(custom['quad_ftc/git_revision']) >= 7
+    for node in ('plant_sim', 'fault_injector', 'position_controller', 'attitude_controller',
+                 'recorder'):
+        params = yaml.safe_load(custom[f'quad_ftc/parameters/{node}'])
+        assert params['node'] == f'/{node}'
+        assert params['parameters']['use_sim_time'] is (node != 'plant_sim')
+    attitude = yaml.safe_load(custom['quad_ftc/parameters/attitude_controller'])['parameters']
+    assert attitude['reaching_gain_beta'] == [50.0, 50.0, 50.0]
+    assert attitude['controller'] == 'nasmc'
 
 
 def test_two_graph_flights_give_identical_decoded_bags(tmp_path, domain_id):
@@ -130,9 +174,10 @@ def test_two_graph_flights_give_identical_decoded_bags(tmp_path, domain_id):
             # Per topic, in log-time order: a bag is a set of timed streams (the order of
             # the streams' interleaving in the file is the scheduler's).
             decoded.append(sorted((topic, t, repr(msg)) for topic, t, msg in bag.decoded()))
-    # 1000 ticks: 4 per-tick topics, 3 per position tick (200), and a status at t = 0, on
-    # each of the ramp's 200 ticks and one simulated second after the last of them.
-    assert len(decoded[0]) == 4 * 1000 + 3 * 200 + 202
+    # 1000 ticks: 4 per-tick topics, 3 per position tick (200), a fault status at t = 0, on
+    # each of the ramp's 200 ticks and one simulated second after the last of them, and the
+    # plant's status at the first and the last tick.
+    assert len(decoded[0]) == 4 * 1000 + 3 * 200 + 202 + 2
     assert decoded[0] == decoded[1]
 
 
@@ -143,10 +188,14 @@ class ParameterClient:
         import rclpy
         from rcl_interfaces.srv import SetParameters
         self.context = rclpy.Context()
-        rclpy.init(context=self.context)
+        # No rclpy signal handlers: they would take Ctrl-C (and the launcher's SIGTERM) away
+        # from the test run for good.
+        rclpy.init(context=self.context,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node('test_param_client', context=self.context)
         self.client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
-        assert self.client.wait_for_service(timeout_sec=timeout_s), 'no parameter service'
+        assert self.client.wait_for_service(timeout_sec=timeout_s), \
+            f'/{node_name}/set_parameters not on the graph after {timeout_s:g} s'
 
     def set_double(self, name, value, timeout_s=10.0):
         import rclpy
@@ -159,6 +208,7 @@ class ParameterClient:
         executor.add_node(self.node)
         executor.spin_until_future_complete(future, timeout_sec=timeout_s)
         executor.remove_node(self.node)
+        assert future.done(), f'set_parameters({name}) had no answer in {timeout_s:g} s'
         return future.result().results[0]
 
     def close(self):
@@ -168,29 +218,41 @@ class ParameterClient:
 
 
 def _wait_for_log(path, text, timeout_s=60.0):
+    """Poll a node's log until it contains ``text``; fail naming it and the log's end."""
     deadline = time.monotonic() + timeout_s
-    while text not in path.read_text():
-        assert time.monotonic() < deadline, f'{path.name} never said {text!r}'
+    while not path.exists() or text not in path.read_text():
+        if time.monotonic() > deadline:
+            tail = path.read_text()[-1500:] if path.exists() else '(no log)'
+            raise AssertionError(f'{path.name} did not say {text!r} in {timeout_s:g} s; it '
+                                 f'ends:\n{tail}')
         time.sleep(0.05)
+
+
+def _wait_for_exit(graph, name, timeout_s):
+    """Wait until node ``name`` exits; fail naming it and its log's end."""
+    try:
+        return graph.processes[name].wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        raise AssertionError(f'{name} did not finish in {timeout_s:g} s; its log ends:\n'
+                             f'{graph.log_tail(name, 10)}') from None
 
 
 def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path, domain_id):
     from quad_ftc.launcher import Graph, ros_environment
     case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=120.0))   # longer than the test: no race
+    case.write_text(HOVER_CASE.format(duration=6.0))   # progress lines every 0.6 s
     graph = Graph(_plan(tmp_path, case), ros_environment(domain_id), tmp_path / 'logs')
     try:
         graph.start()
         client = ParameterClient('fault_injector')
         try:
-            _wait_for_log(tmp_path / 'logs' / 'plant_sim.log', 'starting the flight')
-            time.sleep(0.5)   # the flight is under way
+            # Under way (0.6 s flown), with 5.4 s left: the set lands while flying.
+            _wait_for_log(tmp_path / 'logs' / 'plant_sim.log', 'flight progress: 300/3000')
             bad = client.set_double('rotor_2_loss', 1.5)
             good = client.set_double('rotor_2_loss', 0.3)
         finally:
             client.close()
-        time.sleep(1.0)   # let the fault act for a while
-        assert graph.processes['plant_sim'].poll() is None, 'still flying when injected'
+        assert _wait_for_exit(graph, 'plant_sim', 120.0) == 0, graph.log_tail('plant_sim')
     finally:
         graph.stop_all()   # SIGINT: the recorder drains and closes the bag
     assert not bad.successful
@@ -202,7 +264,7 @@ def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path
     assert len(changes) == 1, 'one switch from healthy to the injected loss'
     k = changes[0] + 1
     assert np.all(eff[:k] == 1.0) and np.all(eff[k:] == pytest.approx(0.7))
-    assert 0.0 < flight.log.t_s[k] < flight.log.t_s[-1]   # injected while flying
+    assert 0.6 <= flight.log.t_s[k] < flight.log.t_s[-1] - 1.0   # injected while flying
     # The plant felt it from that tick on: rotor 2 (right) lost thrust, roll went positive.
     roll = flight.log.state[:, 3]
     assert np.max(np.abs(roll[:k])) < 1e-9 and np.max(roll[k:]) > 1e-3
@@ -214,36 +276,178 @@ def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path
 
 def test_killing_a_controller_ends_the_flight_naming_it(tmp_path, domain_id):
     case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=120.0))
+    case.write_text(HOVER_CASE.format(duration=20.0))   # progress lines every 2 s
+    killed = []
 
     def kill_later(graph):
         def worker():
-            _wait_for_log(graph.log_dir / 'plant_sim.log', 'starting the flight')
-            time.sleep(2.0)
+            _wait_for_log(graph.log_dir / 'plant_sim.log', 'flight progress: 1000/10000')
             os.kill(graph.processes['attitude_controller'].pid, signal.SIGKILL)
+            killed.append(time.monotonic())
         threading.Thread(target=worker, daemon=True).start()
 
-    start = time.monotonic()
     with pytest.raises(FlightError, match=r'attitude_controller was killed by signal 9'):
         fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=120, on_start=kill_later)
-    assert time.monotonic() - start < 4.0 + 15.0
+    # Noticed at once (the launcher polls every 50 ms), not at the end of the flight.
+    assert killed and time.monotonic() - killed[0] < 10.0
     flight = read_flight(tmp_path / 'bag')   # the partial bag is readable and scores
-    assert 0.1 < flight.log.t_s[-1] < 120.0
+    assert 2.0 <= flight.log.t_s[-1] < 20.0
     validate_bag(tmp_path / 'bag')
 
 
-def test_free_running_flies_on_wall_time(tmp_path, domain_id):
-    case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=2.0))
+def _plant_statuses(bag):
+    """Return [(t_ns, {key: value}, DiagnosticStatus)] of /quad/plant_sim/status, in order."""
+    with open_bag(bag) as reader:
+        return [(t_ns, {kv.key: kv.value for kv in msg.status[0].values}, msg.status[0])
+                for _, t_ns, msg in reader.decoded(topics=['/quad/plant_sim/status'])]
+
+
+def _late_ticks(statuses):
+    """Return the set of late ticks the bag reports: the union of every status's runs."""
+    late = set()
+    for _, values, _ in statuses:
+        for first, last in parse_runs(values.get('late_runs_ended', '')):
+            run = set(range(first, last + 1))
+            assert not run & late, f'run {first}-{last} reported twice'
+            late |= run
+    return late
+
+
+def _recorded(bag, name, period_ns):
+    """{tick: 12-state} of /quad/state or {tick: rotor thrusts} of /quad/rotor_cmd."""
+    out = {}
+    with open_bag(bag) as reader:
+        for _, t_ns, msg in reader.decoded(topics=[name]):
+            if name == '/quad/state':
+                pose, twist = msg.pose.pose, msg.twist.twist
+                out[t_ns // period_ns] = np.array(odometry_to_state((
+                    pose.position.x, pose.position.y, pose.position.z, pose.orientation.x,
+                    pose.orientation.y, pose.orientation.z, pose.orientation.w,
+                    twist.linear.x, twist.linear.y, twist.linear.z, twist.angular.x,
+                    twist.angular.y, twist.angular.z)))
+            else:
+                out[t_ns // period_ns] = tuple(msg.effort)
+    return out
+
+
+class Signals:
+    """Signals sent by PID from a thread when plant_sim's log says so; stopped ones resumed.
+
+    ``steps``: [(when, pid, signal)], ``when`` a text to wait for in the log, or a number of
+    seconds after the previous signal (a stimulus of that length). ``times`` gets, per
+    signal, (monotonic ns before, monotonic ns after) sending it: it took effect in between.
+    """
+
+    def __init__(self, log_path, steps):
+        self.log_path, self.steps = log_path, steps
+        self.times, self.stopped, self.error = [], set(), None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        try:
+            for when, pid, sig in self.steps:
+                if isinstance(when, str):
+                    _wait_for_log(self.log_path, when, timeout_s=120.0)
+                else:
+                    deadline = self.times[-1][1] + int(when * 1e9)
+                    while time.monotonic_ns() < deadline:
+                        time.sleep(0.005)
+                before = time.monotonic_ns()
+                os.kill(pid, sig)
+                self.times.append((before, time.monotonic_ns()))
+                if sig == signal.SIGSTOP:
+                    self.stopped.add(pid)
+                else:
+                    self.stopped.discard(pid)
+        except Exception as exc:   # noqa: B902 - reported by the test
+            self.error = exc
+        finally:
+            for pid in self.stopped:
+                os.kill(pid, signal.SIGCONT)
+
+
+def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_time(
+        tmp_path, domain_id):
+    # 3 s at 1x with a 5 deg roll step at 0.2 s (so the rotor commands change every tick).
+    # The attitude controller is stopped (SIGSTOP) from progress line 300 to line 900, and
+    # the plant itself for 0.3 s of wall time from line 1200.
+    case = tmp_path / 'roll.yaml'
+    case.write_text(HOVER_CASE.format(duration=3.0).replace('[[0.0, 0.0]]',
+                                                            '[[0.0, 0.0], [0.2, 5.0]]'))
     plan = _plan(tmp_path, case)
-    plan.lockstep, plan.real_time_factor = False, 2.0
-    wall_s = fly(plan, domain_id=domain_id, timeout_s=120)
-    flight = read_flight(tmp_path / 'bag')
-    # 2 simulated seconds at 2x wall: about 1 s of flying after a start-up of a few seconds.
-    assert 1.0 < wall_s < 30.0
-    assert len(flight.log) > 500 and np.all(np.isfinite(flight.log.state))
-    # Hovering with the controller in the loop (inputs taken as they come): no drift.
-    assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.01
+    plan.lockstep, plan.real_time_factor = False, 1.0
+    period_ns, n_ticks = 2_000_000, 1500   # wall ns per tick at 1x, ticks
+    plant_log = tmp_path / 'bag.logs' / 'plant_sim.log'
+    signals = []
+
+    def on_start(graph):
+        controller = graph.processes['attitude_controller'].pid
+        plant = graph.processes['plant_sim'].pid
+        signals.append(Signals(plant_log, [
+            ('flight progress: 300/1500', controller, signal.SIGSTOP),
+            ('flight progress: 900/1500', controller, signal.SIGCONT),
+            ('flight progress: 1200/1500', plant, signal.SIGSTOP),
+            (0.3, plant, signal.SIGCONT)]))
+        signals[0].thread.start()
+
+    fly(plan, domain_id=domain_id, timeout_s=120, on_start=on_start)
+    signals[0].thread.join(timeout=30.0)
+    assert signals[0].error is None and len(signals[0].times) == 4, signals[0].error
+    # Each signal took effect between the two times taken around it: the controller was
+    # stopped at least from stop_c to cont_c, the plant from stop_p to cont_p.
+    (_, stop_c), (cont_c, _), (_, stop_p), (cont_p, _) = signals[0].times
+    log = plant_log.read_text()
+    t0_ns = int(re.search(r'tick 0 at monotonic_ns=(\d+)', log).group(1))
+    done = re.search(r'flight complete: 1500 ticks in ([\d.]+) s wall; free-running at 1x: '
+                     r'(\d+) of 1500 ticks late .* in (\d+) runs, longest (\d+) from tick '
+                     r'(\d+); effectiveness late on (\d+); the plant at most (\d+) ticks '
+                     r'behind', log)
+    assert done, log[-2000:]
+    wall_s, late_count, runs, _, _, _, behind = (float(done.group(1)),
+                                                 *map(int, done.groups()[1:]))
+    # Wall time: never ahead of the wall clock, and caught up after its own stop.
+    assert wall_s >= n_ticks * period_ns / 1e9
+    assert wall_s <= n_ticks * period_ns / 1e9 + 2.0, 'the plant did not catch up'
+    assert behind >= (cont_p - stop_p) // period_ns - 2
+    # The bag says what the log says: every late tick once, in runs, at t = 0 and the end.
+    statuses = _plant_statuses(tmp_path / 'bag')
+    late = _late_ticks(statuses)
+    first_t, first, _ = statuses[0]
+    last_t, last, final = statuses[-1]
+    assert first_t == 0 and first['late_ticks'] == '0' and first['mode'] == 'free-running'
+    assert last_t == (n_ticks - 1) * period_ns and last['ticks'] == str(n_ticks)
+    assert int(last['late_ticks']) == late_count == len(late)
+    assert int(last['late_runs']) == runs and int(last['behind_max_ticks']) == behind
+    assert final.level == final.WARN and f'{late_count} of 1500 ticks late' in final.message
+    # Integrated while the controller was stopped: tick j's state goes out no earlier than
+    # t0 + j periods, so from j >= (stop - t0) / period on nobody answers it before SIGCONT,
+    # and tick j is integrated (at t0 + (j + 1) periods, or later) without its command.
+    controller_stopped = set(range((stop_c - t0_ns) // period_ns + 1,
+                                   (cont_c - t0_ns) // period_ns))
+    assert len(controller_stopped) >= 500 and controller_stopped <= late
+    # The plant's own stop: the ticks it owed on SIGCONT go out back to back, unanswered.
+    owed = set(range((stop_p - t0_ns) // period_ns + 2, (cont_p - t0_ns) // period_ns))
+    assert len(owed) >= 140 and owed <= late
+    # What it held while the controller was stopped: one rotor command, the newest it had
+    # (one from before the stop), on every one of those ticks. Re-integrating the recorded
+    # state with it reproduces the recorded states (to the Odometry round trip's ~1e-15).
+    # Up to 50 ms before SIGCONT (the first command after it replaces the held one) and from
+    # 50 ms after the stop on (a command sent just before it may still be on its way).
+    states, commands = (_recorded(tmp_path / 'bag', name, period_ns)
+                        for name in ('/quad/state', '/quad/rotor_cmd'))
+    assert sorted(states) == list(range(n_ticks))   # every state went out and was recorded
+    ticks = sorted(controller_stopped)[25:-25]
+    plant = make_plant(load_case(str(case)), load_vehicle(), load_flight())
+    fits = []
+    for held in [k for k in sorted(commands) if ticks[0] - 200 <= k < ticks[0]]:
+        plant.state[:] = states[ticks[0]]
+        for j in ticks:
+            plant.step(commands[held], (1.0,) * 4, 2)
+            if np.max(np.abs(plant.state - states[j + 1])) > 1e-9:
+                break
+        else:
+            fits.append(held)
+    assert len(fits) == 1, fits
 
 
 def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, domain_id):
@@ -255,15 +459,12 @@ def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, d
     plan.extra = {'plant_sim': ['-p', 'input_timeout_s:=1.0']}
     graph = Graph(plan, ros_environment(domain_id), tmp_path / 'logs')
     try:
-        graph.start(list(reversed(list(NODES))))   # the plant first: it waits for the rest
-        time.sleep(2.0)
+        graph.start(list(reversed(list(NODES))), one_at_a_time=True)   # the plant first
+        _wait_for_log(tmp_path / 'logs' / 'plant_sim.log', 'flight progress: 300/3000')
         graph.processes['position_controller'].kill()
         graph.processes['position_controller'].wait()
         graph.start(['position_controller'])        # a fresh one picks the flight up
-        deadline = time.monotonic() + 90.0
-        while graph.processes['plant_sim'].poll() is None and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert graph.processes['plant_sim'].returncode == 0, graph.log_tail('plant_sim')
+        assert _wait_for_exit(graph, 'plant_sim', 120.0) == 0, graph.log_tail('plant_sim')
     finally:
         graph.stop_all()
     log = (tmp_path / 'logs' / 'plant_sim.log').read_text()
@@ -273,20 +474,24 @@ def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, d
     assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.05
 
 
-def test_the_bag_carries_its_provenance(tmp_path, domain_id):
+RESTART_FLIGHTS = int(os.environ.get('N_FL', 30))
+
+
+def test_recorders_see_every_publisher_first_time_over_many_flights(tmp_path, domain_id,
+                                                                    monkeypatch):
+    # The launcher replaces a recorder that never sees every publisher (the Fast DDS
+    # half-matched pair); with every node started at once and 100 ms heartbeats this never
+    # happened in the flights measured (README, Development). Each flight: 25 ticks, the
+    # kernels in plain Python (QUAD_FTC_NO_JIT): 25 ticks do not need numba, whose cache
+    # load would be most of each node's start-up.
+    monkeypatch.setenv('QUAD_FTC_NO_JIT', '1')
     case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=0.5))
-    fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=120)
-    with open_bag(tmp_path / 'bag') as bag:
-        custom = bag.custom_data
-    assert custom['quad_ftc/case_yaml'] == case.read_text()
-    assert custom['quad_ftc/case_file'] == str(case)
-    assert custom['quad_ftc/package_version'] == __version__
-    assert len(custom['quad_ftc/git_revision']) >= 7
-    for node in ('plant_sim', 'fault_injector', 'position_controller', 'attitude_controller',
-                 'recorder'):
-        params = yaml.safe_load(custom[f'quad_ftc/parameters/{node}'])
-        assert params['node'] == f'/{node}'
-        assert params['parameters']['use_sim_time'] is (node != 'plant_sim')
-    attitude = yaml.safe_load(custom['quad_ftc/parameters/attitude_controller'])['parameters']
-    assert attitude['reaching_gain_beta'] == [50.0, 50.0, 50.0]
+    case.write_text(HOVER_CASE.format(duration=0.05))
+    restarts = []
+    for i in range(RESTART_FLIGHTS):
+        stats = {}
+        fly(_plan(tmp_path, case, name=f'f{i}'), domain_id=domain_id, timeout_s=120,
+            stats=stats)
+        restarts.append(stats['recorder_restarts'])
+        assert validate_bag(tmp_path / f'f{i}')['topics']['/quad/state'] == 25
+    assert sum(restarts) == 0, restarts

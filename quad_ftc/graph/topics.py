@@ -89,6 +89,14 @@ TOPICS = (
           'fault_injector', ('recorder',), LATCHED,
           '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '
           'loss, with gamma); on every change and every simulated second', per_tick=False),
+    Topic('/quad/plant_sim/status', 'diagnostic_msgs/msg/DiagnosticArray', 'plant_sim',
+          ('recorder',), LATCHED, 'ticks', '-',
+          "one DiagnosticStatus 'plant_sim: inputs': mode, ticks so far, late_ticks (ticks "
+          'integrated without their own rotor command: free-running only, the newest command '
+          'held); free-running adds the runs of late ticks (inclusive tick ranges), the '
+          'longest run and how far the plant fell behind the wall clock. At t = 0, at the '
+          'last tick and, free-running, in each simulated second in which a run of late '
+          'ticks ended', per_tick=False),
     Topic('/quad/provenance', 'std_msgs/msg/String', 'every quad_ftc node',
           ('recorder',), Qos(durability='transient_local', depth=20), '-', '-',
           'YAML: node name, package version, every parameter value; once at start-up',

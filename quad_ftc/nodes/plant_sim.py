@@ -4,18 +4,37 @@ It integrates the core plant, applies rotor effectiveness and publishes the stat
 
 Lockstep (default): tick k's state and /clock go out, then the plant waits for the rotor
 command and the effectiveness stamped t_k, integrates [t_k, t_k+1) and publishes tick k+1
-(PX4's SITL lockstep, over topics), so results do not depend on CPU speed or load. With
-``lockstep: false`` it free-runs on a wall timer at ``real_time_factor``, using the latest
-inputs. It starts once every node it needs is on the graph (logging what it waits for),
-and ends the flight with an error if an input's publisher disappears.
+(PX4's SITL lockstep, over topics), so results do not depend on CPU speed or load. It starts
+once every node it needs is on the graph (logging what it waits for), and ends the flight
+with an error if an input's publisher disappears.
+
+Free-running (``lockstep: false``) is the vehicle's view: simulated time follows the wall
+clock at ``real_time_factor`` and waits for nobody. What it guarantees:
+
+* Tick k is integrated once the monotonic clock reaches t0 + (k + 1) T / rtf (t0: tick 0's
+  state went out, T the tick period), never earlier. A plant that is itself late (not
+  scheduled in time) integrates the ticks it owes back to back and catches up; the largest
+  number of ticks it was behind is reported.
+* A tick is *late* when the rotor command stamped t_k has not arrived by the time tick k is
+  integrated. The plant then holds the newest command it has received (hover thrust on each
+  rotor before the first one) and, likewise, the newest rotor effectiveness (all 1 before
+  the first). Late commands are never applied to the past.
+* Every late tick is counted. ``/quad/plant_sim/status`` (recorded in the bag) carries the
+  counts at t = 0, at the last tick, and at each whole simulated second in which a run of
+  late ticks ended, with the runs that ended since the previous status (inclusive tick
+  ranges: their union over the flight is the set of late ticks). The final log line says
+  the same, and each run of late ticks of at least LONG_LATE_RUN_S gets a warning.
+
+In lockstep the same status goes out at t = 0 and at the last tick, with no late ticks.
 """
 
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from quad_ftc.core.config import Field
 from quad_ftc.core.runner import make_plant, tick_count
 from quad_ftc.core.scenario import FLIGHT_FIELDS
-from quad_ftc.core.timing import period_ns, stamp_to_s
+from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
 from quad_ftc.ros.messages import OdometryWriter
@@ -46,6 +65,56 @@ DESCRIPTIONS = {
                          'each /clock goes to every use_sim_time node, the costliest message',
 }
 INPUTS = ('/quad/rotor_cmd', '/quad/rotor_effectiveness')
+LONG_LATE_RUN_S = 0.1   # a run of late ticks this long (simulated) gets its own log line
+
+
+class LateTicks:
+    """Count free-running ticks integrated without their own input, as runs of ticks."""
+
+    def __init__(self):
+        self.count = 0               # late ticks so far
+        self.runs = 0                # runs of consecutive late ticks so far
+        self.longest = (0, -1)       # (first tick, last tick) of the longest run
+        self.first = None            # first tick of the run under way
+        self.last = None             # last tick of the run under way
+        self.ended = []              # (first, last) of the runs ended since the last take()
+
+    def tick(self, k, late):
+        """Account for tick ``k``; return the run that ``k`` ends, if any: (first, last)."""
+        if late:
+            self.count += 1
+            if self.first is None:
+                self.first = k
+                self.runs += 1
+            self.last = k
+            return None
+        return self.close()
+
+    def close(self):
+        """End the run under way (at the end of the flight); return it, or None."""
+        if self.first is None:
+            return None
+        run = (self.first, self.last)
+        self.ended.append(run)
+        if run[1] - run[0] > self.longest[1] - self.longest[0]:
+            self.longest = run
+        self.first = self.last = None
+        return run
+
+    def take(self):
+        """Return the runs ended since the last call, and forget them."""
+        ended, self.ended = self.ended, []
+        return ended
+
+
+def format_runs(runs):
+    """Tick ranges as text: '12-15 40-40' (inclusive)."""
+    return ' '.join(f'{first}-{last}' for first, last in runs)
+
+
+def parse_runs(text):
+    """Invert format_runs: [(first, last)]."""
+    return [tuple(int(v) for v in run.split('-')) for run in text.split()]
 
 
 class PlantSim(QuadNode):
@@ -72,8 +141,19 @@ class PlantSim(QuadNode):
         self.last_step_wall = time.monotonic()
         self.last_warning_wall = 0.0
         self.tick_wall_s = []        # wall time of each lockstep tick, for the benchmark
+        # Free-running: the newest inputs received and their stamps, the clock anchor.
+        self.forces_ns = -1
+        self.effectiveness_held, self.effectiveness_ns = None, -1
+        self.late = LateTicks()
+        self.late_effectiveness = 0
+        self.behind_max = 0          # most ticks the plant itself was behind the wall clock
+        self.anchor = None           # (monotonic ns, tick) the free-running clock counts from
+        self.timer = None
+        self.start_wall_ns = None
+        self.last_status_ns = None
         self.clock_pub = self.publisher_for('/clock')
         self.state_pub = self.publisher_for('/quad/state')
+        self.status_pub = self.publisher_for('/quad/plant_sim/status')
         self.odometry = OdometryWriter()
         self.subscribe('/quad/rotor_cmd', self._on_rotor_cmd)
         self.subscribe('/quad/rotor_effectiveness', self._on_effectiveness)
@@ -112,11 +192,18 @@ class PlantSim(QuadNode):
             if not missing:
                 self.started = True
                 self.last_progress_wall = self.last_step_wall = now
-                self.get_logger().info('every node is up: starting the flight')
+                self.start_wall_ns = time.monotonic_ns()
+                if self.config['lockstep']:
+                    self.get_logger().info('every node is up: starting the flight')
+                else:
+                    self.get_logger().info(
+                        f'every node is up: starting the flight (free-running at '
+                        f'{self.config["real_time_factor"]:g}x, tick 0 at monotonic_ns='
+                        f'{self.start_wall_ns})')
+                self._publish_status(0)
                 self._publish_tick()
                 if not self.config['lockstep']:
-                    self.create_timer(stamp_to_s(self.period_ns) / self.config['real_time_factor'],
-                                      self._free_run_tick)
+                    self._start_free_run(self.start_wall_ns)
             elif now - self.last_warning_wall > 2.0:
                 self.last_warning_wall = now
                 self.get_logger().warning('waiting for: ' + ', '.join(missing))
@@ -166,20 +253,22 @@ class PlantSim(QuadNode):
 
     # Lockstep --------------------------------------------------------------------------
     def _on_rotor_cmd(self, msg):
-        if stamp_ns(msg.header.stamp) == self.k * self.period_ns:
+        t_ns = stamp_ns(msg.header.stamp)
+        if not self.config['lockstep']:
+            if t_ns > self.forces_ns:   # the newest command; an older one changes nothing
+                self.forces, self.forces_ns = tuple(msg.effort), t_ns
+        elif t_ns == self.k * self.period_ns:
             self.forces = tuple(msg.effort)
             self._advance()
-        elif not self.config['lockstep']:
-            self.forces = tuple(msg.effort)
 
     def _on_effectiveness(self, msg):
         t_ns = stamp_ns(msg.header.stamp)
-        if self.config['lockstep']:
-            if t_ns >= self.k * self.period_ns:
-                self.effectiveness[t_ns] = tuple(msg.position)
-                self._advance()
-        else:
-            self.effectiveness = {0: tuple(msg.position)}
+        if not self.config['lockstep']:
+            if t_ns > self.effectiveness_ns:
+                self.effectiveness_held, self.effectiveness_ns = tuple(msg.position), t_ns
+        elif t_ns >= self.k * self.period_ns:
+            self.effectiveness[t_ns] = tuple(msg.position)
+            self._advance()
 
     def _on_recorder_progress(self, msg):
         self.recorded_ns = stamp_ns(msg.clock)
@@ -214,6 +303,7 @@ class PlantSim(QuadNode):
         self.last_progress_wall = self.last_step_wall = now
         if self.k >= self.n_ticks:
             self.done = True
+            self._publish_status((self.k - 1) * self.period_ns)
             self.get_logger().info(f'flight complete: {self.k} ticks; {self.latency_summary()}')
             return
         self._publish_tick()
@@ -226,19 +316,109 @@ class PlantSim(QuadNode):
             self.clock_pub.publish(clock)
         self.state_pub.publish(self.odometry.fill(t_ns, self.plant.state))
 
+    # Free-running ----------------------------------------------------------------------
+    def _start_free_run(self, wall_ns):
+        """Count ticks from tick ``self.k`` at ``wall_ns``, at the real-time factor in force."""
+        self.anchor = (wall_ns, self.k, self.config['real_time_factor'])
+        if self.timer is not None:
+            self.destroy_timer(self.timer)
+        self.timer = self.create_timer(
+            stamp_to_s(self.period_ns) / self.config['real_time_factor'], self._free_run_tick)
+
+    def apply_config(self, config):
+        """Re-anchor the free-running clock at now when real_time_factor changes."""
+        if self.anchor is not None and config['real_time_factor'] != self.anchor[2]:
+            self._start_free_run(time.monotonic_ns())
+
+    def _ticks_due(self):
+        """How many ticks the wall clock says are integrated by now."""
+        wall_ns, k0, rtf = self.anchor
+        # Tick k is due once (k + 1 - k0) periods of 1 / rtf have passed.
+        return min(self.n_ticks, k0 + int((time.monotonic_ns() - wall_ns) * rtf) // self.period_ns)
+
     def _free_run_tick(self):
-        if self.done:
-            return
+        due = self._ticks_due()
+        behind = due - self.k - 1
+        if behind * self.period_ns >= LONG_LATE_RUN_S * NS_PER_S:
+            self.get_logger().warning(
+                f'{behind} ticks behind the wall clock at tick {self.k}: catching up')
+        self.behind_max = max(self.behind_max, behind)
+        while self.k < due and not self.done:
+            self._free_step()
+
+    def _free_step(self):
+        """Integrate tick k with the newest inputs received; count it late if they are older."""
+        t_ns = self.k * self.period_ns
+        late = self.forces_ns != t_ns
+        run = self.late.tick(self.k, late)
+        if run is not None:
+            self._log_long_run(run)
+        if self.effectiveness_ns != t_ns:
+            self.late_effectiveness += 1
         hover = self.config['vehicle'].hover_thrust_n / 4.0
         forces = self.forces if self.forces is not None else (hover,) * 4
-        effectiveness = next(iter(self.effectiveness.values()), (1.0,) * 4)
+        effectiveness = self.effectiveness_held or (1.0,) * 4
         self.plant.step(forces, effectiveness, self.substeps)
         self.k += 1
         self._log_progress()
         if self.k >= self.n_ticks:
             self.done = True
+            run = self.late.close()
+            if run is not None:
+                self._log_long_run(run)
+            self._publish_status(t_ns)
+            wall_s = (time.monotonic_ns() - self.start_wall_ns) / NS_PER_S
+            self.get_logger().info(f'flight complete: {self.k} ticks in {wall_s:.3f} s wall; '
+                                   f'{self.late_summary()}')
             return
+        if self.k % self._ticks_per_s() == 0 and self.late.ended:
+            self._publish_status(self.k * self.period_ns)
         self._publish_tick()
+
+    def _ticks_per_s(self):
+        return NS_PER_S // self.period_ns
+
+    def _log_long_run(self, run):
+        first, last = run
+        if (last - first + 1) * self.period_ns >= LONG_LATE_RUN_S * NS_PER_S:
+            self.get_logger().warning(
+                f'ticks {first}-{last} (t = {stamp_to_s(first * self.period_ns):g} to '
+                f'{stamp_to_s(last * self.period_ns):g} s) late: no rotor command for them '
+                f'in time, the newest one held')
+
+    def late_summary(self):
+        """One line: the late ticks of a free-running flight."""
+        first, last = self.late.longest
+        longest = f', longest {last - first + 1} from tick {first}' if last >= first else ''
+        return (f'free-running at {self.config["real_time_factor"]:g}x: {self.late.count} of '
+                f'{self.k} ticks late (rotor command held) in {self.late.runs} runs{longest}; '
+                f'effectiveness late on {self.late_effectiveness}; the plant at most '
+                f'{self.behind_max} ticks behind the wall clock')
+
+    def _publish_status(self, t_ns):
+        """Publish /quad/plant_sim/status: how the ticks so far were driven."""
+        lockstep = self.config['lockstep']
+        values = [('mode', 'lockstep' if lockstep else 'free-running'),
+                  ('ticks', self.k), ('late_ticks', self.late.count)]
+        if lockstep:
+            level, text = DiagnosticStatus.OK, 'lockstep: every tick waits for its inputs'
+        else:
+            first, last = self.late.longest
+            values += [('real_time_factor', repr(self.config['real_time_factor'])),
+                       ('late_runs', self.late.runs),
+                       ('longest_late_run', f'{first}-{last}' if last >= first else ''),
+                       ('late_effectiveness_ticks', self.late_effectiveness),
+                       ('behind_max_ticks', self.behind_max),
+                       ('late_runs_ended', format_runs(self.late.take()))]
+            level = DiagnosticStatus.WARN if self.late.count else DiagnosticStatus.OK
+            text = f'free-running: {self.late.count} of {self.k} ticks late'
+        msg = DiagnosticArray()
+        set_stamp(msg.header.stamp, t_ns)
+        msg.status.append(DiagnosticStatus(
+            level=level, name=f'{self.node_name}: inputs', message=text,
+            hardware_id=self.node_name,
+            values=[KeyValue(key=key, value=str(value)) for key, value in values]))
+        self.status_pub.publish(msg)
 
 
 def main(args=None):

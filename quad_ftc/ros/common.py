@@ -9,6 +9,7 @@ import math
 import signal
 import struct
 import sys
+import time
 
 from quad_ftc import __version__
 from quad_ftc.core.config import ConfigError
@@ -198,13 +199,24 @@ class QuadNode(Node):
         return {info.node_name for info in infos}
 
     def flush_publishers(self, timeout_s=2.0):
-        """Wait until every reliable reader has acknowledged what this node published."""
+        """Wait until every reliable reader has acknowledged what this node published.
+
+        One deadline for all publishers; a publisher still unacknowledged then is named in
+        the log (its readers may lose its last messages).
+        """
         from rclpy.duration import Duration
-        for pub in self._publishers_by_topic.values():
+        deadline = time.monotonic() + timeout_s
+        unacked = []
+        for name, pub in self._publishers_by_topic.items():
+            left_s = max(0.0, deadline - time.monotonic())
             try:
-                pub.wait_for_all_acked(Duration(seconds=timeout_s))
+                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left_s * 1e9))):
+                    unacked.append(name)
             except Exception:   # noqa: B902 - best effort on the way out
-                pass
+                unacked.append(name)
+        if unacked:
+            self.get_logger().warning(f'not acknowledged by every reader in {timeout_s:g} s: '
+                                      + ', '.join(unacked))
 
     def drain(self, spin_once):
         """Take messages still in flight after a stop request (override where it matters)."""
