@@ -9,16 +9,23 @@ process's executor takes to reach the callback, and at 20x the replayer's own ba
 Python publisher at ~15 000 messages/s on 2 shared cores). Measured on this 2-core machine
 with other work running: median lateness 0.1 to 0.9 ms at every rate, 95th percentile
 0.4 to 5 ms; with a CPU hog added the 95th percentile reached 110 ms (this process's
-executor starved for a while), the median stayed under 1 ms. Asserted:
+executor starved for a while), the median stayed under 1 ms. With the machine shared far
+beyond that (load average 9 on 2 cores: three other test suites), the 20x replay of 6 000
+messages a second saw stalls of half a second (median 38 ms, 95th percentile 400 ms), and
+the rate estimated from the two halves' medians came out 12 % off: a stall moves medians.
+Asserted:
 
 * never early by more than the replayer's MIN_WAIT_S (0.2 ms) plus 0.1 ms;
+* no systematic delay: the earliest message is at most 2 ms late;
 * median <= 5 ms (20x: 10 ms);
-* the rate: the achieved rate, from how the median lateness grows from the first half of
-  the replay to the second, is within 2 % of the rate asked;
+* the rate: the lower envelope, the earliest arrival among the first and among the last
+  quarter of the messages, moves by at most 2 % of the time between them (a stall only
+  delays messages, so it moves a quarter's minimum only if it lasts the whole quarter);
 * 95th percentile <= 250 ms: only a gross lag, as a stall of a loaded machine moves it.
 
-The maximum is not bounded: a datagram lost on loopback is repaired on Fast DDS's 3 s
-heartbeat, so one message in a few thousand can arrive seconds late (still once).
+The maximum is not bounded: a datagram lost on loopback waits for the replayer's next
+heartbeat (every 100 ms with the launcher's Fast DDS profile; Fast DDS's own default is 3 s),
+and on a loaded machine this process may be starved for longer still.
 """
 
 from contextlib import contextmanager
@@ -99,9 +106,13 @@ class Replay:
         """Send SIGINT (Ctrl-C) to the replay, by its PID."""
         os.kill(self.proc.pid, signal.SIGINT)
 
-    def wait(self, timeout_s=15.0):
+    def wait(self, timeout_s=30.0):
         """Wait for the exit and the last output; return the exit status."""
-        code = self.proc.wait(timeout=timeout_s)
+        try:
+            code = self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f'the replay did not exit in {timeout_s:g} s; it printed:\n'
+                                 f'{self.output}') from None
         self.reader.join(timeout=5.0)
         return code
 
@@ -129,7 +140,7 @@ def replaying(domain_id, *args, cli=False):
 # The launcher's transport (loopback UDP) for this process's reader too, with the largest
 # socket receive buffer Linux allows here without privileges (net.core.rmem_max, 4 MiB):
 # with the default 208 KiB a stall of this process on a loaded machine overflows it, and a
-# lost datagram holds every later message of its topic until Fast DDS's 3 s heartbeat
+# lost datagram holds every later message of its topic until the replayer's next heartbeat
 # repairs it, which is the harness's delay, not the replay's.
 LISTENER_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
@@ -194,16 +205,28 @@ class Listener:
         return self.node.create_subscription(message_class(msgtype), topic, on_message, qos,
                                              raw=True)
 
-    def spin_until(self, done, timeout_s):
-        """Spin until ``done()`` or the timeout; return ``done()``."""
+    def spin_until(self, done, timeout_s, what, replay=None):
+        """Spin until ``done()``; fail naming ``what`` (and the replay's output) on timeout."""
         deadline = time.monotonic() + timeout_s
-        while not done() and time.monotonic() < deadline:
+        while not done():
+            if time.monotonic() > deadline:
+                counts = {t: len(v) for t, v in self.received.items()}
+                raise AssertionError(
+                    f'waited {timeout_s:g} s for {what}; received {counts}' +
+                    (f'; the replay printed:\n{replay.output}' if replay else ''))
             self.executor.spin_once(timeout_sec=0.005)
-        return done()
 
-    def spin_for(self, duration_s):
-        """Spin for ``duration_s``."""
-        self.spin_until(lambda: False, duration_s)
+    def drain(self):
+        """Run the callbacks of every message already here, until one spin brings none.
+
+        Called once the replay has exited or said it is holding: it does so only after every
+        reliable reader acknowledged every message, so all of them are here, queued.
+        """
+        while True:
+            before = sum(len(v) for v in self.received.values())
+            self.executor.spin_once(timeout_sec=0.01)
+            if sum(len(v) for v in self.received.values()) == before:
+                return
 
     def close(self):
         """Destroy the node and shut its context down."""
@@ -245,23 +268,27 @@ def clock_ns(data):
     return sec * NS + nanosec
 
 
-def run_to_end(listener, replay, expected_counts, timeout_s=30.0):
+def run_to_end(listener, replay, expected_counts, timeout_s=60.0):
     """Spin until the replay exits and everything expected has arrived; return the code."""
     def complete():
         return replay.proc.poll() is not None and all(
             len(listener.received.get(t, ())) >= n for t, n in expected_counts.items())
-    listener.spin_until(complete, timeout_s)
-    listener.spin_for(0.1)   # anything more (a duplicate) would arrive now
+    listener.spin_until(complete, timeout_s, 'the replay to exit and every message expected',
+                        replay)
+    listener.drain()   # a duplicate, if the replay sent one, is here too
     return replay.wait()
 
 
 # -- timing ------------------------------------------------------------------------------
 
 def lateness_ms(replay, rate, timed):
-    """Lateness [ms] of ``timed``: [(receive ns, bag t_ns, pass)], against the schedule."""
+    """[(due [ms after the start], lateness [ms])] of ``timed``: [(receive ns, bag t_ns,
+    pass)], against the schedule, in the order they were due."""
     bag0_ns, wall0_ns, span_ns = replay.schedule()
-    return [(recv_ns - (wall0_ns + round((t_ns - bag0_ns + p * span_ns) / rate))) / 1e6
-            for recv_ns, t_ns, p in sorted(timed)]
+    due = [(wall0_ns + round((t_ns - bag0_ns + p * span_ns) / rate), recv_ns)
+           for recv_ns, t_ns, p in timed]
+    return sorted(((due_ns - wall0_ns) / 1e6, (recv_ns - due_ns) / 1e6)
+                  for due_ns, recv_ns in due)
 
 
 def achieved_rate(replay):
@@ -277,19 +304,26 @@ def quantile(values, q):
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
-def assert_on_time(late_ms, wall_s, median_ms=5.0, p95_ms=250.0):
+def assert_on_time(timing, median_ms=5.0, p95_ms=250.0):
     """Check the bounds of the module docstring; return the figures (for the report)."""
-    half = len(late_ms) // 2
-    # A wrong rate makes lateness grow along the replay: the two halves' medians, wall_s / 2
-    # apart, differ by rate error x wall_s / 2 (medians: a short stall moves neither much).
-    drift_ms = quantile(late_ms[half:], 0.5) - quantile(late_ms[:half], 0.5)
+    late_ms = [late for _, late in timing]
+    # The rate, from the lower envelope: the earliest arrival among the first and among the
+    # last quarter of the messages (by due time). A stall only delays messages, so a
+    # minimum moves only if the whole quarter was stalled; a wrong rate moves the last
+    # quarter's minimum by rate error x the time between the quarters.
+    quarter = max(1, len(timing) // 4)
+    first, last = timing[:quarter], timing[-quarter:]
+    span_ms = quantile([d for d, _ in last], 0.5) - quantile([d for d, _ in first], 0.5)
+    drift_ms = min(late for _, late in last) - min(late for _, late in first)
     figures = {'n': len(late_ms), 'min_ms': min(late_ms), 'median_ms': quantile(late_ms, 0.5),
                'p95_ms': quantile(late_ms, 0.95), 'max_ms': max(late_ms),
-               'rate_error': drift_ms / (wall_s * 500.0), 'wall_s': wall_s}
+               'rate_error': drift_ms / span_ms if span_ms > 0 else 0.0,
+               'wall_s': (timing[-1][0] - timing[0][0]) / 1e3}
     text = ', '.join(f'{k} {v:.4g}' if isinstance(v, float) else f'{k} {v}'
                      for k, v in figures.items())
     print('timing:', text)
     assert figures['min_ms'] >= -(MIN_WAIT_MS + 0.1), text
+    assert figures['min_ms'] <= 2.0, text   # no offset: some message comes on time
     assert figures['median_ms'] <= median_ms, text
     assert figures['p95_ms'] <= p95_ms, text
     assert abs(figures['rate_error']) <= 0.02, text
@@ -312,6 +346,18 @@ def from_start(recorded, topic, start_ns):
     return expected
 
 
+def on_the_wire(data):
+    """Return ``data`` as a reader in another process gets it: padded to 4 bytes.
+
+    Fast DDS sends a serialized payload padded with zeros to a multiple of 4 bytes and a
+    remote raw reader gets the padding too (measured: a 70-byte DiagnosticArray arrives as
+    72 bytes, encapsulation options still 0); a reader in the writer's own process gets the
+    exact bytes. The fixture's bag is recorded in one process, so its odd-length messages
+    (the plant's status) are the exact ones.
+    """
+    return bytes(data) + b'\0' * (-len(data) % 4)
+
+
 def matched(listener, recorded, topics, start_ns=0):
     """Check each topic arrived as the bag has it from ``start_ns``, once, in order.
 
@@ -322,7 +368,7 @@ def matched(listener, recorded, topics, start_ns=0):
         expected = from_start(recorded, topic, start_ns)
         got = listener.received.get(topic, [])
         assert len(got) == len(expected), (topic, len(got), len(expected))
-        assert [d for _, d in got] == [d for _, d in expected], topic
+        assert [d for _, d in got] == [on_the_wire(d) for _, d in expected], topic
         timed += [(recv_ns, t_ns, 0) for (recv_ns, _), (t_ns, _) in zip(got, expected)]
     return timed
 
@@ -459,7 +505,7 @@ def test_every_message_once_at_1x_on_time_with_clock_from_bag_time(bag, recorded
         timed += [(recv_ns, clock_ns(d), 0) for recv_ns, d in listener.received['/clock']]
         # A use_sim_time node follows: its time is the last clock sample.
         assert listener.node.get_clock().now().nanoseconds == clock[-1]
-    figures = assert_on_time(lateness_ms(replay, 1.0, timed), 2.0)
+    figures = assert_on_time(lateness_ms(replay, 1.0, timed))
     assert f'replay done: {sum(expected.values())} messages' in replay.output, replay.output
     assert re.search(r'/quad/state +1000', replay.output), replay.output
     assert re.search(r'/clock +201 \(generated from bag time\)', replay.output)
@@ -470,10 +516,11 @@ def test_every_message_once_at_1x_on_time_with_clock_from_bag_time(bag, recorded
 
 def test_20x_loop_repeats_every_pass_on_time_and_ctrl_c_stops_it(bag, recorded, domain_id,
                                                                  listener_profile):
-    # The 100 Hz topics: with /clock 6 000 messages per wall second at 20x, which this
-    # process takes without falling behind even on a loaded machine (the full graph at 20x,
-    # 46 000 a second, is a figure for the README: two Python processes fill both cores).
-    topics = ['/quad/attitude_setpoint', '/quad/thrust_setpoint', '/quad/fault_injector/status']
+    # A 100 Hz topic and the fault status: with /clock 4 000 messages per wall second at
+    # 20x, a small part of a core for the replayer and for this process even when they get
+    # little of it (the full graph at 20x, 46 000 a second, is a figure for the README: two
+    # Python processes fill both cores).
+    topics = ['/quad/attitude_setpoint', '/quad/fault_injector/status']
     per_pass = {t: recorded[t] for t in topics}
     with listening(listener_profile) as listener:
         subscribe_all(listener, bag)
@@ -481,14 +528,15 @@ def test_20x_loop_repeats_every_pass_on_time_and_ctrl_c_stops_it(bag, recorded, 
                        '--wait-for-subscribers', '1', '--topics', *topics,
                        cli=True) as replay:
             # 0.1 s of wall time per pass: wait for the thirteenth pass to begin.
-            assert listener.spin_until(
-                lambda: len(listener.received['/quad/attitude_setpoint']) > 12 * 200, 20.0), \
-                replay.output
+            listener.spin_until(
+                lambda: len(listener.received['/quad/attitude_setpoint']) > 12 * 200, 60.0,
+                'the thirteenth pass', replay)
             replay.interrupt()
             # Keep spinning: a message is timed when its callback runs, not when it arrived.
-            listener.spin_until(lambda: replay.proc.poll() is not None, 15.0)
+            listener.spin_until(lambda: replay.proc.poll() is not None, 30.0,
+                                'the replay to exit on SIGINT', replay)
             code = replay.wait()
-            listener.spin_for(0.2)
+            listener.drain()   # what reached this process before the replay stopped
         assert code == 0, replay.output
         assert 'replay stopped' in replay.output, replay.output
         bag0_ns, _, span_ns = replay.schedule()
@@ -501,7 +549,7 @@ def test_20x_loop_repeats_every_pass_on_time_and_ctrl_c_stops_it(bag, recorded, 
             assert len(got) > 2 * len(one), (topic, len(got))   # the third pass began
             for i, (recv_ns, data) in enumerate(got):
                 t_ns, expected = one[i % len(one)]
-                assert data == expected, (topic, i)
+                assert data == on_the_wire(expected), (topic, i)
                 timed.append((recv_ns, t_ns, i // len(one)))
         assert len(listener.received['/quad/attitude_setpoint']) > 12 * 200
         # Topics not asked for stay silent.
@@ -515,8 +563,7 @@ def test_20x_loop_repeats_every_pass_on_time_and_ctrl_c_stops_it(bag, recorded, 
         assert stamps == (grid * 20)[:len(stamps)]
         for i, (recv_ns, data) in enumerate(listener.received['/clock']):
             timed.append((recv_ns, clock_ns(data), i // len(grid)))
-    wall_s = (max(r for r, _, _ in timed) - min(r for r, _, _ in timed)) / NS
-    figures = assert_on_time(lateness_ms(replay, 20.0, timed), wall_s, median_ms=10.0)
+    figures = assert_on_time(lateness_ms(replay, 20.0, timed), median_ms=10.0)
     counts = {t: len(v) for t, v in listener.received.items() if v}
     print(f'20x: {figures}, passes {passes:.2f}, span_ns {span_ns}, received {counts}')
 
@@ -526,16 +573,16 @@ def test_start_and_topics_select_a_slice_and_late_joiners_get_the_latched_value(
     start_ns = 1_500_000_000
     topics = ['/quad/rotor_effectiveness', '/quad/thrust_setpoint']
     # 250 ticks from 1.5 s, and the value in force at 1.5 s first.
-    effectiveness = [d for _, d in
+    effectiveness = [on_the_wire(d) for _, d in
                      from_start(recorded, '/quad/rotor_effectiveness', start_ns)]
     assert len(effectiveness) == 251
     with listening(listener_profile) as listener:
         subscribe_all(listener, bag)
         with replaying(domain_id, str(bag), '--start', '1.5', '--topics', *topics, '--hold',
                        '--delay', '0', '--wait-for-subscribers', '1', cli=True) as replay:
-            assert listener.spin_until(lambda: 'holding' in replay.output, 20.0), \
-                replay.output
-            listener.spin_for(0.2)
+            listener.spin_until(lambda: 'holding' in replay.output, 60.0,
+                                'the replay to say it holds', replay)
+            listener.drain()   # holding: every message acknowledged, so all here
             # Late joiners, after the slice has been replayed: the latched topic's history
             # (keep last 1000 > 251 messages), or with keep last 1 its last value (last to
             # arrive; earlier ones may be taken as the history streams in).
@@ -543,11 +590,13 @@ def test_start_and_topics_select_a_slice_and_late_joiners_get_the_latched_value(
                 listener.subscribe('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState',
                                    'transient_local', depth=depth, key=key)
             received = listener.received
-            assert listener.spin_until(lambda: received['late_last'] and
-                                       len(received['late_history']) >= 251, 10.0)
-            listener.spin_for(0.2)
+            listener.spin_until(
+                lambda: (received['late_last'] and received['late_last'][-1][1] ==
+                         effectiveness[-1] and len(received['late_history']) >= 251), 30.0,
+                'the latched history and last value for the late joiners', replay)
             replay.interrupt()
-            listener.spin_until(lambda: replay.proc.poll() is not None, 15.0)
+            listener.spin_until(lambda: replay.proc.poll() is not None, 30.0,
+                                'the replay to exit on SIGINT', replay)
             code = replay.wait()
         assert code == 0, replay.output
     assert received['late_last'][-1][1] == effectiveness[-1]
@@ -558,7 +607,7 @@ def test_start_and_topics_select_a_slice_and_late_joiners_get_the_latched_value(
     stamps = [clock_ns(d) for _, d in received['/clock']]
     assert stamps == clock_times_ns(start_ns, 1_998_000_000, NS // 100)
     timed += [(recv_ns, clock_ns(d), 0) for recv_ns, d in received['/clock']]
-    assert_on_time(lateness_ms(replay, 1.0, timed), 0.5)
+    assert_on_time(lateness_ms(replay, 1.0, timed))
     assert re.search(r'/quad/rotor_effectiveness +251', replay.output), replay.output
 
 
@@ -576,7 +625,7 @@ def test_0_1x_over_a_short_slice_with_the_recorded_clock(bag, recorded, domain_i
         # clock_hz 0: no generated clock, so the recorded /clock is replayed as recorded.
         timed = matched(listener, recorded, list(recorded), start_ns)
         assert sum(expected.values()) == len(timed) > 80
-    assert_on_time(lateness_ms(replay, 0.1, timed), 0.38)
+    assert_on_time(lateness_ms(replay, 0.1, timed))
     assert achieved_rate(replay) == pytest.approx(0.1, rel=0.02), replay.output
 
 

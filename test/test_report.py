@@ -143,10 +143,14 @@ def test_html_page_renders_every_figure_in_headless_chromium(report, tmp_path):
     # A copy elsewhere proves no figure is read from the PNG files beside the page.
     page = tmp_path / 'alone.html'
     shutil.copy(report / 'report.html', page)
-    result = subprocess.run(
-        [CHROMIUM, *CHROMIUM_FLAGS, f'--user-data-dir={tmp_path / "profile"}',
-         '--virtual-time-budget=10000', '--dump-dom', page.as_uri()],
-        capture_output=True, text=True, timeout=120)
+    try:
+        result = subprocess.run(
+            [CHROMIUM, *CHROMIUM_FLAGS, f'--user-data-dir={tmp_path / "profile"}',
+             '--virtual-time-budget=10000', '--dump-dom', page.as_uri()],
+            capture_output=True, text=True, timeout=180)
+    except subprocess.TimeoutExpired as exc:
+        raise AssertionError(f'headless Chromium did not print the page in 180 s; its '
+                             f'stderr ends: {(exc.stderr or b"")[-2000:]!r}') from None
     assert result.returncode == 0, result.stderr[-2000:]
     dom = result.stdout
     total = 4 * len(FIGURES)

@@ -36,7 +36,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 MIN_WAIT_S = 0.0002
-ACK_TIMEOUT_S = 5.0   # Fast DDS repairs a lost sample on its 3 s heartbeat at the latest
+ACK_TIMEOUT_S = 5.0   # a lost sample is repaired on the next heartbeat (100 ms here)
 
 PARAMETERS = {   # name: (default, description)
     'bag': ('', 'bag directory to replay'),
@@ -179,7 +179,7 @@ class BagReplay(Node):
             if not plan.loop:
                 break
         stopped = bool(stop)
-        if not stopped and not self.options.hold:
+        if not stopped:   # before the summary (and before holding): everything delivered
             self.flush(stop)
         return summary_lines(plan, counts, (last_wall_ns - wall0_ns) / NS_PER_S,
                              covered_ns / NS_PER_S, passes, stopped)
