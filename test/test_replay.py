@@ -282,8 +282,10 @@ def run_to_end(listener, replay, expected_counts, timeout_s=60.0):
 # -- timing ------------------------------------------------------------------------------
 
 def lateness_ms(replay, rate, timed):
-    """[(due [ms after the start], lateness [ms])] of ``timed``: [(receive ns, bag t_ns,
-    pass)], against the schedule, in the order they were due."""
+    """Return [(due [ms after the start], lateness [ms])] of ``timed``, in due order.
+
+    ``timed`` is [(receive ns, bag t_ns, pass)]; lateness is against the printed schedule.
+    """
     bag0_ns, wall0_ns, span_ns = replay.schedule()
     due = [(wall0_ns + round((t_ns - bag0_ns + p * span_ns) / rate), recv_ns)
            for recv_ns, t_ns, p in timed]
