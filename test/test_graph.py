@@ -401,10 +401,10 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
     done = re.search(r'flight complete: 1500 ticks in ([\d.]+) s wall; free-running at 1x: '
                      r'(\d+) of 1500 ticks late .* in (\d+) runs, longest (\d+) from tick '
                      r'(\d+); effectiveness late on (\d+); the plant at most (\d+) ticks '
-                     r'behind', log)
+                     r'behind the wall clock \((\d+) states passed over', log)
     assert done, log[-2000:]
-    wall_s, late_count, runs, _, _, _, behind = (float(done.group(1)),
-                                                 *map(int, done.groups()[1:]))
+    wall_s, late_count, runs, _, _, _, behind, passed_over = (float(done.group(1)),
+                                                              *map(int, done.groups()[1:]))
     # Wall time: never ahead of the wall clock, and caught up after its own stop.
     assert wall_s >= n_ticks * period_ns / 1e9
     assert wall_s <= n_ticks * period_ns / 1e9 + 2.0, 'the plant did not catch up'
@@ -418,6 +418,7 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
     assert last_t == (n_ticks - 1) * period_ns and last['ticks'] == str(n_ticks)
     assert int(last['late_ticks']) == late_count == len(late)
     assert int(last['late_runs']) == runs and int(last['behind_max_ticks']) == behind
+    assert int(last['unpublished_ticks']) == passed_over
     assert final.level == final.WARN and f'{late_count} of 1500 ticks late' in final.message
     # Integrated while the controller was stopped: tick j's state goes out no earlier than
     # t0 + j periods, so from j >= (stop - t0) / period on nobody answers it before SIGCONT,
@@ -425,7 +426,7 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
     controller_stopped = set(range((stop_c - t0_ns) // period_ns + 1,
                                    (cont_c - t0_ns) // period_ns))
     assert len(controller_stopped) >= 500 and controller_stopped <= late
-    # The plant's own stop: the ticks it owed on SIGCONT go out back to back, unanswered.
+    # The plant's own stop: the ticks it owed on SIGCONT are integrated back to back, late.
     owed = set(range((stop_p - t0_ns) // period_ns + 2, (cont_p - t0_ns) // period_ns))
     assert len(owed) >= 140 and owed <= late
     # What it held while the controller was stopped: one rotor command, the newest it had
@@ -435,15 +436,17 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
     # 50 ms after the stop on (a command sent just before it may still be on its way).
     states, commands = (_recorded(tmp_path / 'bag', name, period_ns)
                         for name in ('/quad/state', '/quad/rotor_cmd'))
-    assert sorted(states) == list(range(n_ticks))   # every state went out and was recorded
-    ticks = sorted(controller_stopped)[25:-25]
+    # Every state went out and was recorded but those the plant passed over catching up.
+    assert len(states) == n_ticks - int(last['unpublished_ticks'])
+    assert int(last['unpublished_ticks']) >= len(owed) - 1
+    ticks = [j for j in sorted(controller_stopped)[25:-25] if j in states]
     plant = make_plant(load_case(str(case)), load_vehicle(), load_flight())
     fits = []
     for held in [k for k in sorted(commands) if ticks[0] - 200 <= k < ticks[0]]:
         plant.state[:] = states[ticks[0]]
-        for j in ticks:
+        for j in range(ticks[0], ticks[-1]):
             plant.step(commands[held], (1.0,) * 4, 2)
-            if np.max(np.abs(plant.state - states[j + 1])) > 1e-9:
+            if j + 1 in states and np.max(np.abs(plant.state - states[j + 1])) > 1e-9:
                 break
         else:
             fits.append(held)

@@ -13,8 +13,10 @@ clock at ``real_time_factor`` and waits for nobody. What it guarantees:
 
 * Tick k is integrated once the monotonic clock reaches t0 + (k + 1) T / rtf (t0: tick 0's
   state went out, T the tick period), never earlier. A plant that is itself late (not
-  scheduled in time) integrates the ticks it owes back to back and catches up; the largest
-  number of ticks it was behind is reported.
+  scheduled in time) integrates the ticks it owes back to back and catches up, publishing
+  only the newest state (the ones in between would only queue stale states in front of
+  every reader); the largest number of ticks it was behind, and the states it passed over,
+  are reported.
 * A tick is *late* when the rotor command stamped t_k has not arrived by the time tick k is
   integrated. The plant then holds the newest command it has received (hover thrust on each
   rotor before the first one) and, likewise, the newest rotor effectiveness (all 1 before
@@ -147,6 +149,7 @@ class PlantSim(QuadNode):
         self.late = LateTicks()
         self.late_effectiveness = 0
         self.behind_max = 0          # most ticks the plant itself was behind the wall clock
+        self.unpublished = 0         # states not published: ticks passed while catching up
         self.anchor = None           # (monotonic ns, tick) the free-running clock counts from
         self.timer = None
         self.start_wall_ns = None
@@ -308,9 +311,16 @@ class PlantSim(QuadNode):
             return
         self._publish_tick()
 
-    def _publish_tick(self):
+    def _publish_tick(self, clock_since=None):
+        """Publish tick k's state, and /clock on every clock_every_ticks-th tick.
+
+        ``clock_since``: the first tick of a free-running catch-up (whose states are not
+        published); /clock goes out if a clock tick fell anywhere in it.
+        """
         t_ns = self.k * self.period_ns
-        if self.k % self.config['clock_every_ticks'] == 0:
+        every = self.config['clock_every_ticks']
+        first = self.k if clock_since is None else clock_since
+        if self.k // every > (first - 1) // every:
             clock = Clock()
             set_stamp(clock.clock, t_ns)
             self.clock_pub.publish(clock)
@@ -343,10 +353,13 @@ class PlantSim(QuadNode):
             self.get_logger().warning(
                 f'{behind} ticks behind the wall clock at tick {self.k}: catching up')
         self.behind_max = max(self.behind_max, behind)
+        # Catching up, only the newest state goes out: the ticks in between are late anyway,
+        # and publishing them would only queue stale states in front of every reader.
+        first = self.k + 1
         while self.k < due and not self.done:
-            self._free_step()
+            self._free_step(publish=self.k == due - 1, clock_since=first)
 
-    def _free_step(self):
+    def _free_step(self, publish, clock_since):
         """Integrate tick k with the newest inputs received; count it late if they are older."""
         t_ns = self.k * self.period_ns
         late = self.forces_ns != t_ns
@@ -373,7 +386,10 @@ class PlantSim(QuadNode):
             return
         if self.k % self._ticks_per_s() == 0 and self.late.ended:
             self._publish_status(self.k * self.period_ns)
-        self._publish_tick()
+        if publish:
+            self._publish_tick(clock_since)
+        else:
+            self.unpublished += 1
 
     def _ticks_per_s(self):
         return NS_PER_S // self.period_ns
@@ -393,7 +409,8 @@ class PlantSim(QuadNode):
         return (f'free-running at {self.config["real_time_factor"]:g}x: {self.late.count} of '
                 f'{self.k} ticks late (rotor command held) in {self.late.runs} runs{longest}; '
                 f'effectiveness late on {self.late_effectiveness}; the plant at most '
-                f'{self.behind_max} ticks behind the wall clock')
+                f'{self.behind_max} ticks behind the wall clock ({self.unpublished} states '
+                f'passed over catching up)')
 
     def _publish_status(self, t_ns):
         """Publish /quad/plant_sim/status: how the ticks so far were driven."""
@@ -409,6 +426,7 @@ class PlantSim(QuadNode):
                        ('longest_late_run', f'{first}-{last}' if last >= first else ''),
                        ('late_effectiveness_ticks', self.late_effectiveness),
                        ('behind_max_ticks', self.behind_max),
+                       ('unpublished_ticks', self.unpublished),
                        ('late_runs_ended', format_runs(self.late.take()))]
             level = DiagnosticStatus.WARN if self.late.count else DiagnosticStatus.OK
             text = f'free-running: {self.late.count} of {self.k} ticks late'
