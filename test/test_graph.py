@@ -75,8 +75,21 @@ def _expected_counts(case_name, ticks):
             '/quad/plant_sim/status': 2}   # at t = 0 and at the last tick
 
 
-@pytest.mark.parametrize('case', ['case1', 'case3'])
-def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, case):
+# Case 1 in full (30 s, a rotor fault); case 3 cut to its first 12 s: take-off and the first
+# waypoint step at 10 s, the position loop's whole path through the graph, without the 88 s
+# more that took 1.5-2 minutes of a test run (test_report scores all four cases in full,
+# every node in one process).
+CUT_S = {'case1': None, 'case3': 12.0}
+
+
+@pytest.mark.parametrize('name', ['case1', 'case3'])
+def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, name):
+    case = name
+    if CUT_S[name]:
+        cut = yaml.safe_load((config_dir() / 'cases' / f'{name}.yaml').read_text())
+        cut['duration_s'] = CUT_S[name]
+        case = str(tmp_path / f'{name}_first_{CUT_S[name]:g}_s.yaml')
+        Path(case).write_text(yaml.safe_dump(cut))
     fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=600)
     summary = validate_bag(tmp_path / 'bag')
     offline_log, offline_card = offline_flight(case, 'masmc')
@@ -87,16 +100,11 @@ def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, case):
     assert flight.log.equals(offline_log)   # in fact bit-identical
     _assert_same_card(card, offline_card)
     # Lossless: every message the protocol publishes is in the bag, once.
-    for name, count in _expected_counts(case, len(offline_log)).items():
-        assert summary['topics'][name] == count, name
+    for topic_name, count in _expected_counts(case, len(offline_log)).items():
+        assert summary['topics'][topic_name] == count, topic_name
     # A status on every change of effectiveness and every simulated second.
-    schedule, last, last_ns, statuses = load_case(case).faults, None, None, 0
-    for k in range(len(offline_log)):
-        eff = schedule.effectiveness(k * 0.002)
-        if eff != last or last_ns is None or k * 2_000_000 - last_ns >= 1_000_000_000:
-            statuses, last_ns = statuses + 1, k * 2_000_000
-        last = eff
-    assert summary['topics']['/quad/fault_injector/status'] == statuses
+    assert summary['topics']['/quad/fault_injector/status'] == _fault_statuses(
+        load_case(case).faults, len(offline_log))
     assert set(summary['topics']) == {t.name for t in RECORDED}
     # Lockstep: the plant says so, and that no tick went without its command.
     plant = _plant_statuses(tmp_path / 'bag')
@@ -161,24 +169,6 @@ def test_the_bag_carries_its_provenance(nasmc_bag):
     attitude = yaml.safe_load(custom['quad_ftc/parameters/attitude_controller'])['parameters']
     assert attitude['reaching_gain_beta'] == [50.0, 50.0, 50.0]
     assert attitude['controller'] == 'nasmc'
-
-
-def test_two_graph_flights_give_identical_decoded_bags(tmp_path, domain_id):
-    case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=2.0).replace(
-        'faults: []', 'faults: [{rotor: 3, loss: 0.3, onset_s: 0.5, ramp_s: 0.4}]'))
-    decoded = []
-    for name in ('a', 'b'):
-        fly(_plan(tmp_path, case, name=name), domain_id=domain_id, timeout_s=120)
-        with open_bag(tmp_path / name) as bag:
-            # Per topic, in log-time order: a bag is a set of timed streams (the order of
-            # the streams' interleaving in the file is the scheduler's).
-            decoded.append(sorted((topic, t, repr(msg)) for topic, t, msg in bag.decoded()))
-    # 1000 ticks: 4 per-tick topics, 3 per position tick (200), a fault status at t = 0, on
-    # each of the ramp's 200 ticks and one simulated second after the last of them, and the
-    # plant's status at the first and the last tick.
-    assert len(decoded[0]) == 4 * 1000 + 3 * 200 + 202 + 2
-    assert decoded[0] == decoded[1]
 
 
 class ParameterClient:
@@ -477,24 +467,48 @@ def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, d
     assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.05
 
 
-RESTART_FLIGHTS = int(os.environ.get('N_FL', 30))
+def _fault_statuses(schedule, ticks):
+    """Count the fault statuses a flight publishes: on every change and every second."""
+    last, last_ns, statuses = None, None, 0
+    for k in range(ticks):
+        eff = schedule.effectiveness(k * 0.002)
+        if eff != last or last_ns is None or k * 2_000_000 - last_ns >= 1_000_000_000:
+            statuses, last_ns = statuses + 1, k * 2_000_000
+        last = eff
+    return statuses
 
 
-def test_recorders_see_every_publisher_first_time_over_many_flights(tmp_path, domain_id,
-                                                                    monkeypatch):
-    # The launcher replaces a recorder that never sees every publisher (the Fast DDS
-    # half-matched pair); with every node started at once and 100 ms heartbeats this never
-    # happened in the flights measured (README, Development). Each flight: 25 ticks, the
-    # kernels in plain Python (QUAD_FTC_NO_JIT): 25 ticks do not need numba, whose cache
-    # load would be most of each node's start-up.
+REPEATED_FLIGHTS = 20
+
+
+def test_repeated_flights_give_identical_bags_each_recorder_seeing_every_publisher(
+        tmp_path, domain_id, monkeypatch):
+    # 20 flights of 0.3 s, a fault ramping in on rotor 3 from 0.1 s to 0.2 s. Each bag must
+    # decode identically (a bag is a set of timed streams: per topic, in log-time order; the
+    # interleaving of the streams in the file is the scheduler's). And no recorder may need
+    # replacing: the launcher starts a fresh one if a recorder never sees every publisher
+    # (the Fast DDS half-matched pair); with every node started at once, 100 ms heartbeats
+    # and faster announcements it never had to (README, Development). The kernels run as
+    # plain Python (QUAD_FTC_NO_JIT): 150 ticks do not need numba, whose cache load would
+    # be most of every node's start-up.
     monkeypatch.setenv('QUAD_FTC_NO_JIT', '1')
-    case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=0.05))
-    restarts = []
-    for i in range(RESTART_FLIGHTS):
+    case = tmp_path / 'ramp.yaml'
+    case.write_text(HOVER_CASE.format(duration=0.3).replace(
+        'faults: []', 'faults: [{rotor: 3, loss: 0.3, onset_s: 0.1, ramp_s: 0.1}]'))
+    ticks = 150
+    statuses = _fault_statuses(load_case(str(case)).faults, ticks)
+    first, restarts = None, []
+    for i in range(REPEATED_FLIGHTS):
         stats = {}
         fly(_plan(tmp_path, case, name=f'f{i}'), domain_id=domain_id, timeout_s=120,
             stats=stats)
         restarts.append(stats['recorder_restarts'])
-        assert validate_bag(tmp_path / f'f{i}')['topics']['/quad/state'] == 25
+        with open_bag(tmp_path / f'f{i}') as bag:
+            decoded = sorted((topic, t, repr(msg)) for topic, t, msg in bag.decoded())
+        if first is None:
+            first = decoded
+            # 4 per-tick topics, 3 per position tick, the fault statuses and the plant's
+            # status at the first and the last tick.
+            assert len(first) == 4 * ticks + 3 * (ticks // 5) + statuses + 2
+        assert decoded == first, f'flight {i} differs from flight 0'
     assert sum(restarts) == 0, restarts
