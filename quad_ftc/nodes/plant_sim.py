@@ -34,8 +34,10 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from quad_ftc.core.config import Field
+from quad_ftc.core.frames import observed_state
 from quad_ftc.core.runner import make_plant, tick_count
-from quad_ftc.core.scenario import FLIGHT_FIELDS
+from quad_ftc.core.scenario import check_run_length, FLIGHT_FIELDS
+from quad_ftc.core.termination import end_of_flight
 from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
@@ -169,7 +171,26 @@ class PlantSim(QuadNode):
 
     def validate(self, values):
         """Load the case, the vehicle and the rates named by the parameters."""
-        return self.load_inputs(values, case=True, vehicle=True, flight=True)
+        config = self.load_inputs(values, case=True, vehicle=True, flight=True)
+        check_run_length(config['case'], config['flight'])
+        return config
+
+    def _ends_here(self, forces):
+        """End the flight at tick k if the core says so (a crash, divergence): no integration.
+
+        The same rule and the same tick as the offline runner (core/termination.py); a crash
+        is a result, not an error, so the node exits 0.
+        """
+        state = self.plant.state
+        end = end_of_flight(state, forces, observed_state(state))
+        if end is None:
+            return False
+        outcome, reason = end
+        self.get_logger().warning(f'flight ended at t = {stamp_to_s(self.k * self.period_ns):g}'
+                                  f' s (tick {self.k}): {outcome}: {reason}')
+        self.done = True
+        self._finish(self.k * self.period_ns)
+        return True
 
     # Start-up and liveness -------------------------------------------------------------
     def _missing_peers(self):
@@ -297,6 +318,8 @@ class PlantSim(QuadNode):
                 f'({stamp_to_s(self.k * self.period_ns):.1f} s simulated)')
 
     def _step(self, forces, effectiveness):
+        if self._ends_here(forces):
+            return
         self.plant.step(forces, effectiveness, self.substeps)
         self.forces = None
         self.k += 1
@@ -306,8 +329,7 @@ class PlantSim(QuadNode):
         self.last_progress_wall = self.last_step_wall = now
         if self.k >= self.n_ticks:
             self.done = True
-            self._publish_status((self.k - 1) * self.period_ns)
-            self.get_logger().info(f'flight complete: {self.k} ticks; {self.latency_summary()}')
+            self._finish((self.k - 1) * self.period_ns)
             return
         self._publish_tick()
 
@@ -362,27 +384,21 @@ class PlantSim(QuadNode):
     def _free_step(self, publish, clock_since):
         """Integrate tick k with the newest inputs received; count it late if they are older."""
         t_ns = self.k * self.period_ns
-        late = self.forces_ns != t_ns
-        run = self.late.tick(self.k, late)
+        hover = self.config['vehicle'].hover_thrust_n / 4.0
+        forces = self.forces if self.forces is not None else (hover,) * 4
+        if self._ends_here(forces):
+            return
+        run = self.late.tick(self.k, self.forces_ns != t_ns)
         if run is not None:
             self._log_long_run(run)
         if self.effectiveness_ns != t_ns:
             self.late_effectiveness += 1
-        hover = self.config['vehicle'].hover_thrust_n / 4.0
-        forces = self.forces if self.forces is not None else (hover,) * 4
-        effectiveness = self.effectiveness_held or (1.0,) * 4
-        self.plant.step(forces, effectiveness, self.substeps)
+        self.plant.step(forces, self.effectiveness_held or (1.0,) * 4, self.substeps)
         self.k += 1
         self._log_progress()
         if self.k >= self.n_ticks:
             self.done = True
-            run = self.late.close()
-            if run is not None:
-                self._log_long_run(run)
-            self._publish_status(t_ns)
-            wall_s = (time.monotonic_ns() - self.start_wall_ns) / NS_PER_S
-            self.get_logger().info(f'flight complete: {self.k} ticks in {wall_s:.3f} s wall; '
-                                   f'{self.late_summary()}')
+            self._finish(t_ns)
             return
         if self.k % self._ticks_per_s() == 0 and self.late.ended:
             self._publish_status(self.k * self.period_ns)
@@ -393,6 +409,26 @@ class PlantSim(QuadNode):
 
     def _ticks_per_s(self):
         return NS_PER_S // self.period_ns
+
+    def _finish(self, last_ns):
+        """Publish the final status, and the log line, once the flight is over.
+
+        ``last_ns`` is the stamp of the last state published.
+        """
+        if self.config['lockstep']:
+            self._publish_status(last_ns)
+            if self.k >= self.n_ticks:
+                self.get_logger().info(f'flight complete: {self.k} ticks; '
+                                       f'{self.latency_summary()}')
+            return
+        run = self.late.close()
+        if run is not None:
+            self._log_long_run(run)
+        self._publish_status(last_ns)
+        wall_s = (time.monotonic_ns() - self.start_wall_ns) / NS_PER_S
+        ended = 'flight complete' if self.k >= self.n_ticks else 'flight ended'
+        self.get_logger().info(f'{ended}: {self.k} ticks in {wall_s:.3f} s wall; '
+                               f'{self.late_summary()}')
 
     def _log_long_run(self, run):
         first, last = run
