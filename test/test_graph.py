@@ -77,8 +77,8 @@ def _expected_counts(case_name, ticks):
 
 # Case 1 in full (30 s, a rotor fault); case 3 cut to its first 12 s: take-off and the first
 # waypoint step at 10 s, the position loop's whole path through the graph, without the 88 s
-# more that took 1.5-2 minutes of a test run (test_report scores all four cases in full,
-# every node in one process).
+# more (and its faults) that took 1.5-2 minutes of a test run (test_report scores all four
+# cases in full, every node in one process).
 CUT_S = {'case1': None, 'case3': 12.0}
 
 
@@ -88,6 +88,7 @@ def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, name):
     if CUT_S[name]:
         cut = yaml.safe_load((config_dir() / 'cases' / f'{name}.yaml').read_text())
         cut['duration_s'] = CUT_S[name]
+        cut['faults'] = [f for f in cut['faults'] if f['onset_s'] < CUT_S[name]]
         case = str(tmp_path / f'{name}_first_{CUT_S[name]:g}_s.yaml')
         Path(case).write_text(yaml.safe_dump(cut))
     fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=600)
