@@ -20,8 +20,9 @@ stall moves medians. Asserted:
 * the rate: the lower envelope, the earliest arrival among the first and among the last
   quarter of the messages, moves by at most 2 % of the time between them (a stall only
   delays messages, so it moves a quarter's minimum only if it lasts the whole quarter);
-* only as gross checks (a replayer that sends in bursts, or falls behind for good), as the
-  shared machine's stalls move them: median <= 100 ms, 95th percentile <= 1 s.
+* only as a gross check (a replayer that sends in bursts), as the shared machine's stalls
+  move it: median <= 100 ms (the worst seen here, with a CPU hog on top of that load:
+  43 ms; the 95th percentile then reached 0.9 s and is not asserted).
 
 These hold whatever the load; the figures are printed (``-s``) for the record.
 
@@ -308,7 +309,7 @@ def quantile(values, q):
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
-def assert_on_time(timing, median_ms=100.0, p95_ms=1000.0):
+def assert_on_time(timing, median_ms=100.0):
     """Check the bounds of the module docstring; return the figures (for the report)."""
     late_ms = [late for _, late in timing]
     # The rate, from the lower envelope: the earliest arrival among the first and among the
@@ -329,7 +330,6 @@ def assert_on_time(timing, median_ms=100.0, p95_ms=1000.0):
     assert figures['min_ms'] >= -(MIN_WAIT_MS + 0.1), text
     assert figures['min_ms'] <= 2.0, text   # no offset: some message comes on time
     assert figures['median_ms'] <= median_ms, text
-    assert figures['p95_ms'] <= p95_ms, text
     assert abs(figures['rate_error']) <= 0.02, text
     return figures
 
