@@ -468,6 +468,31 @@ def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, d
     assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.05
 
 
+def test_a_recorder_started_long_before_the_other_nodes_still_records(tmp_path, domain_id):
+    # The recorder waits for nodes that have not started, however late they come; only a
+    # node that is up whose publisher stays unseen (a half-matched pair) makes it give up.
+    # Here it gives such a node 2 s, and the others start 5 s after it.
+    from quad_ftc.launcher import Graph, ros_environment
+    from quad_ftc.node_list import NODES
+    case = tmp_path / 'hover.yaml'
+    case.write_text(HOVER_CASE.format(duration=0.2))
+    plan = _plan(tmp_path, case)
+    plan.extra = {'recorder': ['-p', 'discovery_timeout_s:=2.0']}
+    graph = Graph(plan, ros_environment(domain_id), tmp_path / 'logs')
+    try:
+        graph.start(['recorder'])
+        # Logged 5 s after its start, while nothing else runs yet.
+        _wait_for_log(tmp_path / 'logs' / 'recorder.log', 'waiting for: ')
+        graph.start([name for name in NODES if name != 'recorder'])
+        assert _wait_for_exit(graph, 'plant_sim', 120.0) == 0, graph.log_tail('plant_sim')
+    finally:
+        graph.stop_all()
+    log = (tmp_path / 'logs' / 'recorder.log').read_text()
+    assert graph.processes['recorder'].returncode == 0, log[-1500:]
+    assert 'discovery incomplete' not in log and 'every publisher seen' in log
+    assert validate_bag(tmp_path / 'bag')['topics']['/quad/state'] == 100
+
+
 def _fault_statuses(schedule, ticks):
     """Count the fault statuses a flight publishes: on every change and every second."""
     last, last_ns, statuses = None, None, 0

@@ -30,7 +30,8 @@ FIELDS = {
 DESCRIPTIONS = {
     'out': 'bag directory to create (must not exist); "" = bags/flight_<wall time>',
     'progress_every_ticks': 'report progress to plant_sim every this many ticks',
-    'discovery_timeout_s': 'wall seconds to see every publisher of the table before giving up',
+    'discovery_timeout_s': 'wall seconds a node may be up (its provenance here) with a '
+                           'publisher still unseen before this recorder gives up',
 }
 # Exit status when discovery stays incomplete: the launcher starts a fresh recorder.
 EXIT_DISCOVERY_INCOMPLETE = 75
@@ -79,7 +80,9 @@ class Recorder(QuadNode):
         self.writer = None           # created once every publisher is seen (ready)
         self.custom = {'quad_ftc/package_version': __version__,
                        'quad_ftc/git_revision': git_revision()}
-        self.started_wall = time.monotonic()
+        self.node_seen_wall = {}     # node -> when this recorder first saw it on the graph
+        self.provenance_wall = {}    # node -> when its provenance arrived
+        self.last_waiting_log = time.monotonic()
         self.has_case = False
         self.warned = set()
         self.path = out
@@ -116,22 +119,46 @@ class Recorder(QuadNode):
         return on_message
 
     def _unseen_publishers(self):
-        return [f'{node} on {name}' for name, node in _NAMED_PUBLISHERS.items()
+        """[(node, topic)] of the table's publishers this recorder does not see yet."""
+        return [(node, name) for name, node in _NAMED_PUBLISHERS.items()
                 if node not in {i.node_name for i in self.get_publishers_info_by_topic(name)}]
 
     def _become_ready(self):
         """Open the bag once every publisher of the table is seen, and tell plant_sim.
 
-        Fast DDS discovery on this machine occasionally leaves one pair of participants
-        half-matched (one node's topics never reach the recorder); a recorder that does not
-        see every publisher exits with EXIT_DISCOVERY_INCOMPLETE and the launcher starts a
-        fresh one before the flight begins.
+        A node that has not started is waited for, however late it comes (on a loaded
+        machine five nodes started one after the other took 11 s, and a timeout counted
+        from this recorder's own start gave up on nodes that were merely late, while the
+        flight waited for a recorder that had left). A node whose provenance has arrived
+        (it is up, and its data reaches this recorder) but one of whose publishers stays
+        unseen for ``discovery_timeout_s``, or that is on the graph four times as long with
+        no provenance, is a half-matched pair of participants: the recorder exits with
+        EXIT_DISCOVERY_INCOMPLETE and the launcher starts a fresh one.
         """
         unseen = self._unseen_publishers()
         if unseen:
-            if time.monotonic() - self.started_wall > self.config['discovery_timeout_s']:
-                self.get_logger().error('discovery incomplete, cannot see: ' + ', '.join(unseen))
+            now = time.monotonic()
+            timeout_s = self.config['discovery_timeout_s']
+            nodes = set(self.get_node_names())
+            half = []
+            for node, name in unseen:
+                if node in self.provenance_wall:
+                    waited_s, limit_s = now - self.provenance_wall[node], timeout_s
+                elif node in nodes:
+                    waited_s = now - self.node_seen_wall.setdefault(node, now)
+                    limit_s = 4.0 * timeout_s
+                else:
+                    continue   # not started yet
+                if waited_s > limit_s:
+                    half.append(f'{node} on {name} ({waited_s:.0f} s)')
+            if half:
+                self.get_logger().error('discovery incomplete: up, yet unseen: '
+                                        + ', '.join(half))
                 self.exit_code, self.done = EXIT_DISCOVERY_INCOMPLETE, True
+            elif now - self.last_waiting_log > 5.0:
+                self.last_waiting_log = now
+                self.get_logger().info('waiting for: ' + ', '.join(
+                    f'{node} on {name}' for node, name in unseen))
             return
         try:
             self.writer = BagWriter(self.path, self.specs, metadata=self.custom)
@@ -193,6 +220,7 @@ class Recorder(QuadNode):
             self.get_logger().warning('ignoring malformed provenance')
             return
         self._set_custom(f'quad_ftc/parameters{node}', msg.data)
+        self.provenance_wall.setdefault(str(node).lstrip('/'), time.monotonic())
         case_file = info.get('case_file')
         if case_file and not self.has_case:
             try:
