@@ -148,8 +148,10 @@ class Graph:
         """Start ``names`` at once (or each once the previous one is ready); wait until ready.
 
         Start-up order does not matter: plant_sim waits until every node it needs is on the
-        graph, and the recorder until it sees every publisher. Measured here, 60 flights
-        started all at once and one at a time alike: no recorder ever had to be restarted.
+        graph, and the recorder until it sees every publisher (for a node not started yet,
+        however long it takes). At once, the flight's start-up is the slowest node's, not
+        the sum of five (11-20 s under load here); 30 short flights started each way showed
+        no discovery failure (README, Development).
         """
         self.log_dir.mkdir(parents=True, exist_ok=True)
         for name in names:
@@ -172,7 +174,7 @@ class Graph:
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             if self.processes[name].poll() is not None:
-                return
+                return   # the main loop reports it
             if f'[{name}]: ready' in log_path.read_text():
                 return
             time.sleep(0.02)
