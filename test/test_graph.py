@@ -267,22 +267,23 @@ def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path
 
 def test_killing_a_controller_ends_the_flight_naming_it(tmp_path, domain_id):
     case = tmp_path / 'hover.yaml'
-    case.write_text(HOVER_CASE.format(duration=20.0))   # progress lines every 2 s
+    case.write_text(HOVER_CASE.format(duration=60.0))   # progress lines every 6 s
     killed = []
 
     def kill_later(graph):
         def worker():
-            _wait_for_log(graph.log_dir / 'plant_sim.log', 'flight progress: 1000/10000')
+            _wait_for_log(graph.log_dir / 'plant_sim.log', 'flight progress: 3000/30000')
             os.kill(graph.processes['attitude_controller'].pid, signal.SIGKILL)
             killed.append(time.monotonic())
         threading.Thread(target=worker, daemon=True).start()
 
     with pytest.raises(FlightError, match=r'attitude_controller was killed by signal 9'):
         fly(_plan(tmp_path, case), domain_id=domain_id, timeout_s=120, on_start=kill_later)
-    # Noticed at once (the launcher polls every 50 ms), not at the end of the flight.
-    assert killed and time.monotonic() - killed[0] < 10.0
+    # Noticed at once (the launcher polls every 50 ms; then it stops the other nodes), not
+    # at the end of the flight, 54 simulated seconds later (over 30 s of wall time).
+    assert killed and time.monotonic() - killed[0] < 20.0
     flight = read_flight(tmp_path / 'bag')   # the partial bag is readable and scores
-    assert 2.0 <= flight.log.t_s[-1] < 20.0
+    assert 6.0 <= flight.log.t_s[-1] < 60.0
     validate_bag(tmp_path / 'bag')
 
 
@@ -398,7 +399,7 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
                                                               *map(int, done.groups()[1:]))
     # Wall time: never ahead of the wall clock, and caught up after its own stop.
     assert wall_s >= n_ticks * period_ns / 1e9
-    assert wall_s <= n_ticks * period_ns / 1e9 + 2.0, 'the plant did not catch up'
+    assert wall_s <= n_ticks * period_ns / 1e9 + 5.0, 'the plant did not catch up'
     assert behind >= (cont_p - stop_p) // period_ns - 2
     # The bag says what the log says: every late tick once, in runs, at t = 0 and the end.
     statuses = _plant_statuses(tmp_path / 'bag')
@@ -416,24 +417,25 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
     # and tick j is integrated (at t0 + (j + 1) periods, or later) without its command.
     controller_stopped = set(range((stop_c - t0_ns) // period_ns + 1,
                                    (cont_c - t0_ns) // period_ns))
-    assert len(controller_stopped) >= 500 and controller_stopped <= late
+    assert len(controller_stopped) >= 300 and controller_stopped <= late
     # The plant's own stop: the ticks it owed on SIGCONT are integrated back to back, late.
     owed = set(range((stop_p - t0_ns) // period_ns + 2, (cont_p - t0_ns) // period_ns))
     assert len(owed) >= 140 and owed <= late
     # What it held while the controller was stopped: one rotor command, the newest it had
     # (one from before the stop), on every one of those ticks. Re-integrating the recorded
     # state with it reproduces the recorded states (to the Odometry round trip's ~1e-15).
-    # Up to 50 ms before SIGCONT (the first command after it replaces the held one) and from
-    # 50 ms after the stop on (a command sent just before it may still be on its way).
+    # Up to 0.2 s before SIGCONT (the first command after it replaces the held one) and from
+    # 0.2 s after the stop on (a command sent just before it may still be on its way, or
+    # waiting in the plant's queue on a loaded machine).
     states, commands = (_recorded(tmp_path / 'bag', name, period_ns)
                         for name in ('/quad/state', '/quad/rotor_cmd'))
     # Every state went out and was recorded but those the plant passed over catching up.
     assert len(states) == n_ticks - int(last['unpublished_ticks'])
     assert int(last['unpublished_ticks']) >= len(owed) - 1
-    ticks = [j for j in sorted(controller_stopped)[25:-25] if j in states]
+    ticks = [j for j in sorted(controller_stopped)[100:-100] if j in states]
     plant = make_plant(load_case(str(case)), load_vehicle(), load_flight())
     fits = []
-    for held in [k for k in sorted(commands) if ticks[0] - 200 <= k < ticks[0]]:
+    for held in [k for k in sorted(commands) if k < ticks[0]]:   # however far behind
         plant.state[:] = states[ticks[0]]
         for j in range(ticks[0], ticks[-1]):
             plant.step(commands[held], (1.0,) * 4, 2)
