@@ -58,7 +58,8 @@ def fly_composed_bags(out_dir, flights):
         for name, case_file, law in flights:
             plan = FlightPlan(case_file, config_dir() / f'{law}.yaml', default_flight_file(),
                               out_dir / name)
-            fly_composed(plan, domain_id=domain, timeout_s=300, discovery_range='OFF')
+            # Generous: case 3 (100 simulated s) took 200 s of wall time on the shared machine.
+            fly_composed(plan, domain_id=domain, timeout_s=1200, discovery_range='OFF')
             bags[name] = out_dir / name
     finally:
         lock.close()

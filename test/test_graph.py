@@ -130,7 +130,7 @@ def nasmc_bag(tmp_path_factory):
     bar = Progress(1.0, 'flying', stream=terminal, min_interval_s=0.0)
     domain, lock = claim_domain_id(20, 89)
     try:
-        fly(_plan(out, 'case1', 'nasmc'), domain_id=domain, timeout_s=300, progress=bar)
+        fly(_plan(out, 'case1', 'nasmc'), domain_id=domain, timeout_s=900, progress=bar)
     finally:
         lock.close()
     return out / 'bag', terminal.getvalue()

@@ -93,7 +93,7 @@ def test_read_only_parameters_cannot_change_in_flight(context):
 def test_a_composed_flight_in_one_process_matches_the_offline_runner(tmp_path, domain_id):
     plan = FlightPlan(CONFIG / 'cases' / 'case2.yaml', CONFIG / 'nasmc.yaml',
                       default_flight_file(), Path(tmp_path) / 'bag')
-    fly_composed(plan, domain_id=domain_id, timeout_s=300, discovery_range='OFF')
+    fly_composed(plan, domain_id=domain_id, timeout_s=1200, discovery_range='OFF')
     flight = read_flight(tmp_path / 'bag')
     offline, _ = offline_flight('case2', 'nasmc')
     assert flight.log.equals(offline)
