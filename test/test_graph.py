@@ -362,10 +362,12 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
         tmp_path, domain_id):
     # 3 s at 1x with a 5 deg roll step at 0.2 s (so the rotor commands change every tick).
     # The attitude controller is stopped (SIGSTOP) from progress line 300 to line 900, and
-    # the plant itself for 0.3 s of wall time from line 1200.
+    # the plant itself for 0.3 s of wall time from line 1200. At 500 m: held and stale
+    # commands may tumble the vehicle, and in 3 s not even full thrust downwards reaches the
+    # ground (0.5 (g + 4 x 6 N / 0.65 kg) 3^2 = 210 m), which would end the flight early.
     case = tmp_path / 'roll.yaml'
-    case.write_text(HOVER_CASE.format(duration=3.0).replace('[[0.0, 0.0]]',
-                                                            '[[0.0, 0.0], [0.2, 5.0]]'))
+    case.write_text(HOVER_CASE.format(duration=3.0).replace(
+        '[[0.0, 0.0]]', '[[0.0, 0.0], [0.2, 5.0]]').replace('1.0]', '500.0]'))
     plan = _plan(tmp_path, case)
     plan.lockstep, plan.real_time_factor = False, 1.0
     period_ns, n_ticks = 2_000_000, 1500   # wall ns per tick at 1x, ticks
