@@ -208,14 +208,18 @@ class ParameterClient:
         rclpy.try_shutdown(context=self.context)
 
 
-def _wait_for_log(path, text, timeout_s=60.0):
-    """Poll a node's log until it contains ``text``; fail naming it and the log's end."""
+def _wait_for_log(path, text, timeout_s=60.0, process=None):
+    """Poll a node's log until it contains ``text``; fail naming it and the log's end.
+
+    With ``process`` (the node's Popen), fail at once if it exits first.
+    """
     deadline = time.monotonic() + timeout_s
     while not path.exists() or text not in path.read_text():
-        if time.monotonic() > deadline:
+        ended = process is not None and process.poll() is not None
+        if ended or time.monotonic() > deadline:
             tail = path.read_text()[-1500:] if path.exists() else '(no log)'
-            raise AssertionError(f'{path.name} did not say {text!r} in {timeout_s:g} s; it '
-                                 f'ends:\n{tail}')
+            why = 'before it exited' if ended else f'in {timeout_s:g} s'
+            raise AssertionError(f'{path.name} did not say {text!r} {why}; it ends:\n{tail}')
         time.sleep(0.05)
 
 
@@ -330,8 +334,8 @@ class Signals:
     signal, (monotonic ns before, monotonic ns after) sending it: it took effect in between.
     """
 
-    def __init__(self, log_path, steps):
-        self.log_path, self.steps = log_path, steps
+    def __init__(self, log_path, steps, process=None):
+        self.log_path, self.steps, self.process = log_path, steps, process
         self.times, self.stopped, self.error = [], set(), None
         self.thread = threading.Thread(target=self._run, daemon=True)
 
@@ -339,7 +343,7 @@ class Signals:
         try:
             for when, pid, sig in self.steps:
                 if isinstance(when, str):
-                    _wait_for_log(self.log_path, when, timeout_s=120.0)
+                    _wait_for_log(self.log_path, when, timeout_s=120.0, process=self.process)
                 else:
                     deadline = self.times[-1][1] + int(when * 1e9)
                     while time.monotonic_ns() < deadline:
@@ -381,11 +385,12 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
             ('flight progress: 300/1500', controller, signal.SIGSTOP),
             ('flight progress: 900/1500', controller, signal.SIGCONT),
             ('flight progress: 1200/1500', plant, signal.SIGSTOP),
-            (0.3, plant, signal.SIGCONT)]))
+            (0.3, plant, signal.SIGCONT)], graph.processes['plant_sim']))
         signals[0].thread.start()
 
     fly(plan, domain_id=domain_id, timeout_s=120, on_start=on_start)
     signals[0].thread.join(timeout=30.0)
+    assert not signals[0].thread.is_alive(), 'the signal thread is still waiting'
     assert signals[0].error is None and len(signals[0].times) == 4, signals[0].error
     # Each signal took effect between the two times taken around it: the controller was
     # stopped at least from stop_c to cont_c, the plant from stop_p to cont_p.
