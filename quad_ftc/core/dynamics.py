@@ -8,6 +8,7 @@ import math
 
 import numpy as np
 
+from quad_ftc.core.frames import odometry_to_state, state_to_odometry
 from quad_ftc.core.jit import jit
 
 # State vector layout (12 floats).
@@ -161,11 +162,13 @@ def advance(x, forces_cmd_n, effectiveness, dt_s, n_steps, p):
 
 
 class Plant:
-    """The simulated vehicle: its state and a fixed-step RK4 integrator.
+    """The simulated vehicle of eq. 1: its state and a fixed-step RK4 integrator.
 
     ``step(forces, effectiveness)`` advances one control period (``substeps`` RK4 steps of
     ``dt_s``), so the offline runner and the plant_sim node take identical steps.
     """
+
+    model = 'paper'
 
     def __init__(self, vehicle, dt_s, initial_state=None):
         if not dt_s > 0.0:
@@ -183,3 +186,11 @@ class Plant:
         self.last_wrench = advance(self.state, tuple(forces_cmd_n), tuple(effectiveness),
                                    self.dt_s, int(substeps), self._constants)
         return self.state
+
+    def odometry_fields(self):
+        """Return the state as nav_msgs/Odometry carries it (13-tuple, SI; ``frames``)."""
+        return state_to_odometry(self.state)
+
+    def observed_state(self):
+        """Return the 12-state a controller sees, after the Odometry round trip."""
+        return odometry_to_state(state_to_odometry(self.state))

@@ -1,0 +1,419 @@
+"""A reduced-attitude law for a quadrotor that has lost a rotor: give up yaw, hold the axis.
+
+With one rotor gone the three left cannot balance the yaw torque and hold attitude: their
+drag torques do not cancel. Mueller & D'Andrea (ICRA 2014, "Stability and control of a
+quadrocopter despite the complete loss of one, two, or three propellers") let the vehicle
+spin and control only the direction of a body-fixed primary axis n_p in the world (the
+reduced attitude); Sun et al. (2018-2020) do it by incremental nonlinear dynamic inversion.
+This law is a nonlinear dynamic inversion (NDI) of the same output on the rigid body.
+
+Relaxed hover (the equilibrium it is designed around): the body spins at rate r_s about
+n_p, n_p vertical, the two rotors beside the failed one give F_s each, the opposite rotor
+F_o. With e_o the body-xy direction of the opposite rotor, n_p = (sin(a) e_o, cos(a)) and
+
+    (2 F_s + F_o) cos(a) = m g                                  thrust (vertical)
+    kappa (2 F_s - F_o) = K_psi |r|                             yaw drag balances yaw torque
+    L F_o = |r| tan(a) ((I_z - I_perp) |r| - Jr Omega*)         gyroscopic torque holds the axis
+
+(kappa = d/b, r = r_s cos(a), Omega* = (2 sqrt(F_s) - sqrt(F_o)) / sqrt(b)). The design
+spin rate |r| is the parameter; the tilt a follows. The equilibrium is self-regulating: a
+faster spin needs more F_o to hold the axis, which leaves less yaw torque.
+
+The law. n_d is the position loop's force direction (eq. 33 read backwards,
+``thrust_demand``), shaped first (``shape_demand``): kept within ``max_tilt_rad`` of the
+vertical, low-passed (``demand_time_constant_s``: the spin's own wobble reaches the
+position loop's velocity feedback and would come back at the spin frequency) and turned no
+faster than ``max_tilt_rate_rad_s`` (a waypoint step asks for a 30 deg tilt at once).
+y = (h_1, h_2), h = P R^T n_d the demand in a body frame whose third axis is n_p (P: rows
+e_1, e_2, n_p); y = 0 is n_p along n_d. With w' = P w,
+
+    h' = h x w' + P R^T n_d'
+    y'' = A w'' + c,  A = [[0, -h_3, h_2], [h_3, 0, -h_1]] P,  c = the terms in h' w'
+
+and w'' from Newton-Euler: I w'' = G diag(e) F - w x (I w) - w x (Jr Omega e3) - K_r w, G
+the torque rows of the mixer, e the detector's estimates. The three rotors left solve
+
+    A I^-1 G diag(e) F = -k_p y - k_d y' - c + A I^-1 (w x I w + ...)    (2 rows)
+    e . F = m (Z_bar + g) / max(n_b . e3, min_axis_cos)                  (thrust)
+
+so that y'' = -k_p y - k_d y' and the vertical acceleration is the position loop's; the
+thrust's horizontal part turns with the spin and averages to the demand. When no F in
+[0, rotor_thrust_max_n]^3 meets all three rows, the axis comes first
+(``allocate_axis_first``): the largest share of the feedback the rotors can give, then the
+thrust nearest the demand. The failed rotor is commanded 0.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from quad_ftc.core.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
+from quad_ftc.core.jit import jit
+
+# Body-xy unit vectors of the rotor arms (plus configuration, FLU): 1 front, 2 right,
+# 3 rear, 4 left; and each rotor's sign in the mixer's yaw torque (d/b)(F1 - F2 + F3 - F4).
+ROTOR_ARMS = ((1.0, 0.0), (0.0, -1.0), (-1.0, 0.0), (0.0, 1.0))
+YAW_SIGNS = (1.0, -1.0, 1.0, -1.0)
+
+
+@dataclass(frozen=True)
+class ReducedAttitudeParams:
+    """Tuning of the reduced-attitude law (``config/active_ftc.yaml``)."""
+
+    spin_rate_rad_s: float = 25.0       # |r| of the relaxed hover the axis tilt is designed for
+    natural_frequency_rad_s: float = 12.0   # of y'' = -k_p y - k_d y'
+    damping: float = 0.9
+    min_axis_cos: float = 0.5           # thrust compensation 1 / (n_b . e3) is capped at 1/this
+    demand_time_constant_s: float = 0.05   # low-pass on n_d: the spin's wobble feeds back
+    max_tilt_rad: float = 0.35          # n_d is kept within this of the vertical
+    max_tilt_rate_rad_s: float = 3.0    # and turns no faster than this
+
+
+@dataclass(frozen=True)
+class RelaxedHover:
+    """The equilibrium the law is designed around, for one failed rotor."""
+
+    failed_rotor: int        # 1..4
+    spin_rate_rad_s: float   # signed body z rate r
+    tilt_rad: float          # angle a between n_p and body z
+    primary_axis: tuple      # n_p in the body frame
+    side_thrust_n: float     # F_s, each of the two rotors beside the failed one
+    opposite_thrust_n: float  # F_o
+
+
+def relaxed_hover(failed_rotor, vehicle, spin_rate_rad_s, iterations=50):
+    """Solve the relaxed hover for ``failed_rotor`` (1..4) at |r| = ``spin_rate_rad_s``.
+
+    Raises ValueError if no such equilibrium exists with this vehicle (the opposite rotor
+    would need a negative thrust, or a side rotor more than its limit).
+    """
+    j = failed_rotor - 1
+    opposite = (j + 2) % 4
+    ex, ey = ROTOR_ARMS[opposite]
+    ix, iy, iz = vehicle.inertia_kg_m2
+    i_perp = iy if abs(ey) > 0.5 else ix    # the axis the opposite rotor's torque acts about
+    b = vehicle.thrust_coefficient_n_s2
+    kappa = vehicle.drag_torque_coefficient_n_m_s2 / b
+    k_psi = vehicle.rotational_drag_n_m_s[2]
+    arm = vehicle.arm_length_m
+    weight = vehicle.hover_thrust_n
+    rate = abs(spin_rate_rad_s)
+    cos_a = 1.0
+    tan_a = 0.0
+    side = opposite_n = 0.0
+    for _ in range(iterations):
+        thrust = weight / cos_a
+        opposite_n = 0.5 * (thrust - k_psi * rate / kappa)
+        side = 0.25 * (thrust + k_psi * rate / kappa)
+        if opposite_n <= 0.0 or side > vehicle.rotor_thrust_max_n:
+            raise ValueError(f'no relaxed hover at {rate:g} rad/s for rotor {failed_rotor}')
+        omega_star = (2.0 * math.sqrt(side) - math.sqrt(opposite_n)) / math.sqrt(b)
+        gyro = rate * ((iz - i_perp) * rate - vehicle.rotor_inertia_kg_m2 * omega_star)
+        if gyro <= 0.0:
+            raise ValueError(f'spin rate {rate:g} rad/s too low to hold the axis')
+        tan_a = arm * opposite_n / gyro
+        cos_a = 1.0 / math.sqrt(1.0 + tan_a * tan_a)
+    sin_a = tan_a * cos_a
+    sign = -YAW_SIGNS[j]    # the yaw torque left over spins the body this way
+    return RelaxedHover(failed_rotor, sign * rate, math.atan(tan_a),
+                        (sin_a * ex, sin_a * ey, cos_a), side, opposite_n)
+
+
+def primary_frame(hover):
+    """P: rows e_1, e_2, n_p (body coordinates), right-handed, n_p the primary axis."""
+    ex, ey = ROTOR_ARMS[(hover.failed_rotor + 1) % 4]
+    sin_a = math.sin(hover.tilt_rad)
+    cos_a = math.cos(hover.tilt_rad)
+    return np.array([[cos_a * ex, cos_a * ey, -sin_a], [-ey, ex, 0.0],
+                     [sin_a * ex, sin_a * ey, cos_a]], dtype=np.float64)
+
+
+def thrust_demand(angles_rad, thrust_n, yaw_used_rad):
+    """(n_d world unit vector, vertical thrust m (Z_bar + g) [N]) of an eq. 33 setpoint.
+
+    The position loop inverted its force demand with the yaw it measured (eq. 33); with that
+    yaw the setpoint's roll and pitch give back the demand's direction, U1 R e3.
+    """
+    roll, pitch = angles_rad[0], angles_rad[1]
+    s_phi, c_phi = math.sin(roll), math.cos(roll)
+    s_theta, c_theta = math.sin(pitch), math.cos(pitch)
+    s_psi, c_psi = math.sin(yaw_used_rad), math.cos(yaw_used_rad)
+    n_d = (c_phi * s_theta * c_psi + s_phi * s_psi, c_phi * s_theta * s_psi - s_phi * c_psi,
+           c_phi * c_theta)
+    return n_d, thrust_n * n_d[2]
+
+
+@jit
+def _feasible_offsets(particular, null, force_max_n):
+    """Return the s interval where 0 <= particular + s null <= force_max_n (lo > hi: none)."""
+    lo = -1e300
+    hi = 1e300
+    for i in range(3):
+        if abs(null[i]) < 1e-12:
+            if particular[i] < -1e-9 or particular[i] > force_max_n + 1e-9:
+                return 1.0, -1.0
+            continue
+        s0 = -particular[i] / null[i]
+        s1 = (force_max_n - particular[i]) / null[i]
+        lo = max(lo, min(s0, s1))
+        hi = min(hi, max(s0, s1))
+    return lo, hi
+
+
+@jit
+def _axis_solution(m, gram, base, nu0, nu1, sigma, null, thrust_row, thrust_n, force_max_n,
+                   out):
+    """F with m F = base + sigma nu, thrust row nearest ``thrust_n`` within [0, max]^3.
+
+    Writes ``out`` and returns True if such an F exists; otherwise writes the exact
+    solution (thrust row = ``thrust_n``) and returns False.
+    """
+    g00, g01, g11, det = gram[0], gram[1], gram[2], gram[3]
+    r0 = base[0] + sigma * nu0
+    r1 = base[1] + sigma * nu1
+    l0 = (g11 * r0 - g01 * r1) / det
+    l1 = (g00 * r1 - g01 * r0) / det
+    particular = np.empty(3)
+    for i in range(3):
+        particular[i] = m[0, i] * l0 + m[1, i] * l1
+    thrust_p = (thrust_row[0] * particular[0] + thrust_row[1] * particular[1]
+                + thrust_row[2] * particular[2])
+    thrust_null = thrust_row[0] * null[0] + thrust_row[1] * null[1] + thrust_row[2] * null[2]
+    wanted = (thrust_n - thrust_p) / thrust_null
+    lo, hi = _feasible_offsets(particular, null, force_max_n)
+    offset = min(hi, max(lo, wanted)) if lo <= hi else wanted
+    for i in range(3):
+        out[i] = particular[i] + offset * null[i]
+    return lo <= hi
+
+
+@jit
+def allocate_axis_first(m, base, nu0, nu1, thrust_row, thrust_n, force_max_n, out):
+    """Rotor thrusts for the axis first, then the thrust; returns the share of nu kept.
+
+    Solves m F = base + sigma nu (the two output rows) with the largest sigma in [0, 1]
+    that some F in [0, max]^3 meets (bisection), and among those F the one whose thrust
+    row comes closest to ``thrust_n``: the axis is what keeps the vehicle up, the thrust
+    follows (Sun et al. prioritise the same way). If even sigma = 0 is out of reach, the
+    exact solution of sigma = 1 is written for the caller to clamp, and -1 returned.
+    """
+    # Null direction of m (the cross product of its rows); m m^T for least-norm solutions.
+    null = np.array([m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1],
+                     m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2],
+                     m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]])
+    g00 = m[0, 0] * m[0, 0] + m[0, 1] * m[0, 1] + m[0, 2] * m[0, 2]
+    g01 = m[0, 0] * m[1, 0] + m[0, 1] * m[1, 1] + m[0, 2] * m[1, 2]
+    g11 = m[1, 0] * m[1, 0] + m[1, 1] * m[1, 1] + m[1, 2] * m[1, 2]
+    gram = np.array([g00, g01, g11, g00 * g11 - g01 * g01])
+    thrust_null = thrust_row[0] * null[0] + thrust_row[1] * null[1] + thrust_row[2] * null[2]
+    if abs(gram[3]) < 1e-300 or abs(thrust_null) < 1e-300:
+        for i in range(3):
+            out[i] = thrust_n / 3.0
+        return -1.0
+    if _axis_solution(m, gram, base, nu0, nu1, 1.0, null, thrust_row, thrust_n, force_max_n,
+                      out):
+        return 1.0
+    trial = np.empty(3)
+    if not _axis_solution(m, gram, base, nu0, nu1, 0.0, null, thrust_row, thrust_n,
+                          force_max_n, trial):
+        return -1.0
+    for i in range(3):
+        out[i] = trial[i]
+    feasible = 0.0
+    infeasible = 1.0
+    for _ in range(12):
+        sigma = 0.5 * (feasible + infeasible)
+        if _axis_solution(m, gram, base, nu0, nu1, sigma, null, thrust_row, thrust_n,
+                          force_max_n, trial):
+            feasible = sigma
+            for i in range(3):
+                out[i] = trial[i]
+        else:
+            infeasible = sigma
+    return feasible
+
+
+@jit
+def shape_demand(raw, demand, blend, max_step_rad, min_cos_tilt, rate_out, dt_s):
+    """Move ``demand`` (unit, world) toward ``raw``: tilt capped, low-passed, rate-limited.
+
+    The cap keeps n_d within acos(min_cos_tilt) of the vertical; each tick the demand turns
+    a ``blend`` share of the angle left, at most ``max_step_rad``, along the great circle.
+    Writes the demand's rate [1/s] (feedforward of y').
+    """
+    nx = raw[0]
+    ny = raw[1]
+    nz = raw[2]
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    nx /= norm
+    ny /= norm
+    nz /= norm
+    if nz < min_cos_tilt:
+        horizontal = math.sqrt(nx * nx + ny * ny)
+        sin_tilt = math.sqrt(1.0 - min_cos_tilt * min_cos_tilt)
+        if horizontal > 1e-12:
+            nx *= sin_tilt / horizontal
+            ny *= sin_tilt / horizontal
+        nz = min_cos_tilt
+    cos_angle = min(1.0, max(-1.0, demand[0] * nx + demand[1] * ny + demand[2] * nz))
+    angle = math.acos(cos_angle)
+    old0 = demand[0]
+    old1 = demand[1]
+    old2 = demand[2]
+    if angle < 1e-12:
+        demand[0] = nx
+        demand[1] = ny
+        demand[2] = nz
+    else:
+        step = min(blend * angle, max_step_rad)
+        keep = math.sin(angle - step) / math.sin(angle)
+        take = math.sin(step) / math.sin(angle)
+        demand[0] = keep * old0 + take * nx
+        demand[1] = keep * old1 + take * ny
+        demand[2] = keep * old2 + take * nz
+    rate_out[0] = (demand[0] - old0) / dt_s
+    rate_out[1] = (demand[1] - old1) / dt_s
+    rate_out[2] = (demand[2] - old2) / dt_s
+
+
+@jit
+def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_n,
+                          effectiveness, failed, frame, gains, p, telemetry, forces_out):
+    """One NDI step (module docstring); writes F1..F4 [N] and telemetry.
+
+    ``fields``: Odometry fields (quaternion at 3:7, body rates at 10:13); ``failed``: the
+    abandoned rotor's index 0..3; ``frame``: P; ``gains``: (k_p, k_d, min_axis_cos).
+    ``telemetry``: y_1, y_2, tilt of n_p from n_d [rad], spin rate w'_3 [rad/s], the share
+    of the axis feedback the rotors could give (``allocate_axis_first``).
+    """
+    qx = fields[3]
+    qy = fields[4]
+    qz = fields[5]
+    qw = fields[6]
+    w = np.array([fields[10], fields[11], fields[12]])
+    r = np.empty((3, 3))   # body -> world
+    r[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r[0, 1] = 2.0 * (qx * qy - qz * qw)
+    r[0, 2] = 2.0 * (qx * qz + qy * qw)
+    r[1, 0] = 2.0 * (qx * qy + qz * qw)
+    r[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r[1, 2] = 2.0 * (qy * qz - qx * qw)
+    r[2, 0] = 2.0 * (qx * qz - qy * qw)
+    r[2, 1] = 2.0 * (qy * qz + qx * qw)
+    r[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
+    n_b = np.empty(3)
+    n_b_rate = np.empty(3)
+    for j in range(3):
+        n_b[j] = r[0, j] * n_d[0] + r[1, j] * n_d[1] + r[2, j] * n_d[2]
+        n_b_rate[j] = r[0, j] * n_d_rate[0] + r[1, j] * n_d_rate[1] + r[2, j] * n_d_rate[2]
+    h = np.zeros(3)    # P n_b, P R^T n_d' and P w, written out (numba's @ needs SciPy's BLAS)
+    h_ff = np.zeros(3)
+    wp = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            h[i] += frame[i, j] * n_b[j]
+            h_ff[i] += frame[i, j] * n_b_rate[j]
+            wp[i] += frame[i, j] * w[j]
+    # h' = h x w' + P R^T n_d' (the demand's own rate, from its filter, in y' only)
+    hd = np.array([h[1] * wp[2] - h[2] * wp[1], h[2] * wp[0] - h[0] * wp[2],
+                   h[0] * wp[1] - h[1] * wp[0]])
+    kp = gains[0]
+    kd = gains[1]
+    nu0 = -kp * h[0] - kd * (hd[0] + h_ff[0])
+    nu1 = -kp * h[1] - kd * (hd[1] + h_ff[1])
+    c0 = hd[1] * wp[2] - hd[2] * wp[1]
+    c1 = hd[2] * wp[0] - hd[0] * wp[2]
+    # A P: the two output rows acting on body angular accelerations.
+    a = np.empty((2, 3))
+    for j in range(3):
+        a[0, j] = -h[2] * frame[1, j] + h[1] * frame[2, j]
+        a[1, j] = h[2] * frame[0, j] - h[0] * frame[2, j]
+    ix = p[3]
+    iy = p[4]
+    iz = p[5]
+    jr = p[6]
+    omega = residual_rotor_speed(forces_prev_n, p[7], p[15])
+    # Known torques w x (I w) + w x (Jr Omega e3) + K_r w.
+    known = np.array([(iz - iy) * w[1] * w[2] + jr * omega * w[1] + p[12] * w[0],
+                      (ix - iz) * w[2] * w[0] - jr * omega * w[0] + p[13] * w[1],
+                      (iy - ix) * w[0] * w[1] + p[14] * w[2]])
+    inertia = np.array([ix, iy, iz])
+    arm = p[2]
+    kappa = p[8] / p[7]
+    torque = np.array([[0.0, -arm, 0.0, arm], [-arm, 0.0, arm, 0.0],
+                       [kappa, -kappa, kappa, -kappa]])
+    # Rows of the two output equations on the three rotors left, and the thrust row.
+    m = np.empty((2, 3))
+    thrust_row = np.empty(3)
+    base = np.empty(2)
+    base[0] = -c0
+    base[1] = -c1
+    for row in range(2):
+        for j in range(3):
+            base[row] += a[row, j] * known[j] / inertia[j]
+    col = 0
+    for rotor in range(4):
+        if rotor == failed:
+            continue
+        for row in range(2):
+            acc = 0.0
+            for j in range(3):
+                acc += a[row, j] * torque[j, rotor] / inertia[j]
+            m[row, col] = acc * effectiveness[rotor]
+        thrust_row[col] = effectiveness[rotor]
+        col += 1
+    thrust_n = thrust_vertical_n / max(r[2, 2], gains[2])
+    solution = np.empty(3)
+    scale = allocate_axis_first(m, base, nu0, nu1, thrust_row, thrust_n, p[15], solution)
+    col = 0
+    for rotor in range(4):
+        if rotor == failed:
+            forces_out[rotor] = 0.0
+            continue
+        forces_out[rotor] = clamp_thrust(solution[col], p[15])
+        col += 1
+    telemetry[4] = scale
+    telemetry[0] = h[0]
+    telemetry[1] = h[1]
+    telemetry[2] = math.acos(min(1.0, max(-1.0, h[2])))
+    telemetry[3] = wp[2]
+
+
+class ReducedAttitude:
+    """The reduced-attitude law for one abandoned rotor: explicit dt, state and update().
+
+    State: none beyond the last command (the residual rotor speed Omega of the gyroscopic
+    term comes from it) and telemetry (y_1, y_2, axis error [rad], spin rate [rad/s]).
+    """
+
+    name = 'reduced_attitude'
+
+    def __init__(self, params, vehicle, dt_s, failed_rotor):
+        if not dt_s > 0.0:
+            raise ValueError(f'attitude loop step must be > 0 s, got {dt_s!r}')
+        self.params = params
+        self.dt_s = float(dt_s)
+        self.failed_rotor = int(failed_rotor)
+        self.hover = relaxed_hover(failed_rotor, vehicle, params.spin_rate_rad_s)
+        self.frame = primary_frame(self.hover)
+        wn = params.natural_frequency_rad_s
+        self._gains = np.array([wn * wn, 2.0 * params.damping * wn, params.min_axis_cos])
+        self._constants = plant_constants(vehicle)
+        self.telemetry = np.zeros(5)
+        self.forces_n = np.zeros(4)
+        self._blend = -math.expm1(-self.dt_s / params.demand_time_constant_s)
+        self._max_step_rad = params.max_tilt_rate_rad_s * self.dt_s
+        self._min_cos_tilt = math.cos(params.max_tilt_rad)
+        self.demand = np.array([0.0, 0.0, 1.0])   # n_d as the law follows it (world, unit)
+        self.demand_rate = np.zeros(3)
+
+    def update(self, fields, n_d, thrust_vertical_n, forces_prev_n, effectiveness):
+        """Rotor thrusts F1..F4 [N] (a view) for Odometry ``fields`` and the demand."""
+        shape_demand(n_d, self.demand, self._blend, self._max_step_rad, self._min_cos_tilt,
+                     self.demand_rate, self.dt_s)
+        reduced_attitude_step(fields, self.demand, self.demand_rate, thrust_vertical_n,
+                              tuple(forces_prev_n), tuple(effectiveness),
+                              self.failed_rotor - 1, self.frame, self._gains, self._constants,
+                              self.telemetry, self.forces_n)
+        return self.forces_n

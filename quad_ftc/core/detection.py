@@ -1,0 +1,241 @@
+"""Fault detection and isolation: each rotor's effectiveness from the state and the commands.
+
+Nothing here reads the true fault. Over each attitude tick [t_{k-1}, t_k) the rotor commands
+F_{k-1} are held, so the change of the observed state over the tick measures the mean
+wrench the rotors gave:
+
+    T   = (m (v_k - v_{k-1}) / dt + K_t v_mid + m g e3) . n_mid      thrust along body z
+    tau = I (w_k - w_{k-1}) / dt + w x (I w) + w x (Jr Omega e3) + K_r w   (at mid-tick)
+
+(for the paper's plant, eq. 1 in its own terms: Euler rates and accelerations with the d_i
+of eq. 8-11). The inverse mixer turns (T, tau) into the thrust each rotor delivered, f_i,
+and f_i = e_i F_i (eq. 5) is fitted by exponentially weighted least squares per rotor,
+
+    e_i = sum_j lambda^(k-j) f_i,j F_i,j / sum_j lambda^(k-j) F_i,j^2,  lambda = exp(-dt / tau_e)
+
+starting from a healthy prior (e_i = 1), with a small pseudo-measurement of the current
+estimate each tick so that a rotor switched off keeps its estimate. PX4's motor-failure
+detector compares each ESC's current with a model of the current its command should draw
+(docs.px4.io, "Offline Motor Failure Replay"): it needs ESC telemetry and says failed or
+not; this needs only the state and says how much thrust is left, the quantity INDI-based
+FTC (Sun et al. 2018) relies on implicitly.
+
+A rotor is in alarm when its loss 1 - e_i exceeds ``alarm_loss`` for ``persistence_s``
+(hysteresis: it clears below half of that); it is at or near total loss when e_i stays
+below ``total_loss_effectiveness``. Both use the same persistence. The model is the
+flight's plant model (``paper`` or ``rigid_body``): the detector knows the vehicle's model
+as the controllers know d_i, never the fault.
+"""
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from quad_ftc.core.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
+from quad_ftc.core.jit import jit
+
+PLANT_MODELS = ('paper', 'rigid_body')
+# Each tick also "measures" the current estimate with the weight of a command of this size:
+# negligible against a real command, it keeps the fit from dividing noise by a rotor that is
+# (nearly) off (a 1e-4 N error on a 1e-3 N command would read as a 10 % loss).
+_REGULARISING_COMMAND_N = 0.1
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    """The detector's tuning (``config/active_ftc.yaml``)."""
+
+    time_constant_s: float = 0.02        # tau_e, memory of the least-squares fit
+    alarm_loss: float = 0.05             # 1 - e_i above this (held) raises an alarm
+    total_loss_effectiveness: float = 0.35  # e_i below this (held): at or near total loss
+    persistence_s: float = 0.01          # how long a condition must hold
+
+
+@jit
+def _thrust_axis_euler(x):
+    """Body z in the world of the Euler 12-state (ZYX), and the world velocity."""
+    s_phi = math.sin(x[3])
+    c_phi = math.cos(x[3])
+    s_theta = math.sin(x[4])
+    c_theta = math.cos(x[4])
+    s_psi = math.sin(x[5])
+    c_psi = math.cos(x[5])
+    return (c_phi * s_theta * c_psi + s_phi * s_psi, c_phi * s_theta * s_psi - s_phi * c_psi,
+            c_phi * c_theta)
+
+
+@jit
+def _thrust_axis_quaternion(fields):
+    """Body z in the world of Odometry fields (quaternion x y z w at fields[3:7])."""
+    qx = fields[3]
+    qy = fields[4]
+    qz = fields[5]
+    qw = fields[6]
+    return (2.0 * (qx * qz + qy * qw), 2.0 * (qy * qz - qx * qw), 1.0 - 2.0 * (qx * qx + qy * qy))
+
+
+@jit
+def _world_velocity(fields):
+    """R(quat) v_body of Odometry fields: the world velocity without Euler angles."""
+    qx = fields[3]
+    qy = fields[4]
+    qz = fields[5]
+    qw = fields[6]
+    vx = fields[7]
+    vy = fields[8]
+    vz = fields[9]
+    return ((1.0 - 2.0 * (qy * qy + qz * qz)) * vx + 2.0 * (qx * qy - qz * qw) * vy
+            + 2.0 * (qx * qz + qy * qw) * vz,
+            2.0 * (qx * qy + qz * qw) * vx + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy
+            + 2.0 * (qy * qz - qx * qw) * vz,
+            2.0 * (qx * qz - qy * qw) * vx + 2.0 * (qy * qz + qx * qw) * vy
+            + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz)
+
+
+@jit
+def measured_wrench(rigid, fields_0, x_0, fields_1, x_1, forces_cmd_n, dt_s, p):
+    """(T [N], tau_roll, tau_pitch, tau_yaw [N m]) the rotors gave over one tick.
+
+    ``rigid``: Newton-Euler in body rates from the Odometry fields; otherwise eq. 1 in Euler
+    rates from the 12-states. ``forces_cmd_n``: the commands held over the tick.
+    """
+    mass = p[0]
+    if rigid:
+        v0 = _world_velocity(fields_0)
+        v1 = _world_velocity(fields_1)
+        n0 = _thrust_axis_quaternion(fields_0)
+        n1 = _thrust_axis_quaternion(fields_1)
+    else:
+        v0 = (x_0[6], x_0[7], x_0[8])
+        v1 = (x_1[6], x_1[7], x_1[8])
+        n0 = _thrust_axis_euler(x_0)
+        n1 = _thrust_axis_euler(x_1)
+    nx = n0[0] + n1[0]
+    ny = n0[1] + n1[1]
+    nz = n0[2] + n1[2]
+    norm = math.sqrt(nx * nx + ny * ny + nz * nz)
+    fx = mass * (v1[0] - v0[0]) / dt_s + p[9] * 0.5 * (v0[0] + v1[0])
+    fy = mass * (v1[1] - v0[1]) / dt_s + p[10] * 0.5 * (v0[1] + v1[1])
+    fz = mass * (v1[2] - v0[2]) / dt_s + p[11] * 0.5 * (v0[2] + v1[2]) + mass * p[1]
+    thrust = (fx * nx + fy * ny + fz * nz) / norm
+    omega = residual_rotor_speed(forces_cmd_n, p[7], p[15])
+    ix = p[3]
+    iy = p[4]
+    iz = p[5]
+    jr = p[6]
+    if rigid:
+        w0 = (fields_0[10], fields_0[11], fields_0[12])
+        w1 = (fields_1[10], fields_1[11], fields_1[12])
+    else:
+        w0 = (x_0[9], x_0[10], x_0[11])
+        w1 = (x_1[9], x_1[10], x_1[11])
+    a = 0.5 * (w0[0] + w1[0])
+    b = 0.5 * (w0[1] + w1[1])
+    c = 0.5 * (w0[2] + w1[2])
+    da = (w1[0] - w0[0]) / dt_s
+    db = (w1[1] - w0[1]) / dt_s
+    dc = (w1[2] - w0[2]) / dt_s
+    if rigid:   # I w' + w x (I w) + w x (Jr Omega e3) + K_r w
+        tau_roll = ix * da + (iz - iy) * b * c + jr * b * omega + p[12] * a
+        tau_pitch = iy * db + (ix - iz) * c * a - jr * a * omega + p[13] * b
+        tau_yaw = iz * dc + (iy - ix) * a * b + p[14] * c
+    else:       # eq. 1: I eta'' - (cross and gyroscopic terms) + K eta'
+        tau_roll = ix * da - (iy - iz) * b * c + jr * b * omega + p[12] * a
+        tau_pitch = iy * db - (iz - ix) * a * c - jr * a * omega + p[13] * b
+        tau_yaw = iz * dc - (ix - iy) * a * b + p[14] * c
+    return thrust, tau_roll, tau_pitch, tau_yaw
+
+
+@jit
+def fit_effectiveness(rigid, fields_0, x_0, fields_1, x_1, forces_cmd_n, dt_s, forgetting, p,
+                      numerator, denominator, delivered, estimate):
+    """One least-squares step: writes each rotor's delivered thrust and its effectiveness."""
+    thrust, tau_roll, tau_pitch, tau_yaw = measured_wrench(rigid, fields_0, x_0, fields_1, x_1,
+                                                           forces_cmd_n, dt_s, p)
+    # The inverse mixer (``dynamics.allocate``, written out so numba compiles it here).
+    collective = 0.25 * thrust
+    roll = tau_roll / (2.0 * p[2])
+    pitch = tau_pitch / (2.0 * p[2])
+    yaw = p[7] * tau_yaw / (4.0 * p[8])
+    f = (collective - pitch + yaw, collective - roll - yaw, collective + pitch + yaw,
+         collective + roll - yaw)
+    for i in range(4):
+        command = clamp_thrust(forces_cmd_n[i], p[15])
+        delivered[i] = f[i]
+        weight = _REGULARISING_COMMAND_N * _REGULARISING_COMMAND_N
+        numerator[i] = forgetting * numerator[i] + f[i] * command + weight * estimate[i]
+        denominator[i] = forgetting * denominator[i] + command * command + weight
+        estimate[i] = min(1.0, max(0.0, numerator[i] / denominator[i]))
+
+
+class FaultDetector:
+    """Per-rotor effectiveness estimate, alarms and isolation; explicit dt and state.
+
+    ``update(fields, x, forces_cmd_n)`` takes tick k's Odometry fields and 12-state and the
+    commands held over the tick before; it returns ``estimate`` (4 fractions). Then
+    ``alarm`` (4 flags), ``isolated_rotor`` (1..4 of the lowest estimate in alarm, 0 if
+    none) and ``total_loss_rotor`` (1..4 at or near total loss, 0 if none) hold.
+    """
+
+    def __init__(self, params, vehicle, dt_s, plant_model='paper'):
+        if not dt_s > 0.0:
+            raise ValueError(f'detector step must be > 0 s, got {dt_s!r}')
+        if plant_model not in PLANT_MODELS:
+            raise ValueError(f'plant model must be one of {PLANT_MODELS}, got {plant_model!r}')
+        self.params = params
+        self.dt_s = float(dt_s)
+        self.rigid = plant_model == 'rigid_body'
+        self._constants = plant_constants(vehicle)
+        self._forgetting = math.exp(-self.dt_s / params.time_constant_s)
+        # A healthy prior: as if the hover command had been fitted for ever.
+        hover = vehicle.hover_thrust_n / 4.0
+        prior = hover * hover / (1.0 - self._forgetting)
+        self.numerator = np.full(4, prior)
+        self.denominator = np.full(4, prior)
+        self.estimate = np.ones(4)
+        self.delivered_n = np.zeros(4)
+        self.alarm = np.zeros(4)
+        self.isolated_rotor = 0
+        self.total_loss_rotor = 0
+        self._persist_ticks = max(1, int(round(params.persistence_s / self.dt_s)))
+        self._alarm_count = [0, 0, 0, 0]
+        self._clear_count = [0, 0, 0, 0]
+        self._total_count = [0, 0, 0, 0]
+        self._previous = None
+
+    def update(self, fields, x, forces_cmd_n):
+        """Fit the tick that ended at this state; return the estimate (a view, 4 floats)."""
+        if self._previous is not None:
+            fields_0, x_0 = self._previous
+            fit_effectiveness(self.rigid, fields_0, x_0, fields, x, tuple(forces_cmd_n),
+                              self.dt_s, self._forgetting, self._constants, self.numerator,
+                              self.denominator, self.delivered_n, self.estimate)
+        self._previous = (fields, x)
+        self._classify()
+        return self.estimate
+
+    def _classify(self):
+        params = self.params
+        n = self._persist_ticks
+        for i, e in enumerate(self.estimate.tolist()):
+            loss = 1.0 - e
+            if self.alarm[i] == 0.0:
+                self._alarm_count[i] = self._alarm_count[i] + 1 if loss > params.alarm_loss \
+                    else 0
+                if self._alarm_count[i] >= n:
+                    self.alarm[i] = 1.0
+                    self._clear_count[i] = 0
+            else:
+                self._clear_count[i] = self._clear_count[i] + 1 \
+                    if loss < 0.5 * params.alarm_loss else 0
+                if self._clear_count[i] >= n:
+                    self.alarm[i] = 0.0
+                    self._alarm_count[i] = 0
+            self._total_count[i] = self._total_count[i] + 1 \
+                if e < params.total_loss_effectiveness else 0
+        in_alarm = [i for i in range(4) if self.alarm[i] != 0.0]
+        self.isolated_rotor = (1 + min(in_alarm, key=lambda i: self.estimate[i])
+                               if in_alarm else 0)
+        total = [i for i in range(4) if self._total_count[i] >= n]
+        self.total_loss_rotor = 1 + min(total, key=lambda i: self.estimate[i]) if total else 0
