@@ -208,7 +208,7 @@ def test_files_that_are_not_text_say_what_they_are(tmp_path, capsys):
 def test_unknown_controller_lists_only_controllers(capsys):
     assert main(['sim', '--case', 'case1', '--controller', 'pid']) == 2
     err = capsys.readouterr().err
-    assert 'known: masmc, nasmc;' in err
+    assert 'known: active_ftc, masmc, nasmc;' in err
     for not_a_controller in ('flight', 'vehicle'):
         assert not_a_controller not in err
 

@@ -29,6 +29,11 @@ class FlightLog:
     switching_gain: np.ndarray       # (n, 3): Gamma_hat_i
     fault_estimate: np.ndarray       # (n, 3): W^T V [rad/s^2] (zeros for NASMC)
     regulates_xy: bool = True        # False in cases 1-2 (x, y not regulated)
+    # active_ftc only (None otherwise): the fault detector's output at t_s[k] and the law
+    # that computed row k's commands.
+    effectiveness_estimate: np.ndarray = None   # (n, 4): estimated 1 - gamma per rotor
+    detector_alarm: np.ndarray = None           # (n, 4): 1 where the rotor is in alarm
+    active_law: np.ndarray = None               # (n,): index into ACTIVE_LAWS (0 MASMC)
 
     def __len__(self):
         return len(self.t_s)
@@ -46,11 +51,14 @@ class FlightLog:
         return u1, np.column_stack([roll, pitch, yaw])
 
     def array_fields(self):
-        """Names of the per-tick arrays."""
-        return [f.name for f in fields(self) if f.name != 'regulates_xy']
+        """Names of the per-tick arrays this log has."""
+        return [f.name for f in fields(self)
+                if f.name != 'regulates_xy' and getattr(self, f.name) is not None]
 
     def equals(self, other, atol=0.0):
         """Tell whether every array matches ``other`` within ``atol`` (0: bit-identical)."""
+        if self.array_fields() != other.array_fields():
+            return False
         for name in self.array_fields():
             a, b = getattr(self, name), getattr(other, name)
             if a.shape != b.shape:
@@ -79,6 +87,7 @@ class FlightLogBuilder:
         self.regulates_xy = regulates_xy
         self._table = np.empty((int(capacity), ROW_FLOATS))
         self._n = 0
+        self._detection = None   # (capacity, 9): active_ftc's columns, on first use
 
     def append(self, t_s, state, position_ref_m, attitude_ref_rad, rotor_force_cmd_n,
                effectiveness, telemetry):
@@ -86,6 +95,12 @@ class FlightLogBuilder:
         self._table[self._n] = ((t_s,) + state + position_ref_m + attitude_ref_rad
                                 + rotor_force_cmd_n + effectiveness + telemetry)
         self._n += 1
+
+    def append_detection(self, estimate, alarm, active_law):
+        """Add active_ftc's columns to the last row: 4 estimates, 4 alarm flags, the law."""
+        if self._detection is None:
+            self._detection = np.zeros((len(self._table), 9))
+        self._detection[self._n - 1] = estimate + alarm + (active_law,)
 
     def build(self):
         """Return the FlightLog of every appended row."""
@@ -96,4 +111,10 @@ class FlightLogBuilder:
             block = table[:, column:column + width]
             arrays.append(block[:, 0].copy() if width == 1 else block.copy())
             column += width
-        return FlightLog(*arrays, regulates_xy=self.regulates_xy)
+        detection = {}
+        if self._detection is not None:
+            extra = self._detection[:self._n]
+            detection = {'effectiveness_estimate': extra[:, 0:4].copy(),
+                         'detector_alarm': extra[:, 4:8].copy(),
+                         'active_law': extra[:, 8].copy()}
+        return FlightLog(*arrays, regulates_xy=self.regulates_xy, **detection)

@@ -12,26 +12,48 @@ Each attitude-loop tick k (time t_k = k * T_att):
      non-finite state or command); tick k is logged either way.
 The node graph follows the same order over topics (plant_sim publishes 1 and does 4-5,
 position_controller does 2, attitude_controller 3), so both give the same numbers.
+
+With active_ftc, step 2 is followed by the fault detector (the fault_detector node): it
+fits the tick that has just ended, [t_k-1, t_k), from the state at t_k and the commands of
+t_k-1, and its estimate feeds step 3, where the switch to the reduced-attitude law is.
 """
 
 from dataclasses import replace
 import time
 
+from quad_ftc.core.config import ConfigError
+from quad_ftc.core.control.active_ftc import ActiveFtc
 from quad_ftc.core.control.attitude import AttitudeController, CONTROL_LAWS
 from quad_ftc.core.control.position import PositionController
+from quad_ftc.core.detection import FaultDetector
 from quad_ftc.core.dynamics import Plant, ROLL, VX, X, YAW
 from quad_ftc.core.flight_log import FlightLogBuilder
-from quad_ftc.core.frames import observed_angles, observed_state
+from quad_ftc.core.frames import observed_angles, odometry_to_state
+from quad_ftc.core.rigid_body import RigidBodyPlant
 from quad_ftc.core.scenario import check_run_length
 from quad_ftc.core.termination import end_of_flight
 from quad_ftc.core.timing import period_ns, stamp_to_s
 
+PLANTS = {'paper': Plant, 'rigid_body': RigidBodyPlant}
+
 
 def make_attitude_controller(controller, vehicle, flight):
     """Build the configured law (nominal vehicle: the controller never knows the mismatch)."""
+    if controller.law == ActiveFtc.name:
+        try:
+            return ActiveFtc(controller.active_ftc, vehicle, 1.0 / flight.attitude_rate_hz)
+        except ValueError as exc:
+            raise ConfigError(f'{controller.source}: reduced_spin_rate_rad_s: {exc}') from None
     law = CONTROL_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
                                        1.0 / flight.attitude_rate_hz)
     return AttitudeController(law, vehicle)
+
+
+def make_detector(controller, case, vehicle, flight):
+    """Build active_ftc's fault detector, on the model of the plant this case flies."""
+    from quad_ftc.core.scenario import plant_model_of
+    return FaultDetector(controller.active_ftc.detector, vehicle, 1.0 / flight.attitude_rate_hz,
+                         plant_model_of(case, flight))
 
 
 def make_position_controller(case, vehicle, flight):
@@ -42,8 +64,10 @@ def make_position_controller(case, vehicle, flight):
 
 def make_plant(case, vehicle, flight):
     """Build the simulated vehicle; the case's inertia scale applies to the plant only."""
-    return Plant(vehicle.with_inertia_scale(case.inertia_scale), 1.0 / flight.physics_rate_hz,
-                 case.initial_state)
+    from quad_ftc.core.scenario import plant_model_of
+    return PLANTS[plant_model_of(case, flight)](vehicle.with_inertia_scale(case.inertia_scale),
+                                                1.0 / flight.physics_rate_hz,
+                                                case.initial_state)
 
 
 def tick_count(case, flight):
@@ -66,11 +90,15 @@ class ClosedLoop:
         self.reference = None
         self.log = FlightLogBuilder(case.reference.regulates_xy, tick_count(case, flight))
         self.end = None   # (outcome, reason) once the flight has ended early
+        if controller.law == ActiveFtc.name:
+            self.detector = make_detector(controller, case, vehicle, flight)
+            self.setpoint_yaw_rad = 0.0   # the yaw the position loop inverted with (eq. 33)
+            self.step = self.step_active_ftc
 
     def step(self, k):
         """Run tick ``k`` (see the module docstring); return (outcome, reason) if it ends."""
         t_s = stamp_to_s(k * self.tick_period_ns)
-        x = observed_state(self.plant.state)                               # 1. sample
+        x = self.plant.observed_state()                                    # 1. sample
         if k % self.flight.position_every == 0:                            # 2. position
             self.reference = self.case.reference.sample(t_s)
             setpoint = self.position.update(t_s, x[X:X + 3], x[VX:VX + 3], x[YAW],
@@ -81,6 +109,31 @@ class ClosedLoop:
         effectiveness = self.case.faults.effectiveness(t_s)                # 4. faults
         self.log.append(t_s, x, self.reference.position_m, self.attitude.reference[0], forces,
                         effectiveness, tuple(self.attitude.law.telemetry.tolist()))
+        self.end = end_of_flight(self.plant.state, forces, x)
+        if self.end is None:
+            self.plant.step(forces, effectiveness, self.flight.physics_substeps)  # 5.
+        return self.end
+
+    def step_active_ftc(self, k):
+        """Run tick ``k`` with active_ftc: the detector between steps 2 and 3."""
+        t_s = stamp_to_s(k * self.tick_period_ns)
+        fields = self.plant.odometry_fields()                              # 1. sample
+        x = odometry_to_state(fields)
+        if k % self.flight.position_every == 0:                            # 2. position
+            self.reference = self.case.reference.sample(t_s)
+            setpoint = self.position.update(t_s, x[X:X + 3], x[VX:VX + 3], x[YAW],
+                                            self.reference)
+            self.setpoint = replace(setpoint, angles_rad=observed_angles(setpoint.angles_rad))
+            self.setpoint_yaw_rad = x[YAW]
+        detector = self.detector                                           # 2b. detect
+        estimate = detector.update(fields, x, self.attitude.forces_n)
+        forces = self.attitude.update(t_s, x, fields, self.setpoint, self.setpoint_yaw_rad,
+                                      estimate, detector.total_loss_rotor)  # 3. attitude
+        effectiveness = self.case.faults.effectiveness(t_s)                # 4. faults
+        self.log.append(t_s, x, self.reference.position_m, self.attitude.reference[0], forces,
+                        effectiveness, tuple(self.attitude.law.telemetry.tolist()))
+        self.log.append_detection(tuple(estimate.tolist()), tuple(detector.alarm.tolist()),
+                                  self.attitude.active_law)
         self.end = end_of_flight(self.plant.state, forces, x)
         if self.end is None:
             self.plant.step(forces, effectiveness, self.flight.physics_substeps)  # 5.

@@ -13,8 +13,11 @@ from pathlib import Path
 
 from quad_ftc.core.config import (ConfigError, describe_non_file, Field, join_where,
                                   load_yaml_mapping, parse_fields, quote, ros_parameters)
+from quad_ftc.core.control.active_ftc import ActiveFtc, ActiveFtcParams
 from quad_ftc.core.control.attitude import CONTROL_LAWS, SmcParams
 from quad_ftc.core.control.position import PositionGains
+from quad_ftc.core.control.reduced_attitude import ReducedAttitudeParams
+from quad_ftc.core.detection import DetectorParams, PLANT_MODELS
 from quad_ftc.core.faults import fault_from_mapping, FaultSchedule
 from quad_ftc.core.paths import config_dir
 from quad_ftc.core.reference import RollProfileReference, WaypointReference
@@ -40,6 +43,9 @@ CASE_FIELDS = {
     'reference': Field('any', required=True),
     'initial_state': Field('any', default={}),
     'faults': Field('any', default=[]),
+    # A case that needs a plant model (spinning flight: rigid_body) says so; it overrides
+    # the flight file's plant_model for this case (``plant_model_of``).
+    'plant_model': Field('str', default=None, choices=PLANT_MODELS),
 }
 INITIAL_STATE_FIELDS = {
     'position_m': Field('floats', default=(0.0, 0.0, 0.0), length=3, **_POSITION),
@@ -77,6 +83,7 @@ class Case:
     initial_state: tuple         # the 12-state vector of quad_ftc.core.dynamics
     description: str = ''
     raw: dict = field(default_factory=dict, compare=False)   # the file, for provenance
+    plant_model: str = None      # None: the flight file's (``plant_model_of``)
 
 
 MAX_ROWS = 10_000   # waypoints or roll steps in one reference
@@ -162,7 +169,7 @@ def case_from_mapping(data, source):
                      + init['euler_rate_rad_s'])
     return Case(values['name'], str(source), values['duration_s'], values['inertia_scale'],
                 reference, FaultSchedule(faults), initial_state, values['description'],
-                raw=data)
+                raw=data, plant_model=values['plant_model'])
 
 
 def resolve_config_file(name_or_path, folder, what, known=None):
@@ -193,13 +200,59 @@ def load_case(name_or_path):
     return case_from_mapping(load_yaml_mapping(path), path)
 
 
+# The attitude controllers a parameter file may name: the paper's two laws, and active_ftc
+# (MASMC, the fault detector and the reduced-attitude law); the laws that run MASMC's
+# network (their scorecards have a fault-estimate error).
+CONTROLLER_NAMES = (*CONTROL_LAWS, ActiveFtc.name)
+NETWORK_LAWS = ('masmc', ActiveFtc.name)
+_FRACTION = {'minimum': 0.0, 'maximum': 1.0}
+# Bounds: a time constant of 10 s or a rate of 1e3 rad/s is already no flight.
+_TIME_CONSTANT = {'minimum': 0.0, 'maximum': 10.0, 'exclusive_minimum': True}
+_FAST = {'minimum': 0.0, 'maximum': MAX_RATE_RAD_S, 'exclusive_minimum': True}
+# active_ftc's own parameters (config/active_ftc.yaml); the fault_detector node reads the
+# detector_* ones from the same file.
+DETECTOR_FIELDS = {
+    'detector_time_constant_s': Field('float', default=DetectorParams.time_constant_s,
+                                      **_TIME_CONSTANT),
+    'detector_alarm_loss': Field('float', default=DetectorParams.alarm_loss, **_FRACTION),
+    'detector_total_loss_effectiveness': Field(
+        'float', default=DetectorParams.total_loss_effectiveness, **_FRACTION),
+    'detector_persistence_s': Field('float', default=DetectorParams.persistence_s,
+                                    minimum=0.0, maximum=10.0),
+}
+REDUCED_ATTITUDE_FIELDS = {
+    'reduced_spin_rate_rad_s': Field('float', default=ReducedAttitudeParams.spin_rate_rad_s,
+                                     **_FAST),
+    'reduced_natural_frequency_rad_s': Field(
+        'float', default=ReducedAttitudeParams.natural_frequency_rad_s, **_FAST),
+    'reduced_damping': Field('float', default=ReducedAttitudeParams.damping, minimum=0.0,
+                             maximum=100.0, exclusive_minimum=True),
+    'reduced_min_axis_cos': Field('float', default=ReducedAttitudeParams.min_axis_cos,
+                                  minimum=0.0, maximum=1.0, exclusive_minimum=True),
+    'reduced_demand_time_constant_s': Field(
+        'float', default=ReducedAttitudeParams.demand_time_constant_s, **_TIME_CONSTANT),
+    'reduced_max_tilt_rad': Field('float', default=ReducedAttitudeParams.max_tilt_rad,
+                                  minimum=0.0, maximum=1.5, exclusive_minimum=True),
+    'reduced_max_tilt_rate_rad_s': Field(
+        'float', default=ReducedAttitudeParams.max_tilt_rate_rad_s, **_FAST),
+}
+
+
+def detector_params(values):
+    """Build DetectorParams from validated detector_* values."""
+    return DetectorParams(time_constant_s=values['detector_time_constant_s'],
+                          alarm_loss=values['detector_alarm_loss'],
+                          total_loss_effectiveness=values['detector_total_loss_effectiveness'],
+                          persistence_s=values['detector_persistence_s'])
+
+
 # Controller parameter files (ROS 2 form). Names are the attitude_controller's parameters.
 MAX_GAIN = 1e6
 MAX_RBF_CENTRES = 64     # per-tick cost grows with them: 3 x K exp() a tick
 RBF_WIDTH_MIN = 1e-3     # 1 / (2 b^2) = 5e5: beyond it the network sees a delta, not a bump
 _GAIN = {'minimum': 0.0, 'maximum': MAX_GAIN}
 CONTROLLER_FIELDS = {
-    'controller': Field('str', required=True, choices=tuple(CONTROL_LAWS)),
+    'controller': Field('str', required=True, choices=CONTROLLER_NAMES),
     'surface_slope_c': Field('floats', default=SmcParams.c, length=3, maximum=MAX_GAIN,
                              **_POSITIVE),
     'reaching_gain_beta': Field('floats', default=SmcParams.beta, length=3, **_GAIN),
@@ -213,6 +266,8 @@ CONTROLLER_FIELDS = {
                          minimum=-1e3, maximum=1e3),
     'rbf_widths': Field('floats', default=SmcParams.rbf_widths, max_length=MAX_RBF_CENTRES,
                         minimum=RBF_WIDTH_MIN, maximum=1e3),
+    **DETECTOR_FIELDS,
+    **REDUCED_ATTITUDE_FIELDS,
 }
 
 
@@ -224,6 +279,7 @@ class ControllerConfig:
     params: SmcParams
     source: str
     parameters: dict    # the ROS parameter values as given (complete)
+    active_ftc: ActiveFtcParams = None   # active_ftc only: MASMC, detector, reduced law
 
 
 def controller_from_parameters(params, where, ros_types=False):
@@ -237,16 +293,22 @@ def controller_from_parameters(params, where, ros_types=False):
                     gamma_hat_initial=values['switching_gain_initial'],
                     alpha1=values['network_adaptation_alpha1'],
                     rbf_centres=values['rbf_centres'], rbf_widths=values['rbf_widths'])
-    return ControllerConfig(values['controller'], smc, where.rstrip(':'), values)
+    active = None
+    if values['controller'] == ActiveFtc.name:
+        reduced = ReducedAttitudeParams(**{k[len('reduced_'):]: values[k]
+                                           for k in REDUCED_ATTITUDE_FIELDS})
+        active = ActiveFtcParams(smc, detector_params(values), reduced)
+    return ControllerConfig(values['controller'], smc, where.rstrip(':'), values, active)
 
 
 def known_controllers():
     """Names of the controller parameter files under config/ (``--controller NAME``)."""
-    return sorted(law for law in CONTROL_LAWS if (config_dir() / f'{law}.yaml').is_file())
+    return sorted(law for law in CONTROLLER_NAMES
+                  if (config_dir() / f'{law}.yaml').is_file())
 
 
 def load_controller(name_or_path):
-    """Load ``nasmc``/``masmc`` (config/NAME.yaml) or a parameter file path."""
+    """Load ``nasmc``/``masmc``/``active_ftc`` (config/NAME.yaml) or a parameter file."""
     path = resolve_config_file(name_or_path, '.', 'controller', known_controllers())
     data = load_yaml_mapping(path)
     return controller_from_parameters(ros_parameters(data, path), f'{path}:', ros_types=True)
@@ -263,6 +325,9 @@ FLIGHT_FIELDS = {
     'position_kp': Field('floats', default=PositionGains.kp, length=3, **_GAIN),
     'position_kd': Field('floats', default=PositionGains.kd, length=3, **_GAIN),
     'position_ki': Field('floats', default=PositionGains.ki, length=3, **_GAIN),
+    # The plant the simulation integrates: the paper's eq. 1 (Euler angles and rates) or the
+    # full rigid body (quaternion, body rates; spinning flight). A case may require one.
+    'plant_model': Field('str', default='paper', choices=PLANT_MODELS),
 }
 
 
@@ -274,6 +339,7 @@ class FlightConfig:
     attitude_rate_hz: float = 500.0
     position_rate_hz: float = 100.0
     position_gains: PositionGains = PositionGains()
+    plant_model: str = 'paper'
 
     @property
     def physics_substeps(self):
@@ -309,7 +375,16 @@ def flight_from_parameters(params, where, ros_types=False):
             raise ConfigError(f'{join_where(where, key)}: {exc}') from None
     gains = PositionGains(kp=v['position_kp'], kd=v['position_kd'], ki=v['position_ki'])
     return FlightConfig(v['physics_rate_hz'], v['attitude_rate_hz'], v['position_rate_hz'],
-                        gains)
+                        gains, v['plant_model'])
+
+
+def plant_model_of(case, flight):
+    """Return the plant a flight of ``case`` integrates: its own, else the flight file's.
+
+    Spinning flight (cases 5-6) is outside eq. 1's validity, so those cases declare
+    ``plant_model: rigid_body``; every other case flies the flight file's (default paper).
+    """
+    return case.plant_model or flight.plant_model
 
 
 def load_flight(path=None):

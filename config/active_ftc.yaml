@@ -1,0 +1,35 @@
+# active_ftc: active fault-tolerant control beside the paper's passive one. MASMC (eq. 24-28,
+# the gains of config/masmc.yaml) flies while the fault_detector estimates each rotor's
+# effectiveness from the state and the rotor commands; once it isolates a rotor at or near
+# total loss, attitude_controller switches for good to the reduced-attitude law: it gives up
+# yaw, spins, and points the thrust axis where the position loop asks.
+# Use: quad-ftc sim --case case5 --controller active_ftc
+#      ros2 run quad_ftc attitude_controller --ros-args --params-file config/active_ftc.yaml
+#      (and the fault_detector node with the same file)
+/**:
+  ros__parameters:
+    controller: active_ftc
+    # MASMC, the nominal law (the paper's gains, as config/masmc.yaml).
+    surface_slope_c: [5.0, 5.0, 5.0]                # c_i [1/s], roll pitch yaw
+    reaching_gain_beta: [50.0, 50.0, 50.0]          # beta_i [1/s]
+    switching_adaptation_alpha2: [150.0, 150.0, 150.0]   # alpha_i2
+    switching_gain_initial: [0.0, 0.0, 0.0]         # Gamma_hat_i(0)
+    network_adaptation_alpha1: [50.0, 50.0, 50.0]   # alpha_i1
+    rbf_centres: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5]
+    rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    # Fault detection and isolation (quad_ftc/core/detection.py).
+    detector_time_constant_s: 0.02       # memory of the least-squares effectiveness fit [s]
+    detector_alarm_loss: 0.05            # an estimated loss above this (held) is an alarm
+    detector_total_loss_effectiveness: 0.35   # effectiveness below this (held): near total
+                                              # loss, the switch (MASMC cannot balance yaw
+                                              # below 0.27 with 6 N rotors)
+    detector_persistence_s: 0.01         # how long a condition must hold [s]
+    # The reduced-attitude law (quad_ftc/core/control/reduced_attitude.py).
+    reduced_spin_rate_rad_s: 25.0        # yaw rate of the relaxed hover the axis is designed
+                                         # for (tilts the primary axis 12 deg on this vehicle)
+    reduced_natural_frequency_rad_s: 12.0   # of the axis error y'' = -k_p y - k_d y'
+    reduced_damping: 0.9
+    reduced_min_axis_cos: 0.5            # thrust / cos(tilt) is capped at 2x
+    reduced_demand_time_constant_s: 0.05   # low-pass of the position loop's direction [s]
+    reduced_max_tilt_rad: 0.35           # the demanded direction stays within 20 deg of up
+    reduced_max_tilt_rate_rad_s: 3.0     # and turns at most this fast
