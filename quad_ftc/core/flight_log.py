@@ -104,17 +104,21 @@ class FlightLogBuilder:
 
     def build(self):
         """Return the FlightLog of every appended row."""
-        table = self._table[:self._n]
-        arrays = []
-        column = 0
-        for width in _WIDTHS:
-            block = table[:, column:column + width]
-            arrays.append(block[:, 0].copy() if width == 1 else block.copy())
-            column += width
-        detection = {}
+        log = table_to_log(self._table[:self._n], self.regulates_xy)
         if self._detection is not None:
             extra = self._detection[:self._n]
-            detection = {'effectiveness_estimate': extra[:, 0:4].copy(),
-                         'detector_alarm': extra[:, 4:8].copy(),
-                         'active_law': extra[:, 8].copy()}
-        return FlightLog(*arrays, regulates_xy=self.regulates_xy, **detection)
+            log.effectiveness_estimate = extra[:, 0:4].copy()
+            log.detector_alarm = extra[:, 4:8].copy()
+            log.active_law = extra[:, 8].copy()
+        return log
+
+
+def table_to_log(table, regulates_xy):
+    """Split a (ticks, ROW_FLOATS) table (FlightLog field order) into a FlightLog."""
+    arrays = []
+    column = 0
+    for width in _WIDTHS:
+        block = table[:, column:column + width]
+        arrays.append(block[:, 0].copy() if width == 1 else block.copy())
+        column += width
+    return FlightLog(*arrays, regulates_xy=regulates_xy)
