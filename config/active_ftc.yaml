@@ -18,12 +18,12 @@
     rbf_centres: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5]
     rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
     # Fault detection and isolation (quad_ftc/core/detection.py).
-    detector_time_constant_s: 0.02       # memory of the least-squares effectiveness fit [s]
+    detector_time_constant_s: 0.005      # memory of the least-squares effectiveness fit [s]
     detector_alarm_loss: 0.05            # an estimated loss above this (held) is an alarm
     detector_total_loss_effectiveness: 0.35   # effectiveness below this (held): near total
                                               # loss, the switch (MASMC cannot balance yaw
                                               # below 0.27 with 6 N rotors)
-    detector_persistence_s: 0.01         # how long a condition must hold [s]
+    detector_persistence_s: 0.004        # how long a condition must hold [s]
     # The reduced-attitude law (quad_ftc/core/control/reduced_attitude.py).
     reduced_spin_rate_rad_s: 25.0        # yaw rate of the relaxed hover the axis is designed
                                          # for (tilts the primary axis 12 deg on this vehicle)
@@ -33,3 +33,6 @@
     reduced_demand_time_constant_s: 0.05   # low-pass of the position loop's direction [s]
     reduced_max_tilt_rad: 0.35           # the demanded direction stays within 20 deg of up
     reduced_max_tilt_rate_rad_s: 3.0     # and turns at most this fast
+    reduced_spin_up_share: 0.2           # below 0.2 x the spin rate: the two rotors beside
+                                         # the lost one only (no tilting torque), spinning up
+    reduced_tilt_full_share: 0.5         # the primary axis reaches its design tilt at 0.5 x

@@ -72,16 +72,16 @@ def test_in_spinning_flight_the_measurement_stays_within_a_percent(vehicle):
 def test_the_fit_follows_a_loss_with_its_time_constant(vehicle, model):
     # Open loop, constant hover commands, rotor 3 at 60 % from tick 10: the vehicle starts
     # to pitch (the measurement does not mind), and the estimate falls as
-    # 0.6 + 0.4 exp(-t / tau_e), the small regularising weight aside.
+    # 0.6 + 0.4 exp(-t / tau_e), the small regularising weight aside (tau_e = 2.5 ticks).
     hover = (vehicle.hover_thrust_n / 4.0,) * 4
     n = 10 + 100
     eff = [(1.0,) * 4] * 10 + [(1.0, 1.0, 0.6, 1.0)] * 100
     params = DetectorParams()
     _, rows = _fly_open_loop(vehicle, model, lambda k: hover, eff, params)
-    tau_ticks = round(params.time_constant_s / DT_S)
     # Row k holds the fit up to the tick [k-1, k): the loss shows from row 11 on.
-    at_tau = rows[10 + tau_ticks][0][2]
-    assert at_tau == pytest.approx(0.6 + 0.4 * math.exp(-1.0), abs=0.01)
+    for ticks in (1, 2, 3):
+        expected = 0.6 + 0.4 * math.exp(-ticks * DT_S / params.time_constant_s)
+        assert rows[10 + ticks][0][2] == pytest.approx(expected, abs=0.01)
     assert rows[n - 1][0][2] == pytest.approx(0.6, abs=1e-3)
     assert max(abs(rows[n - 1][0][i] - 1.0) for i in (0, 1, 3)) < 1e-3
 

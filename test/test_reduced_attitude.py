@@ -13,13 +13,13 @@ from quad_ftc.core.control.reduced_attitude import (allocate_axis_first, primary
                                                     thrust_demand, YAW_SIGNS)
 from quad_ftc.core.dynamics import plant_constants, residual_rotor_speed
 from quad_ftc.core.reference import ReferenceSample
-from quad_ftc.core.rigid_body import body_z_in_world, RigidBodyPlant, rigid_state_to_odometry
+from quad_ftc.core.rigid_body import body_z_in_world, rigid_state_to_odometry, RigidBodyPlant
 
 DT_S = 0.002
 
 
 def _residuals(hover, vehicle):
-    """The three relaxed-hover equations of the module docstring, as residuals."""
+    """Return the three relaxed-hover equations of the module docstring as residuals."""
     ix, iy, iz = vehicle.inertia_kg_m2
     kappa = vehicle.drag_torque_coefficient_n_m_s2 / vehicle.thrust_coefficient_n_s2
     r = abs(hover.spin_rate_rad_s)
@@ -138,12 +138,13 @@ def test_at_the_relaxed_hover_the_law_asks_for_the_relaxed_hover(vehicle):
 
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.floats(-0.25, 0.25), min_size=3, max_size=3),
-       st.lists(st.floats(-3.0, 3.0), min_size=2, max_size=2), st.floats(10.0, 35.0),
+       st.lists(st.floats(-3.0, 3.0), min_size=2, max_size=2), st.floats(16.0, 35.0),
        st.integers(1, 4))
 def test_the_inversion_gives_the_commanded_output_acceleration(vehicle, tilt, rates_xy, spin,
                                                                rotor):
     # y'' of the law's own model (Newton-Euler with the commands it returns) is
-    # -k_p y - k_d y', and the thrust row is the demand, whenever the rotors can give it.
+    # -k_p y - k_d y', and the thrust row is the demand, whenever the rotors can give it
+    # (spinning at 16 rad/s or more: n_p at its full design tilt).
     hover = relaxed_hover(rotor, vehicle, 25.0)
     frame = primary_frame(hover)
     state = _spinning_state(hover)
@@ -232,3 +233,20 @@ def test_the_demand_is_capped_low_passed_and_rate_limited():
     shape_demand(small, demand, 0.04, 3.0 * DT_S, cos_cap, rate, DT_S)
     assert math.asin(demand[0]) == pytest.approx(0.04 * 0.01, rel=1e-6)
     assert rate[0] == pytest.approx(demand[0] / DT_S, rel=1e-12)
+
+
+def test_below_a_fifth_of_the_spin_rate_the_pair_beside_the_lost_rotor_spins_it_up(vehicle):
+    # Rotor 2 lost, the body barely yawing: rotors 1 and 3 share the thrust (equal delivered
+    # thrust, so no roll or pitch torque; rotor 3 at 80 % gets more command), rotor 4 off.
+    state = np.zeros(13)
+    state[2], state[6], state[12] = 1.0, 1.0, 0.19 * 25.0
+    law = ReducedAttitude(ReducedAttitudeParams(), vehicle, DT_S, 2)
+    forces = law.update(rigid_state_to_odometry(state), (0.0, 0.0, 1.0), 6.0,
+                        (1.6,) * 4, (1.0, 0.0, 0.8, 1.0))
+    assert list(forces) == pytest.approx([3.0, 0.0, 3.0 / 0.8, 0.0], rel=1e-12)
+    assert law.telemetry[4] == 0.0
+    # From a fifth of the spin rate on, the inversion flies (and uses rotor 4 again).
+    state[12] = 0.21 * 25.0
+    law.update(rigid_state_to_odometry(state), (0.0, 0.0, 1.0), 6.0, (1.6,) * 4,
+               (1.0, 0.0, 0.8, 1.0))
+    assert law.telemetry[4] > 0.0

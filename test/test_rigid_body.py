@@ -10,8 +10,9 @@ import pytest
 
 from quad_ftc.core.dynamics import Plant, ROLL, STATE_SIZE, VZ, Z
 from quad_ftc.core.frames import euler_to_quaternion, odometry_to_state, state_to_odometry
-from quad_ftc.core.rigid_body import (body_z_in_world, RIGID_STATE_SIZE, RigidBodyPlant,
-                                      rigid_state_from_euler, rigid_state_to_odometry)
+from quad_ftc.core.rigid_body import (body_z_in_world, rigid_state_from_euler,
+                                      RIGID_STATE_SIZE, rigid_state_to_odometry,
+                                      RigidBodyPlant)
 from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import load_case, load_controller, load_flight
 

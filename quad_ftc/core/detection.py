@@ -46,10 +46,10 @@ _REGULARISING_COMMAND_N = 0.1
 class DetectorParams:
     """The detector's tuning (``config/active_ftc.yaml``)."""
 
-    time_constant_s: float = 0.02        # tau_e, memory of the least-squares fit
+    time_constant_s: float = 0.005       # tau_e, memory of the least-squares fit
     alarm_loss: float = 0.05             # 1 - e_i above this (held) raises an alarm
     total_loss_effectiveness: float = 0.35  # e_i below this (held): at or near total loss
-    persistence_s: float = 0.01          # how long a condition must hold
+    persistence_s: float = 0.004         # how long a condition must hold
 
 
 @jit

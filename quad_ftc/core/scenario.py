@@ -235,6 +235,10 @@ REDUCED_ATTITUDE_FIELDS = {
                                   minimum=0.0, maximum=1.5, exclusive_minimum=True),
     'reduced_max_tilt_rate_rad_s': Field(
         'float', default=ReducedAttitudeParams.max_tilt_rate_rad_s, **_FAST),
+    'reduced_spin_up_share': Field('float', default=ReducedAttitudeParams.spin_up_share,
+                                   **_FRACTION),
+    'reduced_tilt_full_share': Field('float', default=ReducedAttitudeParams.tilt_full_share,
+                                     minimum=0.0, maximum=1.0, exclusive_minimum=True),
 }
 
 

@@ -72,7 +72,10 @@ class ActiveFtc:
             self.forces_n = self.nominal.update(t_s, state[3:6], state[9:12], setpoint)
             self.reference = self.nominal.reference
             return self.forces_n
-        self.reference = setpoint.at(t_s)
+        # The demand is the setpoint's roll and pitch about the yaw the position loop saw
+        # (eq. 33): that is the reference the thrust axis is scored against.
+        angles, rates, accels = setpoint.at(t_s)
+        self.reference = ((angles[0], angles[1], setpoint_yaw_rad), rates, accels)
         n_d, thrust_vertical_n = thrust_demand(setpoint.angles_rad, setpoint.thrust_n,
                                                setpoint_yaw_rad)
         self.forces_n = tuple(self.reduced.update(fields, n_d, thrust_vertical_n,

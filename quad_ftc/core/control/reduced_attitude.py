@@ -68,6 +68,8 @@ class ReducedAttitudeParams:
     demand_time_constant_s: float = 0.05   # low-pass on n_d: the spin's wobble feeds back
     max_tilt_rad: float = 0.35          # n_d is kept within this of the vertical
     max_tilt_rate_rad_s: float = 3.0    # and turns no faster than this
+    spin_up_share: float = 0.2          # below this share of the spin rate: spin up first
+    tilt_full_share: float = 0.5        # n_p reaches its design tilt at this share
 
 
 @dataclass(frozen=True)
@@ -120,11 +122,15 @@ def relaxed_hover(failed_rotor, vehicle, spin_rate_rad_s, iterations=50):
                         (sin_a * ex, sin_a * ey, cos_a), side, opposite_n)
 
 
-def primary_frame(hover):
-    """P: rows e_1, e_2, n_p (body coordinates), right-handed, n_p the primary axis."""
+def primary_frame(hover, tilt_rad=None):
+    """P: rows e_1, e_2, n_p (body coordinates), right-handed, n_p the primary axis.
+
+    ``tilt_rad``: the angle of n_p from body z (default: the relaxed hover's).
+    """
     ex, ey = ROTOR_ARMS[(hover.failed_rotor + 1) % 4]
-    sin_a = math.sin(hover.tilt_rad)
-    cos_a = math.cos(hover.tilt_rad)
+    tilt = hover.tilt_rad if tilt_rad is None else tilt_rad
+    sin_a = math.sin(tilt)
+    cos_a = math.cos(tilt)
     return np.array([[cos_a * ex, cos_a * ey, -sin_a], [-ey, ex, 0.0],
                      [sin_a * ex, sin_a * ey, cos_a]], dtype=np.float64)
 
@@ -278,15 +284,56 @@ def shape_demand(raw, demand, blend, max_step_rad, min_cos_tilt, rate_out, dt_s)
 
 
 @jit
+def _spin_up(fields, thrust_vertical_n, effectiveness, failed, gains, force_max_n, out):
+    """Fly on the two rotors beside the lost one, equal delivered thrust; others off.
+
+    A balanced pair gives no roll or pitch torque; their drag torques add up and spin the
+    body up at kappa T / I_z (Mueller & D'Andrea's two-propeller solution). Until the spin
+    is fast enough for the gyroscopic terms to steer the axis, this is the best there is:
+    the opposite rotor could only push the tilt further (it has no counterpart).
+    """
+    qx = fields[3]
+    qy = fields[4]
+    thrust_n = thrust_vertical_n / max(1.0 - 2.0 * (qx * qx + qy * qy), gains[2])
+    for rotor in range(4):
+        out[rotor] = 0.0
+    for side in ((failed + 1) % 4, (failed + 3) % 4):
+        e = max(effectiveness[side], 1e-3)
+        out[side] = clamp_thrust(0.5 * thrust_n / e, force_max_n)
+
+
+@jit
 def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_n,
-                          effectiveness, failed, frame, gains, p, telemetry, forces_out):
-    """One NDI step (module docstring); writes F1..F4 [N] and telemetry.
+                          effectiveness, failed, geometry, gains, p, telemetry, forces_out):
+    """One step of the law (module docstring); writes F1..F4 [N] and telemetry.
 
     ``fields``: Odometry fields (quaternion at 3:7, body rates at 10:13); ``failed``: the
-    abandoned rotor's index 0..3; ``frame``: P; ``gains``: (k_p, k_d, min_axis_cos).
-    ``telemetry``: y_1, y_2, tilt of n_p from n_d [rad], spin rate w'_3 [rad/s], the share
-    of the axis feedback the rotors could give (``allocate_axis_first``).
+    abandoned rotor's index 0..3; ``geometry``: (e_o x, e_o y, design tilt [rad], design
+    spin rate [rad/s], spin-up share, full-tilt share); ``gains``: (k_p, k_d,
+    min_axis_cos). ``telemetry``: y_1, y_2, angle of n_p from n_d [rad], spin rate about
+    n_p [rad/s], the share of the axis feedback the rotors gave (0 while spinning up).
     """
+    spin = abs(fields[12])
+    design_spin = geometry[3]
+    if spin < geometry[4] * design_spin:
+        _spin_up(fields, thrust_vertical_n, effectiveness, failed, gains, p[15], forces_out)
+        telemetry[0] = 0.0
+        telemetry[1] = 0.0
+        telemetry[2] = 0.0
+        telemetry[3] = fields[12]
+        telemetry[4] = 0.0
+        return
+    # n_p leans from body z toward the opposite rotor as the spin builds (the tilt is what
+    # holds the axis at the design spin; at a slower one it would ask for more than the
+    # gyroscopic terms can give).
+    share = min(1.0, spin / (geometry[5] * design_spin))
+    tilt = geometry[2] * share * share
+    sin_a = math.sin(tilt)
+    cos_a = math.cos(tilt)
+    ex = geometry[0]
+    ey = geometry[1]
+    frame = np.array([[cos_a * ex, cos_a * ey, -sin_a], [-ey, ex, 0.0],
+                      [sin_a * ex, sin_a * ey, cos_a]])
     qx = fields[3]
     qy = fields[4]
     qz = fields[5]
@@ -383,8 +430,9 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
 class ReducedAttitude:
     """The reduced-attitude law for one abandoned rotor: explicit dt, state and update().
 
-    State: none beyond the last command (the residual rotor speed Omega of the gyroscopic
-    term comes from it) and telemetry (y_1, y_2, axis error [rad], spin rate [rad/s]).
+    State: the shaped demand n_d (``demand``, world, unit) and its rate; the last command
+    comes in from the caller (the residual rotor speed Omega of the gyroscopic term).
+    Telemetry: y_1, y_2, axis error [rad], spin rate [rad/s], feedback share.
     """
 
     name = 'reduced_attitude'
@@ -396,7 +444,9 @@ class ReducedAttitude:
         self.dt_s = float(dt_s)
         self.failed_rotor = int(failed_rotor)
         self.hover = relaxed_hover(failed_rotor, vehicle, params.spin_rate_rad_s)
-        self.frame = primary_frame(self.hover)
+        ex, ey = ROTOR_ARMS[(self.failed_rotor + 1) % 4]
+        self._geometry = np.array([ex, ey, self.hover.tilt_rad, params.spin_rate_rad_s,
+                                   params.spin_up_share, params.tilt_full_share])
         wn = params.natural_frequency_rad_s
         self._gains = np.array([wn * wn, 2.0 * params.damping * wn, params.min_axis_cos])
         self._constants = plant_constants(vehicle)
@@ -414,6 +464,6 @@ class ReducedAttitude:
                      self.demand_rate, self.dt_s)
         reduced_attitude_step(fields, self.demand, self.demand_rate, thrust_vertical_n,
                               tuple(forces_prev_n), tuple(effectiveness),
-                              self.failed_rotor - 1, self.frame, self._gains, self._constants,
-                              self.telemetry, self.forces_n)
+                              self.failed_rotor - 1, self._geometry, self._gains,
+                              self._constants, self.telemetry, self.forces_n)
         return self.forces_n
