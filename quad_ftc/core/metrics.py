@@ -24,6 +24,12 @@ RECOVERY_HOLD_S = 1.0
 # acceleration jumps at a step), which the loop tracks within a fraction of a second.
 ATTITUDE_LOSS_DEG = 60.0
 ALTITUDE_LOSS_M = 1.0     # more than this below the altitude reference: altitude is lost
+# A total rotor loss (cases 5-6): back within this (3-D) of the reference is recovered.
+POSITION_BAND_M = 0.3
+# The detector's estimate is scored from this long after an event's onset, and only where
+# the rotor is commanded at least ESTIMATE_MIN_COMMAND_N (a rotor switched off says nothing).
+ESTIMATE_SETTLE_S = 0.5
+ESTIMATE_MIN_COMMAND_N = 0.1
 AXES = ('roll', 'pitch', 'yaw')
 # Outcomes, mildest first; a flight's outcome is the most severe that applies.
 OUTCOMES = ('no_fault', 'recovered', 'degraded', 'lost_altitude', 'lost_attitude', CRASHED,
@@ -68,6 +74,22 @@ DEFINITIONS = (
     ('{axis}_fault_estimate_rmse_rad_s2', 'after the first fault, RMS of (Ŵᵀ V − f), with '
      'f = (applied − commanded torque) / I_nominal, the fault term of eq. 8-11; `null` for '
      'NASMC'),
+    ('position_recovery_time_s', f'as `recovery_time_s`, with |p − p_ref| (3-D) within '
+     f'{POSITION_BAND_M:g} m; regulated x, y only (`null` in cases 1-2)'),
+    ('detection_delay_s', 'active_ftc only (`null` otherwise): from the first fault event to '
+     "the fault detector's first alarm on any rotor (a rotor's estimated loss above "
+     '`detector_alarm_loss`, held). Per event: the same, and `isolated_rotor` (the rotor of '
+     'that alarm; `isolated_correctly`: one of the event\'s rotors), '
+     '`effectiveness_estimate_error` (the largest |estimate − applied effectiveness| of '
+     f'its rotors from {ESTIMATE_SETTLE_S:g} s after the onset to the next event, where the '
+     f'rotor is commanded at least {ESTIMATE_MIN_COMMAND_N:g} N)'),
+    ('false_alarms', 'active_ftc only: alarms raised on a rotor whose applied effectiveness was '
+     'still 1 over the tick the detector had just fitted'),
+    ('effectiveness_estimate_rmse', 'active_ftc only: RMS of (estimate − applied '
+     'effectiveness) over every rotor and tick, outside the first '
+     f'{ESTIMATE_SETTLE_S:g} s of each event, where the rotor is commanded'),
+    ('reduced_attitude_from_s', 'active_ftc only: when the reduced-attitude law took over '
+     '(`null`: MASMC flew throughout)'),
     ('sim_time_s, wall_time_s', 'simulated and wall-clock duration of the loop'),
 )
 
@@ -156,6 +178,10 @@ EVENT_ROWS = (
     ('altitude_drop_m', 'altitude drop [m]', '{:.4f}'),
     ('altitude_recovery_time_s', 'altitude recovery [s]', '{:.3f}'),
     ('horizontal_deviation_m', 'horizontal deviation [m]', '{:.4f}'),
+    ('position_recovery_time_s', f'position recovery (< {POSITION_BAND_M} m) [s]', '{:.3f}'),
+    ('detection_delay_s', 'detection delay [s]', '{:.3f}'),
+    ('isolated_rotor', 'isolated rotor', '{}'),
+    ('effectiveness_estimate_error', 'effectiveness estimate error', '{:.4f}'),
 )
 
 
@@ -192,6 +218,18 @@ def thrust_axis_error_deg(state, attitude_ref_rad):
     actual = axis(state[:, ROLL], state[:, PITCH], state[:, YAW])
     wanted = axis(attitude_ref_rad[:, 0], attitude_ref_rad[:, 1], attitude_ref_rad[:, 2])
     return np.degrees(np.arccos(np.clip(np.sum(actual * wanted, axis=1), -1.0, 1.0)))
+
+
+def _wrapped(angle_rad):
+    """An angle difference in (-pi, pi]; differences already inside are left to the bit.
+
+    A spinning vehicle (the reduced-attitude law gives up yaw) crosses yaw = +-pi many times
+    a second: its yaw error is the short way round, not 359 deg.
+    """
+    outside = np.abs(angle_rad) > np.pi
+    if not outside.any():
+        return angle_rad
+    return np.where(outside, np.mod(angle_rad + np.pi, 2.0 * np.pi) - np.pi, angle_rad)
 
 
 def _rms(values, axis=0):
@@ -255,7 +293,7 @@ def flight_outcome(log, events, recovery_time_s, t_end_s, error_deg=None):
     # which is at most the sum of the Euler-angle errors (the triangle inequality in SO(3)):
     # only the ticks where that sum passes the bound need the exact angle.
     if error_deg is None:
-        error_deg = np.degrees(log.state[:, ROLL:ROLL + 3] - log.attitude_ref_rad)
+        error_deg = np.degrees(_wrapped(log.state[:, ROLL:ROLL + 3] - log.attitude_ref_rad))
     suspect = np.flatnonzero(~(np.abs(error_deg).sum(axis=1) <= ATTITUDE_LOSS_DEG))
     tilt = thrust_axis_error_deg(log.state[suspect], log.attitude_ref_rad[suspect])
     k = _first(tilt > ATTITUDE_LOSS_DEG)
@@ -310,7 +348,8 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     dt = float(t[1] - t[0]) if n > 1 else 0.0
     t_end = float(t[-1]) + dt if n else 0.0
     # Per-axis columns, contiguous: each metric below reads whole columns.
-    errors = [np.degrees(log.state[:, ROLL + i] - log.attitude_ref_rad[:, i]) for i in range(3)]
+    errors = [np.degrees(_wrapped(log.state[:, ROLL + i] - log.attitude_ref_rad[:, i]))
+              for i in range(3)]
     error_deg = np.column_stack(errors)
     events = fault_events(log)
     faults = [e for e in events if e['kind'] == 'fault']
@@ -347,8 +386,20 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
             'horizontal_deviation_m': (float(np.max(xy_err[in_window]))
                                        if log.regulates_xy else None),
         })
+    position_err = (np.linalg.norm(log.state[:, X:X + 3] - log.position_ref_m, axis=1)
+                    if log.regulates_xy else None)
+    for j, (event, row) in enumerate(zip(events, rows)):
+        t_next = float(t[events[j + 1]['onset_k']]) if j + 1 < len(events) else t_end
+        row['position_recovery_time_s'] = (settling_time_s(t, position_err, POSITION_BAND_M,
+                                                           row['onset_s'], t_next)
+                                           if log.regulates_xy else None)
+    detection = detection_metrics(log, events, rows, t_end)
     card['faults'] = rows
     t_first = float(t[events[0]['onset_k']]) if events else None
+    card['position_recovery_time_s'] = (settling_time_s(t, position_err, POSITION_BAND_M,
+                                                        t_first, t_end)
+                                        if log.regulates_xy and events else None)
+    card.update(detection)
     card['recovery_time_s'] = (settling_time_s(t, worst_axis, ATTITUDE_BAND_DEG, t_first, t_end)
                                if events else None)
     card['altitude_drop_m'] = max((r['altitude_drop_m'] for r in rows), default=0.0)
@@ -381,10 +432,67 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     card['bands'] = {'attitude_band_deg': ATTITUDE_BAND_DEG,
                      'altitude_band_m': ALTITUDE_BAND_M, 'fault_window_s': FAULT_WINDOW_S,
                      'recovery_hold_s': RECOVERY_HOLD_S,
-                     'attitude_loss_deg': ATTITUDE_LOSS_DEG, 'altitude_loss_m': ALTITUDE_LOSS_M}
+                     'attitude_loss_deg': ATTITUDE_LOSS_DEG, 'altitude_loss_m': ALTITUDE_LOSS_M,
+                     'position_band_m': POSITION_BAND_M}
     card['finite'] = bool(np.all(np.isfinite(log.state))
                           and np.all(np.isfinite(log.rotor_force_cmd_n)))
     return card
+
+
+def detection_metrics(log, events, rows, t_end):
+    """The fault detector's metrics (DEFINITIONS); writes its per-event keys into ``rows``.
+
+    Returns the flight-level keys; every value is None for a flight without a detector.
+    """
+    keys = ('detection_delay_s', 'isolated_rotor', 'isolated_correctly',
+            'effectiveness_estimate_error')
+    top = {'detection_delay_s': None, 'false_alarms': None,
+           'effectiveness_estimate_rmse': None, 'reduced_attitude_from_s': None}
+    for row in rows:
+        row.update(dict.fromkeys(keys))
+    if log.effectiveness_estimate is None:
+        return top
+    t = log.t_s
+    estimate, alarm, eff = log.effectiveness_estimate, log.detector_alarm, log.effectiveness
+    # A rise: in alarm at tick k, not at k - 1. Row k's alarm is the fit of [t_k-1, t_k).
+    rises = np.zeros_like(alarm, dtype=bool)
+    rises[0] = alarm[0] > 0.0
+    rises[1:] = (alarm[1:] > 0.0) & ~(alarm[:-1] > 0.0)
+    healthy_before = np.ones_like(eff, dtype=bool)
+    healthy_before[1:] = eff[:-1] >= 1.0 - _EFFECTIVENESS_TOLERANCE
+    top['false_alarms'] = int(np.sum(rises & healthy_before))
+    observable = np.abs(log.rotor_force_cmd_n) >= ESTIMATE_MIN_COMMAND_N
+    settled = np.ones(len(t), dtype=bool)
+    for j, (event, row) in enumerate(zip(events, rows)):
+        k0 = event['onset_k']
+        k_next = events[j + 1]['onset_k'] if j + 1 < len(events) else len(t)
+        settled[k0:int(np.searchsorted(t, t[k0] + ESTIMATE_SETTLE_S))] = False
+        if event['kind'] != 'fault':
+            continue
+        window = rises[k0:k_next]
+        hit = np.flatnonzero(window.any(axis=1))
+        if len(hit):
+            k = k0 + int(hit[0])
+            candidates = np.flatnonzero(rises[k])
+            rotor = int(candidates[np.argmin(estimate[k, candidates])]) + 1
+            row['detection_delay_s'] = float(t[k] - t[k0])
+            row['isolated_rotor'] = rotor
+            row['isolated_correctly'] = rotor in event['rotors']
+        start = int(np.searchsorted(t, t[k0] + ESTIMATE_SETTLE_S))
+        errors = [np.abs(estimate[start:k_next, r - 1] - eff[start:k_next, r - 1])[
+            observable[start:k_next, r - 1]] for r in event['rotors']]
+        errors = np.concatenate(errors) if errors else np.zeros(0)
+        row['effectiveness_estimate_error'] = float(errors.max()) if len(errors) else None
+    first_fault = next((row for row in rows if row['kind'] == 'fault'), None)
+    if first_fault is not None:
+        top['detection_delay_s'] = first_fault['detection_delay_s']
+    scored = observable & settled[:, None]
+    if scored.any():
+        top['effectiveness_estimate_rmse'] = float(_rms((estimate - eff)[scored]))
+    switched = np.flatnonzero(log.active_law > 0.0)
+    if len(switched):
+        top['reduced_attitude_from_s'] = float(t[switched[0]])
+    return top
 
 
 def lost_control(cards):
@@ -404,10 +512,15 @@ SCORECARD_ROWS = (
     ('recovery_time_s', f'attitude recovery (|e| < {ATTITUDE_BAND_DEG} deg) [s]', '{:.3f}'),
     ('altitude_drop_m', 'altitude drop, worst fault [m]', '{:.4f}'),
     ('altitude_recovery_time_s', f'altitude recovery (< {ALTITUDE_BAND_M} m) [s]', '{:.3f}'),
+    ('position_recovery_time_s', f'position recovery (< {POSITION_BAND_M} m) [s]', '{:.3f}'),
     ('position_rmse_m', 'position RMSE [m]', '{:.4f}'),
     ('roll_control_effort_n2m2s', 'roll effort, integral U^2 [N^2 m^2 s]', '{:.4g}'),
     ('roll_chattering_n_m', 'roll chattering, TV(U) [N m]', '{:.4g}'),
     ('roll_fault_estimate_rmse_rad_s2', 'roll fault-estimate RMSE [rad/s^2]', '{:.4f}'),
+    ('detection_delay_s', 'detection delay, first fault [s]', '{:.3f}'),
+    ('false_alarms', 'false alarms (detector)', '{}'),
+    ('effectiveness_estimate_rmse', 'effectiveness estimate RMSE', '{:.4f}'),
+    ('reduced_attitude_from_s', 'reduced-attitude law from [s]', '{:.3f}'),
     ('sim_time_s', 'simulated time [s]', '{:.3f}'),
     ('wall_time_s', 'wall time [s]', '{:.3f}'),
 )
