@@ -5,14 +5,11 @@ import functools
 from conftest import offline_flight
 import numpy as np
 import pytest
-import yaml
-
 from quad_ftc.core.metrics import LOSS_OUTCOMES, scorecard
 from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import case_from_mapping, config_dir, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
-
-LAWS = ('nasmc', 'masmc', 'active_ftc')
+import yaml
 
 
 @functools.lru_cache(maxsize=None)

@@ -79,7 +79,7 @@ DEFINITIONS = (
     ('detection_delay_s', 'active_ftc only (`null` otherwise): from the first fault event to '
      "the fault detector's first alarm on any rotor (a rotor's estimated loss above "
      '`detector_alarm_loss`, held). Per event: the same, and `isolated_rotor` (the rotor of '
-     'that alarm; `isolated_correctly`: one of the event\'s rotors), '
+     "that alarm; `isolated_correctly`: one of the event's rotors), "
      '`effectiveness_estimate_error` (the largest |estimate − applied effectiveness| of '
      f'its rotors from {ESTIMATE_SETTLE_S:g} s after the onset to the next event, where the '
      f'rotor is commanded at least {ESTIMATE_MIN_COMMAND_N:g} N)'),
@@ -221,7 +221,7 @@ def thrust_axis_error_deg(state, attitude_ref_rad):
 
 
 def _wrapped(angle_rad):
-    """An angle difference in (-pi, pi]; differences already inside are left to the bit.
+    """Return an angle difference in (-pi, pi]; one already inside is left to the bit.
 
     A spinning vehicle (the reduced-attitude law gives up yaw) crosses yaw = +-pi many times
     a second: its yaw error is the short way round, not 359 deg.
@@ -440,7 +440,7 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
 
 
 def detection_metrics(log, events, rows, t_end):
-    """The fault detector's metrics (DEFINITIONS); writes its per-event keys into ``rows``.
+    """Score the fault detector (DEFINITIONS); writes its per-event keys into ``rows``.
 
     Returns the flight-level keys; every value is None for a flight without a detector.
     """
