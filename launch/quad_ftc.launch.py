@@ -12,9 +12,11 @@ import os
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
-from launch.substitutions import EnvironmentVariable, LaunchConfiguration, PathJoinSubstitution
+from launch.conditions import IfCondition
+from launch.substitutions import (EnvironmentVariable, LaunchConfiguration,
+                                  PathJoinSubstitution, PythonExpression)
 from launch_ros.actions import Node
-from quad_ftc.node_list import NODES, SIM_TIME_NODES
+from quad_ftc.node_list import CONTROLLER_NODES, NODES, SIM_TIME_NODES
 
 
 def generate_launch_description():
@@ -25,16 +27,28 @@ def generate_launch_description():
     controller_file = PathJoinSubstitution([config, [LaunchConfiguration('controller'),
                                                      '.yaml']])
     flight_file = os.path.join(config, 'flight.yaml')
+    controller = LaunchConfiguration('controller')
     per_node = {
-        'recorder': [{'out': LaunchConfiguration('out')}],
+        'recorder': [{'out': LaunchConfiguration('out'), 'controller': controller}],
         'fault_injector': [{'case': case_file}],
+        'fault_detector': [controller_file, {'case': case_file}],
         'position_controller': [{'case': case_file}],
         'attitude_controller': [controller_file],
-        'plant_sim': [{'case': case_file, 'wait_for_recorder': True}],
+        'plant_sim': [{'case': case_file, 'wait_for_recorder': True,
+                       'controller': controller}],
     }
+
+    def flies_with(name):
+        # A node of node_list.CONTROLLER_NODES starts only with its controllers.
+        if name not in CONTROLLER_NODES:
+            return None
+        return IfCondition(PythonExpression(
+            [token for law in CONTROLLER_NODES[name] for token in (f"'{law}' == '", controller,
+                                                                  "' or ")] + ['False']))
+
     nodes = [Node(package='quad_ftc', executable=name, name=name, output='screen',
                   parameters=[flight_file, {'use_sim_time': name in SIM_TIME_NODES}]
-                  + per_node[name])
+                  + per_node[name], condition=flies_with(name))
              for name in NODES]
     return LaunchDescription([
         # Stay on this host unless the user's environment says otherwise.
@@ -43,7 +57,7 @@ def generate_launch_description():
         DeclareLaunchArgument('case', default_value='case2',
                               description='case name under share/quad_ftc/config/cases'),
         DeclareLaunchArgument('controller', default_value='masmc',
-                              description='nasmc or masmc (a file under config/)'),
+                              description='nasmc, masmc or active_ftc (a file under config/)'),
         DeclareLaunchArgument('out', default_value='',
                               description='bag directory ("" = bags/flight_<time>)'),
         *nodes,

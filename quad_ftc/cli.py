@@ -16,10 +16,10 @@ import sys
 from quad_ftc import __version__
 from quad_ftc.analysis.replay import add_replay_arguments
 from quad_ftc.core.config import ConfigError
-from quad_ftc.core.control.attitude import CONTROL_LAWS
 from quad_ftc.core.metrics import format_comparison, format_scorecards, lost_control, scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
+from quad_ftc.core.scenario import (check_run_length, load_case, load_controller, load_flight,
+                                    NETWORK_LAWS)
 from quad_ftc.core.vehicle import load_vehicle
 
 EXIT_USER_ERROR = 2
@@ -36,7 +36,7 @@ def _simulate(args):
     for controller in controllers:
         log, wall_s = run_case(case, controller, flight, vehicle)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
-                               has_network=CONTROL_LAWS[controller.law].uses_network))
+                               has_network=controller.law in NETWORK_LAWS))
     _print_cards(cards, args.json)
     return _exit_status(args, cards)
 
@@ -234,10 +234,10 @@ def build_parser():
 
     sim = commands.add_parser('sim', help='fly a case offline and print its scorecard')
     sim.add_argument('--case', required=True,
-                     help='a name under config/cases/ (case1..case4) or a YAML path')
+                     help='a name under config/cases/ (case1..case6) or a YAML path')
     sim.add_argument('--controller', action='append',
-                     help='nasmc, masmc or a parameter file; repeat to compare side by side '
-                          '(default: masmc)')
+                     help='nasmc, masmc, active_ftc or a parameter file; repeat to compare '
+                          'side by side (default: masmc)')
     sim.add_argument('--flight', help='loop rates and position gains (default: '
                                       'config/flight.yaml)')
     sim.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
@@ -260,8 +260,8 @@ def build_parser():
     rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
                                               'fault, same reference) with another controller')
     rerun.add_argument('bag', metavar='BAG')
-    rerun.add_argument('--controller', help='nasmc, masmc or a parameter file (default: the '
-                                            'recorded controller and gains)')
+    rerun.add_argument('--controller', help='nasmc, masmc, active_ftc or a parameter file '
+                                            '(default: the recorded controller and gains)')
     rerun.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
     rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
     _graph_options(rerun)
@@ -330,9 +330,9 @@ def _graph_options(sub):
 
 def _case_options(sub):
     sub.add_argument('--case', required=True,
-                     help='a name under config/cases/ (case1..case4) or a YAML path')
+                     help='a name under config/cases/ (case1..case6) or a YAML path')
     sub.add_argument('--controller', action='append',
-                     help='nasmc, masmc or a parameter file (default: masmc)')
+                     help='nasmc, masmc, active_ftc or a parameter file (default: masmc)')
     sub.add_argument('--flight', help='loop rates and position gains (default: '
                                       'config/flight.yaml)')
     sub.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')

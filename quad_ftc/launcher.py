@@ -8,6 +8,7 @@ scores it. If any node fails, it stops the rest and says which.
 
 from dataclasses import dataclass, field
 import fcntl
+import functools
 import os
 from pathlib import Path
 import re
@@ -18,7 +19,7 @@ import tempfile
 import time
 
 from quad_ftc.core.paths import config_dir
-from quad_ftc.node_list import NODES, SIM_TIME_NODES, TOOLS
+from quad_ftc.node_list import flight_nodes, NODES, SIM_TIME_NODES, TOOLS
 
 EXIT_DISCOVERY_INCOMPLETE = 75   # quad_ftc.nodes.recorder's: restart it before the flight
 
@@ -113,18 +114,30 @@ class FlightPlan:
     real_time_factor: float = 1.0
     extra: dict = field(default_factory=dict)   # node -> ['-p', 'k:=v', ...]
 
+    @functools.cached_property
+    def law(self):
+        """Return the attitude law the controller file names (which nodes and topics fly)."""
+        from quad_ftc.core.scenario import load_controller
+        return load_controller(self.controller_file).law
+
+    def nodes(self):
+        """Return the nodes of this flight, in start order (``node_list.flight_nodes``)."""
+        return flight_nodes(self.law)
+
     def arguments(self, name):
         """``--ros-args`` of node ``name``."""
         sim_time = 'true' if name in SIM_TIME_NODES else 'false'
         args = ['--ros-args', '-p', f'use_sim_time:={sim_time}',
                 '--params-file', str(self.flight_file)]
-        if name == 'attitude_controller':
+        if name in ('attitude_controller', 'fault_detector'):
             args += ['--params-file', str(self.controller_file)]
-        if name in ('plant_sim', 'fault_injector', 'position_controller'):
+        if name in ('plant_sim', 'fault_injector', 'position_controller', 'fault_detector'):
             args += ['-p', f'case:={self.case_file}']
         if self.vehicle_file and name in ('plant_sim', 'position_controller',
-                                          'attitude_controller'):
+                                          'attitude_controller', 'fault_detector'):
             args += ['-p', f'vehicle_file:={self.vehicle_file}']
+        if name in ('plant_sim', 'recorder'):
+            args += ['-p', f'controller:={self.law}']
         if name == 'plant_sim':
             args += ['-p', 'wait_for_recorder:=true',
                      '-p', f'lockstep:={"true" if self.lockstep else "false"}',
@@ -144,7 +157,7 @@ class Graph:
         self.processes = {}
         self.before_stop = None   # called once the flight is over, before any stop
 
-    def start(self, names=tuple(NODES), ready_timeout_s=30.0):
+    def start(self, names=None, ready_timeout_s=30.0):
         """Start ``names`` one after the other, each once the previous one is ready.
 
         One at a time because Fast DDS hands out participant ids (and so the localhost
@@ -152,7 +165,7 @@ class Graph:
         other's announcements, and then a reader never matches its writer.
         """
         self.log_dir.mkdir(parents=True, exist_ok=True)
-        for name in names:
+        for name in self.plan.nodes() if names is None else names:
             log_path = self.log_dir / f'{name}.log'
             with open(log_path, 'w') as log:
                 self.processes[name] = subprocess.Popen(

@@ -18,7 +18,7 @@ from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.paths import config_dir
 from quad_ftc.core.scenario import load_case
 from quad_ftc.core.vehicle import load_vehicle
-from quad_ftc.graph.topics import RECORDED
+from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import (default_flight_file, flight_fraction, FlightError, FlightPlan,
                                fly)
 import yaml
@@ -91,7 +91,7 @@ def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, case):
             statuses, last_ns = statuses + 1, k * 2_000_000
         last = eff
     assert summary['topics']['/quad/fault_injector/status'] == statuses
-    assert set(summary['topics']) == {t.name for t in RECORDED}
+    assert set(summary['topics']) == {t.name for t in recorded_in('masmc')}
 
 
 class _Terminal(io.StringIO):

@@ -39,7 +39,7 @@ from quad_ftc.analysis.replay import (clock_cdr, clock_times_ns, load_plan, plan
 from quad_ftc.bag import BagError, BagWriter, open_bag, TopicSpec
 from quad_ftc.cli import main
 from quad_ftc.core.config import ConfigError
-from quad_ftc.graph.topics import RECORDED
+from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import executable, ros_environment
 
 pytestmark = pytest.mark.graph
@@ -296,7 +296,7 @@ def assert_on_time(late_ms, wall_s, median_ms=5.0, p95_ms=250.0):
     return figures
 
 
-LATCHED_TOPICS = {t.name for t in RECORDED if t.qos.durability == 'transient_local'}
+LATCHED_TOPICS = {t.name for t in recorded_in('masmc') if t.qos.durability == 'transient_local'}
 
 
 def from_start(recorded, topic, start_ns):
@@ -378,7 +378,7 @@ def test_plan_selects_topics_and_start_and_generates_the_clock(bag, recorded):
     assert plan.topics['/quad/state'][1].depth == 20_000
     assert plan.topics['/clock'][1].depth == 20_000
     assert plan.topics['/quad/rotor_effectiveness'][1].depth == 1000
-    assert set(plan.topics) == {t.name for t in RECORDED}
+    assert set(plan.topics) == {t.name for t in recorded_in('masmc')}
 
 
 def test_bad_options_are_one_line_errors(bag, tmp_path):

@@ -15,12 +15,14 @@ from quad_ftc.bag import BagError, open_bag
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.flight_log import FlightLog
 from quad_ftc.core.frames import odometry_to_state_arrays, quaternion_to_euler_arrays
+from quad_ftc.core.scenario import NETWORK_LAWS
 from quad_ftc.core.timing import stamp_to_s
 import yaml
 
 NEEDED = ('/quad/state', '/quad/rotor_cmd', '/quad/rotor_effectiveness',
           '/quad/attitude_setpoint', '/quad/thrust_setpoint')
-OPTIONAL = ('/quad/attitude_controller/internals',)
+OPTIONAL = ('/quad/attitude_controller/internals', '/quad/rotor_effectiveness_estimate',
+            '/quad/attitude_controller/active_law')   # the last two: active_ftc only
 
 
 @dataclass
@@ -63,6 +65,8 @@ _READS = {
     '/quad/attitude_setpoint': (cdr.TRAJECTORY, None, None),
     '/quad/thrust_setpoint': (cdr.VECTOR3_STAMPED, None, None),
     '/quad/attitude_controller/internals': (cdr.JOINT_STATE, JOINT_ARRAYS, 9),
+    '/quad/rotor_effectiveness_estimate': (cdr.JOINT_STATE, JOINT_ARRAYS, 12),
+    '/quad/attitude_controller/active_law': (cdr.JOINT_STATE, ('position',), 2),
 }
 # Stamps below this convert to seconds exactly alike as int64 arrays and as Python ints.
 _EXACT_NS = 2**53
@@ -209,14 +213,48 @@ def _assemble(path, rows, custom, counts):
     case_name, regulates_xy, controller = _provenance(custom)
     if regulates_xy is None:   # a bag without provenance: cases 1-2 hold x, y and pitch
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
-    log = FlightLog(t_s, odometry_to_state_arrays(states.values[state_at]), pos_ref, att_ref,
+    state = odometry_to_state_arrays(states.values[state_at])
+    detection = _detection_columns(path, rows, ticks_ns, state, setpoint_ns[used][held],
+                                   att_ref)
+    log = FlightLog(t_s, state, pos_ref, att_ref,
                     np.ascontiguousarray(commands.values[command_at]), eff,
                     tele[:, 0:3].copy(), tele[:, 3:6].copy(), tele[:, 6:9].copy(),
-                    regulates_xy=regulates_xy)
+                    regulates_xy=regulates_xy, **detection)
     has_network = bool(np.any(log.fault_estimate != 0.0)) if controller is None \
-        else controller == 'masmc'
+        else controller in NETWORK_LAWS
     return BagFlight(log, case_name or 'unknown', controller or
                      ('masmc' if has_network else 'nasmc'), has_network, custom, counts)
+
+
+def _detection_columns(path, rows, ticks_ns, state, setpoint_stamps_ns, att_ref):
+    """active_ftc's FlightLog columns from its topics ({} for a flight without them).
+
+    The estimate of each tick (held over a tick without one); the law in force (its last
+    message at or before the tick, MASMC before any); and, on the ticks the reduced-attitude
+    law flew, the attitude reference's yaw set to the yaw of the state at the setpoint's
+    stamp, as the law took it (``ActiveFtc.update``). ``att_ref`` is changed in place.
+    """
+    estimates = rows['/quad/rotor_effectiveness_estimate']
+    if not len(estimates.stamps_ns):
+        return {}
+    at, found = estimates.find(ticks_ns)
+    _check_usable(path, '/quad/rotor_effectiveness_estimate', estimates, at[found],
+                  'expected 4 position, velocity and effort values (rotor_1..rotor_4)')
+    last = np.maximum.accumulate(np.where(found, np.arange(len(ticks_ns)), -1))
+    values = np.zeros((len(ticks_ns), 12))
+    values[:, 0:4] = 1.0
+    values[last >= 0] = estimates.values[at[last[last >= 0]]]
+    laws = rows['/quad/attitude_controller/active_law']
+    _check_usable(path, '/quad/attitude_controller/active_law', laws,
+                  np.arange(len(laws.stamps_ns)), 'expected 2 position values (law, rotor)')
+    in_force = np.searchsorted(laws.stamps_ns, ticks_ns, side='right') - 1
+    active = np.where(in_force >= 0, laws.values[np.maximum(in_force, 0), 0], 0.0)
+    reduced = np.flatnonzero(active > 0.0)
+    if len(reduced):
+        source = np.searchsorted(ticks_ns, setpoint_stamps_ns[reduced])
+        att_ref[reduced, 2] = state[np.minimum(source, len(ticks_ns) - 1), 5]
+    return {'effectiveness_estimate': values[:, 0:4].copy(),
+            'detector_alarm': values[:, 8:12].copy(), 'active_law': active}
 
 
 def score_bag(path):

@@ -37,11 +37,12 @@ def scenario_files(custom, bag_path, out_dir):
     plant = _parameters(custom, 'plant_sim', bag_path)
     position = _parameters(custom, 'position_controller', bag_path)
     attitude = _parameters(custom, 'attitude_controller', bag_path)
-    flight = {k: plant[k] for k in ('physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz')}
+    flight = {k: plant[k] for k in ('physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz',
+                                    'plant_model') if k in plant}   # older bags: no model
     flight.update({k: position[k] for k in FLIGHT_FIELDS if k.startswith('position_k')})
     flight_file = _ros_file(out_dir / 'flight.yaml', flight)
     controller_file = _ros_file(out_dir / 'controller.yaml',
-                                {k: attitude[k] for k in CONTROLLER_FIELDS})
+                                {k: attitude[k] for k in CONTROLLER_FIELDS if k in attitude})
     vehicle = plant.get('vehicle_file') or None
     return case_file, flight_file, controller_file, vehicle
 

@@ -23,8 +23,8 @@ import numpy as np
 from quad_ftc.analysis.progress import Progress
 from quad_ftc.core.dynamics import PITCH, ROLL, X, YAW, Z
 from quad_ftc.core.metrics import (ATTITUDE_BAND_DEG, event_label, EVENT_ROWS, fault_onsets,
-                                   format_scorecards, format_value, SCORECARD_ROWS,
-                                   true_fault_term)
+                                   format_scorecards, format_value, POSITION_BAND_M,
+                                   SCORECARD_ROWS, true_fault_term)
 
 # Figure name -> caption in the HTML page.
 CAPTIONS = {
@@ -41,6 +41,22 @@ CAPTIONS = {
                       'in manoeuvres before any fault.',
 }
 FIGURES = tuple(CAPTIONS)
+# Drawn only for the cases that need them: name -> (caption, test on the case's flights).
+OPTIONAL_FIGURES = {
+    'spinning_flight': (
+        'active_ftc after a rotor loss: distance from the reference (0.3 m band) and '
+        'altitude, body yaw rate, thrust-axis tilt from the vertical, and the fault '
+        "detector's effectiveness estimate (solid) against the applied effectiveness "
+        '(dashed) per rotor; the shaded span is the reduced-attitude law flying.',
+        lambda group: any(f.flight.log.effectiveness_estimate is not None for f in group)),
+}
+CAPTIONS.update({name: caption for name, (caption, _) in OPTIONAL_FIGURES.items()})
+
+
+def figures_for(group):
+    """The figures a case's report has: the paper's six, and those its flights call for."""
+    return FIGURES + tuple(name for name, (_, applies) in OPTIONAL_FIGURES.items()
+                           if applies(group))
 # Seconds shown around each fault in the position zooms: the dip and most of the recovery.
 ZOOM_BEFORE_S = 1.0
 ZOOM_AFTER_S = 6.0
@@ -154,7 +170,7 @@ def positions(plt, case, group):
     columns = 1 + len(onsets)
     fig, axes = _subplots(plt, 3, columns, figsize=(8 + 2.6 * len(onsets), 7),
                           squeeze=False, gridspec_kw={'width_ratios': [3] + [1.3] * len(onsets)})
-    ref = group[0].flight.log
+    ref = _longest(group)   # flights that crashed end early: the reference runs on
     for row, (axis, name) in enumerate(((X, 'x'), (X + 1, 'y'), (Z, 'z'))):
         for col in range(columns):
             ax = axes[row, col]
@@ -176,12 +192,18 @@ def positions(plt, case, group):
     return _finish(fig, axes, f'{case}: position and reference, zoomed at each fault')
 
 
+def _longest(group):
+    """The log of the group's longest flight (all start at t = 0 on the same ticks)."""
+    return max((f.flight.log for f in group), key=len)
+
+
 def _zoom(ax, t_s, series, t_from, t_to):
     inside = (t_s >= t_from) & (t_s <= t_to)
     ax.set_xlim(t_from, t_to)
     ax.ticklabel_format(axis='y', useOffset=False)   # read 2.001 m, not '+2' and 0.001
     if np.any(inside):
-        values = np.concatenate([s[inside] for s in series])
+        # ``t_s`` is the longest flight's: a shorter one (a crash) is its first ticks.
+        values = np.concatenate([s[inside[:len(s)]] for s in series])
         low, high = float(np.min(values)), float(np.max(values))
         pad = max(0.1 * (high - low), 1e-3)
         ax.set_ylim(low - pad, high + pad)
@@ -261,7 +283,48 @@ def fault_estimate(plt, case, group):
     return _finish(fig, axes, f'{case}: fault estimate against the true fault term')
 
 
-_DRAW = {name: globals()[name] for name in FIGURES}
+def spinning_flight(plt, case, group):
+    """Spinning flight after a rotor loss: position, yaw rate, tilt, the detector."""
+    fig, axes = _subplots(plt, 5, 1, figsize=(8, 10), sharex=True)
+    onsets = _onsets_s(group)
+    ref = _longest(group)
+    axes[0].axhline(POSITION_BAND_M, color='0.6', linewidth=0.6, linestyle='--')
+    axes[1].plot(ref.t_s, ref.position_ref_m[:, Z], 'k--', linewidth=1.0, label='reference')
+    for colour, f in zip(COLOURS, group):
+        log = f.flight.log
+        s = log.state
+        axes[0].plot(log.t_s, np.linalg.norm(s[:, X:Z + 1] - log.position_ref_m, axis=1),
+                     color=colour, linewidth=1.0, label=f.label)
+        axes[1].plot(log.t_s, s[:, Z], color=colour, linewidth=1.0)
+        # Body z rate from the Euler state: r = -s(phi) theta' + c(phi) c(theta) psi'.
+        yaw_rate = (-np.sin(s[:, ROLL]) * s[:, PITCH + 6]
+                    + np.cos(s[:, ROLL]) * np.cos(s[:, PITCH]) * s[:, YAW + 6])
+        axes[2].plot(log.t_s, yaw_rate, color=colour, linewidth=1.0)
+        tilt = np.degrees(np.arccos(np.clip(np.cos(s[:, ROLL]) * np.cos(s[:, PITCH]), -1, 1)))
+        axes[3].plot(log.t_s, tilt, color=colour, linewidth=0.8)
+        if log.effectiveness_estimate is not None:
+            for rotor in range(4):
+                axes[4].plot(log.t_s, log.effectiveness_estimate[:, rotor], color=colour,
+                             linewidth=1.0, alpha=0.5 + 0.125 * rotor)
+                axes[4].plot(log.t_s, log.effectiveness[:, rotor], color=colour,
+                             linewidth=0.8, linestyle='--')
+            reduced = np.flatnonzero(log.active_law > 0.0)
+            if len(reduced):
+                for ax in axes:
+                    ax.axvspan(log.t_s[reduced[0]], log.t_s[reduced[-1]], color=colour,
+                               alpha=0.07, linewidth=0)
+    axes[0].set_ylabel('|p - p_ref| [m]')
+    axes[1].set_ylabel('z [m]')
+    axes[2].set_ylabel('yaw rate r [rad/s]')
+    axes[3].set_ylabel('thrust-axis tilt [deg]')
+    axes[4].set_ylabel('effectiveness')
+    axes[4].set_ylim(-0.05, 1.05)
+    for ax in axes:
+        _mark_faults(ax, onsets)
+    return _finish(fig, axes, f'{case}: spinning flight (reduced attitude) and the detector')
+
+
+_DRAW = {name: globals()[name] for name in FIGURES + tuple(OPTIONAL_FIGURES)}
 
 
 def render_figures(groups, out_dir, progress=None):
@@ -270,7 +333,7 @@ def render_figures(groups, out_dir, progress=None):
     written = {}
     for case, group in groups.items():
         written[case] = {}
-        for name in FIGURES:
+        for name in figures_for(group):
             fig = _DRAW[name](plt, case, group)
             path = Path(out_dir) / f'{_slug(case)}_{name}.png'
             # No date in the PNG: the same bags give the same files.
@@ -394,7 +457,8 @@ def write_report(bags, out_dir, stream=None):
     out_dir = Path(out_dir)   # created only once every bag has been read
     out_dir.mkdir(parents=True, exist_ok=True)
     groups = group_by_case(flights)
-    with Progress(len(groups) * len(FIGURES), 'drawing figures', stream=stream) as bar:
+    count = sum(len(figures_for(group)) for group in groups.values())
+    with Progress(count, 'drawing figures', stream=stream) as bar:
         figures = render_figures(groups, out_dir, bar)
     cards = [f.card for f in flights]
     (out_dir / 'scorecards.json').write_text(json.dumps(cards, indent=2) + '\n')

@@ -188,3 +188,35 @@ def warm_up_kernels():
         run_case(hover, load_controller(law), flight, vehicle, compiled=False)
     rotor_speeds_rad_s((vehicle.hover_thrust_n / 4.0,) * 4, vehicle.thrust_coefficient_n_s2,
                        vehicle.rotor_thrust_max_n)
+
+
+def warm_up_active_ftc_kernels():
+    """As ``warm_up_kernels``, for active_ftc and the rigid body (their nodes call this).
+
+    A two-tick hover with active_ftc on the rigid-body plant (the detector and the rigid
+    kernels), then one reduced-attitude step (it runs only after a switch, so the hover
+    never reaches it): the first tick after a total loss is not the one that pays the cache
+    load.
+    """
+    from quad_ftc.core.control.reduced_attitude import ReducedAttitude
+    from quad_ftc.core.jit import JIT_ENABLED
+    from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
+    from quad_ftc.core.vehicle import load_vehicle
+    if not JIT_ENABLED:
+        return
+    vehicle, flight = load_vehicle(), load_flight()
+    hover = case_from_mapping({
+        'name': 'warm-up', 'duration_s': 2.0 / flight.attitude_rate_hz,
+        'plant_model': 'rigid_body',
+        'reference': {'kind': 'waypoints', 'waypoints': [[0.0, 0.0, 0.0, 1.0]]},
+        'initial_state': {'position_m': [0.0, 0.0, 1.0]}, 'faults': []}, '<warm-up>')
+    controller = load_controller(ActiveFtc.name)
+    loop = ClosedLoop(hover, controller, flight, vehicle)
+    for k in range(tick_count(hover, flight)):
+        loop.step(k)
+    law = ReducedAttitude(controller.active_ftc.reduced, vehicle, 1.0 / flight.attitude_rate_hz,
+                          2)
+    fields = loop.plant.odometry_fields()
+    for spin in (0.0, 30.0):   # both branches: spinning up, and the inversion
+        law.update(fields[:12] + (spin,), (0.0, 0.0, 1.0), vehicle.hover_thrust_n,
+                   (vehicle.hover_thrust_n / 4.0,) * 4, (1.0, 0.0, 1.0, 1.0))

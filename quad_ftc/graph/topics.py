@@ -47,6 +47,7 @@ class Topic:
     frame: str
     meaning: str
     per_tick: bool = True   # published once per attitude tick in lockstep
+    only_with: tuple = ()   # the controllers whose flights have it (empty: every flight)
 
 
 LATCHED = Qos(durability='transient_local')
@@ -57,10 +58,12 @@ TOPICS = (
           'simulation time, the only clock source; every clock_every_ticks ticks (default 5, '
           '100 Hz): nodes are driven by the state stamp, not by it', per_tick=False),
     Topic('/quad/state', 'nav_msgs/msg/Odometry', 'plant_sim',
-          ('position_controller', 'attitude_controller', 'fault_injector', 'recorder'), Qos(),
+          ('position_controller', 'attitude_controller', 'fault_injector', 'fault_detector',
+           'recorder'), Qos(),
           'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
-          'vehicle state at t_k: pose in odom (quaternion from ZYX Euler), twist in '
-          'base_link (REP 105); covariances unused (zero)'),
+          'vehicle state at t_k: pose in odom (the paper plant: quaternion from ZYX Euler; '
+          'the rigid body: its own quaternion), twist in base_link (REP 105); covariances '
+          'unused (zero)'),
     Topic('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState', 'fault_injector',
           ('plant_sim', 'recorder'), LATCHED, '1 (fraction)', '-',
           'per rotor (name rotor_1..rotor_4) position = effectiveness 1 - gamma_i applied '
@@ -76,7 +79,7 @@ TOPICS = (
           'collective thrust U1 (eq. 33) on z; latched with the attitude setpoint, so a '
           'restarted attitude_controller finds the setpoint in force', per_tick=False),
     Topic('/quad/rotor_cmd', 'sensor_msgs/msg/JointState', 'attitude_controller',
-          ('plant_sim', 'recorder'), Qos(), 'N, rad/s', '-',
+          ('plant_sim', 'fault_detector', 'recorder'), Qos(), 'N, rad/s', '-',
           'per rotor (rotor_1..rotor_4) effort = commanded thrust F_i, velocity = rotor '
           'speed sqrt(F_i / b) of that command'),
     Topic('/quad/attitude_controller/internals', 'sensor_msgs/msg/JointState',
@@ -89,6 +92,22 @@ TOPICS = (
           'fault_injector', ('recorder',), LATCHED,
           '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '
           'loss, with gamma); on every change and every simulated second', per_tick=False),
+    Topic('/quad/rotor_effectiveness_estimate', 'sensor_msgs/msg/JointState', 'fault_detector',
+          ('attitude_controller', 'recorder'), Qos(), '1 (fraction), 1 (flag)', '-',
+          "active_ftc: shaped like /quad/rotor_effectiveness (rotor_1..rotor_4), the detector's "
+          'fit of [t_k-1, t_k) from the state and the rotor commands only: position = '
+          'estimated effectiveness, velocity = 1 on the rotor it finds at or near total loss, '
+          'effort = 1 on each rotor in alarm', only_with=('active_ftc',)),
+    Topic('/quad/fault_detector/status', 'diagnostic_msgs/msg/DiagnosticArray',
+          'fault_detector', ('recorder',), LATCHED, '-', '-',
+          'active_ftc: one DiagnosticStatus per rotor (OK / WARN in alarm / ERROR at or near '
+          'total loss, with the estimate); on every change and every simulated second',
+          per_tick=False, only_with=('active_ftc',)),
+    Topic('/quad/attitude_controller/active_law', 'sensor_msgs/msg/JointState',
+          'attitude_controller', ('recorder',), LATCHED, '-', '-',
+          'active_ftc: names law, rotor: position = the law flying from this stamp on (0 '
+          'MASMC, 1 reduced attitude) and the rotor it gave up (0: none); at start and on the '
+          'switch', per_tick=False, only_with=('active_ftc',)),
     Topic('/quad/provenance', 'std_msgs/msg/String', 'every quad_ftc node',
           ('recorder',), Qos(durability='transient_local', depth=20), '-', '-',
           'YAML: node name, package version, every parameter value; once at start-up',
@@ -108,6 +127,11 @@ RECORDED = tuple(t for t in TOPICS
 def topic(name):
     """Return the row of topic ``name``."""
     return BY_NAME[name]
+
+
+def recorded_in(controller):
+    """Return the rows a flight with attitude law ``controller`` records (of RECORDED)."""
+    return tuple(t for t in RECORDED if not t.only_with or controller in t.only_with)
 
 
 def markdown_table():

@@ -1,21 +1,25 @@
-"""attitude_controller: NASMC or MASMC, chosen by the parameter file alone.
+"""attitude_controller: NASMC, MASMC or active_ftc, chosen by the parameter file alone.
 
-``--params-file config/nasmc.yaml`` or ``config/masmc.yaml``. Driven by the state message
-and its stamp: tick k runs once the state of tick k is here and, on position-loop ticks,
-the setpoint stamped t_k too. It publishes the rotor commands first (the plant is waiting
-for them), then its internals: sliding surfaces, Gamma_hat and the network's fault
-estimate. (Its torques are the mixer of the rotor commands: no topic of their own, one
-publish less per tick.)
+``--params-file config/nasmc.yaml``, ``config/masmc.yaml`` or ``config/active_ftc.yaml``.
+Driven by the state message and its stamp: tick k runs once the state of tick k is here
+and, on position-loop ticks, the setpoint stamped t_k too (with active_ftc, the fault
+detector's estimate stamped t_k as well: the switch to the reduced-attitude law is here).
+It publishes the rotor commands first (the plant is waiting for them), then its
+internals: sliding surfaces, Gamma_hat and the network's fault estimate; with active_ftc
+the law in force, at start and on the switch. (Its torques are the mixer of the rotor
+commands: no topic of their own, one publish less per tick.)
 """
 
-from quad_ftc.core.config import Field
+from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.control.active_ftc import ActiveFtc
 from quad_ftc.core.dynamics import rotor_speeds_rad_s
-from quad_ftc.core.runner import make_attitude_controller
+from quad_ftc.core.frames import odometry_to_state
+from quad_ftc.core.runner import make_attitude_controller, warm_up_active_ftc_kernels
 from quad_ftc.core.scenario import CONTROLLER_FIELDS, controller_from_parameters, FLIGHT_FIELDS
 from quad_ftc.core.timing import period_ns, stamp_to_s
 from quad_ftc.ros.common import QuadNode, run, stamp_ns
-from quad_ftc.ros.messages import (joint_state, law_internals, setpoint_from_messages,
-                                   state_from_odometry)
+from quad_ftc.ros.messages import (active_law, estimate_from_message, fields_from_odometry,
+                                   joint_state, law_internals, setpoint_from_messages)
 
 FIELDS = {
     **{k: f for k, f in CONTROLLER_FIELDS.items() if k != 'controller'},
@@ -24,7 +28,8 @@ FIELDS = {
     **FLIGHT_FIELDS,
 }
 DESCRIPTIONS = {
-    'controller': 'attitude law: nasmc (eq. 23) or masmc (eq. 27)',
+    'controller': 'attitude law: nasmc (eq. 23), masmc (eq. 27) or active_ftc (MASMC, then '
+                  'the reduced-attitude law once the fault detector finds a rotor lost)',
     'surface_slope_c': 'sliding surface slope c_i, roll pitch yaw [1/s] (eq. 13)',
     'reaching_gain_beta': 'proportional reaching gain beta_i [1/s]',
     'switching_adaptation_alpha2': 'adaptation rate alpha_i2 of Gamma_hat (eq. 17)',
@@ -48,9 +53,13 @@ class AttitudeControllerNode(QuadNode):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         self.rotor_pub = self.publisher_for('/quad/rotor_cmd')
         self.internals_pub = self.publisher_for('/quad/attitude_controller/internals')
+        self.law_pub = self.publisher_for('/quad/attitude_controller/active_law')
         self.subscribe('/quad/state', self._on_state)
+        self.subscribe('/quad/rotor_effectiveness_estimate', self._on_estimate)
         self.subscribe('/quad/attitude_setpoint', self._on_setpoint)
         self.subscribe('/quad/thrust_setpoint', self._on_thrust)
+        if self.config['controller'].law == ActiveFtc.name:
+            warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/runner.py)
         self._reset()
         self.publish_provenance()
         self.get_logger().info(f'attitude law: {self.config["controller"].law}')
@@ -60,6 +69,16 @@ class AttitudeControllerNode(QuadNode):
         config = self.load_inputs(values, vehicle=True, flight=True)
         config['controller'] = controller_from_parameters(
             {k: values[k] for k in CONTROLLER_FIELDS}, f'{self.node_name}:')
+        running = getattr(self, 'config', None)
+        if running is not None and ActiveFtc.name in (
+                running['controller'].law, config['controller'].law) and \
+                running['controller'].law != config['controller'].law:
+            raise ConfigError(f'{self.node_name}: controller: cannot switch to or from '
+                              f'{ActiveFtc.name} in flight (its fault_detector flies only '
+                              'if the flight starts with it)')
+        # active_ftc checks its relaxed hover exists on this vehicle: refused now, not at
+        # the switch.
+        make_attitude_controller(config['controller'], config['vehicle'], config['flight'])
         return config
 
     def apply_config(self, config):
@@ -75,20 +94,29 @@ class AttitudeControllerNode(QuadNode):
         self.period_ns = period_ns(config['flight'].attitude_rate_hz)
         self.every = config['flight'].position_every
         self.last_ns = -1
+        self.active_ftc = config['controller'].law == ActiveFtc.name
+        self.setpoint_yaw_rad = 0.0   # the yaw the position loop inverted with (eq. 33)
+        self.published_law = None
         if not keep_inputs:
-            self.state = None        # (t_ns, x) waiting to be used
+            self.estimates = {}      # t_ns -> (estimate, total-loss rotor), active_ftc
+            self.state = None        # (t_ns, x, Odometry fields) waiting to be used
             self.setpoints = {}      # t_ns -> trajectory message
             self.thrusts = {}        # t_ns -> thrust message
             self.setpoint = None     # the AttitudeSetpoint in force
 
     def _on_state(self, msg):
-        t_ns, x = state_from_odometry(msg)
+        t_ns, fields = fields_from_odometry(msg)
         if t_ns == self.last_ns:
             return   # the plant republished a tick we already answered
         if t_ns < self.last_ns:
             self.get_logger().warning('time went backwards: a new flight, resetting')
             self._reset()
-        self.state = (t_ns, x)
+        self.state = (t_ns, odometry_to_state(fields), fields)
+        self._try_update()
+
+    def _on_estimate(self, msg):
+        t_ns, estimate, total_loss_rotor = estimate_from_message(msg)
+        self.estimates[t_ns] = (estimate, total_loss_rotor)
         self._try_update()
 
     def _on_setpoint(self, msg):
@@ -105,6 +133,7 @@ class AttitudeControllerNode(QuadNode):
         if ready:
             newest = max(ready)
             self.setpoint = setpoint_from_messages(self.setpoints[newest], self.thrusts[newest])
+            self.setpoint_yaw_rad = self.state[1][5]   # the state the loop inverted it with
             for stamps in (self.setpoints, self.thrusts):
                 for s in [s for s in stamps if s <= newest]:
                     del stamps[s]
@@ -113,19 +142,34 @@ class AttitudeControllerNode(QuadNode):
     def _try_update(self):
         if self.state is None:
             return
-        t_ns, x = self.state
+        t_ns, x, fields = self.state
         setpoint = self._take_setpoint(t_ns)
         due = (t_ns // self.period_ns) % self.every == 0
         if setpoint is None or (due and setpoint.stamp_s != stamp_to_s(t_ns)):
             return   # this tick's setpoint is still on its way
+        if self.active_ftc and t_ns not in self.estimates:
+            return   # the fault detector's fit of this tick is still on its way
         self.state = None
         self.last_ns = t_ns
         c = self.controller
-        forces = c.update(stamp_to_s(t_ns), x[3:6], x[9:12], setpoint)
+        if self.active_ftc:
+            estimate, total_loss_rotor = self.estimates.pop(t_ns)
+            for stale in [s for s in self.estimates if s < t_ns]:
+                del self.estimates[stale]
+            forces = c.update(stamp_to_s(t_ns), x, fields, setpoint, self.setpoint_yaw_rad,
+                              estimate, total_loss_rotor)
+        else:
+            forces = c.update(stamp_to_s(t_ns), x[3:6], x[9:12], setpoint)
         v = c.vehicle
         speeds = rotor_speeds_rad_s(forces, v.thrust_coefficient_n_s2, v.rotor_thrust_max_n)
         self.rotor_pub.publish(joint_state(t_ns, velocity=speeds, effort=forces))
         self.internals_pub.publish(law_internals(t_ns, c.law))
+        if self.active_ftc and self.published_law != c.active_law:
+            self.law_pub.publish(active_law(t_ns, c.active_law, c.abandoned_rotor))
+            self.published_law = c.active_law
+            if c.active_law:
+                self.get_logger().warning(f'rotor {c.abandoned_rotor} lost: the '
+                                          'reduced-attitude law flies from now on')
 
 
 def main(args=None):

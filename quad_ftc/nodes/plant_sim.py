@@ -13,12 +13,12 @@ and ends the flight with an error if an input's publisher disappears.
 import time
 
 from quad_ftc.core.config import Field
-from quad_ftc.core.frames import observed_state
-from quad_ftc.core.runner import make_plant, tick_count
+from quad_ftc.core.runner import make_plant, tick_count, warm_up_active_ftc_kernels
 from quad_ftc.core.scenario import check_run_length, FLIGHT_FIELDS
 from quad_ftc.core.termination import end_of_flight
 from quad_ftc.core.timing import period_ns, stamp_to_s
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
+from quad_ftc.node_list import flight_nodes, NODES
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
 from quad_ftc.ros.messages import OdometryWriter
 from rosgraph_msgs.msg import Clock
@@ -33,6 +33,7 @@ FIELDS = {
     'stall_timeout_s': Field('float', default=60.0, minimum=0.0, exclusive_minimum=True),
     'wait_for_recorder': Field('bool', default=False),
     'clock_every_ticks': Field('int', default=5, minimum=1),
+    'controller': Field('str', default='masmc'),
 }
 DESCRIPTIONS = {
     'case': 'case name under config/cases/ or a YAML path (initial state, inertia, duration)',
@@ -46,6 +47,8 @@ DESCRIPTIONS = {
     'wait_for_recorder': 'start only with a recorder and hold the loop when it lags',
     'clock_every_ticks': 'publish /clock every this many ticks (5: 100 Hz at 500 Hz ticks); '
                          'each /clock goes to every use_sim_time node, the costliest message',
+    'controller': "the flight's attitude law: which nodes must be up before tick 0 "
+                  '(active_ftc adds fault_detector)',
 }
 INPUTS = ('/quad/rotor_cmd', '/quad/rotor_effectiveness')
 
@@ -55,13 +58,15 @@ class PlantSim(QuadNode):
 
     node_name = 'plant_sim'
     read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz',
-                 'lockstep', 'wait_for_recorder')
+                 'lockstep', 'wait_for_recorder', 'controller', 'plant_model')
     warms_kernels = True
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         case, vehicle, flight = self.config['case'], self.config['vehicle'], self.config['flight']
         self.plant = make_plant(case, vehicle, flight)
+        if self.plant.model == 'rigid_body':
+            warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/runner.py)
         self.substeps = flight.physics_substeps
         self.period_ns = period_ns(flight.attitude_rate_hz)
         self.n_ticks = tick_count(case, flight)
@@ -99,7 +104,7 @@ class PlantSim(QuadNode):
         is a result, not an error, so the node exits 0.
         """
         state = self.plant.state
-        end = end_of_flight(state, forces, observed_state(state))
+        end = end_of_flight(state, forces, self.plant.observed_state())
         if end is None:
             return False
         outcome, reason = end
@@ -118,7 +123,10 @@ class PlantSim(QuadNode):
         if self.config['wait_for_recorder'] and self.recorded_ns is None:
             missing.append('recorder (ready: sees every publisher)')
         readers = self.peers('/quad/state', 'sub')   # tick 0's state must reach them all
+        flying = flight_nodes(self.config['controller'])
         for node in topic('/quad/state').subscribers:
+            if node in NODES and node not in flying:
+                continue   # a node this controller flies without (fault_detector)
             if node == 'recorder' and not self.config['wait_for_recorder']:
                 continue
             if node not in readers:
@@ -246,7 +254,7 @@ class PlantSim(QuadNode):
             clock = Clock()
             set_stamp(clock.clock, t_ns)
             self.clock_pub.publish(clock)
-        self.state_pub.publish(self.odometry.fill(t_ns, self.plant.state))
+        self.state_pub.publish(self.odometry.fill_fields(t_ns, self.plant.odometry_fields()))
 
     def _free_run_tick(self):
         if self.done:

@@ -16,7 +16,7 @@ import time
 from quad_ftc import __version__
 from quad_ftc.bag import BagError, BagWriter, QosSpec, TopicSpec
 from quad_ftc.core.config import ConfigError, Field
-from quad_ftc.graph.topics import RECORDED
+from quad_ftc.graph.topics import recorded_in
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
@@ -24,19 +24,19 @@ import yaml
 
 FIELDS = {
     'out': Field('str', default=''),
+    'controller': Field('str', default='masmc'),
     'progress_every_ticks': Field('int', default=25, minimum=1),
     'discovery_timeout_s': Field('float', default=15.0, minimum=0.0, exclusive_minimum=True),
 }
 DESCRIPTIONS = {
     'out': 'bag directory to create (must not exist); "" = bags/flight_<wall time>',
+    'controller': "the flight's attitude law: its topics are recorded (active_ftc adds the "
+                  "fault detector's)",
     'progress_every_ticks': 'report progress to plant_sim every this many ticks',
     'discovery_timeout_s': 'wall seconds to see every publisher of the table before giving up',
 }
 # Exit status when discovery stays incomplete: the launcher starts a fresh recorder.
 EXIT_DISCOVERY_INCOMPLETE = 75
-_NAMED_PUBLISHERS = {t.name: t.publisher for t in RECORDED if not t.publisher.startswith('every')}
-_PER_TICK = tuple(t.name for t in RECORDED if t.per_tick)
-_ORDER = {t.name: i for i, t in enumerate(RECORDED)}
 
 
 def git_revision():
@@ -64,15 +64,20 @@ class Recorder(QuadNode):
     """Raw subscriptions on every recorded topic, into one BagWriter."""
 
     node_name = 'recorder'
-    read_only = ('out',)
+    read_only = ('out', 'controller')
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         out = self.config['out'] or os.path.join(
             'bags', time.strftime('flight_%Y%m%d_%H%M%S'))
+        rows = recorded_in(self.config['controller'])
+        self.named_publishers = {t.name: t.publisher for t in rows
+                                 if not t.publisher.startswith('every')}
+        per_tick = tuple(t.name for t in rows if t.per_tick)
+        self.order = {t.name: i for i, t in enumerate(rows)}
         specs = [TopicSpec(t.name, t.msgtype,
                            QosSpec(t.qos.reliability, t.qos.durability, t.qos.depth))
-                 for t in RECORDED]
+                 for t in rows]
         if os.path.exists(out):
             raise ConfigError(f'{self.node_name}: out: {out} exists; a bag is never overwritten')
         self.specs = specs
@@ -84,19 +89,19 @@ class Recorder(QuadNode):
         self.warned = set()
         self.path = out
         self.pending = []                       # (t_ns, topic order, seq, topic, data)
-        self.last_ns = {name: -1 for name in _PER_TICK}
+        self.last_ns = {name: -1 for name in per_tick}
         self.seq = 0
         self.unreported = 0   # messages since the last progress report
-        self.report_every = self.config['progress_every_ticks'] * len(_PER_TICK)
+        self.report_every = self.config['progress_every_ticks'] * len(per_tick)
         self.last_receive_wall = time.monotonic()
         self.progress_pub = self.publisher_for('/quad/recorder/progress')
-        for row in RECORDED:
+        for row in rows:
             self.subscribe(row.name, self._callback(row.name), raw=True)
         self.subscribe('/quad/provenance', self._on_provenance)
         # On wall time: when plant_sim holds the loop for us, simulated time stands still.
         self.create_timer(0.05, self._report_if_new, clock=SteadyClock())
         self.publish_provenance()
-        self.get_logger().info(f'{len(RECORDED)} topics to record into {out}')
+        self.get_logger().info(f'{len(rows)} topics to record into {out}')
 
     def _callback(self, name):
         per_tick = name in self.last_ns
@@ -109,14 +114,14 @@ class Recorder(QuadNode):
                     return   # a tick plant_sim republished: recorded once
                 self.last_ns[name] = t_ns
             self.seq += 1
-            self.pending.append((t_ns, _ORDER[name], self.seq, name, data))
+            self.pending.append((t_ns, self.order[name], self.seq, name, data))
             self.unreported += 1
             if self.unreported >= self.report_every:
                 self._write_complete()
         return on_message
 
     def _unseen_publishers(self):
-        return [f'{node} on {name}' for name, node in _NAMED_PUBLISHERS.items()
+        return [f'{node} on {name}' for name, node in self.named_publishers.items()
                 if node not in {i.node_name for i in self.get_publishers_info_by_topic(name)}]
 
     def _become_ready(self):

@@ -11,7 +11,6 @@ import time
 
 from quad_ftc.core.paths import config_dir
 from quad_ftc.launcher import claim_domain_id
-from quad_ftc.node_list import NODES
 from quad_ftc.ros.common import node_class
 import rclpy
 from rclpy.experimental import EventsExecutor
@@ -44,7 +43,7 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, sta
     executor = EventsExecutor(context=context)
     start = time.monotonic()
     try:
-        for name in NODES:
+        for name in plan.nodes():
             nodes[name] = node_class(name)(cli_args=plan.arguments(name), context=context)
             executor.add_node(nodes[name])
         plant = nodes['plant_sim']

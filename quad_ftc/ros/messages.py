@@ -25,7 +25,11 @@ class OdometryWriter:
 
     def fill(self, t_ns, state):
         """Write the 12-state at ``t_ns``; return the message."""
-        (px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz) = state_to_odometry(state)
+        return self.fill_fields(t_ns, state_to_odometry(state))
+
+    def fill_fields(self, t_ns, fields):
+        """Write Odometry fields (a plant's ``odometry_fields()``) at ``t_ns``; return it."""
+        (px, py, pz, qx, qy, qz, qw, vx, vy, vz, wx, wy, wz) = fields
         msg = self.msg
         set_stamp(msg.header.stamp, t_ns)
         pose = msg.pose.pose
@@ -40,11 +44,17 @@ class OdometryWriter:
 
 def state_from_odometry(msg):
     """(t_ns, 12-state tuple) from an Odometry."""
+    t_ns, fields = fields_from_odometry(msg)
+    return t_ns, odometry_to_state(fields)
+
+
+def fields_from_odometry(msg):
+    """(t_ns, the 13 Odometry fields) of a message: quaternion and body rates as sent."""
     pose = msg.pose.pose
     p, o = pose.position, pose.orientation
     v, w = msg.twist.twist.linear, msg.twist.twist.angular
-    return stamp_ns(msg.header.stamp), odometry_to_state(
-        (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z))
+    return stamp_ns(msg.header.stamp), (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z,
+                                        w.x, w.y, w.z)
 
 
 def joint_state(t_ns, position=(), velocity=(), effort=(), names=ROTOR_NAMES):
@@ -99,3 +109,24 @@ def law_internals(t_ns, law):
     """Pack the law's telemetry in one JointState over roll, pitch, yaw (topic table)."""
     return joint_state(t_ns, position=law.surface.tolist(), velocity=law.gamma_hat.tolist(),
                        effort=law.fault_estimate.tolist(), names=AXIS_NAMES)
+
+
+def effectiveness_estimate(t_ns, detector):
+    """Pack the fault detector's output (topic table): estimate, total loss, alarms."""
+    total = [1.0 if i + 1 == detector.total_loss_rotor else 0.0 for i in range(4)]
+    return joint_state(t_ns, position=detector.estimate.tolist(), velocity=total,
+                       effort=detector.alarm.tolist())
+
+
+def estimate_from_message(msg):
+    """(t_ns, estimate (4), the rotor at or near total loss (1..4, 0 none)) of a message."""
+    total = [i + 1 for i, flag in enumerate(msg.velocity) if flag == 1.0]
+    return stamp_ns(msg.header.stamp), tuple(msg.position), (total[0] if total else 0)
+
+
+ACTIVE_LAW_NAMES = ('law', 'rotor')
+
+
+def active_law(t_ns, law_index, rotor):
+    """Pack the attitude controller's active law from ``t_ns`` on (topic table)."""
+    return joint_state(t_ns, position=(float(law_index), float(rotor)), names=ACTIVE_LAW_NAMES)

@@ -1,0 +1,143 @@
+"""fault_detector: each rotor's effectiveness from the state and the rotor commands only.
+
+active_ftc's detector (quad_ftc/core/detection.py); it never reads /quad/rotor_effectiveness.
+Lockstep: the state of tick k and the rotor command of tick k-1 (held over [t_k-1, t_k))
+give the fit of that tick; the estimate goes out stamped t_k (the attitude controller waits
+for it before computing tick k's command), a DiagnosticArray with one status per rotor on
+every change and every simulated second. Parameters: the detector_* ones of
+config/active_ftc.yaml (``--params-file``), the flight file, the case (its plant model).
+"""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from quad_ftc.core.config import Field
+from quad_ftc.core.detection import FaultDetector
+from quad_ftc.core.frames import odometry_to_state
+from quad_ftc.core.runner import warm_up_active_ftc_kernels
+from quad_ftc.core.scenario import DETECTOR_FIELDS, detector_params, FLIGHT_FIELDS, \
+    plant_model_of
+from quad_ftc.core.timing import NS_PER_S, period_ns
+from quad_ftc.graph.topics import ROTOR_NAMES
+from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
+from quad_ftc.ros.messages import effectiveness_estimate, fields_from_odometry
+
+FIELDS = {
+    'case': Field('str', default='case1'),
+    'vehicle_file': Field('str', default=''),
+    **DETECTOR_FIELDS,
+    **FLIGHT_FIELDS,
+}
+DESCRIPTIONS = {
+    'case': 'case name or YAML path (its plant model is the model the detector fits)',
+    'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml); nominal inertia',
+    'detector_time_constant_s': 'memory tau_e of the least-squares effectiveness fit [s]',
+    'detector_alarm_loss': 'an estimated loss above this, held, is an alarm',
+    'detector_total_loss_effectiveness': 'an estimate below this, held: at or near total loss',
+    'detector_persistence_s': 'how long an alarm or total-loss condition must hold [s]',
+}
+
+
+class FaultDetectorNode(QuadNode):
+    """Thin wrapper: state and rotor commands in, the core detector's output out."""
+
+    node_name = 'fault_detector'
+    read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz',
+                 'position_rate_hz', 'plant_model')
+    warms_kernels = False   # not the paper's laws: its own, below
+
+    def __init__(self, **node_options):
+        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
+        warm_up_active_ftc_kernels()   # the detector's kernels, before "ready"
+        self.estimate_pub = self.publisher_for('/quad/rotor_effectiveness_estimate')
+        self.status_pub = self.publisher_for('/quad/fault_detector/status')
+        self.subscribe('/quad/state', self._on_state)
+        self.subscribe('/quad/rotor_cmd', self._on_command)
+        self._reset()
+        self.publish_provenance({'case_file': str(self.config['case'].source)})
+        self.get_logger().info(f'fitting rotor effectiveness on the {self.plant_model} model')
+
+    def validate(self, values):
+        """Load the case (its plant model), the vehicle and the rates; the detector's gains."""
+        config = self.load_inputs(values, case=True, vehicle=True, flight=True)
+        config['detector'] = detector_params(values)
+        return config
+
+    def apply_config(self, config):
+        """Restart the fit on a runtime change of the detector's parameters."""
+        self.get_logger().warning('parameters changed: the fit restarts from a healthy prior')
+        self._reset()
+
+    def _reset(self):
+        config = self.config
+        self.plant_model = plant_model_of(config['case'], config['flight'])
+        self.detector = FaultDetector(config['detector'], config['vehicle'],
+                                      1.0 / config['flight'].attitude_rate_hz,
+                                      self.plant_model)
+        self.period_ns = period_ns(config['flight'].attitude_rate_hz)
+        hover = config['vehicle'].hover_thrust_n / 4.0
+        self.last_command = (hover,) * 4   # tick 0 has none (and needs none: no fit yet)
+        self.commands = {}                 # t_ns -> rotor command, until its tick is fitted
+        self.states = {}                   # t_ns -> Odometry fields waiting for a command
+        self.last_ns = -1
+        self.last_status = None
+        self.last_status_ns = None
+
+    def _on_state(self, msg):
+        t_ns, fields = fields_from_odometry(msg)
+        if t_ns == self.last_ns:   # the plant republished a tick: say the same again
+            self.estimate_pub.publish(effectiveness_estimate(t_ns, self.detector))
+            return
+        if t_ns < self.last_ns:
+            self.get_logger().warning('time went backwards: a new flight, resetting')
+            self._reset()
+        self.states[t_ns] = fields
+        self._try_update()
+
+    def _on_command(self, msg):
+        self.commands[stamp_ns(msg.header.stamp)] = tuple(msg.effort)
+        self._try_update()
+
+    def _try_update(self):
+        """Fit every tick whose state and previous command are both here, in order."""
+        while self.states:
+            t_ns = min(self.states)
+            previous_ns = t_ns - self.period_ns
+            if self.last_ns >= 0:   # a fit needs the command held since the previous state
+                if previous_ns not in self.commands:
+                    return   # tick k-1's command is still on its way
+                self.last_command = self.commands.pop(previous_ns)
+            fields = self.states.pop(t_ns)
+            for stale in [s for s in self.commands if s < previous_ns]:
+                del self.commands[stale]
+            self.detector.update(fields, odometry_to_state(fields), self.last_command)
+            self.last_ns = t_ns
+            self.estimate_pub.publish(effectiveness_estimate(t_ns, self.detector))
+            self._maybe_publish_status(t_ns)
+
+    def _maybe_publish_status(self, t_ns):
+        d = self.detector
+        status = (tuple(d.alarm.tolist()), d.total_loss_rotor)
+        if (status != self.last_status or self.last_status_ns is None
+                or t_ns - self.last_status_ns >= NS_PER_S):
+            msg = DiagnosticArray()
+            set_stamp(msg.header.stamp, t_ns)
+            for i, name in enumerate(ROTOR_NAMES):
+                estimate = float(d.estimate[i])
+                if d.total_loss_rotor == i + 1:
+                    level, text = DiagnosticStatus.ERROR, 'at or near total loss'
+                elif d.alarm[i]:
+                    level = DiagnosticStatus.WARN
+                    text = f'loss of effectiveness {1 - estimate:.3f}'
+                else:
+                    level, text = DiagnosticStatus.OK, 'healthy'
+                values = [KeyValue(key='effectiveness_estimate', value=repr(estimate)),
+                          KeyValue(key='gamma_estimate', value=repr(1.0 - estimate))]
+                msg.status.append(DiagnosticStatus(
+                    level=level, name=f'{self.node_name}: {name}', message=text,
+                    hardware_id=name, values=values))
+            self.status_pub.publish(msg)
+            self.last_status, self.last_status_ns = status, t_ns
+
+
+def main(args=None):
+    """Entry point of ``ros2 run quad_ftc fault_detector``."""
+    return run(FaultDetectorNode, args)
