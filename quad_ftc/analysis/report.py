@@ -193,7 +193,7 @@ def positions(plt, case, group):
 
 
 def _longest(group):
-    """The log of the group's longest flight (all start at t = 0 on the same ticks)."""
+    """Return the log of the group's longest flight (all start at t = 0, same ticks)."""
     return max((f.flight.log for f in group), key=len)
 
 
