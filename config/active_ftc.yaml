@@ -16,7 +16,7 @@
     switching_gain_initial: [0.0, 0.0, 0.0]         # Gamma_hat_i(0)
     network_adaptation_alpha1: [50.0, 50.0, 50.0]   # alpha_i1
     rbf_centres: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5]
-    rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
     # Fault detection and isolation (quad_ftc/core/detection.py).
     detector_time_constant_s: 0.005      # memory of the least-squares effectiveness fit [s]
     detector_alarm_loss: 0.05            # an estimated loss above this (held) is an alarm

@@ -63,10 +63,16 @@ def make_position_controller(case, vehicle, flight):
 
 
 def make_plant(case, vehicle, flight):
-    """Build the simulated vehicle; the case's inertia scale applies to the plant only."""
+    """Build the simulated vehicle; the case's inertia and mass scales are the plant's only.
+
+    (A scale of 1.0 leaves every value as it is, to the bit.) The plant model is the
+    case's if it names one, else the flight file's (``scenario.plant_model_of``).
+    """
     from quad_ftc.core.scenario import plant_model_of
-    return PLANTS[plant_model_of(case, flight)](vehicle.with_inertia_scale(case.inertia_scale),
-                                                1.0 / flight.physics_rate_hz,
+    plant_vehicle = vehicle.with_inertia_scale(case.inertia_scale)
+    if case.mass_scale != 1.0:
+        plant_vehicle = plant_vehicle.with_mass_scale(case.mass_scale)
+    return PLANTS[plant_model_of(case, flight)](plant_vehicle, 1.0 / flight.physics_rate_hz,
                                                 case.initial_state)
 
 
@@ -186,7 +192,7 @@ def warm_up_kernels():
         'initial_state': {'position_m': [0.0, 0.0, 1.0]}, 'faults': []}, '<warm-up>')
     for law in CONTROL_LAWS:   # tick by tick: the per-tick functions the nodes call
         run_case(hover, load_controller(law), flight, vehicle, compiled=False)
-    rotor_speeds_rad_s((vehicle.hover_thrust_n / 4.0,) * 4, vehicle.thrust_coefficient_n_s2,
+    rotor_speeds_rad_s((vehicle.hover_rotor_thrust_n,) * 4, vehicle.thrust_coefficient_n_s2,
                        vehicle.rotor_thrust_max_n)
 
 
