@@ -42,9 +42,10 @@ def generate_launch_description():
         # A node of node_list.CONTROLLER_NODES starts only with its controllers.
         if name not in CONTROLLER_NODES:
             return None
-        return IfCondition(PythonExpression(
-            [token for law in CONTROLLER_NODES[name] for token in (f"'{law}' == '", controller,
-                                                                  "' or ")] + ['False']))
+        tokens = []
+        for law in CONTROLLER_NODES[name]:   # "'active_ftc' == '<controller>' or ... False"
+            tokens += [f"'{law}' == '", controller, "' or "]
+        return IfCondition(PythonExpression(tokens + ['False']))
 
     nodes = [Node(package='quad_ftc', executable=name, name=name, output='screen',
                   parameters=[flight_file, {'use_sim_time': name in SIM_TIME_NODES}]

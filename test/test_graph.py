@@ -248,14 +248,13 @@ def test_free_running_flies_on_wall_time(tmp_path, domain_id):
 
 def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, domain_id):
     from quad_ftc.launcher import Graph, ros_environment
-    from quad_ftc.node_list import NODES
     case = tmp_path / 'hover.yaml'
     case.write_text(HOVER_CASE.format(duration=6.0))
     plan = _plan(tmp_path, case)
     plan.extra = {'plant_sim': ['-p', 'input_timeout_s:=1.0']}
     graph = Graph(plan, ros_environment(domain_id), tmp_path / 'logs')
     try:
-        graph.start(list(reversed(list(NODES))))   # the plant first: it waits for the rest
+        graph.start(list(reversed(plan.nodes())))   # the plant first: it waits for the rest
         time.sleep(2.0)
         graph.processes['position_controller'].kill()
         graph.processes['position_controller'].wait()

@@ -21,8 +21,9 @@ import yaml
 
 NEEDED = ('/quad/state', '/quad/rotor_cmd', '/quad/rotor_effectiveness',
           '/quad/attitude_setpoint', '/quad/thrust_setpoint')
-OPTIONAL = ('/quad/attitude_controller/internals', '/quad/rotor_effectiveness_estimate',
-            '/quad/attitude_controller/active_law')   # the last two: active_ftc only
+OPTIONAL = ('/quad/attitude_controller/internals',)
+# active_ftc flights only: the fault detector's estimate and the law in force.
+ACTIVE_FTC = ('/quad/rotor_effectiveness_estimate', '/quad/attitude_controller/active_law')
 
 
 @dataclass
@@ -121,7 +122,7 @@ def read_topics(path, allow_truncated=False):
         if missing:
             raise BagError(f'{path}: not a quad_ftc flight: missing topic(s) '
                            f'{", ".join(missing)}')
-        topics = [t for t in NEEDED + OPTIONAL if t in bag.topics]
+        topics = [t for t in NEEDED + OPTIONAL + ACTIVE_FTC if t in bag.topics]
         for topic in topics:
             msgtype = bag.topics[topic].msgtype
             if msgtype != _READS[topic][0]:
@@ -137,7 +138,7 @@ def read_topics(path, allow_truncated=False):
         custom = dict(bag.custom_data)
         counts = {name: info.count for name, info in bag.topics.items()}
     rows = {t: TopicRows.of(parts.get(t, []), cdr.columns(*_READS[t]))
-            for t in NEEDED + OPTIONAL}
+            for t in NEEDED + OPTIONAL + ACTIVE_FTC}
     return rows, custom, counts
 
 

@@ -54,9 +54,11 @@ CAPTIONS.update({name: caption for name, (caption, _) in OPTIONAL_FIGURES.items(
 
 
 def figures_for(group):
-    """The figures a case's report has: the paper's six, and those its flights call for."""
+    """Return the figures of a case's report: the paper's six, and those its flights need."""
     return FIGURES + tuple(name for name, (_, applies) in OPTIONAL_FIGURES.items()
                            if applies(group))
+
+
 # Seconds shown around each fault in the position zooms: the dip and most of the recovery.
 ZOOM_BEFORE_S = 1.0
 ZOOM_AFTER_S = 6.0
