@@ -22,7 +22,7 @@ from quad_ftc.core.paths import config_dir
 from quad_ftc.core.runner import make_plant
 from quad_ftc.core.scenario import load_case, load_flight
 from quad_ftc.core.vehicle import load_vehicle
-from quad_ftc.graph.topics import RECORDED
+from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import (claim_domain_id, default_flight_file, flight_fraction,
                                FlightError, FlightPlan, fly)
 from quad_ftc.nodes.plant_sim import parse_runs
@@ -106,7 +106,7 @@ def test_graph_flight_matches_the_offline_runner(tmp_path, domain_id, name):
     # A status on every change of effectiveness and every simulated second.
     assert summary['topics']['/quad/fault_injector/status'] == _fault_statuses(
         load_case(case).faults, len(offline_log))
-    assert set(summary['topics']) == {t.name for t in RECORDED}
+    assert set(summary['topics']) == {t.name for t in recorded_in('masmc')}
     # Lockstep: the plant says so, and that no tick went without its command.
     plant = _plant_statuses(tmp_path / 'bag')
     assert [(t, v['mode'], v['ticks'], v['late_ticks']) for t, v, _ in plant] == [
@@ -455,14 +455,13 @@ def test_free_running_holds_the_last_command_counts_late_ticks_and_keeps_wall_ti
 
 def test_nodes_in_reverse_order_and_a_restarted_node_do_not_deadlock(tmp_path, domain_id):
     from quad_ftc.launcher import Graph, ros_environment
-    from quad_ftc.node_list import NODES
     case = tmp_path / 'hover.yaml'
     case.write_text(HOVER_CASE.format(duration=6.0))
     plan = _plan(tmp_path, case)
     plan.extra = {'plant_sim': ['-p', 'input_timeout_s:=1.0']}
     graph = Graph(plan, ros_environment(domain_id), tmp_path / 'logs')
     try:
-        graph.start(list(reversed(list(NODES))), one_at_a_time=True)   # the plant first
+        graph.start(list(reversed(plan.nodes())), one_at_a_time=True)   # the plant first
         _wait_for_log(tmp_path / 'logs' / 'plant_sim.log', 'flight progress: 300/3000')
         graph.processes['position_controller'].kill()
         graph.processes['position_controller'].wait()
@@ -482,7 +481,6 @@ def test_a_recorder_started_long_before_the_other_nodes_still_records(tmp_path, 
     # node that is up whose publisher stays unseen (a half-matched pair) makes it give up.
     # Here it gives such a node 2 s, and the others start 5 s after it.
     from quad_ftc.launcher import Graph, ros_environment
-    from quad_ftc.node_list import NODES
     case = tmp_path / 'hover.yaml'
     case.write_text(HOVER_CASE.format(duration=0.2))
     plan = _plan(tmp_path, case)
@@ -492,7 +490,7 @@ def test_a_recorder_started_long_before_the_other_nodes_still_records(tmp_path, 
         graph.start(['recorder'])
         # Logged 5 s after its start, while nothing else runs yet.
         _wait_for_log(tmp_path / 'logs' / 'recorder.log', 'waiting for: ')
-        graph.start([name for name in NODES if name != 'recorder'])
+        graph.start([name for name in plan.nodes() if name != 'recorder'])
         assert _wait_for_exit(graph, 'plant_sim', 120.0) == 0, graph.log_tail('plant_sim')
     finally:
         graph.stop_all()
