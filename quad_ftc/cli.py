@@ -281,12 +281,13 @@ def _outcome_summary(table):
 
 
 def _campaign_row(args, campaign, table):
-    """The row --row or --worst names: (row index, its dict)."""
+    """Find the row --row or --worst names: (row index, its dict)."""
     rows = table.to_pylist()
     if getattr(args, 'worst', None):
         if args.worst not in table.column_names:
-            raise UserError(f'--worst {args.worst}: not a column of the results (columns: '
-                            f'{", ".join(n for n in table.column_names if n.endswith(("_deg", "_m", "_s")))})')
+            metrics = [n for n in table.column_names if n.endswith(('_deg', '_m', '_s'))]
+            raise UserError(f'--worst {args.worst}: not a column of the results (metrics: '
+                            f'{", ".join(metrics)})')
         scored = [r for r in rows if isinstance(r[args.worst], (int, float))]
         if not scored:
             raise UserError(f'--worst {args.worst}: no row has a value')
@@ -348,10 +349,10 @@ def _campaign_fly(args):
               and card[k] != v]
     _print_cards([card], args.json)
     if differ:
-        print(f'the bag\'s scorecard differs from row {row} in: {", ".join(differ)}',
+        print(f"the bag's scorecard differs from row {row} in: {', '.join(differ)}",
               file=sys.stderr)
         return 1
-    print(f'the bag\'s scorecard equals row {row} of {args.dir}/results.parquet',
+    print(f"the bag's scorecard equals row {row} of {args.dir}/results.parquet",
           file=sys.stderr)
     return 0
 

@@ -45,14 +45,14 @@ def _files(tmp_path, duration_s=5.0, **campaign):
 
 
 def _table(directory):
-    """The results table without wall_time_s (the one column that measures the machine)."""
+    """Read the results without wall_time_s (the one column that measures the machine)."""
     table = pq.read_table(Path(directory) / 'results.parquet')
     return table.drop_columns(['wall_time_s'])
 
 
 @pytest.fixture(scope='module')
 def small(tmp_path_factory):
-    """The small campaign's file and its table computed in this process (one worker)."""
+    """Give the small campaign's file and its table computed in this process (one worker)."""
     tmp = tmp_path_factory.mktemp('small')
     path = _files(tmp)
     run_campaign(load_campaign(path), tmp / 'reference', workers=1)
@@ -88,7 +88,7 @@ def test_two_local_workers_give_the_same_table(small, tmp_path):
 
 @pytest.fixture
 def dask_cluster(tmp_path):
-    """A Dask scheduler and two workers, separate processes on 127.0.0.1 (dask CLI)."""
+    """Start a Dask scheduler and two workers, processes on 127.0.0.1 (the dask CLI)."""
     scheduler_file = tmp_path / 'scheduler.json'
     env = {**os.environ, 'PYTHONUNBUFFERED': '1'}
     processes = []
@@ -286,8 +286,8 @@ MALFORMED = [
                                                             'cannot read the path']),
     ({'grid': {'case.faults[0].loss': {'range': [0, 1]}}}, ['case.faults[0].loss',
                                                             'values, linspace']),
-    ({'grid': {'case.faults[0].loss': {'linspace': [0.0, 1.0, 0]}}}, ['linspace[2]',
-                                                                     'must be >= 1']),
+    ({'grid': {'case.faults[0].loss': {'linspace': [0.0, 1.0, 0]}}},
+     ['linspace[2]', 'must be >= 1']),
     ({'grid': {'case.faults[0].loss': {'values': []}}}, ['values', 'non-empty list']),
     ({'random': {'case.inertia_scale': {'uniform': [1.2, 0.8]}}}, ['uniform', 'above high']),
     ({'random': {'case.inertia_scale': {'normal': {'mean': 1.0, 'std': -0.1}}}},

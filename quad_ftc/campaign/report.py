@@ -50,7 +50,7 @@ def _numeric(values):
 def layout(campaign, rows):
     """(x axis path, y axis path or None, facet axis path or None) for the figures."""
     grid = [a.path for a in campaign.grid]
-    distinct = {p: sorted(set(r[p] for r in rows), key=str) for p in grid}
+    distinct = {p: sorted({r[p] for r in rows}, key=str) for p in grid}
     numeric = [p for p in grid if _numeric(distinct[p]) and len(distinct[p]) > 1]
 
     def pick(suffix, pool):
@@ -95,7 +95,7 @@ def _grid_image(cells, xs, ys, value):
 
 
 def _panels(plt, rows, x, y, facet, controllers):
-    facets = sorted(set(r[facet] for r in rows), key=str) if facet else [None]
+    facets = sorted({r[facet] for r in rows}, key=str) if facet else [None]
     fig, axes = plt.subplots(len(controllers), len(facets), squeeze=False, sharex=True,
                              sharey=True, figsize=(2.6 * len(facets) + 1.6,
                                                    2.2 * len(controllers) + 1.0),
@@ -116,8 +116,8 @@ def _panels(plt, rows, x, y, facet, controllers):
 def _heatmap(plt, rows, x, y, facet, controllers, value, cmap, label, log_scale=False):
     """One colour scale for every panel (they are compared with each other)."""
     from matplotlib.colors import LogNorm, Normalize
-    xs = sorted(set(r[x] for r in rows))
-    ys = sorted(set(r[y] for r in rows)) if y else [None]
+    xs = sorted({r[x] for r in rows})
+    ys = sorted({r[y] for r in rows}) if y else [None]
     panels = [(fig, ax, _grid_image(_cells(members, x, y), xs, ys, value))
               for fig, _, ax, members in _panels(plt, rows, x, y, facet, controllers)]
     if not panels:
@@ -154,8 +154,8 @@ def outcome_figure(plt, rows, x, y, facet, controllers):
     from matplotlib.patches import Patch
     codes = {o: i for i, o in enumerate(OUTCOMES)}
     cmap = ListedColormap([OUTCOME_COLOURS[o] for o in OUTCOMES])
-    xs = sorted(set(r[x] for r in rows))
-    ys = sorted(set(r[y] for r in rows)) if y else [None]
+    xs = sorted({r[x] for r in rows})
+    ys = sorted({r[y] for r in rows}) if y else [None]
     fig = None
     for fig, axes, ax, members in _panels(plt, rows, x, y, facet, controllers):
         image = _grid_image(_cells(members, x, y), xs, ys, lambda m: codes[
@@ -170,10 +170,10 @@ def outcome_figure(plt, rows, x, y, facet, controllers):
 
 def survival_figure(plt, rows, x, facet, controllers):
     """Fraction of flights that kept control over x, one line per controller."""
-    facets = sorted(set(r[facet] for r in rows), key=str) if facet else [None]
+    facets = sorted({r[facet] for r in rows}, key=str) if facet else [None]
     fig, axes = plt.subplots(1, len(facets), squeeze=False, sharey=True,
                              figsize=(2.8 * len(facets) + 1.2, 3.0), layout='constrained')
-    xs = sorted(set(r[x] for r in rows))
+    xs = sorted({r[x] for r in rows})
     for j, value in enumerate(facets):
         ax = axes[0, j]
         for controller in controllers:

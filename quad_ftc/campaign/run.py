@@ -23,7 +23,7 @@ import threading
 import time
 
 from quad_ftc import __version__
-from quad_ftc.campaign.spec import Axis, Base, Campaign, Controller
+from quad_ftc.campaign.spec import Base, Campaign, Controller
 from quad_ftc.core.config import ConfigError
 import yaml
 
@@ -61,7 +61,7 @@ def run_batch(campaign, rows):
 
 
 def row_of(campaign, scenario, case, card):
-    """The results row of a scenario and its scorecard (see ``columns``)."""
+    """Make the results row of a scenario and its scorecard (see ``to_table``)."""
     row = {'row': scenario.row, 'scenario_hash': scenario.hash,
            'controller': scenario.controller.label, 'law': card['controller'],
            'case': case.name, 'grid_index': scenario.grid_index,
@@ -94,7 +94,7 @@ def _axis_type(axis):
 
 
 def to_table(campaign, rows):
-    """A pyarrow Table of result rows, with the campaign's fixed schema."""
+    """Make a pyarrow Table of result rows, with the campaign's fixed schema."""
     import pyarrow as pa
     fields = [('row', pa.int64()), ('scenario_hash', pa.string()), ('controller', pa.string()),
               ('law', pa.string()), ('case', pa.string()), ('grid_index', pa.int64()),
@@ -156,7 +156,7 @@ def _merge(campaign, out_dir):
 # -- the resolved campaign (campaign.yaml) ---------------------------------------------
 
 def resolved(campaign):
-    """What campaign.yaml records: enough to rebuild every row without the original files."""
+    """Return what campaign.yaml records: enough to rebuild every row without the files."""
     from quad_ftc.nodes.recorder import git_revision
     return {'name': campaign.name, 'source': campaign.source, 'fingerprint':
             campaign.fingerprint(), 'rows': len(campaign), 'campaign': campaign.raw,
@@ -184,7 +184,7 @@ def campaign_from_resolved(data, where):
 
 
 def load_resolved(out_dir):
-    """The Campaign recorded in ``out_dir``/campaign.yaml."""
+    """Return the Campaign recorded in ``out_dir``/campaign.yaml."""
     from quad_ftc.core.config import load_yaml_mapping
     path = Path(out_dir) / 'campaign.yaml'
     if not path.is_file():

@@ -25,7 +25,6 @@ sample), so a row is the same whoever computes it, wherever.
 
 from dataclasses import dataclass
 import hashlib
-import itertools
 import json
 import math
 from pathlib import Path
@@ -142,7 +141,7 @@ class Scenario:
     vehicle: dict
 
     @property
-    def hash(self):
+    def hash(self):   # noqa: A003 - the scenario's hash, a column of the results
         """First 16 hex digits of the SHA-256 of the resolved files (canonical JSON)."""
         text = json.dumps([self.case, self.controller_parameters, self.flight, self.vehicle],
                           sort_keys=True, separators=(',', ':'))
@@ -177,14 +176,14 @@ class Campaign:
         return self.grid + self.random
 
     def fingerprint(self):
-        """A hash of everything the rows depend on (the resolved base files included)."""
+        """Hash everything the rows depend on (the resolved base files included)."""
         text = json.dumps({'raw': self.raw, 'bases': [b.__dict__ for b in self.bases],
                            'controllers': [c.__dict__ for c in self.controllers]},
                           sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def scenario(self, row):
-        """Build row ``row``'s scenario (mappings, not yet validated)."""
+        """Build the scenario of ``row`` (mappings, not yet validated)."""
         if not 0 <= row < len(self):
             raise IndexError(f'row {row} not in 0..{len(self) - 1}')
         controller = self.controllers[row % len(self.controllers)]
@@ -262,7 +261,7 @@ class Campaign:
 
 
 def _with_defaults(params, fields):
-    """A copy of a parameter mapping with every missing parameter at its default."""
+    """Copy a parameter mapping, every missing parameter at its default."""
     out = _copy(params)
     for key, field in fields.items():
         if out.get(key) is None and field.default is not None:

@@ -26,6 +26,7 @@ from quad_ftc.core.reference import filter_sample, RollProfileReference
 from quad_ftc.core.termination import end_code, FLYING
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
+
 @jit
 def _extrapolate(stamp_s, angles, rates, accels, t_s):
     """AttitudeSetpoint.at, the same arithmetic (a test checks the two agree to the bit)."""

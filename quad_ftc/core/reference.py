@@ -57,7 +57,7 @@ class FilteredSteps:
 
 @jit
 def filter_sample(t_s, initial, jump_t_s, jump_size, wn2, decay, wd):
-    """The eq. 34 filter's output and derivatives at ``t_s``: a sum of step responses.
+    """Sample the eq. 34 filter and its derivatives at ``t_s``: a sum of step responses.
 
     Each jump of the command by ``size`` at ``t0`` adds the step response of
     y'' + 2 zeta wn y' + wn^2 y = wn^2 r, with decay = zeta wn and wd = wn sqrt(1 - zeta^2).
