@@ -33,8 +33,8 @@ def _state_trajectory(case_path, no_jit):
             'from quad_ftc.core.vehicle import load_vehicle\n'
             f'log, _ = run_case(load_case({str(case_path)!r}), load_controller("masmc"), '
             'load_flight(), load_vehicle())\n'
-            'from quad_ftc.core import dynamics\n'
-            'compiled = type(dynamics.advance).__module__.startswith("numba")\n'
+            'from quad_ftc.core import flight_kernel\n'
+            'compiled = type(flight_kernel.fly_kernel).__module__.startswith("numba")\n'
             'print(json.dumps([jit.JIT_ENABLED and compiled, log.state.tolist()]))\n')
     env = {'PATH': '/usr/bin:/bin', 'QUAD_FTC_NO_JIT': '1' if no_jit else '0'}
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,

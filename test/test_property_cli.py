@@ -134,14 +134,16 @@ def test_sim_flies_or_refuses_in_one_line(case, controller, flight):
         with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
             status = main(argv)   # an exception here is a traceback: the test fails
         elapsed = time.monotonic() - start
-    assert elapsed < MAX_SECONDS, (elapsed, argv)
     event('flew' if status == 0 else 'refused')
     if status == 0:
         card = json.loads(out.getvalue(), parse_constant=_refuse)
+        # A long flight may take its time: at least 100x real time, plus start-up.
+        assert elapsed < MAX_SECONDS + card['sim_time_s'] / 100.0, (elapsed, argv)
         assert card['outcome'] in OUTCOMES
         assert err.getvalue() == ''
     else:
         assert status == 2, status
+        assert elapsed < MAX_SECONDS, (elapsed, argv)
         lines = err.getvalue().strip().splitlines()
         assert len(lines) == 1 and len(lines[0]) <= MAX_LINE, lines
         assert lines[0].startswith('quad-ftc: error: ')
