@@ -92,6 +92,14 @@ TOPICS = (
           'fault_injector', ('recorder',), LATCHED,
           '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '
           'loss, with gamma); on every change and every simulated second', per_tick=False),
+    Topic('/quad/plant_sim/status', 'diagnostic_msgs/msg/DiagnosticArray', 'plant_sim',
+          ('recorder',), LATCHED, 'ticks', '-',
+          "one DiagnosticStatus 'plant_sim: inputs': mode, ticks so far, late_ticks (ticks "
+          'integrated without their own rotor command: free-running only, the newest command '
+          'held); free-running adds the runs of late ticks (inclusive tick ranges), the '
+          'longest run and how far the plant fell behind the wall clock. At t = 0, at the '
+          'last tick and, free-running, in each simulated second in which a run of late '
+          'ticks ended', per_tick=False),
     Topic('/quad/rotor_effectiveness_estimate', 'sensor_msgs/msg/JointState', 'fault_detector',
           ('attitude_controller', 'recorder'), Qos(), '1 (fraction), 1 (flag)', '-',
           "active_ftc: shaped like /quad/rotor_effectiveness (rotor_1..rotor_4), the detector's "
