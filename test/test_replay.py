@@ -296,6 +296,25 @@ def lateness_ms(replay, rate, timed):
                   for due_ns, recv_ns in due)
 
 
+def assert_summary_rate(replay, rate, timing):
+    """Check the summary's wall time and achieved rate against what arrived here.
+
+    The replay's wall time ends when it published its last message, so it is the
+    schedule's (bag time / rate) plus that message's lateness; which is at most what this
+    process saw (it got the message after it went out). The achieved rate is bag time over
+    that wall time: on a short pass one late last message moves it (0.1x over 0.38 s: 9 ms
+    late made it 0.0977x), so it is checked against its own definition, not against the
+    rate asked.
+    """
+    found = re.search(r'in ([\d.]+) s wall for ([\d.]+) s of bag time', replay.output)
+    assert found, replay.output
+    wall_s, bag_s = float(found.group(1)), float(found.group(2))
+    last_late_s = timing[-1][1] / 1e3
+    assert -0.002 <= wall_s - bag_s / rate <= max(last_late_s, 0.0) + 0.002, (
+        wall_s, bag_s, last_late_s, replay.output)
+    assert achieved_rate(replay) == pytest.approx(bag_s / wall_s, rel=0.005), replay.output
+
+
 def achieved_rate(replay):
     """Return the achieved rate the replay's summary states."""
     found = re.search(r'achieved rate ([\d.]+)x', replay.output)
@@ -509,12 +528,13 @@ def test_every_message_once_at_1x_on_time_with_clock_from_bag_time(bag, recorded
         timed += [(recv_ns, clock_ns(d), 0) for recv_ns, d in listener.received['/clock']]
         # A use_sim_time node follows: its time is the last clock sample.
         assert listener.node.get_clock().now().nanoseconds == clock[-1]
-    figures = assert_on_time(lateness_ms(replay, 1.0, timed))
+    timing = lateness_ms(replay, 1.0, timed)
+    figures = assert_on_time(timing)
     assert f'replay done: {sum(expected.values())} messages' in replay.output, replay.output
     assert re.search(r'/quad/state +1000', replay.output), replay.output
     assert re.search(r'/clock +201 \(generated from bag time\)', replay.output)
     assert 'replaying [' not in replay.output   # the progress bar is for terminals only
-    assert achieved_rate(replay) == pytest.approx(1.0, rel=0.02), replay.output
+    assert_summary_rate(replay, 1.0, timing)
     print(f'1x: {figures}')
 
 
@@ -629,8 +649,9 @@ def test_0_1x_over_a_short_slice_with_the_recorded_clock(bag, recorded, domain_i
         # clock_hz 0: no generated clock, so the recorded /clock is replayed as recorded.
         timed = matched(listener, recorded, list(recorded), start_ns)
         assert sum(expected.values()) == len(timed) > 80
-    assert_on_time(lateness_ms(replay, 0.1, timed))
-    assert achieved_rate(replay) == pytest.approx(0.1, rel=0.02), replay.output
+    timing = lateness_ms(replay, 0.1, timed)
+    assert_on_time(timing)
+    assert_summary_rate(replay, 0.1, timing)
 
 
 def test_bag_replay_is_installed_but_never_started_by_a_flight():
