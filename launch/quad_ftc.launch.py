@@ -2,9 +2,10 @@
 
     ros2 launch quad_ftc quad_ftc.launch.py case:=case2 controller:=masmc out:=bags/run1
 
-The node list comes from quad_ftc.node_list, the single definition setup.py and
-``quad-ftc fly`` use. Only the launch imports below cannot run on a pip-wheel install;
-there, ``quad-ftc fly`` starts the same executables.
+Which nodes fly, and each node's parameter files and parameters, come from
+quad_ftc.node_list (FLIGHT_VALUES, WIRING), the table ``quad-ftc fly`` builds its command
+lines from. Only the launch imports below cannot run on a pip-wheel install; there,
+``quad-ftc fly`` starts the same executables.
 """
 
 import os
@@ -16,50 +17,65 @@ from launch.conditions import IfCondition
 from launch.substitutions import (EnvironmentVariable, LaunchConfiguration,
                                   PathJoinSubstitution, PythonExpression)
 from launch_ros.actions import Node
-from quad_ftc.node_list import CONTROLLER_NODES, NODES, SIM_TIME_NODES
+from launch_ros.parameter_descriptions import ParameterValue
+from quad_ftc.node_list import CONTROLLER_NODES, NODES, wiring
+
+# Launch arguments: name -> (default, description). Each feeds one of node_list's
+# FLIGHT_VALUES (below); strings stay strings (ParameterValue), so out:='' works.
+ARGUMENTS = {
+    'case': ('case2', 'case name under share/quad_ftc/config/cases'),
+    'controller': ('masmc', 'nasmc, masmc or active_ftc (a file under config/)'),
+    'out': ('', 'bag directory ("" = bags/flight_<time>)'),
+    'vehicle_file': ('', 'vehicle parameter YAML ("" = config/vehicle.yaml)'),
+    'lockstep': ('true', 'true: lockstep; false: free-running'),
+    'real_time_factor': ('1.0', 'free-running speed, simulated seconds per wall second'),
+}
+
+
+def flight_values(config):
+    """Return node_list.FLIGHT_VALUES as substitutions of the launch arguments above."""
+    def text(name):
+        return ParameterValue(LaunchConfiguration(name), value_type=str)
+
+    case_file = PathJoinSubstitution([config, 'cases', [LaunchConfiguration('case'), '.yaml']])
+    return {'case_file': ParameterValue(case_file, value_type=str),
+            'vehicle_file': text('vehicle_file'),
+            'law': text('controller'),
+            'out': text('out'),
+            'lockstep': ParameterValue(LaunchConfiguration('lockstep'), value_type=bool),
+            'real_time_factor': ParameterValue(LaunchConfiguration('real_time_factor'),
+                                               value_type=float)}
+
+
+def flies_with(name):
+    """Start a node of node_list.CONTROLLER_NODES only with its controllers."""
+    if name not in CONTROLLER_NODES:
+        return None
+    controller = LaunchConfiguration('controller')
+    tokens = []
+    for law in CONTROLLER_NODES[name]:   # "'active_ftc' == '<controller>' or ... False"
+        tokens += [f"'{law}' == '", controller, "' or "]
+    return IfCondition(PythonExpression(tokens + ['False']))
 
 
 def generate_launch_description():
     """Every node of quad_ftc.node_list, wired as ``quad-ftc fly`` wires them."""
     config = os.path.join(get_package_share_directory('quad_ftc'), 'config')
-    case = LaunchConfiguration('case')
-    case_file = PathJoinSubstitution([config, 'cases', [case, '.yaml']])
-    controller_file = PathJoinSubstitution([config, [LaunchConfiguration('controller'),
-                                                     '.yaml']])
-    flight_file = os.path.join(config, 'flight.yaml')
-    controller = LaunchConfiguration('controller')
-    per_node = {
-        'recorder': [{'out': LaunchConfiguration('out'), 'controller': controller}],
-        'fault_injector': [{'case': case_file}],
-        'fault_detector': [controller_file, {'case': case_file}],
-        'position_controller': [{'case': case_file}],
-        'attitude_controller': [controller_file],
-        'plant_sim': [{'case': case_file, 'wait_for_recorder': True,
-                       'controller': controller}],
-    }
-
-    def flies_with(name):
-        # A node of node_list.CONTROLLER_NODES starts only with its controllers.
-        if name not in CONTROLLER_NODES:
-            return None
-        tokens = []
-        for law in CONTROLLER_NODES[name]:   # "'active_ftc' == '<controller>' or ... False"
-            tokens += [f"'{law}' == '", controller, "' or "]
-        return IfCondition(PythonExpression(tokens + ['False']))
-
-    nodes = [Node(package='quad_ftc', executable=name, name=name, output='screen',
-                  parameters=[flight_file, {'use_sim_time': name in SIM_TIME_NODES}]
-                  + per_node[name], condition=flies_with(name))
-             for name in NODES]
+    files = {'flight': os.path.join(config, 'flight.yaml'),
+             'controller': PathJoinSubstitution([config, [LaunchConfiguration('controller'),
+                                                          '.yaml']])}
+    values = flight_values(config)
+    nodes = []
+    for name in NODES:
+        file_keys, parameters = wiring(name, values)
+        nodes.append(Node(package='quad_ftc', executable=name, name=name, output='screen',
+                          parameters=[files[key] for key in file_keys] + [parameters],
+                          condition=flies_with(name)))
     return LaunchDescription([
         # Stay on this host unless the user's environment says otherwise.
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', EnvironmentVariable(
             'ROS_AUTOMATIC_DISCOVERY_RANGE', default_value='LOCALHOST')),
-        DeclareLaunchArgument('case', default_value='case2',
-                              description='case name under share/quad_ftc/config/cases'),
-        DeclareLaunchArgument('controller', default_value='masmc',
-                              description='nasmc, masmc or active_ftc (a file under config/)'),
-        DeclareLaunchArgument('out', default_value='',
-                              description='bag directory ("" = bags/flight_<time>)'),
+        *(DeclareLaunchArgument(name, default_value=default, description=description)
+          for name, (default, description) in ARGUMENTS.items()),
         *nodes,
     ])

@@ -18,8 +18,7 @@ from quad_ftc.analysis.replay import add_replay_arguments
 from quad_ftc.core.config import ConfigError
 from quad_ftc.core.metrics import format_comparison, format_scorecards, lost_control, scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import (check_run_length, load_case, load_controller, load_flight,
-                                    NETWORK_LAWS)
+from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
 
 EXIT_USER_ERROR = 2
@@ -36,7 +35,7 @@ def _simulate(args):
     for controller in controllers:
         log, wall_s = run_case(case, controller, flight, vehicle)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
-                               has_network=controller.law in NETWORK_LAWS))
+                               has_network=controller.uses_network))
     _print_cards(cards, args.json)
     return _exit_status(args, cards)
 

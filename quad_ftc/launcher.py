@@ -7,7 +7,6 @@ scores it. If any node fails, it stops the rest and says which.
 """
 
 from dataclasses import dataclass, field
-import fcntl
 import functools
 import os
 from pathlib import Path
@@ -15,13 +14,14 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 
 from quad_ftc.core.paths import config_dir
-from quad_ftc.node_list import flight_nodes, NODES, SIM_TIME_NODES, TOOLS
-
-EXIT_DISCOVERY_INCOMPLETE = 75   # quad_ftc.nodes.recorder's: restart it before the flight
+from quad_ftc.node_list import (EXIT_DISCOVERY_INCOMPLETE, flight_nodes, NODES, TOOLS,
+                                wiring)
+# The launcher's users take these from here (the environment module is their one home).
+from quad_ftc.ros.environment import (claim_domain_id, flight_domain,  # noqa: F401
+                                      ros_environment)
 
 STOP_TIMEOUT_S = 10.0
 _PR_SET_PDEATHSIG = 1
@@ -64,43 +64,6 @@ def executable(name):
     return [sys.executable, '-c', f'import sys; from {module} import main; sys.exit(main())']
 
 
-DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'quad_ftc_domains'
-
-
-def claim_domain_id(first=1, last=101):
-    """Take a ROS_DOMAIN_ID no other quad_ftc flight or test on this machine holds.
-
-    Returns (domain id, lock file): the id is ours while the file stays open. Two graphs in
-    one domain would hear each other's /quad/state.
-    """
-    DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
-    start = first + os.getpid() % (last - first + 1)
-    for offset in range(last - first + 1):
-        domain = first + (start - first + offset) % (last - first + 1)
-        lock = open(DOMAIN_LOCK_DIR / f'{domain}.lock', 'w')
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return domain, lock
-        except OSError:
-            lock.close()
-    raise FlightError(f'every ROS_DOMAIN_ID in {first}..{last} is taken by a quad_ftc run')
-
-
-def ros_environment(domain_id=None, base=None):
-    """Build every node's environment: LOCALHOST discovery unless the caller set a range."""
-    env = dict(os.environ if base is None else base)
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = str(config_dir() / 'fastdds_localhost.xml')
-    if domain_id is not None:
-        env['ROS_DOMAIN_ID'] = str(domain_id)
-    elif 'ROS_DOMAIN_ID' not in env:
-        raise FlightError('no ROS_DOMAIN_ID: give one (--domain-id) or claim one '
-                          '(claim_domain_id)')
-    env.setdefault('PYTHONUNBUFFERED', '1')
-    return env
-
-
 @dataclass
 class FlightPlan:
     """What to fly and where to record it."""
@@ -124,27 +87,30 @@ class FlightPlan:
         """Return the nodes of this flight, in start order (``node_list.flight_nodes``)."""
         return flight_nodes(self.law)
 
+    def values(self):
+        """Return this flight's values for node_list.wiring (its FLIGHT_VALUES)."""
+        return {'case_file': self.case_file, 'vehicle_file': self.vehicle_file,
+                'law': self.law, 'out': self.out, 'lockstep': self.lockstep,
+                'real_time_factor': float(self.real_time_factor)}
+
     def arguments(self, name):
-        """``--ros-args`` of node ``name``."""
-        sim_time = 'true' if name in SIM_TIME_NODES else 'false'
-        args = ['--ros-args', '-p', f'use_sim_time:={sim_time}',
-                '--params-file', str(self.flight_file)]
-        if name in ('attitude_controller', 'fault_detector'):
-            args += ['--params-file', str(self.controller_file)]
-        if name in ('plant_sim', 'fault_injector', 'position_controller', 'fault_detector'):
-            args += ['-p', f'case:={self.case_file}']
-        if self.vehicle_file and name in ('plant_sim', 'position_controller',
-                                          'attitude_controller', 'fault_detector'):
-            args += ['-p', f'vehicle_file:={self.vehicle_file}']
-        if name in ('plant_sim', 'recorder'):
-            args += ['-p', f'controller:={self.law}']
-        if name == 'plant_sim':
-            args += ['-p', 'wait_for_recorder:=true',
-                     '-p', f'lockstep:={"true" if self.lockstep else "false"}',
-                     '-p', f'real_time_factor:={self.real_time_factor}']
-        if name == 'recorder':
-            args += ['-p', f'out:={self.out}']
+        """``--ros-args`` of node ``name``, from node_list.WIRING."""
+        files, parameters = wiring(name, self.values())
+        paths = {'flight': self.flight_file, 'controller': self.controller_file}
+        sim_time = parameters.pop('use_sim_time')
+        args = ['--ros-args', '-p', f'use_sim_time:={_ros_text(sim_time)}']
+        for key in files:
+            args += ['--params-file', str(paths[key])]
+        for key, value in parameters.items():
+            args += ['-p', f'{key}:={_ros_text(value)}']
         return args + list(self.extra.get(name, ()))
+
+
+def _ros_text(value):
+    """Write a value as ``-p NAME:=TEXT`` needs it (ROS reads TEXT as YAML)."""
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    return str(value)
 
 
 class Graph:
@@ -259,10 +225,11 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None, progress=None, stat
     dict, receives 'recorder_restarts' (recorders that never saw every publisher, replaced
     before the first tick).
     """
-    lock = None
-    if domain_id is None and 'ROS_DOMAIN_ID' not in os.environ:
-        domain_id, lock = claim_domain_id()
-    env = ros_environment(domain_id)
+    with flight_domain(domain_id) as domain:
+        return _fly(plan, ros_environment(domain), timeout_s, on_start, progress, stats)
+
+
+def _fly(plan, env, timeout_s, on_start, progress, stats):
     graph = Graph(plan, env, Path(str(plan.out) + '.logs'))
     start = time.monotonic()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
@@ -301,8 +268,6 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None, progress=None, stat
             graph.before_stop()
         graph.stop_all()
         signal.signal(signal.SIGTERM, previous)
-        if lock:
-            lock.close()
 
 
 def _raise_interrupt(signum, _frame):

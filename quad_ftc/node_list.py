@@ -1,6 +1,7 @@
-"""The one list of executables: setup.py, the launcher and the launch file read it.
+"""The one list of executables and how a flight wires them.
 
-Kept free of imports so setup.py can read it before any dependency is installed.
+setup.py, the launcher and the launch file read it. Kept free of imports so setup.py can
+read it before any dependency is installed.
 """
 
 # Console scripts that are not ROS nodes: name -> 'module:function'.
@@ -34,8 +35,59 @@ CONTROLLER_NODES = {
 SIM_TIME_NODES = ('recorder', 'fault_injector', 'fault_detector', 'attitude_controller',
                   'position_controller')
 
+# How a flight wires each node: the parameter files it is given (``--params-file``, in this
+# order, after the flight file every node gets) and the parameters the flight sets, each
+# from a value of the flight (a key of FLIGHT_VALUES) or a constant. ``quad-ftc fly``,
+# ``--composed`` and the launch file all build their arguments from this table.
+FLIGHT_FILE = 'flight'        # config/flight.yaml or --flight: every node reads it
+WIRING = {
+    'recorder': {'files': (), 'parameters': {'controller': 'law', 'out': 'out'}},
+    'fault_injector': {'files': (), 'parameters': {'case': 'case_file'}},
+    'fault_detector': {'files': ('controller',),
+                       'parameters': {'case': 'case_file', 'vehicle_file': 'vehicle_file'}},
+    'attitude_controller': {'files': ('controller',),
+                            'parameters': {'vehicle_file': 'vehicle_file'}},
+    'position_controller': {'files': (),
+                            'parameters': {'case': 'case_file', 'vehicle_file': 'vehicle_file'}},
+    'plant_sim': {'files': (),
+                  'parameters': {'case': 'case_file', 'vehicle_file': 'vehicle_file',
+                                 'controller': 'law', 'wait_for_recorder': True,
+                                 'lockstep': 'lockstep',
+                                 'real_time_factor': 'real_time_factor'}},
+}
+# The values of a flight the table refers to: name -> what it is. A value the flight leaves
+# unset (None: no --vehicle) is not passed, so the node keeps its default.
+FLIGHT_VALUES = {
+    'case_file': 'the case file (config/cases/NAME.yaml or a path)',
+    'vehicle_file': 'the vehicle file (unset: config/vehicle.yaml)',
+    'law': 'the attitude law the controller file names (nasmc, masmc, active_ftc)',
+    'out': 'the bag directory',
+    'lockstep': 'true: lockstep; false: free-running',
+    'real_time_factor': 'free-running speed (simulated seconds per wall second)',
+}
+
+# Exit statuses of the node executables (beside 0 and the signals).
+EXIT_CONFIG_ERROR = 2            # a bad parameter file or value: one line names it
+EXIT_DISCOVERY_INCOMPLETE = 75   # the recorder never saw every publisher: start a fresh one
+
 
 def flight_nodes(controller):
     """Return the nodes of a flight whose attitude law is ``controller``, in start order."""
     return tuple(name for name in NODES
                  if name not in CONTROLLER_NODES or controller in CONTROLLER_NODES[name])
+
+
+def wiring(name, values):
+    """Return (parameter file keys, {parameter: value}) of node ``name`` in a flight.
+
+    ``values`` maps FLIGHT_VALUES keys to this flight's values (anything: strings, paths,
+    launch substitutions); a parameter whose value is None is left out. The files are keys
+    of the files the caller holds: FLIGHT_FILE first, then the node's own.
+    """
+    row = WIRING[name]
+    parameters = {'use_sim_time': name in SIM_TIME_NODES}
+    for parameter, source in row['parameters'].items():
+        value = values[source] if isinstance(source, str) else source
+        if value is not None:
+            parameters[parameter] = value
+    return (FLIGHT_FILE, *row['files']), parameters

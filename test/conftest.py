@@ -6,7 +6,7 @@ import pytest
 
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight, NETWORK_LAWS
+from quad_ftc.core.scenario import load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.launcher import claim_domain_id
 
@@ -18,7 +18,7 @@ def offline_flight(case_name, controller_name):
     controller = load_controller(controller_name)
     log, wall_s = run_case(load_case(case_name), controller, load_flight(), vehicle)
     card = scorecard(log, vehicle, case_name, controller.law, wall_s,
-                     has_network=controller.law in NETWORK_LAWS)
+                     has_network=controller.uses_network)
     return log, card
 
 

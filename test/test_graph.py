@@ -20,7 +20,7 @@ from quad_ftc.core.frames import odometry_to_state
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.paths import config_dir
 from quad_ftc.core.runner import make_plant
-from quad_ftc.core.scenario import load_case, load_flight
+from quad_ftc.core.scenario import load_case, load_flight, uses_network
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import (claim_domain_id, default_flight_file, flight_fraction,
@@ -52,7 +52,7 @@ def _plan(tmp_path, case, controller='masmc', name='bag'):
 def _graph_card(bag, case_name, controller):
     flight = read_flight(bag)
     card = scorecard(flight.log, load_vehicle(), case_name, controller,
-                     has_network=controller == 'masmc')
+                     has_network=uses_network(controller))
     return flight, card
 
 

@@ -1,14 +1,29 @@
-"""The compiled kernels equal their plain-Python source; the package metadata agrees."""
+"""The compiled kernels equal their plain-Python source; the package and its wiring hold.
 
-import configparser
+Behaviour, not restated literals: package.xml declares every ROS package the code imports;
+the development install puts every executable where ``ros2 run`` looks; the node wiring
+table drives the launcher's command lines, and each parameter it sets is one the node
+declares (rclpy silently ignores an override of a parameter a node never declares); the
+launch file, where ``launch`` is installed, builds its nodes from the same table.
+"""
+
+import ast
+import importlib
+import importlib.metadata
+import importlib.util
 import json
 from pathlib import Path
 import subprocess
 import sys
 import xml.etree.ElementTree as ElementTree
 
+import pytest
 import quad_ftc
-from quad_ftc.node_list import CONSOLE_SCRIPTS, NODES
+from quad_ftc.core.config import ros_scalar
+from quad_ftc.core.paths import config_dir
+from quad_ftc.launcher import executable, FlightPlan
+from quad_ftc.node_list import (CONSOLE_SCRIPTS, flight_nodes, NODES, SIM_TIME_NODES,
+                                TOOLS, WIRING)
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,8 +48,11 @@ def _state_trajectory(case_path, no_jit):
             'from quad_ftc.core.vehicle import load_vehicle\n'
             f'log, _ = run_case(load_case({str(case_path)!r}), load_controller("masmc"), '
             'load_flight(), load_vehicle())\n'
-            'from quad_ftc.core import dynamics\n'
-            'compiled = type(dynamics.advance).__module__.startswith("numba")\n'
+            # The flight ran compiled if a kernel of the core is now a numba dispatcher
+            # (each replaces its module names on first call; which ones run depends on the
+            # path: the flight kernel calls the plant's step inside itself).
+            'compiled = any(type(v).__module__.startswith("numba") for m in list(sys.modules.'
+            'values()) if m.__name__.startswith("quad_ftc.core") for v in vars(m).values())\n'
             'print(json.dumps([jit.JIT_ENABLED and compiled, log.state.tolist()]))\n')
     env = {'PATH': '/usr/bin:/bin', 'QUAD_FTC_NO_JIT': '1' if no_jit else '0'}
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
@@ -55,47 +73,137 @@ def test_compiled_and_plain_python_kernels_agree(tmp_path):
     assert worst < 1e-12
 
 
-def test_package_xml_is_format_3_ament_python_with_the_same_version():
+def _ros_packages_imported():
+    """Top-level ROS packages the package's modules and launch file import."""
+    distributions = importlib.metadata.packages_distributions()
+    sources = list((ROOT / 'quad_ftc').rglob('*.py')) + [ROOT / 'launch' / 'quad_ftc.launch.py']
+    found = {}
+    for path in sources:
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0
+                     else [])
+            for name in names:
+                top = name.split('.')[0]
+                ros = any(d.startswith('ros-') for d in distributions.get(top, ()))
+                # The launch packages are not on PyPI: what the launch file imports from
+                # outside the package is ROS.
+                in_launch = path.suffix == '.py' and path.parent.name == 'launch' and \
+                    top != 'quad_ftc' and top not in sys.stdlib_module_names
+                if ros or in_launch:
+                    found.setdefault(top, path.relative_to(ROOT))
+    return found
+
+
+def test_package_xml_declares_every_ros_package_the_code_imports():
     root = ElementTree.parse(ROOT / 'package.xml').getroot()
-    assert root.get('format') == '3'
-    assert root.findtext('name') == 'quad_ftc'
     assert root.findtext('version') == quad_ftc.__version__
-    assert root.find('export/build_type').text == 'ament_python'
-    depends = {e.text for e in root.findall('exec_depend')}
-    assert {'rclpy', 'std_msgs', 'nav_msgs', 'diagnostic_msgs', 'rosgraph_msgs'} <= depends
+    declared = {e.text for e in root.findall('exec_depend')}
+    imported = _ros_packages_imported()
+    assert {'rclpy', 'nav_msgs', 'launch_ros'} <= set(imported)   # the scan sees them
+    missing = {name: str(path) for name, path in imported.items() if name not in declared}
+    assert not missing, f'imported but not an exec_depend of package.xml: {missing}'
 
 
-def test_setup_cfg_installs_executables_where_ros2_run_looks():
-    cfg = configparser.ConfigParser()
-    cfg.read(ROOT / 'setup.cfg')
-    assert cfg['develop']['script_dir'] == '$base/lib/quad_ftc'
-    assert cfg['install']['install_scripts'] == '$base/lib/quad_ftc'
-    assert (ROOT / 'resource' / 'quad_ftc').is_file()
+def test_the_development_install_puts_every_executable_where_ros2_run_looks():
+    # `make venv` installs the package editable; setup.cfg's script_dir puts the scripts
+    # in <prefix>/lib/quad_ftc/, where `ros2 run` (and the launcher) look for them.
+    for name in list(NODES) + list(TOOLS) + list(CONSOLE_SCRIPTS):
+        found = executable(name)
+        assert found == [str(Path(sys.prefix) / 'lib' / 'quad_ftc' / name)], (name, found)
 
 
 def test_node_list_entries_resolve_to_functions():
-    import importlib
-    for name, target in {**CONSOLE_SCRIPTS, **NODES}.items():
+    for name, target in {**CONSOLE_SCRIPTS, **NODES, **TOOLS}.items():
         module, function = target.split(':')
         assert callable(getattr(importlib.import_module(module), function)), name
 
 
-def test_readme_topic_table_is_the_code_table():
-    from quad_ftc.graph.topics import markdown_table
-    readme = (ROOT / 'README.md').read_text()
-    start = readme.index('<!-- topics:begin -->\n') + len('<!-- topics:begin -->\n')
-    end = readme.index('\n<!-- topics:end -->')
-    assert readme[start:end] == markdown_table()
+def _parse_ros_args(args):
+    """(parameter files, {name: value}) of a ``--ros-args`` list, values read as ROS does."""
+    assert args[0] == '--ros-args'
+    files, params = [], {}
+    for flag, value in zip(args[1::2], args[2::2]):
+        if flag == '--params-file':
+            files.append(value)
+        else:
+            assert flag == '-p', flag
+            name, text = value.split(':=', 1)
+            params[name] = ros_scalar(text)
+    return files, params
 
 
-def test_launch_file_starts_every_node_of_the_one_list():
-    import ast
-    source = (ROOT / 'launch' / 'quad_ftc.launch.py').read_text()
-    tree = ast.parse(source)
-    imported = {alias.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)
-                and node.module == 'quad_ftc.node_list' for alias in node.names}
-    assert {'NODES', 'SIM_TIME_NODES'} <= imported
-    assert 'for name in NODES' in source
-    # The graph's node names are the executables' names (the plant waits for them by name).
+@pytest.mark.parametrize('vehicle', [None, '/some/vehicle.yaml'])
+@pytest.mark.parametrize('law', ['masmc', 'active_ftc'])
+def test_the_wiring_table_drives_the_launchers_arguments_for_every_node(law, vehicle):
     from quad_ftc.ros.common import node_class
-    assert all(node_class(name).node_name == name for name in NODES)
+    plan = FlightPlan(Path('/c/case.yaml'), config_dir() / f'{law}.yaml', Path('/c/f.yaml'),
+                      Path('/bags/out'), Path(vehicle) if vehicle else None, lockstep=False,
+                      real_time_factor=2.5)
+    values = {'case_file': '/c/case.yaml', 'vehicle_file': vehicle, 'law': law,
+              'out': '/bags/out', 'lockstep': False, 'real_time_factor': 2.5}
+    paths = {'flight': '/c/f.yaml', 'controller': str(config_dir() / f'{law}.yaml')}
+    assert plan.nodes() == flight_nodes(law)
+    for name in plan.nodes():
+        files, params = _parse_ros_args(plan.arguments(name))
+        row = WIRING[name]
+        assert files == [paths['flight']] + [paths[key] for key in row['files']], name
+        expected = {'use_sim_time': name in SIM_TIME_NODES}
+        for parameter, source in row['parameters'].items():
+            value = values[source] if isinstance(source, str) else source
+            if value is not None:
+                expected[parameter] = value
+        assert params == expected, name
+        # Each parameter set is one the node declares, and its value passes the node's
+        # own field (a misspelt name would be ignored by rclpy, silently).
+        fields = importlib.import_module(node_class(name).__module__).FIELDS
+        for parameter, value in params.items():
+            if parameter != 'use_sim_time':
+                assert parameter in fields, (name, parameter)
+                fields[parameter].parse(value, f'{name}: {parameter}', ros_types=True)
+
+
+def test_the_launch_description_is_built_from_the_wiring_table():
+    # Runs only where the launch packages are installed (a full ROS 2 install: they are not
+    # on PyPI) and quad_ftc is in the ament index (a sourced colcon install).
+    pytest.importorskip('launch_ros')   # first: the repository's launch/ imports as 'launch'
+    pytest.importorskip('launch')
+    from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
+    try:
+        share = Path(get_package_share_directory('quad_ftc'))
+    except (PackageNotFoundError, KeyError, ValueError):
+        pytest.skip('quad_ftc is not in the ament index (source a colcon install)')
+    from launch import LaunchContext
+    from launch.actions import DeclareLaunchArgument
+    from launch_ros.actions import Node
+    from launch_ros.utilities import evaluate_parameters
+    spec = importlib.util.spec_from_file_location('quad_ftc_launch',
+                                                  ROOT / 'launch' / 'quad_ftc.launch.py')
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    description = module.generate_launch_description()
+    context = LaunchContext()
+    context.launch_configurations.update({'case': 'case1', 'controller': 'active_ftc',
+                                          'out': '/bags/x'})
+    for entity in description.entities:
+        if isinstance(entity, DeclareLaunchArgument):
+            context.launch_configurations.setdefault(entity.name, entity.default_value[0].text)
+    nodes = [e for e in description.entities if isinstance(e, Node)]
+    assert [n.node_executable for n in nodes] == list(NODES)
+    for node in nodes:
+        name = node.node_executable
+        node._perform_substitutions(context)
+        evaluated = evaluate_parameters(context, node._Node__parameters)
+        files = [str(p) for p in evaluated if isinstance(p, Path)]
+        params = {}
+        for group in evaluated:
+            if isinstance(group, dict):
+                params.update(group)
+        row = WIRING[name]
+        config = share / 'config'
+        assert files == [str(config / 'flight.yaml')] + [
+            str(config / 'active_ftc.yaml') for _ in row['files']], name
+        assert params['use_sim_time'] is (name in SIM_TIME_NODES), name
+        assert set(params) == {'use_sim_time', *row['parameters']}, name
+        if 'case' in params:
+            assert params['case'] == str(config / 'cases' / 'case1.yaml'), name

@@ -13,7 +13,7 @@ from quad_ftc.analysis.bag_log import read_flight, score_bag
 from quad_ftc.cli import main
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.scenario import load_case, load_controller, load_flight, uses_network
 from quad_ftc.core.vehicle import load_vehicle
 import yaml
 
@@ -38,7 +38,7 @@ def _offline(case_file, law):
     vehicle = load_vehicle()
     case = load_case(case_file)
     log, _ = run_case(case, load_controller(law), load_flight(), vehicle)
-    return log, scorecard(log, vehicle, case.name, law, None, has_network=law == 'masmc')
+    return log, scorecard(log, vehicle, case.name, law, None, has_network=uses_network(law))
 
 
 def _same(bag_card, offline_card):

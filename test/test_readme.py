@@ -15,3 +15,8 @@ def test_readme_metric_definitions_are_the_code_definitions():
     from quad_ftc.core.metrics import DEFINITIONS, metric_definitions_markdown
     assert _section('metrics') == metric_definitions_markdown()
     assert len(DEFINITIONS) >= 10
+
+
+def test_readme_topic_table_is_the_code_table():
+    from quad_ftc.graph.topics import markdown_table
+    assert _section('topics') == markdown_table()

@@ -10,7 +10,8 @@ from quad_ftc.bag import BagWriter, TopicSpec
 from quad_ftc.cli import main
 from quad_ftc.core.metrics import scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
+from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight, \
+    uses_network
 from quad_ftc.core.vehicle import load_vehicle
 
 CASE = short_case('short', duration_s=3.0, fault_onset_s=1.0, roll_step_s=0.5)
@@ -26,7 +27,7 @@ def _offline_card(law):
     vehicle = load_vehicle()
     log, _ = run_case(case_from_mapping(CASE, 'short.yaml'), load_controller(law),
                       load_flight(), vehicle)
-    return scorecard(log, vehicle, 'short', law, None, has_network=law == 'masmc')
+    return scorecard(log, vehicle, 'short', law, None, has_network=uses_network(law))
 
 
 def test_score_of_a_bag_is_the_flights_scorecard(flights, capsys):

@@ -15,7 +15,7 @@ from quad_ftc.bag import BagError, open_bag
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.flight_log import FlightLog
 from quad_ftc.core.frames import odometry_to_state_arrays, quaternion_to_euler_arrays
-from quad_ftc.core.scenario import NETWORK_LAWS
+from quad_ftc.core.scenario import uses_network
 from quad_ftc.core.timing import stamp_to_s
 import yaml
 
@@ -222,7 +222,7 @@ def _assemble(path, rows, custom, counts):
                     tele[:, 0:3].copy(), tele[:, 3:6].copy(), tele[:, 6:9].copy(),
                     regulates_xy=regulates_xy, **detection)
     has_network = bool(np.any(log.fault_estimate != 0.0)) if controller is None \
-        else controller in NETWORK_LAWS
+        else uses_network(controller)
     return BagFlight(log, case_name or 'unknown', controller or
                      ('masmc' if has_network else 'nasmc'), has_network, custom, counts)
 

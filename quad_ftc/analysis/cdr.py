@@ -15,6 +15,7 @@ float64 row of the wanted fields per message, and whether a message has those fi
 """
 
 import numpy as np
+from quad_ftc.core.timing import NS_PER_S
 
 ODOMETRY = 'nav_msgs/msg/Odometry'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
@@ -197,7 +198,7 @@ class _Cursor:
         self.fits(self.base, 8)
         sec = self.read(self.base, _I4)[:, 0].astype(np.int64)
         nanosec = self.read(self.base + 4, _U4)[:, 0].astype(np.int64)
-        return sec * 1_000_000_000 + nanosec, self.string(self.base + 8)
+        return sec * NS_PER_S + nanosec, self.string(self.base + 8)
 
     def finish(self, pos):
         """Clear ``ok`` where bytes follow the message (rosbags refuses more than padding)."""
@@ -346,6 +347,6 @@ def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=Non
         stamps[order], values[order], usable[order] = fast(cursor, **options)
     for i in order[~cursor.ok].tolist():
         msg = decode_message(bytes(buffer[starts[i]:ends[i]]))
-        stamps[i] = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        stamps[i] = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         values[i], usable[i] = row_of(msg, **options)
     return stamps, values, usable

@@ -49,13 +49,12 @@ def run_batch(campaign, rows):
     """Fly and score ``rows`` of ``campaign``; return one dict of scalars per row."""
     from quad_ftc.core.metrics import scorecard
     from quad_ftc.core.runner import run_case
-    from quad_ftc.core.scenario import NETWORK_LAWS
     out = []
     for row in rows:
         scenario, case, controller, flight, vehicle = campaign.build(row)
         log, wall_s = run_case(case, controller, flight, vehicle)
         card = scorecard(log, vehicle, case.name, controller.law, wall_s,
-                         has_network=controller.law in NETWORK_LAWS)
+                         has_network=controller.uses_network)
         out.append(row_of(campaign, scenario, case, card))
     return out
 

@@ -189,7 +189,7 @@ class FaultDetector:
         self._constants = plant_constants(vehicle)
         self._forgetting = math.exp(-self.dt_s / params.time_constant_s)
         # A healthy prior: as if the hover command had been fitted for ever.
-        hover = vehicle.hover_thrust_n / 4.0
+        hover = vehicle.hover_rotor_thrust_n
         prior = hover * hover / (1.0 - self._forgetting)
         self.numerator = np.full(4, prior)
         self.denominator = np.full(4, prior)

@@ -225,4 +225,4 @@ def warm_up_active_ftc_kernels():
     fields = loop.plant.odometry_fields()
     for spin in (0.0, 30.0):   # both branches: spinning up, and the inversion
         law.update(fields[:12] + (spin,), (0.0, 0.0, 1.0), vehicle.hover_thrust_n,
-                   (vehicle.hover_thrust_n / 4.0,) * 4, (1.0, 0.0, 1.0, 1.0))
+                   (vehicle.hover_rotor_thrust_n,) * 4, (1.0, 0.0, 1.0, 1.0))

@@ -203,10 +203,21 @@ def load_case(name_or_path):
 
 
 # The attitude controllers a parameter file may name: the paper's two laws, and active_ftc
-# (MASMC, the fault detector and the reduced-attitude law); the laws that run MASMC's
-# network (their scorecards have a fault-estimate error).
-CONTROLLER_NAMES = (*CONTROL_LAWS, ActiveFtc.name)
-NETWORK_LAWS = ('masmc', ActiveFtc.name)
+# (MASMC, the fault detector and the reduced-attitude law): name -> class.
+CONTROLLERS = {**CONTROL_LAWS, ActiveFtc.name: ActiveFtc}
+CONTROLLER_NAMES = tuple(CONTROLLERS)
+
+
+def uses_network(law):
+    """Tell whether attitude law ``law`` (a name) runs MASMC's RBF network.
+
+    Its class says so; such a flight's scorecard has a fault-estimate error. An unknown name
+    (a bag from elsewhere) runs none.
+    """
+    controller = CONTROLLERS.get(law)
+    return bool(controller is not None and controller.uses_network)
+
+
 _FRACTION = {'minimum': 0.0, 'maximum': 1.0}
 # Bounds: a time constant of 10 s or a rate of 1e3 rad/s is already no flight.
 _TIME_CONSTANT = {'minimum': 0.0, 'maximum': 10.0, 'exclusive_minimum': True}
@@ -215,32 +226,54 @@ _FAST = {'minimum': 0.0, 'maximum': MAX_RATE_RAD_S, 'exclusive_minimum': True}
 # detector_* ones from the same file.
 DETECTOR_FIELDS = {
     'detector_time_constant_s': Field('float', default=DetectorParams.time_constant_s,
-                                      **_TIME_CONSTANT),
-    'detector_alarm_loss': Field('float', default=DetectorParams.alarm_loss, **_FRACTION),
+                                      **_TIME_CONSTANT,
+                                      description='memory tau_e of the least-squares '
+                                                  'effectiveness fit [s]'),
+    'detector_alarm_loss': Field('float', default=DetectorParams.alarm_loss, **_FRACTION,
+                                 description='an estimated loss above this, held, is an '
+                                             'alarm'),
     'detector_total_loss_effectiveness': Field(
-        'float', default=DetectorParams.total_loss_effectiveness, **_FRACTION),
+        'float', default=DetectorParams.total_loss_effectiveness, **_FRACTION,
+        description='an estimate below this, held: at or near total loss'),
     'detector_persistence_s': Field('float', default=DetectorParams.persistence_s,
-                                    minimum=0.0, maximum=10.0),
+                                    minimum=0.0, maximum=10.0,
+                                    description='how long an alarm or total-loss condition '
+                                                'must hold [s]'),
 }
 REDUCED_ATTITUDE_FIELDS = {
-    'reduced_spin_rate_rad_s': Field('float', default=ReducedAttitudeParams.spin_rate_rad_s,
-                                     **_FAST),
+    'reduced_spin_rate_rad_s': Field(
+        'float', default=ReducedAttitudeParams.spin_rate_rad_s, **_FAST,
+        description='design spin rate of the relaxed hover [rad/s]'),
     'reduced_natural_frequency_rad_s': Field(
-        'float', default=ReducedAttitudeParams.natural_frequency_rad_s, **_FAST),
-    'reduced_damping': Field('float', default=ReducedAttitudeParams.damping, minimum=0.0,
-                             maximum=100.0, exclusive_minimum=True),
-    'reduced_min_axis_cos': Field('float', default=ReducedAttitudeParams.min_axis_cos,
-                                  minimum=0.0, maximum=1.0, exclusive_minimum=True),
+        'float', default=ReducedAttitudeParams.natural_frequency_rad_s, **_FAST,
+        description="natural frequency of the primary axis's error dynamics [rad/s]"),
+    'reduced_damping': Field(
+        'float', default=ReducedAttitudeParams.damping, minimum=0.0, maximum=100.0,
+        exclusive_minimum=True,
+        description="damping ratio of the primary axis's error dynamics"),
+    'reduced_min_axis_cos': Field(
+        'float', default=ReducedAttitudeParams.min_axis_cos, minimum=0.0, maximum=1.0,
+        exclusive_minimum=True,
+        description='smallest cos(tilt) the thrust is divided by (0.5: at most 2x)'),
     'reduced_demand_time_constant_s': Field(
-        'float', default=ReducedAttitudeParams.demand_time_constant_s, **_TIME_CONSTANT),
-    'reduced_max_tilt_rad': Field('float', default=ReducedAttitudeParams.max_tilt_rad,
-                                  minimum=0.0, maximum=1.5, exclusive_minimum=True),
+        'float', default=ReducedAttitudeParams.demand_time_constant_s, **_TIME_CONSTANT,
+        description="low-pass time constant of the thrust axis's demand [s]"),
+    'reduced_max_tilt_rad': Field(
+        'float', default=ReducedAttitudeParams.max_tilt_rad, minimum=0.0, maximum=1.5,
+        exclusive_minimum=True,
+        description='largest tilt of the demand from the vertical [rad]'),
     'reduced_max_tilt_rate_rad_s': Field(
-        'float', default=ReducedAttitudeParams.max_tilt_rate_rad_s, **_FAST),
-    'reduced_spin_up_share': Field('float', default=ReducedAttitudeParams.spin_up_share,
-                                   **_FRACTION),
-    'reduced_tilt_full_share': Field('float', default=ReducedAttitudeParams.tilt_full_share,
-                                     minimum=0.0, maximum=1.0, exclusive_minimum=True),
+        'float', default=ReducedAttitudeParams.max_tilt_rate_rad_s, **_FAST,
+        description='fastest turn of the demand [rad/s]'),
+    'reduced_spin_up_share': Field(
+        'float', default=ReducedAttitudeParams.spin_up_share, **_FRACTION,
+        description='share of the design spin rate below which only the two rotors beside '
+                    'the lost one fly'),
+    'reduced_tilt_full_share': Field(
+        'float', default=ReducedAttitudeParams.tilt_full_share, minimum=0.0, maximum=1.0,
+        exclusive_minimum=True,
+        description='share of the design spin rate at which the primary axis has its full '
+                    'tilt'),
 }
 
 
@@ -258,20 +291,34 @@ MAX_RBF_CENTRES = 64     # per-tick cost grows with them: 3 x K exp() a tick
 RBF_WIDTH_MIN = 1e-3     # 1 / (2 b^2) = 5e5: beyond it the network sees a delta, not a bump
 _GAIN = {'minimum': 0.0, 'maximum': MAX_GAIN}
 CONTROLLER_FIELDS = {
-    'controller': Field('str', required=True, choices=CONTROLLER_NAMES),
+    'controller': Field('str', required=True, choices=CONTROLLER_NAMES,
+                        description='attitude law: nasmc (eq. 23), masmc (eq. 27) or '
+                                    'active_ftc (MASMC, then the reduced-attitude law once the '
+                                    'fault detector finds a rotor lost); chosen by the '
+                                    'parameter file, fixed once the node runs'),
     'surface_slope_c': Field('floats', default=SmcParams.c, length=3, maximum=MAX_GAIN,
-                             **_POSITIVE),
-    'reaching_gain_beta': Field('floats', default=SmcParams.beta, length=3, **_GAIN),
+                             **_POSITIVE,
+                             description='sliding surface slope c_i, roll pitch yaw [1/s] '
+                                         '(eq. 13)'),
+    'reaching_gain_beta': Field('floats', default=SmcParams.beta, length=3, **_GAIN,
+                                description='proportional reaching gain beta_i [1/s]'),
     'switching_adaptation_alpha2': Field('floats', default=SmcParams.alpha2, length=3,
-                                         **_GAIN),
+                                         **_GAIN,
+                                         description='adaptation rate alpha_i2 of Gamma_hat '
+                                                     '(eq. 17)'),
     'switching_gain_initial': Field('floats', default=SmcParams.gamma_hat_initial, length=3,
-                                    **_GAIN),
+                                    **_GAIN, description='Gamma_hat_i(0)'),
     'network_adaptation_alpha1': Field('floats', default=SmcParams.alpha1, length=3,
-                                       **_GAIN),
+                                       **_GAIN,
+                                       description='MASMC weight adaptation rate alpha_i1 '
+                                                   '(eq. 28)'),
     'rbf_centres': Field('floats', default=SmcParams.rbf_centres, max_length=MAX_RBF_CENTRES,
-                         minimum=-1e3, maximum=1e3),
+                         minimum=-1e3, maximum=1e3,
+                         description='MASMC RBF centres c_k, shared by e and e_dot '
+                                     '[rad, rad/s]'),
     'rbf_widths': Field('floats', default=SmcParams.rbf_widths, max_length=MAX_RBF_CENTRES,
-                        minimum=RBF_WIDTH_MIN, maximum=1e3),
+                        minimum=RBF_WIDTH_MIN, maximum=1e3,
+                        description='MASMC RBF widths b_k, one per centre'),
     **DETECTOR_FIELDS,
     **REDUCED_ATTITUDE_FIELDS,
 }
@@ -286,6 +333,11 @@ class ControllerConfig:
     source: str
     parameters: dict    # the ROS parameter values as given (complete)
     active_ftc: ActiveFtcParams = None   # active_ftc only: MASMC, detector, reduced law
+
+    @property
+    def uses_network(self):
+        """Tell whether this law runs MASMC's RBF network (``uses_network``)."""
+        return uses_network(self.law)
 
 
 def controller_from_parameters(params, where, ros_types=False):
@@ -320,20 +372,42 @@ def load_controller(name_or_path):
     return controller_from_parameters(ros_parameters(data, path), f'{path}:', ros_types=True)
 
 
+# The files a node loads by parameter (``case``, ``vehicle_file``): read-only once it runs.
+INPUT_FIELDS = {
+    'case': Field('str', default='case1',
+                  description='case name under config/cases/ or a YAML path (initial state, '
+                              'reference, faults, duration)'),
+    'vehicle_file': Field('str', default='',
+                          description='vehicle parameter YAML ("" = config/vehicle.yaml); '
+                                      'the nominal model of the controllers'),
+}
+
+
 # Loop rates and position gains, shared by every node (config/flight.yaml).
 MAX_PHYSICS_RATE_HZ = 1e6
 MIN_RATE_HZ = 1e-3
 _RATE = {'minimum': MIN_RATE_HZ, 'maximum': MAX_PHYSICS_RATE_HZ}
 FLIGHT_FIELDS = {
-    'physics_rate_hz': Field('float', default=1000.0, **_RATE),
-    'attitude_rate_hz': Field('float', default=500.0, **_RATE),
-    'position_rate_hz': Field('float', default=100.0, **_RATE),
-    'position_kp': Field('floats', default=PositionGains.kp, length=3, **_GAIN),
-    'position_kd': Field('floats', default=PositionGains.kd, length=3, **_GAIN),
-    'position_ki': Field('floats', default=PositionGains.ki, length=3, **_GAIN),
+    'physics_rate_hz': Field('float', default=1000.0, **_RATE,
+                             description='RK4 step rate [Hz], a whole multiple of '
+                                         'attitude_rate_hz'),
+    'attitude_rate_hz': Field('float', default=500.0, **_RATE,
+                              description='attitude-loop rate [Hz]: the lockstep tick, and '
+                                          'the dt of the law'),
+    'position_rate_hz': Field('float', default=100.0, **_RATE,
+                              description='position-loop rate [Hz]; attitude_rate_hz is a '
+                                          'whole multiple of it'),
+    'position_kp': Field('floats', default=PositionGains.kp, length=3, **_GAIN,
+                         description='PID proportional gains x, y, z [1/s^2]'),
+    'position_kd': Field('floats', default=PositionGains.kd, length=3, **_GAIN,
+                         description='PID derivative gains x, y, z [1/s]'),
+    'position_ki': Field('floats', default=PositionGains.ki, length=3, **_GAIN,
+                         description='PID integral gains x, y, z [1/s^3]'),
     # The plant the simulation integrates: the paper's eq. 1 (Euler angles and rates) or the
     # full rigid body (quaternion, body rates; spinning flight). A case may require one.
-    'plant_model': Field('str', default='paper', choices=PLANT_MODELS),
+    'plant_model': Field('str', default='paper', choices=PLANT_MODELS,
+                         description="the plant integrated: 'paper' (eq. 1, Euler angles) or "
+                                     "'rigid_body' (quaternion, body rates: spinning flight)"),
 }
 
 

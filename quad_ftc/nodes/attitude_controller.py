@@ -15,30 +15,20 @@ from quad_ftc.core.control.active_ftc import ActiveFtc
 from quad_ftc.core.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.frames import odometry_to_state
 from quad_ftc.core.runner import make_attitude_controller, warm_up_active_ftc_kernels
-from quad_ftc.core.scenario import CONTROLLER_FIELDS, controller_from_parameters, FLIGHT_FIELDS
-from quad_ftc.core.timing import period_ns, stamp_to_s
+from quad_ftc.core.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
+                                    FLIGHT_FIELDS, INPUT_FIELDS)
+from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.ros.common import QuadNode, run, stamp_ns
 from quad_ftc.ros.messages import (active_law, estimate_from_message, fields_from_odometry,
                                    joint_state, law_internals, setpoint_from_messages)
 
 FIELDS = {
     **{k: f for k, f in CONTROLLER_FIELDS.items() if k != 'controller'},
-    'controller': Field('str', default='masmc', choices=CONTROLLER_FIELDS['controller'].choices),
-    'vehicle_file': Field('str', default=''),
+    # Not required here (a node without a file flies MASMC), otherwise the file's field.
+    'controller': Field('str', default='masmc', choices=CONTROLLER_FIELDS['controller'].choices,
+                        description=CONTROLLER_FIELDS['controller'].description),
+    'vehicle_file': INPUT_FIELDS['vehicle_file'],
     **FLIGHT_FIELDS,
-}
-DESCRIPTIONS = {
-    'controller': 'attitude law: nasmc (eq. 23), masmc (eq. 27) or active_ftc (MASMC, then '
-                  'the reduced-attitude law once the fault detector finds a rotor lost)',
-    'surface_slope_c': 'sliding surface slope c_i, roll pitch yaw [1/s] (eq. 13)',
-    'reaching_gain_beta': 'proportional reaching gain beta_i [1/s]',
-    'switching_adaptation_alpha2': 'adaptation rate alpha_i2 of Gamma_hat (eq. 17)',
-    'switching_gain_initial': 'Gamma_hat_i(0)',
-    'network_adaptation_alpha1': 'MASMC weight adaptation rate alpha_i1 (eq. 28)',
-    'rbf_centres': 'MASMC RBF centres c_k, shared by e and e_dot [rad, rad/s]',
-    'rbf_widths': 'MASMC RBF widths b_k, one per centre',
-    'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml); nominal inertia',
-    'attitude_rate_hz': "attitude-loop rate [Hz]: the law's dt",
 }
 
 
@@ -50,7 +40,7 @@ class AttitudeControllerNode(QuadNode):
     warms_kernels = True
 
     def __init__(self, **node_options):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
+        super().__init__(self.node_name, FIELDS, **node_options)
         self.rotor_pub = self.publisher_for('/quad/rotor_cmd')
         self.internals_pub = self.publisher_for('/quad/attitude_controller/internals')
         self.law_pub = self.publisher_for('/quad/attitude_controller/active_law')
@@ -144,7 +134,7 @@ class AttitudeControllerNode(QuadNode):
             return
         t_ns, x, fields = self.state
         setpoint = self._take_setpoint(t_ns)
-        due = (t_ns // self.period_ns) % self.every == 0
+        due = is_position_tick(t_ns, self.period_ns, self.every)
         if setpoint is None or (due and setpoint.stamp_s != stamp_to_s(t_ns)):
             return   # this tick's setpoint is still on its way
         if self.active_ftc and t_ns not in self.estimates:

@@ -14,9 +14,7 @@ once: sleeping that little overshoots by more than it waits.
 """
 
 import os
-import signal
 import sys
-import threading
 import time
 
 from quad_ftc.analysis.progress import Progress
@@ -26,12 +24,11 @@ from quad_ftc.analysis.replay import (DEFAULT_CLOCK_HZ, DEFAULT_DELAY_S,
                                       summary_lines)
 from quad_ftc.bag import BagError
 from quad_ftc.core.config import ConfigError
-from quad_ftc.launcher import ros_environment
-from quad_ftc.ros.common import EXIT_CONFIG_ERROR, message_class, qos_profile
+from quad_ftc.node_list import EXIT_CONFIG_ERROR
+from quad_ftc.ros.common import message_class, qos_profile, RosSession
+from quad_ftc.ros.environment import use_ros_environment
 from rcl_interfaces.msg import ParameterDescriptor
-import rclpy
 from rclpy.duration import Duration
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -205,62 +202,31 @@ def set_ros_environment(domain_id=None):
     """
     if domain_id is None:
         domain_id = os.environ.get('ROS_DOMAIN_ID') or 0
-    env = ros_environment(domain_id)
-    for key in ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE',
-                'ROS_DOMAIN_ID'):
-        os.environ[key] = env[key]
+    use_ros_environment(domain_id)
 
 
 def _run(make_node, args, out=sys.stdout, progress=None):
     """Start rclpy, make the node, replay, print the summary; Ctrl-C (SIGINT/SIGTERM) stops.
 
     Returns the exit status. ConfigError and BagError from ``make_node`` propagate, after
-    everything is shut down.
+    everything is shut down. The executor spins in a thread of its own (the node's
+    services); this thread keeps the schedule.
     """
-    context = rclpy.Context()
-    rclpy.init(args=args, context=context,
-               signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    stop = []
-    previous = {s: signal.signal(s, lambda signum, _frame: stop.append(signum))
-                for s in (signal.SIGINT, signal.SIGTERM)}
-    node = executor = thread = None
-    spinning = threading.Event()
-    try:
-        node = make_node(context)
-        executor = EventsExecutor(context=context)
-        executor.add_node(node)
-
-        def spin():
-            while not spinning.is_set():
-                executor.spin_once(timeout_sec=0.05)
-
-        spinning.clear()
-        thread = threading.Thread(target=spin, name='bag_replay_spin', daemon=True)
-        thread.start()
+    with RosSession(args) as session:
+        node = session.add(make_node(session.context))
+        session.spin_in_background()
+        stop = session.stop
         node.get_logger().info('ready')
         node.wait_for_subscribers(stop)
         lines = node.replay(stop, out, progress)
         if progress is not None:
             progress.close()   # the bar's line ends before the summary is printed
+        print('\n'.join(lines), file=out, flush=True)
         if node.options.hold and not stop:
-            print('\n'.join(lines), file=out, flush=True)
             print('holding: the latched topics stay up until Ctrl-C', file=out, flush=True)
             while not stop:
                 time.sleep(0.05)
-        else:
-            print('\n'.join(lines), file=out, flush=True)
         return 0
-    finally:
-        spinning.set()
-        if thread is not None:
-            thread.join(timeout=2.0)
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
 
 
 def run_replay(args):

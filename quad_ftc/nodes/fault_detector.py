@@ -9,30 +9,20 @@ config/active_ftc.yaml (``--params-file``), the flight file, the case (its plant
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from quad_ftc.core.config import Field
 from quad_ftc.core.detection import FaultDetector
 from quad_ftc.core.frames import odometry_to_state
 from quad_ftc.core.runner import warm_up_active_ftc_kernels
-from quad_ftc.core.scenario import DETECTOR_FIELDS, detector_params, FLIGHT_FIELDS, \
-    plant_model_of
+from quad_ftc.core.scenario import (DETECTOR_FIELDS, detector_params, FLIGHT_FIELDS,
+                                    INPUT_FIELDS, plant_model_of)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 from quad_ftc.graph.topics import ROTOR_NAMES
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
 from quad_ftc.ros.messages import effectiveness_estimate, fields_from_odometry
 
 FIELDS = {
-    'case': Field('str', default='case1'),
-    'vehicle_file': Field('str', default=''),
+    **INPUT_FIELDS,
     **DETECTOR_FIELDS,
     **FLIGHT_FIELDS,
-}
-DESCRIPTIONS = {
-    'case': 'case name or YAML path (its plant model is the model the detector fits)',
-    'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml); nominal inertia',
-    'detector_time_constant_s': 'memory tau_e of the least-squares effectiveness fit [s]',
-    'detector_alarm_loss': 'an estimated loss above this, held, is an alarm',
-    'detector_total_loss_effectiveness': 'an estimate below this, held: at or near total loss',
-    'detector_persistence_s': 'how long an alarm or total-loss condition must hold [s]',
 }
 
 
@@ -45,7 +35,7 @@ class FaultDetectorNode(QuadNode):
     warms_kernels = False   # not the paper's laws: its own, below
 
     def __init__(self, **node_options):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
+        super().__init__(self.node_name, FIELDS, **node_options)
         warm_up_active_ftc_kernels()   # the detector's kernels, before "ready"
         self.estimate_pub = self.publisher_for('/quad/rotor_effectiveness_estimate')
         self.status_pub = self.publisher_for('/quad/fault_detector/status')
@@ -73,7 +63,7 @@ class FaultDetectorNode(QuadNode):
                                       1.0 / config['flight'].attitude_rate_hz,
                                       self.plant_model)
         self.period_ns = period_ns(config['flight'].attitude_rate_hz)
-        hover = config['vehicle'].hover_thrust_n / 4.0
+        hover = config['vehicle'].hover_rotor_thrust_n
         self.last_command = (hover,) * 4   # tick 0 has none (and needs none: no fit yet)
         self.commands = {}                 # t_ns -> rotor command, until its tick is fitted
         self.states = {}                   # t_ns -> Odometry fields waiting for a command

@@ -11,20 +11,18 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from quad_ftc.core.config import Field
 from quad_ftc.core.faults import ROTOR_COUNT
+from quad_ftc.core.scenario import INPUT_FIELDS
 from quad_ftc.core.timing import NS_PER_S, stamp_to_s
 from quad_ftc.graph.topics import ROTOR_NAMES
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from quad_ftc.ros.messages import joint_state
 
 FIELDS = {
-    'case': Field('str', default='case1'),
-    **{f'rotor_{i}_loss': Field('float', default=0.0, minimum=0.0, maximum=1.0)
-       for i in range(1, ROTOR_COUNT + 1)},
-}
-DESCRIPTIONS = {
-    'case': 'case name or YAML path whose faults: list is the schedule',
-    **{f'rotor_{i}_loss': f'extra loss of effectiveness gamma on rotor {i}, in [0, 1], applied '
-                          f'at run time from the next tick on top of the schedule'
+    'case': INPUT_FIELDS['case'],
+    **{f'rotor_{i}_loss': Field('float', default=0.0, minimum=0.0, maximum=1.0,
+                                description=f'extra loss of effectiveness gamma on rotor {i}, '
+                                            'in [0, 1], applied at run time from the next '
+                                            'tick on top of the schedule')
        for i in range(1, ROTOR_COUNT + 1)},
 }
 
@@ -37,7 +35,7 @@ class FaultInjector(QuadNode):
     warms_kernels = True   # the schedule is a compiled function (core/faults.py)
 
     def __init__(self, **node_options):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
+        super().__init__(self.node_name, FIELDS, **node_options)
         self.effectiveness_pub = self.publisher_for('/quad/rotor_effectiveness')
         self.status_pub = self.publisher_for('/quad/fault_injector/status')
         self.subscribe('/quad/state', self._on_state, raw=True)

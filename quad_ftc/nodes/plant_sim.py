@@ -35,7 +35,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from quad_ftc.core.config import Field
 from quad_ftc.core.runner import make_plant, tick_count, warm_up_active_ftc_kernels
-from quad_ftc.core.scenario import check_run_length, FLIGHT_FIELDS
+from quad_ftc.core.scenario import check_run_length, FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.termination import end_of_flight
 from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
@@ -45,31 +45,30 @@ from quad_ftc.ros.messages import OdometryWriter
 from rosgraph_msgs.msg import Clock
 
 FIELDS = {
-    'case': Field('str', default='case1'),
-    'vehicle_file': Field('str', default=''),
+    **INPUT_FIELDS,
     **FLIGHT_FIELDS,
-    'lockstep': Field('bool', default=True),
-    'real_time_factor': Field('float', default=1.0, minimum=0.0, exclusive_minimum=True),
-    'input_timeout_s': Field('float', default=5.0, minimum=0.0, exclusive_minimum=True),
-    'stall_timeout_s': Field('float', default=60.0, minimum=0.0, exclusive_minimum=True),
-    'wait_for_recorder': Field('bool', default=False),
-    'clock_every_ticks': Field('int', default=5, minimum=1),
-    'controller': Field('str', default='masmc'),
-}
-DESCRIPTIONS = {
-    'case': 'case name under config/cases/ or a YAML path (initial state, inertia, duration)',
-    'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml)',
-    'physics_rate_hz': 'RK4 step rate [Hz], a whole multiple of attitude_rate_hz',
-    'attitude_rate_hz': 'lockstep tick rate [Hz] (the attitude loop)',
-    'lockstep': "wait for every tick's inputs (true) or free-run on a wall timer (false)",
-    'real_time_factor': 'free-running speed, simulated seconds per wall second',
-    'input_timeout_s': 'wall seconds without an input before checking its publisher is alive',
-    'stall_timeout_s': 'wall seconds without progress before the flight ends with an error',
-    'wait_for_recorder': 'start only with a recorder and hold the loop when it lags',
-    'clock_every_ticks': 'publish /clock every this many ticks (5: 100 Hz at 500 Hz ticks); '
-                         'each /clock goes to every use_sim_time node, the costliest message',
-    'controller': "the flight's attitude law: which nodes must be up before tick 0 "
-                  '(active_ftc adds fault_detector)',
+    'lockstep': Field('bool', default=True,
+                      description="wait for every tick's inputs (true) or free-run on a wall "
+                                  'timer (false)'),
+    'real_time_factor': Field('float', default=1.0, minimum=0.0, exclusive_minimum=True,
+                              description='free-running speed, simulated seconds per wall '
+                                          'second'),
+    'input_timeout_s': Field('float', default=5.0, minimum=0.0, exclusive_minimum=True,
+                             description='wall seconds without an input before checking its '
+                                         'publisher is alive'),
+    'stall_timeout_s': Field('float', default=60.0, minimum=0.0, exclusive_minimum=True,
+                             description='wall seconds without progress before the flight '
+                                         'ends with an error'),
+    'wait_for_recorder': Field('bool', default=False,
+                               description='start only with a recorder and hold the loop '
+                                           'when it lags'),
+    'clock_every_ticks': Field('int', default=5, minimum=1,
+                               description='publish /clock every this many ticks (5: 100 Hz '
+                                           'at 500 Hz ticks); each /clock goes to every '
+                                           'use_sim_time node, the costliest message'),
+    'controller': Field('str', default='masmc',
+                        description="the flight's attitude law: which nodes must be up before "
+                                    'tick 0 (active_ftc adds fault_detector)'),
 }
 INPUTS = ('/quad/rotor_cmd', '/quad/rotor_effectiveness')
 LONG_LATE_RUN_S = 0.1   # a run of late ticks this long (simulated) gets its own log line
@@ -133,7 +132,7 @@ class PlantSim(QuadNode):
     warms_kernels = True
 
     def __init__(self, **node_options):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
+        super().__init__(self.node_name, FIELDS, **node_options)
         case, vehicle, flight = self.config['case'], self.config['vehicle'], self.config['flight']
         self.plant = make_plant(case, vehicle, flight)
         if self.plant.model == 'rigid_body':
@@ -392,7 +391,7 @@ class PlantSim(QuadNode):
     def _free_step(self, publish, clock_since):
         """Integrate tick k with the newest inputs received; count it late if they are older."""
         t_ns = self.k * self.period_ns
-        hover = self.config['vehicle'].hover_thrust_n / 4.0
+        hover = self.config['vehicle'].hover_rotor_thrust_n
         forces = self.forces if self.forces is not None else (hover,) * 4
         if self._ends_here(forces):
             return

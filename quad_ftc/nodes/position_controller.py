@@ -7,27 +7,14 @@ altitude and passes the filtered roll reference.
 """
 
 from nav_msgs.msg import Odometry
-from quad_ftc.core.config import Field
 from quad_ftc.core.runner import make_position_controller
-from quad_ftc.core.scenario import FLIGHT_FIELDS
-from quad_ftc.core.timing import period_ns, stamp_to_s
+from quad_ftc.core.scenario import FLIGHT_FIELDS, INPUT_FIELDS
+from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run
 from quad_ftc.ros.messages import setpoint_messages, state_from_odometry
 from rclpy.serialization import deserialize_message
 
-FIELDS = {
-    'case': Field('str', default='case1'),
-    'vehicle_file': Field('str', default=''),
-    **FLIGHT_FIELDS,
-}
-DESCRIPTIONS = {
-    'case': 'case name or YAML path whose reference: is tracked',
-    'vehicle_file': 'vehicle parameter YAML ("" = config/vehicle.yaml)',
-    'position_rate_hz': 'position-loop rate [Hz]; attitude_rate_hz is a whole multiple of it',
-    'position_kp': 'PID proportional gains x, y, z [1/s^2]',
-    'position_kd': 'PID derivative gains x, y, z [1/s]',
-    'position_ki': 'PID integral gains x, y, z [1/s^3]',
-}
+FIELDS = {**INPUT_FIELDS, **FLIGHT_FIELDS}
 
 
 class PositionControllerNode(QuadNode):
@@ -38,7 +25,7 @@ class PositionControllerNode(QuadNode):
     warms_kernels = True
 
     def __init__(self, **node_options):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
+        super().__init__(self.node_name, FIELDS, **node_options)
         self.setpoint_pub = self.publisher_for('/quad/attitude_setpoint')
         self.thrust_pub = self.publisher_for('/quad/thrust_setpoint')
         self.subscribe('/quad/state', self._on_state, raw=True)
@@ -70,7 +57,7 @@ class PositionControllerNode(QuadNode):
             self.get_logger().warning('time went backwards: a new flight, resetting')
             self._reset()
         self.last_ns = t_ns
-        if (t_ns // self.period_ns) % self.every:
+        if not is_position_tick(t_ns, self.period_ns, self.every):
             return
         _, x = state_from_odometry(deserialize_message(data, Odometry))
         t_s = stamp_to_s(t_ns)

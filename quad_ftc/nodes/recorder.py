@@ -17,27 +17,29 @@ from quad_ftc import __version__
 from quad_ftc.bag import BagError, BagWriter, QosSpec, TopicSpec
 from quad_ftc.core.config import ConfigError, Field
 from quad_ftc.graph.topics import recorded_in
+from quad_ftc.node_list import EXIT_DISCOVERY_INCOMPLETE
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
 import yaml
 
 FIELDS = {
-    'out': Field('str', default=''),
-    'controller': Field('str', default='masmc'),
-    'progress_every_ticks': Field('int', default=25, minimum=1),
-    'discovery_timeout_s': Field('float', default=15.0, minimum=0.0, exclusive_minimum=True),
+    'out': Field('str', default='',
+                 description='bag directory to create (must not exist); "" = '
+                             'bags/flight_<wall time>'),
+    'controller': Field('str', default='masmc',
+                        description="the flight's attitude law: its topics are recorded "
+                                    "(active_ftc adds the fault detector's)"),
+    'progress_every_ticks': Field('int', default=25, minimum=1,
+                                  description='report progress to plant_sim every this many '
+                                              'ticks'),
+    'discovery_timeout_s': Field('float', default=15.0, minimum=0.0, exclusive_minimum=True,
+                                 description='wall seconds a node may be up (its provenance '
+                                             'here) with a publisher still unseen before this '
+                                             'recorder gives up'),
 }
-DESCRIPTIONS = {
-    'out': 'bag directory to create (must not exist); "" = bags/flight_<wall time>',
-    'controller': "the flight's attitude law: its topics are recorded (active_ftc adds the "
-                  "fault detector's)",
-    'progress_every_ticks': 'report progress to plant_sim every this many ticks',
-    'discovery_timeout_s': 'wall seconds a node may be up (its provenance here) with a '
-                           'publisher still unseen before this recorder gives up',
-}
-# Exit status when discovery stays incomplete: the launcher starts a fresh recorder.
-EXIT_DISCOVERY_INCOMPLETE = 75
+# A lockstep topic still silent this far into the flight (simulated) gets a warning.
+SILENT_TOPIC_AFTER_NS = 400_000_000
 
 
 def git_revision():
@@ -68,7 +70,7 @@ class Recorder(QuadNode):
     read_only = ('out', 'controller')
 
     def __init__(self, **node_options):
-        super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
+        super().__init__(self.node_name, FIELDS, **node_options)
         out = self.config['out'] or os.path.join(
             'bags', time.strftime('flight_%Y%m%d_%H%M%S'))
         rows = recorded_in(self.config['controller'])
@@ -191,7 +193,7 @@ class Recorder(QuadNode):
 
     def _check_silent_topics(self):
         """Warn (once each) about a lockstep topic that stays silent while the flight runs."""
-        if self.last_ns['/quad/state'] < 200 * 2_000_000:
+        if self.last_ns['/quad/state'] < SILENT_TOPIC_AFTER_NS:
             return
         for name, last in self.last_ns.items():
             if last < 0 and name not in self.warned:

@@ -9,14 +9,17 @@ import math
 import signal
 import struct
 import sys
+import threading
 import time
 
 from quad_ftc import __version__
 from quad_ftc.core.config import ConfigError
 from quad_ftc.core.runner import warm_up_kernels
 from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
+from quad_ftc.core.timing import NS_PER_S
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import topic
+from quad_ftc.node_list import EXIT_CONFIG_ERROR
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
 import rclpy
@@ -28,8 +31,6 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 import yaml
-
-EXIT_CONFIG_ERROR = 2
 
 
 def message_class(msgtype):
@@ -50,7 +51,7 @@ def qos_profile(qos):
 
 def stamp_ns(stamp):
     """Nanoseconds of a builtin_interfaces/Time."""
-    return stamp.sec * 1_000_000_000 + stamp.nanosec
+    return stamp.sec * NS_PER_S + stamp.nanosec
 
 
 def cdr_stamp_ns(data):
@@ -61,12 +62,12 @@ def cdr_stamp_ns(data):
     """
     little_endian = data[1] == 1   # CDR encapsulation header: 0x00 0x01 = CDR_LE
     sec, nanosec = struct.unpack_from('<iI' if little_endian else '>iI', data, 4)
-    return sec * 1_000_000_000 + nanosec
+    return sec * NS_PER_S + nanosec
 
 
 def set_stamp(stamp, t_ns):
     """Write ``t_ns`` into a builtin_interfaces/Time."""
-    stamp.sec, stamp.nanosec = divmod(t_ns, 1_000_000_000)
+    stamp.sec, stamp.nanosec = divmod(t_ns, NS_PER_S)
 
 
 _KINDS = {
@@ -90,7 +91,7 @@ class QuadNode(Node):
     read_only = ()   # parameters that cannot change once the node runs
     warms_kernels = False   # True: the node calls the core's compiled kernels on each tick
 
-    def __init__(self, name, fields, descriptions, **kwargs):
+    def __init__(self, name, fields, **kwargs):
         super().__init__(name, **kwargs)
         if self.warms_kernels:
             warm_up_kernels()   # before "ready", not at the first tick (see core/runner.py)
@@ -99,15 +100,16 @@ class QuadNode(Node):
         self._fields = fields
         self._publishers_by_topic = {}
         for key, field in fields.items():
-            self._declare(key, field, descriptions.get(key, ''))
+            self._declare(key, field)
         self.config = self.validate(self.parameter_values())
         self._pending_config = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
 
-    def _declare(self, key, field, description):
+    def _declare(self, key, field):
         ptype, fallback = _KINDS[field.kind]
-        descriptor = ParameterDescriptor(name=key, type=ptype.value, description=description,
+        descriptor = ParameterDescriptor(name=key, type=ptype.value,
+                                         description=field.description,
                                          read_only=key in self.read_only)
         if field.kind == 'float' and field.minimum is not None:
             descriptor.floating_point_range = [FloatingPointRange(
@@ -211,7 +213,7 @@ class QuadNode(Node):
         for name, pub in self._publishers_by_topic.items():
             left_s = max(0.0, deadline - time.monotonic())
             try:
-                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left_s * 1e9))):
+                if not pub.wait_for_all_acked(Duration(nanoseconds=int(left_s * NS_PER_S))):
                     unacked.append(name)
             except Exception:   # noqa: B902 - best effort on the way out
                 unacked.append(name)
@@ -238,46 +240,136 @@ def node_class(name):
     raise LookupError(f'no node class for {name}')
 
 
+class RosSession:
+    """rclpy started in a context of its own, one EventsExecutor, signals as stop requests.
+
+    The one place quad_ftc starts, spins and ends rclpy: every node executable (``run``), the
+    composed graph and bag_replay. rclpy's own signal handlers are off: SIGINT and SIGTERM
+    only end the loop (``stop``), so ``drain`` and ``on_shutdown`` still have a live context
+    (to flush publishers, take what is in flight and close a bag). The EventsExecutor is
+    always spun with a finite timeout (without one it ignores signals). On leaving, the
+    nodes are drained, shut down and destroyed in the reverse of the order they were added
+    (the recorder, added first, drains the others' last messages), then rclpy ends and the
+    previous signal handlers come back.
+    """
+
+    SPIN_S = 0.05   # a signal or a finished flight is seen within this
+
+    def __init__(self, args=()):
+        self.args = list(args)
+        self.context = rclpy.Context()
+        self.stop = []            # the signals received
+        self.nodes = []
+        self.executor = None
+        self._previous = {}
+        self._thread = None
+        self._thread_stop = None
+
+    def __enter__(self):
+        """Start rclpy (RCLError propagates: nothing is left to clean up)."""
+        return self.start()
+
+    def __exit__(self, *_exc):
+        """Leave as ``close`` says."""
+        self.close()
+        return False
+
+    def start(self):
+        """Start rclpy and take the signals (RCLError propagates: nothing to clean up)."""
+        rclpy.init(args=self.args, context=self.context,
+                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        self._previous = {s: signal.signal(s, self._request_stop)
+                          for s in (signal.SIGINT, signal.SIGTERM)}
+        self.executor = EventsExecutor(context=self.context)
+        return self
+
+    def _request_stop(self, signum, _frame):
+        self.stop.append(signum)
+
+    def add(self, node):
+        """Spin ``node`` on this session's executor; return it."""
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_once(self, timeout_s=SPIN_S):
+        """Dispatch what is ready, waiting at most ``timeout_s``."""
+        self.executor.spin_once(timeout_sec=timeout_s)
+
+    def running(self):
+        """Tell whether no signal came and rclpy is up."""
+        return not self.stop and self.context.ok()
+
+    def spin_until(self, done, timeout_s=None, what='the graph', each=None):
+        """Spin until ``done()`` or a signal; ``each()`` after every spin.
+
+        Raises TimeoutError naming ``what`` after ``timeout_s`` wall seconds.
+        """
+        start = time.monotonic()
+        while self.running() and not done():
+            self.spin_once()
+            if each is not None:
+                each()
+            if timeout_s and time.monotonic() - start > timeout_s:
+                raise TimeoutError(f'{what} did not finish in {timeout_s:g} s')
+
+    def spin_in_background(self):
+        """Spin in a thread of its own (the main thread has other work) until leaving."""
+        self._thread_stop = threading.Event()
+
+        def spin():
+            while not self._thread_stop.is_set():
+                self.spin_once()
+
+        self._thread = threading.Thread(target=spin, name='quad_ftc_spin', daemon=True)
+        self._thread.start()
+
+    def close(self):
+        """Drain, shut down and destroy every node; end rclpy; restore the signal handlers."""
+        try:
+            if self._thread is not None:
+                self._thread_stop.set()
+                self._thread.join(timeout=2.0)
+            for node in reversed(self.nodes):
+                drain = getattr(node, 'drain', None)
+                if drain is not None:
+                    drain(self.spin_once)
+                    node.on_shutdown()
+                node.destroy_node()
+        finally:
+            self.executor.shutdown()
+            rclpy.try_shutdown(context=self.context)
+            for sig, handler in self._previous.items():
+                signal.signal(sig, handler)
+
+
+def one_line(exc):
+    """Write an rcl or parameter error as one line (rcl appends ', at /path/file.c:123')."""
+    return ' '.join(str(exc).split(', at /')[0].split())
+
+
 def run(node_class, args=None):
     """Start ``node_class`` and spin it until it is done or told to stop (SIGINT/SIGTERM).
 
-    rclpy's own signal handlers are off: a signal only ends the loop, so ``on_shutdown``
-    still has a live context (to flush publishers, drain and close a bag). The
-    EventsExecutor is always spun with a finite timeout (without one it ignores signals).
+    Returns the exit status: the node's, or EXIT_CONFIG_ERROR after one line on stderr for a
+    bad parameter file or value.
     """
+    session = RosSession(args if args is not None else sys.argv)
     try:
-        rclpy.init(args=args if args is not None else sys.argv,
-                   signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+        session.start()
     except RCLError as exc:   # e.g. a --params-file rcl cannot parse
-        message = ' '.join(str(exc).split(', at /')[0].split())
-        print(f'[{node_class.node_name}] error: {message}', file=sys.stderr)
+        print(f'[{node_class.node_name}] error: {one_line(exc)}', file=sys.stderr)
         return EXIT_CONFIG_ERROR
-    stop = []
-
-    def request_stop(signum, _frame):
-        stop.append(signum)
-
-    signal.signal(signal.SIGINT, request_stop)
-    signal.signal(signal.SIGTERM, request_stop)
-    node = None
     try:
         try:
-            node = node_class()
+            node = session.add(node_class(context=session.context))
         except (ConfigError, InvalidParameterValueException, InvalidParameterTypeException,
                 RCLInvalidROSArgsError) as exc:
             # A bad parameter file or value: one line, as quad-ftc prints it.
-            message = ' '.join(str(exc).split(', at /')[0].split())
-            print(f'[{node_class.node_name}] error: {message}', file=sys.stderr)
+            print(f'[{node_class.node_name}] error: {one_line(exc)}', file=sys.stderr)
             return EXIT_CONFIG_ERROR
-        executor = EventsExecutor()
-        executor.add_node(node)
         node.get_logger().info('ready')
-        while not stop and not node.done and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-        node.drain(lambda timeout_s: executor.spin_once(timeout_sec=timeout_s))
-        node.on_shutdown()
+        session.spin_until(lambda: node.done)
         return node.exit_code
     finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        session.close()

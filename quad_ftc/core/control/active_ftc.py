@@ -39,6 +39,7 @@ class ActiveFtc:
     """
 
     name = 'active_ftc'
+    uses_network = True   # MASMC flies until the switch
 
     def __init__(self, params, vehicle, dt_s):
         self.params = params

@@ -1,0 +1,97 @@
+"""The environment every quad_ftc ROS 2 process runs in: discovery range, domain, transport.
+
+One place for the defaults, used by ``quad-ftc fly`` (each node's environment), the composed
+graph and ``quad-ftc replay`` (this process's own): discovery stays on this host unless the
+caller sets a range, each flight gets a ROS_DOMAIN_ID no other quad_ftc run on the machine
+holds, and Fast DDS gets the project's profile (config/fastdds_localhost.xml, whose comments
+say why). No rclpy here: the launcher and the CLI import it before any node exists.
+"""
+
+import contextlib
+import fcntl
+import os
+from pathlib import Path
+import tempfile
+
+from quad_ftc.core.paths import config_dir
+
+DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
+# The variables this module sets; a process copies exactly these (``use_ros_environment``).
+ROS_KEYS = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID')
+DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'quad_ftc_domains'
+DOMAIN_IDS = range(0, 102)   # what ROS 2 allows with the default port mapping
+
+
+class RosEnvironmentError(RuntimeError):
+    """No domain could be had; the message says why."""
+
+
+def claim_domain_id(first=1, last=101):
+    """Take a ROS_DOMAIN_ID no other quad_ftc flight or test on this machine holds.
+
+    Returns (domain id, lock file): the id is ours while the file stays open. Two graphs in
+    one domain would hear each other's /quad/state.
+    """
+    DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
+    start = first + os.getpid() % (last - first + 1)
+    for offset in range(last - first + 1):
+        domain = first + (start - first + offset) % (last - first + 1)
+        lock = open(DOMAIN_LOCK_DIR / f'{domain}.lock', 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return domain, lock
+        except OSError:
+            lock.close()
+    raise RosEnvironmentError(f'every ROS_DOMAIN_ID in {first}..{last} is taken by a quad_ftc '
+                              'run')
+
+
+@contextlib.contextmanager
+def flight_domain(domain_id=None):
+    """Yield the domain a flight runs in: ``domain_id``, else $ROS_DOMAIN_ID, else a claimed one.
+
+    A claimed domain is released when the block ends.
+    """
+    lock = None
+    if domain_id is None and 'ROS_DOMAIN_ID' not in os.environ:
+        domain_id, lock = claim_domain_id()
+    try:
+        yield domain_id if domain_id is not None else int(os.environ['ROS_DOMAIN_ID'])
+    finally:
+        if lock:
+            lock.close()
+
+
+def fastdds_profile(env):
+    """Return the Fast DDS profile for ``env``'s discovery range."""
+    return str(config_dir() / 'fastdds_localhost.xml')
+
+
+def ros_environment(domain_id=None, base=None, discovery_range=None):
+    """Build a ROS 2 process's environment from ``base`` (default: this process's).
+
+    ``discovery_range`` replaces the caller's; without either, LOCALHOST. The domain is
+    ``domain_id``, else the caller's ROS_DOMAIN_ID; with neither it is an error (a flight
+    never falls back to the default domain 0, where another graph may live).
+    """
+    env = dict(os.environ if base is None else base)
+    if discovery_range:
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', DEFAULT_DISCOVERY_RANGE)
+    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = fastdds_profile(env)
+    if domain_id is not None:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+    elif 'ROS_DOMAIN_ID' not in env:
+        raise RosEnvironmentError('no ROS_DOMAIN_ID: give one (--domain-id) or claim one '
+                                  '(claim_domain_id)')
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    return env
+
+
+def use_ros_environment(domain_id=None, discovery_range=None):
+    """Set this process's ROS 2 variables (before rclpy starts) as ``ros_environment`` says."""
+    env = ros_environment(domain_id, discovery_range=discovery_range)
+    for key in ROS_KEYS:
+        os.environ[key] = env[key]
+    return env
