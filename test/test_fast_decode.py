@@ -10,6 +10,7 @@ import math
 import shutil
 
 from conftest import fly_short_case, short_case
+from mcap.records import Chunk
 import numpy as np
 import pytest
 from quad_ftc.analysis import cdr
@@ -329,24 +330,26 @@ def test_message_indexes_are_checked_against_the_chunk(flight_bag, tmp_path, whi
     bag = flight_bag if which == 'flight' else _foreign_bag(
         tmp_path / 'foreign', np.random.default_rng(1), '')
     mcap = next(bag.glob('*.mcap'))
-    with open(mcap, 'rb') as f:
-        records = list(_mcap.iter_data_records(f, mcap.name))
+    buf = _mcap.map_file(mcap)
+    records = list(_mcap.records(buf, mcap.name, len(buf)))
     schemas, channels = {}, {}
     checked = 0
-    for i, (op, _, body) in enumerate(records):
-        if op != _mcap.OP_CHUNK:
+    for i, (offset, record) in enumerate(records):
+        if not isinstance(record, Chunk):
             continue
         indexes = []
-        for later_op, _, later in records[i + 1:]:
-            if later_op != _mcap.OP_MESSAGE_INDEX:
+        for _, later in records[i + 1:]:
+            if not isinstance(later, _mcap.RawIndex):
                 break
-            indexes.append(later)
-        _, data = _mcap.chunk_records(body, 'chunk')
-        offsets, cids = _mcap.walk_positions(data, 'chunk', schemas, channels)
+            indexes.append(bytes(later.body))
+        buffer, base, size = _mcap.open_chunk(buf, offset, record, 'chunk')
+        data = bytes(buffer[base:base + size])
+        messages = _mcap.parse_chunk(data, 'chunk', schemas, channels)   # mcap's own parse
         found = _mcap.indexed_positions(data, 'chunk', schemas, channels, indexes)
         assert found is not None
-        assert np.array_equal(found[0], offsets) and np.array_equal(found[1], cids)
-        assert np.array_equal(found[2], _mcap.record_lengths(data, np.array(offsets)))
+        assert found[1].tolist() == [msg.channel_id for msg in messages]
+        assert [data[o + 31:o + 9 + n] for o, n in zip(found[0], found[2])] == \
+            [msg.data for msg in messages]
         # An index left out, or an offset moved: they no longer account for the chunk.
         assert _mcap.indexed_positions(data, 'chunk', schemas, channels, indexes[1:]) is None
         moved = bytearray(indexes[0])
@@ -448,9 +451,10 @@ def test_a_chunk_hidden_by_a_damaged_opcode_is_an_error(flight_bag, tmp_path):
     damaged = tmp_path / 'damaged'
     shutil.copytree(flight_bag, damaged)
     mcap = next(damaged.glob('*.mcap'))
-    with open(mcap, 'rb') as f:
-        offset = next(o for op, o, _ in _mcap.iter_data_records(f, mcap.name)
-                      if op == _mcap.OP_CHUNK)
+    buf = _mcap.map_file(mcap)
+    offset = next(o for o, record in _mcap.records(buf, mcap.name, len(buf))
+                  if isinstance(record, Chunk))
+    del buf
     data = bytearray(mcap.read_bytes())
     data[offset] = 0x7F   # an unknown opcode: the reader skips the record
     mcap.write_bytes(bytes(data))
@@ -470,3 +474,20 @@ def test_scoring_does_not_load_rosbags_numba_or_the_mcap_writer(flight_bag):
     out = subprocess.run([sys.executable, '-c', code], check=True, capture_output=True,
                          text=True).stdout
     assert out.strip().splitlines()[-1] == '[]'
+
+
+def test_a_chunk_with_a_wrong_message_index_is_read_through_mcaps_parse(flight_bag, tmp_path):
+    # Message indexes lie outside the chunk CRC: one moved offset must not move a message.
+    damaged = tmp_path / 'index'
+    shutil.copytree(flight_bag, damaged)
+    mcap = next(damaged.glob('*.mcap'))
+    buf = _mcap.map_file(mcap)
+    offset = next(o for o, record in _mcap.records(buf, mcap.name, len(buf))
+                  if isinstance(record, _mcap.RawIndex))
+    del buf
+    data = bytearray(mcap.read_bytes())
+    data[offset + 9 + 6 + 8] ^= 0x08   # the first indexed record offset, moved by 8 bytes
+    mcap.write_bytes(bytes(data))
+    with open_bag(flight_bag) as good, open_bag(damaged) as bad:
+        assert list(bad.records()) == list(good.records())
+    _assert_same_log(read_flight(damaged).log, read_flight(flight_bag).log)

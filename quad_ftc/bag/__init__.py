@@ -1,16 +1,18 @@
 """rosbag2 (ROS 2 Jazzy, v9) MCAP bags in pure Python: write, read, validate, repair.
 
 No rclpy: messages are rosbags message objects (``jazzy_typestore().types[...]``) serialized
-with rosbags' typestore, so equal messages give equal bytes.
+with rosbags' typestore, so equal messages give equal bytes. ``writer`` writes with mcap's
+Writer, ``reader`` reads (one file or a split bag, compressed chunks or not), ``check``
+validates and repairs; ``_mcap`` is the one pass over a file's data section they share.
 """
 
 from ._format import BagError, QosSpec, TopicSpec
-from .mcap_bag import (
-    BagReader, BagWriter, DEFAULT_CHUNK_SIZE, jazzy_typestore, open_bag, repair_bag,
-    TopicInfo, validate_bag,
-)
+from .check import repair_bag, validate_bag
+from .reader import BagReader, jazzy_typestore, open_bag, TopicInfo
+from .writer import BagWriteError, BagWriter, COMPRESSIONS, DEFAULT_CHUNK_SIZE
 
 __all__ = [
-    'BagError', 'BagReader', 'BagWriter', 'DEFAULT_CHUNK_SIZE', 'QosSpec', 'TopicInfo',
-    'TopicSpec', 'jazzy_typestore', 'open_bag', 'repair_bag', 'validate_bag',
+    'BagError', 'BagReader', 'BagWriteError', 'BagWriter', 'COMPRESSIONS',
+    'DEFAULT_CHUNK_SIZE', 'QosSpec', 'TopicInfo', 'TopicSpec', 'jazzy_typestore', 'open_bag',
+    'repair_bag', 'validate_bag',
 ]

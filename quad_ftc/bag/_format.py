@@ -1,15 +1,12 @@
-"""The rosbag2 side of a bag: errors, topic and QoS descriptions, metadata YAML.
+"""The rosbag2 side of a bag: errors, topic and QoS descriptions, metadata.yaml.
 
-rosbag2 (Jazzy) writes its YAML with yaml-cpp: block style, sequences indented under their
-key, empty strings as ``""``, an empty map as ``~`` and no line wrapping. The emitter here
-reproduces that layout so that ``metadata.yaml``, the ``offered_qos_profiles`` channel
-metadata and the ``rosbag2`` MCAP metadata record look like the ones ``ros2 bag record``
-writes. No wall clock enters any of it.
+The YAML (``metadata.yaml``, the ``offered_qos_profiles`` channel metadata and the
+``rosbag2`` MCAP metadata record) is written by PyYAML: every reader of it (rosbag2's
+yaml-cpp, rosbags, Foxglove, ``mcapcheck -rosbag2``) parses YAML, none needs yaml-cpp's byte
+layout. No wall clock enters any of it.
 """
 
 from dataclasses import dataclass
-import json
-import re
 
 import yaml
 
@@ -17,9 +14,9 @@ import yaml
 TIME_MAX = 2**63 - 1
 # RMW_DURATION_INFINITE, as a Jazzy recording of a Fast DDS publisher shows it.
 DURATION_INFINITE = {'sec': 9223372036, 'nsec': 854775807}
-
 RELIABILITIES = ('reliable', 'best_effort')
 DURABILITIES = ('volatile', 'transient_local')
+METADATA_FILE = 'metadata.yaml'
 
 _SafeLoader = getattr(yaml, 'CSafeLoader', yaml.SafeLoader)
 
@@ -50,10 +47,8 @@ class QosSpec:
     @classmethod
     def coerce(cls, qos):
         """Return a QosSpec from a QosSpec, a mapping of its fields, or None (defaults)."""
-        if qos is None:
-            return cls()
-        if isinstance(qos, cls):
-            return qos
+        if qos is None or isinstance(qos, cls):
+            return qos or cls()
         if isinstance(qos, dict):
             unknown = sorted(set(qos) - {'reliability', 'durability', 'depth'})
             if unknown:
@@ -64,17 +59,11 @@ class QosSpec:
 
     def profile(self):
         """Return the rosbag2 v9 profile mapping (keys in the order rosbag2 writes them)."""
-        return {
-            'history': 'keep_last',
-            'depth': self.depth,
-            'reliability': self.reliability,
-            'durability': self.durability,
-            'deadline': dict(DURATION_INFINITE),
-            'lifespan': dict(DURATION_INFINITE),
-            'liveliness': 'automatic',
-            'liveliness_lease_duration': dict(DURATION_INFINITE),
-            'avoid_ros_namespace_conventions': False,
-        }
+        return {'history': 'keep_last', 'depth': self.depth, 'reliability': self.reliability,
+                'durability': self.durability, 'deadline': dict(DURATION_INFINITE),
+                'lifespan': dict(DURATION_INFINITE), 'liveliness': 'automatic',
+                'liveliness_lease_duration': dict(DURATION_INFINITE),
+                'avoid_ros_namespace_conventions': False}
 
     @classmethod
     def from_profiles(cls, profiles):
@@ -85,12 +74,10 @@ class QosSpec:
         rel = _policy(prof.get('reliability'), {1: 'reliable', 2: 'best_effort'})
         dur = _policy(prof.get('durability'), {1: 'transient_local', 2: 'volatile'})
         depth = prof.get('depth', 0)
-        try:
-            return cls(rel if rel in RELIABILITIES else 'reliable',
-                       dur if dur in DURABILITIES else 'volatile',
-                       depth if isinstance(depth, int) and depth >= 0 else 0)
-        except BagError:
-            return None
+        return cls(rel if rel in RELIABILITIES else 'reliable',
+                   dur if dur in DURABILITIES else 'volatile',
+                   depth if isinstance(depth, int) and not isinstance(depth, bool)
+                   and depth >= 0 else 0)
 
 
 def _policy(value, numeric):
@@ -111,31 +98,12 @@ class TopicSpec:
 
 def normalize_msgtype(msgtype):
     """Return ``pkg/msg/Name`` for ``pkg/msg/Name`` or ``pkg/Name``."""
-    if not isinstance(msgtype, str):
-        raise BagError(f'message type {msgtype!r}: expected a string like std_msgs/msg/Header')
-    parts = msgtype.split('/')
+    parts = msgtype.split('/') if isinstance(msgtype, str) else ()
     if len(parts) == 2 and all(parts):
         return f'{parts[0]}/msg/{parts[1]}'
     if len(parts) == 3 and all(parts):
         return msgtype
     raise BagError(f'message type {msgtype!r}: expected pkg/msg/Name')
-
-
-def parse_qos_profiles(value):
-    """Return a list of profile mappings from v9 YAML data or an older YAML string."""
-    if isinstance(value, str):
-        if not value.strip():
-            return []
-        try:
-            value = yaml.load(value, Loader=_SafeLoader)
-        except yaml.YAMLError as exc:
-            raise BagError(f'offered_qos_profiles is not valid YAML: {exc}'.splitlines()[0]) \
-                from None
-    if value is None:
-        return []
-    if not isinstance(value, list):
-        raise BagError('offered_qos_profiles is not a list of profiles')
-    return value
 
 
 def load_yaml(text, what):
@@ -144,129 +112,61 @@ def load_yaml(text, what):
         return yaml.load(text, Loader=_SafeLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
-        where = f' (line {mark.line + 1})' if mark else ''
-        raise BagError(f'{what}: malformed YAML{where}') from None
+        raise BagError(f'{what}: malformed YAML' + (f' (line {mark.line + 1})' if mark else '')
+                       ) from None
 
 
-# ---------------------------------------------------------------------------------------------
-# yaml-cpp style emitter
-# ---------------------------------------------------------------------------------------------
-
-_PLAIN = re.compile(r'[A-Za-z0-9_/.(][A-Za-z0-9_ ./()=+@,-]*')
-# Numbers in YAML 1.2 (PyYAML, a YAML 1.1 reader, would keep some of them strings).
-_NUMBER = re.compile(r'[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)?'
-                     r'|0x[0-9a-fA-F]+|0o[0-7]+')
-
-
-def _scalar(value):
-    """Render a scalar the way yaml-cpp does, quoting a string only when YAML needs it."""
+def parse_qos_profiles(value):
+    """Return a list of profile mappings from v9 YAML data or an older YAML string."""
+    if isinstance(value, str):
+        value = load_yaml(value, 'offered_qos_profiles') if value.strip() else []
     if value is None:
-        return '~'
-    if value is True:
-        return 'true'
-    if value is False:
-        return 'false'
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    text = str(value)
-    if text == '':
-        return '""'
-    if (_PLAIN.fullmatch(text) and not text.endswith(' ') and not _NUMBER.fullmatch(text)
-            and yaml.load(text, Loader=_SafeLoader) == text):
-        return text
-    return json.dumps(text, ensure_ascii=False)
-
-
-def _emit_map(mapping, indent, out, lead=None):
-    pad = ' ' * indent
-    for i, (key, value) in enumerate(mapping.items()):
-        head = f'{lead if (i == 0 and lead is not None) else pad}{_scalar(key)}:'
-        if isinstance(value, dict) and value:
-            out.append(head)
-            _emit_map(value, indent + 2, out)
-        elif isinstance(value, (list, tuple)) and value:
-            out.append(head)
-            _emit_seq(value, indent + 2, out)
-        elif isinstance(value, (list, tuple)):
-            out.append(f'{head} []')
-        elif isinstance(value, dict):
-            out.append(f'{head} ~')
-        else:
-            out.append(f'{head} {_scalar(value)}')
-
-
-def _emit_seq(items, indent, out):
-    pad = ' ' * indent
-    for item in items:
-        if isinstance(item, dict) and item:
-            _emit_map(item, indent + 2, out, lead=f'{pad}- ')
-        elif isinstance(item, (list, tuple, dict)):
-            raise BagError('cannot emit nested or empty collections inside a sequence')
-        else:
-            out.append(f'{pad}- {_scalar(item)}')
+        return []
+    if not isinstance(value, list):
+        raise BagError('offered_qos_profiles is not a list of profiles')
+    return value
 
 
 def dump_yaml(node):
-    """Serialize a mapping or a list as yaml-cpp's ``YAML::Dump`` does (no final newline)."""
-    out = []
-    if isinstance(node, dict):
-        _emit_map(node, 0, out)
-    else:
-        _emit_seq(node, 0, out)
-    return '\n'.join(out)
+    """YAML text of a mapping or list: block style, keys in order, no line wrapping."""
+    return yaml.safe_dump(node, sort_keys=False, allow_unicode=True, width=2**31 - 1)
 
 
-def dump_qos_profiles(profiles):
-    """Return the ``offered_qos_profiles`` channel metadata string rosbag2 writes."""
-    return dump_yaml(profiles) if profiles else '[]'
-
-
-def bag_metadata(file_name, topics, counts, start_ns, end_ns, custom_data):
+def bag_metadata(files, topics, custom_data):
     """Return the rosbag2 v9 BagMetadata mapping, keys in the order rosbag2 writes them.
 
-    ``topics`` is a list of (name, msgtype, profiles, type_hash) and ``counts`` the number of
-    messages per topic name.
+    ``files`` is a list of (file name, start_ns, end_ns, {topic: count}) and ``topics`` a
+    list of (name, msgtype, profiles, type_hash).
     """
+    def span(count, start, end):
+        return (start, end - start) if count else (TIME_MAX, 0)
+    counts = {}
+    for _, _, _, file_counts in files:
+        for name, n in file_counts.items():
+            counts[name] = counts.get(name, 0) + n
     total = sum(counts.values())
-    if total:
-        start, duration = start_ns, end_ns - start_ns
-    else:
-        start, duration = TIME_MAX, 0
+    busy = [(s, e) for _, s, e, c in files if sum(c.values())]
+    start, duration = span(total, min(s for s, _ in busy) if busy else 0,
+                           max(e for _, e in busy) if busy else 0)
+    entries = []
+    for name, start_ns, end_ns, file_counts in files:
+        n = sum(file_counts.values())
+        first, length = span(n, start_ns, end_ns)
+        entries.append({'path': name, 'starting_time': {'nanoseconds_since_epoch': first},
+                        'duration': {'nanoseconds': length}, 'message_count': n})
     return {
-        'version': 9,
-        'storage_identifier': 'mcap',
-        'duration': {'nanoseconds': duration},
-        'starting_time': {'nanoseconds_since_epoch': start},
-        'message_count': total,
+        'version': 9, 'storage_identifier': 'mcap', 'duration': {'nanoseconds': duration},
+        'starting_time': {'nanoseconds_since_epoch': start}, 'message_count': total,
         'topics_with_message_count': [
-            {
-                'topic_metadata': {
-                    'name': name,
-                    'type': msgtype,
-                    'serialization_format': 'cdr',
-                    'offered_qos_profiles': list(profiles),
-                    'type_description_hash': type_hash,
-                },
-                'message_count': counts.get(name, 0),
-            }
-            for name, msgtype, profiles, type_hash in topics
-        ],
-        'compression_format': '',
-        'compression_mode': '',
-        'relative_file_paths': [file_name],
-        'files': [{
-            'path': file_name,
-            'starting_time': {'nanoseconds_since_epoch': start},
-            'duration': {'nanoseconds': duration},
-            'message_count': total,
-        }],
+            {'topic_metadata': {'name': name, 'type': msgtype, 'serialization_format': 'cdr',
+                                'offered_qos_profiles': list(profiles),
+                                'type_description_hash': type_hash},
+             'message_count': counts.get(name, 0)}
+            for name, msgtype, profiles, type_hash in topics],
+        # Chunk compression is the MCAP storage's (rosbag2's storage config), not rosbag2's
+        # file or message compressor: these stay empty, as `ros2 bag record` leaves them.
+        'compression_format': '', 'compression_mode': '',
+        'relative_file_paths': [e['path'] for e in entries], 'files': entries,
         'custom_data': {k: custom_data[k] for k in sorted(custom_data)} or None,
         'ros_distro': 'jazzy',
     }
-
-
-def metadata_yaml_text(info):
-    """Return the metadata.yaml text for a BagMetadata mapping."""
-    return dump_yaml({'rosbag2_bagfile_information': info})

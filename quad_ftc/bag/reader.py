@@ -1,0 +1,398 @@
+"""Reading a rosbag2 MCAP bag: one file or several (split), compressed chunks or not.
+
+The summary, header and metadata records come from mcap's ``SeekingReader`` (the summary
+CRC, which it does not check, is checked here); the data section from the one pass of
+:mod:`._mcap`. A file without a summary (its writer killed) is read by that pass alone.
+"""
+
+from dataclasses import dataclass, field
+import functools
+from pathlib import Path
+import zlib
+
+from mcap.reader import SeekingReader
+from mcap.records import Chunk, Footer, Header, Metadata
+import numpy as np
+
+from . import _mcap as m
+from ._format import (
+    BagError, load_yaml, METADATA_FILE, normalize_msgtype, parse_qos_profiles, QosSpec,
+)
+
+ROSBAG2_RECORD = 'rosbag2'
+#: MCAP metadata record that keeps custom_data written before a crash recoverable.
+CUSTOM_DATA_RECORD = 'quad_ftc_custom_data'
+#: Bytes of chunk records :meth:`BagReader.message_batches` gathers into one batch.
+BATCH_BYTES = 64 * 1024 * 1024
+
+
+@functools.lru_cache(maxsize=1)
+def jazzy_typestore():
+    """Return the shared rosbags typestore for ROS 2 Jazzy (message classes: ``.types``)."""
+    from rosbags.typesys import get_typestore, Stores
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+@dataclass
+class TopicInfo:
+    """A topic in a bag: type, offered QoS, message count and type hash."""
+
+    name: str
+    msgtype: str
+    count: int
+    qos: QosSpec
+    qos_profiles: list
+    type_hash: str
+    serialization_format: str = 'cdr'
+
+
+@dataclass
+class FileInfo:
+    """One MCAP file of a bag: its map, what its summary (or a scan) says it holds."""
+
+    path: Path
+    buf: memoryview
+    complete: bool = False
+    data_end: int = 0
+    schemas: dict = field(default_factory=dict)
+    channels: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+    metadata_records: list = field(default_factory=list)
+    chunks: int = 0
+    start: int = None
+    end: int = None
+    header: Header = None
+    summary: object = None
+
+    def add(self, located):
+        """Count the messages of a chunk (or of one message outside chunks)."""
+        add_counts(self.counts, located.cids)
+        if len(located.cids):
+            self.start = located.start_ns if self.start is None else \
+                min(self.start, located.start_ns)
+            self.end = located.end_ns if self.end is None else max(self.end, located.end_ns)
+
+
+def add_counts(counts, cids):
+    """Add the number of each channel id in the array ``cids`` to ``counts``."""
+    for cid, n in zip(*(a.tolist() for a in np.unique(cids, return_counts=True))):
+        counts[cid] = counts.get(cid, 0) + n
+
+
+def resolve(path):
+    """Return (bag directory, metadata.yaml mapping or None, [mcap paths])."""
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f'{path}: bag not found (no such directory)')
+    if path.is_file():
+        if path.suffix != '.mcap':
+            raise BagError(f'{path}: not a bag (expected a bag directory or a .mcap file)')
+        return path.parent, None, [path]
+    meta_path = path / METADATA_FILE
+    if not meta_path.is_file():
+        files = sorted((p for p in path.glob('*.mcap') if p.is_file()), key=_split_order)
+        if not files:
+            raise BagError(f'{path}: not a bag (no metadata.yaml and no .mcap file)')
+        return path, None, files
+    raw = load_yaml(meta_path.read_text(encoding='utf-8'), str(meta_path))
+    meta = raw.get('rosbag2_bagfile_information') if isinstance(raw, dict) else None
+    if not isinstance(meta, dict):
+        raise BagError(f'{meta_path}: no rosbag2_bagfile_information mapping')
+    if meta.get('storage_identifier') != 'mcap':
+        raise BagError(f'{meta_path}: storage {meta.get("storage_identifier")!r} is not '
+                       'supported (only mcap)')
+    if meta.get('compression_mode'):
+        raise BagError(f'{meta_path}: compression_mode {meta["compression_mode"]!r} (rosbag2 '
+                       'file or message compression) is not supported; MCAP chunk '
+                       'compression is')
+    names = meta.get('relative_file_paths') or []
+    files = [path / Path(str(name)).name for name in names]
+    for name, file_path in zip(names, files):
+        if not file_path.is_file():
+            raise BagError(f'{meta_path}: lists {name} but {file_path} is missing')
+    if not files:
+        raise BagError(f'{meta_path}: relative_file_paths is empty')
+    return path, meta, files
+
+
+def _split_order(path):
+    """NAME_2.mcap before NAME_10.mcap: split files in the order they were written."""
+    stem, _, number = path.stem.rpartition('_')
+    return (stem, int(number)) if number.isdigit() else (path.stem, -1)
+
+
+def open_file(path, allow_truncated, bag_dir):
+    """Return the FileInfo of one MCAP file: from its summary, or a scan if it has none."""
+    info = FileInfo(path, m.map_file(path))
+    buf = info.buf
+    if buf[:8] != m.MAGIC:
+        raise BagError(f'{path}: not an MCAP file (bad magic)')
+    footer = m.record_at(buf, len(buf) - m.FOOTER_SIZE) if buf[-8:] == m.MAGIC and \
+        len(buf) >= 16 + m.FOOTER_SIZE else None
+    if not isinstance(footer, Footer) or not footer.summary_start:
+        if not allow_truncated:
+            raise BagError(f'{bag_dir}: truncated bag: {path.name} has no summary/footer (its '
+                           'writer did not close it); `quad-ftc bag repair` can recover every '
+                           'complete chunk (or open with allow_truncated=True)')
+        scan(info)
+        return info
+    start = footer.summary_start
+    if not 8 <= start <= len(buf) - m.FOOTER_SIZE or (
+            footer.summary_crc and zlib.crc32(buf[start:len(buf) - 12]) != footer.summary_crc):
+        raise BagError(f'{path}: the summary section is corrupted (summary CRC mismatch, or '
+                       'unreadable); `quad-ftc bag repair` can rebuild it')
+    info.complete, info.data_end = True, start
+    try:
+        mcap = SeekingReader(m.FileView(buf), record_size_limit=len(buf))
+        info.summary = summary = mcap.get_summary()
+        info.header = mcap.get_header()
+        info.metadata_records = [(r.name, r.metadata) for r in mcap.iter_metadata()
+                                 if r.name in (ROSBAG2_RECORD, CUSTOM_DATA_RECORD)]
+    except m.CORRUPTION as exc:
+        raise BagError(f'{path}: malformed header, summary or metadata record '
+                       f'({type(exc).__name__})') from None
+    info.schemas, info.channels = dict(summary.schemas), dict(summary.channels)
+    stats = summary.statistics
+    if stats is None:
+        info.metadata_records = []
+        scan(info)
+    else:
+        info.counts, info.chunks = dict(stats.channel_message_counts), stats.chunk_count
+        if stats.message_count:
+            info.start, info.end = stats.message_start_time, stats.message_end_time
+    return info
+
+
+def scan(info, on_bad_chunk=None):
+    """Fill a FileInfo from its data section alone: channels, counts, times, metadata."""
+    for _, record, located in m.walk(info.buf, str(info.path), info.data_end or len(info.buf),
+                                     info.schemas, info.channels, on_bad_chunk=on_bad_chunk):
+        if located is not None:
+            info.add(located)
+            info.chunks += isinstance(record, Chunk)
+        elif isinstance(record, Header):
+            info.header = record
+        elif isinstance(record, Metadata):
+            info.metadata_records.append((record.name, record.metadata))
+
+
+def file_chunks(info, on_bad_chunk=None):
+    """Yield the Located of each chunk of a file, in file order, all accounted for.
+
+    A damaged record header can hide a whole chunk from the pass: every message the summary
+    (or the scan, for a truncated file) counts must be found.
+    """
+    name, found = str(info.path), {}
+    for offset, record, located in m.walk(info.buf, name, info.data_end or len(info.buf),
+                                          info.schemas, info.channels,
+                                          on_bad_chunk=on_bad_chunk):
+        if record is None and info.complete:
+            raise BagError(f'{name}: record at byte offset {offset} is cut off')
+        if located is not None:
+            add_counts(found, located.cids)
+            yield located
+    for cid, count in info.counts.items():
+        if on_bad_chunk is None and found.get(cid, 0) != count:
+            topic = info.channels[cid].topic if cid in info.channels else f'channel {cid}'
+            raise BagError(f'{name}: {topic}: {found.get(cid, 0)} messages found, the '
+                           f'summary counts {count}: the file is damaged')
+
+
+def custom_from_records(records):
+    """custom_data from the last rosbag2 record, else merged quad_ftc_custom_data records."""
+    custom = {}
+    for name, mapping in records:
+        if name == CUSTOM_DATA_RECORD:
+            custom.update(mapping)
+    for name, mapping in records:
+        if name == ROSBAG2_RECORD and mapping.get('serialized_metadata'):
+            meta = load_yaml(mapping['serialized_metadata'], 'rosbag2 metadata record')
+            if isinstance(meta, dict) and isinstance(meta.get('custom_data'), dict):
+                custom = {str(k): str(v) for k, v in meta['custom_data'].items()}
+    return custom
+
+
+class BagReader:
+    """Read a rosbag2 MCAP bag in one streaming pass per iteration.
+
+    Attributes:
+        path: The bag directory.
+        topics: ``{name: TopicInfo}`` (type, QoS, count, type hash).
+        custom_data: metadata.yaml custom_data (or the rosbag2 record's if it is missing).
+        metadata: The metadata.yaml mapping (``rosbag2_bagfile_information``) or None.
+        truncated: True when a file has no summary (only with ``allow_truncated=True``).
+        message_count, start_ns, end_ns: Totals over the bag (times None when empty).
+        schemas: ``{msgtype: (encoding, definition text)}``.
+        mcap_metadata: ``[(record name, mapping)]`` of the rosbag2/custom data records.
+    """
+
+    def __init__(self, path, allow_truncated=False, typestore=None):
+        """Open the bag, read its summary (or scan it when truncated) and metadata."""
+        self.path, self.metadata, files = resolve(path)
+        # Resolved on the first decode: building the typestore costs more than a fast read.
+        self._given_ts, self._private_ts = typestore, None
+        self._files = [open_file(p, allow_truncated, self.path) for p in files]
+        self.truncated = not all(f.complete for f in self._files)
+        self.mcap_metadata = [rec for f in self._files for rec in f.metadata_records]
+        if self.metadata is not None:
+            custom = self.metadata.get('custom_data') or {}
+            self.custom_data = {str(k): str(v) for k, v in custom.items()}
+        else:
+            self.custom_data = custom_from_records(self.mcap_metadata)
+        self.topics, self.schemas = {}, {}
+        for info in self._files:
+            for chan in info.channels.values():
+                schema = info.schemas.get(chan.schema_id)
+                msgtype = schema.name if schema else ''
+                if schema is not None:
+                    self.schemas.setdefault(msgtype, (schema.encoding, bytes(schema.data)
+                                                      .decode()))
+                count = info.counts.get(chan.id, 0)
+                if chan.topic in self.topics:
+                    self.topics[chan.topic].count += count
+                    continue
+                profiles = parse_qos_profiles(chan.metadata.get('offered_qos_profiles', ''))
+                self.topics[chan.topic] = TopicInfo(
+                    chan.topic, msgtype, count, QosSpec.from_profiles(profiles), profiles,
+                    chan.metadata.get('topic_type_hash', ''), chan.message_encoding)
+        self.message_count = sum(t.count for t in self.topics.values())
+        starts = [f.start for f in self._files if f.start is not None]
+        ends = [f.end for f in self._files if f.end is not None]
+        self.start_ns = min(starts) if starts else None
+        self.end_ns = max(ends) if ends else None
+
+    def _wanted(self, topics):
+        if topics is None:
+            return None
+        topics = {topics} if isinstance(topics, str) else set(topics)
+        unknown = sorted(topics - set(self.topics))
+        if unknown:
+            raise BagError(f'{self.path}: unknown topic {unknown[0]!r} (bag has: '
+                           f'{", ".join(sorted(self.topics)) or "none"})')
+        return topics
+
+    def records(self, topics=None):
+        """Yield (topic, log_time_ns, publish_time_ns, sequence, cdr_bytes) in file order."""
+        wanted = self._wanted(topics)
+        for info in self._files:
+            yield from file_records(info, wanted)
+
+    def messages(self, topics=None):
+        """Yield (topic, timestamp_ns, cdr_bytes) in file order, only for ``topics``."""
+        for topic, log_time, _, _, data in self.records(topics):
+            yield topic, log_time, data
+
+    def message_batches(self, topics=None, batch_bytes=BATCH_BYTES):
+        """Yield (buffer, {topic: (starts, ends)}) over the bag, in file order.
+
+        The fast path of :meth:`records` for array decoding: each batch holds the records of
+        consecutive chunks (about ``batch_bytes`` of them), with the byte range of every
+        wanted message's CDR payload in ``buffer`` as two int64 arrays per topic, in file
+        order. Nothing is sliced or decoded per message.
+        """
+        wanted = self._wanted(topics)
+        for info in self._files:
+            group, size = [], 0
+            for located in file_chunks(info):
+                group.append(located)
+                size += located.size
+                if size >= batch_bytes:
+                    yield _batch(group, info.channels, wanted)
+                    group, size = [], 0
+            if group:
+                yield _batch(group, info.channels, wanted)
+
+    def decoded(self, topics=None):
+        """Yield (topic, timestamp_ns, message) decoded with rosbags, only for ``topics``."""
+        decoders = {}
+        for topic, log_time, _, _, data in self.records(topics):
+            if topic not in decoders:
+                decoders[topic] = self._decoder(topic)
+            yield topic, log_time, decoders[topic](data)
+
+    def decode(self, topic, data):
+        """Decode CDR bytes of ``topic`` into a rosbags message."""
+        return self._decoder(topic)(data)
+
+    def _decoder(self, topic):
+        info = self.topics.get(topic)
+        if info is None:
+            raise BagError(f'{self.path}: unknown topic {topic!r}')
+        msgtype = info.msgtype
+        typestore = self._given_ts or jazzy_typestore()
+        if msgtype not in typestore.fielddefs:
+            typestore = self._typestore_with(msgtype)
+        deserialize = typestore.deserialize_cdr
+
+        def decode(data):
+            try:
+                return deserialize(data, msgtype)
+            except Exception as exc:  # rosbags' SerdeError and struct errors
+                raise BagError(f'{self.path}: topic {topic}: cannot decode {msgtype}: {exc}'
+                               .splitlines()[0]) from None
+        return decode
+
+    def _typestore_with(self, msgtype):
+        """Return a private typestore with ``msgtype`` registered from the bag's schema."""
+        from rosbags.typesys import get_types_from_msg, get_typestore, Stores
+        encoding, text = self.schemas.get(msgtype, ('', ''))
+        if encoding != 'ros2msg' or not text:
+            raise BagError(f'{self.path}: unknown message type {msgtype!r} (not in the '
+                           'Jazzy typestore and no ros2msg schema in the bag)')
+        if self._private_ts is None:
+            self._private_ts = get_typestore(Stores.ROS2_JAZZY)
+        try:   # rosbags parses the schema with its dependencies (=== / MSG: sections)
+            self._private_ts.register(get_types_from_msg(text, normalize_msgtype(msgtype)))
+        except Exception as exc:
+            raise BagError(f'{self.path}: cannot parse the schema of {msgtype}: {exc}'
+                           .splitlines()[0]) from None
+        return self._private_ts
+
+    def close(self):
+        """Release nothing: the files' maps are released with the reader."""
+
+    def __enter__(self):
+        """Return the reader."""
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        """Close the reader."""
+        self.close()
+
+
+def file_records(info, wanted=None, on_bad_chunk=None):
+    """Yield (topic, log_time, publish_time, sequence, data) of one file, in file order."""
+    channels = info.channels
+    for located in file_chunks(info, on_bad_chunk):
+        keep = None if wanted is None else np.isin(located.cids, [
+            cid for cid, chan in channels.items() if chan.topic in wanted])
+        for cid, seq, log_time, pub_time, data in located.messages(keep):
+            yield channels[cid].topic, log_time, pub_time, seq, data
+
+
+def _batch(group, channels, wanted):
+    """Return (buffer, {topic: (starts, ends)}) of consecutive chunks of one file.
+
+    The buffer is the file's map when every chunk lies in it (uncompressed), else the
+    chunks' records joined.
+    """
+    if all(c.buffer is group[0].buffer for c in group):
+        buffer, bases = group[0].buffer, [c.base for c in group]
+    else:
+        buffer = b''.join(memoryview(c.buffer)[c.base:c.base + c.size] for c in group)
+        bases = np.cumsum([0] + [c.size for c in group[:-1]]).tolist()
+    offsets = np.concatenate([c.offsets + base for c, base in zip(group, bases)])
+    cids = np.concatenate([c.cids for c in group])
+    lengths = np.concatenate([c.lengths for c in group])
+    by_topic = {}
+    for cid in np.unique(cids).tolist():
+        if wanted is None or channels[cid].topic in wanted:
+            by_topic.setdefault(channels[cid].topic, []).append(cid)
+    # A payload follows the 9-byte record header and the 22-byte message header.
+    return buffer, {topic: (offsets[mine] + 31, offsets[mine] + 9 + lengths[mine])
+                    for topic, ids in by_topic.items() for mine in [np.isin(cids, ids)]}
+
+
+def open_bag(path, allow_truncated=False, typestore=None):
+    """Open a bag directory (or one .mcap file) for reading; see :class:`BagReader`."""
+    return BagReader(path, allow_truncated=allow_truncated, typestore=typestore)

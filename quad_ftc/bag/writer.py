@@ -1,0 +1,382 @@
+"""Writing a rosbag2 (Jazzy, v9) MCAP bag: mcap's Writer, chunks on disk as they fill.
+
+A bag is a directory ``NAME/`` holding ``NAME_0.mcap`` (``NAME_1.mcap``, ... when split by
+size or duration, as rosbag2's max bag size / max bag duration do) and ``metadata.yaml``,
+laid out as rosbag2's MCAP storage lays it out, so ``ros2 bag info``/``ros2 bag play`` and
+Foxglove accept it. Messages are serialized with rosbags' Jazzy typestore, so the same
+messages give the same bytes. rosbags' own writer is not used: it writes chunk CRCs of 0.
+
+mcap's Writer closes a chunk once it holds ``chunk_size`` bytes and writes it through an
+unbuffered file, so each finished chunk reaches the operating system at once: a writer killed
+with SIGKILL, or stopped by a full disk, leaves every completed chunk readable, and
+``repair_bag`` recovers them.
+"""
+
+import errno
+import numbers
+import os
+from pathlib import Path
+
+from mcap import __version__ as _MCAP_VERSION
+
+from ._format import (
+    bag_metadata, BagError, dump_yaml, METADATA_FILE, normalize_msgtype, QosSpec, TopicSpec,
+)
+from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, ROSBAG2_RECORD
+
+try:
+    from quad_ftc import __version__ as _VERSION
+except ImportError:  # pragma: no cover - the package is always importable in practice
+    _VERSION = '0'
+
+#: Chunk size rosbag2's MCAP storage uses by default (mcap::DefaultChunkSize, 768 KiB).
+DEFAULT_CHUNK_SIZE = 768 * 1024
+LIBRARY = f'quad_ftc {_VERSION} (mcap-python {_MCAP_VERSION})'
+COMPRESSIONS = ('', 'zstd', 'lz4')
+_U64_MAX = 2**64 - 1
+
+
+class BagWriteError(BagError):
+    """Writing failed (a full disk, an I/O error, the bag removed); the bag stays repairable.
+
+    The message is one line: the cause, the file, what was kept. ``kept_messages`` and
+    ``kept_ns`` (log-time span) count what is on disk in complete chunks.
+    """
+
+    def __init__(self, message, kept_messages=0, kept_ns=0):
+        super().__init__(message)
+        self.kept_messages, self.kept_ns = kept_messages, kept_ns
+
+
+class _Sink:
+    """An unbuffered file: each write of the mcap writer reaches the OS before it returns."""
+
+    def __init__(self, path):
+        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        self.pos = 0
+
+    def write(self, data):
+        if os.fstat(self._fd).st_nlink == 0:   # the bag was deleted under the writer
+            raise OSError(errno.ENOENT, 'the bag file was removed while recording')
+        view = memoryview(data).cast('B')
+        while view:
+            view = view[os.write(self._fd, view):]
+        self.pos += len(data)
+        return len(data)
+
+    def tell(self):
+        return self.pos
+
+    def flush(self):
+        pass
+
+    def close(self):
+        if self._fd is not None:
+            os.close(self._fd)
+            self._fd = None
+
+
+class _Topic:
+    __slots__ = ('name', 'msgtype', 'profiles', 'type_hash', 'msgdef', 'encoding', 'cid',
+                 'seq', 'count')
+
+    def __init__(self, name, msgtype, profiles, type_hash, msgdef, encoding='ros2msg'):
+        self.name, self.msgtype, self.profiles = name, msgtype, profiles
+        self.type_hash, self.msgdef, self.encoding = type_hash, msgdef, encoding
+        self.cid = self.seq = self.count = 0
+
+
+def _check_time(value, what):
+    """Return value as an int of nanoseconds, or raise BagError."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        raise BagError(f'{what} {value!r}: expected an integer number of nanoseconds')
+    if not 0 <= int(value) <= _U64_MAX:
+        raise BagError(f'{what} {value}: out of range (0 .. 2**64-1 ns)')
+    return int(value)
+
+
+def _check_custom(key, value):
+    if not isinstance(key, str) or not key:
+        raise BagError(f'custom_data key {key!r}: expected a non-empty string')
+    if not isinstance(value, str):
+        raise BagError(f'custom_data {key}: value {value!r} is not a string')
+
+
+def _positive(value, what, zero_ok=False):
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or \
+            value < (0 if zero_ok else 1):
+        raise BagError(f'{what} {value!r}: expected a {"non-negative" if zero_ok else "positive"}'
+                       ' integer')
+    return int(value)
+
+
+class BagWriter:
+    """Write a rosbag2 v9 MCAP bag directory; use as a context manager.
+
+    Args:
+        path: Bag directory to create (must not exist; parents are created).
+        topics: Iterable of :class:`TopicSpec` (or ``(name, msgtype[, qos])`` tuples).
+        metadata: Optional mapping of custom_data (str -> str) to store.
+        chunk_size: Bytes of records per chunk; a chunk is written to disk when full.
+        compression: Chunk compression: ``''`` (rosbag2's default), ``'zstd'`` or ``'lz4'``.
+        max_file_bytes: Start a new file ``NAME_k.mcap`` once a file holds this many bytes
+            (rosbag2's max bag size; 0: no limit).
+        max_file_duration_ns: Start a new file when a message's log time is more than this
+            after the file's first (rosbag2's max bag duration; 0: no limit).
+        typestore: rosbags typestore for serializing (default: ROS 2 Jazzy).
+
+    Writes raise :class:`BagWriteError` when the disk refuses them; the bag is then closed
+    and what was written stays repairable.
+    """
+
+    def __init__(self, path, topics, metadata=None, chunk_size=DEFAULT_CHUNK_SIZE, *,
+                 compression='', max_file_bytes=0, max_file_duration_ns=0, typestore=None,
+                 _raw_topics=None, _file_name=None):
+        """Check every argument, create the directory and start the first file."""
+        self.path = Path(path)
+        if self.path.exists() or self.path.is_symlink():
+            raise BagError(f'{self.path}: already exists; a bag is written to a new directory')
+        self._chunk_size = _positive(chunk_size, 'chunk_size')
+        if compression not in COMPRESSIONS:
+            raise BagError(f'compression {compression!r}: expected "", "zstd" or "lz4"')
+        self._compression = compression
+        self._max_bytes = _positive(max_file_bytes, 'max_file_bytes', zero_ok=True)
+        self._max_ns = _positive(max_file_duration_ns, 'max_file_duration_ns', zero_ok=True)
+        self._ts = typestore or jazzy_typestore()
+        self._topics = {}
+        if _raw_topics is not None:
+            self._topics = {topic.name: topic for topic in _raw_topics}
+        else:
+            for spec in [topics] if isinstance(topics, TopicSpec) else topics:
+                self._add_topic(spec)
+        custom = dict(metadata or {})
+        for key, value in custom.items():
+            _check_custom(key, value)
+        self._custom = custom
+        self._fixed_name = _file_name
+        self._files = []       # [name, start_ns, end_ns, {topic: count}] of finished files
+        self._file = None      # the same of the open one
+        self._flushed = (0, None)   # messages and end log time in chunks on disk
+        self._start = self._end = None
+        self._closed = False
+        self.path.mkdir(parents=True)
+        try:
+            self._open_file()
+        except BagWriteError:
+            if not any(self.path.iterdir()):
+                self.path.rmdir()
+            raise
+
+    def _add_topic(self, spec):
+        if not isinstance(spec, TopicSpec):
+            if not isinstance(spec, (tuple, list)) or not 2 <= len(spec) <= 3:
+                raise BagError(f'topic {spec!r}: expected TopicSpec(name, msgtype, qos)')
+            spec = TopicSpec(*spec)
+        name = spec.name
+        if not isinstance(name, str) or not name.startswith('/') or name.endswith('/') \
+                and name != '/':
+            raise BagError(f'topic name {name!r}: expected an absolute name like /odom')
+        if name in self._topics:
+            raise BagError(f'topic {name}: declared twice')
+        msgtype = normalize_msgtype(spec.msgtype)
+        if msgtype not in self._ts.fielddefs:
+            raise BagError(f'topic {name}: unknown message type {msgtype!r} (not in the '
+                           'rosbags ROS 2 Jazzy typestore)')
+        msgdef, _ = self._ts.generate_msgdef(msgtype, ros_version=2)
+        self._topics[name] = _Topic(name, msgtype, [QosSpec.coerce(spec.qos).profile()],
+                                    self._ts.hash_rihs01(msgtype), msgdef)
+
+    # -- files ----------------------------------------------------------------------------
+
+    @property
+    def file_name(self):
+        """The name of the file being written (the last one once closed)."""
+        return self._file[0] if self._file else self._files[-1][0]
+
+    def _guard(self, what, action, *args):
+        """Call ``action(*args)``; an OSError closes the bag and becomes a BagWriteError."""
+        try:
+            return action(*args)
+        except OSError as exc:
+            self._closed = True
+            self._sink.close()
+            kept, end = self._flushed
+            span = (end - self._start) / 1e9 if kept else 0.0
+            raise BagWriteError(
+                f'cannot write {self.path / self.file_name} ({what}): '
+                f'{exc.strerror or exc}; kept {kept} messages (the first {span:.3f} s) in '
+                f'complete chunks' + (f'; `quad-ftc bag repair {self.path}` recovers them'
+                                      if kept and os.path.isdir(self.path) else ''),
+                kept, round(span * 1e9)) from None
+
+    def _open_file(self):
+        from mcap.writer import CompressionType, Writer
+        name = self._fixed_name or f'{self.path.name}_{len(self._files)}.mcap'
+        self._file = [name, None, None, {}]
+        try:
+            self._sink = _Sink(self.path / name)
+        except OSError as exc:
+            self._closed = True
+            raise BagWriteError(f'cannot create {self.path / name}: {exc.strerror or exc}; '
+                                f'kept {self._flushed[0]} messages') from None
+        self._mcap = Writer(self._sink, chunk_size=self._chunk_size,
+                            compression=CompressionType[(self._compression or 'none').upper()],
+                            enable_crcs=True, enable_data_crcs=True)
+
+        def start():
+            self._mcap.start(profile='ros2', library=LIBRARY)
+            schema_ids = {}
+            for topic in self._topics.values():
+                if topic.msgtype not in schema_ids:
+                    schema_ids[topic.msgtype] = self._mcap.register_schema(
+                        topic.msgtype, topic.encoding, topic.msgdef.encode())
+                topic.cid = self._mcap.register_channel(
+                    topic.name, 'cdr', schema_ids[topic.msgtype],
+                    {'offered_qos_profiles': dump_yaml(topic.profiles) if topic.profiles
+                     else '[]', 'topic_type_hash': topic.type_hash})
+            if self._custom:   # each file carries the provenance known so far
+                self._mcap.add_metadata(CUSTOM_DATA_RECORD, dict(self._custom))
+        self._guard('start', start)
+
+    def _finish_file(self):
+        self._files.append(self._file)
+        topics = [(t.name, t.msgtype, t.profiles, t.type_hash) for t in self._topics.values()]
+        info = bag_metadata([self._file], topics, self._custom)
+
+        def finish():
+            self._mcap.add_metadata(ROSBAG2_RECORD, {'serialized_metadata': dump_yaml(info),
+                                                     'ROS_DISTRO': 'jazzy'})
+            self._mcap.finish()
+        self._guard('finish', finish)
+        self._sink.close()
+        self._file = None
+
+    # -- writing --------------------------------------------------------------------------
+
+    def _topic(self, topic):
+        try:
+            return self._topics[topic]
+        except KeyError:
+            raise BagError(f'unknown topic {topic!r}: not declared in topics= (declared: '
+                           f'{", ".join(self._topics) or "none"})') from None
+
+    def write(self, topic, timestamp_ns, msg, publish_time_ns=None):
+        """Serialize a rosbags message and write it with log time ``timestamp_ns``."""
+        entry = self._topic(topic)
+        if getattr(msg, '__msgtype__', None) != entry.msgtype:
+            got = getattr(msg, '__msgtype__', type(msg).__name__)
+            raise BagError(f'topic {topic}: message is {got}, expected {entry.msgtype}')
+        try:
+            data = self._ts.serialize_cdr(msg, entry.msgtype)
+        except Exception as exc:  # rosbags raises several types for malformed fields
+            raise BagError(f'topic {topic}: cannot serialize {entry.msgtype}: {exc}'
+                           .splitlines()[0]) from None
+        self.write_record(topic, timestamp_ns, data, publish_time_ns)
+
+    def write_raw(self, topic, timestamp_ns, data, publish_time_ns=None):
+        """Write already CDR-serialized bytes with log time ``timestamp_ns``."""
+        if not isinstance(data, (bytes, bytearray, memoryview)):
+            raise BagError(f'topic {topic}: raw data must be bytes, got {type(data).__name__}')
+        self.write_record(topic, timestamp_ns, data, publish_time_ns)
+
+    def write_record(self, topic, log_time, data, pub_time=None, sequence=None):
+        """Write one message record (a sequence number of None counts per topic)."""
+        entry = self._topic(topic)
+        if self._closed:
+            raise BagError(f'{self.path}: bag already closed')
+        if log_time.__class__ is not int or not 0 <= log_time <= _U64_MAX:
+            log_time = _check_time(log_time, 'timestamp_ns')
+        if pub_time is None:
+            pub_time = log_time
+        elif pub_time.__class__ is not int or not 0 <= pub_time <= _U64_MAX:
+            pub_time = _check_time(pub_time, 'publish_time_ns')
+        file = self._file
+        if file[3] and ((self._max_bytes and self._sink.pos >= self._max_bytes)
+                        or (self._max_ns and log_time - file[1] > self._max_ns)):
+            self._finish_file()
+            self._open_file()
+            file = self._file
+        if sequence is None:
+            entry.seq = sequence = (entry.seq + 1) & 0xFFFFFFFF
+        before = self._sink.pos
+        self._guard('a message', self._mcap.add_message, entry.cid, log_time, data, pub_time,
+                    sequence)
+        entry.count += 1
+        file[3][topic] = file[3].get(topic, 0) + 1
+        if self._start is None:
+            self._start = self._end = file[1] = file[2] = log_time
+        file[1] = log_time if file[1] is None else min(file[1], log_time)
+        file[2] = log_time if file[2] is None else max(file[2], log_time)
+        self._start, self._end = min(self._start, log_time), max(self._end, log_time)
+        if self._sink.pos != before:   # mcap wrote a chunk, this message in it
+            self._flushed = (self.message_count, self._end)
+
+    def flush(self):
+        """Finish the current chunk and hand it to the OS (it survives a killed process)."""
+        if not self._closed:
+            self._guard('a chunk', self._mcap.flush)
+            self._flushed = (self.message_count, self._end)
+
+    def set_custom_data(self, key, value):
+        """Set a custom_data entry (str -> str) of metadata.yaml and the rosbag2 record.
+
+        The entry is also written at once as a small MCAP metadata record, so a bag whose
+        writer was killed still carries it after ``repair_bag``.
+        """
+        if self._closed:
+            raise BagError(f'{self.path}: bag already closed')
+        _check_custom(key, value)
+        self._custom[key] = value
+        self._guard('custom data', self._mcap.add_metadata, CUSTOM_DATA_RECORD, {key: value})
+
+    # -- state ----------------------------------------------------------------------------
+
+    @property
+    def message_count(self):
+        """Number of messages written so far."""
+        return sum(t.count for t in self._topics.values())
+
+    @property
+    def flushed_message_count(self):
+        """Number of messages in chunks already on disk (what a SIGKILL would leave)."""
+        return self._flushed[0]
+
+    @property
+    def counts(self):
+        """Messages written per topic."""
+        return {name: t.count for name, t in self._topics.items()}
+
+    @property
+    def files(self):
+        """Names of the files written so far, in order."""
+        return [f[0] for f in self._files] + ([self._file[0]] if self._file else [])
+
+    def close(self):
+        """Finish the file, write the summary and metadata.yaml; idempotent."""
+        if self._closed:
+            return
+        try:
+            self._finish_file()
+        finally:
+            self._closed = True
+        topics = [(t.name, t.msgtype, t.profiles, t.type_hash) for t in self._topics.values()]
+        text = dump_yaml({'rosbag2_bagfile_information': bag_metadata(self._files, topics,
+                                                                      self._custom)})
+        tmp = self.path / (METADATA_FILE + '.tmp')
+        try:
+            tmp.write_text(text, encoding='utf-8')
+            os.replace(tmp, self.path / METADATA_FILE)
+        except OSError as exc:
+            raise BagWriteError(f'cannot write {self.path / METADATA_FILE}: '
+                                f'{exc.strerror or exc}; every file of the bag is complete: '
+                                f'`quad-ftc bag repair {self.path}` writes it',
+                                self.message_count) from None
+
+    def __enter__(self):
+        """Return the writer."""
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        """Close the bag, also when the block raised (what was written stays valid)."""
+        if not self._closed:
+            self.close()
