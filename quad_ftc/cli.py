@@ -16,6 +16,7 @@ from quad_ftc.core.metrics import format_comparison, format_scorecards, scorecar
 from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.recording import add_recording_arguments
 
 EXIT_USER_ERROR = 2
 
@@ -56,13 +57,16 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.bag import BagError, validate_bag
     from quad_ftc.launcher import fly, FlightError, FlightPlan
+    from quad_ftc.recording import RecordingFailed
     if out.exists():
         raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
+    recorder_args = _check_recording(args, case_file, flight_file, out)
     out.parent.mkdir(parents=True, exist_ok=True)
     plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),
                       Path(flight_file).resolve(), out.resolve(),
                       Path(vehicle_file).resolve() if vehicle_file else None,
-                      lockstep=not args.free_running, real_time_factor=args.real_time_factor)
+                      lockstep=not args.free_running, real_time_factor=args.real_time_factor,
+                      extra={'recorder': recorder_args})
     how = 'one process' if args.composed else 'one process per node'
     print(f'flying {label} through the node graph ({how}, ROS_DOMAIN_ID '
           f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
@@ -77,6 +81,8 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
                 wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout,
                              progress=bar)
             bar.update(1.0)
+    except RecordingFailed as exc:   # one line: the cause, the bag, what was kept
+        raise UserError(str(exc)) from None
     except (FlightError, RuntimeError, TimeoutError) as exc:
         raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
     try:
@@ -91,6 +97,16 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
           file=sys.stderr)
     return card
+
+
+def _check_recording(args, case_file, flight_file, out):
+    """Return the recorder's bag options; refuse a flight whose bag the disk cannot hold."""
+    from quad_ftc.recording import check_space, recorder_options
+    compression, recorder_args = recorder_options(args)
+    if not args.no_space_check:
+        check_space(out, load_case(case_file).duration_s, load_flight(flight_file),
+                    compression)
+    return recorder_args
 
 
 def _fly(args):
@@ -239,6 +255,7 @@ def build_parser():
                      help='then write the report of the flights (figures, HTML page) into '
                           'DIR (default: FIRST_BAG.report)')
     _graph_options(fly)
+    add_recording_arguments(fly)
     fly.set_defaults(run=_fly)
 
     rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
@@ -249,6 +266,7 @@ def build_parser():
     rerun.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
     rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
     _graph_options(rerun)
+    add_recording_arguments(rerun)
     rerun.set_defaults(run=_rerun)
 
     score = commands.add_parser('score', help='score recorded flights from their topics alone')

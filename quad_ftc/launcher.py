@@ -19,6 +19,7 @@ import time
 
 from quad_ftc.core.paths import config_dir
 from quad_ftc.node_list import NODES, SIM_TIME_NODES, TOOLS
+from quad_ftc.recording import EXIT_WRITE_FAILED, recording_failure, RecordingFailed
 
 EXIT_DISCOVERY_INCOMPLETE = 75   # quad_ftc.nodes.recorder's: restart it before the flight
 
@@ -254,6 +255,7 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None, progress=None):
                 restarts += 1   # before any tick: plant_sim waits for a ready recorder
                 graph.restart('recorder')
                 continue
+            _raise_if_recording_failed(graph)
             if ended:
                 name, rc = next(iter(ended.items()))
                 how = (f'was killed by signal {-rc}' if rc < 0 else f'exited with status {rc}')
@@ -266,7 +268,7 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None, progress=None):
             if progress is not None and progress.enabled:
                 progress.update(flight_fraction(graph.log_dir / 'plant_sim.log'))
             time.sleep(0.05)
-        return time.monotonic() - start
+        wall_s = time.monotonic() - start
     finally:
         if graph.before_stop:
             graph.before_stop()
@@ -274,6 +276,20 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None, progress=None):
         signal.signal(signal.SIGTERM, previous)
         if lock:
             lock.close()
+    _raise_if_recording_failed(graph)   # closing the bag can fail too
+    return wall_s
+
+
+def _raise_if_recording_failed(graph):
+    """Raise RecordingFailed with the recorder's one line if it could not write the bag."""
+    recorder = graph.processes.get('recorder')
+    if recorder is not None and recorder.poll() == EXIT_WRITE_FAILED:
+        try:
+            text = (graph.log_dir / 'recorder.log').read_text(errors='replace')
+        except OSError:
+            text = ''
+        raise RecordingFailed(recording_failure(text) or 'recording failed: the recorder '
+                              f'could not write {graph.plan.out} (see its log)')
 
 
 def _raise_interrupt(signum, _frame):

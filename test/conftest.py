@@ -41,11 +41,12 @@ def domain_id(monkeypatch):
     lock.close()
 
 
-def fly_composed_bags(out_dir, flights):
+def fly_composed_bags(out_dir, flights, extra=None):
     """Record real graph flights (every node in this process): {name: bag directory}.
 
-    ``flights`` is ``[(name, case file, controller name)]``. The flights run on a claimed
-    domain with discovery OFF (one process needs none), and the environment is restored.
+    ``flights`` is ``[(name, case file, controller name)]``; ``extra``, per node, more
+    ``--ros-args`` (FlightPlan.extra). The flights run on a claimed domain with discovery
+    OFF (one process needs none), and the environment is restored.
     """
     import os
     from quad_ftc.core.paths import config_dir
@@ -57,7 +58,7 @@ def fly_composed_bags(out_dir, flights):
     try:
         for name, case_file, law in flights:
             plan = FlightPlan(case_file, config_dir() / f'{law}.yaml', default_flight_file(),
-                              out_dir / name)
+                              out_dir / name, extra=dict(extra or {}))
             fly_composed(plan, domain_id=domain, timeout_s=300, discovery_range='OFF')
             bags[name] = out_dir / name
     finally:

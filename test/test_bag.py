@@ -581,3 +581,28 @@ def test_module_does_not_import_rclpy():
     out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          env=env, timeout=60, check=True)
     assert out.stdout.strip() == '[]'
+
+
+def test_split_by_duration_and_by_size_as_rosbag2_does(tmp_path):
+    """NAME_k.mcap files of at most a duration or about a size, listed in metadata.yaml."""
+    msgs = list(flight(400))
+    for name, options in (('by_time', {'max_file_duration_ns': 200_000_000}),
+                          ('by_size', {'max_file_bytes': 40_000, 'compression': 'lz4'})):
+        with BagWriter(tmp_path / name, TOPICS, chunk_size=4096, **options) as writer:
+            for topic, ns, msg in msgs:
+                writer.write(topic, ns, msg)
+        summary = validate_bag(tmp_path / name)
+        assert summary['messages'] == len(msgs) and len(summary['files']) >= 4, name
+        assert summary['files'] == [f'{name}_{k}.mcap' for k in range(len(summary['files']))]
+        with open_bag(tmp_path / name) as reader:   # the same messages, in the same order
+            assert [(t, ns) for t, ns, _ in reader.messages()] == [(t, ns) for t, ns, _ in msgs]
+        info = load_yaml((tmp_path / name / 'metadata.yaml').read_text())
+        entries = info['rosbag2_bagfile_information']['files']
+        assert [e['path'] for e in entries] == summary['files']
+        assert sum(e['message_count'] for e in entries) == len(msgs)
+        if name == 'by_time':
+            assert all(e['duration']['nanoseconds'] <= 200_000_000 for e in entries)
+        else:   # past the size by one chunk and the rosbag2 record (then the summary)
+            ends = [int.from_bytes((tmp_path / name / e['path']).read_bytes()[-28:-20],
+                                   'little') for e in entries]   # the footer's summary_start
+            assert all(40_000 <= end < 40_000 + 4096 + 4000 for end in ends[:-1]), ends

@@ -16,6 +16,7 @@ import errno
 import numbers
 import os
 from pathlib import Path
+import shutil
 
 from mcap import __version__ as _MCAP_VERSION
 
@@ -162,9 +163,8 @@ class BagWriter:
         self.path.mkdir(parents=True)
         try:
             self._open_file()
-        except BagWriteError:
-            if not any(self.path.iterdir()):
-                self.path.rmdir()
+        except BagWriteError:   # nothing recorded: leave no bag to trip the next run
+            shutil.rmtree(self.path, ignore_errors=True)
             raise
 
     def _add_topic(self, spec):
@@ -200,14 +200,27 @@ class BagWriter:
         except OSError as exc:
             self._closed = True
             self._sink.close()
-            kept, end = self._flushed
-            span = (end - self._start) / 1e9 if kept else 0.0
+            kept, span_ns = self._kept()
             raise BagWriteError(
-                f'cannot write {self.path / self.file_name} ({what}): '
-                f'{exc.strerror or exc}; kept {kept} messages (the first {span:.3f} s) in '
-                f'complete chunks' + (f'; `quad-ftc bag repair {self.path}` recovers them'
-                                      if kept and os.path.isdir(self.path) else ''),
-                kept, round(span * 1e9)) from None
+                f'cannot write {self.path / self.file_name} ({what}): {exc.strerror or exc};'
+                + (f' kept {kept} messages, the first {span_ns / 1e9:.3f} s, in complete '
+                   f'chunks: `quad-ftc bag repair {self.path}` recovers them' if kept else
+                   ' nothing was kept'), kept, span_ns) from None
+
+    def _kept(self):
+        """(messages, log-time span [ns]) on disk in complete chunks: what repair recovers."""
+        from .reader import FileInfo, scan
+        from ._mcap import CORRUPTION, map_file
+        spans = [(sum(c.values()), s, e) for _, s, e, c in self._files]
+        try:
+            info = FileInfo(self.path / self.file_name, map_file(self.path / self.file_name))
+            scan(info, on_bad_chunk=lambda exc: None)
+            spans.append((sum(info.counts.values()), info.start, info.end))
+        except (OSError, *CORRUPTION):   # BagError (an empty file) is a ValueError
+            pass
+        spans = [(n, s, e) for n, s, e in spans if n]
+        return (sum(n for n, _, _ in spans),
+                max(e for *_, e in spans) - min(s for _, s, _ in spans) if spans else 0)
 
     def _open_file(self):
         from mcap.writer import CompressionType, Writer

@@ -14,9 +14,10 @@ import subprocess
 import time
 
 from quad_ftc import __version__
-from quad_ftc.bag import BagError, BagWriter, QosSpec, TopicSpec
+from quad_ftc.bag import BagError, BagWriteError, BagWriter, QosSpec, TopicSpec
 from quad_ftc.core.config import ConfigError, Field
 from quad_ftc.graph.topics import RECORDED
+from quad_ftc.recording import EXIT_WRITE_FAILED, RECORDING_FAILED
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
@@ -26,14 +27,23 @@ FIELDS = {
     'out': Field('str', default=''),
     'progress_every_ticks': Field('int', default=25, minimum=1),
     'discovery_timeout_s': Field('float', default=15.0, minimum=0.0, exclusive_minimum=True),
+    'compression': Field('str', default='', choices=('', 'zstd', 'lz4')),
+    'max_bag_size_bytes': Field('int', default=0, minimum=0),
+    'max_bag_duration_s': Field('float', default=0.0, minimum=0.0),
 }
 DESCRIPTIONS = {
     'out': 'bag directory to create (must not exist); "" = bags/flight_<wall time>',
     'progress_every_ticks': 'report progress to plant_sim every this many ticks',
     'discovery_timeout_s': 'wall seconds to see every publisher of the table before giving up',
+    'compression': 'MCAP chunk compression: "" (none, as rosbag2), "zstd" or "lz4"',
+    'max_bag_size_bytes': 'split the bag into NAME_k.mcap files of about this many bytes '
+                          '(rosbag2 max bag size; 0: one file)',
+    'max_bag_duration_s': 'split the bag every this many simulated seconds (rosbag2 max '
+                          'bag duration; 0: one file)',
 }
 # Exit status when discovery stays incomplete: the launcher starts a fresh recorder.
 EXIT_DISCOVERY_INCOMPLETE = 75
+
 _NAMED_PUBLISHERS = {t.name: t.publisher for t in RECORDED if not t.publisher.startswith('every')}
 _PER_TICK = tuple(t.name for t in RECORDED if t.per_tick)
 _ORDER = {t.name: i for i, t in enumerate(RECORDED)}
@@ -64,7 +74,7 @@ class Recorder(QuadNode):
     """Raw subscriptions on every recorded topic, into one BagWriter."""
 
     node_name = 'recorder'
-    read_only = ('out',)
+    read_only = ('out', 'compression', 'max_bag_size_bytes', 'max_bag_duration_s')
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
@@ -77,6 +87,7 @@ class Recorder(QuadNode):
             raise ConfigError(f'{self.node_name}: out: {out} exists; a bag is never overwritten')
         self.specs = specs
         self.writer = None           # created once every publisher is seen (ready)
+        self.write_error = None      # the one line saying why the bag could not be written
         self.custom = {'quad_ftc/package_version': __version__,
                        'quad_ftc/git_revision': git_revision()}
         self.started_wall = time.monotonic()
@@ -102,6 +113,8 @@ class Recorder(QuadNode):
         per_tick = name in self.last_ns
 
         def on_message(data):
+            if self.write_error:
+                return
             t_ns = cdr_stamp_ns(data)
             self.last_receive_wall = time.monotonic()
             if per_tick:
@@ -134,7 +147,10 @@ class Recorder(QuadNode):
                 self.exit_code, self.done = EXIT_DISCOVERY_INCOMPLETE, True
             return
         try:
-            self.writer = BagWriter(self.path, self.specs, metadata=self.custom)
+            self.writer = self._open_writer()
+        except BagWriteError as exc:
+            self._write_failed(exc)
+            return
         except BagError as exc:
             self.get_logger().error(f'out: {exc}')
             self.exit_code, self.done = 1, True
@@ -178,8 +194,8 @@ class Recorder(QuadNode):
         ready = [p for p in self.pending if p[0] <= complete_ns]
         if ready:
             self.pending = [p for p in self.pending if p[0] > complete_ns]
-            for t_ns, _, _, name, data in sorted(ready):
-                self.writer.write_raw(name, t_ns, data)
+            if not self._write_sorted(ready):
+                return
         self.unreported = 0
         msg = Clock()
         set_stamp(msg.clock, complete_ns)
@@ -205,7 +221,10 @@ class Recorder(QuadNode):
     def _set_custom(self, key, value):
         self.custom[key] = value
         if self.writer is not None:
-            self.writer.set_custom_data(key, value)
+            try:
+                self.writer.set_custom_data(key, value)
+            except BagWriteError as exc:
+                self._write_failed(exc)
 
     def drain(self, spin_once):
         """Take what is still in flight (until 0.3 s of silence, at most 5 s)."""
@@ -217,13 +236,48 @@ class Recorder(QuadNode):
     def on_shutdown(self):
         """Write every pending message in order and close the bag."""
         if self.writer is None:
-            self.get_logger().warning('no bag written: the recorder never got ready')
+            if not self.write_error:
+                self.get_logger().warning('no bag written: the recorder never got ready')
             return
-        for t_ns, _, _, name, data in sorted(self.pending):
-            self.writer.write_raw(name, t_ns, data)
+        if self._write_sorted(self.pending):
+            try:
+                self.writer.close()
+            except BagWriteError as exc:
+                self._write_failed(exc)
+                return
+            self.get_logger().info(f'closed {self.path}: {self.writer.message_count} messages'
+                                   f' in {len(self.writer.files)} file(s)')
         self.pending = []
-        self.writer.close()
-        self.get_logger().info(f'closed {self.path}: {self.writer.message_count} messages')
+
+    # Storage: the bag's options, and a write that fails -------------------------------
+
+    def _open_writer(self):
+        return BagWriter(self.path, self.specs, metadata=self.custom,
+                         compression=self.config['compression'],
+                         max_file_bytes=self.config['max_bag_size_bytes'],
+                         max_file_duration_ns=round(self.config['max_bag_duration_s'] * 1e9))
+
+    def _write_sorted(self, entries):
+        """Write (t_ns, order, seq, topic, data) entries in order; False once writing fails."""
+        try:
+            for t_ns, _, _, name, data in sorted(entries):
+                self.writer.write_raw(name, t_ns, data)
+        except BagWriteError as exc:
+            self._write_failed(exc)
+            return False
+        return True
+
+    def _write_failed(self, exc):
+        """End the recording with one line: why, where, what was kept and how to recover it.
+
+        The writer has closed the bag; nothing more is written or buffered, and the flight
+        is ended by whoever runs the recorder (the launcher, the composed graph, or this
+        process's exit status EXIT_WRITE_FAILED).
+        """
+        self.write_error = f'{RECORDING_FAILED}{exc}'
+        self.get_logger().error(self.write_error)
+        self.writer, self.pending = None, []
+        self.exit_code, self.done = EXIT_WRITE_FAILED, True
 
 
 def main(args=None):

@@ -12,6 +12,7 @@ import time
 from quad_ftc.core.paths import config_dir
 from quad_ftc.launcher import claim_domain_id
 from quad_ftc.node_list import NODES
+from quad_ftc.recording import RecordingFailed
 from quad_ftc.ros.common import node_class
 import rclpy
 from rclpy.experimental import EventsExecutor
@@ -51,6 +52,8 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, sta
         show = progress is not None and progress.enabled
         while not stop and not plant.done:
             executor.spin_once(timeout_sec=0.05)
+            if nodes['recorder'].write_error:
+                plant.done = True   # the flight stops as a finished one does; raised below
             if show:
                 progress.update(plant.k / plant.n_ticks)
             if timeout_s and time.monotonic() - start > timeout_s:
@@ -67,10 +70,22 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, sta
         for name in reversed(list(nodes)):   # the recorder last: it drains the rest
             nodes[name].drain(spin)
             nodes[name].on_shutdown()
-            nodes[name].destroy_node()
+        # Destroyed only once nothing spins: a flight stopped mid-way (a full disk) still has
+        # messages queued for every node, and a callback on a destroyed node raises.
+        for node in nodes.values():
+            node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         if lock:
             lock.close()
+        if not stop:
+            _raise_if_recording_failed(nodes)   # closing the bag can fail too
+
+
+def _raise_if_recording_failed(nodes):
+    """Raise RecordingFailed with the recorder's one line if it could not write the bag."""
+    recorder = nodes.get('recorder')
+    if recorder is not None and recorder.write_error:
+        raise RecordingFailed(recorder.write_error)
