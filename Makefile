@@ -52,6 +52,7 @@ bench: $(STAMP)
 	$(PY) bench/bench_graph.py
 	$(PY) bench/bench_graph.py --composed
 	$(PY) bench/bench_score.py
+	$(PY) bench/bench_storage.py
 
 clean:
 	rm -rf $(VENV) build install log .pytest_cache

@@ -17,7 +17,6 @@ from pathlib import Path
 import shutil
 import tempfile
 import threading
-import time
 
 from bench_offline import machine
 import psutil

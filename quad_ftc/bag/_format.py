@@ -138,25 +138,18 @@ def bag_metadata(files, topics, custom_data):
     ``files`` is a list of (file name, start_ns, end_ns, {topic: count}) and ``topics`` a
     list of (name, msgtype, profiles, type_hash).
     """
-    def span(count, start, end):
-        return (start, end - start) if count else (TIME_MAX, 0)
+    def span(count, start, end):   # an empty file starts at the largest time point
+        return {'starting_time': {'nanoseconds_since_epoch': start if count else TIME_MAX},
+                'duration': {'nanoseconds': end - start if count else 0}}
     counts = {}
-    for _, _, _, file_counts in files:
+    for *_, file_counts in files:
         for name, n in file_counts.items():
             counts[name] = counts.get(name, 0) + n
-    total = sum(counts.values())
     busy = [(s, e) for _, s, e, c in files if sum(c.values())]
-    start, duration = span(total, min(s for s, _ in busy) if busy else 0,
-                           max(e for _, e in busy) if busy else 0)
-    entries = []
-    for name, start_ns, end_ns, file_counts in files:
-        n = sum(file_counts.values())
-        first, length = span(n, start_ns, end_ns)
-        entries.append({'path': name, 'starting_time': {'nanoseconds_since_epoch': first},
-                        'duration': {'nanoseconds': length}, 'message_count': n})
+    whole = span(busy, min(busy)[0] if busy else 0, max(e for _, e in busy) if busy else 0)
     return {
-        'version': 9, 'storage_identifier': 'mcap', 'duration': {'nanoseconds': duration},
-        'starting_time': {'nanoseconds_since_epoch': start}, 'message_count': total,
+        'version': 9, 'storage_identifier': 'mcap', 'duration': whole['duration'],
+        'starting_time': whole['starting_time'], 'message_count': sum(counts.values()),
         'topics_with_message_count': [
             {'topic_metadata': {'name': name, 'type': msgtype, 'serialization_format': 'cdr',
                                 'offered_qos_profiles': list(profiles),
@@ -166,7 +159,9 @@ def bag_metadata(files, topics, custom_data):
         # Chunk compression is the MCAP storage's (rosbag2's storage config), not rosbag2's
         # file or message compressor: these stay empty, as `ros2 bag record` leaves them.
         'compression_format': '', 'compression_mode': '',
-        'relative_file_paths': [e['path'] for e in entries], 'files': entries,
+        'relative_file_paths': [name for name, *_ in files],
+        'files': [{'path': name, **span(sum(c.values()), s, e), 'message_count': sum(c.values())}
+                  for name, s, e, c in files],
         'custom_data': {k: custom_data[k] for k in sorted(custom_data)} or None,
         'ros_distro': 'jazzy',
     }

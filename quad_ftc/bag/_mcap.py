@@ -13,6 +13,7 @@ it in about 1.7 s, the scorer reads and scores it in about 0.35 s):
   indexes cannot vouch for is parsed by mcap, record by record.
 """
 
+import collections
 import mmap
 import struct
 import zlib
@@ -66,13 +67,7 @@ class FileView:
         return True
 
 
-class RawIndex:
-    """A message index record's body, unparsed."""
-
-    __slots__ = ('body',)
-
-    def __init__(self, body):
-        self.body = body
+RawIndex = collections.namedtuple('RawIndex', 'body')   # a message index record, unparsed
 
 
 class _Records(StreamReader):

@@ -226,11 +226,10 @@ class BagReader:
         mcap_metadata: ``[(record name, mapping)]`` of the rosbag2/custom data records.
     """
 
-    def __init__(self, path, allow_truncated=False, typestore=None):
+    def __init__(self, path, allow_truncated=False):
         """Open the bag, read its summary (or scan it when truncated) and metadata."""
         self.path, self.metadata, files = resolve(path)
-        # Resolved on the first decode: building the typestore costs more than a fast read.
-        self._given_ts, self._private_ts = typestore, None
+        self._private_ts = None   # a typestore with the bag's own types, made on first use
         self._files = [open_file(p, allow_truncated, self.path) for p in files]
         self.truncated = not all(f.complete for f in self._files)
         self.mcap_metadata = [rec for f in self._files for rec in f.metadata_records]
@@ -319,7 +318,7 @@ class BagReader:
         if info is None:
             raise BagError(f'{self.path}: unknown topic {topic!r}')
         msgtype = info.msgtype
-        typestore = self._given_ts or jazzy_typestore()
+        typestore = jazzy_typestore()   # built on the first decode: a fast read needs none
         if msgtype not in typestore.fielddefs:
             typestore = self._typestore_with(msgtype)
         deserialize = typestore.deserialize_cdr
@@ -393,6 +392,6 @@ def _batch(group, channels, wanted):
                     for topic, ids in by_topic.items() for mine in [np.isin(cids, ids)]}
 
 
-def open_bag(path, allow_truncated=False, typestore=None):
+def open_bag(path, allow_truncated=False):
     """Open a bag directory (or one .mcap file) for reading; see :class:`BagReader`."""
-    return BagReader(path, allow_truncated=allow_truncated, typestore=typestore)
+    return BagReader(path, allow_truncated=allow_truncated)

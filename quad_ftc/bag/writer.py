@@ -4,7 +4,7 @@ A bag is a directory ``NAME/`` holding ``NAME_0.mcap`` (``NAME_1.mcap``, ... whe
 size or duration, as rosbag2's max bag size / max bag duration do) and ``metadata.yaml``,
 laid out as rosbag2's MCAP storage lays it out, so ``ros2 bag info``/``ros2 bag play`` and
 Foxglove accept it. Messages are serialized with rosbags' Jazzy typestore, so the same
-messages give the same bytes. rosbags' own writer is not used: it writes chunk CRCs of 0.
+messages give the same bytes; rosbags' own writer is not used: it writes chunk CRCs of 0.
 
 mcap's Writer closes a chunk once it holds ``chunk_size`` bytes and writes it through an
 unbuffered file, so each finished chunk reaches the operating system at once: a writer killed
@@ -20,10 +20,11 @@ import shutil
 
 from mcap import __version__ as _MCAP_VERSION
 
+from . import _mcap
 from ._format import (
     bag_metadata, BagError, dump_yaml, METADATA_FILE, normalize_msgtype, QosSpec, TopicSpec,
 )
-from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, ROSBAG2_RECORD
+from .reader import CUSTOM_DATA_RECORD, FileInfo, jazzy_typestore, ROSBAG2_RECORD, scan
 
 try:
     from quad_ftc import __version__ as _VERSION
@@ -34,19 +35,14 @@ except ImportError:  # pragma: no cover - the package is always importable in pr
 DEFAULT_CHUNK_SIZE = 768 * 1024
 LIBRARY = f'quad_ftc {_VERSION} (mcap-python {_MCAP_VERSION})'
 COMPRESSIONS = ('', 'zstd', 'lz4')
-_U64_MAX = 2**64 - 1
 
 
 class BagWriteError(BagError):
-    """Writing failed (a full disk, an I/O error, the bag removed); the bag stays repairable.
+    """Writing failed (a full disk, an I/O error, the bag removed); the bag was closed.
 
-    The message is one line: the cause, the file, what was kept. ``kept_messages`` and
-    ``kept_ns`` (log-time span) count what is on disk in complete chunks.
+    The message is one line: the cause, the file, and what was kept (counted on disk, in
+    complete chunks: what ``repair_bag`` recovers).
     """
-
-    def __init__(self, message, kept_messages=0, kept_ns=0):
-        super().__init__(message)
-        self.kept_messages, self.kept_ns = kept_messages, kept_ns
 
 
 class _Sink:
@@ -63,7 +59,6 @@ class _Sink:
         while view:
             view = view[os.write(self._fd, view):]
         self.pos += len(data)
-        return len(data)
 
     def tell(self):
         return self.pos
@@ -87,12 +82,12 @@ class _Topic:
         self.cid = self.seq = self.count = 0
 
 
-def _check_time(value, what):
-    """Return value as an int of nanoseconds, or raise BagError."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise BagError(f'{what} {value!r}: expected an integer number of nanoseconds')
-    if not 0 <= int(value) <= _U64_MAX:
-        raise BagError(f'{what} {value}: out of range (0 .. 2**64-1 ns)')
+def _integer(value, what, minimum=0, unit='nanoseconds'):
+    """Return ``value`` as an int in [minimum, 2**64), or raise BagError naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or \
+            not minimum <= value < 2**64:
+        raise BagError(f'{what} {value!r}: expected an integer number of {unit} >= {minimum}'
+                       ' (and < 2**64)')
     return int(value)
 
 
@@ -101,14 +96,6 @@ def _check_custom(key, value):
         raise BagError(f'custom_data key {key!r}: expected a non-empty string')
     if not isinstance(value, str):
         raise BagError(f'custom_data {key}: value {value!r} is not a string')
-
-
-def _positive(value, what, zero_ok=False):
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or \
-            value < (0 if zero_ok else 1):
-        raise BagError(f'{what} {value!r}: expected a {"non-negative" if zero_ok else "positive"}'
-                       ' integer')
-    return int(value)
 
 
 class BagWriter:
@@ -124,41 +111,33 @@ class BagWriter:
             (rosbag2's max bag size; 0: no limit).
         max_file_duration_ns: Start a new file when a message's log time is more than this
             after the file's first (rosbag2's max bag duration; 0: no limit).
-        typestore: rosbags typestore for serializing (default: ROS 2 Jazzy).
 
-    Writes raise :class:`BagWriteError` when the disk refuses them; the bag is then closed
-    and what was written stays repairable.
+    Writes raise :class:`BagWriteError` when the disk refuses them.
     """
 
     def __init__(self, path, topics, metadata=None, chunk_size=DEFAULT_CHUNK_SIZE, *,
-                 compression='', max_file_bytes=0, max_file_duration_ns=0, typestore=None,
-                 _raw_topics=None, _file_name=None):
+                 compression='', max_file_bytes=0, max_file_duration_ns=0, _raw_topics=None,
+                 _file_name=None):
         """Check every argument, create the directory and start the first file."""
         self.path = Path(path)
         if self.path.exists() or self.path.is_symlink():
             raise BagError(f'{self.path}: already exists; a bag is written to a new directory')
-        self._chunk_size = _positive(chunk_size, 'chunk_size')
+        self._chunk_size = _integer(chunk_size, 'chunk_size', 1, 'bytes')
         if compression not in COMPRESSIONS:
             raise BagError(f'compression {compression!r}: expected "", "zstd" or "lz4"')
         self._compression = compression
-        self._max_bytes = _positive(max_file_bytes, 'max_file_bytes', zero_ok=True)
-        self._max_ns = _positive(max_file_duration_ns, 'max_file_duration_ns', zero_ok=True)
-        self._ts = typestore or jazzy_typestore()
-        self._topics = {}
-        if _raw_topics is not None:
-            self._topics = {topic.name: topic for topic in _raw_topics}
-        else:
-            for spec in [topics] if isinstance(topics, TopicSpec) else topics:
-                self._add_topic(spec)
-        custom = dict(metadata or {})
-        for key, value in custom.items():
+        self._max_bytes = _integer(max_file_bytes, 'max_file_bytes', 0, 'bytes')
+        self._max_ns = _integer(max_file_duration_ns, 'max_file_duration_ns')
+        self._ts = jazzy_typestore()
+        self._topics = {topic.name: topic for topic in _raw_topics or ()}
+        for spec in [topics] if isinstance(topics, TopicSpec) else topics:
+            self._add_topic(spec)
+        self._custom = dict(metadata or {})
+        for key, value in self._custom.items():
             _check_custom(key, value)
-        self._custom = custom
         self._fixed_name = _file_name
-        self._files = []       # [name, start_ns, end_ns, {topic: count}] of finished files
-        self._file = None      # the same of the open one
-        self._flushed = (0, None)   # messages and end log time in chunks on disk
-        self._start = self._end = None
+        self._files = []       # [name, start_ns, end_ns, {topic: count}] of each file
+        self._flushed = 0      # messages in chunks on disk
         self._closed = False
         self.path.mkdir(parents=True)
         try:
@@ -182,16 +161,21 @@ class BagWriter:
         if msgtype not in self._ts.fielddefs:
             raise BagError(f'topic {name}: unknown message type {msgtype!r} (not in the '
                            'rosbags ROS 2 Jazzy typestore)')
-        msgdef, _ = self._ts.generate_msgdef(msgtype, ros_version=2)
         self._topics[name] = _Topic(name, msgtype, [QosSpec.coerce(spec.qos).profile()],
-                                    self._ts.hash_rihs01(msgtype), msgdef)
+                                    self._ts.hash_rihs01(msgtype),
+                                    self._ts.generate_msgdef(msgtype, ros_version=2)[0])
 
     # -- files ----------------------------------------------------------------------------
 
     @property
     def file_name(self):
         """The name of the file being written (the last one once closed)."""
-        return self._file[0] if self._file else self._files[-1][0]
+        return self._files[-1][0]
+
+    @property
+    def files(self):
+        """Names of the files written so far, in order."""
+        return [f[0] for f in self._files]
 
     def _guard(self, what, action, *args):
         """Call ``action(*args)``; an OSError closes the bag and becomes a BagWriteError."""
@@ -205,18 +189,17 @@ class BagWriter:
                 f'cannot write {self.path / self.file_name} ({what}): {exc.strerror or exc};'
                 + (f' kept {kept} messages, the first {span_ns / 1e9:.3f} s, in complete '
                    f'chunks: `quad-ftc bag repair {self.path}` recovers them' if kept else
-                   ' nothing was kept'), kept, span_ns) from None
+                   ' nothing was kept')) from None
 
     def _kept(self):
         """(messages, log-time span [ns]) on disk in complete chunks: what repair recovers."""
-        from .reader import FileInfo, scan
-        from ._mcap import CORRUPTION, map_file
-        spans = [(sum(c.values()), s, e) for _, s, e, c in self._files]
+        spans = [(sum(c.values()), s, e) for _, s, e, c in self._files[:-1]]
         try:
-            info = FileInfo(self.path / self.file_name, map_file(self.path / self.file_name))
+            info = FileInfo(self.path / self.file_name, _mcap.map_file(self.path /
+                                                                       self.file_name))
             scan(info, on_bad_chunk=lambda exc: None)
             spans.append((sum(info.counts.values()), info.start, info.end))
-        except (OSError, *CORRUPTION):   # BagError (an empty file) is a ValueError
+        except (OSError, *_mcap.CORRUPTION):   # BagError (an empty file) is a ValueError
             pass
         spans = [(n, s, e) for n, s, e in spans if n]
         return (sum(n for n, _, _ in spans),
@@ -224,45 +207,44 @@ class BagWriter:
 
     def _open_file(self):
         from mcap.writer import CompressionType, Writer
-        name = self._fixed_name or f'{self.path.name}_{len(self._files)}.mcap'
-        self._file = [name, None, None, {}]
+        self._files.append([self._fixed_name or f'{self.path.name}_{len(self._files)}.mcap',
+                            None, None, {}])
         try:
-            self._sink = _Sink(self.path / name)
+            self._sink = _Sink(self.path / self.file_name)
         except OSError as exc:
             self._closed = True
-            raise BagWriteError(f'cannot create {self.path / name}: {exc.strerror or exc}; '
-                                f'kept {self._flushed[0]} messages') from None
+            raise BagWriteError(f'cannot create {self.path / self.file_name}: '
+                                f'{exc.strerror or exc}; kept {self._flushed} messages in the '
+                                'files before it') from None
         self._mcap = Writer(self._sink, chunk_size=self._chunk_size,
                             compression=CompressionType[(self._compression or 'none').upper()],
                             enable_crcs=True, enable_data_crcs=True)
+        self._guard('start', self._start_file)
 
-        def start():
-            self._mcap.start(profile='ros2', library=LIBRARY)
-            schema_ids = {}
-            for topic in self._topics.values():
-                if topic.msgtype not in schema_ids:
-                    schema_ids[topic.msgtype] = self._mcap.register_schema(
-                        topic.msgtype, topic.encoding, topic.msgdef.encode())
-                topic.cid = self._mcap.register_channel(
-                    topic.name, 'cdr', schema_ids[topic.msgtype],
-                    {'offered_qos_profiles': dump_yaml(topic.profiles) if topic.profiles
-                     else '[]', 'topic_type_hash': topic.type_hash})
-            if self._custom:   # each file carries the provenance known so far
-                self._mcap.add_metadata(CUSTOM_DATA_RECORD, dict(self._custom))
-        self._guard('start', start)
+    def _start_file(self):
+        self._mcap.start(profile='ros2', library=LIBRARY)
+        schema_ids = {}
+        for topic in self._topics.values():
+            if topic.msgtype not in schema_ids:
+                schema_ids[topic.msgtype] = self._mcap.register_schema(
+                    topic.msgtype, topic.encoding, topic.msgdef.encode())
+            topic.cid = self._mcap.register_channel(
+                topic.name, 'cdr', schema_ids[topic.msgtype],
+                {'offered_qos_profiles': dump_yaml(topic.profiles) if topic.profiles else '[]',
+                 'topic_type_hash': topic.type_hash})
+        if self._custom:   # each file carries the provenance known so far
+            self._mcap.add_metadata(CUSTOM_DATA_RECORD, dict(self._custom))
+
+    def _metadata(self, files):
+        topics = [(t.name, t.msgtype, t.profiles, t.type_hash) for t in self._topics.values()]
+        return bag_metadata(files, topics, self._custom)
 
     def _finish_file(self):
-        self._files.append(self._file)
-        topics = [(t.name, t.msgtype, t.profiles, t.type_hash) for t in self._topics.values()]
-        info = bag_metadata([self._file], topics, self._custom)
-
-        def finish():
-            self._mcap.add_metadata(ROSBAG2_RECORD, {'serialized_metadata': dump_yaml(info),
-                                                     'ROS_DISTRO': 'jazzy'})
-            self._mcap.finish()
-        self._guard('finish', finish)
+        record = {'serialized_metadata': dump_yaml(self._metadata(self._files[-1:])),
+                  'ROS_DISTRO': 'jazzy'}
+        self._guard('finish', self._mcap.add_metadata, ROSBAG2_RECORD, record)
+        self._guard('finish', self._mcap.finish)
         self._sink.close()
-        self._file = None
 
     # -- writing --------------------------------------------------------------------------
 
@@ -297,18 +279,18 @@ class BagWriter:
         entry = self._topic(topic)
         if self._closed:
             raise BagError(f'{self.path}: bag already closed')
-        if log_time.__class__ is not int or not 0 <= log_time <= _U64_MAX:
-            log_time = _check_time(log_time, 'timestamp_ns')
+        if log_time.__class__ is not int or not 0 <= log_time < 2**64:
+            log_time = _integer(log_time, 'timestamp_ns')
         if pub_time is None:
             pub_time = log_time
-        elif pub_time.__class__ is not int or not 0 <= pub_time <= _U64_MAX:
-            pub_time = _check_time(pub_time, 'publish_time_ns')
-        file = self._file
+        elif pub_time.__class__ is not int or not 0 <= pub_time < 2**64:
+            pub_time = _integer(pub_time, 'publish_time_ns')
+        file = self._files[-1]
         if file[3] and ((self._max_bytes and self._sink.pos >= self._max_bytes)
                         or (self._max_ns and log_time - file[1] > self._max_ns)):
             self._finish_file()
             self._open_file()
-            file = self._file
+            file = self._files[-1]
         if sequence is None:
             entry.seq = sequence = (entry.seq + 1) & 0xFFFFFFFF
         before = self._sink.pos
@@ -316,19 +298,10 @@ class BagWriter:
                     sequence)
         entry.count += 1
         file[3][topic] = file[3].get(topic, 0) + 1
-        if self._start is None:
-            self._start = self._end = file[1] = file[2] = log_time
         file[1] = log_time if file[1] is None else min(file[1], log_time)
         file[2] = log_time if file[2] is None else max(file[2], log_time)
-        self._start, self._end = min(self._start, log_time), max(self._end, log_time)
         if self._sink.pos != before:   # mcap wrote a chunk, this message in it
-            self._flushed = (self.message_count, self._end)
-
-    def flush(self):
-        """Finish the current chunk and hand it to the OS (it survives a killed process)."""
-        if not self._closed:
-            self._guard('a chunk', self._mcap.flush)
-            self._flushed = (self.message_count, self._end)
+            self._flushed = self.message_count
 
     def set_custom_data(self, key, value):
         """Set a custom_data entry (str -> str) of metadata.yaml and the rosbag2 record.
@@ -342,8 +315,6 @@ class BagWriter:
         self._custom[key] = value
         self._guard('custom data', self._mcap.add_metadata, CUSTOM_DATA_RECORD, {key: value})
 
-    # -- state ----------------------------------------------------------------------------
-
     @property
     def message_count(self):
         """Number of messages written so far."""
@@ -352,17 +323,7 @@ class BagWriter:
     @property
     def flushed_message_count(self):
         """Number of messages in chunks already on disk (what a SIGKILL would leave)."""
-        return self._flushed[0]
-
-    @property
-    def counts(self):
-        """Messages written per topic."""
-        return {name: t.count for name, t in self._topics.items()}
-
-    @property
-    def files(self):
-        """Names of the files written so far, in order."""
-        return [f[0] for f in self._files] + ([self._file[0]] if self._file else [])
+        return self._flushed
 
     def close(self):
         """Finish the file, write the summary and metadata.yaml; idempotent."""
@@ -372,18 +333,15 @@ class BagWriter:
             self._finish_file()
         finally:
             self._closed = True
-        topics = [(t.name, t.msgtype, t.profiles, t.type_hash) for t in self._topics.values()]
-        text = dump_yaml({'rosbag2_bagfile_information': bag_metadata(self._files, topics,
-                                                                      self._custom)})
         tmp = self.path / (METADATA_FILE + '.tmp')
         try:
-            tmp.write_text(text, encoding='utf-8')
+            tmp.write_text(dump_yaml({'rosbag2_bagfile_information': self._metadata(
+                self._files)}), encoding='utf-8')
             os.replace(tmp, self.path / METADATA_FILE)
         except OSError as exc:
             raise BagWriteError(f'cannot write {self.path / METADATA_FILE}: '
                                 f'{exc.strerror or exc}; every file of the bag is complete: '
-                                f'`quad-ftc bag repair {self.path}` writes it',
-                                self.message_count) from None
+                                f'`quad-ftc bag repair {self.path}` writes it') from None
 
     def __enter__(self):
         """Return the writer."""
@@ -391,5 +349,4 @@ class BagWriter:
 
     def __exit__(self, exc_type, exc, tb):
         """Close the bag, also when the block raised (what was written stays valid)."""
-        if not self._closed:
-            self.close()
+        self.close()
