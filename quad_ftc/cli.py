@@ -1,7 +1,11 @@
-"""The ``quad-ftc`` command line: run cases offline (and, later, fly, score, report).
+"""The ``quad-ftc`` command line: fly cases offline or through the graph, and analyse bags.
+
+Offline (sim) and through the node graph (fly); score, compare, report, replay and rerun
+recorded flights.
 
 User errors (a bad file, an unknown case, a bad value) print one line naming the file and
-field and exit with status 2; no traceback.
+field and exit with status 2; no traceback. A flight that ran exits 0 whatever its outcome
+(a crash is a result, not an error); ``--fail-on-loss`` exits 1 when an outcome is a loss.
 """
 
 import argparse
@@ -12,13 +16,15 @@ import sys
 from quad_ftc import __version__
 from quad_ftc.analysis.replay import add_replay_arguments
 from quad_ftc.core.config import ConfigError
-from quad_ftc.core.metrics import format_comparison, format_scorecards, scorecard
+from quad_ftc.core.control.attitude import CONTROL_LAWS
+from quad_ftc.core.metrics import format_comparison, format_scorecards, lost_control, scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.recording import add_recording_arguments
 
 EXIT_USER_ERROR = 2
+EXIT_LOST_CONTROL = 1   # with --fail-on-loss
 
 
 class UserError(Exception):
@@ -31,9 +37,15 @@ def _simulate(args):
     for controller in controllers:
         log, wall_s = run_case(case, controller, flight, vehicle)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
-                               has_network=controller.law == 'masmc'))
+                               has_network=CONTROL_LAWS[controller.law].uses_network))
     _print_cards(cards, args.json)
-    return 0 if all(c['finite'] for c in cards) else 1
+    return _exit_status(args, cards)
+
+
+def _exit_status(args, cards):
+    """0 for flights that ran; EXIT_LOST_CONTROL if asked to fail on a lost flight."""
+    return EXIT_LOST_CONTROL if getattr(args, 'fail_on_loss', False) and lost_control(cards) \
+        else 0
 
 
 def _resolve(args):
@@ -41,13 +53,15 @@ def _resolve(args):
     vehicle = load_vehicle(args.vehicle)
     flight = load_flight(args.flight)
     case = load_case(args.case)
+    check_run_length(case, flight)
     controllers = [load_controller(c) for c in args.controller or ['masmc']]
     return case, controllers, flight, vehicle
 
 
 def _print_cards(cards, as_json):
     if as_json:
-        print(json.dumps(cards[0] if len(cards) == 1 else cards, indent=2))
+        # Strict JSON: the scorecard holds no NaN or Infinity (they are null), checked here.
+        print(json.dumps(cards[0] if len(cards) == 1 else cards, indent=2, allow_nan=False))
     else:
         print(format_scorecards(cards))
 
@@ -126,7 +140,7 @@ def _fly(args):
     if args.report is not None:
         page, _ = _write_report([card['bag'] for card in cards], args.report)
         print(f'report: {page}', file=sys.stderr if args.json else sys.stdout)
-    return 0 if all(c['finite'] for c in cards) else 1
+    return _exit_status(args, cards)
 
 
 def _rerun(args):
@@ -148,7 +162,7 @@ def _rerun(args):
     except BagError as exc:
         raise UserError(str(exc)) from None
     _print_cards([card], args.json)
-    return 0 if card['finite'] else 1
+    return _exit_status(args, [card])
 
 
 def _bag_card(path):
@@ -169,7 +183,7 @@ def _score(args):
             cards.append(_bag_card(path))
             bar.advance()
     _print_cards(cards, args.json)
-    return 0
+    return _exit_status(args, cards)
 
 
 def _compare(args):
@@ -178,7 +192,7 @@ def _compare(args):
         print(json.dumps({'a': cards[0], 'b': cards[1], 'b_minus_a': {
             k: cards[1][k] - cards[0][k] for k in cards[0]
             if isinstance(cards[0][k], float) and isinstance(cards[1].get(k), float)}},
-            indent=2))
+            indent=2, allow_nan=False))
     else:
         print(format_comparison(*cards))
     return 0
@@ -227,6 +241,143 @@ def _bag_repair(args):
     return 0
 
 
+# -- campaigns ---------------------------------------------------------------------------
+
+def _campaign_run(args):
+    import os
+    from quad_ftc.analysis.progress import Progress
+    from quad_ftc.campaign.run import (CampaignError, ESTIMATED_DRONE_S_PER_WORKER_S,
+                                       run_campaign)
+    from quad_ftc.campaign.spec import load_campaign
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f'--workers {args.workers}: expected at least 1')
+    campaign = load_campaign(args.file)
+    out = Path(args.out) if args.out else Path('campaigns') / campaign.name
+    workers = args.workers or os.cpu_count() or 1
+    seconds = campaign.simulated_seconds()
+    how = f'on the Dask cluster at {args.scheduler}' if args.scheduler else \
+        f'on {workers} local worker{"s" if workers > 1 else ""}'
+    estimate = '' if args.scheduler else \
+        f', about {seconds / (ESTIMATED_DRONE_S_PER_WORKER_S * workers):.0f} s'
+    print(f'campaign {campaign.name}: {len(campaign)} flights, {seconds:.0f} simulated s'
+          f'{estimate} {how}; results in {out}/', file=sys.stderr)
+    try:
+        with Progress(len(campaign), f'campaign {campaign.name}', unit='flights') as bar:
+            table = run_campaign(campaign, out, workers=args.workers,
+                                 scheduler=args.scheduler, progress=bar,
+                                 log=lambda text: print(text, file=sys.stderr))
+    except CampaignError as exc:
+        raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        from quad_ftc.campaign.run import done_rows
+        print(f'quad-ftc: interrupted: {len(done_rows(out))} of {len(campaign)} flights are '
+              f'written in {out}/; run the same command again to finish', file=sys.stderr)
+        return 130
+    print(_outcome_summary(table))
+    print(f'results: {out / "results.parquet"}')
+    return 0
+
+
+def _outcome_summary(table):
+    """Outcome counts per controller, as a small text table."""
+    from collections import Counter
+    from quad_ftc.core.metrics import OUTCOMES
+    counts = Counter(zip(table.column('controller').to_pylist(),
+                         table.column('outcome').to_pylist()))
+    controllers = list(dict.fromkeys(table.column('controller').to_pylist()))
+    seen = [o for o in OUTCOMES if any(counts[(c, o)] for c in controllers)]
+    width = max(len(c) for c in controllers + ['controller'])
+    lines = ['controller'.ljust(width) + ''.join(o.rjust(15) for o in seen)]
+    for c in controllers:
+        lines.append(c.ljust(width) + ''.join(str(counts[(c, o)]).rjust(15) for o in seen))
+    return '\n'.join(lines)
+
+
+def _campaign_row(args, campaign, table):
+    """The row --row or --worst names: (row index, its dict)."""
+    rows = table.to_pylist()
+    if getattr(args, 'worst', None):
+        if args.worst not in table.column_names:
+            raise UserError(f'--worst {args.worst}: not a column of the results (columns: '
+                            f'{", ".join(n for n in table.column_names if n.endswith(("_deg", "_m", "_s")))})')
+        scored = [r for r in rows if isinstance(r[args.worst], (int, float))]
+        if not scored:
+            raise UserError(f'--worst {args.worst}: no row has a value')
+        best = max(scored, key=lambda r: (r[args.worst], -r['row']))
+        return best['row'], best
+    if not 0 <= args.row < len(rows):
+        raise UserError(f'--row {args.row}: the campaign has rows 0..{len(rows) - 1}')
+    return args.row, rows[args.row]
+
+
+def _load_results(directory):
+    import pyarrow.parquet as pq
+    from quad_ftc.campaign.run import CampaignError, load_resolved
+    try:
+        campaign = load_resolved(directory)
+    except CampaignError as exc:
+        raise UserError(str(exc)) from None
+    results = Path(directory) / 'results.parquet'
+    if not results.is_file():
+        raise UserError(f'{directory}: no results.parquet yet (finish the campaign: quad-ftc '
+                        'campaign run)')
+    return campaign, pq.read_table(results)
+
+
+def _write_row_files(campaign, row, out):
+    """Write row ``row``'s case, controller, flight and vehicle files into ``out``."""
+    import yaml
+    scenario = campaign.scenario(row)
+    out.mkdir(parents=True, exist_ok=True)
+    files = {'case': (out / 'case.yaml', scenario.case),
+             'controller': (out / 'controller.yaml',
+                            {'/**': {'ros__parameters': scenario.controller_parameters}}),
+             'flight': (out / 'flight.yaml', {'/**': {'ros__parameters': scenario.flight}}),
+             'vehicle': (out / 'vehicle.yaml', scenario.vehicle)}
+    for path, mapping in files.values():
+        path.write_text(f'# Row {row} of campaign {campaign.name} ({scenario.hash})\n'
+                        + yaml.safe_dump(mapping, sort_keys=False))
+    return {name: path for name, (path, _) in files.items()}
+
+
+def _campaign_case(args):
+    campaign, table = _load_results(args.dir)
+    row, _ = _campaign_row(args, campaign, table)
+    files = _write_row_files(campaign, row, Path(args.out))
+    print(f'row {row}: ' + ', '.join(str(p) for p in files.values()))
+    print(f'quad-ftc sim --case {files["case"]} --controller {files["controller"]} '
+          f'--flight {files["flight"]} --vehicle {files["vehicle"]}')
+    return 0
+
+
+def _campaign_fly(args):
+    campaign, table = _load_results(args.dir)
+    row, expected = _campaign_row(args, campaign, table)
+    files = _write_row_files(campaign, row, Path(args.dir) / 'rows' / f'row_{row}')
+    out = Path(args.out) if args.out else Path(args.dir) / 'rows' / f'row_{row}_bag'
+    card = _fly_one(args, files['case'], files['controller'], files['flight'],
+                    files['vehicle'], out, f'row {row} of campaign {campaign.name}')
+    differ = [k for k, v in expected.items() if k in card and k != 'wall_time_s'
+              and card[k] != v]
+    _print_cards([card], args.json)
+    if differ:
+        print(f'the bag\'s scorecard differs from row {row} in: {", ".join(differ)}',
+              file=sys.stderr)
+        return 1
+    print(f'the bag\'s scorecard equals row {row} of {args.dir}/results.parquet',
+          file=sys.stderr)
+    return 0
+
+
+def _campaign_report(args):
+    from quad_ftc.campaign.report import write_campaign_report
+    campaign, table = _load_results(args.dir)
+    out = Path(args.out) if args.out else Path(args.dir) / 'report'
+    page, count = write_campaign_report(campaign, table, out)
+    print(f'report: {page} ({count} figures)')
+    return 0
+
+
 def build_parser():
     """Build the argument parser (sub-commands)."""
     parser = argparse.ArgumentParser(
@@ -245,6 +396,7 @@ def build_parser():
     sim.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
     sim.add_argument('--json', action='store_true',
                      help='print the scorecard as JSON (a list if several controllers)')
+    _fail_on_loss(sim)
     sim.set_defaults(run=_simulate)
 
     fly = commands.add_parser('fly', help='fly a case through the ROS 2 node graph, record '
@@ -256,6 +408,7 @@ def build_parser():
                           'DIR (default: FIRST_BAG.report)')
     _graph_options(fly)
     add_recording_arguments(fly)
+    _fail_on_loss(fly)
     fly.set_defaults(run=_fly)
 
     rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
@@ -267,12 +420,14 @@ def build_parser():
     rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
     _graph_options(rerun)
     add_recording_arguments(rerun)
+    _fail_on_loss(rerun)
     rerun.set_defaults(run=_rerun)
 
     score = commands.add_parser('score', help='score recorded flights from their topics alone')
     score.add_argument('bags', nargs='+', metavar='BAG', help='bag directories')
     score.add_argument('--json', action='store_true',
                        help='print the scorecard(s) as JSON (a list if several bags)')
+    _fail_on_loss(score)
     score.set_defaults(run=_score)
 
     compare = commands.add_parser('compare', help="two bags' scorecards side by side, "
@@ -296,6 +451,41 @@ def build_parser():
     add_replay_arguments(replay)
     replay.set_defaults(run=_replay)
 
+    campaign = commands.add_parser('campaign', help='fault-tolerance campaigns: thousands of '
+                                                    'flights over faults and model errors')
+    campaign_commands = campaign.add_subparsers(dest='campaign_command', required=True)
+    run = campaign_commands.add_parser('run', help='fly every row of a campaign file (resumes '
+                                                   'where an earlier run stopped)')
+    run.add_argument('file', metavar='FILE', help='a name under config/campaigns/ or a path')
+    run.add_argument('--out', help='results directory (default: campaigns/NAME)')
+    run.add_argument('--workers', type=int, help='local worker processes (default: every '
+                                                 'core)')
+    run.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                     help='run on this Dask distributed scheduler instead of local workers')
+    run.set_defaults(run=_campaign_run)
+    for name, helptext in (('case', "write a row's case, controller, flight and vehicle files "
+                                    '(quad-ftc sim on them reproduces the row)'),
+                           ('fly', 'fly a row through the ROS 2 node graph to a bag and check '
+                                   'its scorecard equals the row')):
+        sub = campaign_commands.add_parser(name, help=helptext)
+        sub.add_argument('dir', metavar='DIR', help='a campaign results directory')
+        which = sub.add_mutually_exclusive_group(required=True)
+        which.add_argument('--row', type=int, help='row index')
+        which.add_argument('--worst', metavar='METRIC',
+                           help='the row with the largest value of this column')
+        if name == 'case':
+            sub.add_argument('--out', required=True, help='directory for the four files')
+            sub.set_defaults(run=_campaign_case)
+        else:
+            sub.add_argument('--out', help='bag directory (default: DIR/rows/row_K_bag)')
+            sub.add_argument('--json', action='store_true')
+            _graph_options(sub)
+            sub.set_defaults(run=_campaign_fly)
+    creport = campaign_commands.add_parser('report', help='envelope figures and one HTML page')
+    creport.add_argument('dir', metavar='DIR', help='a campaign results directory')
+    creport.add_argument('--out', help='report directory (default: DIR/report)')
+    creport.set_defaults(run=_campaign_report)
+
     bag = commands.add_parser('bag', help='bag tools')
     bag_commands = bag.add_subparsers(dest='bag_command', required=True)
     repair = bag_commands.add_parser('repair', help='rewrite a truncated bag into a valid one '
@@ -304,6 +494,13 @@ def build_parser():
     repair.add_argument('--out', help='write the repaired bag here (default: in place)')
     repair.set_defaults(run=_bag_repair)
     return parser
+
+
+def _fail_on_loss(sub):
+    sub.add_argument('--fail-on-loss', action='store_true',
+                     help=f'exit with status {EXIT_LOST_CONTROL} if an outcome is lost_altitude, '
+                          'lost_attitude, crashed or diverged (for scripts; default: 0 for '
+                          'every flight that ran)')
 
 
 def _graph_options(sub):
@@ -342,6 +539,12 @@ def main(argv=None):
         return EXIT_USER_ERROR
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:
+        # `quad-ftc score A B | head`: the reader left; Python would complain at exit when it
+        # flushes stdout, so point stdout at nothing first.
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
 
 
 if __name__ == '__main__':

@@ -65,29 +65,43 @@ class FlightLog:
 
 # Column widths of a flat row, in FlightLog field order.
 _WIDTHS = (1, 12, 3, 3, 4, 4, 3, 3, 3)
+ROW_FLOATS = sum(_WIDTHS)   # 36 float64 a tick: what bounds a flight's memory
 
 
 class FlightLogBuilder:
-    """Collects one flat tuple per tick (cheap), converts to arrays once at the end."""
+    """Fills a preallocated table, one flat row per tick; converts to a FlightLog at the end.
 
-    def __init__(self, regulates_xy):
+    ``capacity``: the most ticks the flight can have (its tick count); memory is
+    ROW_FLOATS * 8 bytes a tick whatever the flight does.
+    """
+
+    def __init__(self, regulates_xy, capacity):
         self.regulates_xy = regulates_xy
-        self._rows = []
+        self._table = np.empty((int(capacity), ROW_FLOATS))
+        self._n = 0
 
     def append(self, t_s, state, position_ref_m, attitude_ref_rad, rotor_force_cmd_n,
                effectiveness, telemetry):
         """One tick: tuples of floats; ``telemetry`` is s, Gamma_hat, W^T V (9 floats)."""
-        self._rows.append((t_s,) + state + position_ref_m + attitude_ref_rad
-                          + rotor_force_cmd_n
-                          + effectiveness + telemetry)
+        self._table[self._n] = ((t_s,) + state + position_ref_m + attitude_ref_rad
+                                + rotor_force_cmd_n + effectiveness + telemetry)
+        self._n += 1
 
     def build(self):
         """Return the FlightLog of every appended row."""
-        table = np.array(self._rows, dtype=np.float64).reshape(-1, sum(_WIDTHS))
-        arrays = []
-        column = 0
-        for width in _WIDTHS:
-            block = table[:, column:column + width]
-            arrays.append(block[:, 0].copy() if width == 1 else block.copy())
-            column += width
-        return FlightLog(*arrays, regulates_xy=self.regulates_xy)
+        return table_to_log(self._table[:self._n], self.regulates_xy)
+
+
+def table_to_log(table, regulates_xy):
+    """Split a (ticks, ROW_FLOATS) table (FlightLog field order) into a FlightLog.
+
+    The fields are views of the table (no copy: a campaign scores thousands of logs); every
+    metric reads them element by element, so a view and a copy score alike.
+    """
+    arrays = []
+    column = 0
+    for width in _WIDTHS:
+        block = table[:, column:column + width]
+        arrays.append(block[:, 0] if width == 1 else block)
+        column += width
+    return FlightLog(*arrays, regulates_xy=regulates_xy)
