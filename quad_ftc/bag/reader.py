@@ -23,7 +23,7 @@ ROSBAG2_RECORD = 'rosbag2'
 #: MCAP metadata record that keeps custom_data written before a crash recoverable.
 CUSTOM_DATA_RECORD = 'quad_ftc_custom_data'
 #: Bytes of chunk records :meth:`BagReader.message_batches` gathers into one batch.
-BATCH_BYTES = 64 * 1024 * 1024
+BATCH_BYTES = 8 * 1024 * 1024   # measured best of 2-64 MiB, compressed or not (cache-sized)
 
 
 @functools.lru_cache(maxsize=1)

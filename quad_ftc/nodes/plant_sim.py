@@ -10,6 +10,9 @@ inputs. It starts once every node it needs is on the graph (logging what it wait
 and ends the flight with an error if an input's publisher disappears.
 """
 
+import bisect
+import collections
+import itertools
 import time
 
 from quad_ftc.core.config import Field
@@ -73,7 +76,10 @@ class PlantSim(QuadNode):
         self.last_progress_wall = time.monotonic()
         self.last_step_wall = time.monotonic()
         self.last_warning_wall = 0.0
-        self.tick_wall_s = []        # wall time of each lockstep tick, for the benchmark
+        # Wall time of each lockstep tick [us] -> how many ticks took it, for the benchmark:
+        # bounded by the spread of tick times, not by the flight's length (a list of every
+        # tick grew by 60 MB in an hour of flight).
+        self.tick_wall_us = collections.Counter()
         self.clock_pub = self.publisher_for('/clock')
         self.state_pub = self.publisher_for('/quad/state')
         self.odometry = OdometryWriter()
@@ -161,15 +167,16 @@ class PlantSim(QuadNode):
 
     def latency_summary(self):
         """Wall time per lockstep tick (publish of tick k to publish of tick k+1)."""
-        if not self.tick_wall_s:
+        if not self.tick_wall_us:
             return 'no ticks'
-        ticks = sorted(self.tick_wall_s[1:] or self.tick_wall_s)
+        values = sorted(self.tick_wall_us)
+        ends = list(itertools.accumulate(self.tick_wall_us[v] for v in values))
 
-        def pct(q):
-            return ticks[min(len(ticks) - 1, int(q * len(ticks)))] * 1e6
+        def pct(q):   # the value of tick number int(q * n) in sorted order
+            return values[bisect.bisect_right(ends, min(ends[-1] - 1, int(q * ends[-1])))]
 
-        return (f'tick wall time median {pct(0.5):.0f} us, p90 {pct(0.9):.0f} us, '
-                f'p99 {pct(0.99):.0f} us, max {ticks[-1] * 1e6:.0f} us')
+        return (f'tick wall time median {pct(0.5)} us, p90 {pct(0.9)} us, '
+                f'p99 {pct(0.99)} us, max {values[-1]} us')
 
     def _waiting_for(self):
         t_ns = self.k * self.period_ns
@@ -232,7 +239,8 @@ class PlantSim(QuadNode):
         self.k += 1
         self._log_progress()
         now = time.monotonic()
-        self.tick_wall_s.append(now - self.last_step_wall)
+        if self.k > 1:   # the first tick waits for the graph to start
+            self.tick_wall_us[round((now - self.last_step_wall) * 1e6)] += 1
         self.last_progress_wall = self.last_step_wall = now
         if self.k >= self.n_ticks:
             self.done = True
