@@ -16,10 +16,10 @@ import sys
 from quad_ftc import __version__
 from quad_ftc.analysis.replay import add_replay_arguments
 from quad_ftc.core.config import ConfigError
-from quad_ftc.core.control.attitude import CONTROL_LAWS
 from quad_ftc.core.metrics import format_comparison, format_scorecards, lost_control, scorecard
 from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
+from quad_ftc.core.scenario import (check_run_length, load_case, load_controller, load_flight,
+                                    NETWORK_LAWS)
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.recording import add_recording_arguments
 
@@ -37,7 +37,7 @@ def _simulate(args):
     for controller in controllers:
         log, wall_s = run_case(case, controller, flight, vehicle)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
-                               has_network=CONTROL_LAWS[controller.law].uses_network))
+                               has_network=controller.law in NETWORK_LAWS))
     _print_cards(cards, args.json)
     return _exit_status(args, cards)
 
@@ -251,6 +251,8 @@ def _campaign_run(args):
     from quad_ftc.campaign.spec import load_campaign
     if args.workers is not None and args.workers < 1:
         raise UserError(f'--workers {args.workers}: expected at least 1')
+    if args.batch_flights is not None and args.batch_flights < 1:
+        raise UserError(f'--batch-flights {args.batch_flights}: expected at least 1')
     campaign = load_campaign(args.file)
     out = Path(args.out) if args.out else Path('campaigns') / campaign.name
     workers = args.workers or os.cpu_count() or 1
@@ -265,7 +267,8 @@ def _campaign_run(args):
         with Progress(len(campaign), f'campaign {campaign.name}', unit='flights') as bar:
             table = run_campaign(campaign, out, workers=args.workers,
                                  scheduler=args.scheduler, progress=bar,
-                                 log=lambda text: print(text, file=sys.stderr))
+                                 log=lambda text: print(text, file=sys.stderr),
+                                 batch_rows=args.batch_flights)
     except CampaignError as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:
@@ -294,12 +297,13 @@ def _outcome_summary(table):
 
 
 def _campaign_row(args, campaign, table):
-    """The row --row or --worst names: (row index, its dict)."""
+    """Find the row --row or --worst names: (row index, its dict)."""
     rows = table.to_pylist()
     if getattr(args, 'worst', None):
         if args.worst not in table.column_names:
-            raise UserError(f'--worst {args.worst}: not a column of the results (columns: '
-                            f'{", ".join(n for n in table.column_names if n.endswith(("_deg", "_m", "_s")))})')
+            metrics = [n for n in table.column_names if n.endswith(('_deg', '_m', '_s'))]
+            raise UserError(f'--worst {args.worst}: not a column of the results (metrics: '
+                            f'{", ".join(metrics)})')
         scored = [r for r in rows if isinstance(r[args.worst], (int, float))]
         if not scored:
             raise UserError(f'--worst {args.worst}: no row has a value')
@@ -361,10 +365,10 @@ def _campaign_fly(args):
               and card[k] != v]
     _print_cards([card], args.json)
     if differ:
-        print(f'the bag\'s scorecard differs from row {row} in: {", ".join(differ)}',
+        print(f"the bag's scorecard differs from row {row} in: {', '.join(differ)}",
               file=sys.stderr)
         return 1
-    print(f'the bag\'s scorecard equals row {row} of {args.dir}/results.parquet',
+    print(f"the bag's scorecard equals row {row} of {args.dir}/results.parquet",
           file=sys.stderr)
     return 0
 
@@ -387,10 +391,10 @@ def build_parser():
 
     sim = commands.add_parser('sim', help='fly a case offline and print its scorecard')
     sim.add_argument('--case', required=True,
-                     help='a name under config/cases/ (case1..case4) or a YAML path')
+                     help='a name under config/cases/ (case1..case6) or a YAML path')
     sim.add_argument('--controller', action='append',
-                     help='nasmc, masmc or a parameter file; repeat to compare side by side '
-                          '(default: masmc)')
+                     help='nasmc, masmc, active_ftc or a parameter file; repeat to compare '
+                          'side by side (default: masmc)')
     sim.add_argument('--flight', help='loop rates and position gains (default: '
                                       'config/flight.yaml)')
     sim.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
@@ -414,8 +418,8 @@ def build_parser():
     rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
                                               'fault, same reference) with another controller')
     rerun.add_argument('bag', metavar='BAG')
-    rerun.add_argument('--controller', help='nasmc, masmc or a parameter file (default: the '
-                                            'recorded controller and gains)')
+    rerun.add_argument('--controller', help='nasmc, masmc, active_ftc or a parameter file '
+                                            '(default: the recorded controller and gains)')
     rerun.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
     rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
     _graph_options(rerun)
@@ -462,6 +466,9 @@ def build_parser():
                                                  'core)')
     run.add_argument('--scheduler', metavar='tcp://HOST:PORT',
                      help='run on this Dask distributed scheduler instead of local workers')
+    run.add_argument('--batch-flights', type=int, metavar='N',
+                     help='flights per batch, the unit that lands on disk (default: about '
+                          '10 simulated minutes)')
     run.set_defaults(run=_campaign_run)
     for name, helptext in (('case', "write a row's case, controller, flight and vehicle files "
                                     '(quad-ftc sim on them reproduces the row)'),
@@ -520,9 +527,9 @@ def _graph_options(sub):
 
 def _case_options(sub):
     sub.add_argument('--case', required=True,
-                     help='a name under config/cases/ (case1..case4) or a YAML path')
+                     help='a name under config/cases/ (case1..case6) or a YAML path')
     sub.add_argument('--controller', action='append',
-                     help='nasmc, masmc or a parameter file (default: masmc)')
+                     help='nasmc, masmc, active_ftc or a parameter file (default: masmc)')
     sub.add_argument('--flight', help='loop rates and position gains (default: '
                                       'config/flight.yaml)')
     sub.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')

@@ -48,12 +48,12 @@ BAD_INPUTS = [
      ['controller', 'nasmc, masmc', 'pid']),
     ('controller', MASMC.replace('surface_slope_c:', 'surface_slope:'),
      ['surface_slope', "did you mean 'surface_slope_c'"]),
-    ('controller', MASMC.replace('rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]',
+    ('controller', MASMC.replace('rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]',
                                  'rbf_widths: [1.0, 1.0]'),
      ['rbf_widths', 'one width per centre']),
     ('controller', 'controller: masmc\n', ['ros__parameters']),
     ('flight', FLIGHT.replace('physics_rate_hz: 1000.0', 'physics_rate_hz: -1000.0'),
-     ['physics_rate_hz', '> 0']),
+     ['physics_rate_hz', '>= 0.001']),
     ('flight', FLIGHT.replace('attitude_rate_hz: 500.0', 'attitude_rate_hz: 300.0'),
      ['attitude_rate_hz', 'whole multiple']),
     ('flight', FLIGHT.replace('position_kp: [6.0, 6.0, 6.0]', 'position_kp: [6.0, 6.0]'),
@@ -137,8 +137,8 @@ ODD_INPUTS = [
      ['reference.position_m[2]', '<= 10000']),
     ('case', CASE2.replace('inertia_scale: 1.2', 'inertia_scale: 1.0e-320'),
      ['inertia_scale', '>= 0.001']),
-    ('controller', MASMC.replace('rbf_widths: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]',
-                                 'rbf_widths: [1.0e-200, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]'),
+    ('controller', MASMC.replace('rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]',
+                                 'rbf_widths: [1.0e-200, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]'),
      ['rbf_widths[0]', '>= 0.001']),
     ('case', CASE2.replace('duration_s: 30.0\n', 'duration_s: 30.0\nduration_s: 31.0\n'),
      ['duplicate key', 'duration_s', 'lines']),
@@ -208,7 +208,7 @@ def test_files_that_are_not_text_say_what_they_are(tmp_path, capsys):
 def test_unknown_controller_lists_only_controllers(capsys):
     assert main(['sim', '--case', 'case1', '--controller', 'pid']) == 2
     err = capsys.readouterr().err
-    assert 'known: masmc, nasmc;' in err
+    assert 'known: active_ftc, masmc, nasmc;' in err
     for not_a_controller in ('flight', 'vehicle'):
         assert not_a_controller not in err
 

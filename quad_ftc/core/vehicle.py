@@ -1,4 +1,4 @@
-"""Vehicle parameters (MODEL.md section 7), loaded from YAML and validated."""
+"""Vehicle parameters (docs/model.md §9), loaded from YAML and validated."""
 
 from dataclasses import dataclass, replace
 
@@ -44,6 +44,11 @@ class VehicleParams:
     def hover_thrust_n(self):
         """Total thrust that balances gravity, m g [N]."""
         return self.mass_kg * self.gravity_m_s2
+
+    @property
+    def hover_rotor_thrust_n(self):
+        """Each rotor's share of the hover thrust, m g / 4 [N]."""
+        return self.hover_thrust_n / 4.0
 
     def with_inertia_scale(self, scale):
         """Return this vehicle with Ix, Iy, Iz times ``scale`` (case 2's mismatch)."""

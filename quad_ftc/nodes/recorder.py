@@ -16,7 +16,7 @@ import time
 from quad_ftc import __version__
 from quad_ftc.bag import BagError, BagWriteError, BagWriter, QosSpec, TopicSpec
 from quad_ftc.core.config import ConfigError, Field
-from quad_ftc.graph.topics import RECORDED
+from quad_ftc.graph.topics import recorded_in
 from quad_ftc.recording import EXIT_WRITE_FAILED, RECORDING_FAILED
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from rclpy.clock import Clock as RosClock, ClockType
@@ -25,6 +25,7 @@ import yaml
 
 FIELDS = {
     'out': Field('str', default=''),
+    'controller': Field('str', default='masmc'),
     'progress_every_ticks': Field('int', default=25, minimum=1),
     'discovery_timeout_s': Field('float', default=15.0, minimum=0.0, exclusive_minimum=True),
     'compression': Field('str', default='', choices=('', 'zstd', 'lz4')),
@@ -33,8 +34,11 @@ FIELDS = {
 }
 DESCRIPTIONS = {
     'out': 'bag directory to create (must not exist); "" = bags/flight_<wall time>',
+    'controller': "the flight's attitude law: its topics are recorded (active_ftc adds the "
+                  "fault detector's)",
     'progress_every_ticks': 'report progress to plant_sim every this many ticks',
-    'discovery_timeout_s': 'wall seconds to see every publisher of the table before giving up',
+    'discovery_timeout_s': 'wall seconds a node may be up (its provenance here) with a '
+                           'publisher still unseen before this recorder gives up',
     'compression': 'MCAP chunk compression: "" (none, as rosbag2), "zstd" or "lz4"',
     'max_bag_size_bytes': 'split the bag into NAME_k.mcap files of about this many bytes '
                           '(rosbag2 max bag size; 0: one file)',
@@ -43,10 +47,6 @@ DESCRIPTIONS = {
 }
 # Exit status when discovery stays incomplete: the launcher starts a fresh recorder.
 EXIT_DISCOVERY_INCOMPLETE = 75
-
-_NAMED_PUBLISHERS = {t.name: t.publisher for t in RECORDED if not t.publisher.startswith('every')}
-_PER_TICK = tuple(t.name for t in RECORDED if t.per_tick)
-_ORDER = {t.name: i for i, t in enumerate(RECORDED)}
 
 
 def git_revision():
@@ -74,15 +74,20 @@ class Recorder(QuadNode):
     """Raw subscriptions on every recorded topic, into one BagWriter."""
 
     node_name = 'recorder'
-    read_only = ('out', 'compression', 'max_bag_size_bytes', 'max_bag_duration_s')
+    read_only = ('out', 'controller', 'compression', 'max_bag_size_bytes', 'max_bag_duration_s')
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, DESCRIPTIONS, **node_options)
         out = self.config['out'] or os.path.join(
             'bags', time.strftime('flight_%Y%m%d_%H%M%S'))
+        rows = recorded_in(self.config['controller'])
+        self.named_publishers = {t.name: t.publisher for t in rows
+                                 if not t.publisher.startswith('every')}
+        per_tick = tuple(t.name for t in rows if t.per_tick)
+        self.order = {t.name: i for i, t in enumerate(rows)}
         specs = [TopicSpec(t.name, t.msgtype,
                            QosSpec(t.qos.reliability, t.qos.durability, t.qos.depth))
-                 for t in RECORDED]
+                 for t in rows]
         if os.path.exists(out):
             raise ConfigError(f'{self.node_name}: out: {out} exists; a bag is never overwritten')
         self.specs = specs
@@ -90,24 +95,26 @@ class Recorder(QuadNode):
         self.write_error = None      # the one line saying why the bag could not be written
         self.custom = {'quad_ftc/package_version': __version__,
                        'quad_ftc/git_revision': git_revision()}
-        self.started_wall = time.monotonic()
+        self.node_seen_wall = {}     # node -> when this recorder first saw it on the graph
+        self.provenance_wall = {}    # node -> when its provenance arrived
+        self.last_waiting_log = time.monotonic()
         self.has_case = False
         self.warned = set()
         self.path = out
         self.pending = []                       # (t_ns, topic order, seq, topic, data)
-        self.last_ns = {name: -1 for name in _PER_TICK}
+        self.last_ns = {name: -1 for name in per_tick}
         self.seq = 0
         self.unreported = 0   # messages since the last progress report
-        self.report_every = self.config['progress_every_ticks'] * len(_PER_TICK)
+        self.report_every = self.config['progress_every_ticks'] * len(per_tick)
         self.last_receive_wall = time.monotonic()
         self.progress_pub = self.publisher_for('/quad/recorder/progress')
-        for row in RECORDED:
+        for row in rows:
             self.subscribe(row.name, self._callback(row.name), raw=True)
         self.subscribe('/quad/provenance', self._on_provenance)
         # On wall time: when plant_sim holds the loop for us, simulated time stands still.
         self.create_timer(0.05, self._report_if_new, clock=SteadyClock())
         self.publish_provenance()
-        self.get_logger().info(f'{len(RECORDED)} topics to record into {out}')
+        self.get_logger().info(f'{len(rows)} topics to record into {out}')
 
     def _callback(self, name):
         per_tick = name in self.last_ns
@@ -122,29 +129,53 @@ class Recorder(QuadNode):
                     return   # a tick plant_sim republished: recorded once
                 self.last_ns[name] = t_ns
             self.seq += 1
-            self.pending.append((t_ns, _ORDER[name], self.seq, name, data))
+            self.pending.append((t_ns, self.order[name], self.seq, name, data))
             self.unreported += 1
             if self.unreported >= self.report_every:
                 self._write_complete()
         return on_message
 
     def _unseen_publishers(self):
-        return [f'{node} on {name}' for name, node in _NAMED_PUBLISHERS.items()
+        """[(node, topic)] of the table's publishers this recorder does not see yet."""
+        return [(node, name) for name, node in self.named_publishers.items()
                 if node not in {i.node_name for i in self.get_publishers_info_by_topic(name)}]
 
     def _become_ready(self):
         """Open the bag once every publisher of the table is seen, and tell plant_sim.
 
-        Fast DDS discovery on this machine occasionally leaves one pair of participants
-        half-matched (one node's topics never reach the recorder); a recorder that does not
-        see every publisher exits with EXIT_DISCOVERY_INCOMPLETE and the launcher starts a
-        fresh one before the flight begins.
+        A node that has not started is waited for, however late it comes (on a loaded
+        machine five nodes started one after the other took 11 s, and a timeout counted
+        from this recorder's own start gave up on nodes that were merely late, while the
+        flight waited for a recorder that had left). A node whose provenance has arrived
+        (it is up, and its data reaches this recorder) but one of whose publishers stays
+        unseen for ``discovery_timeout_s``, or that is on the graph four times as long with
+        no provenance, is a half-matched pair of participants: the recorder exits with
+        EXIT_DISCOVERY_INCOMPLETE and the launcher starts a fresh one.
         """
         unseen = self._unseen_publishers()
         if unseen:
-            if time.monotonic() - self.started_wall > self.config['discovery_timeout_s']:
-                self.get_logger().error('discovery incomplete, cannot see: ' + ', '.join(unseen))
+            now = time.monotonic()
+            timeout_s = self.config['discovery_timeout_s']
+            nodes = set(self.get_node_names())
+            half = []
+            for node, name in unseen:
+                if node in self.provenance_wall:
+                    waited_s, limit_s = now - self.provenance_wall[node], timeout_s
+                elif node in nodes:
+                    waited_s = now - self.node_seen_wall.setdefault(node, now)
+                    limit_s = 4.0 * timeout_s
+                else:
+                    continue   # not started yet
+                if waited_s > limit_s:
+                    half.append(f'{node} on {name} ({waited_s:.0f} s)')
+            if half:
+                self.get_logger().error('discovery incomplete: up, yet unseen: '
+                                        + ', '.join(half))
                 self.exit_code, self.done = EXIT_DISCOVERY_INCOMPLETE, True
+            elif now - self.last_waiting_log > 5.0:
+                self.last_waiting_log = now
+                self.get_logger().info('waiting for: ' + ', '.join(
+                    f'{node} on {name}' for node, name in unseen))
             return
         try:
             self.writer = self._open_writer()
@@ -209,6 +240,7 @@ class Recorder(QuadNode):
             self.get_logger().warning('ignoring malformed provenance')
             return
         self._set_custom(f'quad_ftc/parameters{node}', msg.data)
+        self.provenance_wall.setdefault(str(node).lstrip('/'), time.monotonic())
         case_file = info.get('case_file')
         if case_file and not self.has_case:
             try:

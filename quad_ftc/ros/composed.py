@@ -11,7 +11,6 @@ import time
 
 from quad_ftc.core.paths import config_dir
 from quad_ftc.launcher import claim_domain_id
-from quad_ftc.node_list import NODES
 from quad_ftc.recording import RecordingFailed
 from quad_ftc.ros.common import node_class
 import rclpy
@@ -45,14 +44,14 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, sta
     executor = EventsExecutor(context=context)
     start = time.monotonic()
     try:
-        for name in NODES:
+        for name in plan.nodes():
             nodes[name] = node_class(name)(cli_args=plan.arguments(name), context=context)
             executor.add_node(nodes[name])
-        plant = nodes['plant_sim']
+        plant, recorder = nodes['plant_sim'], nodes.get('recorder')
         show = progress is not None and progress.enabled
         while not stop and not plant.done:
             executor.spin_once(timeout_sec=0.05)
-            if nodes['recorder'].write_error:
+            if recorder is not None and recorder.write_error:
                 plant.done = True   # the flight stops as a finished one does; raised below
             if show:
                 progress.update(plant.k / plant.n_ticks)

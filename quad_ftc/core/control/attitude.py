@@ -19,7 +19,7 @@ AXES = ('roll', 'pitch', 'yaw')
 
 @jit
 def sat(s):
-    """Boundary-layer saturation of the switching term (MODEL.md section 3)."""
+    """Boundary-layer saturation of the switching term (docs/model.md §4)."""
     if s > 1.0:
         return 1.0
     if s < -1.0:
@@ -86,7 +86,8 @@ class SmcParams:
     # MASMC only: the RBF network (eq. 24-26)
     alpha1: tuple = (50.0, 50.0, 50.0)    # weight adaptation rate
     rbf_centres: tuple = (-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5)  # same for e and e_dot
-    rbf_widths: tuple = (1.0,) * 7        # b_k
+    # b_k: 2, the top of the 1-2 the literature uses; the rbf campaign chose it (README)
+    rbf_widths: tuple = (2.0,) * 7
 
 
 class Nasmc:
@@ -154,7 +155,7 @@ class AttitudeController:
     def __init__(self, law, vehicle):
         self.law = law
         self.vehicle = vehicle
-        hover = vehicle.hover_thrust_n / 4.0
+        hover = vehicle.hover_rotor_thrust_n
         self.forces_n = (hover, hover, hover, hover)
         self.torques_n_m = (0.0, 0.0, 0.0)
         self.reference = None   # (angles_d, rates_d, accels_d) of the last update
