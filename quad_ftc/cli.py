@@ -74,7 +74,7 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     from quad_ftc.recording import RecordingFailed
     if out.exists():
         raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
-    recorder_args = _check_recording(args, case_file, flight_file, out)
+    recorder_args = _check_recording(args, case_file, controller_file, flight_file, out)
     out.parent.mkdir(parents=True, exist_ok=True)
     plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),
                       Path(flight_file).resolve(), out.resolve(),
@@ -113,13 +113,13 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     return card
 
 
-def _check_recording(args, case_file, flight_file, out):
+def _check_recording(args, case_file, controller_file, flight_file, out):
     """Return the recorder's bag options; refuse a flight whose bag the disk cannot hold."""
     from quad_ftc.recording import check_space, recorder_options
     compression, recorder_args = recorder_options(args)
     if not args.no_space_check:
         check_space(out, load_case(case_file).duration_s, load_flight(flight_file),
-                    compression)
+                    compression, load_controller(controller_file).law)
     return recorder_args
 
 

@@ -11,20 +11,26 @@ import re
 import shutil
 
 from quad_ftc.core.config import ConfigError
-from quad_ftc.graph.topics import RECORDED
+from quad_ftc.graph.topics import recorded_in
 
 # CDR payload bytes of each recorded message, as the nodes fill them (a test compares them
-# with a recorded flight). The fault status varies with its text: its largest is taken.
+# with recorded flights). The status messages vary with their text: a bound is taken.
 PAYLOAD_BYTES = {
     '/clock': 12, '/quad/state': 724, '/quad/rotor_effectiveness': 116,
     '/quad/attitude_setpoint': 228, '/quad/thrust_setpoint': 52, '/quad/rotor_cmd': 156,
-    '/quad/attitude_controller/internals': 148, '/quad/fault_injector/status': 496,
+    '/quad/attitude_controller/internals': 148, '/quad/rotor_effectiveness_estimate': 188,
+    '/quad/fault_injector/status': 496, '/quad/plant_sim/status': 512,
+    '/quad/fault_detector/status': 700, '/quad/attitude_controller/active_law': 76,
 }
+# Messages per simulated second of the topics not published every tick: /clock every
+# CLOCK_EVERY_TICKS ticks, setpoints at the position rate (None below), statuses once a
+# second at most, the active law on a switch only.
+EVENT_RATES_HZ = {'/quad/fault_injector/status': 1.0, '/quad/plant_sim/status': 1.0,
+                  '/quad/fault_detector/status': 1.0, '/quad/attitude_controller/active_law': 0.0}
 # An MCAP message record's header (opcode, length, channel, sequence, two times) and its
 # message index entry (time, offset).
 RECORD_OVERHEAD_BYTES = 9 + 22 + 16
-# plant_sim publishes /clock every clock_every_ticks ticks (its default) and the fault
-# status once per simulated second (and on each change); setpoints at the position rate.
+# plant_sim publishes /clock every clock_every_ticks ticks (its default).
 CLOCK_EVERY_TICKS = 5
 # Compressed size over uncompressed, case 3 (100 s, MASMC), 768 KiB chunks.
 COMPRESSED_FRACTION = {'': 1.0, 'lz4': 0.27, 'zstd': 0.23}
@@ -38,20 +44,19 @@ EXIT_WRITE_FAILED = 74
 RECORDING_FAILED = 'recording failed: '
 
 
-def message_rates_hz(flight):
-    """Messages per simulated second on each recorded topic, at ``flight``'s loop rates."""
+def message_rates_hz(flight, controller='masmc'):
+    """Messages per simulated second on each topic a flight of ``controller`` records."""
     per_topic = {'/clock': flight.attitude_rate_hz / CLOCK_EVERY_TICKS,
                  '/quad/attitude_setpoint': flight.position_rate_hz,
-                 '/quad/thrust_setpoint': flight.position_rate_hz,
-                 '/quad/fault_injector/status': 1.0}
+                 '/quad/thrust_setpoint': flight.position_rate_hz, **EVENT_RATES_HZ}
     return {t.name: flight.attitude_rate_hz if t.per_tick else per_topic[t.name]
-            for t in RECORDED}
+            for t in recorded_in(controller)}
 
 
-def bag_bytes_per_s(flight, compression=''):
+def bag_bytes_per_s(flight, compression='', controller='masmc'):
     """Bytes of bag per simulated second (MCAP records and their indexes)."""
     raw = sum(rate * (PAYLOAD_BYTES[name] + RECORD_OVERHEAD_BYTES)
-              for name, rate in message_rates_hz(flight).items())
+              for name, rate in message_rates_hz(flight, controller).items())
     return raw * COMPRESSED_FRACTION[compression]
 
 
@@ -72,9 +77,9 @@ def recording_failure(log_text):
     return None
 
 
-def check_space(out, duration_s, flight, compression=''):
+def check_space(out, duration_s, flight, compression='', controller='masmc'):
     """Raise ConfigError (one line) when the filesystem of ``out`` cannot hold the bag."""
-    need = bag_bytes_per_s(flight, compression) * duration_s
+    need = bag_bytes_per_s(flight, compression, controller) * duration_s
     where = Path(out).resolve()
     while not where.exists():
         where = where.parent

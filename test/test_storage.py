@@ -25,7 +25,7 @@ from quad_ftc.cli import main
 from quad_ftc.core.scenario import load_flight
 from quad_ftc.launcher import default_flight_file
 from quad_ftc.recording import (
-    bag_bytes_per_s, CLOCK_EVERY_TICKS, COMPRESSED_FRACTION, message_rates_hz,
+    bag_bytes_per_s, CLOCK_EVERY_TICKS, COMPRESSED_FRACTION, EVENT_RATES_HZ, message_rates_hz,
     PAYLOAD_BYTES, SPACE_MARGIN,
 )
 import yaml
@@ -143,25 +143,37 @@ def test_compare_replay_rerun_report_and_repair_read_split_bags(split_bag, tmp_p
     assert kept > validate_bag(split_bag)['messages'] * 3 // 4
 
 
-def test_the_size_estimate_is_the_recorded_size(split_bag, tmp_path):
+@pytest.fixture(scope='module')
+def active_ftc_bag(tmp_path_factory):
+    """The same flight with active_ftc (its detector's topics recorded too), uncompressed."""
+    out = tmp_path_factory.mktemp('active')
+    return fly_composed_bags(out, [('flight', _case_file(out, CASE), 'active_ftc')])['flight']
+
+
+@pytest.mark.parametrize('law', ['masmc', 'active_ftc'])
+def test_the_size_estimate_is_the_recorded_size(split_bag, active_ftc_bag, tmp_path, law):
     from quad_ftc.nodes.plant_sim import FIELDS
     assert FIELDS['clock_every_ticks'].default == CLOCK_EVERY_TICKS
     flight = load_flight(default_flight_file())
-    rates = message_rates_hz(flight)
-    plain = _rewrite(split_bag, tmp_path / 'plain')
+    rates = message_rates_hz(flight, law)
+    plain = _rewrite(split_bag, tmp_path / 'plain') if law == 'masmc' else active_ftc_bag
     sizes = {}
     with open_bag(plain) as bag:
         duration_s = (bag.end_ns - bag.start_ns) / 1e9 + 1 / flight.attitude_rate_hz
         for topic, _, data in bag.messages():
             sizes.setdefault(topic, []).append(len(data))
-        for topic, info in bag.topics.items():   # each topic at its rate
-            assert abs(info.count - rates[topic] * duration_s) <= 1 + 0.01 * info.count, topic
-    status = '/quad/fault_injector/status'   # its text varies: the table has its largest
-    assert max(sizes.pop(status)) <= PAYLOAD_BYTES[status]
-    assert {t: max(s) for t, s in sizes.items()} == {
-        t: n for t, n in PAYLOAD_BYTES.items() if t != status}
-    assert all(min(s) == max(s) for s in sizes.values())
-    estimate = bag_bytes_per_s(flight) * duration_s
+        assert set(bag.topics) == set(rates)
+        for topic, info in bag.topics.items():   # each topic at its rate, events at most
+            if topic in EVENT_RATES_HZ:
+                assert info.count <= rates[topic] * duration_s + 2, topic
+            else:
+                assert abs(info.count - rates[topic] * duration_s) <= 1 + 0.01 * info.count
+    for topic, found in sizes.items():   # statuses vary with their text: the table bounds them
+        if topic in EVENT_RATES_HZ:
+            assert max(found) <= PAYLOAD_BYTES[topic], topic
+        else:
+            assert min(found) == max(found) == PAYLOAD_BYTES[topic], topic
+    estimate = bag_bytes_per_s(flight, '', law) * duration_s
     actual = sum(p.stat().st_size for p in plain.glob('*.mcap'))
     assert 0.95 < actual / estimate < 1.05, (actual, estimate)
     for compression in ('zstd', 'lz4'):   # the check's margin covers this flight's ratio
