@@ -145,7 +145,7 @@ def test_compare_replay_rerun_report_and_repair_read_split_bags(split_bag, tmp_p
 
 @pytest.fixture(scope='module')
 def active_ftc_bag(tmp_path_factory):
-    """The same flight with active_ftc (its detector's topics recorded too), uncompressed."""
+    """Fly the same flight with active_ftc (its detector's topics recorded too), uncompressed."""
     out = tmp_path_factory.mktemp('active')
     return fly_composed_bags(out, [('flight', _case_file(out, CASE), 'active_ftc')])['flight']
 
