@@ -17,8 +17,9 @@ import sys
 import time
 
 from quad_ftc.core.paths import config_dir
-from quad_ftc.node_list import (EXIT_DISCOVERY_INCOMPLETE, flight_nodes, NODES, TOOLS,
-                                wiring)
+from quad_ftc.node_list import (EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED, flight_nodes,
+                                NODES, TOOLS, wiring)
+from quad_ftc.recording import recording_failure, RecordingFailed
 # The launcher's users take these from here (the environment module is their one home).
 from quad_ftc.ros.environment import (claim_domain_id, flight_domain,  # noqa: F401
                                       ros_environment)
@@ -250,6 +251,7 @@ def _fly(plan, env, timeout_s, on_start, progress, stats):
                     stats['recorder_restarts'] = restarts
                 graph.restart('recorder')
                 continue
+            _raise_if_recording_failed(graph)
             if ended:
                 name, rc = next(iter(ended.items()))
                 how = (f'was killed by signal {-rc}' if rc < 0 else f'exited with status {rc}')
@@ -262,12 +264,26 @@ def _fly(plan, env, timeout_s, on_start, progress, stats):
             if progress is not None and progress.enabled:
                 progress.update(flight_fraction(graph.log_dir / 'plant_sim.log'))
             time.sleep(0.05)
-        return time.monotonic() - start
+        wall_s = time.monotonic() - start
     finally:
         if graph.before_stop:
             graph.before_stop()
         graph.stop_all()
         signal.signal(signal.SIGTERM, previous)
+    _raise_if_recording_failed(graph)   # closing the bag can fail too
+    return wall_s
+
+
+def _raise_if_recording_failed(graph):
+    """Raise RecordingFailed with the recorder's one line if it could not write the bag."""
+    recorder = graph.processes.get('recorder')
+    if recorder is not None and recorder.poll() == EXIT_WRITE_FAILED:
+        try:
+            text = (graph.log_dir / 'recorder.log').read_text(errors='replace')
+        except OSError:
+            text = ''
+        raise RecordingFailed(recording_failure(text) or 'recording failed: the recorder '
+                              f'could not write {graph.plan.out} (see its log)')
 
 
 def _raise_interrupt(signum, _frame):

@@ -68,6 +68,7 @@ FLIGHT_VALUES = {
 
 # Exit statuses of the node executables (beside 0 and the signals).
 EXIT_CONFIG_ERROR = 2            # a bad parameter file or value: one line names it
+EXIT_WRITE_FAILED = 74           # the recorder could not write the bag (EX_IOERR): one line
 EXIT_DISCOVERY_INCOMPLETE = 75   # the recorder never saw every publisher: start a fresh one
 
 

@@ -14,10 +14,11 @@ import subprocess
 import time
 
 from quad_ftc import __version__
-from quad_ftc.bag import BagError, BagWriter, QosSpec, TopicSpec
+from quad_ftc.bag import BagError, BagWriteError, BagWriter, QosSpec, TopicSpec
 from quad_ftc.core.config import ConfigError, Field
 from quad_ftc.graph.topics import recorded_in
-from quad_ftc.node_list import EXIT_DISCOVERY_INCOMPLETE
+from quad_ftc.node_list import EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED
+from quad_ftc.recording import RECORDING_FAILED
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from rclpy.clock import Clock as RosClock, ClockType
 from rosgraph_msgs.msg import Clock
@@ -37,6 +38,15 @@ FIELDS = {
                                  description='wall seconds a node may be up (its provenance '
                                              'here) with a publisher still unseen before this '
                                              'recorder gives up'),
+    'compression': Field('str', default='', choices=('', 'zstd', 'lz4'),
+                         description='MCAP chunk compression: "" (none, as rosbag2), "zstd" '
+                                     'or "lz4"'),
+    'max_bag_size_bytes': Field('int', default=0, minimum=0,
+                                description='split the bag into NAME_k.mcap files of about this '
+                                            'many bytes (rosbag2 max bag size; 0: one file)'),
+    'max_bag_duration_s': Field('float', default=0.0, minimum=0.0,
+                                description='split the bag every this many simulated seconds '
+                                            '(rosbag2 max bag duration; 0: one file)'),
 }
 # A lockstep topic still silent this far into the flight (simulated) gets a warning.
 SILENT_TOPIC_AFTER_NS = 400_000_000
@@ -67,7 +77,7 @@ class Recorder(QuadNode):
     """Raw subscriptions on every recorded topic, into one BagWriter."""
 
     node_name = 'recorder'
-    read_only = ('out', 'controller')
+    read_only = ('out', 'controller', 'compression', 'max_bag_size_bytes', 'max_bag_duration_s')
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, **node_options)
@@ -85,6 +95,7 @@ class Recorder(QuadNode):
             raise ConfigError(f'{self.node_name}: out: {out} exists; a bag is never overwritten')
         self.specs = specs
         self.writer = None           # created once every publisher is seen (ready)
+        self.write_error = None      # the one line saying why the bag could not be written
         self.custom = {'quad_ftc/package_version': __version__,
                        'quad_ftc/git_revision': git_revision()}
         self.node_seen_wall = {}     # node -> when this recorder first saw it on the graph
@@ -112,6 +123,8 @@ class Recorder(QuadNode):
         per_tick = name in self.last_ns
 
         def on_message(data):
+            if self.write_error:
+                return
             t_ns = cdr_stamp_ns(data)
             self.last_receive_wall = time.monotonic()
             if per_tick:
@@ -168,7 +181,10 @@ class Recorder(QuadNode):
                     f'{node} on {name}' for node, name in unseen))
             return
         try:
-            self.writer = BagWriter(self.path, self.specs, metadata=self.custom)
+            self.writer = self._open_writer()
+        except BagWriteError as exc:
+            self._write_failed(exc)
+            return
         except BagError as exc:
             self.get_logger().error(f'out: {exc}')
             self.exit_code, self.done = 1, True
@@ -212,8 +228,8 @@ class Recorder(QuadNode):
         ready = [p for p in self.pending if p[0] <= complete_ns]
         if ready:
             self.pending = [p for p in self.pending if p[0] > complete_ns]
-            for t_ns, _, _, name, data in sorted(ready):
-                self.writer.write_raw(name, t_ns, data)
+            if not self._write_sorted(ready):
+                return
         self.unreported = 0
         msg = Clock()
         set_stamp(msg.clock, complete_ns)
@@ -240,7 +256,10 @@ class Recorder(QuadNode):
     def _set_custom(self, key, value):
         self.custom[key] = value
         if self.writer is not None:
-            self.writer.set_custom_data(key, value)
+            try:
+                self.writer.set_custom_data(key, value)
+            except BagWriteError as exc:
+                self._write_failed(exc)
 
     def drain(self, spin_once):
         """Take what is still in flight (until 0.3 s of silence, at most 5 s)."""
@@ -252,13 +271,48 @@ class Recorder(QuadNode):
     def on_shutdown(self):
         """Write every pending message in order and close the bag."""
         if self.writer is None:
-            self.get_logger().warning('no bag written: the recorder never got ready')
+            if not self.write_error:
+                self.get_logger().warning('no bag written: the recorder never got ready')
             return
-        for t_ns, _, _, name, data in sorted(self.pending):
-            self.writer.write_raw(name, t_ns, data)
+        if self._write_sorted(self.pending):
+            try:
+                self.writer.close()
+            except BagWriteError as exc:
+                self._write_failed(exc)
+                return
+            self.get_logger().info(f'closed {self.path}: {self.writer.message_count} messages'
+                                   f' in {len(self.writer.files)} file(s)')
         self.pending = []
-        self.writer.close()
-        self.get_logger().info(f'closed {self.path}: {self.writer.message_count} messages')
+
+    # Storage: the bag's options, and a write that fails -------------------------------
+
+    def _open_writer(self):
+        return BagWriter(self.path, self.specs, metadata=self.custom,
+                         compression=self.config['compression'],
+                         max_file_bytes=self.config['max_bag_size_bytes'],
+                         max_file_duration_ns=round(self.config['max_bag_duration_s'] * 1e9))
+
+    def _write_sorted(self, entries):
+        """Write (t_ns, order, seq, topic, data) entries in order; False once writing fails."""
+        try:
+            for t_ns, _, _, name, data in sorted(entries):
+                self.writer.write_raw(name, t_ns, data)
+        except BagWriteError as exc:
+            self._write_failed(exc)
+            return False
+        return True
+
+    def _write_failed(self, exc):
+        """End the recording with one line: why, where, what was kept and how to recover it.
+
+        The writer has closed the bag; nothing more is written or buffered, and the flight
+        is ended by whoever runs the recorder (the launcher, the composed graph, or this
+        process's exit status EXIT_WRITE_FAILED).
+        """
+        self.write_error = f'{RECORDING_FAILED}{exc}'
+        self.get_logger().error(self.write_error)
+        self.writer, self.pending = None, []
+        self.exit_code, self.done = EXIT_WRITE_FAILED, True
 
 
 def main(args=None):

@@ -335,6 +335,9 @@ class RosSession:
                 if drain is not None:
                     drain(self.spin_once)
                     node.on_shutdown()
+            # Destroyed only once nothing spins: a flight stopped mid-way (a full disk) still
+            # has messages queued for every node, and a callback on a destroyed node raises.
+            for node in self.nodes:
                 node.destroy_node()
         finally:
             self.executor.shutdown()

@@ -7,6 +7,7 @@ Like a ROS 2 component container: no process boundary, so a tick costs far less.
 
 import time
 
+from quad_ftc.recording import RecordingFailed
 from quad_ftc.ros.common import node_class, RosSession
 from quad_ftc.ros.environment import flight_domain, use_ros_environment
 
@@ -28,13 +29,23 @@ def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, sta
                      for name in plan.nodes()}   # the recorder first: it drains last
             plant = nodes['plant_sim']
             show = progress is not None and progress.enabled
-            session.spin_until(lambda: plant.done, timeout_s, 'the flight',
-                               (lambda: progress.update(plant.k / plant.n_ticks)) if show
-                               else None)
-            if session.stop:
-                raise KeyboardInterrupt
-            if plant.exit_code:
-                raise RuntimeError('plant_sim ended the flight with an error (see its log)')
+            recorder = nodes.get('recorder')
+
+            def each():
+                if recorder is not None and recorder.write_error:
+                    plant.done = True   # the flight stops as a finished one does; raised below
+                if show:
+                    progress.update(plant.k / plant.n_ticks)
+
+            session.spin_until(lambda: plant.done, timeout_s, 'the flight', each)
+            wall_s = time.monotonic() - start
             if stats is not None:
                 stats['latency'] = plant.latency_summary()
-            return time.monotonic() - start
+        # Leaving the session closed the bag, which can fail too.
+        if session.stop:
+            raise KeyboardInterrupt
+        if recorder is not None and recorder.write_error:
+            raise RecordingFailed(recorder.write_error)
+        if plant.exit_code:
+            raise RuntimeError('plant_sim ended the flight with an error (see its log)')
+        return wall_s
