@@ -433,12 +433,15 @@ def test_plan_selects_topics_and_start_and_generates_the_clock(bag, recorded):
     # The same bytes rclpy would make: the recorded /clock messages are equal to ours.
     assert all(clock_cdr(t) == d for t, d in recorded['/clock'])
     assert plan.events == sorted(plan.events, key=lambda e: (e[0], e[1] != '/clock'))
-    # Recorded QoS: the fault topic latched, its depth as recorded.
+    # Recorded QoS: the fault status latched (keep last 1), the effectiveness a stream.
     with open_bag(bag) as reader:
         plan = plan_replay(reader, ReplayOptions(str(bag), clock_hz=0))
+    msgtype, qos = plan.topics['/quad/fault_injector/status']
+    assert (msgtype, qos.reliability, qos.durability, qos.depth) == (
+        'diagnostic_msgs/msg/DiagnosticArray', 'reliable', 'transient_local', 1)
     msgtype, qos = plan.topics['/quad/rotor_effectiveness']
     assert (msgtype, qos.reliability, qos.durability, qos.depth) == (
-        'sensor_msgs/msg/JointState', 'reliable', 'transient_local', 1000)
+        'sensor_msgs/msg/JointState', 'reliable', 'volatile', 1000)
     assert plan.counts['/clock'] == len(recorded['/clock'])   # clock off: the recorded one
     # At 20x a volatile topic's history is 20 times deeper (the same lag in wall time); a
     # latched one keeps its recorded depth (late joiners get what they got live).
@@ -446,7 +449,8 @@ def test_plan_selects_topics_and_start_and_generates_the_clock(bag, recorded):
         plan = plan_replay(reader, ReplayOptions(str(bag), rate=20.0))
     assert plan.topics['/quad/state'][1].depth == 20_000
     assert plan.topics['/clock'][1].depth == 20_000
-    assert plan.topics['/quad/rotor_effectiveness'][1].depth == 1000
+    assert plan.topics['/quad/rotor_effectiveness'][1].depth == 20_000
+    assert plan.topics['/quad/fault_injector/status'][1].depth == 1
     assert set(plan.topics) == {t.name for t in recorded_in('masmc')}
 
 
@@ -595,11 +599,14 @@ def test_20x_loop_repeats_every_pass_on_time_and_ctrl_c_stops_it(bag, recorded, 
 def test_start_and_topics_select_a_slice_and_late_joiners_get_the_latched_value(
         bag, recorded, domain_id, listener_profile):
     start_ns = 1_500_000_000
-    topics = ['/quad/rotor_effectiveness', '/quad/thrust_setpoint']
-    # 250 ticks from 1.5 s, and the value in force at 1.5 s first.
+    topics = ['/quad/rotor_effectiveness', '/quad/fault_injector/status']
+    # The stream: 250 ticks from 1.5 s. The latched fault status: the one in force at 1.5 s
+    # (the fault's, at 1 s) first; the next would be at 2 s, after the end.
     effectiveness = [on_the_wire(d) for _, d in
                      from_start(recorded, '/quad/rotor_effectiveness', start_ns)]
-    assert len(effectiveness) == 251
+    status = [on_the_wire(d) for _, d in
+              from_start(recorded, '/quad/fault_injector/status', start_ns)]
+    assert len(effectiveness) == 250 and len(status) == 1
     with listening(listener_profile) as listener:
         subscribe_all(listener, bag)
         with replaying(domain_id, str(bag), '--start', '1.5', '--topics', *topics, '--hold',
@@ -607,24 +614,28 @@ def test_start_and_topics_select_a_slice_and_late_joiners_get_the_latched_value(
             listener.spin_until(lambda: 'holding' in replay.output, 60.0,
                                 'the replay to say it holds', replay)
             listener.drain()   # holding: every message acknowledged, so all here
-            # Late joiners, after the slice has been replayed: the latched topic's history
-            # (keep last 1000 > 251 messages), or with keep last 1 its last value (last to
-            # arrive; earlier ones may be taken as the history streams in).
+            # Late joiners, after the slice has been replayed: of the latched status the one
+            # message in force (keep last 1 as recorded), whatever depth the reader keeps;
+            # of the stream nothing (volatile: no old messages).
             for key, depth in (('late_last', 1), ('late_history', 1000)):
-                listener.subscribe('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState',
-                                   'transient_local', depth=depth, key=key)
+                listener.subscribe('/quad/fault_injector/status',
+                                   'diagnostic_msgs/msg/DiagnosticArray', 'transient_local',
+                                   depth=depth, key=key)
+            listener.subscribe('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState',
+                               key='late_stream')
             received = listener.received
             listener.spin_until(
-                lambda: (received['late_last'] and received['late_last'][-1][1] ==
-                         effectiveness[-1] and len(received['late_history']) >= 251), 30.0,
-                'the latched history and last value for the late joiners', replay)
+                lambda: received['late_last'] and received['late_history'], 30.0,
+                'the latched status for the late joiners', replay)
+            listener.drain()
             replay.interrupt()
             listener.spin_until(lambda: replay.proc.poll() is not None, 30.0,
                                 'the replay to exit on SIGINT', replay)
             code = replay.wait()
         assert code == 0, replay.output
-    assert received['late_last'][-1][1] == effectiveness[-1]
-    assert [d for _, d in received['late_history']] == effectiveness
+    assert [d for _, d in received['late_last']] == status
+    assert [d for _, d in received['late_history']] == status
+    assert received['late_stream'] == []
     # The early reader: only the selected topics, only from --start, each message once.
     timed = matched(listener, recorded, topics, start_ns)
     assert not any(received.get(t) for t in set(recorded) - set(topics) - {'/clock'})
@@ -632,7 +643,7 @@ def test_start_and_topics_select_a_slice_and_late_joiners_get_the_latched_value(
     assert stamps == clock_times_ns(start_ns, 1_998_000_000, NS // 100)
     timed += [(recv_ns, clock_ns(d), 0) for recv_ns, d in received['/clock']]
     assert_on_time(lateness_ms(replay, 1.0, timed))
-    assert re.search(r'/quad/rotor_effectiveness +251', replay.output), replay.output
+    assert re.search(r'/quad/rotor_effectiveness +250', replay.output), replay.output
 
 
 def test_0_1x_over_a_short_slice_with_the_recorded_clock(bag, recorded, domain_id,

@@ -4,9 +4,19 @@ Nodes take names, types and QoS from here (quad_ftc/ros/common.py turns a row in
 QoSProfile); the recorder records every row with its QoS; the bag scorer reads the rows it
 needs; the README's topic table is checked against this one by a test.
 
-Lockstep topics keep a deep reliable history (LOCKSTEP_DEPTH): the recorder may lag the
-lockstep loop by up to that many ticks (plant_sim holds the loop when it lags more), and
-nothing is dropped.
+Two kinds of topic (docs/protocol.md, "QoS"):
+
+* Streams (STREAM: reliable, volatile, keep last LOCKSTEP_DEPTH): one message per tick or
+  per position tick, each answering one t_k. The deep history is what keeps them lossless:
+  a reliable writer may drop a sample a reader has not acknowledged once ``depth`` newer
+  ones are queued, and the recorder may lag the loop by up to RECORDER_WINDOW_TICKS
+  (plant_sim holds the loop when it lags more). Volatile: a late joiner gets the next
+  tick's message, never a replay of old ones.
+* Latched state (LATCHED: reliable, transient_local, keep last 1): published on a change
+  (a fault, a law switch, start and end of a flight) and at most once per simulated second.
+  A late joiner gets the one message in force now. Readers keep a deep history
+  (``reader_depth``; a reader's depth is its own, independent of the writer's), so a burst
+  of changes is not overwritten in a slow reader's queue.
 """
 
 from dataclasses import dataclass
@@ -23,15 +33,22 @@ AXIS_NAMES = ('roll', 'pitch', 'yaw')
 
 @dataclass(frozen=True)
 class Qos:
-    """A QoS in words: reliability, durability, history depth."""
+    """A QoS in words: reliability, durability, history depth (writers; readers' own)."""
 
     reliability: str = 'reliable'       # 'reliable' | 'best_effort'
     durability: str = 'volatile'        # 'volatile' | 'transient_local'
-    depth: int = LOCKSTEP_DEPTH
+    depth: int = LOCKSTEP_DEPTH         # the writer's history: what a late joiner can get
+    reader_depth: int = None            # a reader's history (None: ``depth``)
 
     def describe(self):
         """Short text for docs and logs."""
-        return f'{self.reliability}, {self.durability}, keep last {self.depth}'
+        readers = (f' (readers keep last {self.reader_depth})'
+                   if self.reader_depth not in (None, self.depth) else '')
+        return f'{self.reliability}, {self.durability}, keep last {self.depth}{readers}'
+
+    def depth_of(self, reader=False):
+        """Return the history depth of a writer, or with ``reader`` of a reader."""
+        return self.reader_depth if reader and self.reader_depth else self.depth
 
 
 @dataclass(frozen=True)
@@ -50,40 +67,43 @@ class Topic:
     only_with: tuple = ()   # the controllers whose flights have it (empty: every flight)
 
 
-LATCHED = Qos(durability='transient_local')
+STREAM = Qos()
+LATCHED = Qos(durability='transient_local', depth=1, reader_depth=LOCKSTEP_DEPTH)
 
 TOPICS = (
     Topic('/clock', 'rosgraph_msgs/msg/Clock', 'plant_sim',
-          ('recorder', 'every use_sim_time node'), Qos(), 's', '-',
+          ('recorder', 'every use_sim_time node'), STREAM, 's', '-',
           'simulation time, the only clock source; every clock_every_ticks ticks (default 5, '
           '100 Hz): nodes are driven by the state stamp, not by it', per_tick=False),
     Topic('/quad/state', 'nav_msgs/msg/Odometry', 'plant_sim',
           ('position_controller', 'attitude_controller', 'fault_injector', 'fault_detector',
-           'recorder'), Qos(),
+           'recorder'), STREAM,
           'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
           'vehicle state at t_k: pose in odom (the paper plant: quaternion from ZYX Euler; '
           'the rigid body: its own quaternion), twist in base_link (REP 105); covariances '
           'unused (zero)'),
     Topic('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState', 'fault_injector',
-          ('plant_sim', 'recorder'), LATCHED, '1 (fraction)', '-',
+          ('plant_sim', 'recorder'), STREAM, '1 (fraction)', '-',
           'per rotor (name rotor_1..rotor_4) position = effectiveness 1 - gamma_i applied '
-          'over [t_k, t_k+1); latched'),
+          'over [t_k, t_k+1); the fault in force, latched: /quad/fault_injector/status'),
     Topic('/quad/attitude_setpoint', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
-          'position_controller', ('attitude_controller', 'recorder'), LATCHED,
+          'position_controller', ('attitude_controller', 'recorder'), STREAM,
           'm, m/s, m/s^2, rad, rad/s, rad/s^2', WORLD_FRAME,
           'one point, joint base_link: translation/linear = position reference and its '
           'derivatives; rotation = attitude setpoint (ZYX Euler as quaternion), '
           'angular = Euler-angle rates and accelerations of the setpoint', per_tick=False),
     Topic('/quad/thrust_setpoint', 'geometry_msgs/msg/Vector3Stamped', 'position_controller',
-          ('attitude_controller', 'recorder'), LATCHED, 'N', BODY_FRAME,
-          'collective thrust U1 (eq. 33) on z; latched with the attitude setpoint, so a '
-          'restarted attitude_controller finds the setpoint in force', per_tick=False),
+          ('attitude_controller', 'recorder'), STREAM, 'N', BODY_FRAME,
+          'collective thrust U1 (eq. 33) on z, stamped like the attitude setpoint; the pair '
+          'is in force until the next position tick (a restarted attitude_controller gets '
+          'it again: position_controller answers a tick plant_sim republishes)',
+          per_tick=False),
     Topic('/quad/rotor_cmd', 'sensor_msgs/msg/JointState', 'attitude_controller',
-          ('plant_sim', 'fault_detector', 'recorder'), Qos(), 'N, rad/s', '-',
+          ('plant_sim', 'fault_detector', 'recorder'), STREAM, 'N, rad/s', '-',
           'per rotor (rotor_1..rotor_4) effort = commanded thrust F_i, velocity = rotor '
           'speed sqrt(F_i / b) of that command'),
     Topic('/quad/attitude_controller/internals', 'sensor_msgs/msg/JointState',
-          'attitude_controller', ('recorder',), Qos(), 'rad/s, rad/s^2, rad/s^2', '-',
+          'attitude_controller', ('recorder',), STREAM, 'rad/s, rad/s^2, rad/s^2', '-',
           "per axis (name roll, pitch, yaw): position = sliding surface s_i = e_i' + c_i e_i, "
           'velocity = switching gain Gamma_hat_i, effort = the RBF network output W_i^T V '
           '(its fault estimate; zero for NASMC). One message, not three, to keep the '
@@ -91,7 +111,8 @@ TOPICS = (
     Topic('/quad/fault_injector/status', 'diagnostic_msgs/msg/DiagnosticArray',
           'fault_injector', ('recorder',), LATCHED,
           '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '
-          'loss, with gamma); on every change and every simulated second', per_tick=False),
+          'loss, with gamma and effectiveness); on every change and every simulated second: a '
+          'late joiner gets the fault in force', per_tick=False),
     Topic('/quad/plant_sim/status', 'diagnostic_msgs/msg/DiagnosticArray', 'plant_sim',
           ('recorder',), LATCHED, 'ticks', '-',
           "one DiagnosticStatus 'plant_sim: inputs': mode, ticks so far, late_ticks (ticks "
@@ -101,7 +122,7 @@ TOPICS = (
           'last tick and, free-running, in each simulated second in which a run of late '
           'ticks ended', per_tick=False),
     Topic('/quad/rotor_effectiveness_estimate', 'sensor_msgs/msg/JointState', 'fault_detector',
-          ('attitude_controller', 'recorder'), Qos(), '1 (fraction), 1 (flag)', '-',
+          ('attitude_controller', 'recorder'), STREAM, '1 (fraction), 1 (flag)', '-',
           "active_ftc: shaped like /quad/rotor_effectiveness (rotor_1..rotor_4), the detector's "
           'fit of [t_k-1, t_k) from the state and the rotor commands only: position = '
           'estimated effectiveness, velocity = 1 on the rotor it finds at or near total loss, '
@@ -117,7 +138,7 @@ TOPICS = (
           'MASMC, 1 reduced attitude) and the rotor it gave up (0: none); at start and on the '
           'switch', per_tick=False, only_with=('active_ftc',)),
     Topic('/quad/provenance', 'std_msgs/msg/String', 'every quad_ftc node',
-          ('recorder',), Qos(durability='transient_local', depth=20), '-', '-',
+          ('recorder',), LATCHED, '-', '-',
           'YAML: node name, package version, every parameter value; once at start-up',
           per_tick=False),
     Topic('/quad/recorder/progress', 'rosgraph_msgs/msg/Clock', 'recorder', ('plant_sim',),

@@ -93,11 +93,16 @@ class AttitudeControllerNode(QuadNode):
             self.setpoints = {}      # t_ns -> trajectory message
             self.thrusts = {}        # t_ns -> thrust message
             self.setpoint = None     # the AttitudeSetpoint in force
+            self.setpoint_ns = None  # its stamp
+            self.last_command = None   # the rotor command of tick last_ns, as published
 
     def _on_state(self, msg):
         t_ns, fields = fields_from_odometry(msg)
         if t_ns == self.last_ns:
-            return   # the plant republished a tick we already answered
+            # The plant republished a tick we answered (it waited input_timeout_s): the same
+            # rotor command again, in case ours never reached it (docs/protocol.md).
+            self.rotor_pub.publish(self.last_command)
+            return
         if t_ns < self.last_ns:
             self.get_logger().warning('time went backwards: a new flight, resetting')
             self._reset()
@@ -110,12 +115,14 @@ class AttitudeControllerNode(QuadNode):
         self._try_update()
 
     def _on_setpoint(self, msg):
-        self.setpoints[stamp_ns(msg.header.stamp)] = msg
-        self._try_update()
+        if stamp_ns(msg.header.stamp) != self.setpoint_ns:   # not the one in force again
+            self.setpoints[stamp_ns(msg.header.stamp)] = msg
+            self._try_update()
 
     def _on_thrust(self, msg):
-        self.thrusts[stamp_ns(msg.header.stamp)] = msg
-        self._try_update()
+        if stamp_ns(msg.header.stamp) != self.setpoint_ns:
+            self.thrusts[stamp_ns(msg.header.stamp)] = msg
+            self._try_update()
 
     def _take_setpoint(self, t_ns):
         """Adopt the newest complete setpoint stamped at or before ``t_ns``."""
@@ -123,6 +130,7 @@ class AttitudeControllerNode(QuadNode):
         if ready:
             newest = max(ready)
             self.setpoint = setpoint_from_messages(self.setpoints[newest], self.thrusts[newest])
+            self.setpoint_ns = newest
             self.setpoint_yaw_rad = self.state[1][5]   # the state the loop inverted it with
             for stamps in (self.setpoints, self.thrusts):
                 for s in [s for s in stamps if s <= newest]:
@@ -152,7 +160,8 @@ class AttitudeControllerNode(QuadNode):
             forces = c.update(stamp_to_s(t_ns), x[3:6], x[9:12], setpoint)
         v = c.vehicle
         speeds = rotor_speeds_rad_s(forces, v.thrust_coefficient_n_s2, v.rotor_thrust_max_n)
-        self.rotor_pub.publish(joint_state(t_ns, velocity=speeds, effort=forces))
+        self.last_command = joint_state(t_ns, velocity=speeds, effort=forces)
+        self.rotor_pub.publish(self.last_command)
         self.internals_pub.publish(law_internals(t_ns, c.law))
         if self.active_ftc and self.published_law != c.active_law:
             self.law_pub.publish(active_law(t_ns, c.active_law, c.abandoned_rotor))

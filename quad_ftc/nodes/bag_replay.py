@@ -2,8 +2,8 @@
 
 ``ros2 run quad_ftc bag_replay --ros-args -p bag:=bags/A -p rate:=2.0`` or
 ``quad-ftc replay bags/A --rate 2``. Messages go out as recorded (raw CDR, never decoded),
-each topic with the QoS its publisher offered, so the latched topics (rotor effectiveness,
-setpoints, fault status) are latched again for late joiners; /clock is generated from bag
+each topic with the QoS its publisher offered, so the latched topics (the fault and plant
+status, the law in force) are latched again for late joiners; /clock is generated from bag
 time (see quad_ftc/analysis/replay.py for why it is not the recorded one). Nodes with
 ``use_sim_time``, RViz and PlotJuggler then follow the recorded flight.
 

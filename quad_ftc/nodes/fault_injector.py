@@ -2,9 +2,10 @@
 
 The schedule comes from the case file (``case``); on top of it, ``rotor_N_loss`` (gamma in
 [0, 1]) injects a fault at run time (``ros2 param set /fault_injector rotor_2_loss 0.5``),
-effective from the next tick. Each tick (the stamp of /quad/state) gets one latched
-JointState (position = 1 - gamma per rotor); a DiagnosticArray with one status per rotor
-goes out on every change and every simulated second.
+effective from the next tick. Each tick (the stamp of /quad/state) gets one JointState
+(position = 1 - gamma per rotor), a republished tick the same one again; a DiagnosticArray
+with one status per rotor (latched: the fault in force) goes out on every change and every
+simulated second.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -42,6 +43,7 @@ class FaultInjector(QuadNode):
         self.last = None
         self.last_status_ns = None
         self.last_tick_ns = -1
+        self.last_msg = None     # the effectiveness of tick last_tick_ns, as published
         self.publish_provenance({'case_file': str(self.config['case'].source)})
 
     def validate(self, values):
@@ -62,10 +64,14 @@ class FaultInjector(QuadNode):
     def _on_state(self, data):
         t_ns = cdr_stamp_ns(data)   # only the stamp is needed: no deserialization
         if t_ns == self.last_tick_ns:
-            return   # a republished tick
+            # A tick plant_sim republished (it waited input_timeout_s for it): the same
+            # answer again, in case ours never reached it (docs/protocol.md).
+            self.effectiveness_pub.publish(self.last_msg)
+            return
         self.last_tick_ns = t_ns
         effectiveness = self.effectiveness_at(stamp_to_s(t_ns))
-        self.effectiveness_pub.publish(joint_state(t_ns, position=effectiveness))
+        self.last_msg = joint_state(t_ns, position=effectiveness)
+        self.effectiveness_pub.publish(self.last_msg)
         if (effectiveness != self.last or self.last_status_ns is None
                 or t_ns - self.last_status_ns >= NS_PER_S or t_ns < self.last_status_ns):
             self._publish_status(t_ns, effectiveness)

@@ -48,11 +48,18 @@ class PositionControllerNode(QuadNode):
         self.period_ns = period_ns(config['flight'].attitude_rate_hz)
         self.every = config['flight'].position_every
         self.last_ns = -1
+        self.last_setpoint = None   # (trajectory, thrust) in force, as published
 
     def _on_state(self, data):
         t_ns = cdr_stamp_ns(data)   # 4 of 5 ticks need only the stamp
         if t_ns == self.last_ns:
-            return   # the plant republished a tick
+            # The plant republished a tick it waits for: the setpoint in force again, for an
+            # attitude controller that never got it (restarted: the setpoints are a stream,
+            # not latched; docs/protocol.md).
+            if self.last_setpoint is not None:
+                self.thrust_pub.publish(self.last_setpoint[1])
+                self.setpoint_pub.publish(self.last_setpoint[0])
+            return
         if t_ns < self.last_ns:
             self.get_logger().warning('time went backwards: a new flight, resetting')
             self._reset()
@@ -64,6 +71,7 @@ class PositionControllerNode(QuadNode):
         reference = self.config['case'].reference.sample(t_s)
         setpoint = self.loop.update(t_s, x[0:3], x[6:9], x[5], reference)
         trajectory, thrust = setpoint_messages(t_ns, setpoint, reference)
+        self.last_setpoint = (trajectory, thrust)
         self.thrust_pub.publish(thrust)
         self.setpoint_pub.publish(trajectory)
 

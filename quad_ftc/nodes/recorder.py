@@ -16,7 +16,7 @@ import time
 from quad_ftc import __version__
 from quad_ftc.bag import BagError, BagWriteError, BagWriter, QosSpec, TopicSpec
 from quad_ftc.core.config import ConfigError, Field
-from quad_ftc.graph.topics import recorded_in
+from quad_ftc.graph.topics import recorded_in, topic
 from quad_ftc.node_list import EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED
 from quad_ftc.recording import RECORDING_FAILED
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
@@ -121,15 +121,21 @@ class Recorder(QuadNode):
 
     def _callback(self, name):
         per_tick = name in self.last_ns
+        # A stream's message stamped like its previous one answers a tick plant_sim
+        # republished (docs/protocol.md): recorded once. Latched state is never republished.
+        stream = topic(name).qos.durability == 'volatile'
+        previous = [-1]
 
         def on_message(data):
             if self.write_error:
                 return
             t_ns = cdr_stamp_ns(data)
             self.last_receive_wall = time.monotonic()
+            if stream:
+                if t_ns == previous[0]:
+                    return
+                previous[0] = t_ns
             if per_tick:
-                if t_ns == self.last_ns[name]:
-                    return   # a tick plant_sim republished: recorded once
                 self.last_ns[name] = t_ns
             self.seq += 1
             self.pending.append((t_ns, self.order[name], self.seq, name, data))

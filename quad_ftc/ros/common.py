@@ -39,10 +39,13 @@ def message_class(msgtype):
     return getattr(importlib.import_module(f'{package}.msg'), name)
 
 
-def qos_profile(qos):
-    """Make an rclpy QoSProfile from a table row's Qos."""
+def qos_profile(qos, reader=False):
+    """Make an rclpy QoSProfile from a table row's Qos: a writer's, or a ``reader``'s.
+
+    ``qos`` may also be a bag's QosSpec (a writer's: bag_replay).
+    """
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=qos.depth,
+        history=HistoryPolicy.KEEP_LAST, depth=qos.depth_of(reader) if reader else qos.depth,
         reliability=(ReliabilityPolicy.RELIABLE if qos.reliability == 'reliable'
                      else ReliabilityPolicy.BEST_EFFORT),
         durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == 'transient_local'
@@ -184,7 +187,7 @@ class QuadNode(Node):
         """Subscribe to table topic ``name`` with its type and QoS."""
         row = topic(name)
         return self.create_subscription(message_class(row.msgtype), row.name, callback,
-                                        qos_profile(row.qos), raw=raw)
+                                        qos_profile(row.qos, reader=True), raw=raw)
 
     def publish_provenance(self, extra=None):
         """Publish this node's parameters (latched) for the recorder's bag metadata."""
