@@ -77,6 +77,9 @@ class FlightPlan:
     lockstep: bool = True
     real_time_factor: float = 1.0
     extra: dict = field(default_factory=dict)   # node -> ['-p', 'k:=v', ...]
+    # node -> argv of a program run in its place (docs/protocol.md: a node of your own);
+    # it gets the graph's environment, not the node's arguments.
+    commands: dict = field(default_factory=dict)
 
     @functools.cached_property
     def law(self):
@@ -143,14 +146,22 @@ class Graph:
             self._wait_ready(name, ready_timeout_s)
 
     def _spawn(self, name):
+        argv = (list(self.plan.commands[name]) if name in self.plan.commands
+                else executable(name) + self.plan.arguments(name))
         with open(self.log_dir / f'{name}.log', 'w') as log:
             self.processes[name] = subprocess.Popen(
-                executable(name) + self.plan.arguments(name), env=self.env, stdout=log,
+                argv, env=self.env, stdout=log,
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
                 preexec_fn=_die_with_parent)
 
     def _wait_ready(self, name, timeout_s):
-        """Wait for the node's 'ready' log line (the node's exit is the main loop's to report)."""
+        """Wait for the node's 'ready' log line (the node's exit is the main loop's to report).
+
+        A program run in a node's place is not waited for: plant_sim waits until it is on
+        the graph.
+        """
+        if name in self.plan.commands:
+            return
         log_path = self.log_dir / f'{name}.log'
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
