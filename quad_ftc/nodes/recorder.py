@@ -21,6 +21,7 @@ from quad_ftc.node_list import EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED
 from quad_ftc.recording import RECORDING_FAILED
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rosgraph_msgs.msg import Clock
 import yaml
 
@@ -111,8 +112,11 @@ class Recorder(QuadNode):
         self.report_every = self.config['progress_every_ticks'] * len(per_tick)
         self.last_receive_wall = time.monotonic()
         self.progress_pub = self.publisher_for('/quad/recorder/progress')
+        self.lost = {}   # topic -> messages DDS reported lost to this recorder
         for row in rows:
-            self.subscribe(row.name, self._callback(row.name), raw=True)
+            self.subscribe(row.name, self._callback(row.name), raw=True,
+                           event_callbacks=SubscriptionEventCallbacks(
+                               message_lost=self._lost_callback(row.name)))
         self.subscribe('/quad/provenance', self._on_provenance)
         # On wall time: when plant_sim holds the loop for us, simulated time stands still.
         self.create_timer(0.05, self._report_if_new, clock=SteadyClock())
@@ -143,6 +147,19 @@ class Recorder(QuadNode):
             if self.unreported >= self.report_every:
                 self._write_complete()
         return on_message
+
+    def _lost_callback(self, name):
+        """Say so when a message could not be repaired (docs/protocol.md, QoS): never silent.
+
+        A stream loses none while the loop holds the recorder within its window; a latched
+        topic's writer keeps only the newest message, so a datagram lost just before a newer
+        one is written cannot be repaired.
+        """
+        def on_lost(info):
+            self.lost[name] = info.total_count
+            self.get_logger().warning(f'lost {info.total_count_change} messages on {name} '
+                                      f'({info.total_count} in all)')
+        return on_lost
 
     def _unseen_publishers(self):
         """[(node, topic)] of the table's publishers this recorder does not see yet."""

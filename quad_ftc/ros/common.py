@@ -183,11 +183,12 @@ class QuadNode(Node):
         self._publishers_by_topic[name] = pub
         return pub
 
-    def subscribe(self, name, callback, raw=False):
+    def subscribe(self, name, callback, raw=False, event_callbacks=None):
         """Subscribe to table topic ``name`` with its type and QoS."""
         row = topic(name)
         return self.create_subscription(message_class(row.msgtype), row.name, callback,
-                                        qos_profile(row.qos, reader=True), raw=raw)
+                                        qos_profile(row.qos, reader=True), raw=raw,
+                                        event_callbacks=event_callbacks)
 
     def publish_provenance(self, extra=None):
         """Publish this node's parameters (latched) for the recorder's bag metadata."""
