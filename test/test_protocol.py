@@ -10,6 +10,7 @@ plant is stopped (SIGSTOP) and subscribers join late, as ``ros2 topic echo`` wou
 import math
 import os
 from pathlib import Path
+import re
 import signal
 import sys
 import threading
@@ -62,7 +63,9 @@ def _stranger_command():
 class LateJoiner:
     """Subscribers in this process, as ``ros2 topic echo`` makes them, counting lost ones.
 
-    Like echo: once a topic's publisher is seen, its reliability and durability, keep last 5.
+    Like echo: once a topic's publisher is seen, its reliability and durability. Keep last
+    1000 (echo: 5): a reader that keeps up with the stream, and that would get a latched
+    writer's whole history, had it one.
     """
 
     TOPICS = {'/quad/fault_injector/status': 'diagnostic_msgs/DiagnosticArray',
@@ -91,7 +94,7 @@ class LateJoiner:
                 self.node.get_publishers_info_by_topic(name)) or publishers, 30.0,
                 f'a publisher of {name}')
             offered = publishers[0].qos_profile
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
+            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                              reliability=offered.reliability, durability=offered.durability)
             self.durability[name] = offered.durability.name.lower()
             got, lost = self.received.setdefault(name, []), self.lost.setdefault(name, [])
@@ -195,6 +198,8 @@ def test_a_third_party_pd_controller_flies_case_1_in_lockstep(stranger_flight):
     vehicle = yaml.safe_load((config_dir() / 'vehicle.yaml').read_text())
     summary = validate_bag(bag)
     flight, _, card = score_bag(bag)
+    print(f'the stranger flew {len(flight.log)} ticks in {observed["wall_s"]:.1f} s of wall '
+          f'time (the plant stopped for about 1 s of it); {card}')
     # Lockstep with a stranger: every tick answered once, nothing lost, none late.
     ticks = 4000
     assert len(flight.log) == ticks and card['controller'] == 'pd_stranger'
@@ -280,3 +285,62 @@ def test_a_late_joiner_gets_the_state_in_force_and_no_old_stream(stranger_flight
     assert observed['durability'] == {'/quad/fault_injector/status': 'transient_local',
                                       '/quad/rotor_effectiveness': 'volatile',
                                       '/quad/attitude_setpoint': 'volatile'}
+
+
+def _wait_for_log(path, text, process, timeout_s=120.0):
+    """Poll a node's log until it says ``text``; fail naming it if the node exits first."""
+    deadline = time.monotonic() + timeout_s
+    while not path.exists() or text not in path.read_text():
+        if process.poll() is not None or time.monotonic() > deadline:
+            tail = path.read_text()[-1500:] if path.exists() else '(no log)'
+            raise AssertionError(f'{path.name} never said {text!r}; it ends:\n{tail}')
+        time.sleep(0.02)
+
+
+def test_a_restarted_attitude_controller_gets_the_setpoint_in_force(tmp_path, domain_id):
+    # The setpoints are a stream, not latched: a fresh attitude controller gets the one in
+    # force because plant_sim republishes the tick it waits for and position_controller
+    # answers a republished tick with it (docs/protocol.md, section 8). Killed (SIGKILL) at
+    # 1.6 s of a 4 s flight with a 5 deg roll step at 0.5 s, then started again.
+    from quad_ftc.launcher import Graph, ros_environment
+    from quad_ftc.analysis.bag_log import read_flight
+    case = yaml.safe_load((config_dir() / 'cases' / 'case1.yaml').read_text())
+    case.update(name='restart', duration_s=4.0, faults=[])
+    case['reference']['roll_steps_deg'] = [[0.0, 0.0], [0.5, 5.0]]
+    case_file = tmp_path / 'restart.yaml'
+    case_file.write_text(yaml.safe_dump(case))
+    plan = FlightPlan(case_file, config_dir() / 'masmc.yaml', default_flight_file(),
+                      tmp_path / 'bag', extra={'plant_sim': ['-p', 'input_timeout_s:=1.0']})
+    graph = Graph(plan, ros_environment(domain_id), tmp_path / 'logs')
+    plant_log = tmp_path / 'logs' / 'plant_sim.log'
+    try:
+        graph.start()
+        _wait_for_log(plant_log, 'flight progress: 800/2000', graph.processes['plant_sim'])
+        graph.processes['attitude_controller'].kill()
+        graph.processes['attitude_controller'].wait()
+        graph.start(['attitude_controller'])
+        assert graph.processes['plant_sim'].wait(timeout=120.0) == 0, \
+            graph.log_tail('plant_sim', 10)
+    finally:
+        graph.stop_all()
+    log = plant_log.read_text()
+    assert 'flight complete: 2000 ticks' in log, log[-2000:]
+    waited = [int(k) for k in re.findall(r'tick (\d+) \(t = [\d.]+ s\) waits for '
+                                         r'/quad/rotor_cmd', log)]
+    assert waited and 'republishing it' in log, log[-2000:]
+    restart_k = waited[0]
+    # Every stream once per tick (a republished tick's answers recorded once), in order.
+    summary = validate_bag(tmp_path / 'bag')
+    for name in ('/quad/state', '/quad/rotor_cmd', '/quad/rotor_effectiveness',
+                 '/quad/attitude_controller/internals'):
+        assert summary['topics'][name] == 2000, name
+    assert summary['topics']['/quad/attitude_setpoint'] == 400
+    # Up to the tick it died at, the flight is the offline one, bit for bit; from there
+    # the fresh law starts from its initial (adaptive) state and holds the roll setpoint
+    # as it did at t = 0: within a tenth of a degree by the end.
+    flight = read_flight(tmp_path / 'bag')
+    offline_log, _ = offline_flight(str(case_file), 'masmc')
+    assert np.array_equal(flight.log.state[:restart_k + 1], offline_log.state[:restart_k + 1])
+    error_deg = np.degrees(flight.log.state[:, 3] - flight.log.attitude_ref_rad[:, 0])
+    assert np.max(np.abs(error_deg[-250:])) < 0.1
+    assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.01
