@@ -501,12 +501,21 @@ def test_a_recorder_started_long_before_the_other_nodes_still_records(tmp_path, 
 
 
 def _fault_statuses(schedule, ticks):
-    """Count the fault statuses a flight publishes: on every change and every second."""
-    last, last_ns, statuses = None, None, 0
+    """Count the fault statuses a flight publishes (latched state, docs/protocol.md).
+
+    At t = 0, on a change of a rotor's level (healthy, partial, total loss), on the first
+    tick after a change that went unreported (a ramp's end) and every simulated second.
+    """
+    def levels(eff):
+        return [0 if e == 1.0 else (1 if e > 0.0 else 2) for e in eff]
+    last, last_ns, statuses, unreported = None, None, 0, False
     for k in range(ticks):
         eff = schedule.effectiveness(k * 0.002)
-        if eff != last or last_ns is None or k * 2_000_000 - last_ns >= 1_000_000_000:
-            statuses, last_ns = statuses + 1, k * 2_000_000
+        changed = eff != last
+        unreported = unreported or changed
+        if (last_ns is None or (last is not None and levels(eff) != levels(last))
+                or (unreported and not changed) or k * 2_000_000 - last_ns >= 1_000_000_000):
+            statuses, last_ns, unreported = statuses + 1, k * 2_000_000, False
         last = eff
     return statuses
 

@@ -13,7 +13,9 @@ Two kinds of topic (docs/protocol.md, "QoS"):
   (plant_sim holds the loop when it lags more). Volatile: a late joiner gets the next
   tick's message, never a replay of old ones.
 * Latched state (LATCHED: reliable, transient_local, keep last 1): published on a change
-  (a fault, a law switch, start and end of a flight) and at most once per simulated second.
+  of state (a fault's level, a law switch, start and end of a flight) and once per simulated
+  second, never per tick: a keep-last-1 writer cannot repair a message once the next one
+  is written (per-tick statuses of a ramp were lost to the recorder, measured).
   A late joiner gets the one message in force now. Readers keep a deep history
   (``reader_depth``; a reader's depth is its own, independent of the writer's), so a burst
   of changes is not overwritten in a slow reader's queue.
@@ -111,8 +113,9 @@ TOPICS = (
     Topic('/quad/fault_injector/status', 'diagnostic_msgs/msg/DiagnosticArray',
           'fault_injector', ('recorder',), LATCHED,
           '-', '-', 'one DiagnosticStatus per rotor (OK / WARN partial loss / ERROR total '
-          'loss, with gamma and effectiveness); on every change and every simulated second: a '
-          'late joiner gets the fault in force', per_tick=False),
+          'loss, with gamma and effectiveness); on a change of a rotor level, when a change '
+          'has settled (the end of a ramp) and every simulated second: a late joiner gets the '
+          'fault in force', per_tick=False),
     Topic('/quad/plant_sim/status', 'diagnostic_msgs/msg/DiagnosticArray', 'plant_sim',
           ('recorder',), LATCHED, 'ticks', '-',
           "one DiagnosticStatus 'plant_sim: inputs': mode, ticks so far, late_ticks (ticks "

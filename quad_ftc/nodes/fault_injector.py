@@ -4,8 +4,8 @@ The schedule comes from the case file (``case``); on top of it, ``rotor_N_loss``
 [0, 1]) injects a fault at run time (``ros2 param set /fault_injector rotor_2_loss 0.5``),
 effective from the next tick. Each tick (the stamp of /quad/state) gets one JointState
 (position = 1 - gamma per rotor), a republished tick the same one again; a DiagnosticArray
-with one status per rotor (latched: the fault in force) goes out on every change and every
-simulated second.
+with one status per rotor (latched: the fault in force) goes out on a change of a rotor's
+level, when a change has settled, and every simulated second.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -28,6 +28,14 @@ FIELDS = {
 }
 
 
+def status_levels(effectiveness):
+    """Each rotor's status level: 0 healthy, 1 partial loss, 2 total loss (None: none yet)."""
+    if effectiveness is None:
+        return None
+    losses = [1.0 - e for e in effectiveness]   # as _publish_status grades them
+    return tuple(0 if loss <= 0.0 else (1 if loss < 1.0 else 2) for loss in losses)
+
+
 class FaultInjector(QuadNode):
     """Per-tick effectiveness = schedule(t) x (1 - runtime loss)."""
 
@@ -44,6 +52,7 @@ class FaultInjector(QuadNode):
         self.last_status_ns = None
         self.last_tick_ns = -1
         self.last_msg = None     # the effectiveness of tick last_tick_ns, as published
+        self.unreported = False  # the effectiveness changed since the last status
         self.publish_provenance({'case_file': str(self.config['case'].source)})
 
     def validate(self, values):
@@ -72,8 +81,17 @@ class FaultInjector(QuadNode):
         effectiveness = self.effectiveness_at(stamp_to_s(t_ns))
         self.last_msg = joint_state(t_ns, position=effectiveness)
         self.effectiveness_pub.publish(self.last_msg)
-        if (effectiveness != self.last or self.last_status_ns is None
-                or t_ns - self.last_status_ns >= NS_PER_S or t_ns < self.last_status_ns):
+        # The status is latched state (keep last 1): on a change of a rotor's level, on the
+        # tick a change has settled (a ramp's end: the value it reached) and every simulated
+        # second, never on every tick of a ramp. A keep-last-1 writer cannot repair one
+        # message once the next is written, and per-tick statuses were lost to the recorder
+        # (45 of a 50-tick ramp's, measured); the per-tick values are the stream's.
+        changed = effectiveness != self.last
+        self.unreported = self.unreported or changed
+        if (self.last_status_ns is None or t_ns < self.last_status_ns
+                or status_levels(effectiveness) != status_levels(self.last)
+                or (self.unreported and not changed)
+                or t_ns - self.last_status_ns >= NS_PER_S):
             self._publish_status(t_ns, effectiveness)
         self.last = effectiveness
 
@@ -93,7 +111,7 @@ class FaultInjector(QuadNode):
                 hardware_id=name, values=[KeyValue(key='gamma', value=repr(loss)),
                                           KeyValue(key='effectiveness', value=repr(eff))]))
         self.status_pub.publish(msg)
-        self.last_status_ns = t_ns
+        self.last_status_ns, self.unreported = t_ns, False
 
 
 def main(args=None):
