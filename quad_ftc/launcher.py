@@ -114,12 +114,31 @@ def _ros_text(value):
     return str(value)
 
 
-class Graph:
-    """The running node processes; ends them all, by PID, whatever happens."""
+@dataclass(frozen=True)
+class Host:
+    """Where a node of a Graph runs, when not where the launcher does.
 
-    def __init__(self, plan, env, log_dir):
+    ``env``: its environment (its own discovery range, ROS_STATIC_PEERS); ``prefix``: the
+    command its executable is run with, e.g. ``('ip', 'netns', 'exec', 'NS')``, which must
+    exec the node in place (as ``ip netns exec`` does), so the PID the Graph holds is the
+    node's and every signal reaches it.
+    """
+
+    env: dict
+    prefix: tuple = ()
+
+
+class Graph:
+    """The running node processes; ends them all, by PID, whatever happens.
+
+    ``hosts`` ({node: Host}) runs some nodes elsewhere (test_hosts.py: two network
+    namespaces); the rest run here, in ``env``.
+    """
+
+    def __init__(self, plan, env, log_dir, hosts=None):
         self.plan = plan
         self.env = env
+        self.hosts = dict(hosts or {})
         self.log_dir = Path(log_dir)
         self.processes = {}
         self.before_stop = None   # called once the flight is over, before any stop
@@ -143,9 +162,11 @@ class Graph:
             self._wait_ready(name, ready_timeout_s)
 
     def _spawn(self, name):
+        host = self.hosts.get(name, Host(self.env))
         with open(self.log_dir / f'{name}.log', 'w') as log:
             self.processes[name] = subprocess.Popen(
-                executable(name) + self.plan.arguments(name), env=self.env, stdout=log,
+                [*host.prefix, *executable(name), *self.plan.arguments(name)], env=host.env,
+                stdout=log,
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
                 preexec_fn=_die_with_parent)
 
@@ -227,11 +248,12 @@ def fly(plan, domain_id=None, timeout_s=None, on_start=None, progress=None, stat
     before the first tick).
     """
     with flight_domain(domain_id) as domain:
-        return _fly(plan, ros_environment(domain), timeout_s, on_start, progress, stats)
+        graph = Graph(plan, ros_environment(domain), Path(str(plan.out) + '.logs'))
+        return fly_graph(graph, timeout_s, on_start, progress, stats)
 
 
-def _fly(plan, env, timeout_s, on_start, progress, stats):
-    graph = Graph(plan, env, Path(str(plan.out) + '.logs'))
+def fly_graph(graph, timeout_s=None, on_start=None, progress=None, stats=None):
+    """Fly ``graph`` (a Graph not started yet) as ``fly`` does; return the wall time [s]."""
     start = time.monotonic()
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     try:

@@ -62,9 +62,21 @@ def flight_domain(domain_id=None):
             lock.close()
 
 
+# Ranges that keep every participant on this host (ROS_STATIC_PEERS aside).
+ONE_HOST_RANGES = ('LOCALHOST', 'OFF')
+
+
 def fastdds_profile(env):
-    """Return the Fast DDS profile for ``env``'s discovery range."""
-    return str(config_dir() / 'fastdds_localhost.xml')
+    """Return the Fast DDS profile for ``env``'s discovery range and static peers.
+
+    On one host, user data goes over UDP on 127.0.0.1 (config/fastdds_localhost.xml); a
+    graph that may span hosts (SUBNET, SYSTEM_DEFAULT, or any ROS_STATIC_PEERS) gets the
+    same timings on every interface, UDPv4 only (config/fastdds_network.xml): a peer on
+    another host cannot reach 127.0.0.1.
+    """
+    one_host = (env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', DEFAULT_DISCOVERY_RANGE)
+                in ONE_HOST_RANGES and not env.get('ROS_STATIC_PEERS', '').strip())
+    return str(config_dir() / ('fastdds_localhost.xml' if one_host else 'fastdds_network.xml'))
 
 
 def ros_environment(domain_id=None, base=None, discovery_range=None):
