@@ -22,10 +22,8 @@ from quad_ftc.launcher import (claim_domain_id, default_flight_file, FlightPlan,
                                fly_graph, Graph, Host, ros_environment)
 import yaml
 
-pytestmark = [
-    pytest.mark.graph,
-    pytest.mark.skipif(os.geteuid() != 0 or not shutil.which('ip'),
-                       reason='network namespaces need root and iproute2 (CI runs as root)')]
+NEEDS_ROOT = pytest.mark.skipif(os.geteuid() != 0 or not shutil.which('ip'),
+                                reason='network namespaces need root and iproute2 (CI: root)')
 
 # The two "hosts": each namespace holds only its loopback and one end of the veth, with no
 # route anywhere else, so nothing the nodes send can leave the pair. The addresses are from
@@ -41,6 +39,25 @@ SIDE = {'plant_sim': 'plant', 'recorder': 'plant', 'fault_injector': 'control',
 # flight (1500 ticks), so the whole protocol (setpoints, the fault, the recorder's
 # progress) crosses the veth in a few seconds of wall time.
 TIME_SCALE = 0.1
+
+
+@pytest.mark.parametrize('given, profile', [
+    ({}, 'fastdds_localhost.xml'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}, 'fastdds_localhost.xml'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'OFF'}, 'fastdds_localhost.xml'),
+    ({'ROS_STATIC_PEERS': ' '}, 'fastdds_localhost.xml'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET'}, 'fastdds_network.xml'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SYSTEM_DEFAULT'}, 'fastdds_network.xml'),
+    ({'ROS_STATIC_PEERS': '192.168.1.7;robot.local'}, 'fastdds_network.xml'),
+    ({'ROS_AUTOMATIC_DISCOVERY_RANGE': 'SUBNET', 'FASTRTPS_DEFAULT_PROFILES_FILE': '/my.xml'},
+     '/my.xml'),
+])
+def test_a_graph_that_may_span_hosts_gets_the_network_profile(given, profile):
+    env = ros_environment(7, base=given)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == (
+        profile if profile.startswith('/') else str(config_dir() / profile))
+    assert env['ROS_AUTOMATIC_DISCOVERY_RANGE'] == given.get('ROS_AUTOMATIC_DISCOVERY_RANGE',
+                                                             'LOCALHOST')
 
 
 def _ip(*args, check=True):
@@ -140,6 +157,8 @@ def one_host(tmp_path_factory):
 DISCOVERY = {'static_peers': 'LOCALHOST', 'subnet': 'SUBNET'}
 
 
+@pytest.mark.graph
+@NEEDS_ROOT
 @pytest.mark.parametrize('discovery', sorted(DISCOVERY))
 def test_a_flight_across_two_hosts_records_the_one_host_bag(
         tmp_path, domain_id, two_hosts, one_host, monkeypatch, discovery):
