@@ -1,18 +1,21 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
   Fast DDS profile quad_ftc gives every node whose graph may span hosts: a discovery range
-  other than LOCALHOST or OFF, or ROS_STATIC_PEERS set (quad_ftc/ros/environment.py picks it;
-  FASTRTPS_DEFAULT_PROFILES_FILE, when set, wins).
+  other than LOCALHOST or OFF, or ROS_STATIC_PEERS set (quad_ftc/ros/environment.py picks
+  it; FASTRTPS_DEFAULT_PROFILES_FILE, when set, wins).
 
-  Transport: UDPv4 only, no shared memory (useBuiltinTransports false). Fast DDS takes a
-  remote participant for one on this host when their GUID prefixes say so, and then
-  offers it shared memory; two network namespaces or containers on one machine share
-  /dev/shm, so their "hosts" would talk through it and never over the network between them
-  (test/test_hosts.py counts the bytes on the veth between two namespaces), and a node
-  killed with SIGKILL leaves its shared-memory port behind (config/fastdds_localhost.xml).
-  User data is not pinned to 127.0.0.1 as in the localhost profile: every participant
-  offers the addresses of its interfaces, which is what a peer on another host needs. The
-  interfaces can be narrowed with an interfaceWhiteList in a profile of your own.
+  User data: UDPv4 on every interface (0.0.0.0: each participant offers the addresses of
+  its interfaces), where config/fastdds_localhost.xml pins it to 127.0.0.1, which a peer on
+  another host cannot reach (measured: two network namespaces with that profile and SUBNET
+  discovery never saw each other's nodes; plant_sim waited 30 s for them). Never shared
+  memory, for the localhost profile's reason (a node killed with SIGKILL leaves its port
+  behind), and because namespaces or containers on one machine share /dev/shm: here Fast
+  DDS sent everything between two namespaces over their veth even with shared memory
+  allowed, but test/test_hosts.py's byte count over the veth should not rest on its
+  judgement of what is one host. Only the user-data locators are set, not the transports:
+  under LOCALHOST rmw_fastrtps installs transports of its own (shared memory and UDPv4)
+  next to a profile's, and a UDPv4 transport in the profile as well doubled the bytes on
+  the veth and left 2 of 3 test flights waiting for discovery (measured). Metatraffic stays as the discovery range sets it.
 
   Discovery announcements and writer heartbeats as in config/fastdds_localhost.xml, for the
   same reasons (its comments give the measurements): 20 announcements at 100 ms at start,

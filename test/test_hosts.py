@@ -178,7 +178,7 @@ def test_a_flight_across_two_hosts_records_the_one_host_bag(
     graph = Graph(plan, None, tmp_path / 'bag.logs',
                   hosts={name: hosts[SIDE[name]] for name in plan.nodes()})
     before = {side: _interfaces(ns) for side, (ns, _) in two_hosts.items()}
-    fly_graph(graph, timeout_s=300)
+    fly_graph(graph, timeout_s=120)
     after = {side: _interfaces(ns) for side, (ns, _) in two_hosts.items()}
 
     # Nothing but loopback and the veth on either side, and no route beyond the pair.
