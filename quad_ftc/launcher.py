@@ -166,9 +166,8 @@ class Graph:
         with open(self.log_dir / f'{name}.log', 'w') as log:
             self.processes[name] = subprocess.Popen(
                 [*host.prefix, *executable(name), *self.plan.arguments(name)], env=host.env,
-                stdout=log,
-                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True,
-                preexec_fn=_die_with_parent)
+                stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                start_new_session=True, preexec_fn=_die_with_parent)
 
     def _wait_ready(self, name, timeout_s):
         """Wait for the node's 'ready' log line (the node's exit is the main loop's to report)."""

@@ -211,7 +211,9 @@ def test_a_flight_across_two_hosts_records_the_one_host_bag(
     # The provenance too, but for where each recorder wrote its bag.
     assert set(one_custom) == set(two_custom)
     for key in set(one_custom) - {'quad_ftc/parameters/recorder'}:
-        assert one_custom[key] == two_custom[key], key
+        assert one_custom[key] == two_custom[key], (
+            f'{key}: the checkout changed between the flights' if key.endswith('revision')
+            else key)
     recorders = [yaml.safe_load(c['quad_ftc/parameters/recorder'])
                  for c in (one_custom, two_custom)]
     assert [r['parameters'].pop('out') for r in recorders] == [str(one_host_bag), str(bag)]
