@@ -30,7 +30,8 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--case', default='case3')
     parser.add_argument('--controller', default='masmc')
-    parser.add_argument('--domain-id', type=int, default=77)
+    parser.add_argument('--domain-id', type=int, default=None,
+                        help='ROS_DOMAIN_ID (default: a free one, claimed)')
     parser.add_argument('--composed', action='store_true',
                         help='every node in this one process instead of one process each')
     args = parser.parse_args()
