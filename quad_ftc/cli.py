@@ -486,6 +486,7 @@ def build_parser():
             sub.add_argument('--out', help='bag directory (default: DIR/rows/row_K_bag)')
             sub.add_argument('--json', action='store_true')
             _graph_options(sub)
+            add_recording_arguments(sub)
             sub.set_defaults(run=_campaign_fly)
     creport = campaign_commands.add_parser('report', help='envelope figures and one HTML page')
     creport.add_argument('dir', metavar='DIR', help='a campaign results directory')
