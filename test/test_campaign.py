@@ -348,3 +348,18 @@ def test_rows_of_the_papers_cases_are_their_offline_scorecards(tmp_path):
             if key in row and key != 'wall_time_s':
                 assert row[key] == value, (row['case'], row['controller'], key)
         assert json.loads(row['events_json']) == card['faults']
+
+
+# The campaigns the README ships, with the number of flights it gives for each.
+SHIPPED = {'severity': 504, 'mismatch': 336, 'rbf': 120, 'rotor_loss': 88}
+
+
+def test_every_shipped_campaign_loads_with_the_flights_the_readme_gives():
+    root = Path(__file__).resolve().parents[1]
+    files = sorted(p.stem for p in (root / 'config' / 'campaigns').glob('*.yaml'))
+    assert files == sorted(SHIPPED)
+    readme = (root / 'README.md').read_text()
+    for name, flights in SHIPPED.items():
+        assert f'{name}.yaml' in readme or f'{name}, ' in readme, name
+        campaign = load_campaign(str(root / 'config' / 'campaigns' / f'{name}.yaml'))
+        assert len(campaign) == flights, name
