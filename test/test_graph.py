@@ -287,7 +287,9 @@ def test_killing_a_controller_ends_the_flight_naming_it(tmp_path, domain_id):
     # at the end of the flight, 54 simulated seconds later (over 30 s of wall time).
     assert killed and time.monotonic() - killed[0] < 20.0
     flight = read_flight(tmp_path / 'bag')   # the partial bag is readable and scores
-    assert 6.0 <= flight.log.t_s[-1] < 60.0
+    # plant_sim logs tick 3000's progress as it integrates it, before its state (t = 6 s) goes
+    # out: the controller may die first, so the bag holds up to 5.998 s at least.
+    assert 6.0 - 0.002 <= flight.log.t_s[-1] < 60.0
     validate_bag(tmp_path / 'bag')
 
 
