@@ -10,6 +10,7 @@ bag must decode to the very messages of the same flight on one host.
 
 import json
 import os
+import secrets
 import shutil
 import signal
 import subprocess
@@ -68,14 +69,17 @@ def _ip(*args, check=True):
 def two_hosts():
     """Make two network namespaces joined by a veth pair: {side: (namespace, device)}.
 
-    Unique names per run (the PID); removed whatever happens, after ending (by PID) any
-    process of ours still inside.
+    Names unique to this run (the PID and a random byte); the namespaces made here are
+    removed whatever happens, after ending (by PID) any process still inside: only this
+    test's nodes can be there.
     """
-    tag = f'qftc{os.getpid()}'
+    tag = f'qftc{os.getpid()}{secrets.token_hex(1)}'   # at most 15 characters, as devices
     hosts = {side: (f'{tag}{side[0]}', f'{tag}{side[0]}') for side in ADDRESS}
+    made = []
     try:
         for namespace, _ in hosts.values():
             _ip('netns', 'add', namespace)
+            made.append(namespace)
             _ip('-n', namespace, 'link', 'set', 'lo', 'up')
         (ns_a, dev_a), (ns_b, dev_b) = hosts['plant'], hosts['control']
         _ip('-n', ns_a, 'link', 'add', dev_a, 'type', 'veth', 'peer', 'name', dev_b,
@@ -85,9 +89,8 @@ def two_hosts():
             _ip('-n', namespace, 'link', 'set', device, 'up')
         yield hosts
     finally:
-        for namespace, _ in hosts.values():
-            pids = _ip('netns', 'pids', namespace, check=False).stdout.split()
-            for pid in pids:   # only ours can be in a namespace named after this process
+        for namespace in made:
+            for pid in _ip('netns', 'pids', namespace, check=False).stdout.split():
                 try:
                     os.kill(int(pid), signal.SIGKILL)
                 except ProcessLookupError:
