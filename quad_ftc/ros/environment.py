@@ -92,6 +92,12 @@ def ros_environment(domain_id=None, base=None, discovery_range=None):
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', DEFAULT_DISCOVERY_RANGE)
     if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
         env['FASTRTPS_DEFAULT_PROFILES_FILE'] = fastdds_profile(env)
+        if env['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_network.xml'):
+            # No shared memory at all, discovery included. Its ports live in /dev/shm, which
+            # network namespaces and containers on one machine share, while each picks its
+            # participant ids by probing its own UDP ports: two "hosts" then open the same
+            # shared-memory port, and one participant's discovery traffic reaches the other.
+            env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     elif 'ROS_DOMAIN_ID' not in env:
