@@ -161,7 +161,9 @@ class AttitudeControllerNode(QuadNode):
         v = c.vehicle
         speeds = rotor_speeds_rad_s(forces, v.thrust_coefficient_n_s2, v.rotor_thrust_max_n)
         self.last_command = joint_state(t_ns, velocity=speeds, effort=forces)
-        self.rotor_pub.publish(self.last_command)
+        # The command releases the tick, so it goes last: a node killed between two
+        # publishes leaves the plant waiting for tick k (a fresh node answers it whole),
+        # never a tick the plant integrated without its internals in the bag.
         self.internals_pub.publish(law_internals(t_ns, c.law))
         if self.active_ftc and self.published_law != c.active_law:
             self.law_pub.publish(active_law(t_ns, c.active_law, c.abandoned_rotor))
@@ -169,6 +171,7 @@ class AttitudeControllerNode(QuadNode):
             if c.active_law:
                 self.get_logger().warning(f'rotor {c.abandoned_rotor} lost: the '
                                           'reduced-attitude law flies from now on')
+        self.rotor_pub.publish(self.last_command)
 
 
 def main(args=None):

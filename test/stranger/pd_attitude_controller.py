@@ -183,11 +183,11 @@ class PdAttitudeController(Node):
                              velocity=[math.sqrt(f / self.b) for f in forces])
         command.header.stamp = state.header.stamp
         self.last_command = command
-        self.rotor_pub.publish(command)   # first: plant_sim waits for it
         internals = JointState(name=list(AXES), position=surfaces, velocity=[0.0] * 3,
                                effort=[0.0] * 3)
         internals.header.stamp = state.header.stamp
         self.internals_pub.publish(internals)
+        self.rotor_pub.publish(command)   # last: it releases the tick
 
 
 def main():
