@@ -36,94 +36,43 @@ class _Cursor:
 
     ``ok`` is cleared for a message as soon as a field of it does not fit its payload; its
     later offsets are then meaningless (reads are clipped to the buffer) and its values are
-    discarded. Messages are ordered by where their body starts modulo 8 (``key``), so that
-    the messages whose aligned fields share an address residue form one slice: each is read
-    through one zero-copy view of the buffer at that residue.
+    discarded.
     """
 
-    def __init__(self, u8, base, end, key):
+    def __init__(self, u8, base, end):
         self.u8 = u8
         self.base = base        # absolute offset of the CDR body (after encapsulation)
         self.end = end          # absolute end of each payload
-        self.key = key          # sorted: (base % 4) * 2 + (base % 8) // 4
         self.ok = np.ones(len(base), dtype=bool)
-        self._bounds = None
-        self._views = {}
 
     @classmethod
     def over(cls, buffer, starts, ends):
-        """Return (a cursor at each message body, the order of the messages in it).
-
-        ``ok`` is set where the encapsulation is little-endian CDR.
-        """
-        u8 = np.frombuffer(buffer, dtype=np.uint8)
-        base = np.asarray(starts, dtype=np.int64) + 4
-        key = (base % 4) * 2 + (base % 8) // 4
-        order = np.argsort(key, kind='stable')
-        starts, ends = base[order] - 4, np.asarray(ends, dtype=np.int64)[order]
-        cursor = cls(u8, base[order], ends, key[order])
-        if len(u8) >= 2:
-            at = np.minimum(starts, len(u8) - 2)
-            cursor.ok = (ends - starts >= 4) & (u8[at] == 0) & (u8[at + 1] == 1)
-        else:
-            cursor.ok = np.zeros(len(starts), dtype=bool)
-        return cursor, order
+        """Return a cursor at each message body, ``ok`` where it is little-endian CDR."""
+        starts, ends = (np.asarray(a, dtype=np.int64) for a in (starts, ends))
+        cursor = cls(np.frombuffer(buffer, dtype=np.uint8), starts + 4, ends)
+        head = cursor.read(starts, np.dtype('u1'), 2)
+        cursor.ok = (ends - starts >= 4) & (head[:, 0] == 0) & (head[:, 1] == 1)
+        return cursor
 
     def subset(self, rows):
-        """Return a cursor over the messages ``rows`` (ascending).
-
-        Its ``ok`` starts set: the caller merges it back.
-        """
-        if len(rows) == len(self.base):
-            sub = _Cursor(self.u8, self.base, self.end, self.key)
-            sub._bounds, sub._views = self._bounds, self._views
-            return sub
-        sub = _Cursor(self.u8, self.base[rows], self.end[rows], self.key[rows])
-        sub._views = self._views
-        return sub
+        """Return a cursor over the messages ``rows``; its ``ok`` starts set."""
+        return _Cursor(self.u8, self.base[rows], self.end[rows])
 
     def __len__(self):
         return len(self.base)
 
-    # -- reading ---------------------------------------------------------------------------
-
-    def _groups(self, itemsize):
-        """Return [(address residue, slice of messages)] for ``itemsize``-aligned reads."""
-        if self._bounds is None:
-            self._bounds = np.searchsorted(self.key, np.arange(9)).tolist()
-        bounds = self._bounds
-        if itemsize == 8:
-            return [(key // 2 + 4 * (key % 2), slice(bounds[key], bounds[key + 1]))
-                    for key in range(8) if bounds[key] < bounds[key + 1]]
-        return [(r, slice(bounds[2 * r], bounds[2 * r + 2])) for r in range(4)
-                if bounds[2 * r] < bounds[2 * r + 2]]
-
-    def _view(self, dtype, residue):
-        view = self._views.get((dtype, residue))
-        if view is None:
-            view = np.frombuffer(self.u8, dtype=dtype, offset=residue,
-                                 count=(len(self.u8) - residue) // dtype.itemsize)
-            self._views[dtype, residue] = view
-        return view
-
     def read(self, pos, dtype, count=1):
-        """Return the ``count`` values of ``dtype`` at each message's ``pos``, (n, count).
+        """Return the ``count`` values of ``dtype`` at each offset of ``pos``: shape + (count,).
 
-        ``pos`` is aligned to the item size relative to the body; reads are clipped to the
-        buffer, never past it.
+        Reads are clipped to the buffer, never past it.
         """
-        item = dtype.itemsize
-        out = np.zeros((len(pos), count), dtype=dtype)
-        limit = len(self.u8) - item * count
-        if limit < 0 or not len(pos):
-            return out
-        pos = np.clip(pos, 0, limit)
-        steps = np.arange(count)
-        for residue, rows in self._groups(item):
-            index = (pos[rows] - residue) // item
-            view = self._view(dtype, residue)
-            out[rows] = view[index[:, None] + steps] if count > 1 else view[index][:, None]
-        return out
+        size = dtype.itemsize
+        if len(self.u8) < size * count:
+            return np.zeros(pos.shape + (count,), dtype=dtype)
+        # One (unaligned) item at every byte offset: one gather per value, not per byte.
+        items = np.ndarray((len(self.u8) - size + 1,), dtype, self.u8, strides=(1,))
+        at = np.clip(pos, 0, len(self.u8) - size * count)
+        return items[at[..., None] + size * np.arange(count)]
 
     def fits(self, pos, size):
         """Clear ``ok`` where ``size`` bytes at ``pos`` run past the payload."""
@@ -243,22 +192,16 @@ def _joint_state(cursor, arrays, width):
         data, size, pos = cursor.doubles(pos)
         spans[name] = (data, size)
     cursor.finish(pos)
-    sizes = np.column_stack([spans[name][1] for name in arrays])
-    usable = cursor.ok & (sizes.sum(axis=1) == width)
-    values = np.zeros((len(cursor), width))
-    rows = np.flatnonzero(usable)
-    if len(rows):
-        layouts = np.unique(sizes[rows], axis=0) if np.any(sizes[rows] != sizes[rows[0]]) \
-            else sizes[rows[:1]]
-        for layout in layouts:
-            group = rows[np.all(sizes[rows] == layout, axis=1)]
-            sub = cursor.subset(group)
-            column = 0
-            for name, size in zip(arrays, layout):
-                if size:
-                    values[group, column:column + size] = sub.read(spans[name][0][group], _F8,
-                                                                   int(size))
-                column += size
+    # Column j of a row is element j - (the sizes before it) of the array it falls in.
+    column, before = np.arange(width), np.zeros((len(cursor), 1), dtype=np.int64)
+    where = np.zeros((len(cursor), width), dtype=np.int64)
+    for name in arrays:
+        data, size = spans[name][0][:, None], spans[name][1][:, None]
+        mine = (column >= before) & (column < before + size)
+        where = np.where(mine, data + 8 * (column - before), where)
+        before = before + size
+    usable = cursor.ok & (before[:, 0] == width)
+    values = np.where(usable[:, None], cursor.read(where, _F8)[..., 0], 0.0)
     return stamps, values, usable
 
 
@@ -271,35 +214,29 @@ def _trajectory(cursor):
     stamps, pos = cursor.header()
     pos = cursor.strings(pos)                       # joint_names
     pos, points = cursor.count(pos, 1)
-    first = {}
+    first = None   # (rows, [(first, length) of transforms, velocities, accelerations])
     for index in range(int(points.max(initial=0))):
         rows = np.flatnonzero(points > index)
         sub = cursor.subset(rows)
-        at = sub.align(pos[rows], 4)
-        parts = []
-        for size_bytes in (56, 48, 48):              # transforms, velocities, accelerations
+        at, parts = sub.align(pos[rows], 4), []
+        for size_bytes in (56, 48, 48):
             data, size, at = sub.structs(at, size_bytes)
             parts.append((data, size))
         at = sub.align(at, 4)                       # time_from_start
         sub.fits(at, 8)
         pos[rows] = at + 8
         cursor.ok[rows] &= sub.ok
-        if index == 0:
-            first = {'rows': rows, 'parts': parts}
+        first = first or (rows, parts)
     cursor.finish(pos)
-    n = len(cursor)
-    values = np.zeros((n, 13))
-    usable = np.zeros(n, dtype=bool)
+    values = np.zeros((len(cursor), 13))
+    usable = np.zeros(len(cursor), dtype=bool)
     if first:
-        rows = first['rows']
-        (transform, n_t), (velocity, n_v), (acceleration, n_a) = first['parts']
+        rows, ((transform, n_t), (velocity, n_v), (acceleration, n_a)) = first
         has = cursor.ok[rows] & (n_t > 0) & (n_v > 0) & (n_a > 0)
-        rows = rows[has]
-        usable[rows] = True
-        sub = cursor.subset(rows)
-        values[rows] = np.hstack([sub.read(transform[has], _F8, 7),
-                                  sub.read(velocity[has] + 24, _F8, 3),
-                                  sub.read(acceleration[has] + 24, _F8, 3)])
+        usable[rows[has]] = True
+        values[rows[has]] = np.hstack([cursor.read(transform[has], _F8, 7),
+                                       cursor.read(velocity[has] + 24, _F8, 3),
+                                       cursor.read(acceleration[has] + 24, _F8, 3)])
     return stamps, values, usable
 
 
@@ -338,14 +275,14 @@ def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=Non
     """
     fast, row_of, _ = _DECODERS[msgtype]
     options = {'arrays': tuple(arrays), 'width': width} if msgtype == JOINT_STATE else {}
-    cursor, order = _Cursor.over(buffer, starts, ends)
+    cursor = _Cursor.over(buffer, starts, ends)
     n = len(cursor)
     stamps = np.zeros(n, dtype=np.int64)
     values = np.zeros((n, columns(msgtype, arrays, width)))
     usable = np.zeros(n, dtype=bool)
     if n:
-        stamps[order], values[order], usable[order] = fast(cursor, **options)
-    for i in order[~cursor.ok].tolist():
+        stamps, values, usable = fast(cursor, **options)
+    for i in np.flatnonzero(~cursor.ok).tolist():
         msg = decode_message(bytes(buffer[starts[i]:ends[i]]))
         stamps[i] = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
         values[i], usable[i] = row_of(msg, **options)
