@@ -14,6 +14,7 @@ it in about 1.7 s, the scorer reads and scores it in about 0.35 s):
 """
 
 import collections
+import contextlib
 import mmap
 import struct
 import zlib
@@ -36,12 +37,26 @@ CORRUPTION = (McapError, struct.error, UnicodeDecodeError, OverflowError, ValueE
               IndexError, KeyError)
 
 
+@contextlib.contextmanager
+def named(path):
+    """Raise what parsing a damaged record raises as one BagError naming ``path``."""
+    try:
+        yield
+    except BagError:
+        raise
+    except CORRUPTION as exc:
+        raise BagError(f'{path}: corrupted record ({type(exc).__name__}: {exc})') from None
+
+
 def map_file(path):
-    """Return a read-only memoryview of the whole file (BagError naming it if empty)."""
+    """Return a read-only memoryview of a whole MCAP file (BagError if empty or not MCAP)."""
     with open(path, 'rb') as f:
         if not f.seek(0, 2):
             raise BagError(f'{path}: empty file')
-        return memoryview(mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ))
+        buf = memoryview(mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ))
+    if buf[:8] != MAGIC:
+        raise BagError(f'{path}: not an MCAP file (bad magic)')
+    return buf
 
 
 class FileView:

@@ -15,17 +15,10 @@ from mcap.records import Chunk, DataEnd, Header, Message
 from . import _mcap as m
 from ._format import BagError, load_yaml, METADATA_FILE, parse_qos_profiles
 from .reader import (
-    add_counts, custom_from_records, file_records, FileInfo, jazzy_typestore, open_file,
+    custom_from_records, file_records, FileInfo, jazzy_typestore, open_file,
     resolve, ROSBAG2_RECORD, scan,
 )
 from .writer import _Topic, BagWriter
-
-
-def _corrupted(path, exc):
-    """Return a BagError naming ``path`` for what a damaged record raised (BagError as is)."""
-    if isinstance(exc, BagError):
-        return exc
-    return BagError(f'{path}: corrupted record ({type(exc).__name__}: {exc})')
 
 
 def _expect(condition, message):
@@ -49,10 +42,8 @@ def validate_bag(path):
             'writer did not close it); `quad-ftc bag repair` can recover it')
     found, nchunks = {}, 0   # topic -> [count, type]
     for file_path in files:
-        try:
+        with m.named(file_path):
             nchunks += _validate_file(file_path, found)
-        except m.CORRUPTION as exc:
-            raise _corrupted(file_path, exc) from None
     total = sum(count for count, _ in found.values())
     meta_name = bag_dir / METADATA_FILE
     _expect(meta.get('message_count') == total, f'{meta_name}: message_count '
@@ -74,31 +65,29 @@ def _validate_file(file_path, found):
     """
     name = file_path.name
     info = open_file(file_path, False, file_path.parent)
-    summary, buf = info.summary, info.buf
-    schemas, channels, counts, spans, checked, times = {}, {}, {}, [], set(), []
-    header = data_end = None
+    summary, stats, buf = info.summary, info.summary.statistics, info.buf
+    seen, spans, checked, first, data_end = FileInfo(file_path, buf), [], set(), None, None
+    schemas, channels = seen.schemas, seen.channels
     for offset, record, located in m.walk(buf, name, len(buf), schemas, channels,
                                           check_crc=True):
         _expect(record is not None, f'{name}: record at byte offset {offset} is cut off')
-        header = header or record
-        _expect(isinstance(header, Header), f'{name}: first record is not a header')
+        first = first or record
+        _expect(isinstance(first, Header), f'{name}: first record is not a header')
         if isinstance(record, Chunk):
             where = f'{name}: chunk {len(spans)} at byte offset {offset}'
             _expect(record.uncompressed_crc, f'{where}: no CRC (0): corruption inside it '
                     'would go undetected')
             spans.append((offset, located.length))
-            if len(located.cids):
-                log, chunk = located.log_times(), (record.message_start_time,
-                                                   record.message_end_time)
-                times += chunk
-                _expect((log.min(), log.max()) == chunk, f'{where}: message times '
-                        f'({log.min()}, {log.max()}) != chunk header {chunk}')
-            add_counts(counts, located.cids)
+            log, chunk = located.log_times(), (record.message_start_time,
+                                               record.message_end_time)
+            _expect(not len(log) or (log.min(), log.max()) == chunk, f'{where}: message '
+                    f'times ({log.min()}, {log.max()}) != chunk header {chunk}')
         _expect(not isinstance(record, Message), f'{name}: message record outside a chunk '
                 f'at byte offset {offset} (rosbag2 writes chunked files)')
+        seen.note(record, located)
         data_end = offset + 13 if isinstance(record, DataEnd) else data_end
         _check_channels(name, schemas, channels, checked)
-    _expect(header.profile == 'ros2', f'{name}: profile {header.profile!r}, expected ros2')
+    _expect(first.profile == 'ros2', f'{name}: profile {first.profile!r}, expected ros2')
     _expect(data_end == info.data_end, f'{name}: footer summary_start {info.data_end} != '
             f'the end of the data section ({data_end})')
     _expect(m.record_at(buf, len(buf) - m.FOOTER_SIZE).summary_crc,
@@ -107,21 +96,19 @@ def _validate_file(file_path, found):
     _expect(rosbag2.get('serialized_metadata'), f'{name}: no rosbag2 metadata record with '
             'serialized_metadata')
     record_meta = load_yaml(rosbag2['serialized_metadata'], f'{name}: rosbag2 record')
-    total = sum(counts.values())
+    counts, total = seen.counts, sum(seen.counts.values())
     _expect(isinstance(record_meta, dict) and record_meta.get('message_count') == total,
             f'{name}: rosbag2 record message_count != {total} messages present')
-    stats = summary.statistics
     _expect(stats is not None, f'{name}: no statistics record in the summary')
-    _expect(stats.message_count == total, f'{name}: statistics message_count '
-            f'{stats.message_count} != {total} messages present')
-    for cid in sorted(set(counts) | set(stats.channel_message_counts)):
-        said = stats.channel_message_counts.get(cid, 0)
-        _expect(counts.get(cid, 0) == said, f'{name}: channel {cid}: statistics count {said} '
-                f'!= {counts.get(cid, 0)} present')
-    _expect(stats.chunk_count == len(spans), f'{name}: statistics chunk_count '
-            f'{stats.chunk_count} != {len(spans)} chunks present')
+    said = [('message_count', stats.message_count, total, 'messages')] + [
+        (f'channel {cid} count', stats.channel_message_counts.get(cid, 0), counts.get(cid, 0),
+         'messages') for cid in sorted(set(counts) | set(stats.channel_message_counts))] + [
+        ('chunk_count', stats.chunk_count, len(spans), 'chunks')]
+    for what, value, present, unit in said:
+        _expect(value == present, f'{name}: statistics {what} {value} != {present} {unit} '
+                'present')
     _expect(not total or (stats.message_start_time, stats.message_end_time) == (
-        min(times), max(times)), f'{name}: statistics time range != message log times')
+        seen.start, seen.end), f'{name}: statistics time range != message log times')
     _expect(sorted((c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes)
             == sorted(spans), f'{name}: chunk indexes do not match the chunks present')
     # Channels and schemas may appear only in the summary (a file without messages).
@@ -173,8 +160,7 @@ def repair_bag(src, dst=None):
     skipped, infos = [], []
     for file_path in files:
         info = FileInfo(file_path, m.map_file(file_path))
-        _expect(info.buf[:8] == m.MAGIC, f'{file_path}: not an MCAP file (bad magic)')
-        try:
+        with m.named(file_path):
             scan(info, on_bad_chunk=skipped.append)
             try:   # channels and schemas only an intact summary holds (no messages on them)
                 complete = open_file(file_path, False, bag_dir)
@@ -182,8 +168,6 @@ def repair_bag(src, dst=None):
                 info.channels = {**complete.channels, **info.channels}
             except BagError:
                 pass
-        except m.CORRUPTION as exc:
-            raise _corrupted(file_path, exc) from None
         infos.append(info)
     for exc in skipped:
         warnings.warn(f'repair skipped a corrupted chunk: {exc}', stacklevel=2)

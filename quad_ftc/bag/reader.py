@@ -64,13 +64,20 @@ class FileInfo:
     header: Header = None
     summary: object = None
 
-    def add(self, located):
-        """Count the messages of a chunk (or of one message outside chunks)."""
-        add_counts(self.counts, located.cids)
-        if len(located.cids):
-            self.start = located.start_ns if self.start is None else \
-                min(self.start, located.start_ns)
-            self.end = located.end_ns if self.end is None else max(self.end, located.end_ns)
+    def note(self, record, located):
+        """Tally a record of the data section: messages, chunks, the header, metadata."""
+        if located is not None:   # a chunk, or one message outside chunks
+            add_counts(self.counts, located.cids)
+            self.chunks += isinstance(record, Chunk)
+            if len(located.cids):
+                self.start = located.start_ns if self.start is None else \
+                    min(self.start, located.start_ns)
+                self.end = located.end_ns if self.end is None else max(self.end,
+                                                                       located.end_ns)
+        elif isinstance(record, Header):
+            self.header = self.header or record
+        elif isinstance(record, Metadata):
+            self.metadata_records.append((record.name, record.metadata))
 
 
 def add_counts(counts, cids):
@@ -125,8 +132,6 @@ def open_file(path, allow_truncated, bag_dir):
     """Return the FileInfo of one MCAP file: from its summary, or a scan if it has none."""
     info = FileInfo(path, m.map_file(path))
     buf = info.buf
-    if buf[:8] != m.MAGIC:
-        raise BagError(f'{path}: not an MCAP file (bad magic)')
     footer = m.record_at(buf, len(buf) - m.FOOTER_SIZE) if buf[-8:] == m.MAGIC and \
         len(buf) >= 16 + m.FOOTER_SIZE else None
     if not isinstance(footer, Footer) or not footer.summary_start:
@@ -167,13 +172,7 @@ def scan(info, on_bad_chunk=None):
     """Fill a FileInfo from its data section alone: channels, counts, times, metadata."""
     for _, record, located in m.walk(info.buf, str(info.path), info.data_end or len(info.buf),
                                      info.schemas, info.channels, on_bad_chunk=on_bad_chunk):
-        if located is not None:
-            info.add(located)
-            info.chunks += isinstance(record, Chunk)
-        elif isinstance(record, Header):
-            info.header = record
-        elif isinstance(record, Metadata):
-            info.metadata_records.append((record.name, record.metadata))
+        info.note(record, located)
 
 
 def file_chunks(info, on_bad_chunk=None):
