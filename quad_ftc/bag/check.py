@@ -15,8 +15,8 @@ from mcap.records import Chunk, DataEnd, Header, Message
 from . import _mcap as m
 from ._format import BagError, load_yaml, METADATA_FILE, parse_qos_profiles
 from .reader import (
-    custom_from_records, file_records, FileInfo, jazzy_typestore, open_file,
-    resolve, ROSBAG2_RECORD, scan,
+    BagReader, custom_from_records, FileInfo, jazzy_typestore, open_file, resolve,
+    ROSBAG2_RECORD,
 )
 from .writer import _Topic, BagWriter
 
@@ -156,52 +156,34 @@ def repair_bag(src, dst=None):
     Returns:
         The number of messages recovered. Chunks failing their CRC are skipped with a warning.
     """
-    bag_dir, meta, files = resolve(src)
-    skipped, infos = [], []
-    for file_path in files:
-        info = FileInfo(file_path, m.map_file(file_path))
-        with m.named(file_path):
-            scan(info, on_bad_chunk=skipped.append)
-            try:   # channels and schemas only an intact summary holds (no messages on them)
-                complete = open_file(file_path, False, bag_dir)
-                info.schemas = {**complete.schemas, **info.schemas}
-                info.channels = {**complete.channels, **info.channels}
-            except BagError:
-                pass
-        infos.append(info)
+    skipped = []
+    bag = BagReader(src, _salvage=skipped.append)
+    bag_dir, files = bag.path, [info.path for info in bag._files]
     for exc in skipped:
         warnings.warn(f'repair skipped a corrupted chunk: {exc}', stacklevel=2)
-    raw_topics = {}
-    for info in infos:
-        for chan in info.channels.values():
-            schema = info.schemas.get(chan.schema_id)
-            _expect(schema is not None, f'{info.path.name}: channel {chan.topic} has no schema')
-            type_hash = chan.metadata.get('topic_type_hash', '')
-            if not type_hash and schema.name in jazzy_typestore().fielddefs:
-                type_hash = jazzy_typestore().hash_rihs01(schema.name)
-            raw_topics.setdefault(chan.topic, _Topic(
-                chan.topic, schema.name,
-                parse_qos_profiles(chan.metadata.get('offered_qos_profiles', '')), type_hash,
-                bytes(schema.data).decode(), schema.encoding))
-    custom = custom_from_records([rec for i in infos for rec in i.metadata_records])
-    if meta is not None and isinstance(meta.get('custom_data'), dict):
-        custom.update({str(k): str(v) for k, v in meta['custom_data'].items()})
+    types, raw_topics = jazzy_typestore(), []
+    for topic in bag.topics.values():
+        _expect(topic.msgtype in bag.schemas, f'{bag_dir}: channel {topic.name} has no schema')
+        encoding, text = bag.schemas[topic.msgtype]
+        type_hash = topic.type_hash or (types.hash_rihs01(topic.msgtype)
+                                        if topic.msgtype in types.fielddefs else '')
+        raw_topics.append(_Topic(topic.name, topic.msgtype, topic.qos_profiles, type_hash,
+                                 text, encoding))
+    custom = custom_from_records(bag.mcap_metadata)
+    custom.update(bag.custom_data if bag.metadata is not None else {})
     custom['quad_ftc_repair'] = (
-        f'{sum(sum(i.counts.values()) for i in infos)} messages recovered from '
-        f'{sum(i.chunks for i in infos)} complete chunks of {", ".join(p.name for p in files)}'
+        f'{bag.message_count} messages recovered from {sum(i.chunks for i in bag._files)} '
+        f'complete chunks of {", ".join(p.name for p in files)}'
         + (f'; {len(skipped)} corrupted chunks skipped' if skipped else ''))
     out_dir, file_name = Path(dst or bag_dir.parent / f'.{bag_dir.name}.repair-tmp'), None
     if dst is None:   # in place: the new file replaces the old ones once it is complete
         shutil.rmtree(out_dir, ignore_errors=True)
         file_name = files[0].name if len(files) == 1 else f'{bag_dir.name}_0.mcap'
     written = 0
-    with BagWriter(out_dir, (), custom, _raw_topics=list(raw_topics.values()),
-                   _file_name=file_name) as writer:
-        for info in infos:
-            for topic, log_time, pub_time, seq, data in file_records(
-                    info, on_bad_chunk=lambda exc: None):
-                writer.write_record(topic, log_time, data, pub_time, seq)
-                written += 1
+    with BagWriter(out_dir, (), custom, _raw_topics=raw_topics, _file_name=file_name) as writer:
+        for topic, log_time, pub_time, seq, data in bag.records():
+            writer.write_record(topic, log_time, data, pub_time, seq)
+            written += 1
     if dst is None:
         for old in files:
             if old.name != writer.file_name:

@@ -175,6 +175,20 @@ def scan(info, on_bad_chunk=None):
         info.note(record, located)
 
 
+def salvage(path, bag_dir, on_bad_chunk):
+    """Return the FileInfo of what a damaged file still holds: its complete, intact chunks."""
+    info = FileInfo(path, m.map_file(path))
+    with m.named(path):
+        scan(info, on_bad_chunk)
+        try:   # channels and schemas only an intact summary holds (no messages on them)
+            complete = open_file(path, False, bag_dir)
+            info.schemas = {**complete.schemas, **info.schemas}
+            info.channels = {**complete.channels, **info.channels}
+        except BagError:
+            pass
+    return info
+
+
 def file_chunks(info, on_bad_chunk=None):
     """Yield the Located of each chunk of a file, in file order, all accounted for.
 
@@ -225,16 +239,23 @@ class BagReader:
         mcap_metadata: ``[(record name, mapping)]`` of the rosbag2/custom data records.
     """
 
-    def __init__(self, path, allow_truncated=False):
-        """Open the bag, read its summary (or scan it when truncated) and metadata."""
+    def __init__(self, path, allow_truncated=False, _salvage=None):
+        """Open the bag, read its summary (or scan it when truncated) and metadata.
+
+        ``_salvage`` (for repair) scans every file, passing each chunk that fails its checks
+        to ``_salvage`` and leaving it out.
+        """
         self.path, self.metadata, files = resolve(path)
         self._private_ts = None   # a typestore with the bag's own types, made on first use
-        self._files = [open_file(p, allow_truncated, self.path) for p in files]
+        self._skip = None if _salvage is None else (lambda exc: None)
+        self._files = [open_file(p, allow_truncated, self.path) if _salvage is None else
+                       salvage(p, self.path, _salvage) for p in files]
         self.truncated = not all(f.complete for f in self._files)
         self.mcap_metadata = [rec for f in self._files for rec in f.metadata_records]
         if self.metadata is not None:
-            custom = self.metadata.get('custom_data') or {}
-            self.custom_data = {str(k): str(v) for k, v in custom.items()}
+            custom = self.metadata.get('custom_data')
+            self.custom_data = {str(k): str(v) for k, v in custom.items()} \
+                if isinstance(custom, dict) else {}
         else:
             self.custom_data = custom_from_records(self.mcap_metadata)
         self.topics, self.schemas = {}, {}
@@ -273,7 +294,7 @@ class BagReader:
         """Yield (topic, log_time_ns, publish_time_ns, sequence, cdr_bytes) in file order."""
         wanted = self._wanted(topics)
         for info in self._files:
-            yield from file_records(info, wanted)
+            yield from file_records(info, wanted, self._skip)
 
     def messages(self, topics=None):
         """Yield (topic, timestamp_ns, cdr_bytes) in file order, only for ``topics``."""
