@@ -4,10 +4,11 @@ A bag holds tens of thousands of small messages per topic; decoding each into a 
 object costs about 10 us, so a 100 s flight took seconds. Here every field offset is worked
 out for all the messages of a batch at once from their actual string and sequence lengths
 (XCDR1, little-endian, 8-byte alignment relative to the end of the 4-byte encapsulation
-header, as rmw and rosbags write it), and the float64 fields are read with one gather per
-field group. Any message this cannot vouch for (big-endian, another encapsulation, a length
-running past its payload, a missing string terminator, trailing bytes) is decoded by the
-caller's message decoder (rosbags) instead, which also reports what is wrong with it.
+header, as rmw and rosbags write it), and each field group is read with one gather from a
+strided view of the buffer (an item at every byte offset). Any message this cannot vouch for
+(big-endian, another encapsulation, a length running past its payload, a missing string
+terminator, trailing bytes) is decoded by the caller's message decoder (rosbags) instead,
+which also reports what is wrong with it.
 
 Each decoder returns ``(stamps_ns, values, usable)``: the header stamps (int64 ns), one
 float64 row of the wanted fields per message, and whether a message has those fields
@@ -87,11 +88,6 @@ class _Cursor:
         self.fits(pos, 4)
         return self.read(pos, _U4)[:, 0].astype(np.int64)
 
-    def float64(self, pos, count):
-        """Return the (n, count) float64 at ``pos`` (already 8-aligned)."""
-        self.fits(pos, 8 * count)
-        return self.read(pos, _F8, count)
-
     # -- CDR constructs ----------------------------------------------------------------------
 
     def string(self, pos):
@@ -128,19 +124,12 @@ class _Cursor:
             self.ok[rows] &= sub.ok
         return pos
 
-    def doubles(self, pos):
-        """Return (first element, length, offset after) of a float64 sequence at ``pos``."""
-        pos, size = self.count(pos, 8)
+    def sequence(self, pos, item_bytes):
+        """Return (first, length, offset after) of a sequence of float64s or 8-aligned structs."""
+        pos, size = self.count(pos, item_bytes)
         data = np.where(size > 0, self.align(pos, 8), pos)   # CDR aligns only a non-empty one
-        self.fits(data, 8 * size)
-        return data, size, data + 8 * size
-
-    def structs(self, pos, size_bytes):
-        """Return (first, length, offset after) of a sequence of 8-aligned structs."""
-        pos, size = self.count(pos, 1)
-        data = np.where(size > 0, self.align(pos, 8), pos)
-        self.fits(data, size_bytes * size)
-        return data, size, data + size_bytes * size
+        self.fits(data, item_bytes * size)
+        return data, size, data + item_bytes * size
 
     def header(self):
         """Return (stamps [ns], offset after frame_id) of the std_msgs/Header."""
@@ -175,7 +164,8 @@ def _odometry_row(msg):
 def _vector3_stamped(cursor):
     stamps, pos = cursor.header()
     vector = cursor.align(pos, 8)
-    values = cursor.float64(vector, 3)
+    cursor.fits(vector, 24)
+    values = cursor.read(vector, _F8, 3)
     cursor.finish(vector + 24)
     return stamps, values, cursor.ok.copy()
 
@@ -189,7 +179,7 @@ def _joint_state(cursor, arrays, width):
     pos = cursor.strings(pos)                       # name
     spans = {}
     for name in JOINT_ARRAYS:
-        data, size, pos = cursor.doubles(pos)
+        data, size, pos = cursor.sequence(pos, 8)
         spans[name] = (data, size)
     cursor.finish(pos)
     # Column j of a row is element j - (the sizes before it) of the array it falls in.
@@ -220,7 +210,7 @@ def _trajectory(cursor):
         sub = cursor.subset(rows)
         at, parts = sub.align(pos[rows], 4), []
         for size_bytes in (56, 48, 48):
-            data, size, at = sub.structs(at, size_bytes)
+            data, size, at = sub.sequence(at, size_bytes)
             parts.append((data, size))
         at = sub.align(at, 4)                       # time_from_start
         sub.fits(at, 8)
