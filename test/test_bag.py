@@ -452,6 +452,23 @@ def test_complete_mcap_without_metadata_yaml_reads_from_rosbag2_record(tmp_path)
     assert validate_bag(bag)['messages'] == sum(expected_counts(50).values())
 
 
+def test_custom_data_that_is_not_a_mapping_is_ignored_and_repair_keeps_the_records(tmp_path):
+    """A metadata.yaml custom_data that is not a mapping reads as none; repair keeps the mcap's."""
+    bag = tmp_path / 'flight'
+    write_flight(bag, n=50)
+    meta_path = bag / 'metadata.yaml'
+    meta = load_yaml(meta_path.read_text())
+    meta['rosbag2_bagfile_information']['custom_data'] = ['not', 'a', 'mapping']
+    import yaml
+    meta_path.write_text(yaml.safe_dump(meta))
+    assert open_bag(bag).custom_data == {}
+    assert repair_bag(bag) == sum(expected_counts(50).values())
+    custom = open_bag(bag).custom_data
+    assert {k: custom[k] for k in ('scenario', 'seed', 'git_commit')} == {
+        'scenario': 'hover', 'seed': '7', 'git_commit': '0123abc'}
+    assert validate_bag(bag)['messages'] == sum(expected_counts(50).values())
+
+
 def test_truncated_file_with_metadata_yaml(tmp_path):
     """An mcap cut inside a chunk is reported truncated and its whole chunks recovered."""
     bag = tmp_path / 'flight'
