@@ -64,13 +64,20 @@ class FileInfo:
     header: Header = None
     summary: object = None
 
-    def add(self, located):
-        """Count the messages of a chunk (or of one message outside chunks)."""
-        add_counts(self.counts, located.cids)
-        if len(located.cids):
-            self.start = located.start_ns if self.start is None else \
-                min(self.start, located.start_ns)
-            self.end = located.end_ns if self.end is None else max(self.end, located.end_ns)
+    def note(self, record, located):
+        """Tally a record of the data section: messages, chunks, the header, metadata."""
+        if located is not None:   # a chunk, or one message outside chunks
+            add_counts(self.counts, located.cids)
+            self.chunks += isinstance(record, Chunk)
+            if len(located.cids):
+                self.start = located.start_ns if self.start is None else \
+                    min(self.start, located.start_ns)
+                self.end = located.end_ns if self.end is None else max(self.end,
+                                                                       located.end_ns)
+        elif isinstance(record, Header):
+            self.header = self.header or record
+        elif isinstance(record, Metadata):
+            self.metadata_records.append((record.name, record.metadata))
 
 
 def add_counts(counts, cids):
@@ -125,8 +132,6 @@ def open_file(path, allow_truncated, bag_dir):
     """Return the FileInfo of one MCAP file: from its summary, or a scan if it has none."""
     info = FileInfo(path, m.map_file(path))
     buf = info.buf
-    if buf[:8] != m.MAGIC:
-        raise BagError(f'{path}: not an MCAP file (bad magic)')
     footer = m.record_at(buf, len(buf) - m.FOOTER_SIZE) if buf[-8:] == m.MAGIC and \
         len(buf) >= 16 + m.FOOTER_SIZE else None
     if not isinstance(footer, Footer) or not footer.summary_start:
@@ -167,13 +172,21 @@ def scan(info, on_bad_chunk=None):
     """Fill a FileInfo from its data section alone: channels, counts, times, metadata."""
     for _, record, located in m.walk(info.buf, str(info.path), info.data_end or len(info.buf),
                                      info.schemas, info.channels, on_bad_chunk=on_bad_chunk):
-        if located is not None:
-            info.add(located)
-            info.chunks += isinstance(record, Chunk)
-        elif isinstance(record, Header):
-            info.header = record
-        elif isinstance(record, Metadata):
-            info.metadata_records.append((record.name, record.metadata))
+        info.note(record, located)
+
+
+def salvage(path, bag_dir, on_bad_chunk):
+    """Return the FileInfo of what a damaged file still holds: its complete, intact chunks."""
+    info = FileInfo(path, m.map_file(path))
+    with m.named(path):
+        scan(info, on_bad_chunk)
+        try:   # channels and schemas only an intact summary holds (no messages on them)
+            complete = open_file(path, False, bag_dir)
+            info.schemas = {**complete.schemas, **info.schemas}
+            info.channels = {**complete.channels, **info.channels}
+        except BagError:
+            pass
+    return info
 
 
 def file_chunks(info, on_bad_chunk=None):
@@ -226,16 +239,23 @@ class BagReader:
         mcap_metadata: ``[(record name, mapping)]`` of the rosbag2/custom data records.
     """
 
-    def __init__(self, path, allow_truncated=False):
-        """Open the bag, read its summary (or scan it when truncated) and metadata."""
+    def __init__(self, path, allow_truncated=False, _salvage=None):
+        """Open the bag, read its summary (or scan it when truncated) and metadata.
+
+        ``_salvage`` (for repair) scans every file, passing each chunk that fails its checks
+        to ``_salvage`` and leaving it out.
+        """
         self.path, self.metadata, files = resolve(path)
         self._private_ts = None   # a typestore with the bag's own types, made on first use
-        self._files = [open_file(p, allow_truncated, self.path) for p in files]
+        self._skip = None if _salvage is None else (lambda exc: None)
+        self._files = [open_file(p, allow_truncated, self.path) if _salvage is None else
+                       salvage(p, self.path, _salvage) for p in files]
         self.truncated = not all(f.complete for f in self._files)
         self.mcap_metadata = [rec for f in self._files for rec in f.metadata_records]
         if self.metadata is not None:
-            custom = self.metadata.get('custom_data') or {}
-            self.custom_data = {str(k): str(v) for k, v in custom.items()}
+            custom = self.metadata.get('custom_data')
+            self.custom_data = {str(k): str(v) for k, v in custom.items()} \
+                if isinstance(custom, dict) else {}
         else:
             self.custom_data = custom_from_records(self.mcap_metadata)
         self.topics, self.schemas = {}, {}
@@ -274,7 +294,7 @@ class BagReader:
         """Yield (topic, log_time_ns, publish_time_ns, sequence, cdr_bytes) in file order."""
         wanted = self._wanted(topics)
         for info in self._files:
-            yield from file_records(info, wanted)
+            yield from file_records(info, wanted, self._skip)
 
     def messages(self, topics=None):
         """Yield (topic, timestamp_ns, cdr_bytes) in file order, only for ``topics``."""
