@@ -169,7 +169,11 @@ def test_a_flight_across_two_hosts_records_the_one_host_bag(
     case, one_host_bag = one_host
     hosts = {}
     for side, (namespace, _) in two_hosts.items():
-        base = dict(os.environ)
+        # Without this process's own profile and transports: a composed flight earlier in
+        # the session sets them here (for one host), and a profile already set would win.
+        base = {key: value for key, value in os.environ.items()
+                if key not in ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_BUILTIN_TRANSPORTS',
+                               'ROS_STATIC_PEERS')}
         if discovery == 'static_peers':
             base['ROS_STATIC_PEERS'] = ADDRESS['control' if side == 'plant' else 'plant']
         env = ros_environment(domain_id, base=base, discovery_range=DISCOVERY[discovery])
