@@ -73,6 +73,9 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     from quad_ftc.recording import RecordingFailed
     if out.exists():
         raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
+    from quad_ftc.nodes.plant_sim import FIELDS as PLANT_FIELDS
+    # Checked here by plant_sim's own field, not 6 s into the flight by plant_sim.
+    PLANT_FIELDS['real_time_factor'].parse(args.real_time_factor, '--real-time-factor')
     recorder_args = _check_recording(args, case_file, controller_file, flight_file, out)
     out.parent.mkdir(parents=True, exist_ok=True)
     plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),

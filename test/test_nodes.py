@@ -71,10 +71,83 @@ def test_a_bad_runtime_set_is_refused_and_the_node_keeps_its_values(context):
         assert 'surface_slope_c[2]' in result.reason and '> 0' in result.reason
         assert list(node.get_parameter('surface_slope_c').value) == [5.0, 5.0, 5.0]
         assert node.controller.law is law   # untouched
-        result = node.set_parameters([Parameter('controller', value='nasmc')])[0]
-        assert result.successful and node.controller.law.name == 'nasmc'
     finally:
         node.destroy_node()
+
+
+def test_the_law_cannot_be_switched_at_run_time(context):
+    # The parameter file chooses the law for the whole flight: a switch would fly NASMC
+    # while the bag's provenance (and its score) said MASMC.
+    node = AttitudeControllerNode(cli_args=_args(CONFIG / 'masmc.yaml'), context=context)
+    try:
+        law = node.controller.law
+        result = node.set_parameters([Parameter('controller', value='nasmc')])[0]
+        assert not result.successful and 'read-only' in result.reason
+        assert node.controller.law is law and law.name == 'masmc'
+        assert node.get_parameter('controller').value == 'masmc'
+    finally:
+        node.destroy_node()
+
+
+class _Remote:
+    """Parameter services of ``node`` called the way `ros2 param` calls them (a client node)."""
+
+    def __init__(self, context, node):
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.parameter_client import AsyncParameterClient
+        self.client_node = rclpy.create_node('test_param_client', context=context)
+        self.executor = SingleThreadedExecutor(context=context)
+        self.executor.add_node(node)
+        self.executor.add_node(self.client_node)
+        self.client = AsyncParameterClient(self.client_node, node.get_fully_qualified_name())
+        assert self.client.wait_for_services(timeout_sec=10.0), \
+            f'{node.get_fully_qualified_name()} parameter services not up in 10 s'
+
+    def call(self, future, what):
+        self.executor.spin_until_future_complete(future, timeout_sec=10.0)
+        assert future.done(), f'{what}: no answer in 10 s'
+        return future.result()
+
+    def set_value(self, name, value):
+        return self.call(self.client.set_parameters([Parameter(name, value=value)]),
+                         f'set {name}').results[0]
+
+    def describe(self, name):
+        return self.call(self.client.describe_parameters([name]),
+                         f'describe {name}').descriptors[0]
+
+    def close(self):
+        self.executor.shutdown()
+        self.client_node.destroy_node()
+
+
+def test_parameter_ranges_come_from_the_fields_and_every_set_is_checked_like_a_file(context):
+    node = PlantSim(cli_args=_args(case='case1'), context=context)
+    remote = _Remote(context, node)
+    try:
+        # An integer field's minimum is a ROS range; a float's exclusive minimum is declared
+        # inclusive (ROS has no other kind) and refused by the Field's own check.
+        ticks = remote.describe('clock_every_ticks').integer_range[0]
+        assert (ticks.from_value, ticks.to_value, ticks.step) == (1, 2**63 - 1, 1)
+        rtf = remote.describe('real_time_factor').floating_point_range[0]
+        assert rtf.from_value == 0.0 and rtf.to_value == float('inf')
+        refused = remote.set_value('clock_every_ticks', 0)   # it used to kill plant_sim
+        assert not refused.successful and 'clock_every_ticks' in refused.reason
+        refused = remote.set_value('real_time_factor', 0.0)
+        assert not refused.successful
+        assert refused.reason == 'plant_sim: real_time_factor: must be > 0, got 0'
+        assert node.get_parameter('clock_every_ticks').value == 5
+        assert node.get_parameter('real_time_factor').value == 1.0
+        assert remote.set_value('clock_every_ticks', 1).successful
+        assert node.config['clock_every_ticks'] == 1
+    finally:
+        remote.close()
+        node.destroy_node()
+    # Start-up values (-p, --params-file) go through the same checks.
+    with pytest.raises(ConfigError, match='^plant_sim: real_time_factor: must be > 0, got 0$'):
+        PlantSim(cli_args=_args(case='case1', real_time_factor=0.0), context=context)
+    with pytest.raises(InvalidParameterValueException, match='clock_every_ticks'):
+        PlantSim(cli_args=_args(case='case1', clock_every_ticks=0), context=context)
 
 
 def test_read_only_parameters_cannot_change_in_flight(context):

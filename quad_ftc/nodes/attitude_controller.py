@@ -10,7 +10,7 @@ the law in force, at start and on the switch. (Its torques are the mixer of the 
 commands: no topic of their own, one publish less per tick.)
 """
 
-from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.config import Field
 from quad_ftc.core.control.active_ftc import ActiveFtc
 from quad_ftc.core.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.frames import odometry_to_state
@@ -36,7 +36,10 @@ class AttitudeControllerNode(QuadNode):
     """Thin wrapper: state and setpoint in, rotor commands and internals out."""
 
     node_name = 'attitude_controller'
-    read_only = ('vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz')
+    # The law is the parameter file's, for the whole flight: a switch at run time would fly
+    # one law and record the other in the bag's provenance (and score it as that one).
+    read_only = ('controller', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz',
+                 'position_rate_hz')
     warms_kernels = True
 
     def __init__(self, **node_options):
@@ -59,13 +62,6 @@ class AttitudeControllerNode(QuadNode):
         config = self.load_inputs(values, vehicle=True, flight=True)
         config['controller'] = controller_from_parameters(
             {k: values[k] for k in CONTROLLER_FIELDS}, f'{self.node_name}:')
-        running = getattr(self, 'config', None)
-        if running is not None and ActiveFtc.name in (
-                running['controller'].law, config['controller'].law) and \
-                running['controller'].law != config['controller'].law:
-            raise ConfigError(f'{self.node_name}: controller: cannot switch to or from '
-                              f'{ActiveFtc.name} in flight (its fault_detector flies only '
-                              'if the flight starts with it)')
         # active_ftc checks its relaxed hover exists on this vehicle: refused now, not at
         # the switch.
         make_attitude_controller(config['controller'], config['vehicle'], config['flight'])

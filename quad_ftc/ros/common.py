@@ -79,13 +79,18 @@ _KINDS = {
 }
 
 
+_INT64 = (-2**63, 2**63 - 1)   # a ROS integer parameter's range
+
+
 class QuadNode(Node):
     """A node whose parameters are the core's Field specs and whose topics are the table's.
 
-    ``validate(values)`` (overridden) turns the complete parameter dict into the node's
-    configuration or raises ConfigError; it runs at start-up and on every runtime set, so a
-    bad file or a bad ``ros2 param set`` is refused with the core's own message and the node
-    keeps its previous values.
+    Every value, at start-up (``-p``, ``--params-file``) and on every runtime set, first
+    goes through its Field's own check (``check_fields``: the bounds, exclusive ones
+    included, and the choices, as in the files), then ``validate(values)`` (overridden)
+    turns the complete parameter dict into the node's configuration or raises ConfigError;
+    so a bad file or a bad ``ros2 param set`` is refused with the core's own message and the
+    node keeps its previous values.
     """
 
     read_only = ()   # parameters that cannot change once the node runs
@@ -101,7 +106,7 @@ class QuadNode(Node):
         self._publishers_by_topic = {}
         for key, field in fields.items():
             self._declare(key, field)
-        self.config = self.validate(self.parameter_values())
+        self.config = self.validate(self.check_fields(self.parameter_values()))
         self._pending_config = None
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
@@ -111,13 +116,20 @@ class QuadNode(Node):
         descriptor = ParameterDescriptor(name=key, type=ptype.value,
                                          description=field.description,
                                          read_only=key in self.read_only)
-        if field.kind == 'float' and field.minimum is not None:
+        # The Field's bounds, as ROS ranges (what `ros2 param describe` shows). ROS ranges
+        # are inclusive: an exclusive minimum is declared as the bound and refused by
+        # check_fields, with the core's own message.
+        if field.kind == 'float' and (field.minimum is not None or field.maximum is not None):
             descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(field.minimum),
+                from_value=float(field.minimum) if field.minimum is not None else -math.inf,
                 to_value=float(field.maximum) if field.maximum is not None else math.inf)]
-        if field.kind == 'int' and field.choices:
-            descriptor.integer_range = [IntegerRange(from_value=min(field.choices),
-                                                     to_value=max(field.choices), step=1)]
+        if field.kind == 'int':
+            low = min(field.choices) if field.choices else field.minimum
+            high = max(field.choices) if field.choices else field.maximum
+            if low is not None or high is not None:
+                descriptor.integer_range = [IntegerRange(
+                    from_value=int(low) if low is not None else _INT64[0],
+                    to_value=int(high) if high is not None else _INT64[1], step=1)]
         default = field.default if field.default is not None else fallback
         if field.kind == 'floats':
             default = [float(v) for v in default]
@@ -132,6 +144,17 @@ class QuadNode(Node):
         for key, field in self._fields.items():   # arrays come back as array('d')
             if field.kind == 'floats':
                 values[key] = [float(v) for v in values[key]]
+        return values
+
+    def check_fields(self, values):
+        """Check every value against its Field (as a file's would be); return ``values``.
+
+        Raises ConfigError naming the node and the parameter.
+        """
+        for key, field in self._fields.items():
+            if field.kind != 'any' and not (field.kind == 'str' and values[key] == ''
+                                            and field.default in ('', None)):
+                field.parse(values[key], f'{self.node_name}: {key}')
         return values
 
     def validate(self, values):
@@ -159,7 +182,7 @@ class QuadNode(Node):
 
     def _on_set(self, params):
         try:
-            new_config = self.validate(self.parameter_values(params))
+            new_config = self.validate(self.check_fields(self.parameter_values(params)))
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self._pending_config = new_config
