@@ -160,7 +160,7 @@ def test_the_attitude_controller_does_not_switch_to_or_from_active_ftc_in_flight
     node = AttitudeControllerNode(cli_args=_args(config_dir() / 'masmc.yaml'), context=context)
     try:
         result = node.set_parameters([Parameter('controller', value='active_ftc')])[0]
-        assert not result.successful and 'in flight' in result.reason
+        assert not result.successful and 'read-only' in result.reason   # no law switches
         assert node.controller.law.name == 'masmc'
     finally:
         node.destroy_node()
