@@ -63,10 +63,19 @@ def _print_cards(cards, as_json):
         print(json.dumps(cards[0] if len(cards) == 1 else cards, indent=2, allow_nan=False))
     else:
         print(format_scorecards(cards))
+        from quad_ftc.analysis.provenance import describe_change
+        for card in cards:
+            for change in card.get('parameter_changes', ()):
+                print(f'{card.get("bag", card["controller"])}: runtime parameter change '
+                      f'{describe_change(change)}')
 
 
-def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label):
-    """Fly one plan through the graph, validate and score its bag."""
+def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label,
+             extra=None):
+    """Fly one plan through the graph, validate and score its bag.
+
+    ``extra``: more ``--ros-args`` per node (FlightPlan.extra).
+    """
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.bag import BagError, validate_bag
     from quad_ftc.launcher import fly, FlightError, FlightPlan
@@ -82,7 +91,7 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
                       Path(flight_file).resolve(), out.resolve(),
                       Path(vehicle_file).resolve() if vehicle_file else None,
                       lockstep=not args.free_running, real_time_factor=args.real_time_factor,
-                      extra={'recorder': recorder_args})
+                      extra={**(extra or {}), 'recorder': recorder_args})
     how = 'one process' if args.composed else 'one process per node'
     print(f'flying {label} through the node graph ({how}, ROS_DOMAIN_ID '
           f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
@@ -110,6 +119,8 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
                      flight.controller_name, wall_s, has_network=flight.has_network)
     card['bag'] = str(out)
     card['bag_messages'] = summary['messages']
+    if flight.parameter_changes:
+        card['parameter_changes'] = flight.parameter_changes
     print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
           file=sys.stderr)
     return card
@@ -147,12 +158,20 @@ def _fly(args):
 
 def _rerun(args):
     import tempfile
-    from quad_ftc.analysis.provenance import scenario_files
+    from quad_ftc.analysis.provenance import (describe_change, parameter_changes,
+                                              replayed_faults, scenario_files)
     from quad_ftc.bag import BagError, open_bag
     from quad_ftc.launcher import default_out
     try:
         with open_bag(args.bag) as bag:
             custom = dict(bag.custom_data)
+            changes = parameter_changes(bag, custom)
+        # The faults set at run time fly again at the ticks they acted; other runtime
+        # changes (gains) are the recorded controller's, and are named, not replayed.
+        fault_args, others = replayed_faults(custom, changes)
+        for change in others:
+            print(f'quad-ftc: rerun: not replayed: runtime change {describe_change(change)}',
+                  file=sys.stderr)
         with tempfile.TemporaryDirectory() as tmp:
             case_file, flight_file, recorded, vehicle = scenario_files(custom, args.bag, tmp)
             controller = load_controller(args.controller) if args.controller else \
@@ -160,7 +179,8 @@ def _rerun(args):
             case = load_case(case_file)
             out = Path(args.out) if args.out else default_out(case.name, controller.law)
             card = _fly_one(args, case_file, controller.source, flight_file, vehicle,
-                            out, f'{case.name} (from {args.bag}) with {controller.law}')
+                            out, f'{case.name} (from {args.bag}) with {controller.law}',
+                            extra={'fault_injector': fault_args} if fault_args else None)
     except BagError as exc:
         raise UserError(str(exc)) from None
     _print_cards([card], args.json)

@@ -21,12 +21,14 @@ PAYLOAD_BYTES = {
     '/quad/attitude_controller/internals': 148, '/quad/rotor_effectiveness_estimate': 188,
     '/quad/fault_injector/status': 496, '/quad/plant_sim/status': 512,
     '/quad/fault_detector/status': 700, '/quad/attitude_controller/active_law': 76,
+    '/quad/parameter_changes': 120,
 }
 # Messages per simulated second of the topics not published every tick: /clock every
 # CLOCK_EVERY_TICKS ticks, setpoints at the position rate (None below), statuses once a
 # second at most, the active law on a switch only.
 EVENT_RATES_HZ = {'/quad/fault_injector/status': 1.0, '/quad/plant_sim/status': 1.0,
-                  '/quad/fault_detector/status': 1.0, '/quad/attitude_controller/active_law': 0.0}
+                  '/quad/fault_detector/status': 1.0, '/quad/attitude_controller/active_law': 0.0,
+                  '/quad/parameter_changes': 0.0}   # only on a runtime `ros2 param set`
 # An MCAP message record's header (opcode, length, channel, sequence, two times) and its
 # message index entry (time, offset).
 RECORD_OVERHEAD_BYTES = 9 + 22 + 16

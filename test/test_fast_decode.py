@@ -425,7 +425,7 @@ def test_read_flight_equals_the_per_tick_loop_on_a_foreign_bag(tmp_path, compres
     _assert_same_log(flight.log, _reference_flight(bag))
     assert len(flight.log) == 299 and flight.controller_name in ('masmc', 'nasmc')
     assert flight.log.t_s[0] > 2**53 / 1e9   # the exact conversion of large stamps
-    rows, _, _ = read_topics(bag)
+    rows, _, _, _ = read_topics(bag)
     assert len(rows['/quad/state'].stamps_ns) == 300   # one per stamp, the last kept
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 import re
 import signal
 import subprocess
+import sys
 import threading
 import time
 
@@ -173,9 +174,9 @@ def test_the_bag_carries_its_provenance(nasmc_bag):
 
 
 class ParameterClient:
-    """Sets parameters of a running node from this process, like ``ros2 param set``."""
+    """Sets parameters of running nodes from this process, like ``ros2 param set``."""
 
-    def __init__(self, node_name, timeout_s=30.0):
+    def __init__(self, *node_names, timeout_s=30.0):
         import rclpy
         from rcl_interfaces.srv import SetParameters
         self.context = rclpy.Context()
@@ -184,22 +185,27 @@ class ParameterClient:
         rclpy.init(context=self.context,
                    signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
         self.node = rclpy.create_node('test_param_client', context=self.context)
-        self.client = self.node.create_client(SetParameters, f'/{node_name}/set_parameters')
-        assert self.client.wait_for_service(timeout_sec=timeout_s), \
-            f'/{node_name}/set_parameters not on the graph after {timeout_s:g} s'
+        self.clients = {}
+        for name in node_names:
+            client = self.node.create_client(SetParameters, f'/{name}/set_parameters')
+            assert client.wait_for_service(timeout_sec=timeout_s), \
+                f'/{name}/set_parameters not on the graph after {timeout_s:g} s'
+            self.clients[name] = client
 
-    def set_double(self, name, value, timeout_s=10.0):
+    def set_value(self, node_name, name, value, timeout_s=10.0):
+        """Set ``name`` on ``node_name`` (typed as ``value`` is); return the result."""
         import rclpy
-        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
         from rcl_interfaces.srv import SetParameters
-        request = SetParameters.Request(parameters=[Parameter(name=name, value=ParameterValue(
-            type=ParameterType.PARAMETER_DOUBLE, double_value=value))])
-        future = self.client.call_async(request)
+        from rclpy.parameter import Parameter
+        request = SetParameters.Request(parameters=[Parameter(name, value=value)
+                                                    .to_parameter_msg()])
+        future = self.clients[node_name].call_async(request)
         executor = rclpy.executors.SingleThreadedExecutor(context=self.context)
         executor.add_node(self.node)
         executor.spin_until_future_complete(future, timeout_sec=timeout_s)
         executor.remove_node(self.node)
-        assert future.done(), f'set_parameters({name}) had no answer in {timeout_s:g} s'
+        assert future.done(), f'{node_name} set_parameters({name}) had no answer in ' \
+                              f'{timeout_s:g} s'
         return future.result().results[0]
 
     def close(self):
@@ -232,19 +238,30 @@ def _wait_for_exit(graph, name, timeout_s):
                              f'{graph.log_tail(name, 10)}') from None
 
 
-def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path, domain_id):
+def test_runtime_sets_are_checked_recorded_scored_and_rerun(tmp_path, domain_id):
+    """A live flight: bad sets refused (issue 10), a fault set at run time recorded and rerun.
+
+    The fault takes effect from the next tick; the bag's /quad/parameter_changes names that
+    tick, `quad-ftc score` lists it and `quad-ftc rerun` flies it again at that tick, to the
+    bit (lockstep: same inputs, same flight).
+    """
+    import json
+    from quad_ftc.analysis.bag_log import score_bag
     from quad_ftc.launcher import Graph, ros_environment
     case = tmp_path / 'hover.yaml'
     case.write_text(HOVER_CASE.format(duration=6.0))   # progress lines every 0.6 s
     graph = Graph(_plan(tmp_path, case), ros_environment(domain_id), tmp_path / 'logs')
     try:
         graph.start()
-        client = ParameterClient('fault_injector')
+        client = ParameterClient('fault_injector', 'plant_sim', 'attitude_controller')
         try:
-            # Under way (0.6 s flown), with 5.4 s left: the set lands while flying.
+            # Under way (0.6 s flown), with 5.4 s left: the sets land while flying.
             _wait_for_log(tmp_path / 'logs' / 'plant_sim.log', 'flight progress: 300/3000')
-            bad = client.set_double('rotor_2_loss', 1.5)
-            good = client.set_double('rotor_2_loss', 0.3)
+            bad = client.set_value('fault_injector', 'rotor_2_loss', 1.5)
+            no_clock = client.set_value('plant_sim', 'clock_every_ticks', 0)   # killed plant_sim
+            no_speed = client.set_value('plant_sim', 'real_time_factor', 0.0)  # "> 0": inclusive
+            no_switch = client.set_value('attitude_controller', 'controller', 'nasmc')
+            good = client.set_value('fault_injector', 'rotor_2_loss', 0.3)
         finally:
             client.close()
         assert _wait_for_exit(graph, 'plant_sim', 120.0) == 0, graph.log_tail('plant_sim')
@@ -252,8 +269,12 @@ def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path
         graph.stop_all()   # SIGINT: the recorder drains and closes the bag
     assert not bad.successful
     assert 'rotor_2_loss' in bad.reason or 'range' in bad.reason
+    assert not no_clock.successful and 'clock_every_ticks' in no_clock.reason
+    assert no_speed.reason == 'plant_sim: real_time_factor: must be > 0, got 0'
+    assert not no_switch.successful and 'read-only' in no_switch.reason
     assert good.successful
-    flight = read_flight(tmp_path / 'bag')
+    flight, _, card = score_bag(tmp_path / 'bag')
+    assert flight.controller_name == 'masmc'
     eff = flight.log.effectiveness[:, 1]
     changes = np.nonzero(np.diff(eff))[0]
     assert len(changes) == 1, 'one switch from healthy to the injected loss'
@@ -267,6 +288,29 @@ def test_runtime_fault_injection_takes_effect_next_tick_and_is_recorded(tmp_path
         statuses = [msg for _, _, msg in bag.decoded(topics=['/quad/fault_injector/status'])]
     assert any(s.status[1].level == 1 and 'loss' in s.status[1].message   # WARN
                for s in statuses)
+    # The bag says what changed, where, from which tick, from what to what: only the
+    # accepted set, stamped with the first tick that flew with it.
+    assert card['parameter_changes'] == [{
+        't_s': flight.log.t_s[k], 'stamp_ns': round(flight.log.t_s[k] * 1e9),
+        'node': '/fault_injector', 'name': 'rotor_2_loss', 'old': 0.0, 'new': 0.3}]
+    assert card['faults'][0]['onset_s'] <= flight.log.t_s[k]   # scored as the fault it was
+    cli = [sys.executable, '-m', 'quad_ftc.cli']
+    scored = subprocess.run(cli + ['score', str(tmp_path / 'bag')], capture_output=True,
+                            text=True, timeout=120)
+    assert scored.returncode == 0, scored.stderr
+    assert f'runtime parameter change at {flight.log.t_s[k]:g} s: /fault_injector ' \
+           'rotor_2_loss 0.0 -> 0.3' in scored.stdout
+    # rerun flies the same fault at the same tick: the same flight, bit for bit.
+    rerun = subprocess.run(cli + ['rerun', str(tmp_path / 'bag'), '--composed',
+                                  '--out', str(tmp_path / 'rerun'), '--json'], capture_output=True,
+                           text=True, timeout=600, env=ros_environment(domain_id))
+    assert rerun.returncode == 0, rerun.stderr[-2000:]
+    again = read_flight(tmp_path / 'rerun')
+    assert again.log.equals(flight.log)
+    rerun_card = json.loads(rerun.stdout)
+    for key, value in json.loads(json.dumps(card, allow_nan=False)).items():
+        if key not in ('wall_time_s', 'bag', 'bag_messages'):
+            assert rerun_card[key] == value, key
 
 
 def test_killing_a_controller_ends_the_flight_naming_it(tmp_path, domain_id):

@@ -11,6 +11,7 @@ import functools
 import numpy as np
 from quad_ftc.analysis import cdr
 from quad_ftc.analysis.cdr import JOINT_ARRAYS
+from quad_ftc.analysis.provenance import parameter_changes
 from quad_ftc.bag import BagError, open_bag
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.flight_log import FlightLog
@@ -36,6 +37,7 @@ class BagFlight:
     has_network: bool
     custom_data: dict
     message_counts: dict
+    parameter_changes: list = ()   # runtime `ros2 param set`s (analysis/provenance.py)
 
 
 def _provenance(custom):
@@ -115,7 +117,8 @@ def _seconds(stamps_ns):
 def read_topics(path, allow_truncated=False):
     """Read a bag in one pass and decode only the fields the scorecard needs.
 
-    Returns ({topic: TopicRows}, custom_data, {topic: message count}).
+    Returns ({topic: TopicRows}, custom_data, {topic: message count}, the runtime
+    parameter changes).
     """
     with open_bag(path, allow_truncated=allow_truncated) as bag:
         missing = [t for t in NEEDED if t not in bag.topics]
@@ -137,16 +140,19 @@ def read_topics(path, allow_truncated=False):
                                                decoders[topic], arrays, width))
         custom = dict(bag.custom_data)
         counts = {name: info.count for name, info in bag.topics.items()}
+        changes = parameter_changes(bag, custom)
     rows = {t: TopicRows.of(parts.get(t, []), cdr.columns(*_READS[t]))
             for t in NEEDED + OPTIONAL + ACTIVE_FTC}
-    return rows, custom, counts
+    return rows, custom, counts, changes
 
 
 def read_flight(path, allow_truncated=False):
     """Read a bag in one pass, decoding only the topics the scorecard needs."""
-    rows, custom, counts = read_topics(path, allow_truncated)
+    rows, custom, counts, changes = read_topics(path, allow_truncated)
     with np.errstate(all='ignore'):   # a tumbling flight's inf and NaN, silent as floats are
-        return _assemble(path, rows, custom, counts)
+        flight = _assemble(path, rows, custom, counts)
+    flight.parameter_changes = changes
+    return flight
 
 
 def _check_usable(path, topic, rows, used, what):
@@ -272,4 +278,6 @@ def score_bag(path):
     card = scorecard(flight.log, vehicle, flight.case_name, flight.controller_name, None,
                      has_network=flight.has_network)
     card['bag'] = str(path)
+    if flight.parameter_changes:   # the faults they made are in the applied effectiveness
+        card['parameter_changes'] = flight.parameter_changes
     return flight, vehicle, card

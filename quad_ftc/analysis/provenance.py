@@ -1,14 +1,96 @@
 """A bag's provenance back into files: the case, the flight rates and gains, the controller.
 
 ``quad-ftc rerun`` flies the recorded scenario again (same fault, same reference) with
-another controller, from nothing but the bag's metadata.
+another controller, from nothing but the bag's metadata and its runtime parameter changes
+(/quad/parameter_changes: the fault_injector's are replayed at the ticks they acted).
 """
 
 from pathlib import Path
 
 from quad_ftc.bag import BagError
+from quad_ftc.core.faults import format_loss_changes, ROTOR_COUNT
 from quad_ftc.core.scenario import CONTROLLER_FIELDS, FLIGHT_FIELDS
+from quad_ftc.core.timing import stamp_to_s
 import yaml
+
+CHANGES_TOPIC = '/quad/parameter_changes'
+FAULT_INJECTOR = '/fault_injector'
+# rcl_interfaces/msg/ParameterType -> the ParameterValue field holding that type's value.
+_VALUE_FIELDS = {1: 'bool_value', 2: 'integer_value', 3: 'double_value', 4: 'string_value',
+                 5: 'byte_array_value', 6: 'bool_array_value', 7: 'integer_array_value',
+                 8: 'double_array_value', 9: 'string_array_value'}
+
+
+def _plain(value):
+    """Return a ParameterValue's value as plain Python (lists for arrays)."""
+    field = _VALUE_FIELDS.get(value.type)
+    if field is None:
+        return None
+    out = getattr(value, field)
+    return out if isinstance(out, (bool, int, float, str)) else [v.item() if hasattr(v, 'item')
+                                                                 else v for v in out]
+
+
+def parameter_changes(bag, custom):
+    """Every runtime parameter change recorded in ``bag`` (an open BagReader), in order.
+
+    Each is a dict: t_s (the tick from which it acted), stamp_ns, node, name, old (the
+    node's provenance value or its previous change; None if unknown) and new.
+    """
+    if CHANGES_TOPIC not in bag.topics:
+        return []
+    current = {}
+    changes = []
+    for _, _, msg in bag.decoded(topics=[CHANGES_TOPIC]):
+        node = msg.node
+        if node not in current:
+            current[node] = _start_up_values(custom, node)
+        stamp_ns = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        for param in msg.changed_parameters:
+            new = _plain(param.value)
+            changes.append({'t_s': stamp_to_s(stamp_ns), 'stamp_ns': stamp_ns, 'node': node,
+                            'name': param.name, 'old': current[node].get(param.name),
+                            'new': new})
+            current[node][param.name] = new
+    changes.sort(key=lambda c: c['stamp_ns'])   # stable: a node's own order is kept
+    return changes
+
+
+def _start_up_values(custom, node):
+    text = custom.get(f'quad_ftc/parameters{node}')
+    try:
+        return dict(yaml.safe_load(text)['parameters']) if text else {}
+    except (yaml.YAMLError, KeyError, TypeError, ValueError):
+        return {}
+
+
+def describe_change(change):
+    """One line: 'at 0.602 s: /fault_injector rotor_2_loss 0.0 -> 0.3'."""
+    return (f"at {change['t_s']:g} s: {change['node']} {change['name']} "
+            f"{change['old']!r} -> {change['new']!r}")
+
+
+def replayed_faults(custom, changes):
+    """Return the fault_injector's arguments that fly a bag's runtime faults again.
+
+    Returns (--ros-args list: its start-up rotor_N_loss and the runtime changes as
+    runtime_losses, the changes of other nodes' parameters, which a rerun does not replay).
+    """
+    start = _start_up_values(custom, FAULT_INJECTOR)
+    args = []
+    for i in range(1, ROTOR_COUNT + 1):
+        loss = start.get(f'rotor_{i}_loss')
+        if loss:
+            args += ['-p', f'rotor_{i}_loss:={float(loss)!r}']
+    losses = [(c['t_s'], int(c['name'][len('rotor_'):-len('_loss')]), c['new'])
+              for c in changes if c['node'] == FAULT_INJECTOR
+              and c['name'] in {f'rotor_{i}_loss' for i in range(1, ROTOR_COUNT + 1)}]
+    if losses:
+        # Quoted: ROS reads a -p value as YAML, and a nested list is no parameter type.
+        args += ['-p', f'runtime_losses:="{format_loss_changes(losses)}"']
+    others = [c for c in changes if not (c['node'] == FAULT_INJECTOR
+                                         and c['name'].endswith('_loss'))]
+    return args, others
 
 
 def _parameters(custom, node, path):

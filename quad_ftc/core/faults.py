@@ -75,6 +75,36 @@ def schedule_effectiveness(t_s, rotor_index, loss, onset_s, ramp_s, end_s):
     return e0, e1, e2, e3
 
 
+# One runtime loss change: from the tick at ``t_s`` on, rotor ``rotor``'s runtime gamma is
+# ``loss`` (quad-ftc rerun replays a recorded flight's `ros2 param set rotor_N_loss` so).
+LOSS_CHANGE_FIELDS = (Field('float', minimum=0.0), Field('int', choices=(1, 2, 3, 4)),
+                      Field('float', minimum=0.0, maximum=1.0))
+
+
+def parse_loss_changes(text, where):
+    """Read ``[[t_s, rotor, loss], ...]`` (YAML, '' for none): a tuple sorted by time."""
+    from quad_ftc.core.config import parse_yaml
+    if not text.strip():
+        return ()
+    data = parse_yaml(text, where.rstrip(':'))
+    if not isinstance(data, list):
+        raise ConfigError(f'{where}: expected a list of [t_s, rotor, loss], got {data!r:.60}')
+    changes = []
+    for i, entry in enumerate(data):
+        if not isinstance(entry, list) or len(entry) != 3:
+            raise ConfigError(f'{where}[{i}]: expected [t_s, rotor, loss], got {entry!r:.60}')
+        t_s, rotor, loss = (field.parse(value, f'{where}[{i}][{j}]')
+                            for j, (field, value) in enumerate(zip(LOSS_CHANGE_FIELDS, entry)))
+        changes.append((t_s, rotor, loss))
+    return tuple(sorted(changes, key=lambda c: c[0]))   # stable: same-tick order kept
+
+
+def format_loss_changes(changes):
+    """Write loss changes as parse_loss_changes reads them (floats exactly, by repr)."""
+    return '[' + ', '.join(f'[{float(t_s)!r}, {int(rotor)}, {float(loss)!r}]'
+                           for t_s, rotor, loss in changes) + ']' if changes else ''
+
+
 def fault_from_mapping(data, where):
     """Validate one fault entry of a case file."""
     values = parse_fields(data, FAULT_FIELDS, where)

@@ -116,6 +116,14 @@ TOPICS = (
           'active_ftc: names law, rotor: position = the law flying from this stamp on (0 '
           'MASMC, 1 reduced attitude) and the rotor it gave up (0: none); at start and on the '
           'switch', per_tick=False, only_with=('active_ftc',)),
+    Topic('/quad/parameter_changes', 'rcl_interfaces/msg/ParameterEvent',
+          'every quad_ftc node', ('recorder',), Qos(durability='transient_local', depth=100),
+          '-', '-',
+          'the runtime parameter changes a node accepted (`ros2 param set`), one message per '
+          'node and tick: stamp = the tick from which they take effect (the first one the '
+          'node computes with them), node, changed_parameters = the new values (the old '
+          "ones: the node's provenance or its previous change); rerun and score read them",
+          per_tick=False),
     Topic('/quad/provenance', 'std_msgs/msg/String', 'every quad_ftc node',
           ('recorder',), Qos(durability='transient_local', depth=20), '-', '-',
           'YAML: node name, package version, every parameter value; once at start-up',

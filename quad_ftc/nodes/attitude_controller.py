@@ -137,6 +137,7 @@ class AttitudeControllerNode(QuadNode):
             return   # the fault detector's fit of this tick is still on its way
         self.state = None
         self.last_ns = t_ns
+        self.on_tick(t_ns)
         c = self.controller
         if self.active_ftc:
             estimate, total_loss_rotor = self.estimates.pop(t_ns)

@@ -96,6 +96,7 @@ class FaultDetectorNode(QuadNode):
                     return   # tick k-1's command is still on its way
                 self.last_command = self.commands.pop(previous_ns)
             fields = self.states.pop(t_ns)
+            self.on_tick(t_ns)
             for stale in [s for s in self.commands if s < previous_ns]:
                 del self.commands[stale]
             self.detector.update(fields, odometry_to_state(fields), self.last_command)

@@ -2,20 +2,25 @@
 
 The schedule comes from the case file (``case``); on top of it, ``rotor_N_loss`` (gamma in
 [0, 1]) injects a fault at run time (``ros2 param set /fault_injector rotor_2_loss 0.5``),
-effective from the next tick. Each tick (the stamp of /quad/state) gets one latched
-JointState (position = 1 - gamma per rotor); a DiagnosticArray with one status per rotor
-goes out on every change and every simulated second.
+effective from the next tick, which /quad/parameter_changes names (the bag records it).
+``runtime_losses`` replays such changes at the ticks a recorded flight took them
+(``quad-ftc rerun``): from the first tick at or after each entry's time, the node sets its
+own ``rotor_N_loss`` as the entry says, so the rerun's bag records the same changes.
+Each tick (the stamp of /quad/state) gets one latched JointState (position = 1 - gamma
+per rotor); a DiagnosticArray with one status per rotor goes out on every change and every
+simulated second.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from quad_ftc.core.config import Field
-from quad_ftc.core.faults import ROTOR_COUNT
+from quad_ftc.core.faults import parse_loss_changes, ROTOR_COUNT
 from quad_ftc.core.scenario import INPUT_FIELDS
 from quad_ftc.core.timing import NS_PER_S, stamp_to_s
 from quad_ftc.graph.topics import ROTOR_NAMES
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from quad_ftc.ros.messages import joint_state
+from rclpy.parameter import Parameter
 
 FIELDS = {
     'case': INPUT_FIELDS['case'],
@@ -24,6 +29,11 @@ FIELDS = {
                                             'in [0, 1], applied at run time from the next '
                                             'tick on top of the schedule')
        for i in range(1, ROTOR_COUNT + 1)},
+    'runtime_losses': Field('str', default='',
+                            description='runtime loss changes to replay, YAML [[t_s, rotor, '
+                                        'loss], ...]: from the first tick at or after t_s, '
+                                        'rotor_<rotor>_loss becomes loss ("": none; quad-ftc '
+                                        'rerun writes it from a bag)'),
 }
 
 
@@ -31,7 +41,7 @@ class FaultInjector(QuadNode):
     """Per-tick effectiveness = schedule(t) x (1 - runtime loss)."""
 
     node_name = 'fault_injector'
-    read_only = ('case',)
+    read_only = ('case', 'runtime_losses')
     warms_kernels = True   # the schedule is a compiled function (core/faults.py)
 
     def __init__(self, **node_options):
@@ -42,11 +52,15 @@ class FaultInjector(QuadNode):
         self.last = None
         self.last_status_ns = None
         self.last_tick_ns = -1
+        self.replay = list(self.config['runtime_losses'])   # entries still to come
         self.publish_provenance({'case_file': str(self.config['case'].source)})
 
     def validate(self, values):
-        """Load the case's schedule; the runtime losses are range-checked by ROS."""
-        return self.load_inputs(values, case=True)
+        """Load the case's schedule and the runtime losses to replay."""
+        config = self.load_inputs(values, case=True)
+        config['runtime_losses'] = parse_loss_changes(values['runtime_losses'],
+                                                      f'{self.node_name}: runtime_losses')
+        return config
 
     def apply_config(self, config):
         """Log a runtime injection (it applies from the next tick)."""
@@ -64,12 +78,24 @@ class FaultInjector(QuadNode):
         if t_ns == self.last_tick_ns:
             return   # a republished tick
         self.last_tick_ns = t_ns
-        effectiveness = self.effectiveness_at(stamp_to_s(t_ns))
+        t_s = stamp_to_s(t_ns)
+        if self.replay and self.replay[0][0] <= t_s:
+            self._replay_until(t_s)
+        self.on_tick(t_ns)
+        effectiveness = self.effectiveness_at(t_s)
         self.effectiveness_pub.publish(joint_state(t_ns, position=effectiveness))
         if (effectiveness != self.last or self.last_status_ns is None
                 or t_ns - self.last_status_ns >= NS_PER_S or t_ns < self.last_status_ns):
             self._publish_status(t_ns, effectiveness)
         self.last = effectiveness
+
+    def _replay_until(self, t_s):
+        """Set rotor_N_loss as the replayed entries due by ``t_s`` say (as a runtime set)."""
+        while self.replay and self.replay[0][0] <= t_s:
+            _, rotor, loss = self.replay.pop(0)
+            result = self.set_parameters([Parameter(f'rotor_{rotor}_loss', value=loss)])[0]
+            if not result.successful:   # validated with runtime_losses: cannot happen
+                raise RuntimeError(f'runtime_losses: {result.reason}')
 
     def _publish_status(self, t_ns, effectiveness):
         msg = DiagnosticArray()

@@ -355,6 +355,7 @@ class PlantSim(QuadNode):
         published); /clock goes out if a clock tick fell anywhere in it.
         """
         t_ns = self.k * self.period_ns
+        self.on_tick(t_ns)
         every = self.config['clock_every_ticks']
         first = self.k if clock_since is None else clock_since
         if self.k // every > (first - 1) // every:

@@ -57,6 +57,7 @@ class PositionControllerNode(QuadNode):
             self.get_logger().warning('time went backwards: a new flight, resetting')
             self._reset()
         self.last_ns = t_ns
+        self.on_tick(t_ns)
         if not is_position_tick(t_ns, self.period_ns, self.every):
             return
         _, x = state_from_odometry(deserialize_message(data, Odometry))

@@ -121,6 +121,7 @@ class Recorder(QuadNode):
 
     def _callback(self, name):
         per_tick = name in self.last_ns
+        is_state = name == '/quad/state'   # the tick its own runtime changes are stamped with
 
         def on_message(data):
             if self.write_error:
@@ -131,6 +132,8 @@ class Recorder(QuadNode):
                 if t_ns == self.last_ns[name]:
                     return   # a tick plant_sim republished: recorded once
                 self.last_ns[name] = t_ns
+                if is_state:
+                    self.on_tick(t_ns)
             self.seq += 1
             self.pending.append((t_ns, self.order[name], self.seq, name, data))
             self.unreported += 1

@@ -21,7 +21,7 @@ from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import topic
 from quad_ftc.node_list import EXIT_CONFIG_ERROR
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+                                ParameterEvent, SetParametersResult)
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError, RCLInvalidROSArgsError
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -108,6 +108,8 @@ class QuadNode(Node):
             self._declare(key, field)
         self.config = self.validate(self.check_fields(self.parameter_values()))
         self._pending_config = None
+        self._unstamped_changes = []   # accepted runtime sets not yet in effect on a tick
+        self._changes_pub = self.publisher_for('/quad/parameter_changes')
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
 
@@ -188,10 +190,26 @@ class QuadNode(Node):
         self._pending_config = new_config
         return SetParametersResult(successful=True)
 
-    def _post_set(self, _params):
+    def _post_set(self, params):
         if self._pending_config is not None:
             self.config, self._pending_config = self._pending_config, None
+            self._unstamped_changes.extend(p.to_parameter_msg() for p in params
+                                           if p.name in self._fields)
             self.apply_config(self.config)
+
+    def on_tick(self, t_ns):
+        """Say which runtime changes take effect at tick ``t_ns`` (call it on every tick).
+
+        A node calls this as it starts computing tick ``t_ns``: the changes accepted since its
+        previous tick go out on /quad/parameter_changes stamped ``t_ns``, so the bag says
+        from which tick they acted and a rerun can apply them at that tick.
+        """
+        if self._unstamped_changes:
+            msg = ParameterEvent(node=self.get_fully_qualified_name(),
+                                 changed_parameters=self._unstamped_changes)
+            set_stamp(msg.stamp, t_ns)
+            self._unstamped_changes = []
+            self._changes_pub.publish(msg)
 
     def apply_config(self, config):
         """Take a validated runtime change into effect (override where it matters)."""
