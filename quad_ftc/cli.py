@@ -21,6 +21,7 @@ from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.recording import add_recording_arguments
+from quad_ftc.ros.environment import domain_id_argument
 
 EXIT_USER_ERROR = 2
 EXIT_LOST_CONTROL = 1   # with --fail-on-loss
@@ -78,7 +79,7 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     """
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.bag import BagError, validate_bag
-    from quad_ftc.launcher import fly, FlightError, FlightPlan
+    from quad_ftc.launcher import FlightError, FlightPlan
     from quad_ftc.recording import RecordingFailed
     if out.exists():
         raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
@@ -93,19 +94,16 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
                       lockstep=not args.free_running, real_time_factor=args.real_time_factor,
                       extra={**(extra or {}), 'recorder': recorder_args})
     how = 'one process' if args.composed else 'one process per node'
-    print(f'flying {label} through the node graph ({how}, ROS_DOMAIN_ID '
-          f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
     from quad_ftc.analysis.progress import Progress
+    from quad_ftc.ros.environment import flight_domain
+    domain_id, domain_text = _flight_domain(args)
     try:
-        with Progress(1.0, label) as bar:
-            if args.composed:
-                from quad_ftc.ros.composed import fly_composed
-                wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout,
-                                      progress=bar)
-            else:
-                wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout,
-                             progress=bar)
-            bar.update(1.0)
+        with flight_domain(domain_id) as domain:
+            if domain_id is None:
+                domain_text += f' ({domain}, claimed)'
+            print(f'flying {label} through the node graph ({how}, {domain_text}) ...',
+                  file=sys.stderr)
+            wall_s = _fly_in(args, plan, domain, Progress(1.0, label))
     except RecordingFailed as exc:   # one line: the cause, the bag, what was kept
         raise UserError(str(exc)) from None
     except (FlightError, RuntimeError, TimeoutError) as exc:
@@ -124,6 +122,19 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
           file=sys.stderr)
     return card
+
+
+def _fly_in(args, plan, domain, bar):
+    """Fly ``plan`` in ``domain`` (one process per node, or composed); return the wall time."""
+    from quad_ftc.launcher import fly
+    with bar:
+        if args.composed:
+            from quad_ftc.ros.composed import fly_composed
+            wall_s = fly_composed(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
+        else:
+            wall_s = fly(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
+        bar.update(1.0)
+    return wall_s
 
 
 def _check_recording(args, case_file, controller_file, flight_file, out):
@@ -532,8 +543,23 @@ def _fail_on_loss(sub):
                           'every flight that ran)')
 
 
+def _flight_domain(args):
+    """Return (the flight's domain or None for a free pick, what the banner says of it)."""
+    import os
+    if args.domain_id is not None:
+        return args.domain_id, f'ROS_DOMAIN_ID {args.domain_id}'
+    text = os.environ.get('ROS_DOMAIN_ID')
+    if text is None:
+        return None, 'a free ROS_DOMAIN_ID'
+    try:
+        domain = domain_id_argument(text)
+    except argparse.ArgumentTypeError as exc:
+        raise UserError(f'ROS_DOMAIN_ID (from the environment): {exc}') from None
+    return domain, f'ROS_DOMAIN_ID {domain} from the environment'
+
+
 def _graph_options(sub):
-    sub.add_argument('--domain-id', type=int, choices=range(0, 102), metavar='0..101',
+    sub.add_argument('--domain-id', type=domain_id_argument, metavar='0..101',
                      help='ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID or a free '
                           'pick)')
     sub.add_argument('--timeout', type=float, default=None,
@@ -560,19 +586,27 @@ def _case_options(sub):
 
 def main(argv=None):
     """Entry point of ``quad-ftc``."""
-    args = build_parser().parse_args(argv)
     try:
-        return args.run(args)
-    except (ConfigError, UserError) as exc:
-        print(f'quad-ftc: error: {exc}', file=sys.stderr)
-        return EXIT_USER_ERROR
+        try:
+            args = build_parser().parse_args(argv)
+            status = args.run(args)
+        except (ConfigError, UserError) as exc:
+            print(f'quad-ftc: error: {exc}', file=sys.stderr)
+            status = EXIT_USER_ERROR
+        except SystemExit as exc:   # argparse: --help, --version, a usage error
+            status = exc.code
+        # Flushed here, not at exit: a pipe's reader that left shows up now, and is caught.
+        sys.stdout.flush()
+        return status
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
-        # `quad-ftc score A B | head`: the reader left; Python would complain at exit when it
-        # flushes stdout, so point stdout at nothing first.
+        # `quad-ftc score A B | head -1`, any command: the reader left. What is still buffered
+        # would fail again when Python flushes at exit, so stdout points at nothing first.
         import os
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
         return 0
 
 

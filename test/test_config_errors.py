@@ -1,5 +1,6 @@
 """Bad input: one clear line naming the file and the field, exit status 2, no traceback."""
 
+import os
 from pathlib import Path
 import subprocess
 import sys
@@ -224,3 +225,30 @@ def test_ros_number_forms_are_numbers(tmp_path, capsys):
     import json
     card = json.loads(capsys.readouterr().out)
     assert card['sim_time_s'] == 3.0 and card['faults'][0]['onset_s'] == 1.0
+
+
+def test_a_bad_domain_id_is_one_short_line(tmp_path, monkeypatch):
+    # Not the 102 numbers argparse's choices would list; the environment's checked alike.
+    done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', 'case1',
+                           '--domain-id', '200'], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and done.stderr.splitlines()[-1] == \
+        "quad-ftc fly: error: argument --domain-id: expected an integer 0..101, got '200'"
+    assert len(done.stderr) < 1000
+    env = {**os.environ, 'ROS_DOMAIN_ID': 'abc'}
+    done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', 'case1',
+                           '--out', str(tmp_path / 'bag')], capture_output=True, text=True,
+                          timeout=60, env=env)
+    assert done.returncode == 2 and done.stderr == (
+        'quad-ftc: error: ROS_DOMAIN_ID (from the environment): expected an integer 0..101, '
+        "got 'abc'\n")
+    assert not (tmp_path / 'bag').exists()
+
+
+def test_a_real_time_factor_of_zero_is_refused_before_the_flight(tmp_path):
+    # It used to fly, and plant_sim died 6 s in (ZeroDivisionError).
+    done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', 'case1',
+                           '--free-running', '--real-time-factor', '0', '--out',
+                           str(tmp_path / 'bag')], capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    assert done.stderr == 'quad-ftc: error: --real-time-factor: must be > 0, got 0\n'
+    assert not (tmp_path / 'bag').exists() and not (tmp_path / 'bag.logs').exists()

@@ -87,9 +87,12 @@ def test_fly_of_a_crash_exits_zero_unless_asked(tmp_path, domain_id, capsys):
     case = tmp_path / 'crash.yaml'
     case.write_text(yaml.safe_dump({**CRASH, 'duration_s': 2.0}))
     bag = tmp_path / 'bag'
+    # The domain from the environment (the fixture's), and the banner says which it is.
     assert main(['fly', '--case', str(case), '--controller', 'masmc', '--out', str(bag),
-                 '--domain-id', str(domain_id), '--json', '--fail-on-loss']) == 1
-    card = json.loads(capsys.readouterr().out)
+                 '--json', '--fail-on-loss']) == 1
+    captured = capsys.readouterr()
+    assert f'ROS_DOMAIN_ID {domain_id} from the environment) ...' in captured.err
+    card = json.loads(captured.out)
     assert card['outcome'] == 'crashed' and card['sim_time_s'] < 2.0
     assert main(['score', str(bag), '--json']) == 0
     assert json.loads(capsys.readouterr().out)['outcome'] == 'crashed'

@@ -1,8 +1,11 @@
 """Scoring recorded bags: score, compare, bag repair, and every kind of bad bag."""
 
 import json
+import os
 from pathlib import Path
 import shutil
+import subprocess
+import sys
 
 from conftest import fly_short_case, short_case
 import pytest
@@ -131,3 +134,20 @@ def test_rerun_reproduces_the_recorded_flight_and_swaps_the_controller(
     for key, value in offline.items():
         if key != 'wall_time_s':
             assert swapped[key] == value, key
+
+
+@pytest.mark.parametrize('argv', [['score', '{masmc}', '{nasmc}'], ['score', '{masmc}', '--json'],
+                                  ['compare', '{masmc}', '{nasmc}'], ['--help']])
+def test_a_reader_that_leaves_early_gets_no_traceback(flights, argv):
+    # `quad-ftc score A B | head -1`: the pipe's reader is gone before the command writes,
+    # so its first write (the flush at exit, with output this short) fails with EPIPE.
+    argv = [a.format(**{k: str(v) for k, v in flights.items()}) for a in argv]
+    read, write = os.pipe()
+    os.close(read)   # the reader left before anything was written
+    try:
+        done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli'] + argv, stdout=write,
+                              stderr=subprocess.PIPE, text=True, timeout=300)
+    finally:
+        os.close(write)
+    assert 'Traceback' not in done.stderr and 'BrokenPipe' not in done.stderr, done.stderr
+    assert done.returncode == 0, done.stderr

@@ -311,5 +311,6 @@ def add_replay_arguments(parser):
     parser.add_argument('--hold', action='store_true',
                         help='at the end keep the publishers (latched topics) up until '
                              'Ctrl-C')
-    parser.add_argument('--domain-id', type=int, choices=range(0, 102), metavar='0..101',
+    from quad_ftc.ros.environment import domain_id_argument
+    parser.add_argument('--domain-id', type=domain_id_argument, metavar='0..101',
                         help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0)')

@@ -7,6 +7,7 @@ holds, and Fast DDS gets the project's profile (config/fastdds_localhost.xml, wh
 say why). No rclpy here: the launcher and the CLI import it before any node exists.
 """
 
+import argparse
 import contextlib
 import fcntl
 import os
@@ -20,6 +21,18 @@ DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
 ROS_KEYS = ('ROS_AUTOMATIC_DISCOVERY_RANGE', 'FASTRTPS_DEFAULT_PROFILES_FILE', 'ROS_DOMAIN_ID')
 DOMAIN_LOCK_DIR = Path(tempfile.gettempdir()) / 'quad_ftc_domains'
 DOMAIN_IDS = range(0, 102)   # what ROS 2 allows with the default port mapping
+
+
+def domain_id_argument(text):
+    """Read a ROS_DOMAIN_ID (``--domain-id``), refused in one short line, not 102 choices."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = None
+    if value not in DOMAIN_IDS:
+        raise argparse.ArgumentTypeError(
+            f'expected an integer {DOMAIN_IDS[0]}..{DOMAIN_IDS[-1]}, got {text!r}')
+    return value
 
 
 class RosEnvironmentError(RuntimeError):
