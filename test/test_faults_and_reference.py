@@ -67,3 +67,21 @@ def test_waypoints_are_filtered_per_axis():
     assert at_start.acceleration_m_s2[2] == pytest.approx(4.0)
     late = ref.sample(40.0)
     assert late.position_m == pytest.approx((2.0, 0.0, 1.0), abs=1e-12)
+
+
+def test_runtime_loss_changes_round_trip_exactly_and_bad_ones_are_one_line():
+    from quad_ftc.core.config import ConfigError
+    from quad_ftc.core.faults import format_loss_changes, parse_loss_changes
+    # Tick stamps in seconds (stamp_to_s of an integer ns): the text gives back the same
+    # float, so a replayed change lands on the very tick it was recorded at.
+    changes = ((25.19, 2, 0.3), (0.1 + 0.2, 4, 1.0), (25.19, 2, 0.0))
+    text = format_loss_changes(changes)
+    assert parse_loss_changes(text, 'x:') == tuple(sorted(changes, key=lambda c: c[0]))
+    assert parse_loss_changes('', 'x:') == () and format_loss_changes(()) == ''
+    for bad, words in (('[[1.0, 5, 0.3]]', 'x: runtime_losses[0][1]: expected one of'),
+                       ('[[1.0, 2, 1.5]]', 'x: runtime_losses[0][2]: must be <= 1'),
+                       ('[[1.0, 2]]', 'x: runtime_losses[0]: expected [t_s, rotor, loss]'),
+                       ('{a: 1}', 'x: runtime_losses: expected a list')):
+        with pytest.raises(ConfigError) as error:
+            parse_loss_changes(bad, 'x: runtime_losses')
+        assert str(error.value).startswith(words) and '\n' not in str(error.value)

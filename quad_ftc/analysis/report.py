@@ -377,6 +377,11 @@ def _provenance_block(f):
                         if k in custom)
     parts = [f'<h3>{html.escape(f.label)}: <code>{html.escape(str(f.bag))}</code></h3>',
              f'<p>{summary or "no quad_ftc provenance in this bag"}</p>']
+    changes = getattr(f.flight, 'parameter_changes', ())
+    if changes:   # the provenance holds the start-up values; these came during the flight
+        from quad_ftc.analysis.provenance import describe_change
+        parts.append('<p>runtime parameter changes:</p><ul>' + ''.join(
+            f'<li>{html.escape(describe_change(c))}</li>' for c in changes) + '</ul>')
     for key in sorted(custom):
         parts.append(f'<details><summary><code>{html.escape(key)}</code></summary>'
                      f'<pre>{html.escape(custom[key])}</pre></details>')
