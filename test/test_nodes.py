@@ -131,6 +131,8 @@ def test_parameter_ranges_come_from_the_fields_and_every_set_is_checked_like_a_f
         assert (ticks.from_value, ticks.to_value, ticks.step) == (1, 2**63 - 1, 1)
         rtf = remote.describe('real_time_factor').floating_point_range[0]
         assert rtf.from_value == 0.0 and rtf.to_value == float('inf')
+        assert remote.describe('real_time_factor').additional_constraints == \
+            'greater than 0 (not equal)'
         refused = remote.set_value('clock_every_ticks', 0)   # it used to kill plant_sim
         assert not refused.successful and 'clock_every_ticks' in refused.reason
         refused = remote.set_value('real_time_factor', 0.0)

@@ -132,6 +132,8 @@ class QuadNode(Node):
                 descriptor.integer_range = [IntegerRange(
                     from_value=int(low) if low is not None else _INT64[0],
                     to_value=int(high) if high is not None else _INT64[1], step=1)]
+        if field.exclusive_minimum and field.minimum is not None:
+            descriptor.additional_constraints = f'greater than {field.minimum:g} (not equal)'
         default = field.default if field.default is not None else fallback
         if field.kind == 'floats':
             default = [float(v) for v in default]
