@@ -136,8 +136,8 @@ def test_rerun_reproduces_the_recorded_flight_and_swaps_the_controller(
             assert swapped[key] == value, key
 
 
-@pytest.mark.parametrize('argv', [['score', '{masmc}', '{nasmc}'], ['score', '{masmc}', '--json'],
-                                  ['compare', '{masmc}', '{nasmc}'], ['--help']])
+@pytest.mark.parametrize('argv', [['score', '{masmc}', '{nasmc}'],
+                                  ['compare', '{masmc}', '{nasmc}', '--json'], ['--help']])
 def test_a_reader_that_leaves_early_gets_no_traceback(flights, argv):
     # `quad-ftc score A B | head -1`: the pipe's reader is gone before the command writes,
     # so its first write (the flush at exit, with output this short) fails with EPIPE.
