@@ -151,3 +151,26 @@ def test_a_reader_that_leaves_early_gets_no_traceback(flights, argv):
         os.close(write)
     assert 'Traceback' not in done.stderr and 'BrokenPipe' not in done.stderr, done.stderr
     assert done.returncode == 0, done.stderr
+
+
+def test_rerun_replays_the_runtime_faults_and_names_what_it_does_not():
+    import yaml
+    from quad_ftc.analysis.provenance import describe_change, replayed_faults
+    custom = {'quad_ftc/parameters/fault_injector': yaml.safe_dump(
+        {'parameters': {'rotor_1_loss': 0.25, 'rotor_2_loss': 0.0, 'case': 'case1'}})}
+    changes = [
+        {'t_s': 1.5, 'stamp_ns': 1_500_000_000, 'node': '/fault_injector',
+         'name': 'rotor_2_loss', 'old': 0.0, 'new': 0.3},
+        {'t_s': 2.002, 'stamp_ns': 2_002_000_000, 'node': '/attitude_controller',
+         'name': 'surface_slope_c', 'old': [5.0] * 3, 'new': [6.0] * 3},
+        {'t_s': 3.0, 'stamp_ns': 3_000_000_000, 'node': '/fault_injector',
+         'name': 'rotor_2_loss', 'old': 0.3, 'new': 0.0}]
+    args, others = replayed_faults(custom, changes)
+    # The start-up loss as -p, the runtime ones at their ticks; ROS reads a -p value as YAML,
+    # so the list is quoted (a string), as the node's runtime_losses parameter is.
+    assert args == ['-p', 'rotor_1_loss:=0.25',
+                    '-p', 'runtime_losses:="[[1.5, 2, 0.3], [3.0, 2, 0.0]]"']
+    assert others == [changes[1]]
+    assert describe_change(others[0]) == \
+        'at 2.002 s: /attitude_controller surface_slope_c [5.0, 5.0, 5.0] -> [6.0, 6.0, 6.0]'
+    assert replayed_faults({}, []) == ([], [])
