@@ -68,7 +68,7 @@ _C_SPECIAL = re.compile(r'[+-]?(?:inf|infinity|nan(?:\([0-9A-Za-z_]*\))?)', re.I
 _YAML_SPECIAL = {'.nan': math.nan, '.NaN': math.nan, '.NAN': math.nan}
 _YAML_SPECIAL.update({f'{sign}.{word}': (-math.inf if sign == '-' else math.inf)
                       for sign in ('', '+', '-') for word in ('inf', 'Inf', 'INF')})
-_INT64 = (-2**63, 2**63 - 1)
+INT64 = (-2**63, 2**63 - 1)   # a ROS 2 integer (parameter, strtol in rcl)
 
 
 def ros_scalar(text):
@@ -84,7 +84,7 @@ def ros_scalar(text):
         base = 16 if digits[:2] in ('0x', '0X') else 8 if len(digits) > 1 and \
             digits[0] == '0' else 10
         value = int(text, base)
-        if _INT64[0] <= value <= _INT64[1]:
+        if INT64[0] <= value <= INT64[1]:
             return value
         # strtol overflows (ERANGE): rcl tries strtod next, which reads it as a double.
     if text in _YAML_SPECIAL:

@@ -13,7 +13,7 @@ import threading
 import time
 
 from quad_ftc import __version__
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config import ConfigError, INT64
 from quad_ftc.core.runner import warm_up_kernels
 from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
 from quad_ftc.core.timing import NS_PER_S
@@ -79,9 +79,6 @@ _KINDS = {
 }
 
 
-_INT64 = (-2**63, 2**63 - 1)   # a ROS integer parameter's range
-
-
 class QuadNode(Node):
     """A node whose parameters are the core's Field specs and whose topics are the table's.
 
@@ -130,8 +127,8 @@ class QuadNode(Node):
             high = max(field.choices) if field.choices else field.maximum
             if low is not None or high is not None:
                 descriptor.integer_range = [IntegerRange(
-                    from_value=int(low) if low is not None else _INT64[0],
-                    to_value=int(high) if high is not None else _INT64[1], step=1)]
+                    from_value=int(low) if low is not None else INT64[0],
+                    to_value=int(high) if high is not None else INT64[1], step=1)]
         if field.exclusive_minimum and field.minimum is not None:
             descriptor.additional_constraints = f'greater than {field.minimum:g} (not equal)'
         default = field.default if field.default is not None else fallback
