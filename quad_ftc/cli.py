@@ -21,6 +21,7 @@ from quad_ftc.core.runner import run_case
 from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
 from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.recording import add_recording_arguments
+from quad_ftc.ros.environment import domain_id_argument
 
 EXIT_USER_ERROR = 2
 EXIT_LOST_CONTROL = 1   # with --fail-on-loss
@@ -63,37 +64,46 @@ def _print_cards(cards, as_json):
         print(json.dumps(cards[0] if len(cards) == 1 else cards, indent=2, allow_nan=False))
     else:
         print(format_scorecards(cards))
+        from quad_ftc.analysis.provenance import describe_change
+        for card in cards:
+            for change in card.get('parameter_changes', ()):
+                print(f'{card.get("bag", card["controller"])}: runtime parameter change '
+                      f'{describe_change(change)}')
 
 
-def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label):
-    """Fly one plan through the graph, validate and score its bag."""
+def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label,
+             extra=None):
+    """Fly one plan through the graph, validate and score its bag.
+
+    ``extra``: more ``--ros-args`` per node (FlightPlan.extra).
+    """
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.bag import BagError, validate_bag
-    from quad_ftc.launcher import fly, FlightError, FlightPlan
+    from quad_ftc.launcher import FlightError, FlightPlan
     from quad_ftc.recording import RecordingFailed
     if out.exists():
         raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
+    from quad_ftc.nodes.plant_sim import FIELDS as PLANT_FIELDS
+    # Checked here by plant_sim's own field, not 6 s into the flight by plant_sim.
+    PLANT_FIELDS['real_time_factor'].parse(args.real_time_factor, '--real-time-factor')
     recorder_args = _check_recording(args, case_file, controller_file, flight_file, out)
     out.parent.mkdir(parents=True, exist_ok=True)
     plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),
                       Path(flight_file).resolve(), out.resolve(),
                       Path(vehicle_file).resolve() if vehicle_file else None,
                       lockstep=not args.free_running, real_time_factor=args.real_time_factor,
-                      extra={'recorder': recorder_args})
+                      extra={**(extra or {}), 'recorder': recorder_args})
     how = 'one process' if args.composed else 'one process per node'
-    print(f'flying {label} through the node graph ({how}, ROS_DOMAIN_ID '
-          f'{args.domain_id if args.domain_id is not None else "auto"}) ...', file=sys.stderr)
     from quad_ftc.analysis.progress import Progress
+    from quad_ftc.ros.environment import flight_domain
+    domain_id, domain_text = _flight_domain(args)
     try:
-        with Progress(1.0, label) as bar:
-            if args.composed:
-                from quad_ftc.ros.composed import fly_composed
-                wall_s = fly_composed(plan, domain_id=args.domain_id, timeout_s=args.timeout,
-                                      progress=bar)
-            else:
-                wall_s = fly(plan, domain_id=args.domain_id, timeout_s=args.timeout,
-                             progress=bar)
-            bar.update(1.0)
+        with flight_domain(domain_id) as domain:
+            if domain_id is None:
+                domain_text += f' ({domain}, claimed)'
+            print(f'flying {label} through the node graph ({how}, {domain_text}) ...',
+                  file=sys.stderr)
+            wall_s = _fly_in(args, plan, domain, Progress(1.0, label))
     except RecordingFailed as exc:   # one line: the cause, the bag, what was kept
         raise UserError(str(exc)) from None
     except (FlightError, RuntimeError, TimeoutError) as exc:
@@ -107,9 +117,24 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
                      flight.controller_name, wall_s, has_network=flight.has_network)
     card['bag'] = str(out)
     card['bag_messages'] = summary['messages']
+    if flight.parameter_changes:
+        card['parameter_changes'] = flight.parameter_changes
     print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
           file=sys.stderr)
     return card
+
+
+def _fly_in(args, plan, domain, bar):
+    """Fly ``plan`` in ``domain`` (one process per node, or composed); return the wall time."""
+    from quad_ftc.launcher import fly
+    with bar:
+        if args.composed:
+            from quad_ftc.ros.composed import fly_composed
+            wall_s = fly_composed(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
+        else:
+            wall_s = fly(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
+        bar.update(1.0)
+    return wall_s
 
 
 def _check_recording(args, case_file, controller_file, flight_file, out):
@@ -144,12 +169,20 @@ def _fly(args):
 
 def _rerun(args):
     import tempfile
-    from quad_ftc.analysis.provenance import scenario_files
+    from quad_ftc.analysis.provenance import (describe_change, parameter_changes,
+                                              replayed_faults, scenario_files)
     from quad_ftc.bag import BagError, open_bag
     from quad_ftc.launcher import default_out
     try:
         with open_bag(args.bag) as bag:
             custom = dict(bag.custom_data)
+            changes = parameter_changes(bag, custom)
+        # The faults set at run time fly again at the ticks they acted; other runtime
+        # changes (gains) are the recorded controller's, and are named, not replayed.
+        fault_args, others = replayed_faults(custom, changes)
+        for change in others:
+            print(f'quad-ftc: rerun: not replayed: runtime change {describe_change(change)}',
+                  file=sys.stderr)
         with tempfile.TemporaryDirectory() as tmp:
             case_file, flight_file, recorded, vehicle = scenario_files(custom, args.bag, tmp)
             controller = load_controller(args.controller) if args.controller else \
@@ -157,7 +190,8 @@ def _rerun(args):
             case = load_case(case_file)
             out = Path(args.out) if args.out else default_out(case.name, controller.law)
             card = _fly_one(args, case_file, controller.source, flight_file, vehicle,
-                            out, f'{case.name} (from {args.bag}) with {controller.law}')
+                            out, f'{case.name} (from {args.bag}) with {controller.law}',
+                            extra={'fault_injector': fault_args} if fault_args else None)
     except BagError as exc:
         raise UserError(str(exc)) from None
     _print_cards([card], args.json)
@@ -510,8 +544,23 @@ def _fail_on_loss(sub):
                           'every flight that ran)')
 
 
+def _flight_domain(args):
+    """Return (the flight's domain or None for a free pick, what the banner says of it)."""
+    import os
+    if args.domain_id is not None:
+        return args.domain_id, f'ROS_DOMAIN_ID {args.domain_id}'
+    text = os.environ.get('ROS_DOMAIN_ID')
+    if text is None:
+        return None, 'a free ROS_DOMAIN_ID'
+    try:
+        domain = domain_id_argument(text)
+    except argparse.ArgumentTypeError as exc:
+        raise UserError(f'ROS_DOMAIN_ID (from the environment): {exc}') from None
+    return domain, f'ROS_DOMAIN_ID {domain} from the environment'
+
+
 def _graph_options(sub):
-    sub.add_argument('--domain-id', type=int, choices=range(0, 102), metavar='0..101',
+    sub.add_argument('--domain-id', type=domain_id_argument, metavar='0..101',
                      help='ROS_DOMAIN_ID for the graph (default: $ROS_DOMAIN_ID or a free '
                           'pick)')
     sub.add_argument('--timeout', type=float, default=None,
@@ -538,19 +587,27 @@ def _case_options(sub):
 
 def main(argv=None):
     """Entry point of ``quad-ftc``."""
-    args = build_parser().parse_args(argv)
     try:
-        return args.run(args)
-    except (ConfigError, UserError) as exc:
-        print(f'quad-ftc: error: {exc}', file=sys.stderr)
-        return EXIT_USER_ERROR
+        try:
+            args = build_parser().parse_args(argv)
+            status = args.run(args)
+        except (ConfigError, UserError) as exc:
+            print(f'quad-ftc: error: {exc}', file=sys.stderr)
+            status = EXIT_USER_ERROR
+        except SystemExit as exc:   # argparse: --help, --version, a usage error
+            status = exc.code
+        # Flushed here, not at exit: a pipe's reader that left shows up now, and is caught.
+        sys.stdout.flush()
+        return status
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
-        # `quad-ftc score A B | head`: the reader left; Python would complain at exit when it
-        # flushes stdout, so point stdout at nothing first.
+        # `quad-ftc score A B | head -1`, any command: the reader left. What is still buffered
+        # would fail again when Python flushes at exit, so stdout points at nothing first.
         import os
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
         return 0
 
 

@@ -2,21 +2,26 @@
 
 The schedule comes from the case file (``case``); on top of it, ``rotor_N_loss`` (gamma in
 [0, 1]) injects a fault at run time (``ros2 param set /fault_injector rotor_2_loss 0.5``),
-effective from the next tick. Each tick (the stamp of /quad/state) gets one JointState
-(position = 1 - gamma per rotor), a republished tick the same one again; a DiagnosticArray
-with one status per rotor (latched: the fault in force) goes out on a change of a rotor's
-level, when a change has settled, and every simulated second.
+effective from the next tick, which /quad/parameter_changes names (the bag records it).
+``runtime_losses`` replays such changes at the ticks a recorded flight took them
+(``quad-ftc rerun``): from the first tick at or after each entry's time, the node sets its
+own ``rotor_N_loss`` as the entry says, so the rerun's bag records the same changes.
+Each tick (the stamp of /quad/state) gets one JointState (position = 1 - gamma per rotor),
+a republished tick the same one again; a DiagnosticArray with one status per rotor
+(latched: the fault in force) goes out on a change of a rotor's level, when a change has
+settled, and every simulated second.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from quad_ftc.core.config import Field
-from quad_ftc.core.faults import ROTOR_COUNT
+from quad_ftc.core.faults import parse_loss_changes, ROTOR_COUNT
 from quad_ftc.core.scenario import INPUT_FIELDS
 from quad_ftc.core.timing import NS_PER_S, stamp_to_s
 from quad_ftc.graph.topics import ROTOR_NAMES
 from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
 from quad_ftc.ros.messages import joint_state
+from rclpy.parameter import Parameter
 
 FIELDS = {
     'case': INPUT_FIELDS['case'],
@@ -25,6 +30,11 @@ FIELDS = {
                                             'in [0, 1], applied at run time from the next '
                                             'tick on top of the schedule')
        for i in range(1, ROTOR_COUNT + 1)},
+    'runtime_losses': Field('str', default='',
+                            description='runtime loss changes to replay, YAML [[t_s, rotor, '
+                                        'loss], ...]: from the first tick at or after t_s, '
+                                        'rotor_<rotor>_loss becomes loss ("": none; quad-ftc '
+                                        'rerun writes it from a bag)'),
 }
 
 
@@ -40,7 +50,7 @@ class FaultInjector(QuadNode):
     """Per-tick effectiveness = schedule(t) x (1 - runtime loss)."""
 
     node_name = 'fault_injector'
-    read_only = ('case',)
+    read_only = ('case', 'runtime_losses')
     warms_kernels = True   # the schedule is a compiled function (core/faults.py)
 
     def __init__(self, **node_options):
@@ -53,11 +63,15 @@ class FaultInjector(QuadNode):
         self.last_tick_ns = -1
         self.last_msg = None     # the effectiveness of tick last_tick_ns, as published
         self.unreported = False  # the effectiveness changed since the last status
+        self.replay = list(self.config['runtime_losses'])   # entries still to come
         self.publish_provenance({'case_file': str(self.config['case'].source)})
 
     def validate(self, values):
-        """Load the case's schedule; the runtime losses are range-checked by ROS."""
-        return self.load_inputs(values, case=True)
+        """Load the case's schedule and the runtime losses to replay."""
+        config = self.load_inputs(values, case=True)
+        config['runtime_losses'] = parse_loss_changes(values['runtime_losses'],
+                                                      f'{self.node_name}: runtime_losses')
+        return config
 
     def apply_config(self, config):
         """Log a runtime injection (it applies from the next tick)."""
@@ -78,7 +92,11 @@ class FaultInjector(QuadNode):
             self.effectiveness_pub.publish(self.last_msg)
             return
         self.last_tick_ns = t_ns
-        effectiveness = self.effectiveness_at(stamp_to_s(t_ns))
+        t_s = stamp_to_s(t_ns)
+        if self.replay and self.replay[0][0] <= t_s:
+            self._replay_until(t_s)
+        self.on_tick(t_ns)
+        effectiveness = self.effectiveness_at(t_s)
         self.last_msg = joint_state(t_ns, position=effectiveness)
         self.effectiveness_pub.publish(self.last_msg)
         # The status is latched state (keep last 1): on a change of a rotor's level, on the
@@ -94,6 +112,14 @@ class FaultInjector(QuadNode):
                 or t_ns - self.last_status_ns >= NS_PER_S):
             self._publish_status(t_ns, effectiveness)
         self.last = effectiveness
+
+    def _replay_until(self, t_s):
+        """Set rotor_N_loss as the replayed entries due by ``t_s`` say (as a runtime set)."""
+        while self.replay and self.replay[0][0] <= t_s:
+            _, rotor, loss = self.replay.pop(0)
+            result = self.set_parameters([Parameter(f'rotor_{rotor}_loss', value=loss)])[0]
+            if not result.successful:   # validated with runtime_losses: cannot happen
+                raise RuntimeError(f'runtime_losses: {result.reason}')
 
     def _publish_status(self, t_ns, effectiveness):
         msg = DiagnosticArray()

@@ -125,6 +125,7 @@ class Recorder(QuadNode):
 
     def _callback(self, name):
         per_tick = name in self.last_ns
+        is_state = name == '/quad/state'   # the tick its own runtime changes are stamped with
         # A stream's message stamped like its previous one answers a tick plant_sim
         # republished (docs/protocol.md): recorded once. Latched state is never republished.
         stream = topic(name).qos.durability == 'volatile'
@@ -141,6 +142,8 @@ class Recorder(QuadNode):
                 previous[0] = t_ns
             if per_tick:
                 self.last_ns[name] = t_ns
+                if is_state:
+                    self.on_tick(t_ns)
             self.seq += 1
             self.pending.append((t_ns, self.order[name], self.seq, name, data))
             self.unreported += 1

@@ -13,7 +13,7 @@ import threading
 import time
 
 from quad_ftc import __version__
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config import ConfigError, INT64
 from quad_ftc.core.runner import warm_up_kernels
 from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
 from quad_ftc.core.timing import NS_PER_S
@@ -21,7 +21,7 @@ from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import topic
 from quad_ftc.node_list import EXIT_CONFIG_ERROR
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
+                                ParameterEvent, SetParametersResult)
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError, RCLInvalidROSArgsError
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -85,10 +85,12 @@ _KINDS = {
 class QuadNode(Node):
     """A node whose parameters are the core's Field specs and whose topics are the table's.
 
-    ``validate(values)`` (overridden) turns the complete parameter dict into the node's
-    configuration or raises ConfigError; it runs at start-up and on every runtime set, so a
-    bad file or a bad ``ros2 param set`` is refused with the core's own message and the node
-    keeps its previous values.
+    Every value, at start-up (``-p``, ``--params-file``) and on every runtime set, first
+    goes through its Field's own check (``check_fields``: the bounds, exclusive ones
+    included, and the choices, as in the files), then ``validate(values)`` (overridden)
+    turns the complete parameter dict into the node's configuration or raises ConfigError;
+    so a bad file or a bad ``ros2 param set`` is refused with the core's own message and the
+    node keeps its previous values.
     """
 
     read_only = ()   # parameters that cannot change once the node runs
@@ -104,8 +106,10 @@ class QuadNode(Node):
         self._publishers_by_topic = {}
         for key, field in fields.items():
             self._declare(key, field)
-        self.config = self.validate(self.parameter_values())
+        self.config = self.validate(self.check_fields(self.parameter_values()))
         self._pending_config = None
+        self._unstamped_changes = []   # accepted runtime sets not yet in effect on a tick
+        self._changes_pub = self.publisher_for('/quad/parameter_changes')
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
 
@@ -114,13 +118,22 @@ class QuadNode(Node):
         descriptor = ParameterDescriptor(name=key, type=ptype.value,
                                          description=field.description,
                                          read_only=key in self.read_only)
-        if field.kind == 'float' and field.minimum is not None:
+        # The Field's bounds, as ROS ranges (what `ros2 param describe` shows). ROS ranges
+        # are inclusive: an exclusive minimum is declared as the bound and refused by
+        # check_fields, with the core's own message.
+        if field.kind == 'float' and (field.minimum is not None or field.maximum is not None):
             descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(field.minimum),
+                from_value=float(field.minimum) if field.minimum is not None else -math.inf,
                 to_value=float(field.maximum) if field.maximum is not None else math.inf)]
-        if field.kind == 'int' and field.choices:
-            descriptor.integer_range = [IntegerRange(from_value=min(field.choices),
-                                                     to_value=max(field.choices), step=1)]
+        if field.kind == 'int':
+            low = min(field.choices) if field.choices else field.minimum
+            high = max(field.choices) if field.choices else field.maximum
+            if low is not None or high is not None:
+                descriptor.integer_range = [IntegerRange(
+                    from_value=int(low) if low is not None else INT64[0],
+                    to_value=int(high) if high is not None else INT64[1], step=1)]
+        if field.exclusive_minimum and field.minimum is not None:
+            descriptor.additional_constraints = f'greater than {field.minimum:g} (not equal)'
         default = field.default if field.default is not None else fallback
         if field.kind == 'floats':
             default = [float(v) for v in default]
@@ -135,6 +148,17 @@ class QuadNode(Node):
         for key, field in self._fields.items():   # arrays come back as array('d')
             if field.kind == 'floats':
                 values[key] = [float(v) for v in values[key]]
+        return values
+
+    def check_fields(self, values):
+        """Check every value against its Field (as a file's would be); return ``values``.
+
+        Raises ConfigError naming the node and the parameter.
+        """
+        for key, field in self._fields.items():
+            if field.kind != 'any' and not (field.kind == 'str' and values[key] == ''
+                                            and field.default in ('', None)):
+                field.parse(values[key], f'{self.node_name}: {key}')
         return values
 
     def validate(self, values):
@@ -162,16 +186,32 @@ class QuadNode(Node):
 
     def _on_set(self, params):
         try:
-            new_config = self.validate(self.parameter_values(params))
+            new_config = self.validate(self.check_fields(self.parameter_values(params)))
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self._pending_config = new_config
         return SetParametersResult(successful=True)
 
-    def _post_set(self, _params):
+    def _post_set(self, params):
         if self._pending_config is not None:
             self.config, self._pending_config = self._pending_config, None
+            self._unstamped_changes.extend(p.to_parameter_msg() for p in params
+                                           if p.name in self._fields)
             self.apply_config(self.config)
+
+    def on_tick(self, t_ns):
+        """Say which runtime changes take effect at tick ``t_ns`` (call it on every tick).
+
+        A node calls this as it starts computing tick ``t_ns``: the changes accepted since its
+        previous tick go out on /quad/parameter_changes stamped ``t_ns``, so the bag says
+        from which tick they acted and a rerun can apply them at that tick.
+        """
+        if self._unstamped_changes:
+            msg = ParameterEvent(node=self.get_fully_qualified_name(),
+                                 changed_parameters=self._unstamped_changes)
+            set_stamp(msg.stamp, t_ns)
+            self._unstamped_changes = []
+            self._changes_pub.publish(msg)
 
     def apply_config(self, config):
         """Take a validated runtime change into effect (override where it matters)."""
