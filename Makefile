@@ -13,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 CHROMIUM := /usr/bin/chromium
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: all venv demo test lint bench clean
+.PHONY: all venv demo test test-hosts lint bench clean
 
 all: test
 
@@ -43,6 +43,9 @@ demo: $(STAMP)
 
 test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest
+
+test-hosts: $(STAMP)
+	$(PY) -m pytest -m two_hosts test/test_hosts.py
 
 lint: $(STAMP)
 	$(PY) -m pytest test/test_flake8.py

@@ -161,6 +161,7 @@ DISCOVERY = {'static_peers': 'LOCALHOST', 'subnet': 'SUBNET'}
 
 
 @pytest.mark.graph
+@pytest.mark.two_hosts
 @NEEDS_ROOT
 @pytest.mark.parametrize('discovery', sorted(DISCOVERY))
 def test_a_flight_across_two_hosts_records_the_one_host_bag(
