@@ -363,3 +363,21 @@ def test_every_shipped_campaign_loads_with_the_flights_the_readme_gives():
         assert f'{name}.yaml' in readme or f'{name}, ' in readme, name
         campaign = load_campaign(str(root / 'config' / 'campaigns' / f'{name}.yaml'))
         assert len(campaign) == flights, name
+
+
+def test_a_part_left_half_written_by_a_killed_runner_is_removed_at_the_merge(tmp_path):
+    # A runner SIGKILLed inside pq.write_table leaves parts/.rows-*.PID.tmp (never renamed
+    # into place, so never read as rows); the run that completes the campaign removes it,
+    # but not one whose writer still runs.
+    path = _files(tmp_path, duration_s=1.0, samples=1, random={})
+    out = tmp_path / 'out'
+    (out / 'parts').mkdir(parents=True)
+    dead = subprocess.run([sys.executable, '-c', 'import os; print(os.getpid())'],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    stale = out / 'parts' / f'.rows-000000-000001.parquet.{dead}.tmp'
+    live = out / 'parts' / f'.rows-000002-000003.parquet.{os.getpid()}.tmp'
+    stale.write_bytes(b'PAR1 cut short')
+    live.write_bytes(b'PAR1 being written')
+    table = run_campaign(load_campaign(path), out, workers=1)
+    assert table.num_rows == 16
+    assert not stale.exists() and live.exists()

@@ -149,7 +149,21 @@ def _merge(campaign, out_dir):
     _write_atomically(table, out_dir / 'results.parquet')
     for part in parts:
         part.unlink()
+    for tmp in (out_dir / 'parts').glob('.rows-*.tmp'):   # a writer killed mid-write
+        if not _alive(tmp.suffixes[-2].lstrip('.')):
+            tmp.unlink(missing_ok=True)
     return table
+
+
+def _alive(pid_text):
+    """Tell whether the process ``pid_text`` (a part file's writer) still runs."""
+    try:
+        os.kill(int(pid_text), 0)
+    except (ValueError, ProcessLookupError):
+        return False
+    except PermissionError:   # someone else's process: alive
+        pass
+    return True
 
 
 # -- the resolved campaign (campaign.yaml) ---------------------------------------------
