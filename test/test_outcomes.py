@@ -231,3 +231,20 @@ def test_fault_events_of_a_synthetic_effectiveness_series():
     assert events[1]['losses'] == [pytest.approx(0.4)]
     assert events[1]['ramp_s'] == pytest.approx(4 * 0.002)
     assert events[2]['losses'] == [pytest.approx(0.5)]
+
+
+def test_a_fault_and_a_fault_end_on_one_tick_are_scored_each_to_the_next_instant():
+    # Found by the property test: rotor 1 at half effectiveness until 0.5 s while a total
+    # loss ramps in on it from 0.25 s. At 0.5 s the product rises (one fault ends) and keeps
+    # falling (the ramp): a fault and a fault end on one tick, whose window up to "the next
+    # event" was empty (the scorer raised on its peak).
+    log, card = fly(hover_case('same_tick', [
+        {'rotor': 1, 'loss': 1.0, 'onset_s': 0.25, 'ramp_s': 0.5},
+        {'rotor': 1, 'loss': 0.5, 'onset_s': 0.0, 'end_s': 0.5}], duration_s=1.0))
+    events = card['faults']
+    same = [e for e in events if e['onset_s'] == pytest.approx(0.5)]
+    assert sorted(e['kind'] for e in same) == ['fault', 'fault_end']
+    # Both are scored over [0.5 s, 1 s): the same window, so the same peak, a real number.
+    peaks = {e['peak_attitude_error_deg'] for e in same}
+    assert len(peaks) == 1 and math.isfinite(peaks.pop())
+    strict_json(card)

@@ -12,7 +12,6 @@ import contextlib
 import io
 import json
 from pathlib import Path
-import resource
 import tempfile
 import time
 
@@ -156,6 +155,25 @@ def _refuse(token):
     raise ValueError(f'non-standard JSON token {token}')
 
 
-def test_memory_stayed_bounded():
-    # Runs after the property test in this module: ru_maxrss is the process peak (KiB).
-    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss < 1024 * 1024   # 1 GiB
+def _status_kib(field):
+    """Return a field of /proc/self/status in KiB (VmRSS: resident now; VmHWM: its peak)."""
+    for line in Path('/proc/self/status').read_text().splitlines():
+        if line.startswith(field + ':'):
+            return int(line.split()[1])
+    raise KeyError(field)
+
+
+@pytest.fixture(scope='module', autouse=True)
+def resident_at_start_kib():
+    """Reset this process's peak RSS (VmHWM) before the module; return the RSS then.
+
+    The peak of the whole pytest session (ru_maxrss) counts every earlier test's flights.
+    """
+    Path('/proc/self/clear_refs').write_text('5')   # Linux: VmHWM := VmRSS
+    return _status_kib('VmRSS')
+
+
+def test_memory_stayed_bounded(resident_at_start_kib):
+    # Runs after the property test in this module: no file it wrote made the process grow
+    # by more than a few hundred MB at any moment (a run's length is capped before it flies).
+    assert _status_kib('VmHWM') - resident_at_start_kib < 512 * 1024   # 512 MiB

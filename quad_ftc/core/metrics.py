@@ -252,6 +252,16 @@ def settling_time_s(t_s, error, band, t0_s, t_end_s, hold_s=RECOVERY_HOLD_S):
     return float(t_s[start] - t0_s)
 
 
+def _next_onset_s(events, j, t_s, t_end_s):
+    """When the event after ``events[j]`` begins: the first with a later tick, else t_end.
+
+    A fault and another rotor's fault end on one tick are two events of one instant; each
+    is scored up to the next instant (an empty window has no peak).
+    """
+    later = [e['onset_k'] for e in events[j + 1:] if e['onset_k'] > events[j]['onset_k']]
+    return float(t_s[later[0]]) if later else t_end_s
+
+
 def _finite_or_none(value):
     if value is None:
         return None
@@ -377,7 +387,7 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     for j, event in enumerate(events):
         k = event['onset_k']
         t0 = float(t[k])
-        t_next = float(t[events[j + 1]['onset_k']]) if j + 1 < len(events) else t_end
+        t_next = _next_onset_s(events, j, t, t_end)
         in_window = slice(*np.searchsorted(t, (t0, min(t_next, t0 + FAULT_WINDOW_S))))
         rows.append({
             'kind': event['kind'], 'onset_s': t0, 'rotors': event['rotors'],
@@ -394,7 +404,7 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
     position_err = (np.linalg.norm(log.state[:, X:X + 3] - log.position_ref_m, axis=1)
                     if log.regulates_xy else None)
     for j, (event, row) in enumerate(zip(events, rows)):
-        t_next = float(t[events[j + 1]['onset_k']]) if j + 1 < len(events) else t_end
+        t_next = _next_onset_s(events, j, t, t_end)
         row['position_recovery_time_s'] = (settling_time_s(t, position_err, POSITION_BAND_M,
                                                            row['onset_s'], t_next)
                                            if log.regulates_xy else None)
