@@ -26,7 +26,8 @@ import math
 
 import numpy as np
 
-from quad_ftc.core.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
+from quad_ftc.core.dynamics import (clamp_thrust, mix_compiled, plant_constants,
+                                    residual_rotor_speed)
 from quad_ftc.core.frames import odometry_to_state, state_to_odometry
 from quad_ftc.core.jit import jit
 
@@ -80,11 +81,7 @@ def advance_rigid(x, forces_cmd_n, effectiveness, dt_s, n_steps, p):
     f = np.empty(4)
     for i in range(4):
         f[i] = effectiveness[i] * clamp_thrust(forces_cmd_n[i], p[15])
-    arm = p[2]
-    u1 = f[0] + f[1] + f[2] + f[3]
-    u_roll = arm * (f[3] - f[1])
-    u_pitch = arm * (f[2] - f[0])
-    u_yaw = p[8] / p[7] * (f[0] - f[1] + f[2] - f[3])
+    u1, u_roll, u_pitch, u_yaw = mix_compiled(f[0], f[1], f[2], f[3], p[2], p[7], p[8])
     k1 = np.empty(13)
     k2 = np.empty(13)
     k3 = np.empty(13)
