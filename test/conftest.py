@@ -41,19 +41,40 @@ def domain_id(monkeypatch):
     lock.close()
 
 
+@pytest.fixture
+def context(domain_id, monkeypatch):
+    """Give the test an rclpy context of its own; nothing leaves this process (range OFF)."""
+    import rclpy
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def ros_args(*files, **params):
+    """Return a node's ``--ros-args``: each parameter file, then each ``-p name:=value``."""
+    args = ['--ros-args']
+    for f in files:
+        args += ['--params-file', str(f)]
+    for k, v in params.items():
+        args += ['-p', f'{k}:={v}']
+    return args
+
+
 def fly_composed_bags(out_dir, flights, extra=None):
     """Record real graph flights (every node in this process): {name: bag directory}.
 
     ``flights`` is ``[(name, case file, controller name)]``; ``extra``, per node, more
     ``--ros-args`` (FlightPlan.extra). The flights run on a claimed domain with discovery
-    OFF (one process needs none), and the environment is restored.
+    OFF (one process needs none), and the whole environment is restored.
     """
     import os
     from quad_ftc.core.paths import config_dir
     from quad_ftc.launcher import default_flight_file, FlightPlan
     from quad_ftc.ros.composed import fly_composed
     domain, lock = claim_domain_id(20, 89)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    saved = dict(os.environ)
     bags = {}
     try:
         for name, case_file, law in flights:
@@ -64,12 +85,19 @@ def fly_composed_bags(out_dir, flights, extra=None):
             bags[name] = out_dir / name
     finally:
         lock.close()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        restore_environment(saved)
     return bags
+
+
+def restore_environment(saved):
+    """Put ``os.environ`` back to ``saved`` (a ``dict(os.environ)``), every key.
+
+    A flight in this process sets its ROS 2 environment here (domain, discovery range, the
+    Fast DDS profile and transports): none of it may leak into the next test.
+    """
+    import os
+    os.environ.clear()
+    os.environ.update(saved)
 
 
 def short_case(name, duration_s, fault_onset_s, roll_step_s):

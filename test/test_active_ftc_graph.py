@@ -7,7 +7,7 @@ total loss.
 
 from pathlib import Path
 
-from conftest import fly_composed_bags, offline_flight
+from conftest import fly_composed_bags, offline_flight, ros_args
 import numpy as np
 import pytest
 from quad_ftc.analysis.bag_log import read_flight, score_bag
@@ -118,53 +118,33 @@ def test_the_executables_fly_active_ftc_one_process_per_node(tmp_path, domain_id
         assert 'quad_ftc/parameters/fault_detector' in bag.custom_data
 
 
-@pytest.fixture
-def context(domain_id, monkeypatch):
-    """Give the test an rclpy context of its own; nothing leaves this process (range OFF)."""
-    import rclpy
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
-    ctx = rclpy.Context()
-    rclpy.init(args=[], context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-def _args(*files, **params):
-    args = ['--ros-args']
-    for f in files:
-        args += ['--params-file', str(f)]
-    for k, v in params.items():
-        args += ['-p', f'{k}:={v}']
-    return args
-
-
 def test_the_detector_node_reads_the_active_ftc_file_and_the_case_plant(context):
     from quad_ftc.core.detection import DetectorParams
     from quad_ftc.nodes.fault_detector import FaultDetectorNode
     from rclpy.exceptions import InvalidParameterValueException
     config = config_dir()
-    node = FaultDetectorNode(cli_args=_args(config / 'flight.yaml', config / 'active_ftc.yaml',
-                                            case='case5'), context=context)
+    node = FaultDetectorNode(cli_args=ros_args(config / 'flight.yaml', config / 'active_ftc.yaml',
+                                               case='case5'), context=context)
     try:
         assert node.plant_model == 'rigid_body'   # case 5 names it; flight.yaml says paper
         assert node.detector.params == DetectorParams()
     finally:
         node.destroy_node()
     with pytest.raises(InvalidParameterValueException, match='detector_alarm_loss'):
-        FaultDetectorNode(cli_args=_args(detector_alarm_loss=1.5), context=context)
+        FaultDetectorNode(cli_args=ros_args(detector_alarm_loss=1.5), context=context)
 
 
 def test_the_attitude_controller_does_not_switch_to_or_from_active_ftc_in_flight(context):
     from quad_ftc.nodes.attitude_controller import AttitudeControllerNode
     from rclpy.parameter import Parameter
-    node = AttitudeControllerNode(cli_args=_args(config_dir() / 'masmc.yaml'), context=context)
+    node = AttitudeControllerNode(cli_args=ros_args(config_dir() / 'masmc.yaml'), context=context)
     try:
         result = node.set_parameters([Parameter('controller', value='active_ftc')])[0]
         assert not result.successful and 'read-only' in result.reason   # no law switches
         assert node.controller.law.name == 'masmc'
     finally:
         node.destroy_node()
-    node = AttitudeControllerNode(cli_args=_args(config_dir() / 'active_ftc.yaml'),
+    node = AttitudeControllerNode(cli_args=ros_args(config_dir() / 'active_ftc.yaml'),
                                   context=context)
     try:
         assert node.active_ftc and node.controller.name == 'active_ftc'

@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from conftest import offline_flight
+from conftest import offline_flight, ros_args
 import pytest
 from quad_ftc.analysis.bag_log import read_flight
 from quad_ftc.core.config import ConfigError
@@ -19,29 +19,10 @@ from rclpy.parameter import Parameter
 CONFIG = config_dir()
 
 
-@pytest.fixture
-def context(domain_id, monkeypatch):
-    """Give the test an rclpy context of its own; nothing leaves this process (range OFF)."""
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
-    ctx = rclpy.Context()
-    rclpy.init(args=[], context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
-def _args(*files, **params):
-    args = ['--ros-args']
-    for f in files:
-        args += ['--params-file', str(f)]
-    for k, v in params.items():
-        args += ['-p', f'{k}:={v}']
-    return args
-
-
 def test_the_parameter_file_alone_chooses_the_law(context):
     for name in ('nasmc', 'masmc'):
-        node = AttitudeControllerNode(cli_args=_args(CONFIG / 'flight.yaml',
-                                                     CONFIG / f'{name}.yaml'), context=context)
+        node = AttitudeControllerNode(cli_args=ros_args(CONFIG / 'flight.yaml',
+                                                        CONFIG / f'{name}.yaml'), context=context)
         try:
             assert node.controller.law.name == name
             assert list(node.get_parameter('reaching_gain_beta').value) == [50.0] * 3
@@ -56,13 +37,13 @@ def test_a_bad_parameter_file_is_refused_naming_the_parameter(context, tmp_path)
         'reaching_gain_beta: [50.0, 50.0, 50.0]', 'reaching_gain_beta: [50.0, -1.0, 50.0]'))
     with pytest.raises(ConfigError, match=r'attitude_controller: reaching_gain_beta\[1\]: '
                                           r'must be >= 0, got -1'):
-        AttitudeControllerNode(cli_args=_args(bad), context=context)
+        AttitudeControllerNode(cli_args=ros_args(bad), context=context)
     with pytest.raises(InvalidParameterValueException, match='rotor_2_loss'):
-        FaultInjector(cli_args=_args(rotor_2_loss=1.5), context=context)
+        FaultInjector(cli_args=ros_args(rotor_2_loss=1.5), context=context)
 
 
 def test_a_bad_runtime_set_is_refused_and_the_node_keeps_its_values(context):
-    node = AttitudeControllerNode(cli_args=_args(CONFIG / 'masmc.yaml'), context=context)
+    node = AttitudeControllerNode(cli_args=ros_args(CONFIG / 'masmc.yaml'), context=context)
     try:
         law = node.controller.law
         result = node.set_parameters([Parameter('surface_slope_c', Parameter.Type.DOUBLE_ARRAY,
@@ -78,7 +59,7 @@ def test_a_bad_runtime_set_is_refused_and_the_node_keeps_its_values(context):
 def test_the_law_cannot_be_switched_at_run_time(context):
     # The parameter file chooses the law for the whole flight: a switch would fly NASMC
     # while the bag's provenance (and its score) said MASMC.
-    node = AttitudeControllerNode(cli_args=_args(CONFIG / 'masmc.yaml'), context=context)
+    node = AttitudeControllerNode(cli_args=ros_args(CONFIG / 'masmc.yaml'), context=context)
     try:
         law = node.controller.law
         result = node.set_parameters([Parameter('controller', value='nasmc')])[0]
@@ -122,7 +103,7 @@ class _Remote:
 
 
 def test_parameter_ranges_come_from_the_fields_and_every_set_is_checked_like_a_file(context):
-    node = PlantSim(cli_args=_args(case='case1'), context=context)
+    node = PlantSim(cli_args=ros_args(case='case1'), context=context)
     remote = _Remote(context, node)
     try:
         # An integer field's minimum is a ROS range; a float's exclusive minimum is declared
@@ -147,13 +128,13 @@ def test_parameter_ranges_come_from_the_fields_and_every_set_is_checked_like_a_f
         node.destroy_node()
     # Start-up values (-p, --params-file) go through the same checks.
     with pytest.raises(ConfigError, match='^plant_sim: real_time_factor: must be > 0, got 0$'):
-        PlantSim(cli_args=_args(case='case1', real_time_factor=0.0), context=context)
+        PlantSim(cli_args=ros_args(case='case1', real_time_factor=0.0), context=context)
     with pytest.raises(InvalidParameterValueException, match='clock_every_ticks'):
-        PlantSim(cli_args=_args(case='case1', clock_every_ticks=0), context=context)
+        PlantSim(cli_args=ros_args(case='case1', clock_every_ticks=0), context=context)
 
 
 def test_read_only_parameters_cannot_change_in_flight(context):
-    node = PlantSim(cli_args=_args(case='case1'), context=context)
+    node = PlantSim(cli_args=ros_args(case='case1'), context=context)
     try:
         result = node.set_parameters([Parameter('case', value='case2')])[0]
         assert not result.successful and 'read-only' in result.reason

@@ -16,7 +16,7 @@ import sys
 import threading
 import time
 
-from conftest import offline_flight
+from conftest import offline_flight, restore_environment
 import numpy as np
 import pytest
 from quad_ftc.analysis.bag_log import score_bag
@@ -133,7 +133,7 @@ def stranger_flight(tmp_path_factory):
                       extra={'plant_sim': ['-p', 'input_timeout_s:=30.0']})
     observed, errors = {}, []
     domain, lock = claim_domain_id(20, 89)
-    saved = {k: os.environ.get(k) for k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')}
+    saved = dict(os.environ)
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
 
     def join_late(graph):
@@ -183,11 +183,7 @@ def stranger_flight(tmp_path_factory):
         observed['thread'].join(timeout=30.0)
     finally:
         lock.close()
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        restore_environment(saved)
     observed['wall_s'], observed['case'] = wall_s, plan.case_file
     observed['errors'] = errors
     return out / 'bag', observed

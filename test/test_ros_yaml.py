@@ -12,7 +12,6 @@ from quad_ftc.core.config import ConfigError
 from quad_ftc.core.paths import config_dir
 from quad_ftc.core.scenario import load_controller, load_flight
 from quad_ftc.nodes.attitude_controller import AttitudeControllerNode
-import rclpy
 from rclpy._rclpy_pybind11 import RCLInvalidROSArgsError   # rcl refused the file
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 
@@ -46,16 +45,6 @@ FILES = [
      False),
     ('infinity', beta('[.inf, 50.0, 50.0]'), FLIGHT, False),
 ]
-
-
-@pytest.fixture
-def context(domain_id, monkeypatch):
-    """Give the test an rclpy context of its own; discovery OFF (nothing leaves it)."""
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
-    ctx = rclpy.Context()
-    rclpy.init(args=[], context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def _through_ros(context, controller_file, flight_file):
