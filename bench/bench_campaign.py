@@ -8,7 +8,8 @@ Prints:
   ClosedLoop in the same process (the ratio is what a noisy machine cannot blur);
 - where a tick goes: the kernel with NASMC (no network) against MASMC (21 exp a tick), the
   scorecard, and the per-row overhead of building the scenario;
-- the severity campaign (504 flights of 30 s) on 1 and on 2 local workers: simulated
+- the severity campaign (504 flights of 30 s), the mismatch campaign (336) and severity
+  with four inertia draws per point (2016) on 1 and on 2 local workers: simulated
   drone-seconds per wall second;
 - the runner's RSS before and after a campaign of ``--flights`` short flights (rows only,
   no flight logs kept).
@@ -31,6 +32,7 @@ from quad_ftc.core.metrics import scorecard  # noqa: E402
 from quad_ftc.core.runner import run_case  # noqa: E402
 from quad_ftc.core.scenario import load_case, load_controller, load_flight  # noqa: E402
 from quad_ftc.core.vehicle import load_vehicle  # noqa: E402
+import yaml  # noqa: E402
 
 
 def _best(function, repeats):
@@ -77,16 +79,23 @@ def campaign_speed():
     start = time.perf_counter()
     run_batch(campaign, rows)
     in_process = time.perf_counter() - start
-    print(f'severity: {len(campaign)} flights, {seconds:.0f} drone-s')
-    print(f'  in this process, {len(rows)} rows: '
+    print(f'severity: in this process, {len(rows)} rows: '
           f'{seconds * len(rows) / len(campaign) / in_process:.0f} drone-s per wall s')
-    for workers in (1, 2):
-        with tempfile.TemporaryDirectory() as tmp:
-            start = time.perf_counter()
-            run_campaign(campaign, Path(tmp) / 'out', workers=workers)
-            wall = time.perf_counter() - start
-        print(f'  {workers} worker{"s" if workers > 1 else ""}: {wall:.1f} s, '
-              f'{seconds / wall:.0f} drone-s per wall s (start-up included)')
+    # A larger campaign amortises the workers' start-up (each loads numba's cached kernels):
+    # severity with four draws of the plant's inertia per grid point.
+    spec = yaml.safe_load((ROOT / 'config' / 'campaigns' / 'severity.yaml').read_text())
+    spec.update(name='severity_x4', samples=4, random={'case.inertia_scale': {'uniform': [0.95, 1.05]}})
+    for campaign in (load_campaign('severity'), load_campaign('mismatch'),
+                     campaign_from_mapping(spec, '<severity x4>')):
+        seconds = campaign.simulated_seconds()
+        print(f'{campaign.name}: {len(campaign)} flights, {seconds:.0f} drone-s')
+        for workers in (1, 2):
+            with tempfile.TemporaryDirectory() as tmp:
+                start = time.perf_counter()
+                run_campaign(campaign, Path(tmp) / 'out', workers=workers)
+                wall = time.perf_counter() - start
+            print(f'  {workers} worker{"s" if workers > 1 else ""}: {wall:.1f} s, '
+                  f'{seconds / wall:.0f} drone-s per wall s (start-up included)')
 
 
 def memory(flights):
@@ -97,7 +106,6 @@ def memory(flights):
             'faults': [{'rotor': 2, 'loss': 0.3, 'onset_s': 0.5}]}
     with tempfile.TemporaryDirectory() as tmp:
         case_file = Path(tmp) / 'short.yaml'
-        import yaml
         case_file.write_text(yaml.safe_dump(case))
         campaign = campaign_from_mapping({
             'name': 'memory', 'base': {'case': str(case_file)}, 'controllers': ['masmc'],
