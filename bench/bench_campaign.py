@@ -84,7 +84,8 @@ def campaign_speed():
     # A larger campaign amortises the workers' start-up (each loads numba's cached kernels):
     # severity with four draws of the plant's inertia per grid point.
     spec = yaml.safe_load((ROOT / 'config' / 'campaigns' / 'severity.yaml').read_text())
-    spec.update(name='severity_x4', samples=4, random={'case.inertia_scale': {'uniform': [0.95, 1.05]}})
+    spec.update(name='severity_x4', samples=4,
+                random={'case.inertia_scale': {'uniform': [0.95, 1.05]}})
     for campaign in (load_campaign('severity'), load_campaign('mismatch'),
                      campaign_from_mapping(spec, '<severity x4>')):
         seconds = campaign.simulated_seconds()
