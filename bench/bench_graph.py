@@ -9,6 +9,7 @@ import argparse
 import os
 from pathlib import Path
 import tempfile
+import threading
 import time
 
 from quad_ftc.core.runner import tick_count
@@ -37,15 +38,34 @@ def main():
     args = parser.parse_args()
     case, controller = load_case(args.case), load_controller(args.controller)
     ticks = tick_count(case, load_flight())
-    cpu = {}
+    cpu = {}        # node -> CPU [s] from tick 0 to the end (start-up excluded)
+    at_start = {}   # node -> CPU [s] when tick 0 went out
 
     def sample_cpu(graph):
+        # Sampled every 20 ms: plant_sim exits at the end, so its last sample stands for it.
+        stop = threading.Event()
+        log = graph.log_dir / 'plant_sim.log'
+
+        def sample():
+            while not stop.is_set():
+                started = bool(at_start) or (log.exists() and 'starting the flight'
+                                             in log.read_text(errors='replace'))
+                for name, proc in list(graph.processes.items()):
+                    try:
+                        now_s = cpu_seconds(proc.pid)
+                    except OSError:
+                        continue
+                    if started:
+                        at_start.setdefault(name, now_s)
+                        cpu[name] = now_s - at_start[name]
+                stop.wait(0.02)
+
+        thread = threading.Thread(target=sample, daemon=True)
+        thread.start()
+
         def before_stop():
-            for name, proc in graph.processes.items():
-                try:
-                    cpu[name] = cpu_seconds(proc.pid)
-                except OSError:
-                    pass
+            stop.set()
+            thread.join()
         graph.before_stop = before_stop
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -56,7 +76,8 @@ def main():
         stats = {'latency': ''}
         if args.composed:
             from quad_ftc.ros.composed import fly_composed
-            wall_s = fly_composed(plan, domain_id=args.domain_id, stats=stats)
+            wall_s = fly_composed(plan, domain_id=args.domain_id, stats=stats,
+                                  progress=_CpuAtFirstTick(cpu))
         else:
             wall_s = fly(plan, domain_id=args.domain_id, on_start=sample_cpu)
         total_s = time.monotonic() - start
@@ -73,7 +94,25 @@ def main():
     if stats['latency']:
         print(f'per step: {stats["latency"]}')
     if cpu:
-        print('CPU per node: ' + ', '.join(f'{n} {s:.1f} s' for n, s in sorted(cpu.items())))
+        print('CPU from tick 0 on: ' + ', '.join(f'{n} {s:.1f} s' for n, s in sorted(cpu.items()))
+              + f'; total {sum(cpu.values()) / ticks * 1e6:.0f} us per tick')
+
+
+class _CpuAtFirstTick:
+    """A composed flight's progress hook: this process's CPU from tick 0 on, into ``cpu``."""
+
+    enabled = True
+
+    def __init__(self, cpu):
+        self.cpu = cpu
+        self.start_s = None
+
+    def update(self, fraction):
+        now_s = time.process_time()
+        if self.start_s is None and fraction > 0:
+            self.start_s = now_s
+        if self.start_s is not None:
+            self.cpu['composed'] = now_s - self.start_s
 
 
 if __name__ == '__main__':

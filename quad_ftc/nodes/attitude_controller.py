@@ -18,9 +18,10 @@ from quad_ftc.core.runner import make_attitude_controller, warm_up_active_ftc_ke
 from quad_ftc.core.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
                                     FLIGHT_FIELDS, INPUT_FIELDS)
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
-from quad_ftc.ros.common import QuadNode, run, stamp_ns
-from quad_ftc.ros.messages import (active_law, estimate_from_message, fields_from_odometry,
-                                   joint_state, law_internals, setpoint_from_messages)
+from quad_ftc.ros.common import QuadNode, run
+from quad_ftc.ros.messages import (active_law, estimate_from_message, internals_writer,
+                                   law_internals, rotor_command_writer, setpoint_from_wire)
+from quad_ftc.ros.wire import odometry_fields, stamp_ns
 
 FIELDS = {
     **{k: f for k, f in CONTROLLER_FIELDS.items() if k != 'controller'},
@@ -47,10 +48,12 @@ class AttitudeControllerNode(QuadNode):
         self.rotor_pub = self.publisher_for('/quad/rotor_cmd')
         self.internals_pub = self.publisher_for('/quad/attitude_controller/internals')
         self.law_pub = self.publisher_for('/quad/attitude_controller/active_law')
-        self.subscribe('/quad/state', self._on_state)
+        self.subscribe('/quad/state', self._on_state, raw=True)
+        self.command_wire = rotor_command_writer()
+        self.internals_wire = internals_writer()
         self.subscribe('/quad/rotor_effectiveness_estimate', self._on_estimate)
-        self.subscribe('/quad/attitude_setpoint', self._on_setpoint)
-        self.subscribe('/quad/thrust_setpoint', self._on_thrust)
+        self.subscribe('/quad/attitude_setpoint', self._on_setpoint, raw=True)
+        self.subscribe('/quad/thrust_setpoint', self._on_thrust, raw=True)
         if self.config['controller'].law == ActiveFtc.name:
             warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/runner.py)
         self._reset()
@@ -86,14 +89,14 @@ class AttitudeControllerNode(QuadNode):
         if not keep_inputs:
             self.estimates = {}      # t_ns -> (estimate, total-loss rotor), active_ftc
             self.state = None        # (t_ns, x, Odometry fields) waiting to be used
-            self.setpoints = {}      # t_ns -> trajectory message
-            self.thrusts = {}        # t_ns -> thrust message
+            self.setpoints = {}      # t_ns -> serialized trajectory
+            self.thrusts = {}        # t_ns -> serialized thrust
             self.setpoint = None     # the AttitudeSetpoint in force
             self.setpoint_ns = None  # its stamp
             self.last_command = None   # the rotor command of tick last_ns, as published
 
-    def _on_state(self, msg):
-        t_ns, fields = fields_from_odometry(msg)
+    def _on_state(self, data):
+        t_ns, fields = odometry_fields(data)
         if t_ns == self.last_ns:
             # The plant republished a tick we answered (it waited input_timeout_s): the same
             # rotor command again, in case ours never reached it (docs/protocol.md).
@@ -110,14 +113,16 @@ class AttitudeControllerNode(QuadNode):
         self.estimates[t_ns] = (estimate, total_loss_rotor)
         self._try_update()
 
-    def _on_setpoint(self, msg):
-        if stamp_ns(msg.header.stamp) != self.setpoint_ns:   # not the one in force again
-            self.setpoints[stamp_ns(msg.header.stamp)] = msg
+    def _on_setpoint(self, data):
+        t_ns = stamp_ns(data)
+        if t_ns != self.setpoint_ns:   # not the one in force again
+            self.setpoints[t_ns] = data
             self._try_update()
 
-    def _on_thrust(self, msg):
-        if stamp_ns(msg.header.stamp) != self.setpoint_ns:
-            self.thrusts[stamp_ns(msg.header.stamp)] = msg
+    def _on_thrust(self, data):
+        t_ns = stamp_ns(data)
+        if t_ns != self.setpoint_ns:
+            self.thrusts[t_ns] = data
             self._try_update()
 
     def _take_setpoint(self, t_ns):
@@ -125,7 +130,7 @@ class AttitudeControllerNode(QuadNode):
         ready = [s for s in self.setpoints if s in self.thrusts and s <= t_ns]
         if ready:
             newest = max(ready)
-            self.setpoint = setpoint_from_messages(self.setpoints[newest], self.thrusts[newest])
+            self.setpoint = setpoint_from_wire(self.setpoints[newest], self.thrusts[newest])
             self.setpoint_ns = newest
             self.setpoint_yaw_rad = self.state[1][5]   # the state the loop inverted it with
             for stamps in (self.setpoints, self.thrusts):
@@ -157,13 +162,14 @@ class AttitudeControllerNode(QuadNode):
             forces = c.update(stamp_to_s(t_ns), x[3:6], x[9:12], setpoint)
         v = c.vehicle
         speeds = rotor_speeds_rad_s(forces, v.thrust_coefficient_n_s2, v.rotor_thrust_max_n)
-        self.last_command = joint_state(t_ns, velocity=speeds, effort=forces)
+        self.last_command = self.command_wire.encode(t_ns, (*speeds, *forces))
         # The command releases the tick, so it goes last: a node killed between two
         # publishes leaves the plant waiting for tick k (a fresh node answers it whole),
         # never a tick the plant integrated without its internals in the bag.
-        self.internals_pub.publish(law_internals(t_ns, c.law))
+        self.internals_pub.publish(self.internals_wire.encode(t_ns, law_internals(c.law)))
         if self.active_ftc and self.published_law != c.active_law:
-            self.law_pub.publish(active_law(t_ns, c.active_law, c.abandoned_rotor))
+            self.publish_latched(self.law_pub,
+                                 active_law(t_ns, c.active_law, c.abandoned_rotor))
             self.published_law = c.active_law
             if c.active_law:
                 self.get_logger().warning(f'rotor {c.abandoned_rotor} lost: the '

@@ -16,8 +16,9 @@ from quad_ftc.core.scenario import (DETECTOR_FIELDS, detector_params, FLIGHT_FIE
                                     INPUT_FIELDS, plant_model_of)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 from quad_ftc.graph.topics import ROTOR_NAMES
-from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
-from quad_ftc.ros.messages import effectiveness_estimate, fields_from_odometry
+from quad_ftc.ros.common import QuadNode, run, set_stamp
+from quad_ftc.ros.messages import effectiveness_estimate
+from quad_ftc.ros.wire import joint_state_arrays, odometry_fields
 
 FIELDS = {
     **INPUT_FIELDS,
@@ -39,8 +40,8 @@ class FaultDetectorNode(QuadNode):
         warm_up_active_ftc_kernels()   # the detector's kernels, before "ready"
         self.estimate_pub = self.publisher_for('/quad/rotor_effectiveness_estimate')
         self.status_pub = self.publisher_for('/quad/fault_detector/status')
-        self.subscribe('/quad/state', self._on_state)
-        self.subscribe('/quad/rotor_cmd', self._on_command)
+        self.subscribe('/quad/state', self._on_state, raw=True)
+        self.subscribe('/quad/rotor_cmd', self._on_command, raw=True)
         self._reset()
         self.publish_provenance({'case_file': str(self.config['case'].source)})
         self.get_logger().info(f'fitting rotor effectiveness on the {self.plant_model} model')
@@ -71,8 +72,8 @@ class FaultDetectorNode(QuadNode):
         self.last_status = None
         self.last_status_ns = None
 
-    def _on_state(self, msg):
-        t_ns, fields = fields_from_odometry(msg)
+    def _on_state(self, data):
+        t_ns, fields = odometry_fields(data)
         if t_ns == self.last_ns:   # the plant republished a tick: say the same again
             self.estimate_pub.publish(effectiveness_estimate(t_ns, self.detector))
             return
@@ -82,8 +83,9 @@ class FaultDetectorNode(QuadNode):
         self.states[t_ns] = fields
         self._try_update()
 
-    def _on_command(self, msg):
-        self.commands[stamp_ns(msg.header.stamp)] = tuple(msg.effort)
+    def _on_command(self, data):
+        t_ns, _, _, forces = joint_state_arrays(data)
+        self.commands[t_ns] = forces
         self._try_update()
 
     def _try_update(self):
@@ -125,7 +127,7 @@ class FaultDetectorNode(QuadNode):
                 msg.status.append(DiagnosticStatus(
                     level=level, name=f'{self.node_name}: {name}', message=text,
                     hardware_id=name, values=values))
-            self.status_pub.publish(msg)
+            self.publish_latched(self.status_pub, msg)
             self.last_status, self.last_status_ns = status, t_ns
 
 

@@ -19,8 +19,9 @@ from quad_ftc.core.faults import parse_loss_changes, ROTOR_COUNT
 from quad_ftc.core.scenario import INPUT_FIELDS
 from quad_ftc.core.timing import NS_PER_S, stamp_to_s
 from quad_ftc.graph.topics import ROTOR_NAMES
-from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run, set_stamp
-from quad_ftc.ros.messages import joint_state
+from quad_ftc.ros.common import QuadNode, run, set_stamp
+from quad_ftc.ros.messages import effectiveness_writer
+from quad_ftc.ros.wire import stamp_ns
 from rclpy.parameter import Parameter
 
 FIELDS = {
@@ -58,6 +59,7 @@ class FaultInjector(QuadNode):
         self.effectiveness_pub = self.publisher_for('/quad/rotor_effectiveness')
         self.status_pub = self.publisher_for('/quad/fault_injector/status')
         self.subscribe('/quad/state', self._on_state, raw=True)
+        self.effectiveness_wire = effectiveness_writer()
         self.last = None
         self.last_status_ns = None
         self.last_tick_ns = -1
@@ -85,7 +87,7 @@ class FaultInjector(QuadNode):
                      for i, e in enumerate(scheduled))
 
     def _on_state(self, data):
-        t_ns = cdr_stamp_ns(data)   # only the stamp is needed: no deserialization
+        t_ns = stamp_ns(data)   # only the stamp is needed: no deserialization
         if t_ns == self.last_tick_ns:
             # A tick plant_sim republished (it waited input_timeout_s for it): the same
             # answer again, in case ours never reached it (docs/protocol.md).
@@ -97,7 +99,7 @@ class FaultInjector(QuadNode):
             self._replay_until(t_s)
         self.on_tick(t_ns)
         effectiveness = self.effectiveness_at(t_s)
-        self.last_msg = joint_state(t_ns, position=effectiveness)
+        self.last_msg = self.effectiveness_wire.encode(t_ns, effectiveness)
         self.effectiveness_pub.publish(self.last_msg)
         # The status is latched state (keep last 1): on a change of a rotor's level, on the
         # tick a change has settled (a ramp's end: the value it reached) and every simulated
@@ -136,7 +138,7 @@ class FaultInjector(QuadNode):
                 level=level, name=f'{self.node_name}: {name}', message=text,
                 hardware_id=name, values=[KeyValue(key='gamma', value=repr(loss)),
                                           KeyValue(key='effectiveness', value=repr(eff))]))
-        self.status_pub.publish(msg)
+        self.publish_latched(self.status_pub, msg)
         self.last_status_ns, self.unreported = t_ns, False
 
 

@@ -44,7 +44,8 @@ from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
 from quad_ftc.node_list import flight_nodes, NODES
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
-from quad_ftc.ros.messages import OdometryWriter
+from quad_ftc.ros.messages import odometry_writer
+from quad_ftc.ros.wire import joint_state_arrays
 from rosgraph_msgs.msg import Clock
 
 FIELDS = {
@@ -169,9 +170,9 @@ class PlantSim(QuadNode):
         self.clock_pub = self.publisher_for('/clock')
         self.state_pub = self.publisher_for('/quad/state')
         self.status_pub = self.publisher_for('/quad/plant_sim/status')
-        self.odometry = OdometryWriter()
-        self.subscribe('/quad/rotor_cmd', self._on_rotor_cmd)
-        self.subscribe('/quad/rotor_effectiveness', self._on_effectiveness)
+        self.odometry = odometry_writer()
+        self.subscribe('/quad/rotor_cmd', self._on_rotor_cmd, raw=True)
+        self.subscribe('/quad/rotor_effectiveness', self._on_effectiveness, raw=True)
         self.subscribe('/quad/recorder/progress', self._on_recorder_progress)
         self.publish_provenance({'case_file': str(case.source)})
         self.create_timer(0.1, self._watchdog)
@@ -290,22 +291,22 @@ class PlantSim(QuadNode):
         return ', '.join(missing) or 'nothing (?)'
 
     # Lockstep --------------------------------------------------------------------------
-    def _on_rotor_cmd(self, msg):
-        t_ns = stamp_ns(msg.header.stamp)
+    def _on_rotor_cmd(self, data):
+        t_ns, _, _, forces = joint_state_arrays(data)
         if not self.config['lockstep']:
             if t_ns > self.forces_ns:   # the newest command; an older one changes nothing
-                self.forces, self.forces_ns = tuple(msg.effort), t_ns
+                self.forces, self.forces_ns = forces, t_ns
         elif t_ns == self.k * self.period_ns:
-            self.forces = tuple(msg.effort)
+            self.forces = forces
             self._advance()
 
-    def _on_effectiveness(self, msg):
-        t_ns = stamp_ns(msg.header.stamp)
+    def _on_effectiveness(self, data):
+        t_ns, effectiveness, _, _ = joint_state_arrays(data)
         if not self.config['lockstep']:
             if t_ns > self.effectiveness_ns:
-                self.effectiveness_held, self.effectiveness_ns = tuple(msg.position), t_ns
+                self.effectiveness_held, self.effectiveness_ns = effectiveness, t_ns
         elif t_ns >= self.k * self.period_ns:
-            self.effectiveness[t_ns] = tuple(msg.position)
+            self.effectiveness[t_ns] = effectiveness
             self._advance()
 
     def _on_recorder_progress(self, msg):
@@ -362,7 +363,7 @@ class PlantSim(QuadNode):
             clock = Clock()
             set_stamp(clock.clock, t_ns)
             self.clock_pub.publish(clock)
-        self.state_pub.publish(self.odometry.fill_fields(t_ns, self.plant.odometry_fields()))
+        self.state_pub.publish(self.odometry.encode(t_ns, self.plant.odometry_fields()))
 
     # Free-running ----------------------------------------------------------------------
     def _start_free_run(self, wall_ns):
@@ -488,7 +489,7 @@ class PlantSim(QuadNode):
             level=level, name=f'{self.node_name}: inputs', message=text,
             hardware_id=self.node_name,
             values=[KeyValue(key=key, value=str(value)) for key, value in values]))
-        self.status_pub.publish(msg)
+        self.publish_latched(self.status_pub, msg)
 
 
 def main(args=None):

@@ -6,13 +6,13 @@ PositionController and publishes the attitude and thrust setpoints. In cases 1-2
 altitude and passes the filtered roll reference.
 """
 
-from nav_msgs.msg import Odometry
+from quad_ftc.core.frames import odometry_to_state
 from quad_ftc.core.runner import make_position_controller
 from quad_ftc.core.scenario import FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
-from quad_ftc.ros.common import cdr_stamp_ns, QuadNode, run
-from quad_ftc.ros.messages import setpoint_messages, state_from_odometry
-from rclpy.serialization import deserialize_message
+from quad_ftc.ros.common import QuadNode, run
+from quad_ftc.ros.messages import setpoint_values, setpoint_writers
+from quad_ftc.ros.wire import odometry_fields, stamp_ns
 
 FIELDS = {**INPUT_FIELDS, **FLIGHT_FIELDS}
 
@@ -29,6 +29,7 @@ class PositionControllerNode(QuadNode):
         self.setpoint_pub = self.publisher_for('/quad/attitude_setpoint')
         self.thrust_pub = self.publisher_for('/quad/thrust_setpoint')
         self.subscribe('/quad/state', self._on_state, raw=True)
+        self.trajectory_wire, self.thrust_wire = setpoint_writers()
         self._reset()
         self.publish_provenance({'case_file': str(self.config['case'].source)})
 
@@ -51,7 +52,7 @@ class PositionControllerNode(QuadNode):
         self.last_setpoint = None   # (trajectory, thrust) in force, as published
 
     def _on_state(self, data):
-        t_ns = cdr_stamp_ns(data)   # 4 of 5 ticks need only the stamp
+        t_ns = stamp_ns(data)   # 4 of 5 ticks need only the stamp
         if t_ns == self.last_ns:
             # The plant republished a tick it waits for: the setpoint in force again, for an
             # attitude controller that never got it (restarted: the setpoints are a stream,
@@ -67,11 +68,13 @@ class PositionControllerNode(QuadNode):
         self.on_tick(t_ns)
         if not is_position_tick(t_ns, self.period_ns, self.every):
             return
-        _, x = state_from_odometry(deserialize_message(data, Odometry))
+        x = odometry_to_state(odometry_fields(data)[1])
         t_s = stamp_to_s(t_ns)
         reference = self.config['case'].reference.sample(t_s)
         setpoint = self.loop.update(t_s, x[0:3], x[6:9], x[5], reference)
-        trajectory, thrust = setpoint_messages(t_ns, setpoint, reference)
+        values, thrust_n = setpoint_values(setpoint, reference)
+        trajectory = self.trajectory_wire.encode(t_ns, values)
+        thrust = self.thrust_wire.encode(t_ns, (thrust_n,))
         self.last_setpoint = (trajectory, thrust)
         self.thrust_pub.publish(thrust)
         self.setpoint_pub.publish(trajectory)

@@ -7,7 +7,6 @@ the spin loop, signals, provenance.
 import importlib
 import math
 import signal
-import struct
 import sys
 import threading
 import time
@@ -55,17 +54,6 @@ def qos_profile(qos, reader=False):
 def stamp_ns(stamp):
     """Nanoseconds of a builtin_interfaces/Time."""
     return stamp.sec * NS_PER_S + stamp.nanosec
-
-
-def cdr_stamp_ns(data):
-    """Stamp [ns] of a serialized stamped message, whose first field is a builtin Time.
-
-    Lets raw subscribers (the recorder, the fault injector) read the time without
-    deserializing the message.
-    """
-    little_endian = data[1] == 1   # CDR encapsulation header: 0x00 0x01 = CDR_LE
-    sec, nanosec = struct.unpack_from('<iI' if little_endian else '>iI', data, 4)
-    return sec * NS_PER_S + nanosec
 
 
 def set_stamp(stamp, t_ns):
@@ -223,6 +211,20 @@ class QuadNode(Node):
         self._publishers_by_topic[name] = pub
         return pub
 
+    def publish_latched(self, pub, msg, timeout_s=0.2):
+        """Publish latched state once every reader has acknowledged the previous message.
+
+        A keep-last-1 writer drops its previous message as soon as the next is written,
+        acknowledged or not: a datagram of it lost just before is lost for good (seen: a
+        fault status two-tenths of a second before the next, in 1 of 20 short flights at a
+        load average of 8). Acknowledgements come with the readers' answer to a heartbeat
+        (every 100 ms), so the wait is at most that, and only when two changes come that
+        close; a reader that never answers (stopped) delays it ``timeout_s`` at most.
+        """
+        from rclpy.duration import Duration
+        pub.wait_for_all_acked(Duration(nanoseconds=int(timeout_s * NS_PER_S)))
+        pub.publish(msg)
+
     def subscribe(self, name, callback, raw=False, event_callbacks=None):
         """Subscribe to table topic ``name`` with its type and QoS."""
         row = topic(name)
@@ -350,8 +352,13 @@ class RosSession:
         Raises TimeoutError naming ``what`` after ``timeout_s`` wall seconds.
         """
         start = time.monotonic()
-        while self.running() and not done():
-            self.spin_once()
+        spin_once, spin_s, ok = self.executor.spin_once, self.SPIN_S, self.context.ok
+        events = 0
+        # One event per spin_once: this loop runs ~10 times a tick, so the context (a
+        # lock and an rcl call) is asked only every 64th time; a signal is seen at once.
+        while not self.stop and not done() and (events % 64 or ok()):
+            spin_once(timeout_sec=spin_s)
+            events += 1
             if each is not None:
                 each()
             if timeout_s and time.monotonic() - start > timeout_s:

@@ -1,6 +1,8 @@
 """Messages <-> core values. Each function here is the only place its mapping is written.
 
-The field mapping of every topic is in quad_ftc/graph/topics.py and the README.
+The field mapping of every topic is in quad_ftc/graph/topics.py and the README. The
+per-tick messages are written as bytes by the ``*_writer`` templates (quad_ftc/ros/wire.py
+says why), from these same mappings.
 """
 
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped
@@ -11,6 +13,8 @@ from quad_ftc.core.frames import (euler_to_quaternion, odometry_to_state, quater
 from quad_ftc.core.timing import stamp_to_s
 from quad_ftc.graph.topics import AXIS_NAMES, BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 from quad_ftc.ros.common import set_stamp, stamp_ns
+from quad_ftc.ros.wire import (joint_state_size, odometry_size, Template, trajectory_point,
+                               trajectory_size, vector3_stamped, vector3_stamped_size)
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
@@ -68,47 +72,82 @@ def joint_state(t_ns, position=(), velocity=(), effort=(), names=ROTOR_NAMES):
     return msg
 
 
-def setpoint_messages(t_ns, setpoint, reference):
-    """(MultiDOFJointTrajectory, Vector3Stamped) carrying an AttitudeSetpoint + reference."""
+def setpoint_values(setpoint, reference):
+    """List the 19 floats of the setpoint's trajectory point, and give the thrust [N].
+
+    Trajectory (``_trajectory``'s order): translation = the position reference, rotation =
+    the attitude setpoint (ZYX Euler as a quaternion), velocities linear = the velocity
+    reference and angular = the setpoint's Euler-angle rates, accelerations likewise.
+    """
+    return ((*reference.position_m, *euler_to_quaternion(*setpoint.angles_rad),
+             *reference.velocity_m_s, *setpoint.rates_rad_s,
+             *reference.acceleration_m_s2, *setpoint.accelerations_rad_s2), setpoint.thrust_n)
+
+
+def _trajectory(t_ns, values):
+    """Make the MultiDOFJointTrajectory of ``setpoint_values``' 19 floats."""
     traj = MultiDOFJointTrajectory()
     set_stamp(traj.header.stamp, t_ns)
     traj.header.frame_id = WORLD_FRAME
     traj.joint_names = [BODY_FRAME]
     transform, velocity, acceleration = Transform(), Twist(), Twist()
-    t = transform.translation
-    t.x, t.y, t.z = reference.position_m
-    r = transform.rotation
-    r.x, r.y, r.z, r.w = euler_to_quaternion(*setpoint.angles_rad)
-    velocity.linear.x, velocity.linear.y, velocity.linear.z = reference.velocity_m_s
-    velocity.angular.x, velocity.angular.y, velocity.angular.z = setpoint.rates_rad_s
-    a = acceleration.linear
-    a.x, a.y, a.z = reference.acceleration_m_s2
-    a = acceleration.angular
-    a.x, a.y, a.z = setpoint.accelerations_rad_s2
+    t, r = transform.translation, transform.rotation
+    (t.x, t.y, t.z, r.x, r.y, r.z, r.w) = values[0:7]
+    for twist, start in ((velocity, 7), (acceleration, 13)):
+        (twist.linear.x, twist.linear.y, twist.linear.z,
+         twist.angular.x, twist.angular.y, twist.angular.z) = values[start:start + 6]
     traj.points = [MultiDOFJointTrajectoryPoint(transforms=[transform], velocities=[velocity],
                                                 accelerations=[acceleration])]
+    return traj
+
+
+def _thrust(t_ns, thrust_n):
+    """Make the Vector3Stamped of the collective thrust U1 [N] (``vector.z``, body frame)."""
     thrust = Vector3Stamped()
-    thrust.header.stamp = traj.header.stamp
+    set_stamp(thrust.header.stamp, t_ns)
     thrust.header.frame_id = BODY_FRAME
-    thrust.vector.z = setpoint.thrust_n
-    return traj, thrust
+    thrust.vector.z = thrust_n
+    return thrust
 
 
-def setpoint_from_messages(traj, thrust):
-    """Rebuild the AttitudeSetpoint from its two messages (angles via the quaternion)."""
-    point = traj.points[0]
-    r = point.transforms[0].rotation
-    w = point.velocities[0].angular
-    a = point.accelerations[0].angular
-    t_ns = stamp_ns(traj.header.stamp)
-    return AttitudeSetpoint(stamp_to_s(t_ns), quaternion_to_euler(r.x, r.y, r.z, r.w),
-                            (w.x, w.y, w.z), (a.x, a.y, a.z), thrust.vector.z)
+def setpoint_writers():
+    """``encode(t_ns, values)`` of the trajectory and ``encode(t_ns, (thrust_n,))``, as bytes."""
+    return (Template(lambda v: _trajectory(0, v), 19, trajectory_size),
+            Template(lambda v: _thrust(0, v[0]), 1, vector3_stamped_size))
 
 
-def law_internals(t_ns, law):
-    """Pack the law's telemetry in one JointState over roll, pitch, yaw (topic table)."""
-    return joint_state(t_ns, position=law.surface.tolist(), velocity=law.gamma_hat.tolist(),
-                       effort=law.fault_estimate.tolist(), names=AXIS_NAMES)
+def setpoint_from_wire(trajectory, thrust):
+    """Rebuild the AttitudeSetpoint from its two serialized messages (angles via quaternion)."""
+    t_ns, transforms, velocities, accelerations = trajectory_point(trajectory)
+    return AttitudeSetpoint(stamp_to_s(t_ns), quaternion_to_euler(*transforms[0][3:7]),
+                            velocities[0][3:6], accelerations[0][3:6],
+                            vector3_stamped(thrust)[1][2])
+
+
+def odometry_writer():
+    """``encode(t_ns, fields)``: the plant's Odometry (OdometryWriter's) as bytes."""
+    return Template(lambda fields: OdometryWriter().fill_fields(0, fields), 13, odometry_size)
+
+
+def rotor_command_writer():
+    """``encode(t_ns, speeds_rad_s + forces_n)``: /quad/rotor_cmd as bytes (topic table)."""
+    return Template(lambda v: joint_state(0, velocity=v[:4], effort=v[4:]), 8, joint_state_size)
+
+
+def effectiveness_writer():
+    """``encode(t_ns, effectiveness)``: /quad/rotor_effectiveness as bytes (topic table)."""
+    return Template(lambda v: joint_state(0, position=v), 4, joint_state_size)
+
+
+def internals_writer():
+    """``encode(t_ns, law_internals(law))``: the law's telemetry as bytes (topic table)."""
+    return Template(lambda v: joint_state(0, position=v[0:3], velocity=v[3:6], effort=v[6:9],
+                                          names=AXIS_NAMES), 9, joint_state_size)
+
+
+def law_internals(law):
+    """List the law's telemetry over roll, pitch, yaw: surface, Gamma_hat, fault estimate."""
+    return (*law.surface.tolist(), *law.gamma_hat.tolist(), *law.fault_estimate.tolist())
 
 
 def effectiveness_estimate(t_ns, detector):
