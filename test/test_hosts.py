@@ -14,6 +14,7 @@ import secrets
 import shutil
 import signal
 import subprocess
+import time
 
 import pytest
 from quad_ftc.bag import open_bag, validate_bag
@@ -40,6 +41,10 @@ SIDE = {'plant_sim': 'plant', 'recorder': 'plant', 'fault_injector': 'control',
 # flight (1500 ticks), so the whole protocol (setpoints, the fault, the recorder's
 # progress) crosses the veth in a few seconds of wall time.
 TIME_SCALE = 0.1
+# How long a veth end may take to report its carrier (operstate UP) once both ends are up:
+# the kernel batches such link events to one run a second (observed: up to 1.1 s), so 10 s
+# is slack for a loaded machine, not a measured need.
+LINK_UP_TIMEOUT_S = 10.0
 
 
 @pytest.mark.parametrize('given, profile', [
@@ -65,6 +70,31 @@ def _ip(*args, check=True):
     return subprocess.run(['ip', *args], check=check, capture_output=True, text=True)
 
 
+def _wait_until_running(hosts):
+    """Wait until each end of the veth has operstate UP (IFF_RUNNING) in its namespace.
+
+    Fast DDS lists a participant's interfaces once, when it is created, and skips any not
+    RUNNING (IPFinder::getIPs): a node started before its end of the veth is RUNNING never
+    offers or uses that address, and neither side ever sees the other. Both ends are
+    numbered 2 in their fresh namespaces, so the kernel takes the carrier change for a
+    non-urgent link event and applies it up to a second later; nodes that start faster than
+    that (a quiet machine) lost the race (README, Running the graph across machines).
+    """
+    deadline = time.monotonic() + LINK_UP_TIMEOUT_S
+    waiting = dict(hosts)
+    while waiting:
+        for side, (namespace, device) in list(waiting.items()):
+            links = json.loads(_ip('-n', namespace, '-j', 'link', 'show').stdout)
+            if any(link['ifname'] == device and link.get('operstate') == 'UP'
+                   for link in links):
+                del waiting[side]
+        if waiting and time.monotonic() > deadline:
+            raise TimeoutError(f'veth ends not RUNNING (operstate UP) after '
+                               f'{LINK_UP_TIMEOUT_S:g} s: {sorted(waiting.values())}')
+        if waiting:
+            time.sleep(0.02)
+
+
 @pytest.fixture
 def two_hosts():
     """Make two network namespaces joined by a veth pair: {side: (namespace, device)}.
@@ -87,6 +117,7 @@ def two_hosts():
         for side, (namespace, device) in hosts.items():
             _ip('-n', namespace, 'addr', 'add', f'{ADDRESS[side]}/{PREFIX_LEN}', 'dev', device)
             _ip('-n', namespace, 'link', 'set', device, 'up')
+        _wait_until_running(hosts)
         yield hosts
     finally:
         for namespace in made:
@@ -123,11 +154,15 @@ def _interfaces(namespace):
 
 
 def _streams(bag):
-    """{topic: [(log time ns, decoded message)]}: a bag as timed streams, decoded."""
-    out = {}
+    """{topic: [(log time ns, decoded message)]}: a bag as timed streams, decoded.
+
+    Every channel of the bag, those without a message too (/quad/parameter_changes: no
+    node changes a parameter in this flight).
+    """
     with open_bag(bag) as reader:
+        out = {topic: [] for topic in reader.topics}
         for topic, t_ns, msg in reader.decoded():
-            out.setdefault(topic, []).append((t_ns, repr(msg)))
+            out[topic].append((t_ns, repr(msg)))
         custom = dict(reader.custom_data)
     return out, custom
 
