@@ -5,8 +5,9 @@
   it; FASTRTPS_DEFAULT_PROFILES_FILE, when set, wins).
 
   User data: UDPv4 on every interface (0.0.0.0: each participant offers the addresses of
-  its interfaces), where config/fastdds_localhost.xml pins it to 127.0.0.1, which a peer on
-  another host cannot reach (measured: two network namespaces with that profile and SUBNET
+  its interfaces, those up and running when it starts: Fast DDS does not look again),
+  where config/fastdds_localhost.xml pins it to 127.0.0.1, which a peer on another host
+  cannot reach (measured: two network namespaces with that profile and SUBNET
   discovery never saw each other's nodes; plant_sim waited 30 s for them). Never shared
   memory, for the localhost profile's reason (a node killed with SIGKILL leaves its port
   behind), and because namespaces or containers on one machine share /dev/shm: here Fast
