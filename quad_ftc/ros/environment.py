@@ -109,8 +109,9 @@ def ros_environment(domain_id=None, base=None, discovery_range=None):
             # No shared memory at all, discovery included. Its ports live in /dev/shm, which
             # network namespaces and containers on one machine share, while each picks its
             # participant ids by probing its own UDP ports: two "hosts" can then open the same
-            # shared-memory port (the likely cause of 2 in 8 two-host test flights that never
-            # started; 12 of 12 without it; README, across machines).
+            # shared-memory port (suspected, not shown, for 2 in 8 two-host test flights that
+            # never started; a race between the veth and the nodes explains them as well:
+            # README, across machines).
             env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
