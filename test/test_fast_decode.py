@@ -10,7 +10,9 @@ import math
 import shutil
 
 from conftest import fly_short_case, short_case
-from mcap.records import Chunk
+from mcap.reader import make_reader
+from mcap.records import Chunk, Message
+from mcap.stream_reader import breakup_chunk
 import numpy as np
 import pytest
 from quad_ftc.analysis import cdr
@@ -326,37 +328,26 @@ def test_batches_hold_every_record_payload_in_file_order(flight_bag, tmp_path):
 
 
 @pytest.mark.parametrize('which', ['flight', 'foreign'])
-def test_message_indexes_are_checked_against_the_chunk(flight_bag, tmp_path, which):
+def test_chunk_positions_equal_mcaps_parse(flight_bag, tmp_path, which):
     bag = flight_bag if which == 'flight' else _foreign_bag(
         tmp_path / 'foreign', np.random.default_rng(1), '')
     mcap = next(bag.glob('*.mcap'))
     buf = _mcap.map_file(mcap)
-    records = list(_mcap.records(buf, mcap.name, len(buf)))
     schemas, channels = {}, {}
     checked = 0
-    for i, (offset, record) in enumerate(records):
+    for offset, record in _mcap.records(buf, mcap.name, len(buf)):
         if not isinstance(record, Chunk):
             continue
-        indexes = []
-        for _, later in records[i + 1:]:
-            if not isinstance(later, _mcap.RawIndex):
-                break
-            indexes.append(bytes(later.body))
         buffer, base, size = _mcap.open_chunk(buf, offset, record, 'chunk')
         data = bytes(buffer[base:base + size])
-        messages = _mcap.parse_chunk(data, 'chunk', schemas, channels)   # mcap's own parse
-        found = _mcap.indexed_positions(data, 'chunk', schemas, channels, indexes)
-        assert found is not None
+        messages = [r for r in breakup_chunk(record) if isinstance(r, Message)]   # mcap's
+        found = _mcap.chunk_positions(data, 'chunk', schemas, channels)
         assert found[1].tolist() == [msg.channel_id for msg in messages]
         assert [data[o + 31:o + 9 + n] for o, n in zip(found[0], found[2])] == \
             [msg.data for msg in messages]
-        # An index left out, or an offset moved: they no longer account for the chunk.
-        assert _mcap.indexed_positions(data, 'chunk', schemas, channels, indexes[1:]) is None
-        moved = bytearray(indexes[0])
-        moved[6 + 8] ^= 0x10
-        assert _mcap.indexed_positions(data, 'chunk', schemas, channels,
-                                       [bytes(moved)] + indexes[1:]) is None
-        assert _mcap.indexed_positions(data, 'chunk', schemas, channels, []) is None
+        # A record cut short, or a length running past the chunk: one line naming the chunk.
+        with pytest.raises(BagError, match='chunk: '):
+            _mcap.chunk_positions(data[:-1], 'chunk', schemas, channels)
         checked += 1
     assert checked >= (1 if which == 'flight' else 10)
 
@@ -476,15 +467,14 @@ def test_scoring_does_not_load_rosbags_numba_or_the_mcap_writer(flight_bag):
     assert out.strip().splitlines()[-1] == '[]'
 
 
-def test_a_chunk_with_a_wrong_message_index_is_read_through_mcaps_parse(flight_bag, tmp_path):
-    # Message indexes lie outside the chunk CRC: one moved offset must not move a message.
+def test_a_wrong_message_index_changes_nothing(flight_bag, tmp_path):
+    # Message indexes lie outside the chunk CRC: the reader does not use them.
     damaged = tmp_path / 'index'
     shutil.copytree(flight_bag, damaged)
     mcap = next(damaged.glob('*.mcap'))
-    buf = _mcap.map_file(mcap)
-    offset = next(o for o, record in _mcap.records(buf, mcap.name, len(buf))
-                  if isinstance(record, _mcap.RawIndex))
-    del buf
+    with open(mcap, 'rb') as f:   # the first message index record, from the chunk index
+        offset = min(make_reader(f).get_summary().chunk_indexes[0].message_index_offsets
+                     .values())
     data = bytearray(mcap.read_bytes())
     data[offset + 9 + 6 + 8] ^= 0x08   # the first indexed record offset, moved by 8 bytes
     mcap.write_bytes(bytes(data))

@@ -6,20 +6,19 @@ past it nor allocate what it claims). What stays hand-written is what scoring's 
 (measured on a 100 s case-3 bag, 230 100 messages, 86 chunks: mcap's ``iter_messages`` walks
 it in about 1.7 s, the scorer reads and scores it in about 0.35 s):
 
-- message index records are kept raw (mcap parses their 230 000 entries one by one in
-  Python, 0.35 s) and read with numpy;
-- a chunk's messages are located from those indexes, checked against the chunk, as arrays
-  of record offsets, channel ids and lengths; nothing is sliced per message. Only a chunk the
-  indexes cannot vouch for is parsed by mcap, record by record.
+- message index records are skipped unparsed (mcap parses their 230 000 entries one by one
+  in Python, 0.35 s; no CRC covers them, and a chunk's own records say where its messages
+  are);
+- a chunk's records are walked by their 9-byte headers alone, its messages kept as arrays
+  of record offsets, channel ids and lengths; nothing is sliced per message. Schema and
+  channel records inside a chunk are parsed by mcap.
 """
 
-import collections
 import contextlib
 import mmap
 import struct
 import zlib
 
-from mcap.data_stream import RecordBuilder
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Schema
@@ -35,6 +34,7 @@ FOOTER_SIZE = 9 + 20 + len(MAGIC)   # the footer record and the closing magic
 # What parsing a damaged record can raise before a check of ours names the problem.
 CORRUPTION = (McapError, struct.error, UnicodeDecodeError, OverflowError, ValueError,
               IndexError, KeyError)
+_RECORD_HEAD = struct.Struct('<BQ')   # opcode, length of the record body
 
 
 @contextlib.contextmanager
@@ -82,18 +82,16 @@ class FileView:
         return True
 
 
-RawIndex = collections.namedtuple('RawIndex', 'body')   # a message index record, unparsed
-
-
 class _Records(StreamReader):
-    """mcap's StreamReader noting each record's offset, message indexes left raw."""
+    """mcap's StreamReader noting each record's offset, skipping message indexes unparsed."""
 
     offset = 0
 
     def _read_record(self, opcode, length):
         self.offset = self._stream.count - 9
         if opcode == Opcode.MESSAGE_INDEX:
-            return RawIndex(self._stream.read(length))
+            self._stream.read(length)
+            return None
         return super()._read_record(opcode, length)
 
 
@@ -197,57 +195,36 @@ def gather(buffer, offsets, dtype):
     return u8[np.asarray(offsets)[:, None] + np.arange(dtype.itemsize)].view(dtype).ravel()
 
 
-def parse_chunk(data, where, schemas, channels):
-    """Return the messages of chunk records (mcap's parse); add its schemas and channels."""
+def chunk_positions(data, where, schemas, channels):
+    """(record offsets, channel ids, record lengths) of the message records in ``data``.
+
+    ``data`` holds a chunk's records. They are walked by their headers; schema and channel
+    records are parsed by mcap and added to ``schemas``/``channels``.
+    """
+    offsets, at, size, head = [], 0, len(data), _RECORD_HEAD.unpack_from
+    note, message = offsets.append, int(Opcode.MESSAGE)   # the loop runs once per message
     try:
-        records = breakup_chunk(Chunk(compression='', data=data, message_end_time=0,
-                                      message_start_time=0, uncompressed_crc=0,
-                                      uncompressed_size=len(data)))
+        while at < size:
+            opcode, length = head(data, at)
+            end = at + 9 + length
+            if opcode == message:
+                note(at)
+            elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
+                record, = breakup_chunk(Chunk(compression='', data=bytes(data[at:end]),
+                                              message_end_time=0, message_start_time=0,
+                                              uncompressed_crc=0, uncompressed_size=end - at))
+                (channels if opcode == Opcode.CHANNEL else schemas)[record.id] = record
+            at = end
+        if at > size:
+            raise BagError(f'{where}: the last record runs past the end of the chunk')
     except CORRUPTION as exc:
         raise BagError(f'{where}: malformed record in the chunk ({type(exc).__name__})'
                        ) from None
-    for record in records:
-        if isinstance(record, (Channel, Schema)):
-            (channels if isinstance(record, Channel) else schemas)[record.id] = record
-        elif record.channel_id not in channels:
-            raise BagError(f'{where}: message refers to unknown channel {record.channel_id}')
-    return [r for r in records if isinstance(r, Message)]
-
-
-def indexed_positions(data, where, schemas, channels, indexes):
-    """(record offsets, channel ids, record lengths) of every message record of a chunk.
-
-    The message index records written after a chunk list where each message record is. They
-    are not covered by the chunk CRC, so they are checked against the chunk: each indexed
-    offset must hold a message record of its channel, the records must not overlap, and what
-    lies between them (schema and channel records) must hold no message. Returns None when
-    the indexes are missing or do not account for every message.
-    """
-    parsed = []
-    for body in indexes:
-        cid, size = struct.unpack_from('<HI', body, 0) if len(body) >= 6 else (0, 1)
-        if size % 16 or 6 + size > len(body):
-            return None
-        pairs = np.frombuffer(body, dtype='<u8', count=size // 8, offset=6)
-        parsed.append((np.full(size // 16, cid, dtype=np.int64), pairs[1::2].astype(np.int64)))
-    if not parsed:
-        return None
-    cids, offsets = (np.concatenate(column) for column in zip(*parsed))
-    order = np.argsort(offsets, kind='stable')
-    offsets, cids, size = offsets[order], cids[order], len(data)
-    if len(offsets) and (offsets[0] < 0 or offsets[-1] + 31 > size):
-        return None
-    lengths = gather(data, offsets + 1, '<u8').astype(np.int64)
-    ends = offsets + 9 + lengths
-    if (np.any(np.frombuffer(data, dtype=np.uint8)[offsets] != Opcode.MESSAGE)
-            or np.any(lengths < 22) or np.any(ends > size)
-            or np.any(gather(data, offsets + 9, '<u2') != cids)
-            or np.any(ends[:-1] > offsets[1:])):
-        return None
-    starts, stops = np.concatenate([[0], ends]), np.concatenate([offsets, [size]])
-    for start, stop in zip(starts[starts < stops].tolist(), stops[starts < stops].tolist()):
-        if parse_chunk(bytes(data[start:stop]), where, schemas, channels):
-            return None
+    offsets = np.array(offsets, dtype=np.int64)
+    lengths, cids = (gather(data, offsets + at, dtype).astype(np.int64)
+                     for at, dtype in ((1, '<u8'), (9, '<u2')))
+    if np.any(lengths < 22):
+        raise BagError(f'{where}: a message record shorter than a message header')
     for cid in np.unique(cids).tolist():
         if cid not in channels:
             raise BagError(f'{where}: message refers to unknown channel {cid}')
@@ -257,65 +234,39 @@ def indexed_positions(data, where, schemas, channels, indexes):
 def walk(buf, name, end, schemas, channels, check_crc=False, on_bad_chunk=None):
     """Yield (offset, record, Located or None) of the data section: the one pass of a file.
 
-    Every reader, the validator and repair share it. A Chunk record (with the message index
-    records after it) or a Message record outside chunks comes with its Located; schemas and
-    channels found anywhere are added to ``schemas``/``channels``. A record cut off by the end
-    of the file ends it with ``(offset, None, None)``. A chunk that fails its checks raises
-    BagError, or is passed to ``on_bad_chunk`` and yielded with a None Located.
+    Every reader, the validator and repair share it. A Chunk record or a Message record
+    outside chunks comes with its Located; schemas and channels found anywhere are added to
+    ``schemas``/``channels``. A record cut off by the end of the file ends it with
+    ``(offset, None, None)``. A chunk that fails its checks raises BagError, or is passed to
+    ``on_bad_chunk`` and yielded with a None Located.
     """
-    pending, number = None, 0   # (offset, chunk record, [message index bodies])
+    number = 0
     for offset, record in records(buf, name, end, check_crc):
-        if isinstance(record, RawIndex) and pending is not None:
-            pending[2].append(record.body)
-            continue
-        if pending is not None:
-            yield pending[0], pending[1], _locate(buf, f'{name}: chunk {number} at byte '
-                                                  f'offset {pending[0]}', pending, schemas,
-                                                  channels, on_bad_chunk)
-            pending, number = None, number + 1
-        if isinstance(record, Chunk):
-            pending = (offset, record, [])
-            continue
         located = None
-        if isinstance(record, Message):   # outside any chunk: a one-message Located
-            if record.channel_id not in channels:
-                raise BagError(f'{name}: message at byte offset {offset} refers to unknown '
-                               f'channel {record.channel_id}')
+        if isinstance(record, Chunk):
+            located = _locate(buf, f'{name}: chunk {number} at byte offset {offset}', offset,
+                              record, schemas, channels, on_bad_chunk)
+            number += 1
+        elif isinstance(record, Message):   # outside any chunk (an unchunked file)
             size = 31 + len(record.data)
-            located = Located(offset, size, buf, offset, size,
-                              _positions([0], [record.channel_id], [size - 9]),
-                              (record.log_time, record.log_time))
+            located = Located(offset, size, buf, offset, size, chunk_positions(
+                buf[offset:offset + size], f'{name}: message at byte offset {offset}', schemas,
+                channels), (record.log_time, record.log_time))
         elif isinstance(record, (Channel, Schema)):
             (channels if isinstance(record, Channel) else schemas)[record.id] = record
         yield offset, record, located
-        if record is None:
-            return
 
 
-def _positions(*columns):
-    return tuple(np.asarray(column, dtype=np.int64) for column in columns)
-
-
-def _locate(buf, where, pending, schemas, channels, on_bad_chunk):
-    """Locate a chunk's messages: from its indexes, else mcap's parse rewritten to a buffer."""
-    offset, chunk, indexes = pending
-    length = 49 + len(chunk.compression.encode()) + len(chunk.data)
+def _locate(buf, where, offset, chunk, schemas, channels, on_bad_chunk):
+    """Return the Located of a chunk (None if it fails its checks and ``on_bad_chunk``)."""
     try:
         buffer, base, size = open_chunk(buf, offset, chunk, where)
-        data = memoryview(buffer)[base:base + size]
-        positions = indexed_positions(data, where, schemas, channels, indexes)
-        if positions is None:
-            builder, columns = RecordBuilder(), ([], [], [])
-            for message in parse_chunk(bytes(data), where, schemas, channels):
-                for column, value in zip(columns, (builder.count, message.channel_id,
-                                                   22 + len(message.data))):
-                    column.append(value)
-                message.write(builder)
-            buffer, base, positions = builder.end(), 0, _positions(*columns)
-        return Located(offset, length, buffer, base, size, positions,
-                       (chunk.message_start_time, chunk.message_end_time))
+        positions = chunk_positions(memoryview(buffer)[base:base + size], where, schemas,
+                                    channels)
     except BagError as exc:
         if on_bad_chunk is None:
             raise
         on_bad_chunk(exc)
         return None
+    return Located(offset, 49 + len(chunk.compression.encode()) + len(chunk.data), buffer,
+                   base, size, positions, (chunk.message_start_time, chunk.message_end_time))
