@@ -67,24 +67,18 @@ class QosSpec:
 
     @classmethod
     def from_profiles(cls, profiles):
-        """Return the QosSpec of the first rosbag2 profile in a list, or None if unusable."""
+        """Return the QosSpec of the first (Jazzy, v9) profile of a list, or None if none.
+
+        A value rosbag2 could not replay with (system_default, an older distro's integer
+        policies) reads as the default.
+        """
         if not profiles or not isinstance(profiles[0], dict):
             return None
-        prof = profiles[0]
-        rel = _policy(prof.get('reliability'), {1: 'reliable', 2: 'best_effort'})
-        dur = _policy(prof.get('durability'), {1: 'transient_local', 2: 'volatile'})
-        depth = prof.get('depth', 0)
+        rel, dur, depth = (profiles[0].get(key) for key in ('reliability', 'durability', 'depth'))
         return cls(rel if rel in RELIABILITIES else 'reliable',
                    dur if dur in DURABILITIES else 'volatile',
                    depth if isinstance(depth, int) and not isinstance(depth, bool)
                    and depth >= 0 else 0)
-
-
-def _policy(value, numeric):
-    """Map a v9 name or a pre-v9 integer policy to its name."""
-    if isinstance(value, int) and not isinstance(value, bool):
-        return numeric.get(value, 'unknown')
-    return str(value).lower() if value is not None else 'unknown'
 
 
 @dataclass(frozen=True)
@@ -94,16 +88,6 @@ class TopicSpec:
     name: str
     msgtype: str
     qos: QosSpec = QosSpec()
-
-
-def normalize_msgtype(msgtype):
-    """Return ``pkg/msg/Name`` for ``pkg/msg/Name`` or ``pkg/Name``."""
-    parts = msgtype.split('/') if isinstance(msgtype, str) else ()
-    if len(parts) == 2 and all(parts):
-        return f'{parts[0]}/msg/{parts[1]}'
-    if len(parts) == 3 and all(parts):
-        return msgtype
-    raise BagError(f'message type {msgtype!r}: expected pkg/msg/Name')
 
 
 def load_yaml(text, what):
@@ -116,12 +100,9 @@ def load_yaml(text, what):
                        ) from None
 
 
-def parse_qos_profiles(value):
-    """Return a list of profile mappings from v9 YAML data or an older YAML string."""
-    if isinstance(value, str):
-        value = load_yaml(value, 'offered_qos_profiles') if value.strip() else []
-    if value is None:
-        return []
+def parse_qos_profiles(text):
+    """Return the profiles of a channel's ``offered_qos_profiles`` (a YAML string)."""
+    value = load_yaml(text, 'offered_qos_profiles') if text.strip() else []
     if not isinstance(value, list):
         raise BagError('offered_qos_profiles is not a list of profiles')
     return value

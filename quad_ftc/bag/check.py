@@ -66,13 +66,13 @@ def _validate_file(file_path, found):
     name = file_path.name
     info = open_file(file_path, False, file_path.parent)
     summary, stats, buf = info.summary, info.summary.statistics, info.buf
-    seen, spans, checked, first, data_end = FileInfo(file_path, buf), [], set(), None, None
+    seen, spans, data_end = FileInfo(file_path, buf), [], None
     schemas, channels = seen.schemas, seen.channels
     for offset, record, located in m.walk(buf, name, len(buf), schemas, channels,
                                           check_crc=True):
         _expect(record is not None, f'{name}: record at byte offset {offset} is cut off')
-        first = first or record
-        _expect(isinstance(first, Header), f'{name}: first record is not a header')
+        _expect(offset > 8 or isinstance(record, Header), f'{name}: first record is not a '
+                'header')
         if isinstance(record, Chunk):
             where = f'{name}: chunk {len(spans)} at byte offset {offset}'
             _expect(record.uncompressed_crc, f'{where}: no CRC (0): corruption inside it '
@@ -86,8 +86,8 @@ def _validate_file(file_path, found):
                 f'at byte offset {offset} (rosbag2 writes chunked files)')
         seen.note(record, located)
         data_end = offset + 13 if isinstance(record, DataEnd) else data_end
-        _check_channels(name, schemas, channels, checked)
-    _expect(first.profile == 'ros2', f'{name}: profile {first.profile!r}, expected ros2')
+    _expect(seen.header.profile == 'ros2', f'{name}: profile {seen.header.profile!r}, '
+            'expected ros2')
     _expect(data_end == info.data_end, f'{name}: footer summary_start {info.data_end} != '
             f'the end of the data section ({data_end})')
     _expect(m.record_at(buf, len(buf) - m.FOOTER_SIZE).summary_crc,
@@ -117,24 +117,8 @@ def _validate_file(file_path, found):
         for key, record in listed.items():
             _expect(_fields(have.setdefault(key, record)) == _fields(record),
                     f'{name}: summary {kind} {key} differs from the data section')
-    _check_channels(name, schemas, channels, checked)
-    for cid, chan in channels.items():
-        entry = found.setdefault(chan.topic, [0, schemas[chan.schema_id].name])
-        entry[0] += counts.get(cid, 0)
-    return len(spans)
-
-
-def _fields(record):
-    """Return a schema's or channel's fields, comparable (memoryviews as bytes)."""
-    return {k: bytes(v) if isinstance(v, memoryview) else v for k, v in vars(record).items()}
-
-
-def _check_channels(name, schemas, channels, checked):
-    """Check the channels not yet in ``checked`` (and add them to it)."""
-    for cid in sorted(set(channels) - checked):
-        checked.add(cid)
-        chan, schema = channels[cid], schemas.get(channels[cid].schema_id)
-        what = f'{name}: channel {cid} ({chan.topic})'
+    for cid, chan in sorted(channels.items()):
+        what, schema = f'{name}: channel {cid} ({chan.topic})', schemas.get(chan.schema_id)
         _expect(chan.message_encoding == 'cdr', f'{what} message_encoding '
                 f'{chan.message_encoding!r}, expected cdr')
         _expect(schema is not None, f'{what} refers to unknown schema {chan.schema_id}')
@@ -143,6 +127,14 @@ def _check_channels(name, schemas, channels, checked):
         _expect('offered_qos_profiles' in chan.metadata, f'{what} has no '
                 'offered_qos_profiles metadata')
         parse_qos_profiles(chan.metadata['offered_qos_profiles'])
+        entry = found.setdefault(chan.topic, [0, schema.name])
+        entry[0] += counts.get(cid, 0)
+    return len(spans)
+
+
+def _fields(record):
+    """Return a schema's or channel's fields, comparable (memoryviews as bytes)."""
+    return {k: bytes(v) if isinstance(v, memoryview) else v for k, v in vars(record).items()}
 
 
 def repair_bag(src, dst=None):

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _mcap as m
 from ._format import (
-    BagError, load_yaml, METADATA_FILE, normalize_msgtype, parse_qos_profiles, QosSpec,
+    BagError, load_yaml, METADATA_FILE, parse_qos_profiles, QosSpec,
 )
 
 ROSBAG2_RECORD = 'rosbag2'
@@ -246,7 +246,6 @@ class BagReader:
         to ``_salvage`` and leaving it out.
         """
         self.path, self.metadata, files = resolve(path)
-        self._private_ts = None   # a typestore with the bag's own types, made on first use
         self._skip = None if _salvage is None else (lambda exc: None)
         self._files = [open_file(p, allow_truncated, self.path) if _salvage is None else
                        salvage(p, self.path, _salvage) for p in files]
@@ -337,10 +336,10 @@ class BagReader:
         info = self.topics.get(topic)
         if info is None:
             raise BagError(f'{self.path}: unknown topic {topic!r}')
-        msgtype = info.msgtype
-        typestore = jazzy_typestore()   # built on the first decode: a fast read needs none
+        msgtype, typestore = info.msgtype, jazzy_typestore()   # built on the first decode
         if msgtype not in typestore.fielddefs:
-            typestore = self._typestore_with(msgtype)
+            raise BagError(f'{self.path}: topic {topic}: cannot decode {msgtype}: not a type '
+                           'of the ROS 2 Jazzy typestore (its raw bytes still read)')
         deserialize = typestore.deserialize_cdr
 
         def decode(data):
@@ -350,22 +349,6 @@ class BagReader:
                 raise BagError(f'{self.path}: topic {topic}: cannot decode {msgtype}: {exc}'
                                .splitlines()[0]) from None
         return decode
-
-    def _typestore_with(self, msgtype):
-        """Return a private typestore with ``msgtype`` registered from the bag's schema."""
-        from rosbags.typesys import get_types_from_msg, get_typestore, Stores
-        encoding, text = self.schemas.get(msgtype, ('', ''))
-        if encoding != 'ros2msg' or not text:
-            raise BagError(f'{self.path}: unknown message type {msgtype!r} (not in the '
-                           'Jazzy typestore and no ros2msg schema in the bag)')
-        if self._private_ts is None:
-            self._private_ts = get_typestore(Stores.ROS2_JAZZY)
-        try:   # rosbags parses the schema with its dependencies (=== / MSG: sections)
-            self._private_ts.register(get_types_from_msg(text, normalize_msgtype(msgtype)))
-        except Exception as exc:
-            raise BagError(f'{self.path}: cannot parse the schema of {msgtype}: {exc}'
-                           .splitlines()[0]) from None
-        return self._private_ts
 
     def close(self):
         """Release nothing: the files' maps are released with the reader."""

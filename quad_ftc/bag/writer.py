@@ -22,7 +22,7 @@ from mcap import __version__ as _MCAP_VERSION
 
 from . import _mcap
 from ._format import (
-    bag_metadata, BagError, dump_yaml, METADATA_FILE, normalize_msgtype, QosSpec, TopicSpec,
+    bag_metadata, BagError, dump_yaml, METADATA_FILE, QosSpec, TopicSpec,
 )
 from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, ROSBAG2_RECORD, salvage
 
@@ -157,10 +157,10 @@ class BagWriter:
             raise BagError(f'topic name {name!r}: expected an absolute name like /odom')
         if name in self._topics:
             raise BagError(f'topic {name}: declared twice')
-        msgtype = normalize_msgtype(spec.msgtype)
-        if msgtype not in self._ts.fielddefs:
-            raise BagError(f'topic {name}: unknown message type {msgtype!r} (not in the '
-                           'rosbags ROS 2 Jazzy typestore)')
+        msgtype = spec.msgtype
+        if not isinstance(msgtype, str) or msgtype not in self._ts.fielddefs:
+            raise BagError(f'topic {name}: unknown message type {msgtype!r} (expected a '
+                           'pkg/msg/Name of the rosbags ROS 2 Jazzy typestore)')
         self._topics[name] = _Topic(name, msgtype, [QosSpec.coerce(spec.qos).profile()],
                                     self._ts.hash_rihs01(msgtype),
                                     self._ts.generate_msgdef(msgtype, ros_version=2)[0])
