@@ -8,7 +8,8 @@ header, as rmw and rosbags write it), and each field group is read with one gath
 strided view of the buffer (an item at every byte offset). Any message this cannot vouch for
 (big-endian, another encapsulation, a length running past its payload, a missing string
 terminator, trailing bytes) is decoded by the caller's message decoder (rosbags) instead,
-which also reports what is wrong with it.
+which also reports what is wrong with it, and rosbags' canonical re-serialization of it is
+read by the same path (no second decoder per type to keep equal to this one).
 
 Each decoder returns ``(stamps_ns, values, usable)``: the header stamps (int64 ns), one
 float64 row of the wanted fields per message, and whether a message has those fields
@@ -155,12 +156,6 @@ def _odometry(cursor):
     return stamps, values, cursor.ok.copy()
 
 
-def _odometry_row(msg):
-    pose, twist = msg.pose.pose, msg.twist.twist
-    p, o, v, w = pose.position, pose.orientation, twist.linear, twist.angular
-    return (p.x, p.y, p.z, o.x, o.y, o.z, o.w, v.x, v.y, v.z, w.x, w.y, w.z), True
-
-
 def _vector3_stamped(cursor):
     stamps, pos = cursor.header()
     vector = cursor.align(pos, 8)
@@ -168,10 +163,6 @@ def _vector3_stamped(cursor):
     values = cursor.read(vector, _F8, 3)
     cursor.finish(vector + 24)
     return stamps, values, cursor.ok.copy()
-
-
-def _vector3_stamped_row(msg):
-    return (msg.vector.x, msg.vector.y, msg.vector.z), True
 
 
 def _joint_state(cursor, arrays, width):
@@ -193,11 +184,6 @@ def _joint_state(cursor, arrays, width):
     usable = cursor.ok & (before[:, 0] == width)
     values = np.where(usable[:, None], cursor.read(where, _F8)[..., 0], 0.0)
     return stamps, values, usable
-
-
-def _joint_state_row(msg, arrays, width):
-    row = np.concatenate([np.asarray(getattr(msg, name), dtype=np.float64) for name in arrays])
-    return (row, True) if len(row) == width else (np.zeros(width), False)
 
 
 def _trajectory(cursor):
@@ -230,20 +216,8 @@ def _trajectory(cursor):
     return stamps, values, usable
 
 
-def _trajectory_row(msg):
-    try:
-        point = msg.points[0]
-        t, r = point.transforms[0].translation, point.transforms[0].rotation
-        w, a = point.velocities[0].angular, point.accelerations[0].angular
-    except IndexError:
-        return (0.0,) * 13, False
-    return (t.x, t.y, t.z, r.x, r.y, r.z, r.w, w.x, w.y, w.z, a.x, a.y, a.z), True
-
-
-_DECODERS = {ODOMETRY: (_odometry, _odometry_row, 13),
-             VECTOR3_STAMPED: (_vector3_stamped, _vector3_stamped_row, 3),
-             JOINT_STATE: (_joint_state, _joint_state_row, None),
-             TRAJECTORY: (_trajectory, _trajectory_row, 13)}
+_DECODERS = {ODOMETRY: (_odometry, 13), VECTOR3_STAMPED: (_vector3_stamped, 3),
+             JOINT_STATE: (_joint_state, None), TRAJECTORY: (_trajectory, 13)}
 
 
 def columns(msgtype, arrays=None, width=None):
@@ -253,7 +227,7 @@ def columns(msgtype, arrays=None, width=None):
     JointState ``width`` (its ``arrays`` concatenated), MultiDOFJointTrajectory 13 (the first
     point's translation, rotation x y z w, angular velocity and angular acceleration).
     """
-    return width if msgtype == JOINT_STATE else _DECODERS[msgtype][2]
+    return width if msgtype == JOINT_STATE else _DECODERS[msgtype][1]
 
 
 def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=None):
@@ -263,7 +237,7 @@ def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=Non
     cannot; it raises on a malformed one. For a JointState, ``arrays`` (of position,
     velocity, effort) are concatenated into rows of ``width`` values.
     """
-    fast, row_of, _ = _DECODERS[msgtype]
+    fast = _DECODERS[msgtype][0]
     options = {'arrays': tuple(arrays), 'width': width} if msgtype == JOINT_STATE else {}
     cursor = _Cursor.over(buffer, starts, ends)
     n = len(cursor)
@@ -272,8 +246,18 @@ def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=Non
     usable = np.zeros(n, dtype=bool)
     if n:
         stamps, values, usable = fast(cursor, **options)
-    for i in np.flatnonzero(~cursor.ok).tolist():
-        msg = decode_message(bytes(buffer[starts[i]:ends[i]]))
-        stamps[i] = msg.header.stamp.sec * NS_PER_S + msg.header.stamp.nanosec
-        values[i], usable[i] = row_of(msg, **options)
+    bad = np.flatnonzero(~cursor.ok)
+    if len(bad):   # rosbags decodes them (or says what is wrong) and writes them canonically
+        from quad_ftc.bag import jazzy_typestore
+        serialize = jazzy_typestore().serialize_cdr
+        again = [bytes(serialize(decode_message(bytes(buffer[starts[i]:ends[i]])), msgtype))
+                 for i in bad.tolist()]
+        bounds = np.cumsum([0] + [len(data) for data in again])
+        stamps[bad], values[bad], usable[bad] = decode(
+            msgtype, b''.join(again), bounds[:-1], bounds[1:], _not_canonical, arrays, width)
     return stamps, values, usable
+
+
+def _not_canonical(data):
+    """Refuse: rosbags' own little-endian CDR always fits the vectorized path."""
+    raise ValueError('rosbags wrote CDR the vectorized decoder cannot read')
