@@ -30,6 +30,8 @@ RECORDER_WINDOW_TICKS = 500   # plant_sim waits when the recorder is further beh
 WORLD_FRAME = 'odom'
 BODY_FRAME = 'base_link'
 ROTOR_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')
+# The state on position ticks only: the nodes that act once a position tick wake 5x less.
+POSITION_TICK_STATE = '/quad/state/position_ticks'
 AXIS_NAMES = ('roll', 'pitch', 'yaw')
 
 
@@ -78,16 +80,23 @@ TOPICS = (
           'simulation time, the only clock source; every clock_every_ticks ticks (default 5, '
           '100 Hz): nodes are driven by the state stamp, not by it', per_tick=False),
     Topic('/quad/state', 'nav_msgs/msg/Odometry', 'plant_sim',
-          ('position_controller', 'attitude_controller', 'fault_injector', 'fault_detector',
-           'recorder'), STREAM,
+          ('attitude_controller', 'fault_detector', 'recorder'), STREAM,
           'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
           'vehicle state at t_k: pose in odom (the paper plant: quaternion from ZYX Euler; '
           'the rigid body: its own quaternion), twist in base_link (REP 105); covariances '
           'unused (zero)'),
+    Topic(POSITION_TICK_STATE, 'nav_msgs/msg/Odometry', 'plant_sim',
+          ('position_controller', 'fault_injector'), STREAM,
+          'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
+          '/quad/state decimated for the slower nodes: the same message, on every position '
+          'tick (before /quad/state) and on every tick plant_sim republishes; not recorded '
+          '(the bag has /quad/state)', per_tick=False),
     Topic('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState', 'fault_injector',
           ('plant_sim', 'recorder'), STREAM, '1 (fraction)', '-',
           'per rotor (name rotor_1..rotor_4) position = effectiveness 1 - gamma_i applied '
-          'over [t_k, t_k+1); the fault in force, latched: /quad/fault_injector/status'),
+          'over [t_k, t_k+1); one message per tick, sent a position period ahead (all the '
+          'ticks up to the next position tick, on its state); the fault in force, latched: '
+          '/quad/fault_injector/status'),
     Topic('/quad/attitude_setpoint', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
           'position_controller', ('attitude_controller', 'recorder'), STREAM,
           'm, m/s, m/s^2, rad, rad/s, rad/s^2', WORLD_FRAME,
@@ -159,9 +168,10 @@ TOPICS = (
 )
 
 BY_NAME = {t.name: t for t in TOPICS}
-# The recorder's own plumbing is not flight data: provenance goes into the bag's metadata.
-RECORDED = tuple(t for t in TOPICS
-                 if t.name not in ('/quad/recorder/progress', '/quad/provenance'))
+# The recorder's own plumbing is not flight data: provenance goes into the bag's metadata;
+# the decimated state is /quad/state again.
+RECORDED = tuple(t for t in TOPICS if t.name not in (
+    '/quad/recorder/progress', '/quad/provenance', POSITION_TICK_STATE))
 
 
 def topic(name):

@@ -41,7 +41,7 @@ from quad_ftc.core.runner import make_plant, tick_count, warm_up_active_ftc_kern
 from quad_ftc.core.scenario import check_run_length, FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.termination import end_of_flight
 from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
-from quad_ftc.graph.topics import RECORDER_WINDOW_TICKS, topic
+from quad_ftc.graph.topics import POSITION_TICK_STATE, RECORDER_WINDOW_TICKS, topic
 from quad_ftc.node_list import flight_nodes, NODES
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
 from quad_ftc.ros.messages import odometry_writer
@@ -143,6 +143,7 @@ class PlantSim(QuadNode):
             warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/runner.py)
         self.substeps = flight.physics_substeps
         self.period_ns = period_ns(flight.attitude_rate_hz)
+        self.position_every = flight.position_every
         self.n_ticks = tick_count(case, flight)
         self.k = 0
         self.started = False
@@ -169,6 +170,7 @@ class PlantSim(QuadNode):
         self.last_status_ns = None
         self.clock_pub = self.publisher_for('/clock')
         self.state_pub = self.publisher_for('/quad/state')
+        self.position_state_pub = self.publisher_for(POSITION_TICK_STATE)
         self.status_pub = self.publisher_for('/quad/plant_sim/status')
         self.odometry = odometry_writer()
         self.subscribe('/quad/rotor_cmd', self._on_rotor_cmd, raw=True)
@@ -212,15 +214,16 @@ class PlantSim(QuadNode):
                 missing.append(f'{topic(name).publisher} (publisher of {name})')
         if self.config['wait_for_recorder'] and self.recorded_ns is None:
             missing.append('recorder (ready: sees every publisher)')
-        readers = self.peers('/quad/state', 'sub')   # tick 0's state must reach them all
         flying = flight_nodes(self.config['controller'])
-        for node in topic('/quad/state').subscribers:
-            if node in NODES and node not in flying:
-                continue   # a node this controller flies without (fault_detector)
-            if node == 'recorder' and not self.config['wait_for_recorder']:
-                continue
-            if node not in readers:
-                missing.append(f'{node} (reader of /quad/state)')
+        for name in ('/quad/state', POSITION_TICK_STATE):   # tick 0 must reach every reader
+            readers = self.peers(name, 'sub')
+            for node in topic(name).subscribers:
+                if node in NODES and node not in flying:
+                    continue   # a node this controller flies without (fault_detector)
+                if node == 'recorder' and not self.config['wait_for_recorder']:
+                    continue
+                if node not in readers:
+                    missing.append(f'{node} (reader of {name})')
         return missing
 
     def _watchdog(self):
@@ -262,7 +265,7 @@ class PlantSim(QuadNode):
         self.get_logger().warning(f'tick {self.k} (t = {t_s:g} s) waits for {waiting} since '
                                   f'{now - self.last_progress_wall:.1f} s: republishing it')
         self.last_progress_wall = now
-        self._publish_tick()
+        self._publish_tick(republish=True)
 
     def latency_summary(self):
         """Wall time per lockstep tick (publish of tick k to publish of tick k+1)."""
@@ -303,8 +306,8 @@ class PlantSim(QuadNode):
     def _on_effectiveness(self, data):
         t_ns, effectiveness, _, _ = joint_state_arrays(data)
         if not self.config['lockstep']:
-            if t_ns > self.effectiveness_ns:
-                self.effectiveness_held, self.effectiveness_ns = effectiveness, t_ns
+            if t_ns > self.effectiveness_ns:   # held from its own tick on (sent ahead)
+                self.effectiveness[t_ns] = effectiveness
         elif t_ns >= self.k * self.period_ns:
             self.effectiveness[t_ns] = effectiveness
             self._advance()
@@ -349,11 +352,14 @@ class PlantSim(QuadNode):
             return
         self._publish_tick()
 
-    def _publish_tick(self, clock_since=None):
+    def _publish_tick(self, clock_since=None, republish=False):
         """Publish tick k's state, and /clock on every clock_every_ticks-th tick.
 
-        ``clock_since``: the first tick of a free-running catch-up (whose states are not
-        published); /clock goes out if a clock tick fell anywhere in it.
+        The state goes to POSITION_TICK_STATE first on a position tick (the position loop
+        is the longer path to the tick's rotor command) and on a ``republish`` (every node
+        answers a republished tick again). ``clock_since``: the first tick of a free-running
+        catch-up (whose states are not published); /clock, and the state to
+        POSITION_TICK_STATE, go out if a clock or position tick fell anywhere in it.
         """
         t_ns = self.k * self.period_ns
         self.on_tick(t_ns)
@@ -363,7 +369,11 @@ class PlantSim(QuadNode):
             clock = Clock()
             set_stamp(clock.clock, t_ns)
             self.clock_pub.publish(clock)
-        self.state_pub.publish(self.odometry.encode(t_ns, self.plant.odometry_fields()))
+        state = self.odometry.encode(t_ns, self.plant.odometry_fields())
+        every = self.position_every   # free-running: a position tick passed over counts
+        if republish or self.k // every > (first - 1) // every:
+            self.position_state_pub.publish(state)
+        self.state_pub.publish(state)
 
     # Free-running ----------------------------------------------------------------------
     def _start_free_run(self, wall_ns):
@@ -408,6 +418,12 @@ class PlantSim(QuadNode):
         run = self.late.tick(self.k, self.forces_ns != t_ns)
         if run is not None:
             self._log_long_run(run)
+        arrived = [s for s in self.effectiveness if s <= t_ns]
+        if arrived:   # the newest one stamped by now is the one in force
+            newest = max(arrived)
+            self.effectiveness_held, self.effectiveness_ns = self.effectiveness[newest], newest
+            for s in arrived:
+                del self.effectiveness[s]
         if self.effectiveness_ns != t_ns:
             self.late_effectiveness += 1
         self.plant.step(forces, self.effectiveness_held or (1.0,) * 4, self.substeps)

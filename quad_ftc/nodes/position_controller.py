@@ -1,7 +1,7 @@
 """position_controller: the PID position loop and the attitude/thrust inversion (eq. 32-33).
 
-Driven by the state message and its stamp (never a timer): on every tick that is a
-position-loop tick it samples the case's reference at the stamp, runs the core
+Driven by the state of each position tick (POSITION_TICK_STATE, /quad/state decimated)
+and its stamp, never a timer: it samples the case's reference at the stamp, runs the core
 PositionController and publishes the attitude and thrust setpoints. In cases 1-2 it holds
 altitude and passes the filtered roll reference.
 """
@@ -10,6 +10,7 @@ from quad_ftc.core.frames import odometry_to_state
 from quad_ftc.core.runner import make_position_controller
 from quad_ftc.core.scenario import FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
+from quad_ftc.graph.topics import POSITION_TICK_STATE
 from quad_ftc.ros.common import QuadNode, run
 from quad_ftc.ros.messages import setpoint_values, setpoint_writers
 from quad_ftc.ros.wire import odometry_fields, stamp_ns
@@ -28,7 +29,7 @@ class PositionControllerNode(QuadNode):
         super().__init__(self.node_name, FIELDS, **node_options)
         self.setpoint_pub = self.publisher_for('/quad/attitude_setpoint')
         self.thrust_pub = self.publisher_for('/quad/thrust_setpoint')
-        self.subscribe('/quad/state', self._on_state, raw=True)
+        self.subscribe(POSITION_TICK_STATE, self._on_state, raw=True)
         self.trajectory_wire, self.thrust_wire = setpoint_writers()
         self._reset()
         self.publish_provenance({'case_file': str(self.config['case'].source)})
@@ -52,8 +53,8 @@ class PositionControllerNode(QuadNode):
         self.last_setpoint = None   # (trajectory, thrust) in force, as published
 
     def _on_state(self, data):
-        t_ns = stamp_ns(data)   # 4 of 5 ticks need only the stamp
-        if t_ns == self.last_ns:
+        t_ns = stamp_ns(data)
+        if t_ns == self.last_ns or not is_position_tick(t_ns, self.period_ns, self.every):
             # The plant republished a tick it waits for: the setpoint in force again, for an
             # attitude controller that never got it (restarted: the setpoints are a stream,
             # not latched; docs/protocol.md).
@@ -66,8 +67,6 @@ class PositionControllerNode(QuadNode):
             self._reset()
         self.last_ns = t_ns
         self.on_tick(t_ns)
-        if not is_position_tick(t_ns, self.period_ns, self.every):
-            return
         x = odometry_to_state(odometry_fields(data)[1])
         t_s = stamp_to_s(t_ns)
         reference = self.config['case'].reference.sample(t_s)

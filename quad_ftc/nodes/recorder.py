@@ -127,8 +127,9 @@ class Recorder(QuadNode):
     def _callback(self, name):
         per_tick = name in self.last_ns
         is_state = name == '/quad/state'   # the tick its own runtime changes are stamped with
-        # A stream's message stamped like its previous one answers a tick plant_sim
-        # republished (docs/protocol.md): recorded once. Latched state is never republished.
+        # A stream's message stamped like its previous one, or before it, answers a tick
+        # plant_sim republished (docs/protocol.md; the fault injector's answers run up to a
+        # position period ahead): recorded once. Latched state is never republished.
         stream = topic(name).qos.durability == 'volatile'
         previous = [-1]
 
@@ -138,7 +139,7 @@ class Recorder(QuadNode):
             t_ns = stamp_ns(data)
             self.last_receive_wall = time.monotonic()
             if stream:
-                if t_ns == previous[0]:
+                if t_ns <= previous[0]:
                     return
                 previous[0] = t_ns
             if per_tick:
