@@ -64,7 +64,7 @@ def _validate_file(file_path, found):
     What the summary says (read as the reader reads it) must be what the data section holds.
     """
     name = file_path.name
-    info = open_file(file_path, False, file_path.parent)
+    info = open_file(file_path, file_path.parent)
     summary, stats, buf = info.summary, info.summary.statistics, info.buf
     seen, spans, data_end = FileInfo(file_path, buf), [], None
     schemas, channels = seen.schemas, seen.channels
@@ -100,15 +100,14 @@ def _validate_file(file_path, found):
     _expect(isinstance(record_meta, dict) and record_meta.get('message_count') == total,
             f'{name}: rosbag2 record message_count != {total} messages present')
     _expect(stats is not None, f'{name}: no statistics record in the summary')
-    said = [('message_count', stats.message_count, total, 'messages')] + [
-        (f'channel {cid} count', stats.channel_message_counts.get(cid, 0), counts.get(cid, 0),
-         'messages') for cid in sorted(set(counts) | set(stats.channel_message_counts))] + [
-        ('chunk_count', stats.chunk_count, len(spans), 'chunks')]
-    for what, value, present, unit in said:
-        _expect(value == present, f'{name}: statistics {what} {value} != {present} {unit} '
-                'present')
-    _expect(not total or (stats.message_start_time, stats.message_end_time) == (
-        seen.start, seen.end), f'{name}: statistics time range != message log times')
+    # The reader trusts these (the counts, the chunk count, the time range): each must be
+    # what the data section holds.
+    for what, said, present in (
+            ('message_count', stats.message_count, total),
+            ('channel message counts', {c: n for c, n in info.counts.items() if n}, counts),
+            ('chunk_count', info.chunks, len(spans)),
+            ('time range', (info.start, info.end), (seen.start, seen.end))):
+        _expect(said == present, f'{name}: statistics {what} {said} != {present} present')
     _expect(sorted((c.chunk_start_offset, c.chunk_length) for c in summary.chunk_indexes)
             == sorted(spans), f'{name}: chunk indexes do not match the chunks present')
     # Channels and schemas may appear only in the summary (a file without messages).

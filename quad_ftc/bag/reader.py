@@ -128,65 +128,64 @@ def _split_order(path):
     return (stem, int(number)) if number.isdigit() else (path.stem, -1)
 
 
-def open_file(path, allow_truncated, bag_dir):
-    """Return the FileInfo of one MCAP file: from its summary, or a scan if it has none."""
+def open_file(path, bag_dir, allow_truncated=False, on_bad_chunk=None):
+    """Return the FileInfo of one MCAP file: from its summary, or from a scan of its data.
+
+    The data section is scanned when the file has no summary (its writer was killed: only
+    with ``allow_truncated``) or no statistics, and for repair (``on_bad_chunk``): then every
+    chunk that fails its checks is passed to ``on_bad_chunk`` and left out, and the channels
+    and schemas an intact summary holds (with no messages on them) are kept.
+    """
     info = FileInfo(path, m.map_file(path))
+    try:
+        _read_summary(info)
+    except BagError:
+        if on_bad_chunk is None:
+            raise
+    if not (info.complete or allow_truncated or on_bad_chunk):
+        raise BagError(f'{bag_dir}: truncated bag: {path.name} has no summary/footer (its '
+                       'writer did not close it); `quad-ftc bag repair` can recover every '
+                       'complete chunk (or open with allow_truncated=True)')
+    stats = info.summary and info.summary.statistics
+    if stats and on_bad_chunk is None:
+        info.counts, info.chunks = dict(stats.channel_message_counts), stats.chunk_count
+        if stats.message_count:
+            info.start, info.end = stats.message_start_time, stats.message_end_time
+        return info
+    seen = FileInfo(path, info.buf, info.complete and on_bad_chunk is None, info.data_end,
+                    summary=info.summary)
+    with m.named(path):
+        for _, record, located in m.walk(seen.buf, str(path), seen.data_end or len(seen.buf),
+                                         seen.schemas, seen.channels, on_bad_chunk=on_bad_chunk):
+            seen.note(record, located)
+    seen.schemas, seen.channels = ({**info.schemas, **seen.schemas},
+                                   {**info.channels, **seen.channels})
+    return seen
+
+
+def _read_summary(info):
+    """Fill a FileInfo from its summary, header and metadata records, if it has a summary."""
     buf = info.buf
     footer = m.record_at(buf, len(buf) - m.FOOTER_SIZE) if buf[-8:] == m.MAGIC and \
         len(buf) >= 16 + m.FOOTER_SIZE else None
     if not isinstance(footer, Footer) or not footer.summary_start:
-        if not allow_truncated:
-            raise BagError(f'{bag_dir}: truncated bag: {path.name} has no summary/footer (its '
-                           'writer did not close it); `quad-ftc bag repair` can recover every '
-                           'complete chunk (or open with allow_truncated=True)')
-        scan(info)
-        return info
+        return
     start = footer.summary_start
     if not 8 <= start <= len(buf) - m.FOOTER_SIZE or (
             footer.summary_crc and zlib.crc32(buf[start:len(buf) - 12]) != footer.summary_crc):
-        raise BagError(f'{path}: the summary section is corrupted (summary CRC mismatch, or '
-                       'unreadable); `quad-ftc bag repair` can rebuild it')
+        raise BagError(f'{info.path}: the summary section is corrupted (summary CRC mismatch, '
+                       'or unreadable); `quad-ftc bag repair` can rebuild it')
     info.complete, info.data_end = True, start
     try:
         mcap = SeekingReader(m.FileView(buf), record_size_limit=len(buf))
-        info.summary = summary = mcap.get_summary()
+        info.summary = mcap.get_summary()
         info.header = mcap.get_header()
         info.metadata_records = [(r.name, r.metadata) for r in mcap.iter_metadata()
                                  if r.name in (ROSBAG2_RECORD, CUSTOM_DATA_RECORD)]
     except m.CORRUPTION as exc:
-        raise BagError(f'{path}: malformed header, summary or metadata record '
+        raise BagError(f'{info.path}: malformed header, summary or metadata record '
                        f'({type(exc).__name__})') from None
-    info.schemas, info.channels = dict(summary.schemas), dict(summary.channels)
-    stats = summary.statistics
-    if stats is None:
-        info.metadata_records = []
-        scan(info)
-    else:
-        info.counts, info.chunks = dict(stats.channel_message_counts), stats.chunk_count
-        if stats.message_count:
-            info.start, info.end = stats.message_start_time, stats.message_end_time
-    return info
-
-
-def scan(info, on_bad_chunk=None):
-    """Fill a FileInfo from its data section alone: channels, counts, times, metadata."""
-    for _, record, located in m.walk(info.buf, str(info.path), info.data_end or len(info.buf),
-                                     info.schemas, info.channels, on_bad_chunk=on_bad_chunk):
-        info.note(record, located)
-
-
-def salvage(path, bag_dir, on_bad_chunk):
-    """Return the FileInfo of what a damaged file still holds: its complete, intact chunks."""
-    info = FileInfo(path, m.map_file(path))
-    with m.named(path):
-        scan(info, on_bad_chunk)
-        try:   # channels and schemas only an intact summary holds (no messages on them)
-            complete = open_file(path, False, bag_dir)
-            info.schemas = {**complete.schemas, **info.schemas}
-            info.channels = {**complete.channels, **info.channels}
-        except BagError:
-            pass
-    return info
+    info.schemas, info.channels = dict(info.summary.schemas), dict(info.summary.channels)
 
 
 def file_chunks(info, on_bad_chunk=None):
@@ -247,8 +246,7 @@ class BagReader:
         """
         self.path, self.metadata, files = resolve(path)
         self._skip = None if _salvage is None else (lambda exc: None)
-        self._files = [open_file(p, allow_truncated, self.path) if _salvage is None else
-                       salvage(p, self.path, _salvage) for p in files]
+        self._files = [open_file(p, self.path, allow_truncated, _salvage) for p in files]
         self.truncated = not all(f.complete for f in self._files)
         self.mcap_metadata = [rec for f in self._files for rec in f.metadata_records]
         if self.metadata is not None:
@@ -293,7 +291,12 @@ class BagReader:
         """Yield (topic, log_time_ns, publish_time_ns, sequence, cdr_bytes) in file order."""
         wanted = self._wanted(topics)
         for info in self._files:
-            yield from file_records(info, wanted, self._skip)
+            channels = info.channels
+            ids = [cid for cid, chan in channels.items() if wanted and chan.topic in wanted]
+            for located in file_chunks(info, self._skip):
+                keep = None if wanted is None else np.isin(located.cids, ids)
+                for cid, seq, log_time, pub_time, data in located.messages(keep):
+                    yield channels[cid].topic, log_time, pub_time, seq, data
 
     def messages(self, topics=None):
         """Yield (topic, timestamp_ns, cdr_bytes) in file order, only for ``topics``."""
@@ -360,16 +363,6 @@ class BagReader:
     def __exit__(self, exc_type, exc, tb):
         """Close the reader."""
         self.close()
-
-
-def file_records(info, wanted=None, on_bad_chunk=None):
-    """Yield (topic, log_time, publish_time, sequence, data) of one file, in file order."""
-    channels = info.channels
-    for located in file_chunks(info, on_bad_chunk):
-        keep = None if wanted is None else np.isin(located.cids, [
-            cid for cid, chan in channels.items() if chan.topic in wanted])
-        for cid, seq, log_time, pub_time, data in located.messages(keep):
-            yield channels[cid].topic, log_time, pub_time, seq, data
 
 
 def _batch(group, channels, wanted):

@@ -24,7 +24,7 @@ from . import _mcap
 from ._format import (
     bag_metadata, BagError, dump_yaml, METADATA_FILE, QosSpec, TopicSpec,
 )
-from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, ROSBAG2_RECORD, salvage
+from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, open_file, ROSBAG2_RECORD
 
 try:
     from quad_ftc import __version__ as _VERSION
@@ -195,7 +195,7 @@ class BagWriter:
         """(messages, log-time span [ns]) on disk in complete chunks: what repair recovers."""
         spans = [(sum(c.values()), s, e) for _, s, e, c in self._files[:-1]]
         try:
-            info = salvage(self.path / self.file_name, self.path, lambda exc: None)
+            info = open_file(self.path / self.file_name, self.path, on_bad_chunk=lambda e: None)
             spans.append((sum(info.counts.values()), info.start, info.end))
         except (OSError, *_mcap.CORRUPTION):   # BagError (an empty file) is a ValueError
             pass
