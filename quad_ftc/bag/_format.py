@@ -44,19 +44,6 @@ class QosSpec:
         if isinstance(self.depth, bool) or not isinstance(self.depth, int) or self.depth < 0:
             raise BagError(f'QoS depth {self.depth!r}: expected a non-negative integer')
 
-    @classmethod
-    def coerce(cls, qos):
-        """Return a QosSpec from a QosSpec, a mapping of its fields, or None (defaults)."""
-        if qos is None or isinstance(qos, cls):
-            return qos or cls()
-        if isinstance(qos, dict):
-            unknown = sorted(set(qos) - {'reliability', 'durability', 'depth'})
-            if unknown:
-                raise BagError(f'QoS field {unknown[0]!r}: expected reliability, durability '
-                               'or depth')
-            return cls(**qos)
-        raise BagError(f'QoS {qos!r}: expected a QosSpec, a dict or None')
-
     def profile(self):
         """Return the rosbag2 v9 profile mapping (keys in the order rosbag2 writes them)."""
         return {'history': 'keep_last', 'depth': self.depth, 'reliability': self.reliability,

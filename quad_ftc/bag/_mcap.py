@@ -22,9 +22,7 @@ import zlib
 from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Schema
-from mcap.stream_reader import (
-    breakup_chunk, CRCValidationError, get_chunk_data_stream, StreamReader,
-)
+from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, StreamReader
 import numpy as np
 
 from ._format import BagError
@@ -143,12 +141,10 @@ class Located:
     ``cids`` and ``lengths`` (of each record body) are int64 arrays in file order.
     """
 
-    __slots__ = ('offset', 'length', 'buffer', 'base', 'size', 'offsets', 'cids', 'lengths',
-                 'start_ns', 'end_ns')
+    __slots__ = ('buffer', 'base', 'size', 'offsets', 'cids', 'lengths', 'start_ns', 'end_ns')
 
-    def __init__(self, offset, length, buffer, base, size, positions, times):
-        self.offset, self.length, self.buffer, self.base, self.size = (offset, length, buffer,
-                                                                       base, size)
+    def __init__(self, buffer, base, size, positions, times):
+        self.buffer, self.base, self.size = buffer, base, size
         (self.offsets, self.cids, self.lengths), (self.start_ns, self.end_ns) = positions, times
 
     def log_times(self):
@@ -210,9 +206,7 @@ def chunk_positions(data, where, schemas, channels):
             if opcode == message:
                 note(at)
             elif opcode in (Opcode.SCHEMA, Opcode.CHANNEL):
-                record, = breakup_chunk(Chunk(compression='', data=bytes(data[at:end]),
-                                              message_end_time=0, message_start_time=0,
-                                              uncompressed_crc=0, uncompressed_size=end - at))
+                record = next(StreamReader(FileView(data, at, end), skip_magic=True).records)
                 (channels if opcode == Opcode.CHANNEL else schemas)[record.id] = record
             at = end
         if at > size:
@@ -244,29 +238,21 @@ def walk(buf, name, end, schemas, channels, check_crc=False, on_bad_chunk=None):
     for offset, record in records(buf, name, end, check_crc):
         located = None
         if isinstance(record, Chunk):
-            located = _locate(buf, f'{name}: chunk {number} at byte offset {offset}', offset,
-                              record, schemas, channels, on_bad_chunk)
-            number += 1
+            where, number = f'{name}: chunk {number} at byte offset {offset}', number + 1
+            try:
+                buffer, base, size = open_chunk(buf, offset, record, where)
+                located = Located(buffer, base, size, chunk_positions(
+                    memoryview(buffer)[base:base + size], where, schemas, channels),
+                    (record.message_start_time, record.message_end_time))
+            except BagError as exc:
+                if on_bad_chunk is None:
+                    raise
+                on_bad_chunk(exc)
         elif isinstance(record, Message):   # outside any chunk (an unchunked file)
             size = 31 + len(record.data)
-            located = Located(offset, size, buf, offset, size, chunk_positions(
+            located = Located(buf, offset, size, chunk_positions(
                 buf[offset:offset + size], f'{name}: message at byte offset {offset}', schemas,
                 channels), (record.log_time, record.log_time))
         elif isinstance(record, (Channel, Schema)):
             (channels if isinstance(record, Channel) else schemas)[record.id] = record
         yield offset, record, located
-
-
-def _locate(buf, where, offset, chunk, schemas, channels, on_bad_chunk):
-    """Return the Located of a chunk (None if it fails its checks and ``on_bad_chunk``)."""
-    try:
-        buffer, base, size = open_chunk(buf, offset, chunk, where)
-        positions = chunk_positions(memoryview(buffer)[base:base + size], where, schemas,
-                                    channels)
-    except BagError as exc:
-        if on_bad_chunk is None:
-            raise
-        on_bad_chunk(exc)
-        return None
-    return Located(offset, 49 + len(chunk.compression.encode()) + len(chunk.data), buffer,
-                   base, size, positions, (chunk.message_start_time, chunk.message_end_time))

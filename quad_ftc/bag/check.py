@@ -77,7 +77,7 @@ def _validate_file(file_path, found):
             where = f'{name}: chunk {len(spans)} at byte offset {offset}'
             _expect(record.uncompressed_crc, f'{where}: no CRC (0): corruption inside it '
                     'would go undetected')
-            spans.append((offset, located.length))
+            spans.append((offset, 49 + len(record.compression) + len(record.data)))
             log, chunk = located.log_times(), (record.message_start_time,
                                                record.message_end_time)
             _expect(not len(log) or (log.min(), log.max()) == chunk, f'{where}: message '
@@ -160,8 +160,7 @@ def repair_bag(src, dst=None):
                                         if topic.msgtype in types.fielddefs else '')
         raw_topics.append(_Topic(topic.name, topic.msgtype, topic.qos_profiles, type_hash,
                                  text, encoding))
-    custom = custom_from_records(bag.mcap_metadata)
-    custom.update(bag.custom_data if bag.metadata is not None else {})
+    custom = {**custom_from_records(bag.mcap_metadata), **bag.custom_data}
     custom['quad_ftc_repair'] = (
         f'{bag.message_count} messages recovered from {sum(i.chunks for i in bag._files)} '
         f'complete chunks of {", ".join(p.name for p in files)}'

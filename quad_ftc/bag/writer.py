@@ -103,7 +103,7 @@ class BagWriter:
 
     Args:
         path: Bag directory to create (must not exist; parents are created).
-        topics: Iterable of :class:`TopicSpec` (or ``(name, msgtype[, qos])`` tuples).
+        topics: Iterable of :class:`TopicSpec`.
         metadata: Optional mapping of custom_data (str -> str) to store.
         chunk_size: Bytes of records per chunk; a chunk is written to disk when full.
         compression: Chunk compression: ``''`` (rosbag2's default), ``'zstd'`` or ``'lz4'``.
@@ -147,10 +147,8 @@ class BagWriter:
             raise
 
     def _add_topic(self, spec):
-        if not isinstance(spec, TopicSpec):
-            if not isinstance(spec, (tuple, list)) or not 2 <= len(spec) <= 3:
-                raise BagError(f'topic {spec!r}: expected TopicSpec(name, msgtype, qos)')
-            spec = TopicSpec(*spec)
+        if not isinstance(spec, TopicSpec) or not isinstance(spec.qos, QosSpec):
+            raise BagError(f'topic {spec!r}: expected TopicSpec(name, msgtype, QosSpec)')
         name = spec.name
         if not isinstance(name, str) or not name.startswith('/') or name.endswith('/') \
                 and name != '/':
@@ -161,7 +159,7 @@ class BagWriter:
         if not isinstance(msgtype, str) or msgtype not in self._ts.fielddefs:
             raise BagError(f'topic {name}: unknown message type {msgtype!r} (expected a '
                            'pkg/msg/Name of the rosbags ROS 2 Jazzy typestore)')
-        self._topics[name] = _Topic(name, msgtype, [QosSpec.coerce(spec.qos).profile()],
+        self._topics[name] = _Topic(name, msgtype, [spec.qos.profile()],
                                     self._ts.hash_rihs01(msgtype),
                                     self._ts.generate_msgdef(msgtype, ros_version=2)[0])
 
