@@ -237,15 +237,9 @@ def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=Non
     cannot; it raises on a malformed one. For a JointState, ``arrays`` (of position,
     velocity, effort) are concatenated into rows of ``width`` values.
     """
-    fast = _DECODERS[msgtype][0]
     options = {'arrays': tuple(arrays), 'width': width} if msgtype == JOINT_STATE else {}
     cursor = _Cursor.over(buffer, starts, ends)
-    n = len(cursor)
-    stamps = np.zeros(n, dtype=np.int64)
-    values = np.zeros((n, columns(msgtype, arrays, width)))
-    usable = np.zeros(n, dtype=bool)
-    if n:
-        stamps, values, usable = fast(cursor, **options)
+    stamps, values, usable = _DECODERS[msgtype][0](cursor, **options)
     bad = np.flatnonzero(~cursor.ok)
     if len(bad):   # rosbags decodes them (or says what is wrong) and writes them canonically
         from quad_ftc.bag import jazzy_typestore

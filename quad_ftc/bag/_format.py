@@ -103,8 +103,8 @@ def dump_yaml(node):
 def bag_metadata(files, topics, custom_data):
     """Return the rosbag2 v9 BagMetadata mapping, keys in the order rosbag2 writes them.
 
-    ``files`` is a list of (file name, start_ns, end_ns, {topic: count}) and ``topics`` a
-    list of (name, msgtype, profiles, type_hash).
+    ``files`` is a list of (file name, start_ns, end_ns, {topic: count}); ``topics`` have a
+    name, msgtype, (QoS) profiles and type_hash.
     """
     def span(count, start, end):   # an empty file starts at the largest time point
         return {'starting_time': {'nanoseconds_since_epoch': start if count else TIME_MAX},
@@ -119,11 +119,10 @@ def bag_metadata(files, topics, custom_data):
         'version': 9, 'storage_identifier': 'mcap', 'duration': whole['duration'],
         'starting_time': whole['starting_time'], 'message_count': sum(counts.values()),
         'topics_with_message_count': [
-            {'topic_metadata': {'name': name, 'type': msgtype, 'serialization_format': 'cdr',
-                                'offered_qos_profiles': list(profiles),
-                                'type_description_hash': type_hash},
-             'message_count': counts.get(name, 0)}
-            for name, msgtype, profiles, type_hash in topics],
+            {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
+                                'offered_qos_profiles': list(t.profiles),
+                                'type_description_hash': t.type_hash},
+             'message_count': counts.get(t.name, 0)} for t in topics],
         # Chunk compression is the MCAP storage's (rosbag2's storage config), not rosbag2's
         # file or message compressor: these stay empty, as `ros2 bag record` leaves them.
         'compression_format': '', 'compression_mode': '',

@@ -325,17 +325,11 @@ class BagReader:
 
     def decoded(self, topics=None):
         """Yield (topic, timestamp_ns, message) decoded with rosbags, only for ``topics``."""
-        decoders = {}
         for topic, log_time, _, _, data in self.records(topics):
-            if topic not in decoders:
-                decoders[topic] = self._decoder(topic)
-            yield topic, log_time, decoders[topic](data)
+            yield topic, log_time, self.decode(topic, data)
 
     def decode(self, topic, data):
         """Decode CDR bytes of ``topic`` into a rosbags message."""
-        return self._decoder(topic)(data)
-
-    def _decoder(self, topic):
         info = self.topics.get(topic)
         if info is None:
             raise BagError(f'{self.path}: unknown topic {topic!r}')
@@ -343,26 +337,18 @@ class BagReader:
         if msgtype not in typestore.fielddefs:
             raise BagError(f'{self.path}: topic {topic}: cannot decode {msgtype}: not a type '
                            'of the ROS 2 Jazzy typestore (its raw bytes still read)')
-        deserialize = typestore.deserialize_cdr
-
-        def decode(data):
-            try:
-                return deserialize(data, msgtype)
-            except Exception as exc:  # rosbags' SerdeError and struct errors
-                raise BagError(f'{self.path}: topic {topic}: cannot decode {msgtype}: {exc}'
-                               .splitlines()[0]) from None
-        return decode
-
-    def close(self):
-        """Release nothing: the files' maps are released with the reader."""
+        try:
+            return typestore.deserialize_cdr(data, msgtype)
+        except Exception as exc:  # rosbags' SerdeError and struct errors
+            raise BagError(f'{self.path}: topic {topic}: cannot decode {msgtype}: {exc}'
+                           .splitlines()[0]) from None
 
     def __enter__(self):
         """Return the reader."""
         return self
 
     def __exit__(self, exc_type, exc, tb):
-        """Close the reader."""
-        self.close()
+        """Release nothing: the files' maps are released with the reader."""
 
 
 def _batch(group, channels, wanted):

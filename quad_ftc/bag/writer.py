@@ -63,9 +63,6 @@ class _Sink:
     def tell(self):
         return self.pos
 
-    def flush(self):
-        pass
-
     def close(self):
         if self._fd is not None:
             os.close(self._fd)
@@ -231,13 +228,9 @@ class BagWriter:
         if self._custom:   # each file carries the provenance known so far
             self._mcap.add_metadata(CUSTOM_DATA_RECORD, dict(self._custom))
 
-    def _metadata(self, files):
-        topics = [(t.name, t.msgtype, t.profiles, t.type_hash) for t in self._topics.values()]
-        return bag_metadata(files, topics, self._custom)
-
     def _finish_file(self):
-        record = {'serialized_metadata': dump_yaml(self._metadata(self._files[-1:])),
-                  'ROS_DISTRO': 'jazzy'}
+        meta = bag_metadata(self._files[-1:], self._topics.values(), self._custom)
+        record = {'serialized_metadata': dump_yaml(meta), 'ROS_DISTRO': 'jazzy'}
         self._guard('finish', self._mcap.add_metadata, ROSBAG2_RECORD, record)
         self._guard('finish', self._mcap.finish)
         self._sink.close()
@@ -331,8 +324,8 @@ class BagWriter:
             self._closed = True
         tmp = self.path / (METADATA_FILE + '.tmp')
         try:
-            tmp.write_text(dump_yaml({'rosbag2_bagfile_information': self._metadata(
-                self._files)}), encoding='utf-8')
+            tmp.write_text(dump_yaml({'rosbag2_bagfile_information': bag_metadata(
+                self._files, self._topics.values(), self._custom)}), encoding='utf-8')
             os.replace(tmp, self.path / METADATA_FILE)
         except OSError as exc:
             raise BagWriteError(f'cannot write {self.path / METADATA_FILE}: '
