@@ -58,7 +58,7 @@ def map_file(path):
 
 
 class FileView:
-    """A seekable file over a buffer for mcap's readers; reads stop at ``end``."""
+    """A file over a buffer for mcap's readers (they seek it); reads stop at ``end``."""
 
     def __init__(self, buf, pos=0, end=None):
         self.buf, self.pos, self.end = buf, pos, len(buf) if end is None else end
@@ -75,9 +75,6 @@ class FileView:
 
     def tell(self):
         return self.pos
-
-    def seekable(self):
-        return True
 
 
 class _Records(StreamReader):
