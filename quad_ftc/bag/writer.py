@@ -24,7 +24,7 @@ from . import _mcap
 from ._format import (
     bag_metadata, BagError, dump_yaml, METADATA_FILE, QosSpec, TopicSpec,
 )
-from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, ROSBAG2_RECORD, salvage
+from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, open_file, ROSBAG2_RECORD
 
 try:
     from quad_ftc import __version__ as _VERSION
@@ -63,9 +63,6 @@ class _Sink:
     def tell(self):
         return self.pos
 
-    def flush(self):
-        pass
-
     def close(self):
         if self._fd is not None:
             os.close(self._fd)
@@ -103,7 +100,7 @@ class BagWriter:
 
     Args:
         path: Bag directory to create (must not exist; parents are created).
-        topics: Iterable of :class:`TopicSpec` (or ``(name, msgtype[, qos])`` tuples).
+        topics: Iterable of :class:`TopicSpec`.
         metadata: Optional mapping of custom_data (str -> str) to store.
         chunk_size: Bytes of records per chunk; a chunk is written to disk when full.
         compression: Chunk compression: ``''`` (rosbag2's default), ``'zstd'`` or ``'lz4'``.
@@ -147,10 +144,8 @@ class BagWriter:
             raise
 
     def _add_topic(self, spec):
-        if not isinstance(spec, TopicSpec):
-            if not isinstance(spec, (tuple, list)) or not 2 <= len(spec) <= 3:
-                raise BagError(f'topic {spec!r}: expected TopicSpec(name, msgtype, qos)')
-            spec = TopicSpec(*spec)
+        if not isinstance(spec, TopicSpec) or not isinstance(spec.qos, QosSpec):
+            raise BagError(f'topic {spec!r}: expected TopicSpec(name, msgtype, QosSpec)')
         name = spec.name
         if not isinstance(name, str) or not name.startswith('/') or name.endswith('/') \
                 and name != '/':
@@ -161,7 +156,7 @@ class BagWriter:
         if not isinstance(msgtype, str) or msgtype not in self._ts.fielddefs:
             raise BagError(f'topic {name}: unknown message type {msgtype!r} (expected a '
                            'pkg/msg/Name of the rosbags ROS 2 Jazzy typestore)')
-        self._topics[name] = _Topic(name, msgtype, [QosSpec.coerce(spec.qos).profile()],
+        self._topics[name] = _Topic(name, msgtype, [spec.qos.profile()],
                                     self._ts.hash_rihs01(msgtype),
                                     self._ts.generate_msgdef(msgtype, ros_version=2)[0])
 
@@ -195,7 +190,7 @@ class BagWriter:
         """(messages, log-time span [ns]) on disk in complete chunks: what repair recovers."""
         spans = [(sum(c.values()), s, e) for _, s, e, c in self._files[:-1]]
         try:
-            info = salvage(self.path / self.file_name, self.path, lambda exc: None)
+            info = open_file(self.path / self.file_name, self.path, on_bad_chunk=lambda e: None)
             spans.append((sum(info.counts.values()), info.start, info.end))
         except (OSError, *_mcap.CORRUPTION):   # BagError (an empty file) is a ValueError
             pass
@@ -233,13 +228,9 @@ class BagWriter:
         if self._custom:   # each file carries the provenance known so far
             self._mcap.add_metadata(CUSTOM_DATA_RECORD, dict(self._custom))
 
-    def _metadata(self, files):
-        topics = [(t.name, t.msgtype, t.profiles, t.type_hash) for t in self._topics.values()]
-        return bag_metadata(files, topics, self._custom)
-
     def _finish_file(self):
-        record = {'serialized_metadata': dump_yaml(self._metadata(self._files[-1:])),
-                  'ROS_DISTRO': 'jazzy'}
+        meta = bag_metadata(self._files[-1:], self._topics.values(), self._custom)
+        record = {'serialized_metadata': dump_yaml(meta), 'ROS_DISTRO': 'jazzy'}
         self._guard('finish', self._mcap.add_metadata, ROSBAG2_RECORD, record)
         self._guard('finish', self._mcap.finish)
         self._sink.close()
@@ -333,8 +324,8 @@ class BagWriter:
             self._closed = True
         tmp = self.path / (METADATA_FILE + '.tmp')
         try:
-            tmp.write_text(dump_yaml({'rosbag2_bagfile_information': self._metadata(
-                self._files)}), encoding='utf-8')
+            tmp.write_text(dump_yaml({'rosbag2_bagfile_information': bag_metadata(
+                self._files, self._topics.values(), self._custom)}), encoding='utf-8')
             os.replace(tmp, self.path / METADATA_FILE)
         except OSError as exc:
             raise BagWriteError(f'cannot write {self.path / METADATA_FILE}: '
