@@ -19,7 +19,7 @@ import time
 import pytest
 from quad_ftc.bag import open_bag, validate_bag
 from quad_ftc.core.paths import config_dir
-from quad_ftc.graph.topics import recorded_in
+from quad_ftc.graph.topics import POSITION_TICK_STATE, recorded_in, topic as topic_row
 from quad_ftc.launcher import (claim_domain_id, default_flight_file, FlightPlan, fly,
                                fly_graph, Graph, Host, ros_environment)
 import yaml
@@ -231,15 +231,22 @@ def test_a_flight_across_two_hosts_records_the_one_host_bag(
         assert not [r for r in routes if r.get('dst') == 'default'], routes
 
     # Every message between the sides went over the veth, as UDP: the plant's side sent
-    # each state three times (one datagram per reader: position and attitude controllers,
-    # fault injector), and received at least every byte the other side published (the
+    # each state once per reader there (one datagram each: the attitude controller on
+    # /quad/state; the position controller and the fault injector on the state of each
+    # position tick), and received at least every byte the other side published (the
     # recorder holds them all) plus the rotor commands and effectiveness again (plant_sim).
     bag = tmp_path / 'bag'
     validate_bag(bag)
     device = two_hosts['plant'][1]
     received, sent = (a - b for a, b in zip(after['plant'][device], before['plant'][device]))
     published = [t.name for t in recorded_in('masmc') if SIDE.get(t.publisher) == 'control']
-    assert sent >= 3 * _payload_bytes(bag, ['/quad/state'])
+    state_bytes = _payload_bytes(bag, ['/quad/state'])
+    states = validate_bag(bag)['topics']['/quad/state']
+    position_states = -(-states // 5)   # ticks 0, 5, 10, ... (config/flight.yaml: 500/100 Hz)
+    readers = {name: sum(SIDE.get(node) == 'control' for node in topic_row(name).subscribers)
+               for name in ('/quad/state', POSITION_TICK_STATE)}
+    assert readers == {'/quad/state': 1, POSITION_TICK_STATE: 2}   # what the copies count
+    assert sent >= state_bytes * (states + 2 * position_states) // states
     assert received >= _payload_bytes(bag, published) + _payload_bytes(
         bag, ['/quad/rotor_cmd', '/quad/rotor_effectiveness'])
 

@@ -1,8 +1,9 @@
 """The per-tick CDR codecs (quad_ftc/ros/wire.py) against rclpy's and rosbags' own.
 
-Writers must produce the message rclpy would (same bytes, same decoded fields, decodable by
-rosbags as a bag reader does); readers must read what any sender writes: other frame ids and
-joint names, other lengths, big-endian CDR.
+Writers must produce the message rclpy would (the same bytes but for the padding, which is
+zero; the same decoded fields; decodable by rosbags as a bag reader does); readers must
+read what any sender writes: other frame ids and joint names, other lengths, big-endian
+CDR.
 """
 
 import math
@@ -28,6 +29,11 @@ def _odometry(t_ns, fields, frame='odom', child='base_link'):
     return msg
 
 
+def _rosbags_bytes(data, msgtype):
+    """Write ``data`` again through rosbags (zeros as padding)."""
+    return bytes(TYPESTORE.serialize_cdr(TYPESTORE.deserialize_cdr(data, msgtype), msgtype))
+
+
 def _same_floats(a, b):
     """Equal bit for bit (so -0.0 and 0.0 differ, as they would in a bag)."""
     return len(a) == len(b) and all(math.copysign(1, x) == math.copysign(1, y) and x == y
@@ -38,7 +44,10 @@ def _same_floats(a, b):
 @given(STAMPS, st.lists(FLOATS, min_size=13, max_size=13))
 def test_the_odometry_writer_writes_the_bytes_rclpy_writes(t_ns, fields):
     data = messages.odometry_writer().encode(t_ns, fields)
-    assert data == bytes(serialize_message(messages.OdometryWriter().fill_fields(t_ns, fields)))
+    rclpy_data = bytes(serialize_message(messages.OdometryWriter().fill_fields(t_ns, fields)))
+    # rclpy's serialize_message leaves its padding as memory was: the same message, with
+    # rosbags' zeros as padding.
+    assert data == _rosbags_bytes(rclpy_data, 'nav_msgs/msg/Odometry')
     assert wire.odometry_fields(data) == (t_ns, tuple(fields))
     assert wire.odometry_size(data) == len(data)
 
@@ -58,8 +67,11 @@ def test_each_joint_state_writer_writes_the_message_rclpy_and_rosbags_read(write
     assert [list(msg.position), list(msg.velocity), list(msg.effort)] == [
         values[cut[i]:cut[i + 1]] for i in range(3)]
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (12, 2_000_000)
-    # rclpy's serialize_message can return trailing leftover bytes; the message is a prefix.
-    assert bytes(serialize_message(msg)).startswith(data)
+    # rclpy's serialize_message can return trailing leftover bytes, and leaves its padding
+    # as memory was: the same message, with rosbags' zeros as padding.
+    rclpy_data = bytes(serialize_message(msg))[:len(data)]
+    assert data == _rosbags_bytes(rclpy_data, 'sensor_msgs/msg/JointState')
+    assert writer().encode(t_ns, values) == data   # every message alike, byte for byte
     decoded = TYPESTORE.deserialize_cdr(data, 'sensor_msgs/msg/JointState')   # exact size
     assert list(decoded.name) == list(msg.name)
     assert wire.joint_state_arrays(data) == (t_ns, *(tuple(values[cut[i]:cut[i + 1]])

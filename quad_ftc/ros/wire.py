@@ -8,9 +8,10 @@ publishers get bytes (``Publisher.publish`` sends bytes as they are).
 
 Encoders are templates: rclpy serializes a probe message once, whose every float is a
 distinct sentinel, and the sentinels' places are where each encode writes; so the layout is
-rclpy's own (``test_wire.py`` compares the bytes with ``serialize_message``); which field
-is which is written once, in ``messages.py``. Decoders read what any sender writes: frame
-ids and joint names of any length, little- or big-endian CDR.
+rclpy's own, with its padding zeroed (``test_wire.py`` compares the bytes with
+``serialize_message``'s); which field is which is written once, in ``messages.py``.
+Decoders read what any sender writes: frame ids and joint names of any length, little- or
+big-endian CDR.
 """
 
 import struct
@@ -33,11 +34,15 @@ class Template:
     def __init__(self, probe, count, size):
         """``probe(values)``: the message with ``values`` (``count`` floats) in their fields.
 
-        ``size(data)``: where the message ends (``serialize_message`` can return a buffer
-        longer than the message, with leftover bytes at the end: seen on JointState).
+        ``size(data)``: where the message ends. ``serialize_message`` leaves bytes it did
+        not write as they were in memory: after the end of the message (seen on
+        JointState) and in the alignment padding (seen: 3 bytes after a frame id), so the
+        template is cut to the message and its padding zeroed (rosbags writes zeros there),
+        or every message would carry the same stray bytes, and a bag another run's.
         """
-        data = serialize_message(probe([_sentinel(i) for i in range(count)]))
-        data = data[:size(data)]
+        message = probe([_sentinel(i) for i in range(count)])
+        data = bytes(serialize_message(message))
+        data = _zero_padding(data[:size(data)], _msgtype(message))
         self.offsets = []
         for i in range(count):
             needle = struct.pack('<d', _sentinel(i))
@@ -58,6 +63,21 @@ class Template:
             fmt.pack_into(out, offset, *values[start:start + n])
             start += n
         return bytes(out)
+
+
+def _msgtype(message):
+    """Name the ROS type of an rclpy message ('pkg/msg/Name')."""
+    return f'{type(message).__module__.split(".")[0]}/msg/{type(message).__name__}'
+
+
+def _zero_padding(data, msgtype):
+    """Write ``data`` again through rosbags, whose CDR has zeros wherever it aligns."""
+    from rosbags.typesys import get_typestore, Stores
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out = bytes(store.serialize_cdr(store.deserialize_cdr(data, msgtype), msgtype))
+    if len(out) != len(data):
+        raise AssertionError(f'{msgtype}: rosbags wrote {len(out)} bytes of {len(data)}')
+    return out
 
 
 def _runs(offsets):
