@@ -31,9 +31,12 @@ CONTROLLER_NODES = {
     'fault_detector': ('active_ftc',),
 }
 
-# Nodes that run on simulation time (every node but the clock source).
-SIM_TIME_NODES = ('recorder', 'fault_injector', 'fault_detector', 'attitude_controller',
-                  'position_controller')
+# Nodes that run on simulation time: none. Every node of the loop takes its time from the
+# stamps (docs/protocol.md), and a use_sim_time node takes each /clock (every fifth tick) in
+# a callback of its own that nothing in it uses. Measured, case 3 composed, three rounds
+# alternated in the same minutes: 162-173 us of CPU a tick with none on sim time, 179-182 us
+# with the five. A node or tool of yours that needs a ROS clock sets use_sim_time itself.
+SIM_TIME_NODES = ()
 
 # How a flight wires each node: the parameter files it is given (``--params-file``, in this
 # order, after the flight file every node gets) and the parameters the flight sets, each

@@ -167,7 +167,7 @@ def test_the_bag_carries_its_provenance(nasmc_bag):
                  'recorder'):
         params = yaml.safe_load(custom[f'quad_ftc/parameters/{node}'])
         assert params['node'] == f'/{node}'
-        assert params['parameters']['use_sim_time'] is (node != 'plant_sim')
+        assert params['parameters']['use_sim_time'] is False   # time is the stamp
     attitude = yaml.safe_load(custom['quad_ftc/parameters/attitude_controller'])['parameters']
     assert attitude['reaching_gain_beta'] == [50.0, 50.0, 50.0]
     assert attitude['controller'] == 'nasmc'
