@@ -51,11 +51,12 @@ import sys
 import threading
 import time
 
+from bench_graph import cpu_seconds   # this directory: the same reading of /proc
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 from quad_ftc.graph.topics import (AXIS_NAMES, BODY_FRAME, RECORDER_WINDOW_TICKS, ROTOR_NAMES,
                                    topic, WORLD_FRAME)
-from quad_ftc.launcher import claim_domain_id
+from quad_ftc.launcher import claim_domain_id, die_with_parent
 from quad_ftc.ros.environment import ros_environment
 import rclpy
 from rclpy.experimental import EventsExecutor
@@ -77,8 +78,6 @@ CLOCK_EVERY = 5                # plant_sim's clock_every_ticks
 PROGRESS_EVERY_TICKS = 25      # the recorder's progress_every_ticks
 CLOCK_LISTENERS = 4            # 1c's extra use_sim_time processes
 SPIN_S = 0.05
-CLOCK_TICKS = os.sysconf('SC_CLK_TCK')
-_PR_SET_PDEATHSIG = 1
 
 STATE = '/quad/state'
 ROTOR_CMD = '/quad/rotor_cmd'
@@ -603,22 +602,6 @@ def run_roles(roles, key, ticks, as_bytes, spin):
 
 
 # The parent: start the stand-ins, time them, end them ----------------------------------------
-def _die_with_parent():
-    """In the child: SIGTERM if this benchmark dies, so no stand-in outlives it (Linux)."""
-    try:
-        import ctypes
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
-
-
-def cpu_seconds(pid):
-    """User + system CPU of a live process [s]."""
-    with open(f'/proc/{pid}/stat') as stat:
-        fields = stat.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / CLOCK_TICKS
-
-
 class Children:
     """The stand-in processes of one measurement, each in a process group of its own."""
 
@@ -630,7 +613,7 @@ class Children:
         """Start one; its stdout lines go to ``lines`` as (name, line), None at its end."""
         proc = subprocess.Popen(argv, env=env, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                 text=True, start_new_session=True,
-                                preexec_fn=_die_with_parent)
+                                preexec_fn=die_with_parent)
         proc.name = name
         self.procs.append(proc)
 

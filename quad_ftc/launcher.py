@@ -28,8 +28,8 @@ STOP_TIMEOUT_S = 10.0
 _PR_SET_PDEATHSIG = 1
 
 
-def _die_with_parent():
-    """In the child: get SIGTERM if the launcher dies, so no node outlives it (Linux)."""
+def die_with_parent():
+    """In the child: get SIGTERM if the parent dies, so no node outlives it (Linux)."""
     try:
         import ctypes
         ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
@@ -172,7 +172,7 @@ class Graph:
             self.processes[name] = subprocess.Popen(
                 [*host.prefix, *argv], env=host.env,
                 stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                start_new_session=True, preexec_fn=_die_with_parent)
+                start_new_session=True, preexec_fn=die_with_parent)
 
     def _wait_ready(self, name, timeout_s):
         """Wait for the node's 'ready' log line (the node's exit is the main loop's to report).
