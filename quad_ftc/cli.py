@@ -72,10 +72,11 @@ def _print_cards(cards, as_json):
 
 
 def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label,
-             extra=None):
+             extra=None, commands=None):
     """Fly one plan through the graph, validate and score its bag.
 
-    ``extra``: more ``--ros-args`` per node (FlightPlan.extra).
+    ``extra``: more ``--ros-args`` per node (FlightPlan.extra); ``commands``: programs run
+    in nodes' places (FlightPlan.commands).
     """
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.bag import BagError, validate_bag
@@ -92,7 +93,8 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
                       Path(flight_file).resolve(), out.resolve(),
                       Path(vehicle_file).resolve() if vehicle_file else None,
                       lockstep=not args.free_running, real_time_factor=args.real_time_factor,
-                      extra={**(extra or {}), 'recorder': recorder_args})
+                      extra={**(extra or {}), 'recorder': recorder_args},
+                      commands=commands or {})
     how = 'one process' if args.composed else 'one process per node'
     from quad_ftc.analysis.progress import Progress
     from quad_ftc.ros.environment import flight_domain
@@ -152,10 +154,13 @@ def _fly(args):
     case, controllers, _, _ = _resolve(args)
     if args.out and len(controllers) > 1:
         raise UserError('--out names one bag: give one --controller with it')
+    commands = {law: _node_commands(args, law) for law in {c.law for c in controllers}}
     cards = [_fly_one(args, case.source, controller.source,
                       args.flight or default_flight_file(), args.vehicle,
                       Path(args.out) if args.out else default_out(case.name, controller.law),
-                      f'{case.name} with {controller.law}')
+                      f'{case.name} with {controller.law}' + ''.join(
+                          f', {n}: {argv[0]}' for n, argv in commands[controller.law].items()),
+                      commands=commands[controller.law])
              for controller in controllers]
     _print_cards(cards, args.json)
     if not args.json:
@@ -165,6 +170,38 @@ def _fly(args):
         page, _ = _write_report([card['bag'] for card in cards], args.report)
         print(f'report: {page}', file=sys.stderr if args.json else sys.stdout)
     return _exit_status(args, cards)
+
+
+def _node_commands(args, law):
+    """Map each ``--node NAME=COMMAND`` to its argv: programs flown in nodes' places.
+
+    Anything else is refused in one line naming what is wrong.
+    """
+    import shlex
+    from quad_ftc.node_list import flight_nodes
+    nodes = [n for n in flight_nodes(law) if n != 'plant_sim']
+    commands = {}
+    for text in args.node or ():
+        name, sep, command = text.partition('=')
+        try:
+            argv = shlex.split(command)
+        except ValueError as exc:
+            raise UserError(f'--node {text}: {exc}') from None
+        if not sep or not argv:
+            raise UserError(f'--node {text}: expected NAME=COMMAND, e.g. '
+                            "--node attitude_controller='./my_node --ros-args -p kp:=400.0'")
+        if name == 'plant_sim':
+            raise UserError('--node plant_sim: plant_sim is the lockstep itself and cannot be '
+                            'replaced (docs/protocol.md)')
+        if name not in nodes:
+            raise UserError(f'--node {name}: not a node of a {law} flight (one of: '
+                            f'{", ".join(nodes)})')
+        if name in commands:
+            raise UserError(f'--node {name}: given twice')
+        commands[name] = argv
+    if commands and args.composed:
+        raise UserError('--node runs a program in its own process: not with --composed')
+    return commands
 
 
 def _rerun(args):
@@ -444,6 +481,10 @@ def build_parser():
                      help='then write the report of the flights (figures, HTML page) into '
                           'DIR (default: FIRST_BAG.report)')
     _graph_options(fly)
+    fly.add_argument('--node', action='append', metavar='NAME=COMMAND',
+                     help='fly COMMAND (a program of yours, split as a shell would) in place '
+                          "of node NAME, e.g. attitude_controller='./my_node --ros-args -p "
+                          "kp:=400.0' (repeatable; docs/protocol.md says what it must do)")
     add_recording_arguments(fly)
     _fail_on_loss(fly)
     fly.set_defaults(run=_fly)

@@ -7,11 +7,14 @@ rclpy, no quad_ftc import, its gains and vehicle as ROS parameters). After the f
 plant is stopped (SIGSTOP) and subscribers join late, as ``ros2 topic echo`` would.
 """
 
+import json
 import math
 import os
 from pathlib import Path
 import re
+import shlex
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -340,3 +343,53 @@ def test_a_restarted_attitude_controller_gets_the_setpoint_in_force(tmp_path, do
     error_deg = np.degrees(flight.log.state[:, 3] - flight.log.attitude_ref_rad[:, 0])
     assert np.max(np.abs(error_deg[-250:])) < 0.1
     assert np.max(np.abs(flight.log.state[:, 2] - 1.0)) < 0.01
+
+
+HOVER_S = 1.0   # a hover, no fault: what quad-ftc fly --node flies with the stranger
+
+
+def test_quad_ftc_fly_node_flies_a_program_in_a_node_s_place(tmp_path, domain_id):
+    # The same stranger, started by the command line's --node instead of a FlightPlan: it
+    # holds a level hover (zero attitude error, so zero torque: the mixer's hover thrusts),
+    # and the bag is scored as its own (its provenance names it).
+    case = yaml.safe_load((config_dir() / 'cases' / 'case1.yaml').read_text())
+    case.update(name='hover', duration_s=HOVER_S, faults=[])
+    case['reference']['roll_steps_deg'] = [[0.0, 0.0]]
+    case_file = tmp_path / 'hover.yaml'
+    case_file.write_text(yaml.safe_dump(case))
+    command = ' '.join(shlex.quote(arg) for arg in _stranger_command())
+    fly_cli = subprocess.run(
+        [sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', str(case_file),
+         '--domain-id', str(domain_id), '--out', str(tmp_path / 'bag'), '--json',
+         '--node', f'attitude_controller={command}'],
+        capture_output=True, text=True, timeout=180)
+    assert fly_cli.returncode == 0, fly_cli.stderr[-3000:]
+    card = json.loads(fly_cli.stdout)
+    assert card['controller'] == 'pd_stranger' and card['outcome'] == 'no_fault'
+    assert card['roll_rmse_pre_fault_deg'] < 1e-6 and card['altitude_rmse_m'] < 1e-6
+    ticks = round(HOVER_S * 500)
+    assert validate_bag(tmp_path / 'bag')['topics']['/quad/rotor_cmd'] == ticks
+    assert 'attitude_controller: ' in fly_cli.stderr   # the banner names the program
+
+
+@pytest.mark.parametrize('node, says', [
+    ('plant_sim=./x', 'plant_sim is the lockstep itself'),
+    ('nope=./x', 'not a node of a masmc flight (one of: recorder, fault_injector, '
+                 'attitude_controller, position_controller)'),
+    ('attitude_controller=', 'expected NAME=COMMAND'),
+    ('attitude_controller=./x "open', 'No closing quotation'),
+])
+def test_quad_ftc_fly_node_refuses_what_it_cannot_fly_in_one_line(node, says):
+    refused = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', 'case1',
+                              '--node', node], capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2 and refused.stdout == ''
+    assert refused.stderr.count('\n') == 1 and says in refused.stderr, refused.stderr
+
+
+def test_quad_ftc_fly_node_is_refused_with_composed():
+    refused = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', 'case1',
+                              '--composed', '--node', 'attitude_controller=./x'],
+                             capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2
+    assert refused.stderr.strip() == ('quad-ftc: error: --node runs a program in its own '
+                                      'process: not with --composed')
