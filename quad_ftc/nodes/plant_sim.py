@@ -363,15 +363,16 @@ class PlantSim(QuadNode):
         """
         t_ns = self.k * self.period_ns
         self.on_tick(t_ns)
-        every = self.config['clock_every_ticks']
         first = self.k if clock_since is None else clock_since
-        if self.k // every > (first - 1) // every:
+
+        def passed(every):   # a multiple of ``every`` among ticks first..k
+            return self.k // every > (first - 1) // every
+        if passed(self.config['clock_every_ticks']):
             clock = Clock()
             set_stamp(clock.clock, t_ns)
             self.clock_pub.publish(clock)
         state = self.odometry.encode(t_ns, self.plant.odometry_fields())
-        every = self.position_every   # free-running: a position tick passed over counts
-        if republish or self.k // every > (first - 1) // every:
+        if republish or passed(self.position_every):
             self.position_state_pub.publish(state)
         self.state_pub.publish(state)
 

@@ -8,8 +8,7 @@ says why), from these same mappings.
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 from quad_ftc.core.control.position import AttitudeSetpoint
-from quad_ftc.core.frames import (euler_to_quaternion, odometry_to_state, quaternion_to_euler,
-                                  state_to_odometry)
+from quad_ftc.core.frames import euler_to_quaternion, quaternion_to_euler, state_to_odometry
 from quad_ftc.core.timing import stamp_to_s
 from quad_ftc.graph.topics import AXIS_NAMES, BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 from quad_ftc.ros.common import set_stamp, stamp_ns
@@ -44,12 +43,6 @@ class OdometryWriter:
         twist.linear.x, twist.linear.y, twist.linear.z = vx, vy, vz
         twist.angular.x, twist.angular.y, twist.angular.z = wx, wy, wz
         return msg
-
-
-def state_from_odometry(msg):
-    """(t_ns, 12-state tuple) from an Odometry."""
-    t_ns, fields = fields_from_odometry(msg)
-    return t_ns, odometry_to_state(fields)
 
 
 def fields_from_odometry(msg):

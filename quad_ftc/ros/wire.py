@@ -14,6 +14,7 @@ Decoders read what any sender writes: frame ids and joint names of any length, l
 big-endian CDR.
 """
 
+import functools
 import struct
 
 from quad_ftc.core.timing import NS_PER_S
@@ -70,10 +71,16 @@ def _msgtype(message):
     return f'{type(message).__module__.split(".")[0]}/msg/{type(message).__name__}'
 
 
+@functools.cache
+def _typestore():
+    """Load rosbags' Jazzy typestore once (each load takes tens of ms of start-up)."""
+    from rosbags.typesys import get_typestore, Stores
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
 def _zero_padding(data, msgtype):
     """Write ``data`` again through rosbags, whose CDR has zeros wherever it aligns."""
-    from rosbags.typesys import get_typestore, Stores
-    store = get_typestore(Stores.ROS2_JAZZY)
+    store = _typestore()
     out = bytes(store.serialize_cdr(store.deserialize_cdr(data, msgtype), msgtype))
     if len(out) != len(data):
         raise AssertionError(f'{msgtype}: rosbags wrote {len(out)} bytes of {len(data)}')
