@@ -1,7 +1,7 @@
 """The fast scoring path against rosbags and the per-tick loop it replaced, to the bit.
 
-The scorer decodes CDR with array operations (quad_ftc/analysis/cdr.py), reads MCAP chunks
-in blocks through their message indexes (quad_ftc/bag) and builds the FlightLog without a
+The scorer decodes CDR with array operations (quad_ftc/analysis/cdr.py), finds each MCAP
+chunk's messages by walking its records (quad_ftc/bag) and builds the FlightLog without a
 per-tick loop (quad_ftc/analysis/bag_log.py). Every value is compared with what rosbags
 decodes and what the old loop built, on a real flight and on messages of every layout.
 """
@@ -16,8 +16,8 @@ from mcap.stream_reader import breakup_chunk
 import numpy as np
 import pytest
 from quad_ftc.analysis import cdr
-from quad_ftc.analysis.bag_log import (_provenance, _READS, NEEDED, OPTIONAL, read_flight,
-                                       read_topics)
+from quad_ftc.analysis.bag_log import (_provenance, _READS, JOINT_ARRAYS, NEEDED, OPTIONAL,
+                                       read_flight, read_topics)
 from quad_ftc.bag import _mcap, BagError, BagWriter, jazzy_typestore, open_bag, TopicSpec
 from quad_ftc.core import frames
 from quad_ftc.core.control.position import AttitudeSetpoint
@@ -137,8 +137,11 @@ def _expected_row(msgtype, msg, arrays=None, width=None):
 def _check_decode(msgtype, payloads, arrays=None, width=None, pad=()):
     """Decode ``payloads`` laid in one buffer (``pad`` bytes before each) both ways.
 
-    Returns how many messages the vectorized path left to rosbags.
+    ``arrays``: a JointState's (the fields the scorer reads from the others). Returns how
+    many messages the vectorized path left to rosbags.
     """
+    fields = arrays or next(f for t, f, _ in _READS.values() if t == msgtype)
+    width = next(w for t, _, w in _READS.values() if t == msgtype) if width is None else width
     pieces, starts, ends, at = [], [], [], 0
     for i, payload in enumerate(payloads):
         gap = pad[i % len(pad)] if pad else 0
@@ -154,7 +157,7 @@ def _check_decode(msgtype, payloads, arrays=None, width=None, pad=()):
         return TS.deserialize_cdr(data, msgtype)
 
     stamps, values, usable = cdr.decode(msgtype, buffer, np.array(starts), np.array(ends),
-                                        decode_message, arrays, width)
+                                        decode_message, fields, width)
     for i, payload in enumerate(payloads):
         stamp, row, ok = _expected_row(msgtype, TS.deserialize_cdr(payload, msgtype), arrays,
                                        width)
@@ -253,7 +256,7 @@ def test_every_layout_decodes_as_rosbags_decodes_it():
         little = [bytes(TS.serialize_cdr(m, msgtype)) for m in msgs]
         big = [bytes(TS.serialize_cdr(m, msgtype, little_endian=False)) for m in msgs[::5]]
         options = [(None, None)] if msgtype != cdr.JOINT_STATE else [
-            (('effort',), 4), (('position',), 4), (cdr.JOINT_ARRAYS, 9), (('position',), 0)]
+            (('effort',), 4), (('position',), 4), (JOINT_ARRAYS, 9), (('position',), 0)]
         for arrays, width in options:
             # Gaps of 0..7 bytes put payloads at every address residue.
             assert _check_decode(msgtype, little, arrays, width, pad=range(8)) == 0
@@ -306,7 +309,7 @@ def test_every_message_of_a_flight_decodes_as_rosbags_decodes_it(flight_bag):
         assert _check_decode(msgtype, payloads[topic], arrays, width, pad=(1, 6)) == 0, topic
 
 
-def test_batches_hold_every_record_payload_in_file_order(flight_bag, tmp_path):
+def test_spans_hold_every_record_payload_in_file_order(flight_bag, tmp_path):
     cut = tmp_path / 'cut'
     shutil.copytree(flight_bag, cut)
     (cut / 'metadata.yaml').unlink()
@@ -317,14 +320,12 @@ def test_batches_hold_every_record_payload_in_file_order(flight_bag, tmp_path):
             want = {}
             for topic, _, data in bag.messages():
                 want.setdefault(topic, []).append(bytes(data))
-            # Blocks of one chunk, of a few chunks cut anywhere, and of the whole file.
-            for batch_bytes in (1, 50_000, 300_000, 1 << 30):
-                got = {}
-                for buffer, spans in bag.message_batches(batch_bytes=batch_bytes):
-                    for topic, (starts, ends) in spans.items():
-                        got.setdefault(topic, []).extend(
-                            bytes(buffer[s:e]) for s, e in zip(starts, ends))
-                assert got == want, (bag_path.name, batch_bytes)
+            got = {}
+            for buffer, spans in bag.message_spans():
+                for topic, (starts, ends) in spans.items():
+                    got.setdefault(topic, []).extend(
+                        bytes(buffer[s:e]) for s, e in zip(starts, ends))
+            assert got == want, bag_path.name
 
 
 @pytest.mark.parametrize('which', ['flight', 'foreign'])
@@ -338,8 +339,7 @@ def test_chunk_positions_equal_mcaps_parse(flight_bag, tmp_path, which):
     for offset, record in _mcap.records(buf, mcap.name, len(buf)):
         if not isinstance(record, Chunk):
             continue
-        buffer, base, size = _mcap.open_chunk(buf, offset, record, 'chunk')
-        data = bytes(buffer[base:base + size])
+        data = bytes(_mcap.open_chunk(record, 'chunk'))
         messages = [r for r in breakup_chunk(record) if isinstance(r, Message)]   # mcap's
         found = _mcap.chunk_positions(data, 'chunk', schemas, channels)
         assert found[1].tolist() == [msg.channel_id for msg in messages]
@@ -453,15 +453,16 @@ def test_a_chunk_hidden_by_a_damaged_opcode_is_an_error(flight_bag, tmp_path):
         read_flight(damaged)
 
 
-def test_scoring_does_not_load_rosbags_numba_or_the_mcap_writer(flight_bag):
+def test_scoring_does_not_load_rclpy_numba_or_the_mcap_writer(flight_bag):
     import subprocess
     import sys
     # The whole `quad-ftc score` command: numba (0.2-0.3 s to import) only loads when a
-    # kernel is called, and scoring calls none.
+    # kernel is called, and scoring calls none. rosbags' typestore does load (about 0.09 s):
+    # the CDR walk reads the message definitions from it.
     code = ('import sys; from quad_ftc.cli import main; '
             f'main(["score", {str(flight_bag)!r}]); '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in '
-            '("rosbags", "rclpy", "matplotlib", "numba") or m == "mcap.writer"))')
+            '("rclpy", "matplotlib", "numba") or m == "mcap.writer"))')
     out = subprocess.run([sys.executable, '-c', code], check=True, capture_output=True,
                          text=True).stdout
     assert out.strip().splitlines()[-1] == '[]'

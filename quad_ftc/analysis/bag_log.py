@@ -10,7 +10,6 @@ import functools
 
 import numpy as np
 from quad_ftc.analysis import cdr
-from quad_ftc.analysis.cdr import JOINT_ARRAYS
 from quad_ftc.analysis.provenance import parameter_changes
 from quad_ftc.bag import BagError, open_bag
 from quad_ftc.core.control.position import AttitudeSetpoint
@@ -60,13 +59,16 @@ def _provenance(custom):
     return case_name, regulates_xy, controller
 
 
-# What the scorer reads from each topic: (type, JointState arrays, row width).
+# What the scorer reads from each topic: (type, field paths, row width).
+JOINT_ARRAYS = ('position', 'velocity', 'effort')
+_POINT = ('points[0].transforms[0]', 'points[0].velocities[0].angular',
+          'points[0].accelerations[0].angular')
 _READS = {
-    '/quad/state': (cdr.ODOMETRY, None, None),
+    '/quad/state': (cdr.ODOMETRY, ('pose.pose', 'twist.twist'), 13),
     '/quad/rotor_cmd': (cdr.JOINT_STATE, ('effort',), 4),
     '/quad/rotor_effectiveness': (cdr.JOINT_STATE, ('position',), 4),
-    '/quad/attitude_setpoint': (cdr.TRAJECTORY, None, None),
-    '/quad/thrust_setpoint': (cdr.VECTOR3_STAMPED, None, None),
+    '/quad/attitude_setpoint': (cdr.TRAJECTORY, _POINT, 13),
+    '/quad/thrust_setpoint': (cdr.VECTOR3_STAMPED, ('vector',), 3),
     '/quad/attitude_controller/internals': (cdr.JOINT_STATE, JOINT_ARRAYS, 9),
     '/quad/rotor_effectiveness_estimate': (cdr.JOINT_STATE, JOINT_ARRAYS, 12),
     '/quad/attitude_controller/active_law': (cdr.JOINT_STATE, ('position',), 2),
@@ -132,16 +134,17 @@ def read_topics(path, allow_truncated=False):
                 raise BagError(f'{path}: topic {topic} has type {msgtype}, expected '
                                f'{_READS[topic][0]}')
         decoders = {t: functools.partial(bag.decode, t) for t in topics}
-        parts = {t: [] for t in topics}
-        for buffer, spans in bag.message_batches(topics):
+        parts, layouts = {t: [] for t in topics}, {t: [] for t in topics}
+        for buffer, spans in bag.message_spans(topics):
             for topic, (starts, ends) in spans.items():
-                msgtype, arrays, width = _READS[topic]
+                msgtype, fields, width = _READS[topic]
                 parts[topic].append(cdr.decode(msgtype, buffer, starts, ends,
-                                               decoders[topic], arrays, width))
+                                               decoders[topic], fields, width,
+                                               layouts[topic]))
         custom = dict(bag.custom_data)
         counts = {name: info.count for name, info in bag.topics.items()}
         changes = parameter_changes(bag, custom)
-    rows = {t: TopicRows.of(parts.get(t, []), cdr.columns(*_READS[t]))
+    rows = {t: TopicRows.of(parts.get(t, []), _READS[t][2])
             for t in NEEDED + OPTIONAL + ACTIVE_FTC}
     return rows, custom, counts, changes
 

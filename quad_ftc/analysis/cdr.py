@@ -1,257 +1,168 @@
-"""The CDR of the few message types the scorer reads, decoded many messages at a time.
+"""CDR messages decoded many at a time: one walk of the type per layout, then array reads.
 
-A bag holds tens of thousands of small messages per topic; decoding each into a message
-object costs about 10 us, so a 100 s flight took seconds. Here every field offset is worked
-out for all the messages of a batch at once from their actual string and sequence lengths
-(XCDR1, little-endian, 8-byte alignment relative to the end of the 4-byte encapsulation
-header, as rmw and rosbags write it), and each field group is read with one gather from a
-strided view of the buffer (an item at every byte offset). Any message this cannot vouch for
-(big-endian, another encapsulation, a length running past its payload, a missing string
-terminator, trailing bytes) is decoded by the caller's message decoder (rosbags) instead,
-which also reports what is wrong with it, and rosbags' canonical re-serialization of it is
-read by the same path (no second decoder per type to keep equal to this one).
+A bag holds tens of thousands of small messages per topic; rosbags decodes one in about
+10 us, so a 100 s flight took seconds. But where each field lies in a message depends only
+on its string and sequence lengths, and a topic's messages nearly all share them. So one
+message is walked field by field through its type's definition in rosbags' Jazzy
+typestore (XCDR1 little-endian, alignment counted from the end of the 4-byte encapsulation
+header, as rmw and rosbags write it), and every message of the same size with the same
+bytes at each length and string terminator has that layout: each wanted field is then one
+array read for all of them. The rest are walked the same way, a layout at a time.
 
-Each decoder returns ``(stamps_ns, values, usable)``: the header stamps (int64 ns), one
-float64 row of the wanted fields per message, and whether a message has those fields
-(a JointState with the wrong number of values, a trajectory without a point).
+A message the walk cannot vouch for (big-endian, another encapsulation, a length running
+past its payload, a missing string terminator, more than 3 bytes after it) is decoded by
+the caller's message decoder (rosbags), which also says what is wrong with it, and rosbags'
+canonical re-serialization of it is read by the same path.
+
+:func:`decode` returns ``(stamps_ns, values, usable)``: the header stamps (int64 ns), a
+float64 row of the wanted fields per message, and whether a message has exactly ``width``
+of them (a JointState with the wrong number of values, a trajectory without a point).
 """
 
 import numpy as np
+from quad_ftc.bag import jazzy_typestore
+from quad_ftc.bag._mcap import gather
 from quad_ftc.core.timing import NS_PER_S
+from rosbags.interfaces import Nodetype
 
 ODOMETRY = 'nav_msgs/msg/Odometry'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 TRAJECTORY = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
-JOINT_ARRAYS = ('position', 'velocity', 'effort')
 
-_F8 = np.dtype('<f8')
-_I4 = np.dtype('<i4')
-_U4 = np.dtype('<u4')
-# Bytes after the child_frame_id: pose (7), its covariance (36), twist (6), its covariance.
-_ODOMETRY_TAIL = 8 * (7 + 36 + 6 + 36)
-_TWIST_AT = 8 * (7 + 36)
+_SIZES = {'bool': 1, 'byte': 1, 'char': 1, 'int8': 1, 'uint8': 1, 'int16': 2, 'uint16': 2,
+          'int32': 4, 'uint32': 4, 'float32': 4, 'int64': 8, 'uint64': 8, 'float64': 8}
+_STAMP = ('header.stamp.sec', 'header.stamp.nanosec')
 
 
-class _Cursor:
-    """Field offsets of n messages in one buffer, advanced field by field, all at once.
+class _Unvouched(Exception):
+    """The walk met something it cannot vouch for: rosbags decodes the message."""
 
-    ``ok`` is cleared for a message as soon as a field of it does not fit its payload; its
-    later offsets are then meaningless (reads are clipped to the buffer) and its values are
-    discarded.
+
+def _align(pos, size):
+    return pos + (-(pos - 4) % size)
+
+
+def _length(data, pos, checks):
+    """(offset after, value) of the uint32 length of a string or sequence at ``pos``."""
+    pos = _align(pos, 4)
+    if pos + 4 > len(data):
+        raise _Unvouched
+    checks.extend(range(pos, pos + 4))
+    return pos + 4, int.from_bytes(data[pos:pos + 4], 'little')
+
+
+def _walk(msgtype, data, pos, path, leaves, checks):
+    """Walk the fields of ``msgtype`` at ``pos`` in ``data``; return the offset after them.
+
+    Appends (path, offset, type, count) of each primitive field or array to ``leaves``, and
+    the offsets of the bytes the layout depends on (lengths, string terminators) to
+    ``checks``.
     """
-
-    def __init__(self, u8, base, end):
-        self.u8 = u8
-        self.base = base        # absolute offset of the CDR body (after encapsulation)
-        self.end = end          # absolute end of each payload
-        self.ok = np.ones(len(base), dtype=bool)
-
-    @classmethod
-    def over(cls, buffer, starts, ends):
-        """Return a cursor at each message body, ``ok`` where it is little-endian CDR."""
-        starts, ends = (np.asarray(a, dtype=np.int64) for a in (starts, ends))
-        cursor = cls(np.frombuffer(buffer, dtype=np.uint8), starts + 4, ends)
-        head = cursor.read(starts, np.dtype('u1'), 2)
-        cursor.ok = (ends - starts >= 4) & (head[:, 0] == 0) & (head[:, 1] == 1)
-        return cursor
-
-    def subset(self, rows):
-        """Return a cursor over the messages ``rows``; its ``ok`` starts set."""
-        return _Cursor(self.u8, self.base[rows], self.end[rows])
-
-    def __len__(self):
-        return len(self.base)
-
-    def read(self, pos, dtype, count=1):
-        """Return the ``count`` values of ``dtype`` at each offset of ``pos``: shape + (count,).
-
-        Reads are clipped to the buffer, never past it.
-        """
-        size = dtype.itemsize
-        if len(self.u8) < size * count:
-            return np.zeros(pos.shape + (count,), dtype=dtype)
-        # One (unaligned) item at every byte offset: one gather per value, not per byte.
-        items = np.ndarray((len(self.u8) - size + 1,), dtype, self.u8, strides=(1,))
-        at = np.clip(pos, 0, len(self.u8) - size * count)
-        return items[at[..., None] + size * np.arange(count)]
-
-    def fits(self, pos, size):
-        """Clear ``ok`` where ``size`` bytes at ``pos`` run past the payload."""
-        self.ok &= pos + size <= self.end
-
-    def align(self, pos, alignment):
-        """Round ``pos`` up to ``alignment`` relative to the body."""
-        return self.base + ((pos - self.base + alignment - 1) & -alignment)
-
-    def uint32(self, pos):
-        """Return the uint32 at ``pos`` (already 4-aligned) as int64."""
-        self.fits(pos, 4)
-        return self.read(pos, _U4)[:, 0].astype(np.int64)
-
-    # -- CDR constructs ----------------------------------------------------------------------
-
-    def string(self, pos):
-        """Skip a CDR string: a uint32 length counting the NUL, then the bytes.
-
-        Returns the offset after it.
-        """
-        at = self.align(pos, 4)
-        length = self.uint32(at)
-        after = at + 4 + length
-        self.ok &= (length >= 1) & (after <= self.end)
-        last = np.clip(after - 1, 0, len(self.u8) - 1)
-        self.ok &= self.u8[last] == 0
-        return after
-
-    def count(self, pos, minimum):
-        """Return (offset after, length) of the sequence length at ``pos`` (0 if not ok).
-
-        ``minimum`` bytes per element bound it, as rosbags checks, so a corrupted length
-        cannot make a loop over elements run long.
-        """
-        at = self.align(pos, 4)
-        size = self.uint32(at)
-        self.ok &= at + 4 + size * minimum <= self.end
-        return at + 4, np.where(self.ok, size, 0)
-
-    def strings(self, pos):
-        """Skip a sequence of strings; return the offset after it."""
-        pos, size = self.count(pos, 5)
-        for index in range(int(size.max(initial=0))):
-            rows = np.flatnonzero(size > index)
-            sub = self.subset(rows)
-            pos[rows] = sub.string(pos[rows])
-            self.ok[rows] &= sub.ok
-        return pos
-
-    def sequence(self, pos, item_bytes):
-        """Return (first, length, offset after) of a sequence of float64s or 8-aligned structs."""
-        pos, size = self.count(pos, item_bytes)
-        data = np.where(size > 0, self.align(pos, 8), pos)   # CDR aligns only a non-empty one
-        self.fits(data, item_bytes * size)
-        return data, size, data + item_bytes * size
-
-    def header(self):
-        """Return (stamps [ns], offset after frame_id) of the std_msgs/Header."""
-        self.fits(self.base, 8)
-        sec = self.read(self.base, _I4)[:, 0].astype(np.int64)
-        nanosec = self.read(self.base + 4, _U4)[:, 0].astype(np.int64)
-        return sec * NS_PER_S + nanosec, self.string(self.base + 8)
-
-    def finish(self, pos):
-        """Clear ``ok`` where bytes follow the message (rosbags refuses more than padding)."""
-        self.ok &= pos + 3 >= self.end
+    for name, (kind, desc) in jazzy_typestore().fielddefs[msgtype][1]:
+        count, where = None, path + name
+        if kind == Nodetype.ARRAY:
+            (kind, desc), count = desc
+        elif kind == Nodetype.SEQUENCE:
+            (kind, desc), _ = desc
+            pos, count = _length(data, pos, checks)
+            if count > len(data) - pos:   # a corrupted length cannot make the loop run long
+                raise _Unvouched
+        if kind == Nodetype.NAME:
+            for i in range(1) if count is None else range(count):
+                pos = _walk(desc, data, pos, where + ('.' if count is None else f'[{i}].'),
+                            leaves, checks)
+        elif desc[0] == 'string':
+            for _ in range(1 if count is None else count):
+                pos, size = _length(data, pos, checks)
+                pos += size
+                if size < 1 or pos > len(data) or data[pos - 1] != 0:
+                    raise _Unvouched
+                checks.append(pos - 1)
+        elif desc[0] in _SIZES:
+            size, count = _SIZES[desc[0]], 1 if count is None else count
+            pos = _align(pos, size) if count else pos   # CDR aligns no empty sequence
+            leaves.append((where, pos, desc[0], count))
+            pos += size * count
+        else:
+            raise _Unvouched
+    if pos > len(data):
+        raise _Unvouched
+    return pos
 
 
-# -- per type: the vectorized decoder and the row of a decoded message ---------------------------
+def _layout(msgtype, data, fields):
+    """(size, check offsets, their bytes, stamp offsets, column offsets), None if unvouched.
 
-def _odometry(cursor):
-    stamps, pos = cursor.header()
-    pos = cursor.string(pos)                       # child_frame_id
-    pose = cursor.align(pos, 8)
-    cursor.fits(pose, _ODOMETRY_TAIL)
-    values = np.hstack([cursor.read(pose, _F8, 7), cursor.read(pose + _TWIST_AT, _F8, 6)])
-    cursor.finish(pose + _ODOMETRY_TAIL)
-    return stamps, values, cursor.ok.copy()
-
-
-def _vector3_stamped(cursor):
-    stamps, pos = cursor.header()
-    vector = cursor.align(pos, 8)
-    cursor.fits(vector, 24)
-    values = cursor.read(vector, _F8, 3)
-    cursor.finish(vector + 24)
-    return stamps, values, cursor.ok.copy()
-
-
-def _joint_state(cursor, arrays, width):
-    stamps, pos = cursor.header()
-    pos = cursor.strings(pos)                       # name
-    spans = {}
-    for name in JOINT_ARRAYS:
-        data, size, pos = cursor.sequence(pos, 8)
-        spans[name] = (data, size)
-    cursor.finish(pos)
-    # Column j of a row is element j - (the sizes before it) of the array it falls in.
-    column, before = np.arange(width), np.zeros((len(cursor), 1), dtype=np.int64)
-    where = np.zeros((len(cursor), width), dtype=np.int64)
-    for name in arrays:
-        data, size = spans[name][0][:, None], spans[name][1][:, None]
-        mine = (column >= before) & (column < before + size)
-        where = np.where(mine, data + 8 * (column - before), where)
-        before = before + size
-    usable = cursor.ok & (before[:, 0] == width)
-    values = np.where(usable[:, None], cursor.read(where, _F8)[..., 0], 0.0)
-    return stamps, values, usable
-
-
-def _trajectory(cursor):
-    stamps, pos = cursor.header()
-    pos = cursor.strings(pos)                       # joint_names
-    pos, points = cursor.count(pos, 1)
-    first = None   # (rows, [(first, length) of transforms, velocities, accelerations])
-    for index in range(int(points.max(initial=0))):
-        rows = np.flatnonzero(points > index)
-        sub = cursor.subset(rows)
-        at, parts = sub.align(pos[rows], 4), []
-        for size_bytes in (56, 48, 48):
-            data, size, at = sub.sequence(at, size_bytes)
-            parts.append((data, size))
-        at = sub.align(at, 4)                       # time_from_start
-        sub.fits(at, 8)
-        pos[rows] = at + 8
-        cursor.ok[rows] &= sub.ok
-        first = first or (rows, parts)
-    cursor.finish(pos)
-    values = np.zeros((len(cursor), 13))
-    usable = np.zeros(len(cursor), dtype=bool)
-    if first:
-        rows, ((transform, n_t), (velocity, n_v), (acceleration, n_a)) = first
-        has = cursor.ok[rows] & (n_t > 0) & (n_v > 0) & (n_a > 0)
-        usable[rows[has]] = True
-        values[rows[has]] = np.hstack([cursor.read(transform[has], _F8, 7),
-                                       cursor.read(velocity[has] + 24, _F8, 3),
-                                       cursor.read(acceleration[has] + 24, _F8, 3)])
-    return stamps, values, usable
-
-
-_DECODERS = {ODOMETRY: (_odometry, 13), VECTOR3_STAMPED: (_vector3_stamped, 3),
-             JOINT_STATE: (_joint_state, None), TRAJECTORY: (_trajectory, 13)}
-
-
-def columns(msgtype, arrays=None, width=None):
-    """Return the width of a decoded row of ``msgtype``.
-
-    Odometry 13 (position, quaternion x y z w, linear, angular velocity), Vector3Stamped 3,
-    JointState ``width`` (its ``arrays`` concatenated), MultiDOFJointTrajectory 13 (the first
-    point's translation, rotation x y z w, angular velocity and angular acceleration).
+    The columns are the float64 values under each field path of ``fields``, in order.
     """
-    return width if msgtype == JOINT_STATE else _DECODERS[msgtype][1]
+    leaves, checks = [], [0, 1]
+    if data[:2] != b'\0\1':   # not little-endian plain CDR
+        return None
+    try:
+        end = _walk(msgtype, data, 4, '', leaves, checks)
+    except _Unvouched:
+        return None
+    if not len(data) - 3 <= end <= len(data):   # rosbags refuses more than padding after it
+        return None
+    at = {path: offset for path, offset, _, _ in leaves}
+    columns = []
+    for prefix in fields:
+        for path, offset, kind, count in leaves:
+            if path == prefix or path.startswith((prefix + '.', prefix + '[')):
+                if kind != 'float64':
+                    raise ValueError(f'{msgtype}: {path} is {kind}, not float64')
+                columns.extend(range(offset, offset + 8 * count, 8))
+    checks = np.array(checks)
+    return (len(data), checks, np.frombuffer(data, np.uint8)[checks],
+            [at[path] for path in _STAMP], np.array(columns, dtype=np.int64))
 
 
-def decode(msgtype, buffer, starts, ends, decode_message, arrays=None, width=None):
+def decode(msgtype, buffer, starts, ends, decode_message, fields, width, layouts=None):
     """Decode the messages at ``buffer[starts[i]:ends[i]]``: (stamps_ns, values, usable).
 
-    ``decode_message(bytes)`` decodes one message (rosbags) where the vectorized path
-    cannot; it raises on a malformed one. For a JointState, ``arrays`` (of position,
-    velocity, effort) are concatenated into rows of ``width`` values.
+    ``fields``: field paths ('pose.pose', 'effort', 'points[0].transforms[0]') whose
+    float64 values, in order, make a row of ``width`` columns. ``decode_message(bytes)``
+    decodes one message (rosbags) where the walk cannot; it raises on a malformed one.
+    ``layouts``: a list kept by the caller across calls for one topic, so that each layout
+    is walked once.
     """
-    options = {'arrays': tuple(arrays), 'width': width} if msgtype == JOINT_STATE else {}
-    cursor = _Cursor.over(buffer, starts, ends)
-    stamps, values, usable = _DECODERS[msgtype][0](cursor, **options)
-    bad = np.flatnonzero(~cursor.ok)
-    if len(bad):   # rosbags decodes them (or says what is wrong) and writes them canonically
-        from quad_ftc.bag import jazzy_typestore
+    starts, ends = (np.asarray(a, dtype=np.int64) for a in (starts, ends))
+    stamps, values = np.zeros(len(starts), dtype=np.int64), np.zeros((len(starts), width))
+    usable, unvouched = np.zeros(len(starts), dtype=bool), []
+    u8, todo = np.frombuffer(buffer, dtype=np.uint8), np.arange(len(starts))
+    layouts = [] if layouts is None else layouts
+    tried = 0
+    while len(todo):
+        if tried == len(layouts):   # every known layout tried: walk the next message
+            first = todo[0]
+            data = bytes(buffer[starts[first]:ends[first]])
+            layout = _layout(msgtype, data, fields)
+            if layout is None:
+                unvouched.append(first)
+                todo = todo[1:]
+                continue
+            layouts.append(layout)
+        size, checks, expected, (sec, nanosec), columns = layouts[tried]
+        tried += 1
+        same = ends[todo] - starts[todo] == size
+        same[same] = (u8[starts[todo[same], None] + checks] == expected).all(1)
+        rows, todo = todo[same], todo[~same]
+        at = starts[rows]
+        stamps[rows] = (gather(buffer, at + sec, '<i4').astype(np.int64) * NS_PER_S
+                        + gather(buffer, at + nanosec, '<u4'))
+        if len(columns) == width:
+            values[rows], usable[rows] = gather(buffer, at[:, None] + columns, '<f8'), True
+    if unvouched:   # rosbags decodes them (or says what is wrong) and writes them canonically
         serialize = jazzy_typestore().serialize_cdr
         again = [bytes(serialize(decode_message(bytes(buffer[starts[i]:ends[i]])), msgtype))
-                 for i in bad.tolist()]
+                 for i in unvouched]
         bounds = np.cumsum([0] + [len(data) for data in again])
-        stamps[bad], values[bad], usable[bad] = decode(
-            msgtype, b''.join(again), bounds[:-1], bounds[1:], _not_canonical, arrays, width)
+        stamps[unvouched], values[unvouched], usable[unvouched] = decode(
+            msgtype, b''.join(again), bounds[:-1], bounds[1:], _not_canonical, fields, width)
     return stamps, values, usable
 
 
 def _not_canonical(data):
-    """Refuse: rosbags' own little-endian CDR always fits the vectorized path."""
-    raise ValueError('rosbags wrote CDR the vectorized decoder cannot read')
+    """Refuse: rosbags' own little-endian CDR always fits the walk."""
+    raise ValueError('rosbags wrote CDR the walk cannot read')

@@ -37,8 +37,8 @@ def parameter_changes(bag, custom):
     Each is a dict: t_s (the tick from which it acted), stamp_ns, node, name, old (the
     node's provenance value or its previous change; None if unknown) and new.
     """
-    if CHANGES_TOPIC not in bag.topics:
-        return []
+    if CHANGES_TOPIC not in bag.topics or not bag.topics[CHANGES_TOPIC].count:
+        return []   # the summary says: no pass over the data for it
     current = {}
     changes = []
     for _, _, msg in bag.decoded(topics=[CHANGES_TOPIC]):

@@ -133,20 +133,21 @@ def record_at(buf, offset):
 class Located:
     """Where the messages of one chunk (or one message outside chunks) lie.
 
-    The records are ``buffer[base:base + size]``: the memory map itself for an uncompressed
-    chunk, else its decompressed data. ``offsets`` (of each message record, from ``base``),
-    ``cids`` and ``lengths`` (of each record body) are int64 arrays in file order.
+    ``buffer`` holds the records: a view of the memory map for an uncompressed chunk, else
+    its decompressed data. ``offsets`` (of each message record), ``cids`` and ``lengths``
+    (of each record body) are int64 arrays in file order.
     """
 
-    __slots__ = ('buffer', 'base', 'size', 'offsets', 'cids', 'lengths', 'start_ns', 'end_ns')
+    __slots__ = ('buffer', 'offsets', 'cids', 'lengths', 'start_ns', 'end_ns')
 
-    def __init__(self, buffer, base, size, positions, times):
-        self.buffer, self.base, self.size = buffer, base, size
-        (self.offsets, self.cids, self.lengths), (self.start_ns, self.end_ns) = positions, times
+    def __init__(self, buffer, where, schemas, channels, times):
+        self.buffer, (self.start_ns, self.end_ns) = buffer, times
+        self.offsets, self.cids, self.lengths = chunk_positions(buffer, where, schemas,
+                                                                channels)
 
     def log_times(self):
         """Return each message's log time (uint64)."""
-        return gather(self.buffer, self.base + self.offsets + 15, '<u8')
+        return gather(self.buffer, self.offsets + 15, '<u8')
 
     def messages(self, keep=None):
         """Yield (channel id, sequence, log time, publish time, payload bytes).
@@ -156,36 +157,39 @@ class Located:
         buffer, unpack = self.buffer, struct.Struct('<HIQQ').unpack_from
         offsets, lengths = (self.offsets, self.lengths) if keep is None else \
             (self.offsets[keep], self.lengths[keep])
-        for at, n in zip((self.base + offsets).tolist(), lengths.tolist()):
+        for at, n in zip(offsets.tolist(), lengths.tolist()):
             yield unpack(buffer, at + 9) + (bytes(buffer[at + 31:at + 9 + n]),)
 
 
-def open_chunk(buf, offset, chunk, where):
-    """Return (buffer, base, size) of a chunk's records, decompressed and CRC checked."""
+def open_chunk(chunk, where):
+    """Return a chunk's records, decompressed and CRC checked."""
     try:
         if chunk.compression:   # mcap decompresses and checks the CRC
             stream, size = get_chunk_data_stream(chunk, validate_crc=True)
-            buffer, base = stream.read(size), 0
+            buffer = stream.read(size)
         elif chunk.uncompressed_crc and zlib.crc32(chunk.data) != chunk.uncompressed_crc:
             raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(chunk.data), chunk)
-        else:   # a view of the map, after the 49-byte chunk header and its empty compression
-            buffer, base, size = buf, offset + 49, len(chunk.data)
+        else:   # a view of the memory map
+            buffer = chunk.data
     except CRCValidationError as exc:
         raise BagError(f'{where}: CRC mismatch (stored 0x{exc.expected:08x}, computed '
                        f'0x{exc.actual:08x}): the chunk is corrupted') from None
     except Exception as exc:   # zstandard's and lz4's errors, an unknown compression
         raise BagError(f'{where}: cannot decompress ({exc})'.splitlines()[0]) from None
-    if size != chunk.uncompressed_size:
-        raise BagError(f'{where}: {size} bytes of records != recorded '
+    if len(buffer) != chunk.uncompressed_size:
+        raise BagError(f'{where}: {len(buffer)} bytes of records != recorded '
                        f'{chunk.uncompressed_size}')
-    return buffer, base, size
+    return buffer
 
 
 def gather(buffer, offsets, dtype):
-    """Return the little-endian ``dtype`` value at each byte offset (any alignment)."""
-    dtype = np.dtype(dtype)
+    """Return the little-endian ``dtype`` value at each byte offset (any alignment, shape)."""
+    dtype, offsets = np.dtype(dtype), np.asarray(offsets)
     u8 = np.frombuffer(buffer, dtype=np.uint8)
-    return u8[np.asarray(offsets)[:, None] + np.arange(dtype.itemsize)].view(dtype).ravel()
+    if not offsets.size:
+        return np.zeros(offsets.shape, dtype)
+    # One (unaligned) item at every byte offset: one read per value, not one per byte.
+    return np.ndarray((len(u8) - dtype.itemsize + 1,), dtype, u8, strides=(1,))[offsets]
 
 
 def chunk_positions(data, where, schemas, channels):
@@ -237,19 +241,16 @@ def walk(buf, name, end, schemas, channels, check_crc=False, on_bad_chunk=None):
         if isinstance(record, Chunk):
             where, number = f'{name}: chunk {number} at byte offset {offset}', number + 1
             try:
-                buffer, base, size = open_chunk(buf, offset, record, where)
-                located = Located(buffer, base, size, chunk_positions(
-                    memoryview(buffer)[base:base + size], where, schemas, channels),
-                    (record.message_start_time, record.message_end_time))
+                located = Located(open_chunk(record, where), where, schemas, channels,
+                                  (record.message_start_time, record.message_end_time))
             except BagError as exc:
                 if on_bad_chunk is None:
                     raise
                 on_bad_chunk(exc)
         elif isinstance(record, Message):   # outside any chunk (an unchunked file)
-            size = 31 + len(record.data)
-            located = Located(buf, offset, size, chunk_positions(
-                buf[offset:offset + size], f'{name}: message at byte offset {offset}', schemas,
-                channels), (record.log_time, record.log_time))
+            located = Located(buf[offset:offset + 31 + len(record.data)],
+                              f'{name}: message at byte offset {offset}', schemas, channels,
+                              (record.log_time, record.log_time))
         elif isinstance(record, (Channel, Schema)):
             (channels if isinstance(record, Channel) else schemas)[record.id] = record
         yield offset, record, located

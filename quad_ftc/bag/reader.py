@@ -22,8 +22,6 @@ from ._format import (
 ROSBAG2_RECORD = 'rosbag2'
 #: MCAP metadata record that keeps custom_data written before a crash recoverable.
 CUSTOM_DATA_RECORD = 'quad_ftc_custom_data'
-#: Bytes of chunk records :meth:`BagReader.message_batches` gathers into one batch.
-BATCH_BYTES = 8 * 1024 * 1024   # measured best of 2-64 MiB, compressed or not (cache-sized)
 
 
 @functools.lru_cache(maxsize=1)
@@ -303,25 +301,25 @@ class BagReader:
         for topic, log_time, _, _, data in self.records(topics):
             yield topic, log_time, data
 
-    def message_batches(self, topics=None, batch_bytes=BATCH_BYTES):
-        """Yield (buffer, {topic: (starts, ends)}) over the bag, in file order.
+    def message_spans(self, topics=None):
+        """Yield (buffer, {topic: (starts, ends)}) of each chunk, in file order.
 
-        The fast path of :meth:`records` for array decoding: each batch holds the records of
-        consecutive chunks (about ``batch_bytes`` of them), with the byte range of every
-        wanted message's CDR payload in ``buffer`` as two int64 arrays per topic, in file
-        order. Nothing is sliced or decoded per message.
+        The fast path of :meth:`records` for array decoding: the byte range of every wanted
+        message's CDR payload in ``buffer``, two int64 arrays per topic, in file order.
+        Nothing is sliced or decoded per message.
         """
         wanted = self._wanted(topics)
         for info in self._files:
-            group, size = [], 0
-            for located in file_chunks(info):
-                group.append(located)
-                size += located.size
-                if size >= batch_bytes:
-                    yield _batch(group, info.channels, wanted)
-                    group, size = [], 0
-            if group:
-                yield _batch(group, info.channels, wanted)
+            for chunk in file_chunks(info):
+                by_topic = {}
+                for cid in np.unique(chunk.cids).tolist():
+                    if wanted is None or info.channels[cid].topic in wanted:
+                        by_topic.setdefault(info.channels[cid].topic, []).append(cid)
+                # A payload follows the 9-byte record header and the 22-byte message header.
+                at = chunk.offsets
+                yield chunk.buffer, {
+                    topic: (at[mine] + 31, at[mine] + 9 + chunk.lengths[mine])
+                    for topic, ids in by_topic.items() for mine in [np.isin(chunk.cids, ids)]}
 
     def decoded(self, topics=None):
         """Yield (topic, timestamp_ns, message) decoded with rosbags, only for ``topics``."""
@@ -349,29 +347,6 @@ class BagReader:
 
     def __exit__(self, exc_type, exc, tb):
         """Release nothing: the files' maps are released with the reader."""
-
-
-def _batch(group, channels, wanted):
-    """Return (buffer, {topic: (starts, ends)}) of consecutive chunks of one file.
-
-    The buffer is the file's map when every chunk lies in it (uncompressed), else the
-    chunks' records joined.
-    """
-    if all(c.buffer is group[0].buffer for c in group):
-        buffer, bases = group[0].buffer, [c.base for c in group]
-    else:
-        buffer = b''.join(memoryview(c.buffer)[c.base:c.base + c.size] for c in group)
-        bases = np.cumsum([0] + [c.size for c in group[:-1]]).tolist()
-    offsets = np.concatenate([c.offsets + base for c, base in zip(group, bases)])
-    cids = np.concatenate([c.cids for c in group])
-    lengths = np.concatenate([c.lengths for c in group])
-    by_topic = {}
-    for cid in np.unique(cids).tolist():
-        if wanted is None or channels[cid].topic in wanted:
-            by_topic.setdefault(channels[cid].topic, []).append(cid)
-    # A payload follows the 9-byte record header and the 22-byte message header.
-    return buffer, {topic: (offsets[mine] + 31, offsets[mine] + 9 + lengths[mine])
-                    for topic, ids in by_topic.items() for mine in [np.isin(cids, ids)]}
 
 
 def open_bag(path, allow_truncated=False):
