@@ -336,7 +336,7 @@ def test_chunk_positions_equal_mcaps_parse(flight_bag, tmp_path, which):
     buf = _mcap.map_file(mcap)
     schemas, channels = {}, {}
     checked = 0
-    for offset, record in _mcap.records(buf, mcap.name, len(buf)):
+    for offset, record, _ in _mcap.walk(buf, mcap.name, len(buf), {}, {}):
         if not isinstance(record, Chunk):
             continue
         data = bytes(_mcap.open_chunk(record, 'chunk'))
@@ -443,7 +443,7 @@ def test_a_chunk_hidden_by_a_damaged_opcode_is_an_error(flight_bag, tmp_path):
     shutil.copytree(flight_bag, damaged)
     mcap = next(damaged.glob('*.mcap'))
     buf = _mcap.map_file(mcap)
-    offset = next(o for o, record in _mcap.records(buf, mcap.name, len(buf))
+    offset = next(o for o, record, _ in _mcap.walk(buf, mcap.name, len(buf), {}, {})
                   if isinstance(record, Chunk))
     del buf
     data = bytearray(mcap.read_bytes())

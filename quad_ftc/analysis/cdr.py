@@ -13,10 +13,6 @@ A message the walk cannot vouch for (big-endian, another encapsulation, a length
 past its payload, a missing string terminator, more than 3 bytes after it) is decoded by
 the caller's message decoder (rosbags), which also says what is wrong with it, and rosbags'
 canonical re-serialization of it is read by the same path.
-
-:func:`decode` returns ``(stamps_ns, values, usable)``: the header stamps (int64 ns), a
-float64 row of the wanted fields per message, and whether a message has exactly ``width``
-of them (a JointState with the wrong number of values, a trajectory without a point).
 """
 
 import numpy as np
@@ -121,11 +117,12 @@ def _layout(msgtype, data, fields):
 def decode(msgtype, buffer, starts, ends, decode_message, fields, width, layouts=None):
     """Decode the messages at ``buffer[starts[i]:ends[i]]``: (stamps_ns, values, usable).
 
-    ``fields``: field paths ('pose.pose', 'effort', 'points[0].transforms[0]') whose
-    float64 values, in order, make a row of ``width`` columns. ``decode_message(bytes)``
-    decodes one message (rosbags) where the walk cannot; it raises on a malformed one.
-    ``layouts``: a list kept by the caller across calls for one topic, so that each layout
-    is walked once.
+    The header stamps (int64 ns); a float64 row of ``width`` values per message, those of
+    the field paths ``fields`` ('pose.pose', 'effort', 'points[0].transforms[0]') in order;
+    whether a message has exactly ``width`` of them (a JointState with the wrong number of
+    values, a trajectory without a point: a row of zeros). ``decode_message(bytes)`` decodes
+    one message (rosbags) where the walk cannot; it raises on a malformed one. ``layouts``:
+    a list the caller keeps across calls for one topic, so that each layout is walked once.
     """
     starts, ends = (np.asarray(a, dtype=np.int64) for a in (starts, ends))
     stamps, values = np.zeros(len(starts), dtype=np.int64), np.zeros((len(starts), width))

@@ -90,37 +90,6 @@ class _Records(StreamReader):
         return super()._read_record(opcode, length)
 
 
-def records(buf, name, end, check_crc=False):
-    """Yield (offset, record) of the top-level records after the magic, to DataEnd or ``end``.
-
-    Chunks are not broken up. A record cut off by ``end`` (a truncated file) ends the pass
-    with ``(offset, None)``. ``check_crc`` verifies the data section CRC at DataEnd.
-    """
-    view = FileView(buf, 0, end)
-    reader = _Records(view, emit_chunks=True, validate_crcs=check_crc, record_size_limit=end)
-    stream, done = reader.records, 8
-    while True:
-        try:
-            record = next(stream, None)
-        except InvalidMagic:
-            raise BagError(f'{name}: not an MCAP file (bad magic)') from None
-        except CRCValidationError as exc:
-            raise BagError(f'{name}: data section CRC mismatch (stored '
-                           f'0x{exc.expected:08x}, computed 0x{exc.actual:08x})') from None
-        except (EndOfFile, RecordLengthLimitExceeded, struct.error):   # cut off by the end
-            yield max(reader.offset, done), None
-            return
-        except CORRUPTION as exc:
-            raise BagError(f'{name}: malformed record at byte offset {reader.offset} '
-                           f'({type(exc).__name__})') from None
-        if record is None:
-            return
-        yield reader.offset, record
-        if isinstance(record, DataEnd):
-            return
-        done = view.pos
-
-
 def record_at(buf, offset):
     """Return the record at ``offset`` (mcap's parse), or None if there is none."""
     try:
@@ -229,15 +198,34 @@ def chunk_positions(data, where, schemas, channels):
 def walk(buf, name, end, schemas, channels, check_crc=False, on_bad_chunk=None):
     """Yield (offset, record, Located or None) of the data section: the one pass of a file.
 
-    Every reader, the validator and repair share it. A Chunk record or a Message record
-    outside chunks comes with its Located; schemas and channels found anywhere are added to
-    ``schemas``/``channels``. A record cut off by the end of the file ends it with
-    ``(offset, None, None)``. A chunk that fails its checks raises BagError, or is passed to
-    ``on_bad_chunk`` and yielded with a None Located.
+    Every reader, the validator and repair share it. Records are mcap's parse, to DataEnd or
+    ``end``; chunks are not broken up. A Chunk record or a Message record outside chunks
+    comes with its Located; schemas and channels found anywhere are added to
+    ``schemas``/``channels``. A record cut off by ``end`` (a truncated file) ends the pass
+    with ``(offset, None, None)``. A chunk that fails its checks raises BagError, or is
+    passed to ``on_bad_chunk`` and yielded with a None Located. ``check_crc`` verifies the
+    data section CRC at DataEnd.
     """
-    number = 0
-    for offset, record in records(buf, name, end, check_crc):
-        located = None
+    view = FileView(buf, 0, end)
+    reader = _Records(view, emit_chunks=True, validate_crcs=check_crc, record_size_limit=end)
+    stream, done, number = reader.records, 8, 0
+    while True:
+        try:
+            record = next(stream, None)
+        except InvalidMagic:
+            raise BagError(f'{name}: not an MCAP file (bad magic)') from None
+        except CRCValidationError as exc:
+            raise BagError(f'{name}: data section CRC mismatch (stored '
+                           f'0x{exc.expected:08x}, computed 0x{exc.actual:08x})') from None
+        except (EndOfFile, RecordLengthLimitExceeded, struct.error):   # cut off by the end
+            yield max(reader.offset, done), None, None
+            return
+        except CORRUPTION as exc:
+            raise BagError(f'{name}: malformed record at byte offset {reader.offset} '
+                           f'({type(exc).__name__})') from None
+        if record is None:
+            return
+        offset, located = reader.offset, None
         if isinstance(record, Chunk):
             where, number = f'{name}: chunk {number} at byte offset {offset}', number + 1
             try:
@@ -254,3 +242,6 @@ def walk(buf, name, end, schemas, channels, check_crc=False, on_bad_chunk=None):
         elif isinstance(record, (Channel, Schema)):
             (channels if isinstance(record, Channel) else schemas)[record.id] = record
         yield offset, record, located
+        if isinstance(record, DataEnd):
+            return
+        done = view.pos
