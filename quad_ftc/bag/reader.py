@@ -152,10 +152,9 @@ def open_file(path, bag_dir, allow_truncated=False, on_bad_chunk=None):
         return info
     seen = FileInfo(path, info.buf, info.complete and on_bad_chunk is None, info.data_end,
                     summary=info.summary)
-    with m.named(path):
-        for _, record, located in m.walk(seen.buf, str(path), seen.data_end or len(seen.buf),
-                                         seen.schemas, seen.channels, on_bad_chunk=on_bad_chunk):
-            seen.note(record, located)
+    for _, record, located in m.walk(seen.buf, str(path), seen.data_end or len(seen.buf),
+                                     seen.schemas, seen.channels, on_bad_chunk=on_bad_chunk):
+        seen.note(record, located)
     seen.schemas, seen.channels = ({**info.schemas, **seen.schemas},
                                    {**info.channels, **seen.channels})
     return seen
@@ -270,10 +269,8 @@ class BagReader:
                     chan.topic, msgtype, count, QosSpec.from_profiles(profiles), profiles,
                     chan.metadata.get('topic_type_hash', ''), chan.message_encoding)
         self.message_count = sum(t.count for t in self.topics.values())
-        starts = [f.start for f in self._files if f.start is not None]
-        ends = [f.end for f in self._files if f.end is not None]
-        self.start_ns = min(starts) if starts else None
-        self.end_ns = max(ends) if ends else None
+        self.start_ns = min((f.start for f in self._files if f.start is not None), default=None)
+        self.end_ns = max((f.end for f in self._files if f.end is not None), default=None)
 
     def _wanted(self, topics):
         if topics is None:
