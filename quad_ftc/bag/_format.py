@@ -6,6 +6,7 @@ yaml-cpp, rosbags, Foxglove, ``mcapcheck -rosbag2``) parses YAML, none needs yam
 layout. No wall clock enters any of it.
 """
 
+from collections import Counter
 from dataclasses import dataclass
 
 import yaml
@@ -35,12 +36,10 @@ class QosSpec:
 
     def __post_init__(self):
         """Reject values rosbag2 could not play back."""
-        if self.reliability not in RELIABILITIES:
-            raise BagError(f'QoS reliability {self.reliability!r}: expected one of '
-                           f'{", ".join(RELIABILITIES)}')
-        if self.durability not in DURABILITIES:
-            raise BagError(f'QoS durability {self.durability!r}: expected one of '
-                           f'{", ".join(DURABILITIES)}')
+        for policy, allowed in (('reliability', RELIABILITIES), ('durability', DURABILITIES)):
+            if getattr(self, policy) not in allowed:
+                raise BagError(f'QoS {policy} {getattr(self, policy)!r}: expected one of '
+                               f'{", ".join(allowed)}')
         if isinstance(self.depth, bool) or not isinstance(self.depth, int) or self.depth < 0:
             raise BagError(f'QoS depth {self.depth!r}: expected a non-negative integer')
 
@@ -109,20 +108,17 @@ def bag_metadata(files, topics, custom_data):
     def span(count, start, end):   # an empty file starts at the largest time point
         return {'starting_time': {'nanoseconds_since_epoch': start if count else TIME_MAX},
                 'duration': {'nanoseconds': end - start if count else 0}}
-    counts = {}
-    for *_, file_counts in files:
-        for name, n in file_counts.items():
-            counts[name] = counts.get(name, 0) + n
+    counts = sum((Counter(file_counts) for *_, file_counts in files), Counter())
     busy = [(s, e) for _, s, e, c in files if sum(c.values())]
     whole = span(busy, min(busy)[0] if busy else 0, max(e for _, e in busy) if busy else 0)
     return {
         'version': 9, 'storage_identifier': 'mcap', 'duration': whole['duration'],
-        'starting_time': whole['starting_time'], 'message_count': sum(counts.values()),
+        'starting_time': whole['starting_time'], 'message_count': counts.total(),
         'topics_with_message_count': [
             {'topic_metadata': {'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
                                 'offered_qos_profiles': list(t.profiles),
                                 'type_description_hash': t.type_hash},
-             'message_count': counts.get(t.name, 0)} for t in topics],
+             'message_count': counts[t.name]} for t in topics],
         # Chunk compression is the MCAP storage's (rosbag2's storage config), not rosbag2's
         # file or message compressor: these stay empty, as `ros2 bag record` leaves them.
         'compression_format': '', 'compression_mode': '',
