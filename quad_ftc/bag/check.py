@@ -68,8 +68,7 @@ def _validate_file(file_path, found):
     summary, stats, buf = info.summary, info.summary.statistics, info.buf
     seen, spans, data_end = FileInfo(file_path, buf), [], None
     schemas, channels = seen.schemas, seen.channels
-    for offset, record, located in m.walk(buf, name, len(buf), schemas, channels,
-                                          check_crc=True):
+    for offset, record, located in m.walk(buf, name, len(buf), schemas, channels, check_crc=True):
         _expect(record is not None, f'{name}: record at byte offset {offset} is cut off')
         _expect(offset > 8 or isinstance(record, Header), f'{name}: first record is not a '
                 'header')
@@ -78,10 +77,9 @@ def _validate_file(file_path, found):
             _expect(record.uncompressed_crc, f'{where}: no CRC (0): corruption inside it '
                     'would go undetected')
             spans.append((offset, 49 + len(record.compression) + len(record.data)))
-            log, chunk = located.log_times(), (record.message_start_time,
-                                               record.message_end_time)
-            _expect(not len(log) or (log.min(), log.max()) == chunk, f'{where}: message '
-                    f'times ({log.min()}, {log.max()}) != chunk header {chunk}')
+            log, chunk = located.log_times(), (record.message_start_time, record.message_end_time)
+            times = (int(log.min()), int(log.max())) if len(log) else chunk   # none: no times
+            _expect(times == chunk, f'{where}: message times {times} != chunk header {chunk}')
         _expect(not isinstance(record, Message), f'{name}: message record outside a chunk '
                 f'at byte offset {offset} (rosbag2 writes chunked files)')
         seen.note(record, located)
@@ -113,8 +111,8 @@ def _validate_file(file_path, found):
     # Channels and schemas may appear only in the summary (a file without messages).
     for kind, have, listed in (('schema', schemas, summary.schemas),
                                ('channel', channels, summary.channels)):
-        for key, record in listed.items():
-            _expect(_fields(have.setdefault(key, record)) == _fields(record),
+        for key, record in listed.items():   # mcap's records compare field by field
+            _expect(have.setdefault(key, record) == record,
                     f'{name}: summary {kind} {key} differs from the data section')
     for cid, chan in sorted(channels.items()):
         what, schema = f'{name}: channel {cid} ({chan.topic})', schemas.get(chan.schema_id)
@@ -131,21 +129,12 @@ def _validate_file(file_path, found):
     return len(spans)
 
 
-def _fields(record):
-    """Return a schema's or channel's fields, comparable (memoryviews as bytes)."""
-    return {k: bytes(v) if isinstance(v, memoryview) else v for k, v in vars(record).items()}
-
-
 def repair_bag(src, dst=None):
     """Rewrite a truncated (or any) bag into a valid one holding every complete chunk.
 
-    Args:
-        src: The damaged bag directory (or .mcap file).
-        dst: New bag directory; None repairs ``src`` in place (the new file replaces the old
-            one only once it is complete).
-
-    Returns:
-        The number of messages recovered. Chunks failing their CRC are skipped with a warning.
+    ``src`` is the bag directory (or .mcap file); ``dst`` a new bag directory, or None to repair
+    in place (the new file replaces the old ones once it is complete). Returns the number of
+    messages recovered; chunks failing their CRC are skipped with a warning.
     """
     skipped = []
     bag = BagReader(src, _salvage=skipped.append)
@@ -169,16 +158,14 @@ def repair_bag(src, dst=None):
     if dst is None:   # in place: the new file replaces the old ones once it is complete
         shutil.rmtree(out_dir, ignore_errors=True)
         file_name = files[0].name if len(files) == 1 else f'{bag_dir.name}_0.mcap'
-    written = 0
     with BagWriter(out_dir, (), custom, _raw_topics=raw_topics, _file_name=file_name) as writer:
         for topic, log_time, pub_time, seq, data in bag.records():
-            writer.write_record(topic, log_time, data, pub_time, seq)
-            written += 1
+            writer.write_raw(topic, log_time, data, pub_time, seq)
     if dst is None:
         for old in files:
-            if old.name != writer.file_name:
+            if old.name != file_name:
                 old.unlink()
-        os.replace(out_dir / writer.file_name, bag_dir / writer.file_name)
-        os.replace(out_dir / METADATA_FILE, bag_dir / METADATA_FILE)
+        for name in (file_name, METADATA_FILE):
+            os.replace(out_dir / name, bag_dir / name)
         out_dir.rmdir()
-    return written
+    return writer.message_count

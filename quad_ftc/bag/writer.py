@@ -12,6 +12,8 @@ with SIGKILL, or stopped by a full disk, leaves every completed chunk readable, 
 ``repair_bag`` recovers them.
 """
 
+from collections import namedtuple
+import contextlib
 import errno
 import numbers
 import os
@@ -19,6 +21,7 @@ from pathlib import Path
 import shutil
 
 from mcap import __version__ as _MCAP_VERSION
+from quad_ftc import __version__ as _VERSION
 
 from . import _mcap
 from ._format import (
@@ -26,76 +29,59 @@ from ._format import (
 )
 from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, open_file, ROSBAG2_RECORD
 
-try:
-    from quad_ftc import __version__ as _VERSION
-except ImportError:  # pragma: no cover - the package is always importable in practice
-    _VERSION = '0'
-
 #: Chunk size rosbag2's MCAP storage uses by default (mcap::DefaultChunkSize, 768 KiB).
 DEFAULT_CHUNK_SIZE = 768 * 1024
 LIBRARY = f'quad_ftc {_VERSION} (mcap-python {_MCAP_VERSION})'
 COMPRESSIONS = ('', 'zstd', 'lz4')
+# What a file of the bag registers for a topic: its channel and its schema.
+_Topic = namedtuple('_Topic', 'name msgtype profiles type_hash msgdef encoding')
 
 
 class BagWriteError(BagError):
-    """Writing failed (a full disk, an I/O error, the bag removed); the bag was closed.
-
-    The message is one line: the cause, the file, and what was kept (counted on disk, in
-    complete chunks: what ``repair_bag`` recovers).
-    """
+    """Writing failed (a full disk, an I/O error, the bag removed); the bag was closed."""
 
 
 class _Sink:
     """An unbuffered file: each write of the mcap writer reaches the OS before it returns."""
 
     def __init__(self, path):
-        self._fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
-        self.pos = 0
+        self._file = open(path, 'xb', buffering=0, opener=lambda p, f: os.open(p, f, 0o644))
 
     def write(self, data):
-        if os.fstat(self._fd).st_nlink == 0:   # the bag was deleted under the writer
+        if os.fstat(self._file.fileno()).st_nlink == 0:   # the bag was deleted under the writer
             raise OSError(errno.ENOENT, 'the bag file was removed while recording')
         view = memoryview(data).cast('B')
-        while view:
-            view = view[os.write(self._fd, view):]
-        self.pos += len(data)
+        while view:   # a short write (the disk filling up) is retried, to its error
+            view = view[self._file.write(view):]
 
     def tell(self):
-        return self.pos
+        return self._file.tell()
 
     def close(self):
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-
-
-class _Topic:
-    __slots__ = ('name', 'msgtype', 'profiles', 'type_hash', 'msgdef', 'encoding', 'cid',
-                 'seq', 'count')
-
-    def __init__(self, name, msgtype, profiles, type_hash, msgdef, encoding='ros2msg'):
-        self.name, self.msgtype, self.profiles = name, msgtype, profiles
-        self.type_hash, self.msgdef, self.encoding = type_hash, msgdef, encoding
-        self.cid = self.seq = self.count = 0
+        self._file.close()
 
 
 def _integer(value, what, minimum=0, unit='nanoseconds'):
     """Return ``value`` as an int in [minimum, 2**64), or raise BagError naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or \
+    # int first: it answers at once for the usual case, the ABC's check is slow (per message)
+    if isinstance(value, bool) or not isinstance(value, (int, numbers.Integral)) or \
             not minimum <= value < 2**64:
         raise BagError(f'{what} {value!r}: expected an integer number of {unit} >= {minimum}'
                        ' (and < 2**64)')
     return int(value)
 
 
-def _check_custom(key, value):
-    if not isinstance(key, str) or not key:
-        raise BagError(f'custom_data key {key!r}: expected a non-empty string')
-    if not isinstance(value, str):
-        raise BagError(f'custom_data {key}: value {value!r} is not a string')
+def _custom_data(mapping):
+    """Return custom_data entries as a dict, or raise BagError naming a bad key or value."""
+    for key, value in mapping.items():
+        if not isinstance(key, str) or not key:
+            raise BagError(f'custom_data key {key!r}: expected a non-empty string')
+        if not isinstance(value, str):
+            raise BagError(f'custom_data {key}: value {value!r} is not a string')
+    return dict(mapping)
 
 
-class BagWriter:
+class BagWriter(contextlib.AbstractContextManager):
     """Write a rosbag2 v9 MCAP bag directory; use as a context manager.
 
     Args:
@@ -104,20 +90,19 @@ class BagWriter:
         metadata: Optional mapping of custom_data (str -> str) to store.
         chunk_size: Bytes of records per chunk; a chunk is written to disk when full.
         compression: Chunk compression: ``''`` (rosbag2's default), ``'zstd'`` or ``'lz4'``.
-        max_file_bytes: Start a new file ``NAME_k.mcap`` once a file holds this many bytes
-            (rosbag2's max bag size; 0: no limit).
+        max_file_bytes: Start a new file once a file holds this many bytes (0: no limit).
         max_file_duration_ns: Start a new file when a message's log time is more than this
-            after the file's first (rosbag2's max bag duration; 0: no limit).
+            after the file's first (0: no limit).
 
     Writes raise :class:`BagWriteError` when the disk refuses them.
     """
 
     def __init__(self, path, topics, metadata=None, chunk_size=DEFAULT_CHUNK_SIZE, *,
-                 compression='', max_file_bytes=0, max_file_duration_ns=0, _raw_topics=None,
+                 compression='', max_file_bytes=0, max_file_duration_ns=0, _raw_topics=(),
                  _file_name=None):
         """Check every argument, create the directory and start the first file."""
         self.path = Path(path)
-        if self.path.exists() or self.path.is_symlink():
+        if os.path.lexists(self.path):
             raise BagError(f'{self.path}: already exists; a bag is written to a new directory')
         self._chunk_size = _integer(chunk_size, 'chunk_size', 1, 'bytes')
         if compression not in COMPRESSIONS:
@@ -126,15 +111,14 @@ class BagWriter:
         self._max_bytes = _integer(max_file_bytes, 'max_file_bytes', 0, 'bytes')
         self._max_ns = _integer(max_file_duration_ns, 'max_file_duration_ns')
         self._ts = jazzy_typestore()
-        self._topics = {topic.name: topic for topic in _raw_topics or ()}
+        self._topics = {topic.name: topic for topic in _raw_topics}
         for spec in [topics] if isinstance(topics, TopicSpec) else topics:
             self._add_topic(spec)
-        self._custom = dict(metadata or {})
-        for key, value in self._custom.items():
-            _check_custom(key, value)
+        self._sequences, self._channels = dict.fromkeys(self._topics, 0), {}
+        self._custom = _custom_data(metadata or {})
         self._fixed_name = _file_name
-        self._files = []       # [name, start_ns, end_ns, {topic: count}] of each file
-        self._flushed = 0      # messages in chunks on disk
+        # [name, first and last log time, {topic: count}] of each file; 2**64: no message yet
+        self._files = []
         self._closed = False
         self.path.mkdir(parents=True)
         try:
@@ -146,31 +130,35 @@ class BagWriter:
     def _add_topic(self, spec):
         if not isinstance(spec, TopicSpec) or not isinstance(spec.qos, QosSpec):
             raise BagError(f'topic {spec!r}: expected TopicSpec(name, msgtype, QosSpec)')
-        name = spec.name
+        name, msgtype = spec.name, spec.msgtype
         if not isinstance(name, str) or not name.startswith('/') or name.endswith('/') \
                 and name != '/':
             raise BagError(f'topic name {name!r}: expected an absolute name like /odom')
         if name in self._topics:
             raise BagError(f'topic {name}: declared twice')
-        msgtype = spec.msgtype
         if not isinstance(msgtype, str) or msgtype not in self._ts.fielddefs:
             raise BagError(f'topic {name}: unknown message type {msgtype!r} (expected a '
                            'pkg/msg/Name of the rosbags ROS 2 Jazzy typestore)')
         self._topics[name] = _Topic(name, msgtype, [spec.qos.profile()],
                                     self._ts.hash_rihs01(msgtype),
-                                    self._ts.generate_msgdef(msgtype, ros_version=2)[0])
-
-    # -- files ----------------------------------------------------------------------------
-
-    @property
-    def file_name(self):
-        """The name of the file being written (the last one once closed)."""
-        return self._files[-1][0]
+                                    self._ts.generate_msgdef(msgtype, ros_version=2)[0], 'ros2msg')
 
     @property
     def files(self):
         """Names of the files written so far, in order."""
-        return [f[0] for f in self._files]
+        return [name for name, *_ in self._files]
+
+    @property
+    def message_count(self):
+        """Number of messages written so far."""
+        return sum(sum(counts.values()) for *_, counts in self._files)
+
+    @property
+    def flushed_message_count(self):
+        """Number of messages in complete chunks on disk (what a SIGKILL would leave)."""
+        return self._kept()[0]
+
+    # -- files ----------------------------------------------------------------------------
 
     def _guard(self, what, action, *args):
         """Call ``action(*args)``; an OSError closes the bag and becomes a BagWriteError."""
@@ -180,35 +168,34 @@ class BagWriter:
             self._closed = True
             self._sink.close()
             kept, span_ns = self._kept()
-            raise BagWriteError(
-                f'cannot write {self.path / self.file_name} ({what}): {exc.strerror or exc};'
-                + (f' kept {kept} messages, the first {span_ns / 1e9:.3f} s, in complete '
-                   f'chunks: `quad-ftc bag repair {self.path}` recovers them' if kept else
-                   ' nothing was kept')) from None
+            saved = (f'kept {kept} messages, the first {span_ns / 1e9:.3f} s, in complete chunks'
+                     f': `quad-ftc bag repair {self.path}` recovers them' if kept else
+                     'nothing was kept')
+            raise BagWriteError(f'cannot write {self.path / self._files[-1][0]} ({what}): '
+                                f'{exc.strerror or exc}; {saved}') from None
 
     def _kept(self):
         """(messages, log-time span [ns]) on disk in complete chunks: what repair recovers."""
-        spans = [(sum(c.values()), s, e) for _, s, e, c in self._files[:-1]]
+        files, name = self._files[:-1], self._files[-1][0]   # the finished files are complete
         try:
-            info = open_file(self.path / self.file_name, self.path, on_bad_chunk=lambda e: None)
-            spans.append((sum(info.counts.values()), info.start, info.end))
+            info = open_file(self.path / name, self.path, on_bad_chunk=lambda exc: None)
+            files.append(('', info.start, info.end, info.counts))
         except (OSError, *_mcap.CORRUPTION):   # BagError (an empty file) is a ValueError
             pass
-        spans = [(n, s, e) for n, s, e in spans if n]
-        return (sum(n for n, _, _ in spans),
-                max(e for *_, e in spans) - min(s for _, s, _ in spans) if spans else 0)
+        meta = bag_metadata(files, (), {})   # the totals metadata.yaml would give them
+        return meta['message_count'], meta['duration']['nanoseconds']
 
     def _open_file(self):
         from mcap.writer import CompressionType, Writer
-        self._files.append([self._fixed_name or f'{self.path.name}_{len(self._files)}.mcap',
-                            None, None, {}])
+        path = self.path / (self._fixed_name or f'{self.path.name}_{len(self._files)}.mcap')
         try:
-            self._sink = _Sink(self.path / self.file_name)
+            self._sink = _Sink(path)
         except OSError as exc:
             self._closed = True
-            raise BagWriteError(f'cannot create {self.path / self.file_name}: '
-                                f'{exc.strerror or exc}; kept {self._flushed} messages in the '
-                                'files before it') from None
+            raise BagWriteError(f'cannot create {path}: {exc.strerror or exc}; kept '
+                                f'{self.message_count} messages in the files before it'
+                                ) from None
+        self._files.append([path.name, 2**64, 0, {}])
         self._mcap = Writer(self._sink, chunk_size=self._chunk_size,
                             compression=CompressionType[(self._compression or 'none').upper()],
                             enable_crcs=True, enable_data_crcs=True)
@@ -221,7 +208,7 @@ class BagWriter:
             if topic.msgtype not in schema_ids:
                 schema_ids[topic.msgtype] = self._mcap.register_schema(
                     topic.msgtype, topic.encoding, topic.msgdef.encode())
-            topic.cid = self._mcap.register_channel(
+            self._channels[topic.name] = self._mcap.register_channel(
                 topic.name, 'cdr', schema_ids[topic.msgtype],
                 {'offered_qos_profiles': dump_yaml(topic.profiles) if topic.profiles else '[]',
                  'topic_type_hash': topic.type_hash})
@@ -246,82 +233,53 @@ class BagWriter:
 
     def write(self, topic, timestamp_ns, msg, publish_time_ns=None):
         """Serialize a rosbags message and write it with log time ``timestamp_ns``."""
-        entry = self._topic(topic)
-        if getattr(msg, '__msgtype__', None) != entry.msgtype:
-            got = getattr(msg, '__msgtype__', type(msg).__name__)
-            raise BagError(f'topic {topic}: message is {got}, expected {entry.msgtype}')
+        msgtype = self._topic(topic).msgtype
+        got = getattr(msg, '__msgtype__', type(msg).__name__)
+        if got != msgtype:
+            raise BagError(f'topic {topic}: message is {got}, expected {msgtype}')
         try:
-            data = self._ts.serialize_cdr(msg, entry.msgtype)
+            data = self._ts.serialize_cdr(msg, msgtype)
         except Exception as exc:  # rosbags raises several types for malformed fields
-            raise BagError(f'topic {topic}: cannot serialize {entry.msgtype}: {exc}'
+            raise BagError(f'topic {topic}: cannot serialize {msgtype}: {exc}'
                            .splitlines()[0]) from None
-        self.write_record(topic, timestamp_ns, data, publish_time_ns)
+        self.write_raw(topic, timestamp_ns, data, publish_time_ns)
 
-    def write_raw(self, topic, timestamp_ns, data, publish_time_ns=None):
-        """Write already CDR-serialized bytes with log time ``timestamp_ns``."""
+    def write_raw(self, topic, timestamp_ns, data, publish_time_ns=None, sequence=None):
+        """Write CDR bytes with log time ``timestamp_ns`` (sequence None: counted per topic)."""
         if not isinstance(data, (bytes, bytearray, memoryview)):
             raise BagError(f'topic {topic}: raw data must be bytes, got {type(data).__name__}')
-        self.write_record(topic, timestamp_ns, data, publish_time_ns)
-
-    def write_record(self, topic, log_time, data, pub_time=None, sequence=None):
-        """Write one message record (a sequence number of None counts per topic)."""
-        entry = self._topic(topic)
+        self._topic(topic)
         if self._closed:
             raise BagError(f'{self.path}: bag already closed')
-        if log_time.__class__ is not int or not 0 <= log_time < 2**64:
-            log_time = _integer(log_time, 'timestamp_ns')
-        if pub_time is None:
-            pub_time = log_time
-        elif pub_time.__class__ is not int or not 0 <= pub_time < 2**64:
-            pub_time = _integer(pub_time, 'publish_time_ns')
+        log_time = _integer(timestamp_ns, 'timestamp_ns')
+        pub_time = log_time if publish_time_ns is None else \
+            _integer(publish_time_ns, 'publish_time_ns')
         file = self._files[-1]
-        if file[3] and ((self._max_bytes and self._sink.pos >= self._max_bytes)
+        if file[3] and ((self._max_bytes and self._sink.tell() >= self._max_bytes)
                         or (self._max_ns and log_time - file[1] > self._max_ns)):
             self._finish_file()
             self._open_file()
             file = self._files[-1]
         if sequence is None:
-            entry.seq = sequence = (entry.seq + 1) & 0xFFFFFFFF
-        before = self._sink.pos
-        self._guard('a message', self._mcap.add_message, entry.cid, log_time, data, pub_time,
-                    sequence)
-        entry.count += 1
+            self._sequences[topic] = sequence = (self._sequences[topic] + 1) & 0xFFFFFFFF
+        self._guard('a message', self._mcap.add_message, self._channels[topic], log_time, data,
+                    pub_time, sequence)
+        file[1], file[2] = min(file[1], log_time), max(file[2], log_time)
         file[3][topic] = file[3].get(topic, 0) + 1
-        file[1] = log_time if file[1] is None else min(file[1], log_time)
-        file[2] = log_time if file[2] is None else max(file[2], log_time)
-        if self._sink.pos != before:   # mcap wrote a chunk, this message in it
-            self._flushed = self.message_count
 
     def set_custom_data(self, key, value):
-        """Set a custom_data entry (str -> str) of metadata.yaml and the rosbag2 record.
-
-        The entry is also written at once as a small MCAP metadata record, so a bag whose
-        writer was killed still carries it after ``repair_bag``.
-        """
+        """Set a custom_data entry (str -> str), written at once: a killed writer keeps it."""
         if self._closed:
             raise BagError(f'{self.path}: bag already closed')
-        _check_custom(key, value)
-        self._custom[key] = value
+        self._custom.update(_custom_data({key: value}))
         self._guard('custom data', self._mcap.add_metadata, CUSTOM_DATA_RECORD, {key: value})
-
-    @property
-    def message_count(self):
-        """Number of messages written so far."""
-        return sum(t.count for t in self._topics.values())
-
-    @property
-    def flushed_message_count(self):
-        """Number of messages in chunks already on disk (what a SIGKILL would leave)."""
-        return self._flushed
 
     def close(self):
         """Finish the file, write the summary and metadata.yaml; idempotent."""
         if self._closed:
             return
-        try:
-            self._finish_file()
-        finally:
-            self._closed = True
+        self._closed = True
+        self._finish_file()
         tmp = self.path / (METADATA_FILE + '.tmp')
         try:
             tmp.write_text(dump_yaml({'rosbag2_bagfile_information': bag_metadata(
@@ -331,10 +289,6 @@ class BagWriter:
             raise BagWriteError(f'cannot write {self.path / METADATA_FILE}: '
                                 f'{exc.strerror or exc}; every file of the bag is complete: '
                                 f'`quad-ftc bag repair {self.path}` writes it') from None
-
-    def __enter__(self):
-        """Return the writer."""
-        return self
 
     def __exit__(self, exc_type, exc, tb):
         """Close the bag, also when the block raised (what was written stays valid)."""
