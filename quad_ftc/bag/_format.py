@@ -63,8 +63,7 @@ class QosSpec:
         rel, dur, depth = (profiles[0].get(key) for key in ('reliability', 'durability', 'depth'))
         return cls(rel if rel in RELIABILITIES else 'reliable',
                    dur if dur in DURABILITIES else 'volatile',
-                   depth if isinstance(depth, int) and not isinstance(depth, bool)
-                   and depth >= 0 else 0)
+                   depth if type(depth) is int and depth >= 0 else 0)   # YAML's bool is no depth
 
 
 @dataclass(frozen=True)
@@ -82,8 +81,8 @@ def load_yaml(text, what):
         return yaml.load(text, Loader=_SafeLoader)
     except yaml.YAMLError as exc:
         mark = getattr(exc, 'problem_mark', None)
-        raise BagError(f'{what}: malformed YAML' + (f' (line {mark.line + 1})' if mark else '')
-                       ) from None
+        where = f' (line {mark.line + 1})' if mark else ''
+        raise BagError(f'{what}: malformed YAML{where}') from None
 
 
 def parse_qos_profiles(text):

@@ -15,8 +15,7 @@ from mcap.records import Chunk, DataEnd, Header, Message
 from . import _mcap as m
 from ._format import BagError, load_yaml, METADATA_FILE, parse_qos_profiles
 from .reader import (
-    BagReader, custom_from_records, FileInfo, jazzy_typestore, open_file, resolve,
-    ROSBAG2_RECORD,
+    BagReader, custom_from_records, FileInfo, jazzy_typestore, open_file, resolve, ROSBAG2_RECORD,
 )
 from .writer import _Topic, BagWriter
 
@@ -32,10 +31,8 @@ def validate_bag(path):
     Checks: every record parses; profile ros2; cdr channels with ros2msg schemas; a CRC on
     every chunk, matching; data-section and summary CRCs matching; offered_qos_profiles on
     every channel; a rosbag2 metadata record; summary statistics and chunk indexes equal to
-    what the file holds; metadata.yaml present with the same message counts.
-
-    Returns:
-        ``{'messages': N, 'topics': {name: count}, 'chunks': K, 'files': [names]}``.
+    what the file holds; metadata.yaml present with the same message counts. Returns
+    ``{'messages': N, 'topics': {name: count}, 'chunks': K, 'files': [names]}``.
     """
     bag_dir, meta, files = resolve(path)
     _expect(meta is not None, f'{bag_dir}: metadata.yaml is missing (a truncated bag: its '
@@ -70,8 +67,7 @@ def _validate_file(file_path, found):
     schemas, channels = seen.schemas, seen.channels
     for offset, record, located in m.walk(buf, name, len(buf), schemas, channels, check_crc=True):
         _expect(record is not None, f'{name}: record at byte offset {offset} is cut off')
-        _expect(offset > 8 or isinstance(record, Header), f'{name}: first record is not a '
-                'header')
+        _expect(offset > 8 or isinstance(record, Header), f'{name}: first record is not a header')
         if isinstance(record, Chunk):
             where = f'{name}: chunk {len(spans)} at byte offset {offset}'
             _expect(record.uncompressed_crc, f'{where}: no CRC (0): corruption inside it '

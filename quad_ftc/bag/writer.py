@@ -12,7 +12,7 @@ with SIGKILL, or stopped by a full disk, leaves every completed chunk readable, 
 ``repair_bag`` recovers them.
 """
 
-from collections import namedtuple
+from collections import Counter, namedtuple
 import contextlib
 import errno
 import numbers
@@ -23,10 +23,7 @@ import shutil
 from mcap import __version__ as _MCAP_VERSION
 from quad_ftc import __version__ as _VERSION
 
-from . import _mcap
-from ._format import (
-    bag_metadata, BagError, dump_yaml, METADATA_FILE, QosSpec, TopicSpec,
-)
+from ._format import bag_metadata, BagError, dump_yaml, METADATA_FILE, QosSpec, TopicSpec
 from .reader import CUSTOM_DATA_RECORD, jazzy_typestore, open_file, ROSBAG2_RECORD
 
 #: Chunk size rosbag2's MCAP storage uses by default (mcap::DefaultChunkSize, 768 KiB).
@@ -151,7 +148,7 @@ class BagWriter(contextlib.AbstractContextManager):
     @property
     def message_count(self):
         """Number of messages written so far."""
-        return sum(sum(counts.values()) for *_, counts in self._files)
+        return sum(counts.total() for *_, counts in self._files)
 
     @property
     def flushed_message_count(self):
@@ -180,7 +177,7 @@ class BagWriter(contextlib.AbstractContextManager):
         try:
             info = open_file(self.path / name, self.path, on_bad_chunk=lambda exc: None)
             files.append(('', info.start, info.end, info.counts))
-        except (OSError, *_mcap.CORRUPTION):   # BagError (an empty file) is a ValueError
+        except (OSError, BagError):   # no file, an empty one, not yet an MCAP one
             pass
         meta = bag_metadata(files, (), {})   # the totals metadata.yaml would give them
         return meta['message_count'], meta['duration']['nanoseconds']
@@ -193,9 +190,8 @@ class BagWriter(contextlib.AbstractContextManager):
         except OSError as exc:
             self._closed = True
             raise BagWriteError(f'cannot create {path}: {exc.strerror or exc}; kept '
-                                f'{self.message_count} messages in the files before it'
-                                ) from None
-        self._files.append([path.name, 2**64, 0, {}])
+                                f'{self.message_count} messages in the files before it') from None
+        self._files.append([path.name, 2**64, 0, Counter()])
         self._mcap = Writer(self._sink, chunk_size=self._chunk_size,
                             compression=CompressionType[(self._compression or 'none').upper()],
                             enable_crcs=True, enable_data_crcs=True)
@@ -265,7 +261,7 @@ class BagWriter(contextlib.AbstractContextManager):
         self._guard('a message', self._mcap.add_message, self._channels[topic], log_time, data,
                     pub_time, sequence)
         file[1], file[2] = min(file[1], log_time), max(file[2], log_time)
-        file[3][topic] = file[3].get(topic, 0) + 1
+        file[3][topic] += 1
 
     def set_custom_data(self, key, value):
         """Set a custom_data entry (str -> str), written at once: a killed writer keeps it."""
