@@ -14,7 +14,6 @@ it in about 1.7 s, the scorer reads and scores it in about 0.35 s):
   channel records inside a chunk are parsed by mcap.
 """
 
-import contextlib
 import mmap
 import struct
 import zlib
@@ -33,17 +32,6 @@ FOOTER_SIZE = 9 + 20 + len(MAGIC)   # the footer record and the closing magic
 CORRUPTION = (McapError, struct.error, UnicodeDecodeError, OverflowError, ValueError,
               IndexError, KeyError)
 _RECORD_HEAD = struct.Struct('<BQ')   # opcode, length of the record body
-
-
-@contextlib.contextmanager
-def named(path):
-    """Raise what parsing a damaged record raises as one BagError naming ``path``."""
-    try:
-        yield
-    except BagError:
-        raise
-    except CORRUPTION as exc:
-        raise BagError(f'{path}: corrupted record ({type(exc).__name__}: {exc})') from None
 
 
 def map_file(path):

@@ -39,8 +39,7 @@ def validate_bag(path):
             'writer did not close it); `quad-ftc bag repair` can recover it')
     found, nchunks = {}, 0   # topic -> [count, type]
     for file_path in files:
-        with m.named(file_path):
-            nchunks += _validate_file(file_path, found)
+        nchunks += _validate_file(file_path, found)
     total = sum(count for count, _ in found.values())
     meta_name = bag_dir / METADATA_FILE
     _expect(meta.get('message_count') == total, f'{meta_name}: message_count '
