@@ -156,8 +156,8 @@ def _check_decode(msgtype, payloads, arrays=None, width=None, pad=()):
         calls.append(data)
         return TS.deserialize_cdr(data, msgtype)
 
-    stamps, values, usable = cdr.decode(msgtype, buffer, np.array(starts), np.array(ends),
-                                        decode_message, fields, width)
+    stamps, values, usable = cdr.Decoder(msgtype, fields, width, decode_message)(
+        buffer, np.array(starts), np.array(ends))
     for i, payload in enumerate(payloads):
         stamp, row, ok = _expected_row(msgtype, TS.deserialize_cdr(payload, msgtype), arrays,
                                        width)
@@ -292,9 +292,9 @@ def test_malformed_messages_are_left_to_rosbags_which_refuses_them():
             return TS.deserialize_cdr(data, cdr.JOINT_STATE)
 
         with pytest.raises(SerdeError):
-            cdr.decode(cdr.JOINT_STATE, good + payload, np.array([0, len(good)]),
-                       np.array([len(good), len(good) + len(payload)]), decode_message,
-                       ('effort',), 1)
+            cdr.Decoder(cdr.JOINT_STATE, ('effort',), 1, decode_message)(
+                good + payload, np.array([0, len(good)]),
+                np.array([len(good), len(good) + len(payload)]))
         assert calls == [payload], what   # the good one decoded on the fast path
 
 
@@ -453,16 +453,17 @@ def test_a_chunk_hidden_by_a_damaged_opcode_is_an_error(flight_bag, tmp_path):
         read_flight(damaged)
 
 
-def test_scoring_does_not_load_rclpy_numba_or_the_mcap_writer(flight_bag):
+def test_scoring_loads_no_typestore_rclpy_numba_or_the_mcap_writer(flight_bag):
     import subprocess
     import sys
     # The whole `quad-ftc score` command: numba (0.2-0.3 s to import) only loads when a
-    # kernel is called, and scoring calls none. rosbags' typestore does load (about 0.09 s):
-    # the CDR walk reads the message definitions from it.
+    # kernel is called, and scoring calls none; the CDR walk reads the bag's own schemas
+    # (rosbags parses them), not rosbags' Jazzy typestore (0.09 s to load).
     code = ('import sys; from quad_ftc.cli import main; '
             f'main(["score", {str(flight_bag)!r}]); '
             'print(sorted(m for m in sys.modules if m.split(".")[0] in '
-            '("rclpy", "matplotlib", "numba") or m == "mcap.writer"))')
+            '("rclpy", "matplotlib", "numba") or m in ("mcap.writer", '
+            '"rosbags.typesys.stores.ros2_jazzy")))')
     out = subprocess.run([sys.executable, '-c', code], check=True, capture_output=True,
                          text=True).stdout
     assert out.strip().splitlines()[-1] == '[]'

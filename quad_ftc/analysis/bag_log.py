@@ -133,14 +133,12 @@ def read_topics(path, allow_truncated=False):
             if msgtype != _READS[topic][0]:
                 raise BagError(f'{path}: topic {topic} has type {msgtype}, expected '
                                f'{_READS[topic][0]}')
-        decoders = {t: functools.partial(bag.decode, t) for t in topics}
-        parts, layouts = {t: [] for t in topics}, {t: [] for t in topics}
+        decoders = {t: cdr.Decoder(*_READS[t], functools.partial(bag.decode, t),
+                                   bag.definitions(t)) for t in topics}
+        parts = {t: [] for t in topics}
         for buffer, spans in bag.message_spans(topics):
             for topic, (starts, ends) in spans.items():
-                msgtype, fields, width = _READS[topic]
-                parts[topic].append(cdr.decode(msgtype, buffer, starts, ends,
-                                               decoders[topic], fields, width,
-                                               layouts[topic]))
+                parts[topic].append(decoders[topic](buffer, starts, ends))
         custom = dict(bag.custom_data)
         counts = {name: info.count for name, info in bag.topics.items()}
         changes = parameter_changes(bag, custom)

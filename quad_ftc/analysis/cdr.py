@@ -1,14 +1,14 @@
 """CDR messages decoded many at a time: one walk of the type per layout, then array reads.
 
-A bag holds tens of thousands of small messages per topic; rosbags decodes one in about
-10 us, so a 100 s flight took seconds. But where each field lies in a message depends only
-on its string and sequence lengths, and a topic's messages nearly all share them. So one
-message is walked field by field through its type's definition in rosbags' Jazzy
-typestore (XCDR1 little-endian, alignment counted from the end of the 4-byte encapsulation
-header, as rmw and rosbags write it), and every message of the same size with the same
-bytes at each length and string terminator has that layout: each wanted field is then one
-array read for all of them. The rest are walked the same way, a layout at a time (a topic
-whose every message has a layout of its own decodes at about 40 us a message, measured).
+rosbags decodes a message in about 10 us, and a 100 s flight's bag holds 220 000 scored
+ones. But where each field lies in a message depends only on its string and sequence
+lengths, and a topic's messages nearly all share them. So one message is walked field by
+field through its type's definition (the bag's schema as rosbags parses it; XCDR1
+little-endian, aligned from the end of the 4-byte encapsulation header, as rmw and rosbags
+write it), and every message of the same size with the same bytes at each length and string
+terminator has that layout: each wanted field is one array read for all of them. The rest
+are walked the same way, a layout at a time (a topic whose every message has a layout of
+its own decodes at about 40 us a message, measured).
 
 A message the walk cannot vouch for (big-endian, another encapsulation, a length running
 past its payload, a missing string terminator, more than 3 bytes after it) is decoded by
@@ -49,14 +49,14 @@ def _length(data, pos, checks):
     return pos + 4, int.from_bytes(data[pos:pos + 4], 'little')
 
 
-def _walk(msgtype, data, pos, path, leaves, checks):
+def _walk(defs, msgtype, data, pos, path, leaves, checks):
     """Walk the fields of ``msgtype`` at ``pos`` in ``data``; return the offset after them.
 
     Appends (path, offset, type, count) of each primitive field or array to ``leaves``, and
     the offsets of the bytes the layout depends on (lengths, string terminators) to
     ``checks``.
     """
-    for name, (kind, desc) in jazzy_typestore().fielddefs[msgtype][1]:
+    for name, (kind, desc) in defs[msgtype][1]:
         count, where = None, path + name
         if kind == Nodetype.ARRAY:
             (kind, desc), count = desc
@@ -67,8 +67,8 @@ def _walk(msgtype, data, pos, path, leaves, checks):
                 raise _Unvouched
         if kind == Nodetype.NAME:
             for i in range(1) if count is None else range(count):
-                pos = _walk(desc, data, pos, where + ('.' if count is None else f'[{i}].'),
-                            leaves, checks)
+                pos = _walk(defs, desc, data, pos,
+                            where + ('.' if count is None else f'[{i}].'), leaves, checks)
         elif desc[0] == 'string':
             for _ in range(1 if count is None else count):
                 pos, size = _length(data, pos, checks)
@@ -88,7 +88,7 @@ def _walk(msgtype, data, pos, path, leaves, checks):
     return pos
 
 
-def _layout(msgtype, data, fields):
+def _layout(defs, msgtype, data, fields):
     """(size, check offsets, their bytes, stamp offsets, column offsets), None if unvouched.
 
     The columns are the float64 values under each field path of ``fields``, in order.
@@ -97,7 +97,7 @@ def _layout(msgtype, data, fields):
     if data[:2] != b'\0\1':   # not little-endian plain CDR
         return None
     try:
-        end = _walk(msgtype, data, 4, '', leaves, checks)
+        end = _walk(defs, msgtype, data, 4, '', leaves, checks)
     except _Unvouched:
         return None
     if not len(data) - 3 <= end <= len(data):   # rosbags refuses more than padding after it
@@ -115,51 +115,63 @@ def _layout(msgtype, data, fields):
             [at[path] for path in _STAMP], np.array(columns, dtype=np.int64))
 
 
-def decode(msgtype, buffer, starts, ends, decode_message, fields, width, layouts=None):
-    """Decode the messages at ``buffer[starts[i]:ends[i]]``: (stamps_ns, values, usable).
+class Decoder:
+    """One topic's decoder: called with messages in a buffer, it decodes them all at once.
 
-    The header stamps (int64 ns); a float64 row of ``width`` values per message, those of
-    the field paths ``fields`` ('pose.pose', 'effort', 'points[0].transforms[0]') in order;
-    whether a message has exactly ``width`` of them (a JointState with the wrong number of
-    values, a trajectory without a point: a row of zeros). ``decode_message(bytes)`` decodes
-    one message (rosbags) where the walk cannot; it raises on a malformed one. ``layouts``:
-    a list the caller keeps across calls for one topic, so that each layout is walked once.
+    ``fields``: field paths ('pose.pose', 'effort', 'points[0].transforms[0]') whose float64
+    values, in order, make a row of ``width``. ``decode_message(bytes)`` decodes one message
+    (rosbags) where the walk cannot, and raises on a malformed one. ``definitions``: the
+    types in rosbags' ``fielddefs`` form (default: rosbags' Jazzy typestore's).
     """
-    starts, ends = (np.asarray(a, dtype=np.int64) for a in (starts, ends))
-    stamps, values = np.zeros(len(starts), dtype=np.int64), np.zeros((len(starts), width))
-    usable, unvouched = np.zeros(len(starts), dtype=bool), []
-    u8, todo = np.frombuffer(buffer, dtype=np.uint8), np.arange(len(starts))
-    layouts = [] if layouts is None else layouts
-    del layouts[:-8]   # the recent ones: a topic of ever new layouts must not slow each call
-    tried = 0
-    while len(todo):
-        if tried == len(layouts):   # every known layout tried: walk the next message
-            first = todo[0]
-            data = bytes(buffer[starts[first]:ends[first]])
-            layout = _layout(msgtype, data, fields)
-            if layout is None:
-                unvouched.append(first)
-                todo = todo[1:]
-                continue
-            layouts.append(layout)
-        size, checks, expected, (sec, nanosec), columns = layouts[tried]
-        tried += 1
-        same = ends[todo] - starts[todo] == size
-        same[same] = (u8[starts[todo[same], None] + checks] == expected).all(1)
-        rows, todo = todo[same], todo[~same]
-        at = starts[rows]
-        stamps[rows] = (gather(buffer, at + sec, '<i4').astype(np.int64) * NS_PER_S
-                        + gather(buffer, at + nanosec, '<u4'))
-        if len(columns) == width:
-            values[rows], usable[rows] = gather(buffer, at[:, None] + columns, '<f8'), True
-    if unvouched:   # rosbags decodes them (or says what is wrong) and writes them canonically
-        serialize = jazzy_typestore().serialize_cdr
-        again = [bytes(serialize(decode_message(bytes(buffer[starts[i]:ends[i]])), msgtype))
-                 for i in unvouched]
-        bounds = np.cumsum([0] + [len(data) for data in again])
-        stamps[unvouched], values[unvouched], usable[unvouched] = decode(
-            msgtype, b''.join(again), bounds[:-1], bounds[1:], _not_canonical, fields, width)
-    return stamps, values, usable
+
+    def __init__(self, msgtype, fields, width, decode_message, definitions=None):
+        """Keep what each call needs; the layouts found are kept across calls."""
+        self.msgtype, self.fields, self.width = msgtype, tuple(fields), width
+        self.decode_message, self.definitions = decode_message, definitions
+        self.layouts = []
+
+    def __call__(self, buffer, starts, ends):
+        """Decode the messages at ``buffer[starts[i]:ends[i]]``: (stamps_ns, values, usable).
+
+        ``usable``: whether a message has exactly ``width`` values (a JointState with another
+        number, a trajectory without a point: a row of zeros).
+        """
+        starts, ends = (np.asarray(a, dtype=np.int64) for a in (starts, ends))
+        n, width = len(starts), self.width
+        stamps, values = np.zeros(n, dtype=np.int64), np.zeros((n, width))
+        usable, unvouched = np.zeros(n, dtype=bool), []
+        u8, todo, layouts = np.frombuffer(buffer, dtype=np.uint8), np.arange(n), self.layouts
+        del layouts[:-8]   # the recent ones: a topic of ever new layouts must not slow a call
+        defs, tried = self.definitions or jazzy_typestore().fielddefs, 0
+        while len(todo):
+            if tried == len(layouts):   # every known layout tried: walk the next message
+                first = todo[0]
+                layout = _layout(defs, self.msgtype, bytes(buffer[starts[first]:ends[first]]),
+                                 self.fields)
+                if layout is None:
+                    unvouched.append(first)
+                    todo = todo[1:]
+                    continue
+                layouts.append(layout)
+            size, checks, expected, (sec, nanosec), columns = layouts[tried]
+            tried += 1
+            same = ends[todo] - starts[todo] == size
+            same[same] = (u8[starts[todo[same], None] + checks] == expected).all(1)
+            rows, todo = todo[same], todo[~same]
+            at = starts[rows]
+            stamps[rows] = (gather(buffer, at + sec, '<i4').astype(np.int64) * NS_PER_S
+                            + gather(buffer, at + nanosec, '<u4'))
+            if len(columns) == width:
+                values[rows], usable[rows] = gather(buffer, at[:, None] + columns, '<f8'), True
+        if unvouched:   # rosbags decodes them (or says what is wrong), writes them canonically
+            serialize = jazzy_typestore().serialize_cdr
+            again = [bytes(serialize(self.decode_message(bytes(buffer[starts[i]:ends[i]])),
+                                     self.msgtype)) for i in unvouched]
+            bounds = np.cumsum([0] + [len(data) for data in again])
+            canonical = Decoder(self.msgtype, self.fields, width, _not_canonical)
+            stamps[unvouched], values[unvouched], usable[unvouched] = canonical(
+                b''.join(again), bounds[:-1], bounds[1:])
+        return stamps, values, usable
 
 
 def _not_canonical(data):

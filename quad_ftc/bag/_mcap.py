@@ -2,16 +2,11 @@
 
 Records are parsed by mcap's ``StreamReader`` over a memory map of the file (``FileView``:
 reads are zero-copy and stop at the end of the file, so a corrupted length can neither read
-past it nor allocate what it claims). What stays hand-written is what scoring's speed needs
-(measured on a 100 s case-3 bag, 230 100 messages, 86 chunks: mcap's ``iter_messages`` walks
-it in about 1.7 s, the scorer reads and scores it in about 0.35 s):
-
-- message index records are skipped unparsed (mcap parses their 230 000 entries one by one
-  in Python, 0.35 s; no CRC covers them, and a chunk's own records say where its messages
-  are);
-- a chunk's records are walked by their 9-byte headers alone, its messages kept as arrays
-  of record offsets, channel ids and lengths; nothing is sliced per message. Schema and
-  channel records inside a chunk are parsed by mcap.
+past it nor allocate what it claims). Hand-written, for scoring's speed (mcap's
+``iter_messages`` takes 1.7 s to walk a 100 s flight's bag that the scorer reads and scores
+in 0.3 s): message index records are skipped unparsed (no CRC covers them, and mcap parses
+their entries one by one); a chunk's records are walked by their 9-byte headers alone, its
+messages kept as arrays of record offsets, channel ids and lengths.
 """
 
 import mmap

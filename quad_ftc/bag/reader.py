@@ -5,6 +5,7 @@ CRC, which it does not check, is checked here); the data section from the one pa
 :mod:`._mcap`. A file without a summary (its writer killed) is read by that pass alone.
 """
 
+import contextlib
 from dataclasses import dataclass, field
 import functools
 from pathlib import Path
@@ -221,7 +222,7 @@ def custom_from_records(records):
     return custom
 
 
-class BagReader:
+class BagReader(contextlib.AbstractContextManager):
     """Read a rosbag2 MCAP bag in one streaming pass per iteration.
 
     Attributes:
@@ -338,9 +339,19 @@ class BagReader:
             raise BagError(f'{self.path}: topic {topic}: cannot decode {msgtype}: {exc}'
                            .splitlines()[0]) from None
 
-    def __enter__(self):
-        """Return the reader."""
-        return self
+    def definitions(self, topic):
+        """Return the definitions of ``topic``'s message type as the bag's schema gives them.
+
+        In rosbags' ``fielddefs`` form, parsed by rosbags (a tenth of the time of loading its
+        Jazzy typestore); None if the schema is not ros2msg text rosbags can parse.
+        """
+        from rosbags.typesys import get_types_from_msg
+        msgtype = self.topics[topic].msgtype
+        encoding, text = self.schemas.get(msgtype, ('', ''))
+        try:
+            return get_types_from_msg(text, msgtype) if encoding == 'ros2msg' else None
+        except Exception:  # rosbags' TypesysError and its parser's own
+            return None
 
     def __exit__(self, exc_type, exc, tb):
         """Release nothing: the files' maps are released with the reader."""

@@ -1,14 +1,11 @@
-"""Writing a rosbag2 (Jazzy, v9) MCAP bag: mcap's Writer, chunks on disk as they fill.
+"""Writing a rosbag2 (Jazzy, v9) MCAP bag with mcap's Writer, chunks on disk as they fill.
 
-A bag is a directory ``NAME/`` holding ``NAME_0.mcap`` (``NAME_1.mcap``, ... when split by
-size or duration, as rosbag2's max bag size / max bag duration do) and ``metadata.yaml``,
-laid out as rosbag2's MCAP storage lays it out, so ``ros2 bag info``/``ros2 bag play`` and
-Foxglove accept it. Messages are serialized with rosbags' Jazzy typestore, so the same
-messages give the same bytes; rosbags' own writer is not used: it writes chunk CRCs of 0.
-
-mcap's Writer closes a chunk once it holds ``chunk_size`` bytes and writes it through an
-unbuffered file, so each finished chunk reaches the operating system at once: a writer killed
-with SIGKILL, or stopped by a full disk, leaves every completed chunk readable, and
+A bag is a directory ``NAME/`` of ``NAME_0.mcap`` (``NAME_1.mcap``, ... when split by size
+or duration, as rosbag2's max bag size and duration do) and ``metadata.yaml``, laid out as
+rosbag2's MCAP storage lays it out (``ros2 bag info``/``play`` and Foxglove read it).
+Messages are serialized with rosbags' Jazzy typestore; its writer is not used: it writes
+chunk CRCs of 0. Each chunk goes through an unbuffered file as mcap closes it, so a writer
+killed (SIGKILL) or stopped by a full disk leaves every complete chunk readable, and
 ``repair_bag`` recovers them.
 """
 
