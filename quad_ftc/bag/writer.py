@@ -40,6 +40,7 @@ class _Sink:
 
     def __init__(self, path):
         self._file = open(path, 'xb', buffering=0, opener=lambda p, f: os.open(p, f, 0o644))
+        self.pos = 0   # counted, not asked of the file: a size-split bag asks it per message
 
     def write(self, data):
         if os.fstat(self._file.fileno()).st_nlink == 0:   # the bag was deleted under the writer
@@ -47,9 +48,10 @@ class _Sink:
         view = memoryview(data).cast('B')
         while view:   # a short write (the disk filling up) is retried, to its error
             view = view[self._file.write(view):]
+        self.pos += len(data)
 
     def tell(self):
-        return self._file.tell()
+        return self.pos
 
     def close(self):
         self._file.close()
@@ -57,12 +59,16 @@ class _Sink:
 
 def _integer(value, what, minimum=0, unit='nanoseconds'):
     """Return ``value`` as an int in [minimum, 2**64), or raise BagError naming ``what``."""
-    # int first: it answers at once for the usual case, the ABC's check is slow (per message)
-    if isinstance(value, bool) or not isinstance(value, (int, numbers.Integral)) or \
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or \
             not minimum <= value < 2**64:
         raise BagError(f'{what} {value!r}: expected an integer number of {unit} >= {minimum}'
                        ' (and < 2**64)')
     return int(value)
+
+
+def _time(value, what):
+    """Return ``value`` as a time [ns], the usual case (an int in range) first: per message."""
+    return value if value.__class__ is int and 0 <= value < 2**64 else _integer(value, what)
 
 
 def _custom_data(mapping):
@@ -244,11 +250,11 @@ class BagWriter(contextlib.AbstractContextManager):
         self._topic(topic)
         if self._closed:
             raise BagError(f'{self.path}: bag already closed')
-        log_time = _integer(timestamp_ns, 'timestamp_ns')
-        pub_time = log_time if publish_time_ns is None else \
-            _integer(publish_time_ns, 'publish_time_ns')
+        log_time = _time(timestamp_ns, 'timestamp_ns')
+        pub_time = log_time if publish_time_ns is None else _time(publish_time_ns,
+                                                                  'publish_time_ns')
         file = self._files[-1]
-        if file[3] and ((self._max_bytes and self._sink.tell() >= self._max_bytes)
+        if file[3] and ((self._max_bytes and self._sink.pos >= self._max_bytes)
                         or (self._max_ns and log_time - file[1] > self._max_ns)):
             self._finish_file()
             self._open_file()
