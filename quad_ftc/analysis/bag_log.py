@@ -91,7 +91,7 @@ class TopicRows:
 
     @classmethod
     def of(cls, parts, width):
-        """Merge decoded batches (in file order) and keep the last message of each stamp."""
+        """Merge decoded chunks (in file order) and keep the last message of each stamp."""
         if not parts:
             return cls(np.zeros(0, dtype=np.int64), np.zeros((0, width)),
                        np.zeros(0, dtype=bool))
