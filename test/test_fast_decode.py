@@ -270,6 +270,34 @@ def test_every_layout_decodes_as_rosbags_decodes_it():
     assert _check_decode(cdr.ODOMETRY, []) == 0
 
 
+def test_any_message_type_decodes_through_the_bags_own_schema(tmp_path):
+    # An IMU is none of the scored types: the walk follows the definitions rosbags parses
+    # from the bag's schema, frame ids of two lengths give two layouts, chunks of ~50 messages.
+    rng, imu = np.random.default_rng(9), 'sensor_msgs/msg/Imu'
+    fields = ('orientation', 'angular_velocity', 'linear_acceleration')
+    msgs = [T[imu](_header(rng, 'imu_link' if k % 3 else 'x'),
+                   T['geometry_msgs/msg/Quaternion'](*rng.normal(size=4)), rng.normal(size=9),
+                   _vec(rng), rng.normal(size=9), _vec(rng), rng.normal(size=9))
+            for k in range(300)]
+    with BagWriter(tmp_path / 'imu', [TopicSpec('/imu', imu)], chunk_size=20_000) as bag:
+        for k, msg in enumerate(msgs):
+            bag.write('/imu', k, msg)
+    with open_bag(tmp_path / 'imu') as bag:
+        definitions = bag.definitions('/imu')
+        assert definitions[imu] == TS.fielddefs[imu]
+        decoder = cdr.Decoder(imu, fields, 10, None, definitions)   # no message left over
+        chunks = [(buffer, spans['/imu']) for buffer, spans in bag.message_spans()]
+        parts = [decoder(buffer, *span) for buffer, span in chunks]
+    assert len(parts) >= 5 and len(decoder.layouts) == 2
+    stamps, values, usable = (np.concatenate(p) for p in zip(*parts))
+    want = [[m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w,
+             *(getattr(getattr(m, f), a) for f in fields[1:] for a in 'xyz')] for m in msgs]
+    assert usable.all() and np.array_equal(values, np.array(want))
+    assert stamps.tolist() == [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs]
+    with pytest.raises(ValueError, match='header.stamp.sec is int32, not float64'):
+        cdr.Decoder(imu, ('header',), 2, None)(chunks[0][0], *chunks[0][1])
+
+
 def test_malformed_messages_are_left_to_rosbags_which_refuses_them():
     rng = np.random.default_rng(11)
     good = bytes(TS.serialize_cdr(_joint_state(rng, 'odom', ['rotor_1'], (1, 1, 1)),
