@@ -10,7 +10,7 @@ from pathlib import Path
 from quad_ftc.bag import BagError
 from quad_ftc.core.faults import format_loss_changes, ROTOR_COUNT
 from quad_ftc.core.scenario import CONTROLLER_FIELDS, FLIGHT_FIELDS
-from quad_ftc.core.timing import stamp_to_s
+from quad_ftc.core.timing import NS_PER_S, stamp_to_s
 import yaml
 
 CHANGES_TOPIC = '/quad/parameter_changes'
@@ -45,7 +45,7 @@ def parameter_changes(bag, custom):
         node = msg.node
         if node not in current:
             current[node] = _start_up_values(custom, node)
-        stamp_ns = msg.stamp.sec * 1_000_000_000 + msg.stamp.nanosec
+        stamp_ns = msg.stamp.sec * NS_PER_S + msg.stamp.nanosec
         for param in msg.changed_parameters:
             new = _plain(param.value)
             changes.append({'t_s': stamp_to_s(stamp_ns), 'stamp_ns': stamp_ns, 'node': node,
