@@ -296,6 +296,9 @@ def test_any_message_type_decodes_through_the_bags_own_schema(tmp_path):
     assert stamps.tolist() == [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in msgs]
     with pytest.raises(ValueError, match='header.stamp.sec is int32, not float64'):
         cdr.Decoder(imu, ('header',), 2, None)(chunks[0][0], *chunks[0][1])
+    vector = bytes(TS.serialize_cdr(_vec(rng), 'geometry_msgs/msg/Vector3'))
+    with pytest.raises(ValueError, match='Vector3: no header.stamp'):
+        cdr.Decoder('geometry_msgs/msg/Vector3', ('x',), 1, None)(vector, [0], [len(vector)])
 
 
 def test_malformed_messages_are_left_to_rosbags_which_refuses_them():

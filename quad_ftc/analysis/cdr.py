@@ -98,11 +98,13 @@ def _layout(defs, msgtype, data, fields):
         return None
     try:
         end = _walk(defs, msgtype, data, 4, '', leaves, checks)
-    except _Unvouched:
+    except (_Unvouched, KeyError):   # KeyError: a type the definitions lack
         return None
     if not len(data) - 3 <= end <= len(data):   # rosbags refuses more than padding after it
         return None
     at = {path: offset for path, offset, _, _ in leaves}
+    if not all(path in at for path in _STAMP):
+        raise ValueError(f'{msgtype}: no header.stamp to give each message its time')
     columns = []
     for prefix in fields:
         for path, offset, kind, count in leaves:
