@@ -28,10 +28,10 @@ sys.path.insert(0, str(ROOT))
 
 from quad_ftc.campaign.run import run_batch, run_campaign  # noqa: E402
 from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign  # noqa: E402
-from quad_ftc.core.metrics import scorecard  # noqa: E402
-from quad_ftc.core.runner import run_case  # noqa: E402
-from quad_ftc.core.scenario import load_case, load_controller, load_flight  # noqa: E402
-from quad_ftc.core.vehicle import load_vehicle  # noqa: E402
+from quad_ftc.core.model.vehicle import load_vehicle  # noqa: E402
+from quad_ftc.core.score.metrics import scorecard  # noqa: E402
+from quad_ftc.core.sim.runner import run_case  # noqa: E402
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight  # noqa: E402
 import yaml  # noqa: E402
 
 

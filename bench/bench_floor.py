@@ -51,13 +51,13 @@ import sys
 import threading
 import time
 
-from bench_graph import cpu_seconds   # this directory: the same reading of /proc
+from bench_graph import cpu_seconds  # this directory: the same reading of /proc
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
+from quad_ftc.graph.environment import ros_environment
 from quad_ftc.graph.topics import (AXIS_NAMES, BODY_FRAME, RECORDER_WINDOW_TICKS, ROTOR_NAMES,
                                    topic, WORLD_FRAME)
 from quad_ftc.launcher import claim_domain_id, die_with_parent
-from quad_ftc.ros.environment import ros_environment
 import rclpy
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node

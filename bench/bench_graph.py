@@ -12,8 +12,8 @@ import tempfile
 import threading
 import time
 
-from quad_ftc.core.runner import tick_count
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.sim.build import tick_count
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 from quad_ftc.launcher import default_flight_file, FlightPlan, fly
 
 CLOCK_TICKS = os.sysconf('SC_CLK_TCK')

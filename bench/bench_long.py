@@ -21,7 +21,7 @@ import threading
 from bench_offline import machine
 import psutil
 from quad_ftc.bag import validate_bag
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.paths import config_dir
 from quad_ftc.launcher import claim_domain_id, default_flight_file, FlightPlan, fly
 import yaml
 

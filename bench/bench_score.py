@@ -18,10 +18,10 @@ import time
 from bench_offline import machine
 from quad_ftc.analysis.bag_log import NEEDED, OPTIONAL, read_flight
 from quad_ftc.bag import BagError, validate_bag
-from quad_ftc.core.metrics import scorecard
-from quad_ftc.core.paths import config_dir
-from quad_ftc.core.scenario import load_case
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.scenario import load_case
 
 BAG = Path(__file__).resolve().parent.parent / 'bags' / 'bench' / 'case3_masmc'
 

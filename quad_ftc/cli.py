@@ -14,14 +14,15 @@ from pathlib import Path
 import sys
 
 from quad_ftc import __version__
-from quad_ftc.analysis.replay import add_replay_arguments
-from quad_ftc.core.config import ConfigError
-from quad_ftc.core.metrics import format_comparison, format_scorecards, lost_control, scorecard
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import check_run_length, load_case, load_controller, load_flight
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import (format_comparison, format_scorecards, lost_control,
+                                         scorecard)
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import check_run_length, load_case, load_controller, load_flight
+from quad_ftc.graph.environment import domain_id_argument
+from quad_ftc.graph.replay import add_replay_arguments
 from quad_ftc.recording import add_recording_arguments
-from quad_ftc.ros.environment import domain_id_argument
 
 EXIT_USER_ERROR = 2
 EXIT_LOST_CONTROL = 1   # with --fail-on-loss
@@ -85,6 +86,7 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
     if out.exists():
         raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
     from quad_ftc.nodes.plant_sim import FIELDS as PLANT_FIELDS
+
     # Checked here by plant_sim's own field, not 6 s into the flight by plant_sim.
     PLANT_FIELDS['real_time_factor'].parse(args.real_time_factor, '--real-time-factor')
     recorder_args = _check_recording(args, case_file, controller_file, flight_file, out)
@@ -97,7 +99,7 @@ def _fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, l
                       commands=commands or {})
     how = 'one process' if args.composed else 'one process per node'
     from quad_ftc.analysis.progress import Progress
-    from quad_ftc.ros.environment import flight_domain
+    from quad_ftc.graph.environment import flight_domain
     domain_id, domain_text = _flight_domain(args)
     try:
         with flight_domain(domain_id) as domain:
@@ -178,6 +180,7 @@ def _node_commands(args, law):
     Anything else is refused in one line naming what is wrong.
     """
     import shlex
+
     from quad_ftc.node_list import flight_nodes
     nodes = [n for n in flight_nodes(law) if n != 'plant_sim']
     commands = {}
@@ -206,8 +209,9 @@ def _node_commands(args, law):
 
 def _rerun(args):
     import tempfile
-    from quad_ftc.analysis.provenance import (describe_change, parameter_changes,
-                                              replayed_faults, scenario_files)
+
+    from quad_ftc.analysis.provenance import (describe_change, parameter_changes, replayed_faults,
+                                              scenario_files)
     from quad_ftc.bag import BagError, open_bag
     from quad_ftc.launcher import default_out
     try:
@@ -315,9 +319,9 @@ def _bag_repair(args):
 
 def _campaign_run(args):
     import os
+
     from quad_ftc.analysis.progress import Progress
-    from quad_ftc.campaign.run import (CampaignError, ESTIMATED_DRONE_S_PER_WORKER_S,
-                                       run_campaign)
+    from quad_ftc.campaign.run import CampaignError, ESTIMATED_DRONE_S_PER_WORKER_S, run_campaign
     from quad_ftc.campaign.spec import load_campaign
     if args.workers is not None and args.workers < 1:
         raise UserError(f'--workers {args.workers}: expected at least 1')
@@ -354,7 +358,8 @@ def _campaign_run(args):
 def _outcome_summary(table):
     """Outcome counts per controller, as a small text table."""
     from collections import Counter
-    from quad_ftc.core.metrics import OUTCOMES
+
+    from quad_ftc.core.score.metrics import OUTCOMES
     counts = Counter(zip(table.column('controller').to_pylist(),
                          table.column('outcome').to_pylist()))
     controllers = list(dict.fromkeys(table.column('controller').to_pylist()))

@@ -16,13 +16,13 @@ import subprocess
 import sys
 import time
 
-from quad_ftc.core.paths import config_dir
-from quad_ftc.node_list import (EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED, flight_nodes,
-                                NODES, TOOLS, wiring)
-from quad_ftc.recording import recording_failure, RecordingFailed
+from quad_ftc.core.config.paths import config_dir
 # The launcher's users take these from here (the environment module is their one home).
-from quad_ftc.ros.environment import (claim_domain_id, flight_domain,  # noqa: F401
-                                      ros_environment)
+from quad_ftc.graph.environment import (claim_domain_id, flight_domain,  # noqa: F401
+                                        ros_environment)
+from quad_ftc.node_list import (EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED, flight_nodes, NODES,
+                                TOOLS, wiring)
+from quad_ftc.recording import recording_failure, RecordingFailed
 
 STOP_TIMEOUT_S = 10.0
 _PR_SET_PDEATHSIG = 1
@@ -84,7 +84,7 @@ class FlightPlan:
     @functools.cached_property
     def law(self):
         """Return the attitude law the controller file names (which nodes and topics fly)."""
-        from quad_ftc.core.scenario import load_controller
+        from quad_ftc.core.sim.scenario import load_controller
         return load_controller(self.controller_file).law
 
     def nodes(self):

@@ -10,7 +10,7 @@ from pathlib import Path
 import re
 import shutil
 
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config.parse import ConfigError
 from quad_ftc.graph.topics import recorded_in
 
 # CDR payload bytes of each recorded message, as the nodes fill them (a test compares them

@@ -3,11 +3,10 @@
 import functools
 
 import pytest
-
-from quad_ftc.core.metrics import scorecard
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 from quad_ftc.launcher import claim_domain_id
 
 
@@ -70,7 +69,8 @@ def fly_composed_bags(out_dir, flights, extra=None):
     OFF (one process needs none), and the whole environment is restored.
     """
     import os
-    from quad_ftc.core.paths import config_dir
+
+    from quad_ftc.core.config.paths import config_dir
     from quad_ftc.launcher import default_flight_file, FlightPlan
     from quad_ftc.ros.composed import fly_composed
     domain, lock = claim_domain_id(20, 89)

@@ -5,10 +5,10 @@ import functools
 from conftest import offline_flight
 import numpy as np
 import pytest
-from quad_ftc.core.metrics import LOSS_OUTCOMES, scorecard
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import case_from_mapping, config_dir, load_controller, load_flight
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import LOSS_OUTCOMES, scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import case_from_mapping, config_dir, load_controller, load_flight
 import yaml
 
 

@@ -11,14 +11,14 @@ from conftest import fly_composed_bags, offline_flight, ros_args
 import numpy as np
 import pytest
 from quad_ftc.analysis.bag_log import read_flight, score_bag
-from quad_ftc.analysis.report import figures_for, group_by_case, load_flights, \
-    spinning_flight, write_report
+from quad_ftc.analysis.report import (figures_for, group_by_case, load_flights, spinning_flight,
+                                      write_report)
 from quad_ftc.bag import open_bag, validate_bag
-from quad_ftc.core.metrics import scorecard
-from quad_ftc.core.paths import config_dir
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import default_flight_file, FlightPlan, fly
 
@@ -119,7 +119,7 @@ def test_the_executables_fly_active_ftc_one_process_per_node(tmp_path, domain_id
 
 
 def test_the_detector_node_reads_the_active_ftc_file_and_the_case_plant(context):
-    from quad_ftc.core.detection import DetectorParams
+    from quad_ftc.core.control.detection import DetectorParams
     from quad_ftc.nodes.fault_detector import FaultDetectorNode
     from rclpy.exceptions import InvalidParameterValueException
     config = config_dir()

@@ -15,8 +15,8 @@ import pytest
 
 from quad_ftc.core.control.attitude import AttitudeController, Masmc, Nasmc, SmcParams
 from quad_ftc.core.control.position import AttitudeSetpoint
-from quad_ftc.core.dynamics import Plant, ROLL, YAW
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.model.dynamics import Plant, ROLL, YAW
+from quad_ftc.core.model.vehicle import load_vehicle
 
 DT_S = 0.002   # the attitude loop at 500 Hz
 LAWS = [Nasmc, Masmc]

@@ -19,7 +19,7 @@ import pytest
 from quad_ftc.campaign.run import load_resolved, run_campaign
 from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign
 from quad_ftc.cli import main
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config.parse import ConfigError
 import yaml
 
 VENV_BIN = Path(sys.executable).parent

@@ -4,10 +4,10 @@ from conftest import offline_flight
 import numpy as np
 import pytest
 
-from quad_ftc.core.dynamics import Z
-from quad_ftc.core.metrics import fault_onsets, true_fault_term
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.model.dynamics import Z
+from quad_ftc.core.score.metrics import fault_onsets, true_fault_term
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 
 CASES = ('case1', 'case2', 'case3', 'case4')
 CONTROLLERS = ('nasmc', 'masmc')

@@ -36,7 +36,7 @@ PREFIX_PROBE = """
 import json
 from ament_index_python.packages import get_package_prefix
 import quad_ftc
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.paths import config_dir
 print(json.dumps({'prefix': get_package_prefix('quad_ftc'), 'module': quad_ftc.__file__,
                   'config': str(config_dir())}))
 """

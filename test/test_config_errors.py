@@ -9,9 +9,9 @@ import textwrap
 import pytest
 
 from quad_ftc.cli import main
-from quad_ftc.core.config import ConfigError
-from quad_ftc.core.paths import config_dir
-from quad_ftc.core.scenario import load_case
+from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.sim.scenario import load_case
 
 CASE2 = (config_dir() / 'cases' / 'case2.yaml').read_text()
 MASMC = (config_dir() / 'masmc.yaml').read_text()

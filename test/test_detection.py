@@ -6,9 +6,9 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from quad_ftc.core.detection import DetectorParams, FaultDetector
-from quad_ftc.core.dynamics import clamp_thrust, Plant
-from quad_ftc.core.rigid_body import RigidBodyPlant
+from quad_ftc.core.control.detection import DetectorParams, FaultDetector
+from quad_ftc.core.model.dynamics import clamp_thrust, Plant
+from quad_ftc.core.model.rigid_body import RigidBodyPlant
 
 DT_S = 0.002      # the attitude tick: the detector's step
 HOVER = [0.0, 0.0, 1.0] + [0.0] * 9

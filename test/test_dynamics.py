@@ -4,9 +4,8 @@ import math
 
 import numpy as np
 import pytest
-
-from quad_ftc.core.dynamics import (allocate, mix, PITCH, Plant, ROLL, STATE_SIZE, VZ, X,
-                                    YAW, Z)
+from quad_ftc.core.model.dynamics import (allocate, mix, PITCH, Plant, ROLL, STATE_SIZE, VZ, X,
+                                          YAW, Z)
 
 HOVER_STATE = [0.0, 0.0, 1.0] + [0.0] * 9
 

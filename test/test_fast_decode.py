@@ -19,10 +19,10 @@ from quad_ftc.analysis import cdr
 from quad_ftc.analysis.bag_log import (_provenance, _READS, JOINT_ARRAYS, NEEDED, OPTIONAL,
                                        read_flight, read_topics)
 from quad_ftc.bag import _mcap, BagError, BagWriter, jazzy_typestore, open_bag, TopicSpec
-from quad_ftc.core import frames
 from quad_ftc.core.control.position import AttitudeSetpoint
-from quad_ftc.core.flight_log import FlightLog
-from quad_ftc.core.metrics import scorecard
+from quad_ftc.core.model import frames
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.flight_log import FlightLog
 from quad_ftc.core.timing import stamp_to_s
 from rosbags.serde import SerdeError
 
@@ -487,6 +487,7 @@ def test_a_chunk_hidden_by_a_damaged_opcode_is_an_error(flight_bag, tmp_path):
 def test_scoring_loads_no_typestore_rclpy_numba_or_the_mcap_writer(flight_bag):
     import subprocess
     import sys
+
     # The whole `quad-ftc score` command: numba (0.2-0.3 s to import) only loads when a
     # kernel is called, and scoring calls none; the CDR walk reads the bag's own schemas
     # (rosbags parses them), not rosbags' Jazzy typestore (0.09 s to load).

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from quad_ftc.core.faults import FaultSchedule, RotorFault
-from quad_ftc.core.reference import FilteredSteps, WaypointReference
+from quad_ftc.core.model.faults import FaultSchedule, RotorFault
+from quad_ftc.core.sim.reference import FilteredSteps, WaypointReference
 
 
 def test_a_step_fault_acts_from_its_onset():
@@ -70,8 +70,8 @@ def test_waypoints_are_filtered_per_axis():
 
 
 def test_runtime_loss_changes_round_trip_exactly_and_bad_ones_are_one_line():
-    from quad_ftc.core.config import ConfigError
-    from quad_ftc.core.faults import format_loss_changes, parse_loss_changes
+    from quad_ftc.core.config.parse import ConfigError
+    from quad_ftc.core.model.faults import format_loss_changes, parse_loss_changes
     # Tick stamps in seconds (stamp_to_s of an integer ns): the text gives back the same
     # float, so a replayed change lands on the very tick it was recorded at.
     changes = ((25.19, 2, 0.3), (0.1 + 0.2, 4, 1.0), (25.19, 2, 0.0))

@@ -1,14 +1,15 @@
 """The compiled flight kernel flies exactly the flight ClosedLoop flies, to the bit."""
 
-from hypothesis import given, HealthCheck, settings, strategies as st
+from hypothesis import given, HealthCheck, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-from quad_ftc.core import flight_kernel
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.jit import JIT_ENABLED
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import case_from_mapping, load_case, load_controller, load_flight
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.sim import flight_kernel
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import case_from_mapping, load_case, load_controller, load_flight
 
 pytestmark = pytest.mark.skipif(not JIT_ENABLED, reason='the kernel is the compiled path')
 
@@ -60,7 +61,7 @@ references = st.one_of(
        rates=st.sampled_from([(1000.0, 500.0, 100.0), (2000.0, 1000.0, 250.0),
                               (500.0, 250.0, 50.0)]))
 def test_generated_flights_fly_bit_identically(faults, reference, law, inertia_scale, rates):
-    from quad_ftc.core.scenario import flight_from_parameters
+    from quad_ftc.core.sim.scenario import flight_from_parameters
     case = case_from_mapping({'name': 'generated', 'duration_s': 1.5, 'reference': reference,
                               'inertia_scale': inertia_scale,
                               'initial_state': {'position_m': [0.0, 0.0, 1.0]},

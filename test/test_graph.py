@@ -17,15 +17,15 @@ from quad_ftc import __version__
 from quad_ftc.analysis.bag_log import read_flight
 from quad_ftc.analysis.progress import Progress
 from quad_ftc.bag import open_bag, validate_bag
-from quad_ftc.core.frames import odometry_to_state
-from quad_ftc.core.metrics import scorecard
-from quad_ftc.core.paths import config_dir
-from quad_ftc.core.runner import make_plant
-from quad_ftc.core.scenario import load_case, load_flight, uses_network
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.model.frames import odometry_to_state
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.build import make_plant
+from quad_ftc.core.sim.scenario import load_case, load_flight, uses_network
 from quad_ftc.graph.topics import recorded_in
-from quad_ftc.launcher import (claim_domain_id, default_flight_file, flight_fraction,
-                               FlightError, FlightPlan, fly)
+from quad_ftc.launcher import (claim_domain_id, default_flight_file, flight_fraction, FlightError,
+                               FlightPlan, fly)
 from quad_ftc.nodes.plant_sim import parse_runs
 import yaml
 
@@ -177,8 +177,8 @@ class ParameterClient:
     """Sets parameters of running nodes from this process, like ``ros2 param set``."""
 
     def __init__(self, *node_names, timeout_s=30.0):
-        import rclpy
         from rcl_interfaces.srv import SetParameters
+        import rclpy
         self.context = rclpy.Context()
         # No rclpy signal handlers: they would take Ctrl-C (and the launcher's SIGTERM) away
         # from the test run for good.
@@ -194,8 +194,8 @@ class ParameterClient:
 
     def set_value(self, node_name, name, value, timeout_s=10.0):
         """Set ``name`` on ``node_name`` (typed as ``value`` is); return the result."""
-        import rclpy
         from rcl_interfaces.srv import SetParameters
+        import rclpy
         from rclpy.parameter import Parameter
         request = SetParameters.Request(parameters=[Parameter(name, value=value)
                                                     .to_parameter_msg()])
@@ -246,6 +246,7 @@ def test_runtime_sets_are_checked_recorded_scored_and_rerun(tmp_path, domain_id)
     bit (lockstep: same inputs, same flight).
     """
     import json
+
     from quad_ftc.analysis.bag_log import score_bag
     from quad_ftc.launcher import Graph, ros_environment
     case = tmp_path / 'hover.yaml'

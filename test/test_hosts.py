@@ -18,7 +18,7 @@ import time
 
 import pytest
 from quad_ftc.bag import open_bag, validate_bag
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.paths import config_dir
 from quad_ftc.graph.topics import POSITION_TICK_STATE, recorded_in, topic as topic_row
 from quad_ftc.launcher import (claim_domain_id, default_flight_file, FlightPlan, fly,
                                fly_graph, Graph, Host, ros_environment)

@@ -19,8 +19,8 @@ import xml.etree.ElementTree as ElementTree
 
 import pytest
 import quad_ftc
-from quad_ftc.core.config import ros_scalar
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.parse import ros_scalar
+from quad_ftc.core.config.paths import config_dir
 from quad_ftc.launcher import executable, FlightPlan
 from quad_ftc.node_list import (CONSOLE_SCRIPTS, flight_nodes, NODES, SIM_TIME_NODES,
                                 TOOLS, WIRING)
@@ -43,12 +43,12 @@ faults: [{rotor: 2, loss: 0.5, onset_s: 2.0, ramp_s: 0.5}]
 def _state_trajectory(case_path, no_jit):
     code = ('import json, sys\n'
             'from quad_ftc.core import jit\n'
-            'from quad_ftc.core.runner import run_case\n'
-            'from quad_ftc.core.scenario import load_case, load_controller, load_flight\n'
-            'from quad_ftc.core.vehicle import load_vehicle\n'
+            'from quad_ftc.core.sim.runner import run_case\n'
+            'from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight\n'
+            'from quad_ftc.core.model.vehicle import load_vehicle\n'
             f'log, _ = run_case(load_case({str(case_path)!r}), load_controller("masmc"), '
             'load_flight(), load_vehicle())\n'
-            'from quad_ftc.core import flight_kernel\n'
+            'from quad_ftc.core.sim import flight_kernel\n'
             'compiled = type(flight_kernel.fly_kernel).__module__.startswith("numba")\n'
             'print(json.dumps([jit.JIT_ENABLED and compiled, log.state.tolist()]))\n')
     env = {'PATH': '/usr/bin:/bin', 'QUAD_FTC_NO_JIT': '1' if no_jit else '0'}

@@ -5,8 +5,8 @@ from pathlib import Path
 from conftest import offline_flight, ros_args
 import pytest
 from quad_ftc.analysis.bag_log import read_flight
-from quad_ftc.core.config import ConfigError
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.config.paths import config_dir
 from quad_ftc.launcher import default_flight_file, FlightPlan
 from quad_ftc.nodes.attitude_controller import AttitudeControllerNode
 from quad_ftc.nodes.fault_injector import FaultInjector

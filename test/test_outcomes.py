@@ -1,6 +1,6 @@
 """Outcomes and fault events: every flight gets a verdict, every fault shape is scored right.
 
-Offline flights (quad_ftc.core.runner) of small hover cases; the bag side of the same
+Offline flights (quad_ftc.core.sim.runner) of small hover cases; the bag side of the same
 shapes is in test_outcomes_graph.py.
 """
 
@@ -10,11 +10,10 @@ import math
 import numpy as np
 import pytest
 from quad_ftc.cli import main
-from quad_ftc.core.metrics import (ALTITUDE_LOSS_M, ATTITUDE_LOSS_DEG, fault_events,
-                                   scorecard)
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
-from quad_ftc.core.termination import end_of_flight, GROUND_TOLERANCE_M
+from quad_ftc.core.score.metrics import ALTITUDE_LOSS_M, ATTITUDE_LOSS_DEG, fault_events, scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import case_from_mapping, load_controller, load_flight
+from quad_ftc.core.sim.termination import end_of_flight, GROUND_TOLERANCE_M
 import yaml
 
 
@@ -29,7 +28,7 @@ def hover_case(name, faults, duration_s=12.0, height_m=1.0, **extra):
 
 def fly(case_mapping, law='masmc', flight=None):
     """(log, scorecard) of an offline flight of ``case_mapping``."""
-    from quad_ftc.core.vehicle import load_vehicle
+    from quad_ftc.core.model.vehicle import load_vehicle
     vehicle = load_vehicle()
     case = case_from_mapping(case_mapping, f'<{case_mapping["name"]}>')
     log, wall_s = run_case(case, load_controller(law), flight or load_flight(), vehicle)
@@ -124,7 +123,7 @@ def test_termination_rule():
 
 
 def test_lost_attitude_and_lost_altitude_are_named_with_their_time():
-    from quad_ftc.core.flight_log import FlightLog
+    from quad_ftc.core.sim.flight_log import FlightLog
     n = 1000
     t = np.arange(n) * 0.002
     state = np.zeros((n, 12))
@@ -135,7 +134,7 @@ def test_lost_attitude_and_lost_altitude_are_named_with_their_time():
                     np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), regulates_xy=False)
     log.effectiveness[500:, 1] = 0.5
     log.state[700:, 2] = 5.0 - ALTITUDE_LOSS_M - 0.01     # sinks, stays level
-    from quad_ftc.core.vehicle import load_vehicle
+    from quad_ftc.core.model.vehicle import load_vehicle
     card = scorecard(log, load_vehicle(), 'synthetic', 'masmc')
     assert card['outcome'] == 'lost_altitude' and card['outcome_time_s'] == t[700]
     log.state[800:, 3] = np.radians(ATTITUDE_LOSS_DEG + 1.0)   # and then rolls over

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 from quad_ftc.analysis.bag_log import read_flight, score_bag
 from quad_ftc.cli import main
-from quad_ftc.core.metrics import scorecard
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight, uses_network
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight, uses_network
 import yaml
 
 pytestmark = pytest.mark.graph

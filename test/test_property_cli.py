@@ -18,8 +18,8 @@ import time
 from hypothesis import event, given, HealthCheck, settings, strategies as st
 import pytest
 from quad_ftc.cli import main
-from quad_ftc.core.metrics import OUTCOMES
-from quad_ftc.core.runner import warm_up_kernels
+from quad_ftc.core.score.metrics import OUTCOMES
+from quad_ftc.core.sim.runner import warm_up_kernels
 import yaml
 
 MAX_LINE = 300

@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 from quad_ftc.analysis.bag_log import score_bag
 from quad_ftc.bag import open_bag, validate_bag
-from quad_ftc.core.metrics import LOSS_OUTCOMES
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.score.metrics import LOSS_OUTCOMES
 from quad_ftc.launcher import claim_domain_id, default_flight_file, FlightPlan, fly
 import yaml
 
@@ -77,6 +77,7 @@ class LateJoiner:
 
     def __init__(self):
         import importlib
+
         import rclpy
         from rclpy.event_handler import SubscriptionEventCallbacks
         from rclpy.executors import SingleThreadedExecutor
@@ -301,8 +302,8 @@ def test_a_restarted_attitude_controller_gets_the_setpoint_in_force(tmp_path, do
     # force because plant_sim republishes the tick it waits for and position_controller
     # answers a republished tick with it (docs/protocol.md, section 8). Killed (SIGKILL) at
     # 1.6 s of a 4 s flight with a 5 deg roll step at 0.5 s, then started again.
-    from quad_ftc.launcher import Graph, ros_environment
     from quad_ftc.analysis.bag_log import read_flight
+    from quad_ftc.launcher import Graph, ros_environment
     case = yaml.safe_load((config_dir() / 'cases' / 'case1.yaml').read_text())
     case.update(name='restart', duration_s=4.0, faults=[])
     case['reference']['roll_steps_deg'] = [[0.0, 0.0], [0.5, 5.0]]

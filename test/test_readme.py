@@ -12,7 +12,7 @@ def _section(name):
 
 
 def test_readme_metric_definitions_are_the_code_definitions():
-    from quad_ftc.core.metrics import DEFINITIONS, metric_definitions_markdown
+    from quad_ftc.core.score.metrics import DEFINITIONS, metric_definitions_markdown
     assert _section('metrics') == metric_definitions_markdown()
     assert len(DEFINITIONS) >= 10
 

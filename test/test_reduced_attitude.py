@@ -2,18 +2,18 @@
 
 import math
 
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-
 from quad_ftc.core.control.position import PositionController, PositionGains
 from quad_ftc.core.control.reduced_attitude import (allocate_axis_first, primary_frame,
                                                     ReducedAttitude, ReducedAttitudeParams,
-                                                    relaxed_hover, shape_demand,
-                                                    thrust_demand, YAW_SIGNS)
-from quad_ftc.core.dynamics import plant_constants, residual_rotor_speed
-from quad_ftc.core.reference import ReferenceSample
-from quad_ftc.core.rigid_body import body_z_in_world, rigid_state_to_odometry, RigidBodyPlant
+                                                    relaxed_hover, shape_demand, thrust_demand,
+                                                    YAW_SIGNS)
+from quad_ftc.core.model.dynamics import plant_constants, residual_rotor_speed
+from quad_ftc.core.model.rigid_body import body_z_in_world, rigid_state_to_odometry, RigidBodyPlant
+from quad_ftc.core.sim.reference import ReferenceSample
 
 DT_S = 0.002
 

@@ -44,11 +44,11 @@ import time
 
 from conftest import fly_short_case, short_case
 import pytest
-from quad_ftc.analysis.replay import (clock_cdr, clock_times_ns, load_plan, plan_replay,
-                                      ReplayOptions, Schedule)
 from quad_ftc.bag import BagError, BagWriter, open_bag, TopicSpec
 from quad_ftc.cli import main
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.graph.replay import (clock_cdr, clock_times_ns, load_plan, plan_replay,
+                                   ReplayOptions, Schedule)
 from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import executable, ros_environment
 

@@ -18,8 +18,8 @@ from quad_ftc.analysis.progress import Progress
 from quad_ftc.analysis.report import (fault_estimate, FIGURES, group_by_case, load_flights,
                                       positions, roll_tracking)
 from quad_ftc.cli import main
-from quad_ftc.core.dynamics import ROLL, Z
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.model.dynamics import ROLL, Z
 
 CHROMIUM = '/usr/bin/chromium'
 # The flags the machine's probe found necessary: no sandbox as root, and no background

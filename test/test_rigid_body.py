@@ -4,17 +4,17 @@ from dataclasses import replace
 import math
 
 from conftest import offline_flight
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 import numpy as np
 import pytest
-
-from quad_ftc.core.dynamics import Plant, ROLL, STATE_SIZE, VZ, Z
-from quad_ftc.core.frames import euler_to_quaternion, odometry_to_state, state_to_odometry
-from quad_ftc.core.rigid_body import (body_z_in_world, rigid_state_from_euler,
-                                      RIGID_STATE_SIZE, rigid_state_to_odometry,
-                                      RigidBodyPlant)
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.model.dynamics import Plant, ROLL, STATE_SIZE, VZ, Z
+from quad_ftc.core.model.frames import euler_to_quaternion, odometry_to_state, state_to_odometry
+from quad_ftc.core.model.rigid_body import (body_z_in_world, rigid_state_from_euler,
+                                            RIGID_STATE_SIZE, rigid_state_to_odometry,
+                                            RigidBodyPlant)
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 
 HOVER = [0.0, 0.0, 1.0] + [0.0] * 9
 
@@ -122,7 +122,7 @@ def test_near_hover_the_rigid_body_is_eq_1():
 
 def load_vehicle_default():
     """Load the default vehicle (a plain function: the fixture is not usable inside)."""
-    from quad_ftc.core.vehicle import load_vehicle
+    from quad_ftc.core.model.vehicle import load_vehicle
     return load_vehicle()
 
 

@@ -8,9 +8,9 @@ values, or both must refuse it.
 from pathlib import Path
 
 import pytest
-from quad_ftc.core.config import ConfigError
-from quad_ftc.core.paths import config_dir
-from quad_ftc.core.scenario import load_controller, load_flight
+from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.sim.scenario import load_controller, load_flight
 from quad_ftc.nodes.attitude_controller import AttitudeControllerNode
 from rclpy._rclpy_pybind11 import RCLInvalidROSArgsError   # rcl refused the file
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException

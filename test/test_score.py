@@ -11,11 +11,11 @@ from conftest import fly_short_case, short_case
 import pytest
 from quad_ftc.bag import BagWriter, TopicSpec
 from quad_ftc.cli import main
-from quad_ftc.core.metrics import scorecard
-from quad_ftc.core.runner import run_case
-from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight, \
-    uses_network
-from quad_ftc.core.vehicle import load_vehicle
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import (case_from_mapping, load_controller, load_flight,
+                                        uses_network)
 
 CASE = short_case('short', duration_s=3.0, fault_onset_s=1.0, roll_step_s=0.5)
 
@@ -154,8 +154,8 @@ def test_a_reader_that_leaves_early_gets_no_traceback(flights, argv):
 
 
 def test_rerun_replays_the_runtime_faults_and_names_what_it_does_not():
-    import yaml
     from quad_ftc.analysis.provenance import describe_change, replayed_faults
+    import yaml
     custom = {'quad_ftc/parameters/fault_injector': yaml.safe_dump(
         {'parameters': {'rotor_1_loss': 0.25, 'rotor_2_loss': 0.0, 'case': 'case1'}})}
     changes = [

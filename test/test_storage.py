@@ -19,15 +19,13 @@ import numpy as np
 import pytest
 from quad_ftc.analysis.bag_log import read_flight, score_bag
 from quad_ftc.analysis.provenance import scenario_files
-from quad_ftc.analysis.replay import load_plan, ReplayOptions
 from quad_ftc.bag import BagWriter, open_bag, repair_bag, TopicSpec, validate_bag
 from quad_ftc.cli import main
-from quad_ftc.core.scenario import load_flight
+from quad_ftc.core.sim.scenario import load_flight
+from quad_ftc.graph.replay import load_plan, ReplayOptions
 from quad_ftc.launcher import default_flight_file
-from quad_ftc.recording import (
-    bag_bytes_per_s, CLOCK_EVERY_TICKS, COMPRESSED_FRACTION, EVENT_RATES_HZ, message_rates_hz,
-    PAYLOAD_BYTES, SPACE_MARGIN,
-)
+from quad_ftc.recording import (bag_bytes_per_s, CLOCK_EVERY_TICKS, COMPRESSED_FRACTION,
+                                EVENT_RATES_HZ, message_rates_hz, PAYLOAD_BYTES, SPACE_MARGIN)
 import yaml
 
 CASE = short_case('store', duration_s=1.2, fault_onset_s=0.5, roll_step_s=0.2)

@@ -13,9 +13,9 @@ from quad_ftc.analysis import cdr
 from quad_ftc.analysis.provenance import parameter_changes
 from quad_ftc.bag import BagError, open_bag
 from quad_ftc.core.control.position import AttitudeSetpoint
-from quad_ftc.core.flight_log import FlightLog
-from quad_ftc.core.frames import odometry_to_state_arrays, quaternion_to_euler_arrays
-from quad_ftc.core.scenario import uses_network
+from quad_ftc.core.model.frames import odometry_to_state_arrays, quaternion_to_euler_arrays
+from quad_ftc.core.sim.flight_log import FlightLog
+from quad_ftc.core.sim.scenario import uses_network
 from quad_ftc.core.timing import stamp_to_s
 import yaml
 
@@ -272,8 +272,8 @@ def score_bag(path):
     ``bag`` is the path and its wall time None (a bag does not know how long it took).
     """
     from quad_ftc.analysis.provenance import vehicle_file_of
-    from quad_ftc.core.metrics import scorecard
-    from quad_ftc.core.vehicle import load_vehicle
+    from quad_ftc.core.model.vehicle import load_vehicle
+    from quad_ftc.core.score.metrics import scorecard
     flight = read_flight(path)
     vehicle = load_vehicle(vehicle_file_of(flight.custom_data))
     card = scorecard(flight.log, vehicle, flight.case_name, flight.controller_name, None,

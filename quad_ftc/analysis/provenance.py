@@ -8,8 +8,8 @@ another controller, from nothing but the bag's metadata and its runtime paramete
 from pathlib import Path
 
 from quad_ftc.bag import BagError
-from quad_ftc.core.faults import format_loss_changes, ROTOR_COUNT
-from quad_ftc.core.scenario import CONTROLLER_FIELDS, FLIGHT_FIELDS
+from quad_ftc.core.model.faults import format_loss_changes, ROTOR_COUNT
+from quad_ftc.core.sim.scenario import CONTROLLER_FIELDS, FLIGHT_FIELDS
 from quad_ftc.core.timing import NS_PER_S, stamp_to_s
 import yaml
 

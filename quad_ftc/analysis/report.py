@@ -21,10 +21,10 @@ from pathlib import Path
 
 import numpy as np
 from quad_ftc.analysis.progress import Progress
-from quad_ftc.core.dynamics import PITCH, ROLL, X, YAW, Z
-from quad_ftc.core.metrics import (ATTITUDE_BAND_DEG, event_label, EVENT_ROWS, fault_onsets,
-                                   format_scorecards, format_value, POSITION_BAND_M,
-                                   SCORECARD_ROWS, true_fault_term)
+from quad_ftc.core.model.dynamics import PITCH, ROLL, X, YAW, Z
+from quad_ftc.core.score.metrics import (ATTITUDE_BAND_DEG, event_label, EVENT_ROWS, fault_onsets,
+                                         format_scorecards, format_value, POSITION_BAND_M,
+                                         SCORECARD_ROWS, true_fault_term)
 
 # Figure name -> caption in the HTML page.
 CAPTIONS = {

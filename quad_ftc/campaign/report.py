@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 from quad_ftc.analysis.report import _LOAD_CHECK, _pyplot, _STYLE
-from quad_ftc.core.metrics import LOSS_OUTCOMES, OUTCOMES
+from quad_ftc.core.score.metrics import LOSS_OUTCOMES, OUTCOMES
 
 OUTCOME_COLOURS = {'no_fault': '#bbbbbb', 'recovered': '#009E73', 'degraded': '#F0E442',
                    'lost_altitude': '#E69F00', 'lost_attitude': '#D55E00',

@@ -1,6 +1,6 @@
 """Running a campaign: batches of rows, locally or on a Dask cluster, landing atomically.
 
-Every row is flown by the compiled flight kernel (core/flight_kernel.py) and scored by the
+Every row is flown by the compiled flight kernel (core/sim/flight_kernel.py) and scored by the
 one scorecard; only the row of scalars is kept, never the flight log, so memory does not
 grow with the campaign. Rows are computed in batches (contiguous ranges of rows); each
 finished batch is written as its own Parquet file under ``DIR/parts/`` by an atomic rename,
@@ -22,9 +22,9 @@ import signal
 import threading
 import time
 
-from quad_ftc import __version__
+from quad_ftc import __version__, git_revision
 from quad_ftc.campaign.spec import Base, Campaign, Controller
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config.parse import ConfigError
 import yaml
 
 # A batch is about this many simulated seconds: long enough that scheduling costs nothing
@@ -47,8 +47,8 @@ class CampaignError(Exception):
 
 def run_batch(campaign, rows):
     """Fly and score ``rows`` of ``campaign``; return one dict of scalars per row."""
-    from quad_ftc.core.metrics import scorecard
-    from quad_ftc.core.runner import run_case
+    from quad_ftc.core.score.metrics import scorecard
+    from quad_ftc.core.sim.runner import run_case
     out = []
     for row in rows:
         scenario, case, controller, flight, vehicle = campaign.build(row)
@@ -170,7 +170,6 @@ def _alive(pid_text):
 
 def resolved(campaign):
     """Return what campaign.yaml records: enough to rebuild every row without the files."""
-    from quad_ftc.nodes.recorder import git_revision
     return {'name': campaign.name, 'source': campaign.source, 'fingerprint':
             campaign.fingerprint(), 'rows': len(campaign), 'campaign': campaign.raw,
             'bases': [b.__dict__ for b in campaign.bases],
@@ -181,7 +180,7 @@ def resolved(campaign):
 def campaign_from_resolved(data, where):
     """Rebuild the Campaign recorded in a campaign.yaml."""
     from quad_ftc.campaign.spec import _axis, CAMPAIGN_FIELDS
-    from quad_ftc.core.config import parse_fields
+    from quad_ftc.core.config.parse import parse_fields
     try:
         raw = data['campaign']
         values = parse_fields(raw, CAMPAIGN_FIELDS, f'{where}: campaign:')
@@ -198,7 +197,7 @@ def campaign_from_resolved(data, where):
 
 def load_resolved(out_dir):
     """Return the Campaign recorded in ``out_dir``/campaign.yaml."""
-    from quad_ftc.core.config import load_yaml_mapping
+    from quad_ftc.core.config.parse import load_yaml_mapping
     path = Path(out_dir) / 'campaign.yaml'
     if not path.is_file():
         raise CampaignError(f'{out_dir}: no campaign.yaml (not a campaign directory)')

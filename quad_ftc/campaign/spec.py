@@ -31,15 +31,14 @@ from pathlib import Path
 import re
 
 import numpy as np
-
-from quad_ftc.core.config import (ConfigError, cut, Field, join_where, load_yaml_mapping,
-                                  parse_fields, quote, ros_parameters)
-from quad_ftc.core.paths import config_dir
-from quad_ftc.core.scenario import (case_from_mapping, check_run_length, CONTROLLER_FIELDS,
-                                    controller_from_parameters, FLIGHT_FIELDS,
-                                    flight_from_parameters, known_controllers,
-                                    resolve_config_file)
-from quad_ftc.core.vehicle import vehicle_from_mapping
+from quad_ftc.core.config.parse import (ConfigError, cut, Field, join_where, load_yaml_mapping,
+                                        parse_fields, quote, ros_parameters)
+from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.model.vehicle import vehicle_from_mapping
+from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, CONTROLLER_FIELDS,
+                                        controller_from_parameters, FLIGHT_FIELDS,
+                                        flight_from_parameters, known_controllers,
+                                        resolve_config_file)
 
 ROOTS = ('case', 'controller', 'flight', 'vehicle')
 GRID_KINDS = ('values', 'linspace')

@@ -10,13 +10,14 @@ the law in force, at start and on the switch. (Its torques are the mixer of the 
 commands: no topic of their own, one publish less per tick.)
 """
 
-from quad_ftc.core.config import Field
+from quad_ftc.core.config.parse import Field
 from quad_ftc.core.control.active_ftc import ActiveFtc
-from quad_ftc.core.dynamics import rotor_speeds_rad_s
-from quad_ftc.core.frames import odometry_to_state
-from quad_ftc.core.runner import make_attitude_controller, warm_up_active_ftc_kernels
-from quad_ftc.core.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
-                                    FLIGHT_FIELDS, INPUT_FIELDS)
+from quad_ftc.core.model.dynamics import rotor_speeds_rad_s
+from quad_ftc.core.model.frames import odometry_to_state
+from quad_ftc.core.sim.build import make_attitude_controller
+from quad_ftc.core.sim.runner import warm_up_active_ftc_kernels
+from quad_ftc.core.sim.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
+                                        FLIGHT_FIELDS, INPUT_FIELDS)
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.ros.common import QuadNode, run
 from quad_ftc.ros.messages import (active_law, estimate_from_message, internals_writer,
@@ -55,7 +56,7 @@ class AttitudeControllerNode(QuadNode):
         self.subscribe('/quad/attitude_setpoint', self._on_setpoint, raw=True)
         self.subscribe('/quad/thrust_setpoint', self._on_thrust, raw=True)
         if self.config['controller'].law == ActiveFtc.name:
-            warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/runner.py)
+            warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/sim/runner.py)
         self._reset()
         self.publish_provenance()
         self.get_logger().info(f'attitude law: {self.config["controller"].law}')

@@ -4,7 +4,7 @@
 ``quad-ftc replay bags/A --rate 2``. Messages go out as recorded (raw CDR, never decoded),
 each topic with the QoS its publisher offered, so the latched topics (the fault and plant
 status, the law in force) are latched again for late joiners; /clock is generated from bag
-time (see quad_ftc/analysis/replay.py for why it is not the recorded one). Nodes with
+time (see quad_ftc/graph/replay.py for why it is not the recorded one). Nodes with
 ``use_sim_time``, RViz and PlotJuggler then follow the recorded flight.
 
 Timing: the main thread sleeps until each message is due on the schedule (bag time ->
@@ -18,15 +18,14 @@ import sys
 import time
 
 from quad_ftc.analysis.progress import Progress
-from quad_ftc.analysis.replay import (DEFAULT_CLOCK_HZ, DEFAULT_DELAY_S,
-                                      DISCOVERY_TIMEOUT_S, load_plan, NS_PER_S,
-                                      PARAMETER_FLAGS, RATE_MAX, RATE_MIN, ReplayOptions,
-                                      summary_lines)
 from quad_ftc.bag import BagError
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.graph.environment import use_ros_environment
+from quad_ftc.graph.replay import (DEFAULT_CLOCK_HZ, DEFAULT_DELAY_S, DISCOVERY_TIMEOUT_S,
+                                   load_plan, NS_PER_S, PARAMETER_FLAGS, RATE_MAX, RATE_MIN,
+                                   ReplayOptions, summary_lines)
 from quad_ftc.node_list import EXIT_CONFIG_ERROR
 from quad_ftc.ros.common import message_class, qos_profile, RosSession
-from quad_ftc.ros.environment import use_ros_environment
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.node import Node

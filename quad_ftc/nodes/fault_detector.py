@@ -1,6 +1,7 @@
 """fault_detector: each rotor's effectiveness from the state and the rotor commands only.
 
-active_ftc's detector (quad_ftc/core/detection.py); it never reads /quad/rotor_effectiveness.
+active_ftc's detector (quad_ftc/core/control/detection.py); it never reads
+/quad/rotor_effectiveness.
 Lockstep: the state of tick k and the rotor command of tick k-1 (held over [t_k-1, t_k))
 give the fit of that tick; the estimate goes out stamped t_k (the attitude controller waits
 for it before computing tick k's command), a DiagnosticArray with one status per rotor on
@@ -9,11 +10,11 @@ config/active_ftc.yaml (``--params-file``), the flight file, the case (its plant
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from quad_ftc.core.detection import FaultDetector
-from quad_ftc.core.frames import odometry_to_state
-from quad_ftc.core.runner import warm_up_active_ftc_kernels
-from quad_ftc.core.scenario import (DETECTOR_FIELDS, detector_params, FLIGHT_FIELDS,
-                                    INPUT_FIELDS, plant_model_of)
+from quad_ftc.core.control.detection import FaultDetector
+from quad_ftc.core.model.frames import odometry_to_state
+from quad_ftc.core.sim.runner import warm_up_active_ftc_kernels
+from quad_ftc.core.sim.scenario import (DETECTOR_FIELDS, detector_params, FLIGHT_FIELDS,
+                                        INPUT_FIELDS, plant_model_of)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 from quad_ftc.graph.topics import ROTOR_NAMES
 from quad_ftc.ros.common import QuadNode, run, set_stamp

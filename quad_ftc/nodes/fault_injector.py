@@ -18,10 +18,10 @@ when a change has settled, and every simulated second, stamped with its tick.
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-from quad_ftc.core.config import Field
-from quad_ftc.core.faults import parse_loss_changes, ROTOR_COUNT
-from quad_ftc.core.runner import tick_count
-from quad_ftc.core.scenario import FLIGHT_FIELDS, INPUT_FIELDS
+from quad_ftc.core.config.parse import Field
+from quad_ftc.core.model.faults import parse_loss_changes, ROTOR_COUNT
+from quad_ftc.core.sim.build import tick_count
+from quad_ftc.core.sim.scenario import FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.topics import POSITION_TICK_STATE, ROTOR_NAMES
 from quad_ftc.ros.common import QuadNode, run, set_stamp
@@ -59,7 +59,7 @@ class FaultInjector(QuadNode):
     node_name = 'fault_injector'
     read_only = ('case', 'runtime_losses', 'physics_rate_hz', 'attitude_rate_hz',
                  'position_rate_hz')
-    warms_kernels = True   # the schedule is a compiled function (core/faults.py)
+    warms_kernels = True   # the schedule is a compiled function (core/model/faults.py)
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, **node_options)

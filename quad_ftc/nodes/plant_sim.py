@@ -36,10 +36,11 @@ import itertools
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from quad_ftc.core.config import Field
-from quad_ftc.core.runner import make_plant, tick_count, warm_up_active_ftc_kernels
-from quad_ftc.core.scenario import check_run_length, FLIGHT_FIELDS, INPUT_FIELDS
-from quad_ftc.core.termination import end_of_flight
+from quad_ftc.core.config.parse import Field
+from quad_ftc.core.sim.build import make_plant, tick_count
+from quad_ftc.core.sim.runner import warm_up_active_ftc_kernels
+from quad_ftc.core.sim.scenario import check_run_length, FLIGHT_FIELDS, INPUT_FIELDS
+from quad_ftc.core.sim.termination import end_of_flight
 from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.topics import POSITION_TICK_STATE, RECORDER_WINDOW_TICKS, topic
 from quad_ftc.node_list import flight_nodes, NODES
@@ -140,7 +141,7 @@ class PlantSim(QuadNode):
         case, vehicle, flight = self.config['case'], self.config['vehicle'], self.config['flight']
         self.plant = make_plant(case, vehicle, flight)
         if self.plant.model == 'rigid_body':
-            warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/runner.py)
+            warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/sim/runner.py)
         self.substeps = flight.physics_substeps
         self.period_ns = period_ns(flight.attitude_rate_hz)
         self.position_every = flight.position_every
@@ -191,7 +192,7 @@ class PlantSim(QuadNode):
     def _ends_here(self, forces):
         """End the flight at tick k if the core says so (a crash, divergence): no integration.
 
-        The same rule and the same tick as the offline runner (core/termination.py); a crash
+        The same rule and the same tick as the offline runner (core/sim/termination.py); a crash
         is a result, not an error, so the node exits 0.
         """
         state = self.plant.state

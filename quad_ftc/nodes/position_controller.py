@@ -6,9 +6,9 @@ PositionController and publishes the attitude and thrust setpoints. In cases 1-2
 altitude and passes the filtered roll reference.
 """
 
-from quad_ftc.core.frames import odometry_to_state
-from quad_ftc.core.runner import make_position_controller
-from quad_ftc.core.scenario import FLIGHT_FIELDS, INPUT_FIELDS
+from quad_ftc.core.model.frames import odometry_to_state
+from quad_ftc.core.sim.build import make_position_controller
+from quad_ftc.core.sim.scenario import FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.graph.topics import POSITION_TICK_STATE
 from quad_ftc.ros.common import QuadNode, run

@@ -10,18 +10,18 @@ the bag's metadata. SIGINT/SIGTERM drain what is in flight and close the bag.
 
 import os
 from pathlib import Path
-import subprocess
 import time
 
-from quad_ftc import __version__
+from quad_ftc import __version__, git_revision
 from quad_ftc.bag import BagError, BagWriteError, BagWriter, QosSpec, TopicSpec
-from quad_ftc.core.config import ConfigError, Field
+from quad_ftc.core.config.parse import ConfigError, Field
 from quad_ftc.graph.topics import recorded_in, topic
 from quad_ftc.node_list import EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED
 from quad_ftc.recording import RECORDING_FAILED
 from quad_ftc.ros.common import QuadNode, run, set_stamp
 from quad_ftc.ros.wire import stamp_ns
-from rclpy.clock import Clock as RosClock, ClockType
+from rclpy.clock import Clock as RosClock
+from rclpy.clock import ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rosgraph_msgs.msg import Clock
 import yaml
@@ -52,22 +52,6 @@ FIELDS = {
 }
 # A lockstep topic still silent this far into the flight (simulated) gets a warning.
 SILENT_TOPIC_AFTER_NS = 400_000_000
-
-
-def git_revision():
-    """Return the package checkout's git revision (with -dirty), or 'unknown'."""
-    here = Path(__file__).resolve().parent
-    try:
-        rev = subprocess.run(['git', '-C', str(here), 'rev-parse', 'HEAD'], capture_output=True,
-                             text=True, timeout=5)
-        if rev.returncode:
-            return 'unknown'
-        dirty = subprocess.run(['git', '-C', str(here), 'status', '--porcelain',
-                                '--untracked-files=no'], capture_output=True, text=True,
-                               timeout=5).stdout.strip()
-        return rev.stdout.strip() + ('-dirty' if dirty else '')
-    except (OSError, subprocess.SubprocessError):
-        return 'unknown'
 
 
 def SteadyClock():   # noqa: N802 - reads like the clock type it makes

@@ -12,11 +12,11 @@ import threading
 import time
 
 from quad_ftc import __version__
-from quad_ftc.core.config import ConfigError, INT64
-from quad_ftc.core.runner import warm_up_kernels
-from quad_ftc.core.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
+from quad_ftc.core.config.parse import ConfigError, INT64
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.sim.runner import warm_up_kernels
+from quad_ftc.core.sim.scenario import FLIGHT_FIELDS, flight_from_parameters, load_case
 from quad_ftc.core.timing import NS_PER_S
-from quad_ftc.core.vehicle import load_vehicle
 from quad_ftc.graph.topics import topic
 from quad_ftc.node_list import EXIT_CONFIG_ERROR
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
@@ -87,7 +87,7 @@ class QuadNode(Node):
     def __init__(self, name, fields, **kwargs):
         super().__init__(name, **kwargs)
         if self.warms_kernels:
-            warm_up_kernels()   # before "ready", not at the first tick (see core/runner.py)
+            warm_up_kernels()   # before "ready", not at the first tick (see core/sim/runner.py)
         self.done = False
         self.exit_code = 0
         self._fields = fields

@@ -7,9 +7,9 @@ Like a ROS 2 component container: no process boundary, so a tick costs far less.
 
 import time
 
+from quad_ftc.graph.environment import flight_domain, use_ros_environment
 from quad_ftc.recording import RecordingFailed
 from quad_ftc.ros.common import node_class, RosSession
-from quad_ftc.ros.environment import flight_domain, use_ros_environment
 
 
 def fly_composed(plan, domain_id=None, timeout_s=None, discovery_range=None, stats=None,

@@ -1,7 +1,7 @@
 """active_ftc: MASMC as the nominal law, the reduced-attitude law once a rotor is lost.
 
 Active fault-tolerant control beside the paper's passive one: the fault detector
-(``quad_ftc.core.detection``) estimates each rotor's effectiveness; while every rotor can
+(``quad_ftc.core.control.detection``) estimates each rotor's effectiveness; while every rotor can
 still balance the yaw torque, MASMC flies (it absorbs partial losses, as the paper shows);
 once the detector isolates a rotor at or near total loss, the reduced-attitude law
 (``reduced_attitude``) takes over for good: it abandons yaw, spins, and points the thrust
@@ -12,9 +12,9 @@ back).
 from dataclasses import dataclass, field
 
 from quad_ftc.core.control.attitude import AttitudeController, Masmc, SmcParams
-from quad_ftc.core.control.reduced_attitude import ReducedAttitude, ReducedAttitudeParams, \
-    thrust_demand
-from quad_ftc.core.detection import DetectorParams
+from quad_ftc.core.control.detection import DetectorParams
+from quad_ftc.core.control.reduced_attitude import (ReducedAttitude, ReducedAttitudeParams,
+                                                    thrust_demand)
 
 # Values of the active law (the FlightLog's active_law column, /quad/attitude_controller/
 # active_law): index -> name.

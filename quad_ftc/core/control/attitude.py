@@ -10,9 +10,8 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-
-from quad_ftc.core.dynamics import allocate, residual_rotor_speed
 from quad_ftc.core.jit import jit
+from quad_ftc.core.model.dynamics import allocate, residual_rotor_speed
 
 AXES = ('roll', 'pitch', 'yaw')
 

@@ -47,9 +47,8 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-
-from quad_ftc.core.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
 from quad_ftc.core.jit import jit
+from quad_ftc.core.model.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
 
 # Body-xy unit vectors of the rotor arms (plus configuration, FLU): 1 front, 2 right,
 # 3 rear, 4 left; and each rotor's sign in the mixer's yaw torque (d/b)(F1 - F2 + F3 - F4).

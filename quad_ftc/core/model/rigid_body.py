@@ -25,11 +25,10 @@ test bounds the difference); the quaternion is renormalised after every RK4 step
 import math
 
 import numpy as np
-
-from quad_ftc.core.dynamics import (clamp_thrust, mix_compiled, plant_constants,
-                                    residual_rotor_speed)
-from quad_ftc.core.frames import odometry_to_state, state_to_odometry
 from quad_ftc.core.jit import jit
+from quad_ftc.core.model.dynamics import (clamp_thrust, mix_compiled, plant_constants,
+                                          residual_rotor_speed)
+from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
 
 RIGID_STATE_SIZE = 13
 # Layout of the 13-state.

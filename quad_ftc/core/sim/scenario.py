@@ -11,17 +11,17 @@ import math
 import os
 from pathlib import Path
 
-from quad_ftc.core.config import (ConfigError, describe_non_file, Field, join_where,
-                                  load_yaml_mapping, parse_fields, quote, ros_parameters)
+from quad_ftc.core.config.parse import (ConfigError, describe_non_file, Field, join_where,
+                                        load_yaml_mapping, parse_fields, quote, ros_parameters)
+from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.control.active_ftc import ActiveFtc, ActiveFtcParams
 from quad_ftc.core.control.attitude import CONTROL_LAWS, SmcParams
+from quad_ftc.core.control.detection import DetectorParams, PLANT_MODELS
 from quad_ftc.core.control.position import PositionGains
 from quad_ftc.core.control.reduced_attitude import ReducedAttitudeParams
-from quad_ftc.core.detection import DetectorParams, PLANT_MODELS
-from quad_ftc.core.faults import fault_from_mapping, FaultSchedule
-from quad_ftc.core.paths import config_dir
-from quad_ftc.core.reference import RollProfileReference, WaypointReference
-from quad_ftc.core.termination import GROUND_Z_M
+from quad_ftc.core.model.faults import fault_from_mapping, FaultSchedule
+from quad_ftc.core.sim.reference import RollProfileReference, WaypointReference
+from quad_ftc.core.sim.termination import GROUND_Z_M
 from quad_ftc.core.timing import period_ns
 
 _NONNEG = {'minimum': 0.0}
@@ -81,7 +81,7 @@ class Case:
     inertia_scale: float
     reference: object
     faults: FaultSchedule
-    initial_state: tuple         # the 12-state vector of quad_ftc.core.dynamics
+    initial_state: tuple         # the 12-state vector of quad_ftc.core.model.dynamics
     description: str = ''
     raw: dict = field(default_factory=dict, compare=False)   # the file, for provenance
     plant_model: str = None      # None: the flight file's (``plant_model_of``)
@@ -136,7 +136,7 @@ def _reference_from_mapping(data, start_m, where):
 
 
 def _above_ground(position_m, where):
-    """Refuse a position below the ground plane (z < 0: quad_ftc.core.termination)."""
+    """Refuse a position below the ground plane (z < 0: quad_ftc.core.sim.termination)."""
     if position_m[2] < GROUND_Z_M:
         raise ConfigError(f'{where}: z = {position_m[2]:g} m is below the ground plane '
                           f'(z = {GROUND_Z_M:g} m)')
@@ -475,7 +475,7 @@ def load_flight(path=None):
 
 
 # What one flight may ask for. A flight log keeps FLIGHT_LOG_BYTES_PER_TICK per attitude
-# tick (36 float64: core/flight_log.py), so the tick cap bounds memory; the RK4 cap bounds
+# tick (36 float64: core/sim/flight_log.py), so the tick cap bounds memory; the RK4 cap bounds
 # compute time (about 0.1-0.2 us a step compiled, 10x that as plain Python).
 MAX_ATTITUDE_TICKS = 2_000_000           # 4000 s at the default 500 Hz
 MAX_PHYSICS_STEPS = 50_000_000

@@ -21,64 +21,21 @@ t_k-1, and its estimate feeds step 3, where the switch to the reduced-attitude l
 from dataclasses import replace
 import time
 
-from quad_ftc.core.config import ConfigError
 from quad_ftc.core.control.active_ftc import ActiveFtc
-from quad_ftc.core.control.attitude import AttitudeController, CONTROL_LAWS
-from quad_ftc.core.control.position import PositionController
-from quad_ftc.core.detection import FaultDetector
-from quad_ftc.core.dynamics import Plant, ROLL, VX, X, YAW
-from quad_ftc.core.flight_log import FlightLogBuilder
-from quad_ftc.core.frames import observed_angles, odometry_to_state
-from quad_ftc.core.rigid_body import RigidBodyPlant
-from quad_ftc.core.scenario import check_run_length
-from quad_ftc.core.termination import end_of_flight
+from quad_ftc.core.control.attitude import CONTROL_LAWS
+from quad_ftc.core.control.reduced_attitude import ReducedAttitude
+from quad_ftc.core.jit import JIT_ENABLED
+from quad_ftc.core.model.dynamics import ROLL, rotor_speeds_rad_s, VX, X, YAW
+from quad_ftc.core.model.frames import observed_angles, odometry_to_state
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.sim import flight_kernel
+from quad_ftc.core.sim.build import (make_attitude_controller, make_detector, make_plant,
+                                     make_position_controller, tick_count)
+from quad_ftc.core.sim.flight_log import FlightLogBuilder
+from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, load_controller,
+                                        load_flight, plant_model_of)
+from quad_ftc.core.sim.termination import end_of_flight
 from quad_ftc.core.timing import period_ns, stamp_to_s
-
-PLANTS = {'paper': Plant, 'rigid_body': RigidBodyPlant}
-
-
-def make_attitude_controller(controller, vehicle, flight):
-    """Build the configured law (nominal vehicle: the controller never knows the mismatch)."""
-    if controller.law == ActiveFtc.name:
-        try:
-            return ActiveFtc(controller.active_ftc, vehicle, 1.0 / flight.attitude_rate_hz)
-        except ValueError as exc:
-            raise ConfigError(f'{controller.source}: reduced_spin_rate_rad_s: {exc}') from None
-    law = CONTROL_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
-                                       1.0 / flight.attitude_rate_hz)
-    return AttitudeController(law, vehicle)
-
-
-def make_detector(controller, case, vehicle, flight):
-    """Build active_ftc's fault detector, on the model of the plant this case flies."""
-    from quad_ftc.core.scenario import plant_model_of
-    return FaultDetector(controller.active_ftc.detector, vehicle, 1.0 / flight.attitude_rate_hz,
-                         plant_model_of(case, flight))
-
-
-def make_position_controller(case, vehicle, flight):
-    """Build the PID position loop for ``case`` (x, y unregulated in roll-profile cases)."""
-    return PositionController(flight.position_gains, vehicle.mass_kg, vehicle.gravity_m_s2,
-                              1.0 / flight.position_rate_hz, case.reference.regulates_xy)
-
-
-def make_plant(case, vehicle, flight):
-    """Build the simulated vehicle; the case's inertia and mass scales are the plant's only.
-
-    (A scale of 1.0 leaves every value as it is, to the bit.) The plant model is the
-    case's if it names one, else the flight file's (``scenario.plant_model_of``).
-    """
-    from quad_ftc.core.scenario import plant_model_of
-    plant_vehicle = vehicle.with_inertia_scale(case.inertia_scale)
-    if case.mass_scale != 1.0:
-        plant_vehicle = plant_vehicle.with_mass_scale(case.mass_scale)
-    return PLANTS[plant_model_of(case, flight)](plant_vehicle, 1.0 / flight.physics_rate_hz,
-                                                case.initial_state)
-
-
-def tick_count(case, flight):
-    """Count the attitude ticks in the case's duration."""
-    return int(round(case.duration_s * flight.attitude_rate_hz))
 
 
 class ClosedLoop:
@@ -149,12 +106,10 @@ class ClosedLoop:
 def run_case(case, controller, flight, vehicle, compiled=None):
     """Fly ``case`` offline; return (FlightLog, wall time [s]).
 
-    ``compiled``: fly in one compiled call (core/flight_kernel.py; the default where it
+    ``compiled``: fly in one compiled call (core/sim/flight_kernel.py; the default where it
     covers the flight) or tick by tick through ClosedLoop (False). Both give the same log,
     to the bit.
     """
-    from quad_ftc.core import flight_kernel
-    from quad_ftc.core.scenario import plant_model_of
     if compiled is None:   # the plant is the case's if it names one (cases 5-6)
         compiled = flight_kernel.supports(
             controller, replace(flight, plant_model=plant_model_of(case, flight)))
@@ -178,10 +133,6 @@ def warm_up_kernels():
     this before it says "ready": otherwise its first tick pays the cache load, about 0.2 s
     and more on a loaded machine, which in a free-running flight is control lost.
     """
-    from quad_ftc.core.dynamics import rotor_speeds_rad_s
-    from quad_ftc.core.jit import JIT_ENABLED
-    from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
-    from quad_ftc.core.vehicle import load_vehicle
     if not JIT_ENABLED:
         return
     vehicle, flight = load_vehicle(), load_flight()
@@ -204,10 +155,6 @@ def warm_up_active_ftc_kernels():
     never reaches it): the first tick after a total loss is not the one that pays the cache
     load.
     """
-    from quad_ftc.core.control.reduced_attitude import ReducedAttitude
-    from quad_ftc.core.jit import JIT_ENABLED
-    from quad_ftc.core.scenario import case_from_mapping, load_controller, load_flight
-    from quad_ftc.core.vehicle import load_vehicle
     if not JIT_ENABLED:
         return
     vehicle, flight = load_vehicle(), load_flight()

@@ -4,7 +4,7 @@ import os
 from pathlib import Path
 import sys
 
-_PACKAGE_DIR = Path(__file__).resolve().parents[1]
+_PACKAGE_DIR = Path(__file__).resolve().parents[2]   # quad_ftc/
 
 
 def config_dir():

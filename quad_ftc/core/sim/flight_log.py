@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from quad_ftc.core.dynamics import mix
+from quad_ftc.core.model.dynamics import mix
 
 
 @dataclass
@@ -20,7 +20,7 @@ class FlightLog:
     """
 
     t_s: np.ndarray                  # (n,)
-    state: np.ndarray                # (n, 12): quad_ftc.core.dynamics layout
+    state: np.ndarray                # (n, 12): quad_ftc.core.model.dynamics layout
     position_ref_m: np.ndarray       # (n, 3)
     attitude_ref_rad: np.ndarray     # (n, 3): roll, pitch, yaw setpoint used by the law
     rotor_force_cmd_n: np.ndarray    # (n, 4): F1..F4 commanded (the wrench is derived)

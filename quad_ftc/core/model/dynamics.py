@@ -7,9 +7,8 @@ attitude model is the paper's: Euler angles with their rates as the rotational s
 import math
 
 import numpy as np
-
-from quad_ftc.core.frames import odometry_to_state, state_to_odometry
 from quad_ftc.core.jit import jit
+from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
 
 # State vector layout (12 floats).
 X, Y, Z = 0, 1, 2                        # position, world ENU [m]

@@ -2,8 +2,8 @@
 
 from dataclasses import dataclass, replace
 
-from quad_ftc.core.config import ConfigError, Field, load_yaml_mapping, parse_fields
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.parse import ConfigError, Field, load_yaml_mapping, parse_fields
+from quad_ftc.core.config.paths import config_dir
 
 # Bounds wide enough for any multirotor from a 10 g micro to a 1 t cargo drone, narrow
 # enough that 1 / I, b / d and friends stay finite.

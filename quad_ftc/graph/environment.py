@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 import tempfile
 
-from quad_ftc.core.paths import config_dir
+from quad_ftc.core.config.paths import config_dir
 
 DEFAULT_DISCOVERY_RANGE = 'LOCALHOST'
 # The variables this module sets; a process copies exactly these (``use_ros_environment``).

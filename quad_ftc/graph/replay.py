@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import math
 import struct
 
-from quad_ftc.core.config import ConfigError
+from quad_ftc.core.config.parse import ConfigError
 from quad_ftc.core.timing import NS_PER_S
 from quad_ftc.graph.topics import LOCKSTEP_DEPTH
 
@@ -311,6 +311,6 @@ def add_replay_arguments(parser):
     parser.add_argument('--hold', action='store_true',
                         help='at the end keep the publishers (latched topics) up until '
                              'Ctrl-C')
-    from quad_ftc.ros.environment import domain_id_argument
+    from quad_ftc.graph.environment import domain_id_argument
     parser.add_argument('--domain-id', type=domain_id_argument, metavar='0..101',
                         help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else 0)')

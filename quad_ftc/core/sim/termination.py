@@ -2,7 +2,7 @@
 
 One rule for the offline runner and plant_sim alike (both call ``end_of_flight`` on the
 plant's state and the rotor command of the tick, before integrating it), so a crash ends a
-graph flight on the same tick as ``quad-ftc sim``; the scorecard (core/metrics.py) then
+graph flight on the same tick as ``quad-ftc sim``; the scorecard (core/score/metrics.py) then
 finds the same tick in the log and names the outcome.
 
 - The ground is the plane z = GROUND_Z_M (ENU, z up); cases 3-4 start on it. Eq. 1 has no
@@ -47,7 +47,7 @@ def end_code(state, forces_n, observed):
 def end_of_flight(state, forces_n, observed):
     """``(outcome, reason)`` if the flight ends at this tick, else None.
 
-    ``state``: the plant's 12-state at t_k (quad_ftc.core.dynamics layout); ``forces_n``:
+    ``state``: the plant's 12-state at t_k (quad_ftc.core.model.dynamics layout); ``forces_n``:
     the rotor command for [t_k, t_k+1); ``observed``: the state as the controllers saw it
     (after the Odometry round trip), checked for finiteness too.
     """

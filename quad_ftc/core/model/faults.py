@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from quad_ftc.core.config import ConfigError, Field, parse_fields
+from quad_ftc.core.config.parse import ConfigError, Field, parse_fields
 from quad_ftc.core.jit import jit
 
 ROTOR_COUNT = 4
@@ -83,7 +83,7 @@ LOSS_CHANGE_FIELDS = (Field('float', minimum=0.0), Field('int', choices=(1, 2, 3
 
 def parse_loss_changes(text, where):
     """Read ``[[t_s, rotor, loss], ...]`` (YAML, '' for none): a tuple sorted by time."""
-    from quad_ftc.core.config import parse_yaml
+    from quad_ftc.core.config.parse import parse_yaml
     if not text.strip():
         return ()
     data = parse_yaml(text, where.rstrip(':'))

@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from quad_ftc.core.dynamics import mix, PITCH, ROLL, X, YAW, Z
-from quad_ftc.core.termination import CRASHED, DIVERGED, GROUND_TOLERANCE_M, GROUND_Z_M
+from quad_ftc.core.model.dynamics import mix, PITCH, ROLL, X, YAW, Z
+from quad_ftc.core.sim.termination import CRASHED, DIVERGED, GROUND_TOLERANCE_M, GROUND_Z_M
 
 ATTITUDE_BAND_DEG = 0.1
 ALTITUDE_BAND_M = 0.03

@@ -31,9 +31,8 @@ from dataclasses import dataclass
 import math
 
 import numpy as np
-
-from quad_ftc.core.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
 from quad_ftc.core.jit import jit
+from quad_ftc.core.model.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
 
 PLANT_MODELS = ('paper', 'rigid_body')
 # Each tick also "measures" the current estimate with the weight of a command of this size:

@@ -1,6 +1,6 @@
 """One compiled flight: the runner's whole tick loop in one numba call.
 
-The offline ClosedLoop (core/runner.py) calls the compiled per-tick functions from Python,
+The offline ClosedLoop (core/sim/runner.py) calls the compiled per-tick functions from Python,
 about 10 us a tick, most of it Python calling small kernels. ``fly`` runs the same tick
 order (the runner's docstring) inside one compiled function that calls the very same
 per-tick functions (frames, position_step, smc_step, allocate, schedule_effectiveness,
@@ -13,17 +13,19 @@ case, flight and vehicle file. Anything else flies through ClosedLoop (``support
 """
 
 import numpy as np
-
 from quad_ftc.core.control.attitude import known_model_terms, smc_step
 from quad_ftc.core.control.position import position_step
-from quad_ftc.core.dynamics import advance_with, allocate, plant_constants
-from quad_ftc.core.faults import schedule_effectiveness
-from quad_ftc.core.flight_log import ROW_FLOATS, table_to_log
-from quad_ftc.core.frames import (euler_to_quaternion, odometry_to_state, quaternion_to_euler,
-                                  state_to_odometry)
 from quad_ftc.core.jit import jit, JIT_ENABLED
-from quad_ftc.core.reference import filter_sample, RollProfileReference
-from quad_ftc.core.termination import end_code, FLYING
+from quad_ftc.core.model.dynamics import advance_with, allocate, plant_constants
+from quad_ftc.core.model.faults import schedule_effectiveness
+from quad_ftc.core.model.frames import (euler_to_quaternion, odometry_to_state,
+                                        quaternion_to_euler, state_to_odometry)
+from quad_ftc.core.sim.build import (make_attitude_controller, make_plant,
+                                     make_position_controller, tick_count)
+from quad_ftc.core.sim.flight_log import ROW_FLOATS, table_to_log
+from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
+from quad_ftc.core.sim.scenario import check_run_length
+from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -166,9 +168,6 @@ def fly(case, controller, flight, vehicle):
     The plant, law and position loop are built by the runner's own constructors, so their
     initial state is ClosedLoop's.
     """
-    from quad_ftc.core.runner import (make_attitude_controller, make_plant,
-                                      make_position_controller, tick_count)
-    from quad_ftc.core.scenario import check_run_length
     check_run_length(case, flight)
     plant = make_plant(case, vehicle, flight)
     attitude = make_attitude_controller(controller, vehicle, flight)

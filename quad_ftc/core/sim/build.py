@@ -1,0 +1,58 @@
+"""A flight's parts built from its files: plant, position loop, attitude law, detector.
+
+The runner, the compiled kernel and the nodes build them here, so each starts from the same
+initial state whichever path flies it.
+"""
+
+from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.control.active_ftc import ActiveFtc
+from quad_ftc.core.control.attitude import AttitudeController, CONTROL_LAWS
+from quad_ftc.core.control.detection import FaultDetector
+from quad_ftc.core.control.position import PositionController
+from quad_ftc.core.model.dynamics import Plant
+from quad_ftc.core.model.rigid_body import RigidBodyPlant
+from quad_ftc.core.sim.scenario import plant_model_of
+
+PLANTS = {'paper': Plant, 'rigid_body': RigidBodyPlant}
+
+
+def make_attitude_controller(controller, vehicle, flight):
+    """Build the configured law (nominal vehicle: the controller never knows the mismatch)."""
+    if controller.law == ActiveFtc.name:
+        try:
+            return ActiveFtc(controller.active_ftc, vehicle, 1.0 / flight.attitude_rate_hz)
+        except ValueError as exc:
+            raise ConfigError(f'{controller.source}: reduced_spin_rate_rad_s: {exc}') from None
+    law = CONTROL_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
+                                       1.0 / flight.attitude_rate_hz)
+    return AttitudeController(law, vehicle)
+
+
+def make_detector(controller, case, vehicle, flight):
+    """Build active_ftc's fault detector, on the model of the plant this case flies."""
+    return FaultDetector(controller.active_ftc.detector, vehicle, 1.0 / flight.attitude_rate_hz,
+                         plant_model_of(case, flight))
+
+
+def make_position_controller(case, vehicle, flight):
+    """Build the PID position loop for ``case`` (x, y unregulated in roll-profile cases)."""
+    return PositionController(flight.position_gains, vehicle.mass_kg, vehicle.gravity_m_s2,
+                              1.0 / flight.position_rate_hz, case.reference.regulates_xy)
+
+
+def make_plant(case, vehicle, flight):
+    """Build the simulated vehicle; the case's inertia and mass scales are the plant's only.
+
+    (A scale of 1.0 leaves every value as it is, to the bit.) The plant model is the
+    case's if it names one, else the flight file's (``scenario.plant_model_of``).
+    """
+    plant_vehicle = vehicle.with_inertia_scale(case.inertia_scale)
+    if case.mass_scale != 1.0:
+        plant_vehicle = plant_vehicle.with_mass_scale(case.mass_scale)
+    return PLANTS[plant_model_of(case, flight)](plant_vehicle, 1.0 / flight.physics_rate_hz,
+                                                case.initial_state)
+
+
+def tick_count(case, flight):
+    """Count the attitude ticks in the case's duration."""
+    return int(round(case.duration_s * flight.attitude_rate_hz))
