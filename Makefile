@@ -45,7 +45,7 @@ test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest
 
 test-hosts: $(STAMP)
-	$(PY) -m pytest -m two_hosts test/test_hosts.py
+	$(PY) -m pytest -m two_hosts test/graph/test_hosts.py
 
 lint: $(STAMP)
 	$(PY) -m pytest test/test_flake8.py

@@ -12,7 +12,7 @@
   memory, for the localhost profile's reason (a node killed with SIGKILL leaves its port
   behind), and because namespaces or containers on one machine share /dev/shm: here Fast
   DDS sent everything between two namespaces over their veth even with shared memory
-  allowed, but test/test_hosts.py's byte count over the veth should not rest on its
+  allowed, but test/graph/test_hosts.py's byte count over the veth should not rest on its
   judgement of what is one host. Only the user-data locators are set, not the transports:
   under LOCALHOST rmw_fastrtps installs transports of its own (shared memory and UDPv4)
   next to a profile's, and a UDPv4 transport in the profile as well doubled the bytes on

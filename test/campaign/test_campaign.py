@@ -355,7 +355,7 @@ SHIPPED = {'severity': 504, 'mismatch': 336, 'rbf': 120, 'rotor_loss': 88}
 
 
 def test_every_shipped_campaign_loads_with_the_flights_the_readme_gives():
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     files = sorted(p.stem for p in (root / 'config' / 'campaigns').glob('*.yaml'))
     assert files == sorted(SHIPPED)
     readme = (root / 'README.md').read_text()

@@ -5,7 +5,7 @@ from pathlib import Path
 import subprocess
 import sys
 
-CORE = Path(__file__).resolve().parents[1] / 'quad_ftc' / 'core'
+CORE = Path(__file__).resolve().parents[2] / 'quad_ftc' / 'core'
 ROS_MODULES = ('rclpy', 'rosidl_runtime_py', 'std_msgs', 'geometry_msgs', 'nav_msgs',
                'sensor_msgs', 'diagnostic_msgs', 'rosgraph_msgs', 'rcl_interfaces',
                'launch', 'launch_ros', 'ament_index_python')

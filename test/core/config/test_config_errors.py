@@ -114,7 +114,7 @@ def test_the_real_command_prints_no_traceback(tmp_path):
 def test_json_scorecard_has_the_documented_keys():
     out = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'sim', '--case', 'case1',
                           '--controller', 'nasmc', '--json'], capture_output=True, text=True,
-                         timeout=120, check=True, cwd=Path(__file__).parents[1])
+                         timeout=120, check=True, cwd=Path(__file__).parents[3])
     import json
     card = json.loads(out.stdout)
     for key in ('case', 'controller', 'sim_time_s', 'wall_time_s', 'roll_rmse_pre_fault_deg',

@@ -21,7 +21,7 @@ from quad_ftc.bag import (
 
 TS = jazzy_typestore()
 T = TS.types
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 TOPICS = [
     TopicSpec('/cmd', 'std_msgs/msg/Float64MultiArray', QosSpec('best_effort', depth=5)),
