@@ -13,7 +13,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 CHROMIUM := /usr/bin/chromium
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: all venv demo test test-hosts lint bench clean
+.PHONY: all venv demo test test-fast test-hosts lint bench clean
 
 all: test
 
@@ -43,6 +43,12 @@ demo: $(STAMP)
 
 test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest
+
+# The unit and property tiers: the pure core, the bag layer, decoding, the ROS-free graph
+# plumbing and the import layers; nothing spawns a node. Under a minute; run after each edit.
+test-fast: $(STAMP)
+	$(PY) -m pytest -q -m 'not graph and not slow and not two_hosts' test/core test/bag \
+	  test/analysis test/ros test/test_layers.py
 
 test-hosts: $(STAMP)
 	$(PY) -m pytest -m two_hosts test/graph/test_hosts.py

@@ -100,6 +100,7 @@ def test_the_library_raises_config_error_too(tmp_path):
         load_case(bad)
 
 
+@pytest.mark.slow
 def test_the_real_command_prints_no_traceback(tmp_path):
     bad = _write(tmp_path, 'bad.yaml', CASE2.replace('rotor: 2', 'rotor: 0'))
     done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'sim', '--case', str(bad)],
@@ -111,6 +112,7 @@ def test_the_real_command_prints_no_traceback(tmp_path):
     assert done.stdout == ''
 
 
+@pytest.mark.slow
 def test_json_scorecard_has_the_documented_keys():
     out = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'sim', '--case', 'case1',
                           '--controller', 'nasmc', '--json'], capture_output=True, text=True,
@@ -214,6 +216,7 @@ def test_unknown_controller_lists_only_controllers(capsys):
         assert not_a_controller not in err
 
 
+@pytest.mark.slow
 def test_ros_number_forms_are_numbers(tmp_path, capsys):
     case = tmp_path / 'sci.yaml'
     case.write_text(CASE2.replace('duration_s: 30.0', 'duration_s: 3e0')
@@ -227,6 +230,7 @@ def test_ros_number_forms_are_numbers(tmp_path, capsys):
     assert card['sim_time_s'] == 3.0 and card['faults'][0]['onset_s'] == 1.0
 
 
+@pytest.mark.slow
 def test_a_bad_domain_id_is_one_short_line(tmp_path, monkeypatch):
     # Not the 102 numbers argparse's choices would list; the environment's checked alike.
     done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', 'case1',
@@ -244,6 +248,7 @@ def test_a_bad_domain_id_is_one_short_line(tmp_path, monkeypatch):
     assert not (tmp_path / 'bag').exists()
 
 
+@pytest.mark.slow
 def test_a_real_time_factor_of_zero_is_refused_before_the_flight(tmp_path):
     # It used to fly, and plant_sim died 6 s in (ZeroDivisionError).
     done = subprocess.run([sys.executable, '-m', 'quad_ftc.cli', 'fly', '--case', 'case1',

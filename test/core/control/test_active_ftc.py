@@ -25,6 +25,7 @@ def _hover_loss(rotor, loss, law):
                           has_network=law != 'nasmc')
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('case', ('case5', 'case6'))
 def test_active_ftc_survives_the_total_loss_of_a_rotor(case):
     log, card = offline_flight(case, 'active_ftc')
@@ -55,6 +56,7 @@ def test_the_paper_laws_alone_are_lost(case, law):
     assert card['outcome_time_s'] - card['faults'][0]['onset_s'] < 1.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('case', ('case1', 'case2', 'case3', 'case4'))
 def test_on_the_paper_cases_the_detector_watches_and_masmc_flies(case):
     active, card = offline_flight(case, 'active_ftc')
@@ -75,6 +77,7 @@ def test_on_the_paper_cases_the_detector_watches_and_masmc_flies(case):
     assert card['effectiveness_estimate_rmse'] < (5e-3 if case == 'case2' else 1e-4)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('loss', (0.75, 0.85, 0.95))
 def test_beyond_what_masmc_holds_active_ftc_keeps_the_vehicle(loss):
     # With 6 N rotors MASMC cannot balance the yaw torque once a rotor keeps less than
@@ -89,6 +92,7 @@ def test_beyond_what_masmc_holds_active_ftc_keeps_the_vehicle(loss):
     assert active['faults'][0]['isolated_rotor'] == 2
 
 
+@pytest.mark.slow
 def test_a_partial_loss_is_estimated_and_left_to_masmc():
     # 50 % of rotor 3 in hover: MASMC holds it (the paper's claim); the detector raises an
     # alarm, estimates the loss to within 0.1 % and does not switch.

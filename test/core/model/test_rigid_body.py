@@ -108,6 +108,7 @@ def test_gyroscopic_and_cross_terms_are_newton_euler(vehicle):
     assert plant.state[10] == pytest.approx(-1e-5 * (iz - iy) / ix, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_near_hover_the_rigid_body_is_eq_1():
     # Closed loop, MASMC, case 1 (roll steps of 5 deg, 10 % loss) on both plants: at small
     # angles and yaw rates the Euler-rate map W is the identity to first order, so the two

@@ -17,6 +17,8 @@ from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import (case_from_mapping, load_controller, load_flight,
                                         uses_network)
 
+pytestmark = pytest.mark.graph   # flies its bags through the node graph
+
 CASE = short_case('short', duration_s=3.0, fault_onset_s=1.0, roll_step_s=0.5)
 
 
