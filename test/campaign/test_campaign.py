@@ -350,17 +350,19 @@ def test_rows_of_the_papers_cases_are_their_offline_scorecards(tmp_path):
         assert json.loads(row['events_json']) == card['faults']
 
 
-# The campaigns the README ships, with the number of flights it gives for each.
+# The campaigns docs/campaigns.md ships, with the number of flights it gives for each.
 SHIPPED = {'severity': 504, 'mismatch': 336, 'rbf': 120, 'rotor_loss': 88}
 
 
-def test_every_shipped_campaign_loads_with_the_flights_the_readme_gives():
+def test_every_shipped_campaign_loads_with_the_flights_the_docs_give():
     root = Path(__file__).resolve().parents[2]
     files = sorted(p.stem for p in (root / 'config' / 'campaigns').glob('*.yaml'))
     assert files == sorted(SHIPPED)
-    readme = (root / 'README.md').read_text()
+    page = ' '.join((root / 'docs' / 'campaigns.md').read_text().split())
     for name, flights in SHIPPED.items():
-        assert f'{name}.yaml' in readme or f'{name}, ' in readme, name
+        # "`severity.yaml` (every rotor × ...: 504 flights)": the count within its own entry.
+        entry = page[page.index(f'`{name}.yaml`'):].split('.yaml`')[1]
+        assert f'{flights} flights' in entry, name
         campaign = load_campaign(str(root / 'config' / 'campaigns' / f'{name}.yaml'))
         assert len(campaign) == flights, name
 
