@@ -153,7 +153,7 @@ class Graph:
         graph, and the recorder until it sees every publisher (for a node not started yet,
         however long it takes). At once, the flight's start-up is the slowest node's, not
         the sum of five (11-20 s under load here); 30 short flights started each way showed
-        no discovery failure (README, Development).
+        no discovery failure (docs/development.md, Fast DDS and start-up).
         """
         self.log_dir.mkdir(parents=True, exist_ok=True)
         names = self.plan.nodes() if names is None else names

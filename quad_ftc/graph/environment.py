@@ -111,7 +111,7 @@ def ros_environment(domain_id=None, base=None, discovery_range=None):
             # participant ids by probing its own UDP ports: two "hosts" can then open the same
             # shared-memory port (suspected, not shown, for 2 in 8 two-host test flights that
             # never started; a race between the veth and the nodes explains them as well:
-            # README, across machines).
+            # docs/troubleshooting.md, the two-host test).
             env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)

@@ -2,7 +2,7 @@
 
 Nodes take names, types and QoS from here (quad_ftc/ros/common.py turns a row into an rclpy
 QoSProfile); the recorder records every row with its QoS; the bag scorer reads the rows it
-needs; the README's topic table is checked against this one by a test.
+needs; the topic table of docs/graph.md is checked against this one by a test.
 
 Two kinds of topic (docs/protocol.md, "QoS"):
 
@@ -185,7 +185,7 @@ def recorded_in(controller):
 
 
 def markdown_table():
-    """Render the table for the README (a test keeps the README's copy equal to it)."""
+    """Render the table for docs/graph.md (a test keeps the page's copy equal to it)."""
     lines = ['| topic | type | units | frame | QoS | publisher | subscribers | fields |',
              '|---|---|---|---|---|---|---|---|']
     for t in TOPICS:

@@ -1,6 +1,6 @@
 """Messages <-> core values. Each function here is the only place its mapping is written.
 
-The field mapping of every topic is in quad_ftc/graph/topics.py and the README. The
+The field mapping of every topic is in quad_ftc/graph/topics.py and docs/graph.md. The
 per-tick messages are written as bytes by the ``*_writer`` templates (quad_ftc/ros/wire.py
 says why), from these same mappings.
 """

@@ -577,7 +577,7 @@ def test_repeated_flights_give_identical_bags_each_recorder_seeing_every_publish
     # interleaving of the streams in the file is the scheduler's). And no recorder may need
     # replacing: the launcher starts a fresh one if a recorder never sees every publisher
     # (the Fast DDS half-matched pair); with every node started at once, 100 ms heartbeats
-    # and faster announcements it never had to (README, Development). The kernels run as
+    # and faster announcements it never had to (docs/development.md). The kernels run as
     # plain Python (QUAD_FTC_NO_JIT): 150 ticks do not need numba, whose cache load would
     # be most of every node's start-up.
     monkeypatch.setenv('QUAD_FTC_NO_JIT', '1')

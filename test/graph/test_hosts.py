@@ -78,7 +78,7 @@ def _wait_until_running(hosts):
     offers or uses that address, and neither side ever sees the other. Both ends are
     numbered 2 in their fresh namespaces, so the kernel takes the carrier change for a
     non-urgent link event and applies it up to a second later; nodes that start faster than
-    that (a quiet machine) lost the race (README, Running the graph across machines).
+    that (a quiet machine) lost the race (docs/troubleshooting.md, the two-host test).
     """
     deadline = time.monotonic() + LINK_UP_TIMEOUT_S
     waiting = dict(hosts)

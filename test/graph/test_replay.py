@@ -546,7 +546,7 @@ def test_20x_loop_repeats_every_pass_on_time_and_ctrl_c_stops_it(bag, recorded, 
                                                                  listener_profile):
     # A 100 Hz topic and the fault status: with /clock 4 000 messages per wall second at
     # 20x, a small part of a core for the replayer and for this process even when they get
-    # little of it (the full graph at 20x, 46 000 a second, is a figure for the README: two
+    # little of it (the full graph at 20x, 46 000 a second, is a figure for docs/graph.md: two
     # Python processes fill both cores).
     topics = ['/quad/attitude_setpoint', '/quad/fault_injector/status']
     per_pass = {t: recorded[t] for t in topics}

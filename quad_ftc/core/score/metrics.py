@@ -2,8 +2,8 @@
 
 Everything is computed from a FlightLog. Fault events are found in the log itself (the
 effectiveness each tick applied), so a bag scores exactly like an offline run of the same
-flight. The definitions below are rendered into the README (``metric_definitions_markdown``;
-a test keeps the two equal).
+flight. The definitions below are rendered into docs/scorecard.md
+(``metric_definitions_markdown``; a test keeps the two equal).
 """
 
 import math
@@ -95,7 +95,7 @@ DEFINITIONS = (
 
 
 def metric_definitions_markdown():
-    """Render the README's table of metric definitions (a test keeps the copy equal)."""
+    """Render docs/scorecard.md's table of metric definitions (a test keeps it equal)."""
     lines = ['| key | definition |', '|---|---|']
     lines += [f'| `{key}` | {text} |' for key, text in DEFINITIONS]
     return '\n'.join(lines)

@@ -149,7 +149,7 @@ def test_eq_1_stops_being_valid_at_high_yaw_rate(vehicle):
     # From one tilted, yawing state with no torque, eq. 1 keeps the tilt and turns (psi''
     # = 0); the rigid body cones about its angular momentum. At a slow yaw both stay within
     # a tenth of a degree for a second; at a spinning flight's tens of rad/s they part by
-    # the whole tilt (the README gives the table).
+    # the whole tilt (docs/active_ftc.md gives the table).
     assert _coning_gap_deg(vehicle, 0.1) < 0.1
     assert _coning_gap_deg(vehicle, 25.0) > 4.0
 
