@@ -504,6 +504,23 @@ def compiled_equals_python(fingerprints):
     return same
 
 
+def hold_domain_id(domain):
+    """Lock ``domain`` as quad_ftc's claim_domain_id does; refuse one another run holds."""
+    import fcntl
+    try:
+        from quad_ftc.graph.environment import DOMAIN_LOCK_DIR
+    except ImportError:   # the flat layout
+        from quad_ftc.ros.environment import DOMAIN_LOCK_DIR
+    DOMAIN_LOCK_DIR.mkdir(exist_ok=True)
+    lock = open(DOMAIN_LOCK_DIR / f'{domain}.lock', 'w')
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        lock.close()
+        raise SystemExit(f'--domain-ids: ROS_DOMAIN_ID {domain} is held by another quad_ftc run')
+    return lock
+
+
 def compute(args):
     """Run every job; return (fingerprints, about)."""
     start = time.perf_counter()
@@ -513,10 +530,13 @@ def compute(args):
             raise SystemExit(f'--keep {keep}: exists (the bags need a new directory)')
         keep.mkdir(parents=True)
     work_dir = keep or Path(tempfile.mkdtemp(prefix='quad_ftc_fingerprint_')).resolve()
-    domains = None
+    domains, held = None, []
     if args.domain_ids:
         domains = queue.Queue()
         for domain in args.domain_ids.split(','):
+            # Held for the run, as a claimed id is, so no test or flight claims it meanwhile
+            # (two graphs in one domain hear each other).
+            held.append(hold_domain_id(int(domain)))
             domains.put(int(domain))
     jobs = plan(args.quick, work_dir, domains)
     print(f'fingerprint: {len(jobs)} jobs, {JOBS} at a time, in {work_dir}', flush=True)

@@ -115,3 +115,17 @@ def fly_short_case(out_dir, case, laws=('masmc',)):
     case_file = out_dir / f'{case["name"]}.yaml'
     case_file.write_text(yaml.safe_dump(case))
     return fly_composed_bags(out_dir, [(law, case_file, law) for law in laws])
+
+
+# Fixtures that fly a graph (composed or one process per node, each flight in a domain of
+# its own): a test that takes one is a graph test whatever its folder, so `make test-fast`
+# (-m 'not graph') leaves it out.
+FLYING_FIXTURES = frozenset({'domain_id', 'bag', 'split_bag', 'active_ftc_bag', 'flight_bag',
+                             'bags', 'report', 'flights', 'stranger_flight'})
+
+
+def pytest_collection_modifyitems(items):
+    """Mark every test that takes a flying fixture ``graph``."""
+    for item in items:
+        if FLYING_FIXTURES & set(getattr(item, 'fixturenames', ())):
+            item.add_marker(pytest.mark.graph)

@@ -24,11 +24,8 @@ TEXTS = [README, *PAGES]
 # "A README that fits on a screen" (issue 21): what the project is, the quick start, the
 # commands people use most and links; everything else is a page of docs/.
 MAX_README_LINES = 400
-# The quick start's commands. test-fast is the lead's (issue 21, "unit and property tiers,
-# under a minute"); until its Makefile rule lands it is the one target the docs may name
-# that the Makefile lacks.
+# The quick start's commands.
 QUICK_START = ('make demo', 'make test', 'make test-fast')
-NOT_YET_IN_MAKEFILE = {'test-fast'}
 
 LINK = re.compile(r'!?\[(?:[^\[\]]|\[[^\]]*\])*\]\(([^()\s]+)\)')
 HEADING = re.compile(r'^(#{1,6})\s+(.*?)\s*#*\s*$')
@@ -154,7 +151,7 @@ def test_every_make_target_named_is_the_makefiles():
     named |= {line.split()[1] for path in TEXTS for line in _code(path)
               if line.startswith('make ')}
     assert {command.split()[1] for command in QUICK_START} <= named
-    assert named - targets <= NOT_YET_IN_MAKEFILE, sorted(named - targets)
+    assert named <= targets, sorted(named - targets)
 
 
 def _help(monkeypatch, capsys, words):
