@@ -23,10 +23,10 @@ from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.score.metrics import scorecard
 from quad_ftc.core.sim.build import make_plant
 from quad_ftc.core.sim.scenario import load_case, load_flight, uses_network
+from quad_ftc.graph.schedule import parse_runs
 from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import (claim_domain_id, default_flight_file, flight_fraction, FlightError,
                                FlightPlan, fly)
-from quad_ftc.nodes.plant_sim import parse_runs
 import yaml
 
 pytestmark = pytest.mark.graph

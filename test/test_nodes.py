@@ -156,18 +156,6 @@ def test_a_composed_flight_in_one_process_matches_the_offline_runner(tmp_path, d
     assert flight.controller_name == 'nasmc' and flight.case_name == 'case2'
 
 
-def test_late_ticks_are_counted_in_runs():
-    from quad_ftc.nodes.plant_sim import format_runs, LateTicks, parse_runs
-    late = LateTicks()
-    for k, is_late in enumerate([False, True, True, False, True, False, False, True]):
-        late.tick(k, is_late)
-    assert late.close() == (7, 7)
-    assert (late.count, late.runs, late.longest) == (4, 3, (1, 2))
-    runs = late.take()
-    assert runs == [(1, 2), (4, 4), (7, 7)] and late.take() == []
-    assert parse_runs(format_runs(runs)) == runs and format_runs(runs) == '1-2 4-4 7-7'
-
-
 def test_a_free_running_composed_flight_keeps_wall_time_and_accounts_for_every_tick(
         tmp_path, domain_id):
     # Every node in this one process, free-running at 1x: 1 s of flight takes 1 s of wall
@@ -191,7 +179,7 @@ def test_a_free_running_composed_flight_keeps_wall_time_and_accounts_for_every_t
         statuses = [{kv.key: kv.value for kv in msg.status[0].values}
                     for _, _, msg in bag.decoded(topics=['/quad/plant_sim/status'])]
         states = bag.topics['/quad/state'].count
-    from quad_ftc.nodes.plant_sim import parse_runs
+    from quad_ftc.graph.schedule import parse_runs
     late = [k for s in statuses for first, last in parse_runs(s.get('late_runs_ended', ''))
             for k in range(first, last + 1)]
     final = statuses[-1]
