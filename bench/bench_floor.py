@@ -7,10 +7,14 @@ bytes with the tick's stamp written in, and answers as soon as the protocol says
 What the real graph costs above these figures is its own (rclpy message conversion, the
 numeric core, the bag); what these cost is the stack's (rclpy, rmw, Fast DDS, the kernel).
 
-Built the fastest way rclpy 7.1 allows: one EventsExecutor (rclpy.experimental) per process,
-spun with a finite timeout; raw subscriptions (bytes, no deserialization); Publisher.publish
-of ``bytes`` (publish_raw: no serialization). ``--publish message`` publishes a reused
-message instead, ``--spin once`` spins one event per Python call instead of in C++.
+Built on the package's own ROS layer, the fastest way rclpy 7.1 allows: topic names, types
+and QoS from the one table (quad_ftc/graph/topics.py, through ros/common.py's message_class
+and qos_profile, as every node takes them); rclpy's lifecycle from ros/common.py's RosSession
+(a context of its own, one EventsExecutor spun with a finite timeout, signals as stop
+requests); the payloads are the bytes ros/messages.py's writers produce for the real nodes.
+Raw subscriptions (bytes, no deserialization); Publisher.publish of ``bytes`` (publish_raw: no
+serialization). ``--publish message`` publishes a reused message instead, ``--spin once``
+spins one event per Python call instead of in C++.
 
 Configurations (``--config``, several comma-separated, or ``all``):
 
@@ -22,8 +26,9 @@ Configurations (``--config``, several comma-separated, or ``all``):
       setpoint; the attitude controller waits for both on those ticks) + fault injector
       (every state; answers each tick with the effectiveness; the plant waits for it):
       today's message pattern, /clock aside (3c).
-* 4   3, but position controller and injector read a decimated state topic the plant
-      publishes on position ticks only, and the injector answers once per position tick.
+* 4   3, but position controller and injector read the decimated state the plant publishes
+      on position ticks only (POSITION_TICK_STATE), and the injector answers once per
+      position tick.
 * 5.N configuration N with every stand-in in one process on one EventsExecutor (composed).
 * 1c  1 + /clock every 5th tick to 4 extra processes with use_sim_time:=true (rclpy's own
       /clock subscription, as a use_sim_time node has).
@@ -52,32 +57,30 @@ import threading
 import time
 
 from bench_graph import cpu_seconds  # this directory: the same reading of /proc
-from geometry_msgs.msg import Transform, Twist, Vector3Stamped
-from nav_msgs.msg import Odometry
-from quad_ftc.graph.environment import ros_environment
-from quad_ftc.graph.topics import (AXIS_NAMES, BODY_FRAME, RECORDER_WINDOW_TICKS, ROTOR_NAMES,
-                                   topic, WORLD_FRAME)
-from quad_ftc.launcher import claim_domain_id, die_with_parent
-import rclpy
-from rclpy.experimental import EventsExecutor
+from quad_ftc.core.sim.scenario import load_flight
+from quad_ftc.core.timing import NS_PER_S, period_ns
+from quad_ftc.graph.environment import flight_domain, ros_environment
+from quad_ftc.graph.topics import POSITION_TICK_STATE, RECORDER_WINDOW_TICKS, topic
+from quad_ftc.launcher import die_with_parent
+from quad_ftc.nodes.plant_sim import FIELDS as PLANT_FIELDS
+from quad_ftc.nodes.recorder import FIELDS as RECORDER_FIELDS
+from quad_ftc.ros.common import message_class, qos_profile, RosSession
+from quad_ftc.ros.messages import (effectiveness_writer, internals_writer, odometry_writer,
+                                   rotor_command_writer, setpoint_writers)
+from quad_ftc.ros.wire import stamp_ns
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
+from rclpy.serialization import deserialize_message, serialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
-NS_PER_S = 1_000_000_000
-PERIOD_NS = 2_000_000          # 500 Hz attitude ticks
+FLIGHT = load_flight()          # config/flight.yaml's rates (500 Hz attitude, 100 Hz position)
+PERIOD_NS = period_ns(FLIGHT.attitude_rate_hz)
 TICK_HZ = NS_PER_S // PERIOD_NS
-POSITION_EVERY = 5             # position ticks: k % 5 == 0 (config/flight.yaml's rates)
-CLOCK_EVERY = 5                # plant_sim's clock_every_ticks
-PROGRESS_EVERY_TICKS = 25      # the recorder's progress_every_ticks
+POSITION_EVERY = FLIGHT.position_every                       # position ticks: k % 5 == 0
+CLOCK_EVERY = PLANT_FIELDS['clock_every_ticks'].default      # plant_sim's default
+PROGRESS_EVERY_TICKS = RECORDER_FIELDS['progress_every_ticks'].default   # the recorder's
 CLOCK_LISTENERS = 4            # 1c's extra use_sim_time processes
-SPIN_S = 0.05
 
 STATE = '/quad/state'
 ROTOR_CMD = '/quad/rotor_cmd'
@@ -87,11 +90,7 @@ THRUST = '/quad/thrust_setpoint'
 SETPOINT = '/quad/attitude_setpoint'
 PROGRESS = '/quad/recorder/progress'
 CLOCK = '/clock'
-# Configuration 4's hypothetical topic: the state of position ticks only (not in the table).
-POSITION_STATE = '/quad/position_tick_state'
-TYPES = {STATE: Odometry, POSITION_STATE: Odometry, ROTOR_CMD: JointState,
-         INTERNALS: JointState, EFFECTIVENESS: JointState, THRUST: Vector3Stamped,
-         SETPOINT: MultiDOFJointTrajectory, PROGRESS: Clock, CLOCK: Clock}
+POSITION_STATE = POSITION_TICK_STATE   # configuration 4's decimated state
 
 NODE_NAMES = {'plant': 'plant_sim', 'attitude': 'attitude_controller',
               'position': 'position_controller', 'injector': 'fault_injector',
@@ -164,65 +163,40 @@ ORDER = ['1', '2', '3', '4', '5.1', '5.2', '5.3', '5.4', '1c', '3c']
 
 
 # The stand-ins -----------------------------------------------------------------------------
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topic(STATE).qos.depth,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=topic(PROGRESS).qos.depth,
-                          reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
-assert topic(PROGRESS).qos.reliability == 'reliable'
-assert all(topic(n).qos.durability == 'volatile' and topic(n).qos.reliability == 'reliable'
-           for n in (STATE, ROTOR_CMD, INTERNALS, EFFECTIVENESS, THRUST, SETPOINT, CLOCK))
-
-
-def qos_of(name):
-    """Return the table's QoS of ``name`` (the hypothetical POSITION_STATE: a stream's)."""
-    return PROGRESS_QOS if name == PROGRESS else STREAM_QOS
-
-
 def tick_of(data):
-    """Return the tick a serialized message is stamped with (CDR: header stamp at byte 4)."""
-    sec, nanosec = struct.unpack_from('<iI', data, 4)
-    return (sec * NS_PER_S + nanosec) // PERIOD_NS
+    """Return the tick a serialized message is stamped with (its header stamp)."""
+    return stamp_ns(data) // PERIOD_NS
 
 
-def joint_state(names, position=(), velocity=(), effort=()):
-    """Make a JointState shaped like the real one (names and arrays as the nodes fill them)."""
-    return JointState(name=list(names), position=list(position), velocity=list(velocity),
-                      effort=list(effort))
+def payloads():
+    """Return {topic: the bytes the real node publishes there, stamped 0}.
 
-
-def messages():
-    """Return {topic: a message of the real type, filled to the real size}."""
-    state = Odometry()
-    state.header.frame_id, state.child_frame_id = WORLD_FRAME, BODY_FRAME
-    state.pose.pose.orientation.w = 1.0
-    state.pose.pose.position.z = 1.0
-    setpoint = MultiDOFJointTrajectory()
-    setpoint.header.frame_id = WORLD_FRAME
-    setpoint.joint_names = [BODY_FRAME]
-    setpoint.points = [MultiDOFJointTrajectoryPoint(
-        transforms=[Transform()], velocities=[Twist()], accelerations=[Twist()])]
-    thrust = Vector3Stamped()
-    thrust.header.frame_id = BODY_FRAME
-    thrust.vector.z = 19.6
-    four, three = (0.5, 0.5, 0.5, 0.5), (0.1, 0.1, 0.1)
-    return {STATE: state, POSITION_STATE: state, SETPOINT: setpoint, THRUST: thrust,
-            ROTOR_CMD: joint_state(ROTOR_NAMES, velocity=four, effort=four),
-            EFFECTIVENESS: joint_state(ROTOR_NAMES, position=four),
-            INTERNALS: joint_state(AXIS_NAMES, three, three, three),
-            PROGRESS: Clock(), CLOCK: Clock()}
+    The per-tick messages come from ros/messages.py's writers (what plant_sim and the
+    controllers send: the real types, sizes and frame ids); the values are placeholders.
+    """
+    trajectory, thrust = setpoint_writers()
+    state = odometry_writer().encode(0, (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0) + (0.0,) * 6)
+    four = (0.5, 0.5, 0.5, 0.5)
+    clock = bytes(serialize_message(Clock()))
+    return {STATE: state, POSITION_STATE: state,
+            SETPOINT: trajectory.encode(0, (0.0,) * 6 + (1.0,) + (0.0,) * 12),
+            THRUST: thrust.encode(0, (19.6,)),
+            ROTOR_CMD: rotor_command_writer().encode(0, four + four),
+            EFFECTIVENESS: effectiveness_writer().encode(0, four),
+            INTERNALS: internals_writer().encode(0, (0.1,) * 9),
+            PROGRESS: clock, CLOCK: clock}
 
 
 class Stamped:
     """One topic's message, handed out stamped with a tick: bytes (default) or the message."""
 
-    def __init__(self, msg, as_bytes):
-        self.msg = msg
-        self.stamp = msg.clock if isinstance(msg, Clock) else msg.header.stamp
-        self.buf = bytearray(serialize_message(msg))
-        assert self.buf[:2] == b'\x00\x01', 'expected little-endian CDR'
+    def __init__(self, name, data, as_bytes):
+        assert data[:2] == b'\x00\x01', 'expected little-endian CDR'
+        self.buf = bytearray(data)
         self.as_bytes = as_bytes
+        if not as_bytes:   # the same message, as an rclpy object
+            self.msg = deserialize_message(bytes(data), message_class(topic(name).msgtype))
+            self.stamp = self.msg.clock if isinstance(self.msg, Clock) else self.msg.header.stamp
 
     def at(self, k):
         """Return the message stamped t_k, ready for Publisher.publish."""
@@ -242,7 +216,8 @@ class Process:
         self.ticks = ticks
         self.last_position_tick = (ticks - 1) // POSITION_EVERY * POSITION_EVERY
         self.context = context
-        self.messages = {name: Stamped(msg, as_bytes) for name, msg in messages().items()}
+        self.messages = {name: Stamped(name, data, as_bytes)
+                         for name, data in payloads().items()}
         self.finished = Future()
         self.running = 0
 
@@ -276,13 +251,17 @@ class StandIn(Node):
         """Create this role's publishers and raw subscriptions (after the subclass's state)."""
         for name, (writer, readers) in self.config.wires().items():
             if writer == self.role:
-                self.pubs[name] = self.create_publisher(TYPES[name], name, qos_of(name))
+                row = topic(name)
+                self.pubs[name] = self.create_publisher(message_class(row.msgtype), name,
+                                                        qos_profile(row.qos))
                 readers_seen = len(readers) + (self.config.clock_readers() if name == CLOCK
                                                else 0)
                 self.matches.append((self.pubs[name].get_subscription_count, readers_seen))
             if self.role in readers:
-                sub = self.create_subscription(TYPES[name], name, self.callback(name),
-                                               qos_of(name), raw=True)
+                row = topic(name)
+                sub = self.create_subscription(message_class(row.msgtype), name,
+                                               self.callback(name),
+                                               qos_profile(row.qos, reader=True), raw=True)
                 self.matches.append((sub.get_publisher_count, 1))
 
     def matched(self):
@@ -359,7 +338,7 @@ class Plant(StandIn):
             self.send(CLOCK, k)
 
     def advance(self):
-        """Go to tick k + 1 once every input of tick k is in (plant_sim's _advance)."""
+        """Go to tick k + 1 once every input of tick k is in (graph/schedule.py's Lockstep)."""
         k = self.k
         if self.done or self.cmd_k != k:
             return
@@ -553,16 +532,10 @@ ROLES = {'plant': Plant, 'attitude': Attitude, 'position': Position, 'injector':
 
 def run_roles(roles, key, ticks, as_bytes, spin):
     """In a child: run ``roles`` on one EventsExecutor; 'ready', 'go' (stdin), a result line."""
-    stop = []
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, lambda *_: stop.append(1))
-    context = rclpy.Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    executor = EventsExecutor(context=context)
-    process = Process(key, ticks, as_bytes, context)
-    sim_time = process.config.clock == 'nodes'
-    nodes = {}
-    try:
+    with RosSession() as session:   # SIGINT/SIGTERM end each loop below (session.stop)
+        process = Process(key, ticks, as_bytes, session.context)
+        sim_time = process.config.clock == 'nodes'
+        nodes = {}
         for role in roles:
             if role.startswith('clock'):
                 nodes[role] = ClockListener(process, f'sim_time_listener_{role[5:]}')
@@ -571,34 +544,28 @@ def run_roles(roles, key, ticks, as_bytes, spin):
             else:
                 nodes[role] = ROLES[role](process, sim_time=sim_time)
             nodes[role].wire()
-            executor.add_node(nodes[role])
-        while not stop and not all(node.matched() for node in nodes.values()):
-            executor.spin_once(timeout_sec=SPIN_S)
+            session.add(nodes[role])
+        session.spin_until(lambda: all(node.matched() for node in nodes.values()))
         print('floor ready', flush=True)
         if 'plant' in nodes:
             sys.stdin.readline()   # 'go': every process is matched
             nodes['plant'].start()
         future = process.finished
-        while not stop and not future.done():
-            if spin == 'future':
-                executor.spin_until_future_complete(future, timeout_sec=SPIN_S)
+        while session.running() and not future.done():
+            if spin == 'future':   # the executor waits in C++ until the future or the timeout
+                session.executor.spin_until_future_complete(future, timeout_sec=session.SPIN_S)
             else:
-                executor.spin_once(timeout_sec=SPIN_S)
-        if process.running == 0 and not stop:
+                session.spin_once()
+        if process.running == 0 and not session.stop:
             print('floor result ' + json.dumps(
                 {role: node.figures() for role, node in nodes.items() if node.done}),
                 flush=True)
-        while not stop:   # acknowledge, repair, until the parent is done with everyone
-            executor.spin_once(timeout_sec=SPIN_S)
+        while session.running():   # acknowledge, repair, until the parent is done with everyone
+            session.spin_once()
         listeners = {role: node.figures() for role, node in nodes.items()
                      if isinstance(node, ClockListener)}
         if listeners:
             print('floor result ' + json.dumps(listeners), flush=True)
-    finally:
-        executor.shutdown()
-        for node in nodes.values():
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 # The parent: start the stand-ins, time them, end them ----------------------------------------
@@ -661,45 +628,44 @@ def measure(key, ticks, as_bytes, spin):
     """Fly configuration ``key`` once; return its figures."""
     config = CONFIGS[key]
     groups = [config.roles()] if config.composed else [[role] for role in config.roles()]
-    domain, lock = claim_domain_id()
     children = Children()
     load_before = os.getloadavg()
-    try:
-        env = ros_environment(domain)
-        procs = {}
-        for group in groups:
-            name = '+'.join(group) if config.composed else group[0]
-            argv = [sys.executable, os.path.abspath(__file__), '--child', ','.join(group),
-                    '--config', key, '--ticks', str(ticks), '--publish',
-                    'bytes' if as_bytes else 'message', '--spin', spin]
-            procs[name] = children.start(argv, env, name)
-        children.wait_for(procs, 'floor ready', 120.0, f'config {key} start-up')
-        plant = next(name for name in procs if name.startswith('plant'))
-        cpu0 = {name: cpu_seconds(proc.pid) for name, proc in procs.items()}
-        procs[plant].stdin.write('go\n')
-        procs[plant].stdin.flush()
-        finishing = [n for n in procs if not n.startswith('clock')]
-        results, cpu = {}, {}
-        waiting = set(finishing)
-        deadline_s = 60.0 + ticks * 0.02
-        while waiting:   # each process's CPU as soon as it is done
-            got = children.wait_for(waiting, 'floor result', deadline_s,
-                                    f'config {key} flight')
-            for name, text in got.items():
+    with flight_domain() as domain:   # $ROS_DOMAIN_ID, else one no other quad_ftc run holds
+        try:
+            env = ros_environment(domain)
+            procs = {}
+            for group in groups:
+                name = '+'.join(group) if config.composed else group[0]
+                argv = [sys.executable, os.path.abspath(__file__), '--child', ','.join(group),
+                        '--config', key, '--ticks', str(ticks), '--publish',
+                        'bytes' if as_bytes else 'message', '--spin', spin]
+                procs[name] = children.start(argv, env, name)
+            children.wait_for(procs, 'floor ready', 120.0, f'config {key} start-up')
+            plant = next(name for name in procs if name.startswith('plant'))
+            cpu0 = {name: cpu_seconds(proc.pid) for name, proc in procs.items()}
+            procs[plant].stdin.write('go\n')
+            procs[plant].stdin.flush()
+            finishing = [n for n in procs if not n.startswith('clock')]
+            results, cpu = {}, {}
+            waiting = set(finishing)
+            deadline_s = 60.0 + ticks * 0.02
+            while waiting:   # each process's CPU as soon as it is done
+                got = children.wait_for(waiting, 'floor result', deadline_s,
+                                        f'config {key} flight')
+                for name, text in got.items():
+                    cpu[name] = cpu_seconds(procs[name].pid) - cpu0[name]
+                    results.update(json.loads(text))
+                waiting -= set(got)
+            listeners = [n for n in procs if n.startswith('clock')]
+            for name in listeners:
                 cpu[name] = cpu_seconds(procs[name].pid) - cpu0[name]
-                results.update(json.loads(text))
-            waiting -= set(got)
-        listeners = [n for n in procs if n.startswith('clock')]
-        for name in listeners:
-            cpu[name] = cpu_seconds(procs[name].pid) - cpu0[name]
-        children.stop([procs[n] for n in listeners])
-        if listeners:
-            for text in children.wait_for(listeners, 'floor result', 10.0,
-                                          f'config {key} /clock listeners').values():
-                results.update(json.loads(text))
-    finally:
-        children.stop(children.procs)
-        lock.close()
+            children.stop([procs[n] for n in listeners])
+            if listeners:
+                for text in children.wait_for(listeners, 'floor result', 10.0,
+                                              f'config {key} /clock listeners').values():
+                    results.update(json.loads(text))
+        finally:
+            children.stop(children.procs)
     return summarize(key, ticks, results, cpu, load_before, os.getloadavg())
 
 
