@@ -48,7 +48,7 @@ test: $(STAMP) $(CHROMIUM)
 # plumbing and the import layers; nothing spawns a node. Under a minute; run after each edit.
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m 'not graph and not slow and not two_hosts' test/core test/bag \
-	  test/analysis test/ros test/test_layers.py
+	  test/analysis test/ros test/graph/test_schedule.py test/test_layers.py
 
 test-hosts: $(STAMP)
 	$(PY) -m pytest -m two_hosts test/graph/test_hosts.py
