@@ -20,21 +20,15 @@ from quad_ftc.core.config.paths import config_dir
 # The launcher's users take these from here (the environment module is their one home).
 from quad_ftc.graph.environment import (claim_domain_id, flight_domain,  # noqa: F401
                                         ros_environment)
+from quad_ftc.graph.own_session import die_with_parent
 from quad_ftc.node_list import (EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED, flight_nodes, NODES,
                                 TOOLS, wiring)
 from quad_ftc.recording import recording_failure, RecordingFailed
 
 STOP_TIMEOUT_S = 10.0
-_PR_SET_PDEATHSIG = 1
-
-
-def die_with_parent():
-    """In the child: get SIGTERM if the parent dies, so no node outlives it (Linux)."""
-    try:
-        import ctypes
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
+# Recorders replaced when one never sees every publisher (EXIT_DISCOVERY_INCOMPLETE: it
+# exits before the first tick, and plant_sim waits for a ready one).
+RECORDER_RESTARTS = 3
 
 
 class FlightError(Exception):
@@ -277,7 +271,8 @@ def fly_graph(graph, timeout_s=None, on_start=None, progress=None, stats=None):
             ended = graph.poll()
             if 'plant_sim' in ended and ended['plant_sim'] == 0:
                 break
-            if ended.get('recorder') == EXIT_DISCOVERY_INCOMPLETE and restarts < 3:
+            if ended.get('recorder') == EXIT_DISCOVERY_INCOMPLETE and \
+                    restarts < RECORDER_RESTARTS:
                 restarts += 1   # before any tick: plant_sim waits for a ready recorder
                 if stats is not None:
                     stats['recorder_restarts'] = restarts

@@ -3,8 +3,8 @@
 Behaviour, not restated literals: package.xml declares every ROS package the code imports;
 the development install puts every executable where ``ros2 run`` looks; the node wiring
 table drives the launcher's command lines, and each parameter it sets is one the node
-declares (rclpy silently ignores an override of a parameter a node never declares); the
-launch file, where ``launch`` is installed, builds its nodes from the same table.
+declares (rclpy silently ignores an override of a parameter a node never declares).
+test_launch.py checks the launch file builds its nodes from the same table.
 """
 
 import ast
@@ -158,49 +158,3 @@ def test_the_wiring_table_drives_the_launchers_arguments_for_every_node(law, veh
             if parameter != 'use_sim_time':
                 assert parameter in fields, (name, parameter)
                 fields[parameter].parse(value, f'{name}: {parameter}', ros_types=True)
-
-
-def test_the_launch_description_is_built_from_the_wiring_table():
-    # Runs only where the launch packages are installed (a full ROS 2 install: they are not
-    # on PyPI) and quad_ftc is in the ament index (a sourced colcon install).
-    pytest.importorskip('launch_ros')   # first: the repository's launch/ imports as 'launch'
-    pytest.importorskip('launch')
-    from ament_index_python.packages import get_package_share_directory, PackageNotFoundError
-    try:
-        share = Path(get_package_share_directory('quad_ftc'))
-    except (PackageNotFoundError, KeyError, ValueError):
-        pytest.skip('quad_ftc is not in the ament index (source a colcon install)')
-    from launch import LaunchContext
-    from launch.actions import DeclareLaunchArgument
-    from launch_ros.actions import Node
-    from launch_ros.utilities import evaluate_parameters
-    spec = importlib.util.spec_from_file_location('quad_ftc_launch',
-                                                  ROOT / 'launch' / 'quad_ftc.launch.py')
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    description = module.generate_launch_description()
-    context = LaunchContext()
-    context.launch_configurations.update({'case': 'case1', 'controller': 'active_ftc',
-                                          'out': '/bags/x'})
-    for entity in description.entities:
-        if isinstance(entity, DeclareLaunchArgument):
-            context.launch_configurations.setdefault(entity.name, entity.default_value[0].text)
-    nodes = [e for e in description.entities if isinstance(e, Node)]
-    assert [n.node_executable for n in nodes] == list(NODES)
-    for node in nodes:
-        name = node.node_executable
-        node._perform_substitutions(context)
-        evaluated = evaluate_parameters(context, node._Node__parameters)
-        files = [str(p) for p in evaluated if isinstance(p, Path)]
-        params = {}
-        for group in evaluated:
-            if isinstance(group, dict):
-                params.update(group)
-        row = WIRING[name]
-        config = share / 'config'
-        assert files == [str(config / 'flight.yaml')] + [
-            str(config / 'active_ftc.yaml') for _ in row['files']], name
-        assert params['use_sim_time'] is (name in SIM_TIME_NODES), name
-        assert set(params) == {'use_sim_time', *row['parameters']}, name
-        if 'case' in params:
-            assert params['case'] == str(config / 'cases' / 'case1.yaml'), name

@@ -79,17 +79,40 @@ def flight_domain(domain_id=None):
 ONE_HOST_RANGES = ('LOCALHOST', 'OFF')
 
 
-def fastdds_profile(env):
+def fastdds_profile(env, directory=None):
     """Return the Fast DDS profile for ``env``'s discovery range and static peers.
 
     On one host, user data goes over UDP on 127.0.0.1 (config/fastdds_localhost.xml); a
     graph that may span hosts (SUBNET, SYSTEM_DEFAULT, or any ROS_STATIC_PEERS) gets the
     same timings on every interface, UDPv4 only (config/fastdds_network.xml): a peer on
-    another host cannot reach 127.0.0.1.
+    another host cannot reach 127.0.0.1. ``directory``: where the profiles are (default
+    config_dir(); the launch file gives the package's share/quad_ftc/config).
     """
     one_host = (env.get('ROS_AUTOMATIC_DISCOVERY_RANGE', DEFAULT_DISCOVERY_RANGE)
                 in ONE_HOST_RANGES and not env.get('ROS_STATIC_PEERS', '').strip())
-    return str(config_dir() / ('fastdds_localhost.xml' if one_host else 'fastdds_network.xml'))
+    return str(Path(directory or config_dir())
+               / ('fastdds_localhost.xml' if one_host else 'fastdds_network.xml'))
+
+
+def fastdds_variables(env, directory=None):
+    """Return the Fast DDS variables a process with environment ``env`` gets: {name: value}.
+
+    Empty if ``env`` names a profile of its own. ``quad-ftc fly`` (``ros_environment``) and
+    the launch file both set these.
+    """
+    if env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
+        return {}
+    variables = {'FASTRTPS_DEFAULT_PROFILES_FILE': fastdds_profile(env, directory)}
+    if variables['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_network.xml') and \
+            'FASTDDS_BUILTIN_TRANSPORTS' not in env:
+        # No shared memory at all, discovery included. Its ports live in /dev/shm, which
+        # network namespaces and containers on one machine share, while each picks its
+        # participant ids by probing its own UDP ports: two "hosts" can then open the same
+        # shared-memory port (suspected, not shown, for 2 in 8 two-host test flights that
+        # never started; a race between the veth and the nodes explains them as well:
+        # README, across machines).
+        variables['FASTDDS_BUILTIN_TRANSPORTS'] = 'UDPv4'
+    return variables
 
 
 def ros_environment(domain_id=None, base=None, discovery_range=None):
@@ -103,16 +126,7 @@ def ros_environment(domain_id=None, base=None, discovery_range=None):
     if discovery_range:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', DEFAULT_DISCOVERY_RANGE)
-    if not env.get('FASTRTPS_DEFAULT_PROFILES_FILE'):
-        env['FASTRTPS_DEFAULT_PROFILES_FILE'] = fastdds_profile(env)
-        if env['FASTRTPS_DEFAULT_PROFILES_FILE'].endswith('fastdds_network.xml'):
-            # No shared memory at all, discovery included. Its ports live in /dev/shm, which
-            # network namespaces and containers on one machine share, while each picks its
-            # participant ids by probing its own UDP ports: two "hosts" can then open the same
-            # shared-memory port (suspected, not shown, for 2 in 8 two-host test flights that
-            # never started; a race between the veth and the nodes explains them as well:
-            # README, across machines).
-            env.setdefault('FASTDDS_BUILTIN_TRANSPORTS', 'UDPv4')
+    env.update(fastdds_variables(env))
     if domain_id is not None:
         env['ROS_DOMAIN_ID'] = str(domain_id)
     elif 'ROS_DOMAIN_ID' not in env:
