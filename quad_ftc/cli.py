@@ -321,14 +321,15 @@ def _campaign_run(args):
     import os
 
     from quad_ftc.analysis.progress import Progress
-    from quad_ftc.campaign.run import CampaignError, ESTIMATED_DRONE_S_PER_WORKER_S, run_campaign
+    from quad_ftc.campaign.run import (CampaignError, default_out_dir,
+                                       ESTIMATED_DRONE_S_PER_WORKER_S, run_campaign)
     from quad_ftc.campaign.spec import load_campaign
     if args.workers is not None and args.workers < 1:
         raise UserError(f'--workers {args.workers}: expected at least 1')
     if args.batch_flights is not None and args.batch_flights < 1:
         raise UserError(f'--batch-flights {args.batch_flights}: expected at least 1')
     campaign = load_campaign(args.file)
-    out = Path(args.out) if args.out else Path('campaigns') / campaign.name
+    out = Path(args.out) if args.out else default_out_dir(campaign)
     workers = args.workers or os.cpu_count() or 1
     seconds = campaign.simulated_seconds()
     how = f'on the Dask cluster at {args.scheduler}' if args.scheduler else \

@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 
+from quad_ftc.core.config.names import safe_name
 from quad_ftc.core.config.paths import config_dir
 # The launcher's users take these from here (the environment module is their one home).
 from quad_ftc.graph.environment import (claim_domain_id, flight_domain,  # noqa: F401
@@ -319,8 +320,14 @@ def _raise_interrupt(signum, _frame):
 
 
 def default_out(case_name, controller_name):
-    """bags/<case>_<controller>_<wall time> (bags/ of the working directory)."""
+    """bags/<case>_<controller>_<wall time> (bags/ of the working directory).
+
+    Both names come from files (a case's ``name``, a recorded bag's): each must be a name,
+    not a path (core/config/names.py), so the bag stays inside bags/. ConfigError if not.
+    """
     stamp = time.strftime('%Y%m%d_%H%M%S')
+    case_name = safe_name(case_name, 'the case name (bags/CASE_LAW_TIME)')
+    controller_name = safe_name(controller_name, 'the controller name (bags/CASE_LAW_TIME)')
     return Path('bags') / f'{case_name}_{controller_name}_{stamp}'
 
 

@@ -347,8 +347,14 @@ def render_figures(groups, out_dir, progress=None):
     return written
 
 
+# Characters of a case name kept in a figure's file name: a bag's recorded case name is any
+# text, and NAME_MAX (255 bytes) holds 50 characters of 4 UTF-8 bytes and the suffix.
+SLUG_CHARS = 50
+
+
 def _slug(text):
-    return ''.join(c if c.isalnum() or c in '-_' else '_' for c in str(text))
+    """Make a bag's case name part of a file name: one path component, whatever it says."""
+    return ''.join(c if c.isalnum() or c in '-_' else '_' for c in str(text))[:SLUG_CHARS]
 
 
 def _scorecard_table(cards):
@@ -434,7 +440,8 @@ def write_html(path, groups, figures):
         for name, png in figures[case].items():
             data = base64.b64encode(Path(png).read_bytes()).decode('ascii')
             caption = html.escape(CAPTIONS[name])
-            body.append(f'<figure><img id="{_slug(case)}_{name}" alt="{case} {name}" '
+            alt = html.escape(f'{case} {name}')
+            body.append(f'<figure><img id="{_slug(case)}_{name}" alt="{alt}" '
                         f'src="data:image/png;base64,{data}"><figcaption>{caption} '
                         f'(<code>{Path(png).name}</code>)</figcaption></figure>')
     body.append('<h2>Provenance</h2>')

@@ -24,6 +24,7 @@ import time
 
 from quad_ftc import __version__, git_revision
 from quad_ftc.campaign.spec import Base, Campaign, Controller
+from quad_ftc.core.config.names import safe_name
 from quad_ftc.core.config.parse import ConfigError
 import yaml
 
@@ -193,6 +194,15 @@ def campaign_from_resolved(data, where):
                         axes['grid'], values['samples'], axes['random'])
     except (KeyError, TypeError) as exc:
         raise ConfigError(f'{where}: not a campaign record ({exc})') from None
+
+
+def default_out_dir(campaign):
+    """campaigns/NAME (campaigns/ of the working directory): ``quad-ftc campaign run``'s.
+
+    The name was checked when the file was read (spec.CAMPAIGN_FIELDS); checked again here,
+    where it becomes a path, so no Campaign built any other way writes outside campaigns/.
+    """
+    return Path('campaigns') / safe_name(campaign.name, f'{campaign.source}: name')
 
 
 def load_resolved(out_dir):

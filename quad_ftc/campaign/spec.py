@@ -31,6 +31,7 @@ from pathlib import Path
 import re
 
 import numpy as np
+from quad_ftc.core.config.names import NameField
 from quad_ftc.core.config.parse import (ConfigError, cut, Field, join_where, load_yaml_mapping,
                                         parse_fields, quote, ros_parameters)
 from quad_ftc.core.config.paths import config_dir
@@ -48,7 +49,7 @@ MAX_AXIS_VALUES = 100_000
 _NORMAL_REDRAWS = 1000    # a truncated normal is drawn until it falls within its bounds
 
 CAMPAIGN_FIELDS = {
-    'name': Field('str', required=True),
+    'name': NameField(required=True),   # campaigns/NAME/: a name, not a path
     'description': Field('str', default=''),
     'base': Field('any', required=True),
     'controllers': Field('any', default=['masmc']),

@@ -11,6 +11,7 @@ import math
 import os
 from pathlib import Path
 
+from quad_ftc.core.config.names import NameField
 from quad_ftc.core.config.parse import (ConfigError, describe_non_file, Field, join_where,
                                         load_yaml_mapping, parse_fields, quote, ros_parameters)
 from quad_ftc.core.config.paths import config_dir
@@ -36,7 +37,7 @@ MAX_ROLL_STEP_DEG = 90.0
 _POSITION = {'minimum': -MAX_DISTANCE_M, 'maximum': MAX_DISTANCE_M}
 
 CASE_FIELDS = {
-    'name': Field('str', required=True),
+    'name': NameField(required=True),   # bags/CASE_LAW_TIME: a name, not a path
     'description': Field('str', default=''),
     'duration_s': Field('float', required=True, maximum=MAX_TIME_S, **_POSITIVE),
     'inertia_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3),
