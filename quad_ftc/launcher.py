@@ -8,6 +8,7 @@ scores it. If any node fails, it stops the rest and says which.
 
 from dataclasses import dataclass, field
 import functools
+import json
 import os
 from pathlib import Path
 import re
@@ -17,6 +18,7 @@ import sys
 import time
 
 from quad_ftc.core.config.names import safe_name
+from quad_ftc.core.config.parse import ConfigError, parse_yaml, quote
 from quad_ftc.core.config.paths import config_dir
 # The launcher's users take these from here (the environment module is their one home).
 from quad_ftc.graph.environment import (claim_domain_id, flight_domain,  # noqa: F401
@@ -106,10 +108,40 @@ class FlightPlan:
 
 
 def _ros_text(value):
-    """Write a value as ``-p NAME:=TEXT`` needs it (ROS reads TEXT as YAML)."""
+    """Write a value as ``-p NAME:=TEXT`` needs it (ROS reads TEXT as YAML).
+
+    A string or path that YAML would read as something else is quoted: rcl reads
+    ``out:=bags/run #2`` as ``bags/run`` (a comment), ``out:=123`` as an integer, so the
+    recorder would write elsewhere than the launcher looks. ConfigError if no quoting
+    reads back (a lone surrogate: not UTF-8).
+    """
     if isinstance(value, bool):
         return 'true' if value else 'false'
-    return str(value)
+    text = str(value)
+    if not isinstance(value, (str, Path)) or _reads_back(text, text):
+        return text
+    # Single quotes keep every printable character; double quotes escape the rest.
+    for quoted in ("'" + text.replace("'", "''") + "'", _double_quoted(text)):
+        if _reads_back(quoted, text):
+            return quoted
+    raise ConfigError(f'{quote(text)}: cannot be given to a ROS 2 node as a parameter value')
+
+
+def _double_quoted(text):
+    """``text`` as a YAML double-quoted scalar: JSON's escapes, and DEL and C1 escaped too.
+
+    (YAML allows neither raw; astral characters stay raw, not JSON's surrogate pairs.)
+    """
+    escaped = json.dumps(text, ensure_ascii=False)
+    return ''.join(f'\\u{ord(c):04x}' if 0x7f <= ord(c) <= 0x9f else c for c in escaped)
+
+
+def _reads_back(written, text):
+    """Tell whether ROS reads ``written``, as a parameter value, as the string ``text``."""
+    try:
+        return parse_yaml(written, 'a parameter value') == text
+    except ConfigError:
+        return False
 
 
 @dataclass(frozen=True)

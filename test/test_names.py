@@ -1,9 +1,10 @@
 """Names from files and the command line stay names: no path written leaves its folder.
 
 A campaign's ``name`` becomes campaigns/NAME/, a case's ``name`` bags/CASE_LAW_TIME/, a
-bag's recorded case name a figure's file name. Each is either accepted, and the path it
-makes stays inside its folder, or refused in one line that names the field and says the
-rule.
+bag's recorded case name a figure's file name, and every path reaches the nodes as a ROS 2
+parameter (``-p out:=PATH``, read as YAML). Each is either accepted, and the path it makes
+stays inside its folder and reaches the node unchanged, or refused in one line that names
+the field and says the rule.
 """
 
 import os
@@ -18,9 +19,9 @@ from quad_ftc.analysis.report import _slug
 from quad_ftc.campaign.run import campaign_from_resolved, default_out_dir, load_resolved
 from quad_ftc.campaign.spec import load_campaign
 from quad_ftc.core.config.names import MAX_NAME_BYTES, name_problem, safe_name
-from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.config.parse import ConfigError, parse_yaml
 from quad_ftc.core.sim.scenario import case_from_mapping, load_case
-from quad_ftc.launcher import default_out
+from quad_ftc.launcher import _ros_text, default_out
 import yaml
 
 VENV_BIN = Path(sys.executable).parent
@@ -164,6 +165,34 @@ def test_any_campaign_name_is_loaded_inside_campaigns_or_refused_in_one_line(tmp
     event('accepted')
     out = default_out_dir(campaign)
     assert out.parent == Path('campaigns') and out.name == campaign.name == text
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.one_of(st.text(max_size=60), hostile))
+def test_a_path_reaches_a_node_as_the_same_string_or_is_refused(text):
+    # `-p out:=PATH` is YAML to rcl: `bags/run #2` would be read as `bags/run`.
+    try:
+        written = _ros_text(Path(text) if text and '\x00' not in text else text)
+    except ConfigError as exc:
+        event('refused')
+        _one_line(exc)
+        return
+    event('quoted' if written != str(Path(text) if text else text) else 'plain')
+    expected = str(Path(text)) if text and '\x00' not in text else text
+    try:
+        assert parse_yaml(written, 'p') == expected, written
+    except ConfigError:
+        pytest.fail(f'{written!r}: not readable as YAML')
+
+
+def test_paths_that_yaml_reads_otherwise_are_quoted_and_plain_ones_are_not():
+    assert _ros_text(Path('/bags/case2_masmc_20260101_000000')) == \
+        '/bags/case2_masmc_20260101_000000'
+    assert _ros_text('masmc') == 'masmc'
+    assert _ros_text(Path('bags/run #2')) == "'bags/run #2'"
+    assert _ros_text('123') == "'123'"
+    assert _ros_text(Path("it's: here")) == "'it''s: here'"
+    assert _ros_text(2.5) == '2.5' and _ros_text(False) == 'false'
 
 
 # -- the command line --------------------------------------------------------------------
