@@ -8,6 +8,7 @@ scores it. If any node fails, it stops the rest and says which.
 
 from dataclasses import dataclass, field
 import functools
+import json
 import os
 from pathlib import Path
 import re
@@ -16,25 +17,21 @@ import subprocess
 import sys
 import time
 
+from quad_ftc.core.config.names import safe_name
+from quad_ftc.core.config.parse import ConfigError, parse_yaml, quote
 from quad_ftc.core.config.paths import config_dir
 # The launcher's users take these from here (the environment module is their one home).
 from quad_ftc.graph.environment import (claim_domain_id, flight_domain,  # noqa: F401
                                         ros_environment)
+from quad_ftc.graph.own_session import die_with_parent
 from quad_ftc.node_list import (EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED, flight_nodes, NODES,
                                 TOOLS, wiring)
 from quad_ftc.recording import recording_failure, RecordingFailed
 
 STOP_TIMEOUT_S = 10.0
-_PR_SET_PDEATHSIG = 1
-
-
-def die_with_parent():
-    """In the child: get SIGTERM if the parent dies, so no node outlives it (Linux)."""
-    try:
-        import ctypes
-        ctypes.CDLL('libc.so.6', use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
-    except OSError:
-        pass
+# Recorders replaced when one never sees every publisher (EXIT_DISCOVERY_INCOMPLETE: it
+# exits before the first tick, and plant_sim waits for a ready one).
+RECORDER_RESTARTS = 3
 
 
 class FlightError(Exception):
@@ -111,10 +108,40 @@ class FlightPlan:
 
 
 def _ros_text(value):
-    """Write a value as ``-p NAME:=TEXT`` needs it (ROS reads TEXT as YAML)."""
+    """Write a value as ``-p NAME:=TEXT`` needs it (ROS reads TEXT as YAML).
+
+    A string or path that YAML would read as something else is quoted: rcl reads
+    ``out:=bags/run #2`` as ``bags/run`` (a comment), ``out:=123`` as an integer, so the
+    recorder would write elsewhere than the launcher looks. ConfigError if no quoting
+    reads back (a lone surrogate: not UTF-8).
+    """
     if isinstance(value, bool):
         return 'true' if value else 'false'
-    return str(value)
+    text = str(value)
+    if not isinstance(value, (str, Path)) or _reads_back(text, text):
+        return text
+    # Single quotes keep every printable character; double quotes escape the rest.
+    for quoted in ("'" + text.replace("'", "''") + "'", _double_quoted(text)):
+        if _reads_back(quoted, text):
+            return quoted
+    raise ConfigError(f'{quote(text)}: cannot be given to a ROS 2 node as a parameter value')
+
+
+def _double_quoted(text):
+    """``text`` as a YAML double-quoted scalar: JSON's escapes, and DEL and C1 escaped too.
+
+    (YAML allows neither raw; astral characters stay raw, not JSON's surrogate pairs.)
+    """
+    escaped = json.dumps(text, ensure_ascii=False)
+    return ''.join(f'\\u{ord(c):04x}' if 0x7f <= ord(c) <= 0x9f else c for c in escaped)
+
+
+def _reads_back(written, text):
+    """Tell whether ROS reads ``written``, as a parameter value, as the string ``text``."""
+    try:
+        return parse_yaml(written, 'a parameter value') == text
+    except ConfigError:
+        return False
 
 
 @dataclass(frozen=True)
@@ -277,7 +304,8 @@ def fly_graph(graph, timeout_s=None, on_start=None, progress=None, stats=None):
             ended = graph.poll()
             if 'plant_sim' in ended and ended['plant_sim'] == 0:
                 break
-            if ended.get('recorder') == EXIT_DISCOVERY_INCOMPLETE and restarts < 3:
+            if ended.get('recorder') == EXIT_DISCOVERY_INCOMPLETE and \
+                    restarts < RECORDER_RESTARTS:
                 restarts += 1   # before any tick: plant_sim waits for a ready recorder
                 if stats is not None:
                     stats['recorder_restarts'] = restarts
@@ -324,8 +352,14 @@ def _raise_interrupt(signum, _frame):
 
 
 def default_out(case_name, controller_name):
-    """bags/<case>_<controller>_<wall time> (bags/ of the working directory)."""
+    """bags/<case>_<controller>_<wall time> (bags/ of the working directory).
+
+    Both names come from files (a case's ``name``, a recorded bag's): each must be a name,
+    not a path (core/config/names.py), so the bag stays inside bags/. ConfigError if not.
+    """
     stamp = time.strftime('%Y%m%d_%H%M%S')
+    case_name = safe_name(case_name, 'the case name (bags/CASE_LAW_TIME)')
+    controller_name = safe_name(controller_name, 'the controller name (bags/CASE_LAW_TIME)')
     return Path('bags') / f'{case_name}_{controller_name}_{stamp}'
 
 
