@@ -38,6 +38,11 @@ class Kernel:
                 callee = self.py_func.__globals__.get(name)
                 if isinstance(callee, Kernel) and callee is not self:
                     callee.dispatcher()
+            # A kernel made by a factory (``integrate.rk4_step``) names its callee in a
+            # closure cell: numba reads the cell, so the cell gets the dispatcher.
+            for cell in self.py_func.__closure__ or ():
+                if isinstance(cell.cell_contents, Kernel):
+                    cell.cell_contents = cell.cell_contents.dispatcher()
             # fastmath stays off: IEEE semantics keep runs bit-identical across processes.
             self._dispatcher = numba.njit(cache=True, fastmath=False)(self.py_func)
             # Hot loops call kernels by module global (``advance`` once a tick): every
@@ -60,3 +65,11 @@ class Kernel:
 def jit(function):
     """Compile ``function`` in nopython mode on first call, cached on disk; identity if off."""
     return Kernel(function) if JIT_ENABLED else function
+
+
+def source(function):
+    """Return the plain Python source of a kernel (``function`` itself when the jit is off).
+
+    For numpy arrays: the same operations element-wise, without importing numba.
+    """
+    return getattr(function, 'py_func', function)

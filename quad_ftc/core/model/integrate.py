@@ -1,0 +1,50 @@
+"""The one fixed-step integrator of the plants: the classical fourth-order Runge-Kutta step.
+
+    k1 = f(x),  k2 = f(x + dt/2 k1),  k3 = f(x + dt/2 k2),  k4 = f(x + dt k3)
+    x <- x + dt/6 (k1 + 2 k2 + 2 k3 + k4)
+
+Its local error is O(dt^5) and its global error O(dt^4): halving dt divides the error of a
+smooth solution by 16 (a unit test checks it on x' = -x and on the harmonic oscillator).
+Both plants (eq. 1, ``dynamics``; the rigid body, ``rigid_body``) step with it.
+"""
+
+from quad_ftc.core.jit import jit
+
+
+def rk4_step(derivative):
+    """Return a compiled RK4 step for dx/dt = ``derivative(x, inputs, out)``.
+
+    ``derivative`` (a compiled function) writes dx/dt at ``x`` into ``out``; ``inputs`` is
+    whatever it takes besides the state, held over the step (a tuple: the wrench, the
+    residual rotor speed and the plant constants). The step is
+    ``step(x, dt_s, inputs, scratch)``: it advances ``x`` (1-D float64) in place by ``dt_s``
+    and works in ``scratch`` (5 x len(x) floats: k1..k4 and the stage state), so a loop of
+    steps allocates nothing.
+
+    One factory, one compiled step per derivative (numba specialises a closure on the
+    function it names; it cannot cache a function that takes another as an argument).
+    """
+    def step(x, dt_s, inputs, scratch):
+        k1 = scratch[0]
+        k2 = scratch[1]
+        k3 = scratch[2]
+        k4 = scratch[3]
+        stage = scratch[4]
+        n = x.shape[0]
+        half = 0.5 * dt_s
+        sixth = dt_s / 6.0
+        derivative(x, inputs, k1)
+        for j in range(n):
+            stage[j] = x[j] + half * k1[j]
+        derivative(stage, inputs, k2)
+        for j in range(n):
+            stage[j] = x[j] + half * k2[j]
+        derivative(stage, inputs, k3)
+        for j in range(n):
+            stage[j] = x[j] + dt_s * k3[j]
+        derivative(stage, inputs, k4)
+        for j in range(n):
+            x[j] += sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+    step.__name__ = step.__qualname__ = f'rk4_step_of_{derivative.__name__}'
+    return jit(step)
