@@ -11,11 +11,21 @@ from quad_ftc.core.control.reduced_attitude import (allocate_axis_first, primary
                                                     ReducedAttitude, ReducedAttitudeParams,
                                                     relaxed_hover, shape_demand, thrust_demand,
                                                     YAW_SIGNS)
-from quad_ftc.core.model.dynamics import plant_constants, residual_rotor_speed
-from quad_ftc.core.model.rigid_body import body_z_in_world, rigid_state_to_odometry, RigidBodyPlant
+from quad_ftc.core.model.dynamics import residual_rotor_speed
+from quad_ftc.core.model.rigid_body import rigid_state_to_odometry, RigidBodyPlant
+from quad_ftc.core.model.rotation import quaternion_to_matrix
 from quad_ftc.core.sim.reference import ReferenceSample
 
 DT_S = 0.002
+
+
+def _rotation(quaternion):
+    return np.array(quaternion_to_matrix(*quaternion))
+
+
+def _frame(hover):
+    """Return the primary frame P of the relaxed hover (n_p at its design tilt)."""
+    return primary_frame(*hover.opposite_arm, hover.tilt_rad)
 
 
 def _residuals(hover, vehicle):
@@ -61,7 +71,7 @@ def test_no_relaxed_hover_outside_what_the_vehicle_can_do(vehicle):
 def test_the_primary_frame_is_a_rotation_with_n_p_third(vehicle):
     for rotor in (1, 2, 3, 4):
         hover = relaxed_hover(rotor, vehicle, 25.0)
-        frame = primary_frame(hover)
+        frame = _frame(hover)
         assert frame @ frame.T == pytest.approx(np.eye(3), abs=1e-15)
         assert np.linalg.det(frame) == pytest.approx(1.0, abs=1e-15)
         assert frame[2] == pytest.approx(hover.primary_axis, abs=1e-15)
@@ -82,16 +92,9 @@ def test_thrust_demand_reads_eq_33_backwards(vehicle, acceleration, yaw):
     assert vertical_n == pytest.approx(force[2], abs=1e-9)
 
 
-def _rotation(quaternion):
-    x, y, z, w = quaternion
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
 def _spinning_state(hover):
     """Return a 13-state at the relaxed hover: n_p vertical, spinning about it."""
-    frame = primary_frame(hover)
+    frame = _frame(hover)
     # Rotate the body so that n_p maps onto world z: by -a about e_2 (n_p x e3 is -e_2).
     axis = frame[1]
     half = -0.5 * hover.tilt_rad
@@ -110,8 +113,7 @@ def test_at_the_relaxed_hover_the_law_asks_for_the_relaxed_hover(vehicle):
     state = _spinning_state(hover)
     fields = rigid_state_to_odometry(state)
     # n_p is vertical, body z tilted by a from it.
-    assert math.acos(body_z_in_world(state[3:7])[2]) == pytest.approx(hover.tilt_rad,
-                                                                      abs=1e-9)
+    assert math.acos(_rotation(state[3:7])[2, 2]) == pytest.approx(hover.tilt_rad, abs=1e-9)
     assert _rotation(state[3:7]) @ np.array(hover.primary_axis) == pytest.approx(
         [0.0, 0.0, 1.0], abs=1e-12)
     law = ReducedAttitude(ReducedAttitudeParams(), vehicle, DT_S, 2)
@@ -146,7 +148,7 @@ def test_the_inversion_gives_the_commanded_output_acceleration(vehicle, tilt, ra
     # -k_p y - k_d y', and the thrust row is the demand, whenever the rotors can give it
     # (spinning at 16 rad/s or more: n_p at its full design tilt).
     hover = relaxed_hover(rotor, vehicle, 25.0)
-    frame = primary_frame(hover)
+    frame = _frame(hover)
     state = _spinning_state(hover)
     state[10:13] = frame.T @ np.array([rates_xy[0], rates_xy[1], spin])
     n_d = np.array([tilt[0], tilt[1], 1.0])
@@ -158,18 +160,20 @@ def test_the_inversion_gives_the_commanded_output_acceleration(vehicle, tilt, ra
                                  previous, (1.0,) * 4))
     if law.telemetry[4] != 1.0:
         return   # saturated: the prioritised allocation is tested below
-    p = plant_constants(vehicle)
     ix, iy, iz = vehicle.inertia_kg_m2
+    k_phi, k_theta, k_psi = vehicle.rotational_drag_n_m_s
+    jr = vehicle.rotor_inertia_kg_m2
+    b = vehicle.thrust_coefficient_n_s2
     w = state[10:13]
-    omega = residual_rotor_speed(previous, p[7], p[15])
-    arm, kappa = vehicle.arm_length_m, p[8] / p[7]
+    omega = residual_rotor_speed(previous, b, vehicle.rotor_thrust_max_n)
+    arm, kappa = vehicle.arm_length_m, vehicle.drag_torque_coefficient_n_m_s2 / b
     f = forces
     torque = np.array([arm * (f[3] - f[1]), arm * (f[2] - f[0]),
                        kappa * (f[0] - f[1] + f[2] - f[3])])
     inertia = np.array([ix, iy, iz])
-    known = np.array([(iz - iy) * w[1] * w[2] + p[6] * omega * w[1] + p[12] * w[0],
-                      (ix - iz) * w[2] * w[0] - p[6] * omega * w[0] + p[13] * w[1],
-                      (iy - ix) * w[0] * w[1] + p[14] * w[2]])
+    known = np.array([(iz - iy) * w[1] * w[2] + jr * omega * w[1] + k_phi * w[0],
+                      (ix - iz) * w[2] * w[0] - jr * omega * w[0] + k_theta * w[1],
+                      (iy - ix) * w[0] * w[1] + k_psi * w[2]])
     w_dot = (torque - known) / inertia
     r = _rotation(state[3:7])
     h = frame @ r.T @ law.demand

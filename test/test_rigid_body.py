@@ -9,10 +9,10 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 from quad_ftc.core.model.dynamics import Plant, ROLL, STATE_SIZE, VZ, Z
-from quad_ftc.core.model.frames import euler_to_quaternion, odometry_to_state, state_to_odometry
-from quad_ftc.core.model.rigid_body import (body_z_in_world, rigid_state_from_euler,
-                                            RIGID_STATE_SIZE, rigid_state_to_odometry,
-                                            RigidBodyPlant)
+from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
+from quad_ftc.core.model.rigid_body import (rigid_state_from_euler, RIGID_STATE_SIZE,
+                                            rigid_state_to_odometry, RigidBodyPlant)
+from quad_ftc.core.model.rotation import body_z, euler_to_quaternion, quaternion_to_matrix
 from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 
@@ -20,10 +20,11 @@ HOVER = [0.0, 0.0, 1.0] + [0.0] * 9
 
 
 def _rotation(quaternion):
-    x, y, z, w = quaternion
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    return np.array(quaternion_to_matrix(*quaternion))
+
+
+def _body_z(quaternion):
+    return body_z(quaternion_to_matrix(*quaternion))
 
 
 def test_hover_stays_put_and_free_fall_is_the_paper_plants(vehicle):
@@ -53,7 +54,7 @@ def test_the_odometry_of_the_13_state_is_the_motion_of_the_12_state(angles, rate
                                                            abs=1e-12)
     # The quaternion's rotation is the ZYX Euler rotation, and body z its third column.
     r = _rotation(euler_to_quaternion(*angles))
-    assert body_z_in_world(rigid[3:7]) == pytest.approx(r[:, 2], abs=1e-12)
+    assert _body_z(rigid[3:7]) == pytest.approx(r[:, 2], abs=1e-12)
 
 
 @settings(max_examples=20, deadline=None)
@@ -139,8 +140,8 @@ def _coning_gap_deg(vehicle, yaw_rate_rad_s, tilt_rad=math.radians(5.0), duratio
     for _ in range(round(duration_s / 2e-3)):
         paper.step(forces, [1.0] * 4, substeps=2)
         rigid.step(forces, [1.0] * 4, substeps=2)
-        a = body_z_in_world(state_to_odometry(paper.state)[3:7])
-        b = body_z_in_world(rigid.state[3:7])
+        a = _body_z(state_to_odometry(paper.state)[3:7])
+        b = _body_z(rigid.state[3:7])
         worst = max(worst, math.degrees(math.acos(min(1.0, float(np.dot(a, b))))))
     return worst
 

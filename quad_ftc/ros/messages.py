@@ -8,7 +8,8 @@ says why), from these same mappings.
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 from quad_ftc.core.control.position import AttitudeSetpoint
-from quad_ftc.core.model.frames import euler_to_quaternion, quaternion_to_euler, state_to_odometry
+from quad_ftc.core.model.frames import state_to_odometry
+from quad_ftc.core.model.rotation import euler_to_quaternion, quaternion_to_euler
 from quad_ftc.core.timing import stamp_to_s
 from quad_ftc.graph.topics import AXIS_NAMES, BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 from quad_ftc.ros.common import set_stamp, stamp_ns

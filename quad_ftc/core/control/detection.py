@@ -32,7 +32,10 @@ import math
 
 import numpy as np
 from quad_ftc.core.jit import jit
-from quad_ftc.core.model.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
+from quad_ftc.core.model.dynamics import (allocate, clamp_thrust, plant_constants,
+                                          residual_rotor_speed)
+from quad_ftc.core.model.rotation import (body_z, euler_to_matrix, quaternion_to_matrix,
+                                          rotate)
 
 PLANT_MODELS = ('paper', 'rigid_body')
 # Each tick also "measures" the current estimate with the weight of a command of this size:
@@ -51,84 +54,68 @@ class DetectorParams:
     persistence_s: float = 0.004         # how long a condition must hold
 
 
-@jit
-def _thrust_axis_euler(x):
-    """Body z in the world of the Euler 12-state (ZYX), and the world velocity."""
-    s_phi = math.sin(x[3])
-    c_phi = math.cos(x[3])
-    s_theta = math.sin(x[4])
-    c_theta = math.cos(x[4])
-    s_psi = math.sin(x[5])
-    c_psi = math.cos(x[5])
-    return (c_phi * s_theta * c_psi + s_phi * s_psi, c_phi * s_theta * s_psi - s_phi * c_psi,
-            c_phi * c_theta)
+# The fit's bundles are plain tuples, unpacked to names on entry: numba takes a tuple of
+# floats and arrays from Python at no cost, a namedtuple at 1-3 us a call (measured: the
+# detector's update 5 -> 19 us), and the detector runs every tick.
+#   sample: (fields, state) of one tick: the Odometry fields (quaternion at 3:7, body
+#           velocity at 7:10, body rates at 10:13) and the Euler 12-state made from them
+#   model:  (rigid, dt_s, forgetting, constants): the plant model (True: the rigid body),
+#           the tick [s], lambda = exp(-dt / tau_e) and ``plant_constants(vehicle)``
+#   fit:    (numerator, denominator, delivered_n, estimate): 4 floats each, in place
 
 
 @jit
-def _thrust_axis_quaternion(fields):
-    """Body z in the world of Odometry fields (quaternion x y z w at fields[3:7])."""
-    qx = fields[3]
-    qy = fields[4]
-    qz = fields[5]
-    qw = fields[6]
-    return (2.0 * (qx * qz + qy * qw), 2.0 * (qy * qz - qx * qw), 1.0 - 2.0 * (qx * qx + qy * qy))
+def _velocity_and_thrust_axis(rigid, sample):
+    """(World velocity, body z in the world) of one sample, in the plant model's terms.
+
+    Rigid body: R(quat) v_body and R(quat) e3 from the Odometry fields, no Euler angles in
+    between. Eq. 1: the 12-state's world velocity and R(phi, theta, psi) e3.
+    """
+    fields, x = sample
+    if rigid:
+        matrix = quaternion_to_matrix(fields[3], fields[4], fields[5], fields[6])
+        return rotate(matrix, (fields[7], fields[8], fields[9])), body_z(matrix)
+    return (x[6], x[7], x[8]), body_z(euler_to_matrix(x[3], x[4], x[5]))
 
 
 @jit
-def _world_velocity(fields):
-    """R(quat) v_body of Odometry fields: the world velocity without Euler angles."""
-    qx = fields[3]
-    qy = fields[4]
-    qz = fields[5]
-    qw = fields[6]
-    vx = fields[7]
-    vy = fields[8]
-    vz = fields[9]
-    return ((1.0 - 2.0 * (qy * qy + qz * qz)) * vx + 2.0 * (qx * qy - qz * qw) * vy
-            + 2.0 * (qx * qz + qy * qw) * vz,
-            2.0 * (qx * qy + qz * qw) * vx + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy
-            + 2.0 * (qy * qz - qx * qw) * vz,
-            2.0 * (qx * qz - qy * qw) * vx + 2.0 * (qy * qz + qx * qw) * vy
-            + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz)
+def _rates(rigid, sample):
+    """Return the rates the torque balance is written in: body rates (rigid) or Euler rates."""
+    fields, x = sample
+    if rigid:
+        return fields[10], fields[11], fields[12]
+    return x[9], x[10], x[11]
 
 
 @jit
-def measured_wrench(rigid, fields_0, x_0, fields_1, x_1, forces_cmd_n, dt_s, p):
+def measured_wrench(model, before, after, forces_cmd_n):
     """(T [N], tau_roll, tau_pitch, tau_yaw [N m]) the rotors gave over one tick.
 
-    ``rigid``: Newton-Euler in body rates from the Odometry fields; otherwise eq. 1 in Euler
-    rates from the 12-states. ``forces_cmd_n``: the commands held over the tick.
+    ``model`` (above), rigid: Newton-Euler in body rates from the Odometry fields; otherwise
+    eq. 1 in Euler rates from the 12-states. ``before``, ``after``: the samples at either
+    end; ``forces_cmd_n``: the commands held over the tick.
     """
-    mass = p[0]
-    if rigid:
-        v0 = _world_velocity(fields_0)
-        v1 = _world_velocity(fields_1)
-        n0 = _thrust_axis_quaternion(fields_0)
-        n1 = _thrust_axis_quaternion(fields_1)
-    else:
-        v0 = (x_0[6], x_0[7], x_0[8])
-        v1 = (x_1[6], x_1[7], x_1[8])
-        n0 = _thrust_axis_euler(x_0)
-        n1 = _thrust_axis_euler(x_1)
+    rigid, dt_s, _, constants = model
+    p = constants[0]
+    mass = p.mass_kg
+    v0, n0 = _velocity_and_thrust_axis(rigid, before)
+    v1, n1 = _velocity_and_thrust_axis(rigid, after)
     nx = n0[0] + n1[0]
     ny = n0[1] + n1[1]
     nz = n0[2] + n1[2]
     norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-    fx = mass * (v1[0] - v0[0]) / dt_s + p[9] * 0.5 * (v0[0] + v1[0])
-    fy = mass * (v1[1] - v0[1]) / dt_s + p[10] * 0.5 * (v0[1] + v1[1])
-    fz = mass * (v1[2] - v0[2]) / dt_s + p[11] * 0.5 * (v0[2] + v1[2]) + mass * p[1]
+    fx = mass * (v1[0] - v0[0]) / dt_s + p.drag_x_n_s_m * 0.5 * (v0[0] + v1[0])
+    fy = mass * (v1[1] - v0[1]) / dt_s + p.drag_y_n_s_m * 0.5 * (v0[1] + v1[1])
+    fz = (mass * (v1[2] - v0[2]) / dt_s + p.drag_z_n_s_m * 0.5 * (v0[2] + v1[2])
+          + mass * p.gravity_m_s2)
     thrust = (fx * nx + fy * ny + fz * nz) / norm
-    omega = residual_rotor_speed(forces_cmd_n, p[7], p[15])
-    ix = p[3]
-    iy = p[4]
-    iz = p[5]
-    jr = p[6]
-    if rigid:
-        w0 = (fields_0[10], fields_0[11], fields_0[12])
-        w1 = (fields_1[10], fields_1[11], fields_1[12])
-    else:
-        w0 = (x_0[9], x_0[10], x_0[11])
-        w1 = (x_1[9], x_1[10], x_1[11])
+    omega = residual_rotor_speed(forces_cmd_n, p.thrust_coefficient_n_s2, p.rotor_thrust_max_n)
+    ix = p.inertia_x_kg_m2
+    iy = p.inertia_y_kg_m2
+    iz = p.inertia_z_kg_m2
+    jr = p.rotor_inertia_kg_m2
+    w0 = _rates(rigid, before)
+    w1 = _rates(rigid, after)
     a = 0.5 * (w0[0] + w1[0])
     b = 0.5 * (w0[1] + w1[1])
     c = 0.5 * (w0[2] + w1[2])
@@ -136,32 +123,31 @@ def measured_wrench(rigid, fields_0, x_0, fields_1, x_1, forces_cmd_n, dt_s, p):
     db = (w1[1] - w0[1]) / dt_s
     dc = (w1[2] - w0[2]) / dt_s
     if rigid:   # I w' + w x (I w) + w x (Jr Omega e3) + K_r w
-        tau_roll = ix * da + (iz - iy) * b * c + jr * b * omega + p[12] * a
-        tau_pitch = iy * db + (ix - iz) * c * a - jr * a * omega + p[13] * b
-        tau_yaw = iz * dc + (iy - ix) * a * b + p[14] * c
+        tau_roll = ix * da + (iz - iy) * b * c + jr * b * omega + p.drag_roll_n_m_s * a
+        tau_pitch = iy * db + (ix - iz) * c * a - jr * a * omega + p.drag_pitch_n_m_s * b
+        tau_yaw = iz * dc + (iy - ix) * a * b + p.drag_yaw_n_m_s * c
     else:       # eq. 1: I eta'' - (cross and gyroscopic terms) + K eta'
-        tau_roll = ix * da - (iy - iz) * b * c + jr * b * omega + p[12] * a
-        tau_pitch = iy * db - (iz - ix) * a * c - jr * a * omega + p[13] * b
-        tau_yaw = iz * dc - (ix - iy) * a * b + p[14] * c
+        tau_roll = ix * da - (iy - iz) * b * c + jr * b * omega + p.drag_roll_n_m_s * a
+        tau_pitch = iy * db - (iz - ix) * a * c - jr * a * omega + p.drag_pitch_n_m_s * b
+        tau_yaw = iz * dc - (ix - iy) * a * b + p.drag_yaw_n_m_s * c
     return thrust, tau_roll, tau_pitch, tau_yaw
 
 
 @jit
-def fit_effectiveness(rigid, fields_0, x_0, fields_1, x_1, forces_cmd_n, dt_s, forgetting, p,
-                      numerator, denominator, delivered, estimate):
-    """One least-squares step: writes each rotor's delivered thrust and its effectiveness."""
-    thrust, tau_roll, tau_pitch, tau_yaw = measured_wrench(rigid, fields_0, x_0, fields_1, x_1,
-                                                           forces_cmd_n, dt_s, p)
-    # The inverse mixer (``dynamics.allocate``, written out so numba compiles it here).
-    collective = 0.25 * thrust
-    roll = tau_roll / (2.0 * p[2])
-    pitch = tau_pitch / (2.0 * p[2])
-    yaw = p[7] * tau_yaw / (4.0 * p[8])
-    f = (collective - pitch + yaw, collective - roll - yaw, collective + pitch + yaw,
-         collective + roll - yaw)
+def fit_effectiveness(model, before, after, forces_cmd_n, fit):
+    """One least-squares step: writes each rotor's delivered thrust and its effectiveness.
+
+    ``model``, ``before``, ``after``, ``fit``: the bundles above (``fit`` in place).
+    """
+    _, _, forgetting, constants = model
+    numerator, denominator, delivered_n, estimate = fit
+    p = constants[0]
+    thrust, tau_roll, tau_pitch, tau_yaw = measured_wrench(model, before, after, forces_cmd_n)
+    f = allocate(thrust, tau_roll, tau_pitch, tau_yaw, p.arm_length_m,
+                 p.thrust_coefficient_n_s2, p.drag_torque_coefficient_n_m_s2)
     for i in range(4):
-        command = clamp_thrust(forces_cmd_n[i], p[15])
-        delivered[i] = f[i]
+        command = clamp_thrust(forces_cmd_n[i], p.rotor_thrust_max_n)
+        delivered_n[i] = f[i]
         weight = _REGULARISING_COMMAND_N * _REGULARISING_COMMAND_N
         numerator[i] = forgetting * numerator[i] + f[i] * command + weight * estimate[i]
         denominator[i] = forgetting * denominator[i] + command * command + weight
@@ -185,8 +171,8 @@ class FaultDetector:
         self.params = params
         self.dt_s = float(dt_s)
         self.rigid = plant_model == 'rigid_body'
-        self._constants = plant_constants(vehicle)
         self._forgetting = math.exp(-self.dt_s / params.time_constant_s)
+        self._model = (self.rigid, self.dt_s, self._forgetting, plant_constants(vehicle))
         # A healthy prior: as if the hover command had been fitted for ever.
         hover = vehicle.hover_rotor_thrust_n
         prior = hover * hover / (1.0 - self._forgetting)
@@ -194,6 +180,7 @@ class FaultDetector:
         self.denominator = np.full(4, prior)
         self.estimate = np.ones(4)
         self.delivered_n = np.zeros(4)
+        self._fit = (self.numerator, self.denominator, self.delivered_n, self.estimate)
         self.alarm = np.zeros(4)
         self.isolated_rotor = 0
         self.total_loss_rotor = 0
@@ -205,12 +192,11 @@ class FaultDetector:
 
     def update(self, fields, x, forces_cmd_n):
         """Fit the tick that ended at this state; return the estimate (a view, 4 floats)."""
+        sample = (fields, x)
         if self._previous is not None:
-            fields_0, x_0 = self._previous
-            fit_effectiveness(self.rigid, fields_0, x_0, fields, x, tuple(forces_cmd_n),
-                              self.dt_s, self._forgetting, self._constants, self.numerator,
-                              self.denominator, self.delivered_n, self.estimate)
-        self._previous = (fields, x)
+            fit_effectiveness(self._model, self._previous, sample, tuple(forces_cmd_n),
+                              self._fit)
+        self._previous = sample
         self._classify()
         return self.estimate
 

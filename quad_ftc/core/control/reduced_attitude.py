@@ -49,6 +49,8 @@ import math
 import numpy as np
 from quad_ftc.core.jit import jit
 from quad_ftc.core.model.dynamics import clamp_thrust, plant_constants, residual_rotor_speed
+from quad_ftc.core.model.rotation import (body_z, euler_to_matrix, quaternion_to_matrix,
+                                          rotate_transposed)
 
 # Body-xy unit vectors of the rotor arms (plus configuration, FLU): 1 front, 2 right,
 # 3 rear, 4 left; and each rotor's sign in the mixer's yaw torque (d/b)(F1 - F2 + F3 - F4).
@@ -81,6 +83,11 @@ class RelaxedHover:
     primary_axis: tuple      # n_p in the body frame
     side_thrust_n: float     # F_s, each of the two rotors beside the failed one
     opposite_thrust_n: float  # F_o
+
+    @property
+    def opposite_arm(self):
+        """e_o, the body-xy direction of the rotor opposite the failed one."""
+        return ROTOR_ARMS[(self.failed_rotor + 1) % 4]
 
 
 def relaxed_hover(failed_rotor, vehicle, spin_rate_rad_s, iterations=50):
@@ -121,17 +128,17 @@ def relaxed_hover(failed_rotor, vehicle, spin_rate_rad_s, iterations=50):
                         (sin_a * ex, sin_a * ey, cos_a), side, opposite_n)
 
 
-def primary_frame(hover, tilt_rad=None):
+@jit
+def primary_frame(arm_x, arm_y, tilt_rad):
     """P: rows e_1, e_2, n_p (body coordinates), right-handed, n_p the primary axis.
 
-    ``tilt_rad``: the angle of n_p from body z (default: the relaxed hover's).
+    (``arm_x``, ``arm_y``): e_o, the body-xy direction of the rotor opposite the failed one
+    (``RelaxedHover.opposite_arm``); n_p leans from body z toward it by ``tilt_rad``.
     """
-    ex, ey = ROTOR_ARMS[(hover.failed_rotor + 1) % 4]
-    tilt = hover.tilt_rad if tilt_rad is None else tilt_rad
-    sin_a = math.sin(tilt)
-    cos_a = math.cos(tilt)
-    return np.array([[cos_a * ex, cos_a * ey, -sin_a], [-ey, ex, 0.0],
-                     [sin_a * ex, sin_a * ey, cos_a]], dtype=np.float64)
+    sin_a = math.sin(tilt_rad)
+    cos_a = math.cos(tilt_rad)
+    return np.array([[cos_a * arm_x, cos_a * arm_y, -sin_a], [-arm_y, arm_x, 0.0],
+                     [sin_a * arm_x, sin_a * arm_y, cos_a]])
 
 
 def thrust_demand(angles_rad, thrust_n, yaw_used_rad):
@@ -140,12 +147,7 @@ def thrust_demand(angles_rad, thrust_n, yaw_used_rad):
     The position loop inverted its force demand with the yaw it measured (eq. 33); with that
     yaw the setpoint's roll and pitch give back the demand's direction, U1 R e3.
     """
-    roll, pitch = angles_rad[0], angles_rad[1]
-    s_phi, c_phi = math.sin(roll), math.cos(roll)
-    s_theta, c_theta = math.sin(pitch), math.cos(pitch)
-    s_psi, c_psi = math.sin(yaw_used_rad), math.cos(yaw_used_rad)
-    n_d = (c_phi * s_theta * c_psi + s_phi * s_psi, c_phi * s_theta * s_psi - s_phi * c_psi,
-           c_phi * c_theta)
+    n_d = body_z(euler_to_matrix(angles_rad[0], angles_rad[1], yaw_used_rad))
     return n_d, thrust_n * n_d[2]
 
 
@@ -291,9 +293,8 @@ def _spin_up(fields, thrust_vertical_n, effectiveness, failed, gains, force_max_
     is fast enough for the gyroscopic terms to steer the axis, this is the best there is:
     the opposite rotor could only push the tilt further (it has no counterpart).
     """
-    qx = fields[3]
-    qy = fields[4]
-    thrust_n = thrust_vertical_n / max(1.0 - 2.0 * (qx * qx + qy * qy), gains[2])
+    axis_z = body_z(quaternion_to_matrix(fields[3], fields[4], fields[5], fields[6]))[2]
+    thrust_n = thrust_vertical_n / max(axis_z, gains[2])
     for rotor in range(4):
         out[rotor] = 0.0
     for side in ((failed + 1) % 4, (failed + 3) % 4):
@@ -303,19 +304,23 @@ def _spin_up(fields, thrust_vertical_n, effectiveness, failed, gains, force_max_
 
 @jit
 def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_n,
-                          effectiveness, failed, geometry, gains, p, telemetry, forces_out):
+                          effectiveness, failed, geometry, gains, constants, telemetry,
+                          forces_out):
     """One step of the law (module docstring); writes F1..F4 [N] and telemetry.
 
     ``fields``: Odometry fields (quaternion at 3:7, body rates at 10:13); ``failed``: the
     abandoned rotor's index 0..3; ``geometry``: (e_o x, e_o y, design tilt [rad], design
     spin rate [rad/s], spin-up share, full-tilt share); ``gains``: (k_p, k_d,
-    min_axis_cos). ``telemetry``: y_1, y_2, angle of n_p from n_d [rad], spin rate about
-    n_p [rad/s], the share of the axis feedback the rotors gave (0 while spinning up).
+    min_axis_cos); ``constants``: ``plant_constants``. ``telemetry``: y_1, y_2, angle of
+    n_p from n_d [rad], spin rate about n_p [rad/s], the share of the axis feedback the
+    rotors gave (0 while spinning up).
     """
+    p = constants[0]
     spin = abs(fields[12])
     design_spin = geometry[3]
     if spin < geometry[4] * design_spin:
-        _spin_up(fields, thrust_vertical_n, effectiveness, failed, gains, p[15], forces_out)
+        _spin_up(fields, thrust_vertical_n, effectiveness, failed, gains, p.rotor_thrust_max_n,
+                 forces_out)
         telemetry[0] = 0.0
         telemetry[1] = 0.0
         telemetry[2] = 0.0
@@ -327,32 +332,11 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
     # gyroscopic terms can give).
     share = min(1.0, spin / (geometry[5] * design_spin))
     tilt = geometry[2] * share * share
-    sin_a = math.sin(tilt)
-    cos_a = math.cos(tilt)
-    ex = geometry[0]
-    ey = geometry[1]
-    frame = np.array([[cos_a * ex, cos_a * ey, -sin_a], [-ey, ex, 0.0],
-                      [sin_a * ex, sin_a * ey, cos_a]])
-    qx = fields[3]
-    qy = fields[4]
-    qz = fields[5]
-    qw = fields[6]
+    frame = primary_frame(geometry[0], geometry[1], tilt)
     w = np.array([fields[10], fields[11], fields[12]])
-    r = np.empty((3, 3))   # body -> world
-    r[0, 0] = 1.0 - 2.0 * (qy * qy + qz * qz)
-    r[0, 1] = 2.0 * (qx * qy - qz * qw)
-    r[0, 2] = 2.0 * (qx * qz + qy * qw)
-    r[1, 0] = 2.0 * (qx * qy + qz * qw)
-    r[1, 1] = 1.0 - 2.0 * (qx * qx + qz * qz)
-    r[1, 2] = 2.0 * (qy * qz - qx * qw)
-    r[2, 0] = 2.0 * (qx * qz - qy * qw)
-    r[2, 1] = 2.0 * (qy * qz + qx * qw)
-    r[2, 2] = 1.0 - 2.0 * (qx * qx + qy * qy)
-    n_b = np.empty(3)
-    n_b_rate = np.empty(3)
-    for j in range(3):
-        n_b[j] = r[0, j] * n_d[0] + r[1, j] * n_d[1] + r[2, j] * n_d[2]
-        n_b_rate[j] = r[0, j] * n_d_rate[0] + r[1, j] * n_d_rate[1] + r[2, j] * n_d_rate[2]
+    r = quaternion_to_matrix(fields[3], fields[4], fields[5], fields[6])   # body -> world
+    n_b = rotate_transposed(r, n_d)
+    n_b_rate = rotate_transposed(r, n_d_rate)
     h = np.zeros(3)    # P n_b, P R^T n_d' and P w, written out (numba's @ needs SciPy's BLAS)
     h_ff = np.zeros(3)
     wp = np.zeros(3)
@@ -375,18 +359,18 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
     for j in range(3):
         a[0, j] = -h[2] * frame[1, j] + h[1] * frame[2, j]
         a[1, j] = h[2] * frame[0, j] - h[0] * frame[2, j]
-    ix = p[3]
-    iy = p[4]
-    iz = p[5]
-    jr = p[6]
-    omega = residual_rotor_speed(forces_prev_n, p[7], p[15])
+    ix = p.inertia_x_kg_m2
+    iy = p.inertia_y_kg_m2
+    iz = p.inertia_z_kg_m2
+    jr = p.rotor_inertia_kg_m2
+    omega = residual_rotor_speed(forces_prev_n, p.thrust_coefficient_n_s2, p.rotor_thrust_max_n)
     # Known torques w x (I w) + w x (Jr Omega e3) + K_r w.
-    known = np.array([(iz - iy) * w[1] * w[2] + jr * omega * w[1] + p[12] * w[0],
-                      (ix - iz) * w[2] * w[0] - jr * omega * w[0] + p[13] * w[1],
-                      (iy - ix) * w[0] * w[1] + p[14] * w[2]])
+    known = np.array([(iz - iy) * w[1] * w[2] + jr * omega * w[1] + p.drag_roll_n_m_s * w[0],
+                      (ix - iz) * w[2] * w[0] - jr * omega * w[0] + p.drag_pitch_n_m_s * w[1],
+                      (iy - ix) * w[0] * w[1] + p.drag_yaw_n_m_s * w[2]])
     inertia = np.array([ix, iy, iz])
-    arm = p[2]
-    kappa = p[8] / p[7]
+    arm = p.arm_length_m
+    kappa = p.drag_torque_coefficient_n_m_s2 / p.thrust_coefficient_n_s2
     torque = np.array([[0.0, -arm, 0.0, arm], [-arm, 0.0, arm, 0.0],
                        [kappa, -kappa, kappa, -kappa]])
     # Rows of the two output equations on the three rotors left, and the thrust row.
@@ -409,15 +393,16 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
             m[row, col] = acc * effectiveness[rotor]
         thrust_row[col] = effectiveness[rotor]
         col += 1
-    thrust_n = thrust_vertical_n / max(r[2, 2], gains[2])
+    thrust_n = thrust_vertical_n / max(r[2][2], gains[2])
     solution = np.empty(3)
-    scale = allocate_axis_first(m, base, nu0, nu1, thrust_row, thrust_n, p[15], solution)
+    scale = allocate_axis_first(m, base, nu0, nu1, thrust_row, thrust_n, p.rotor_thrust_max_n,
+                                solution)
     col = 0
     for rotor in range(4):
         if rotor == failed:
             forces_out[rotor] = 0.0
             continue
-        forces_out[rotor] = clamp_thrust(solution[col], p[15])
+        forces_out[rotor] = clamp_thrust(solution[col], p.rotor_thrust_max_n)
         col += 1
     telemetry[4] = scale
     telemetry[0] = h[0]
@@ -443,7 +428,7 @@ class ReducedAttitude:
         self.dt_s = float(dt_s)
         self.failed_rotor = int(failed_rotor)
         self.hover = relaxed_hover(failed_rotor, vehicle, params.spin_rate_rad_s)
-        ex, ey = ROTOR_ARMS[(self.failed_rotor + 1) % 4]
+        ex, ey = self.hover.opposite_arm
         self._geometry = np.array([ex, ey, self.hover.tilt_rad, params.spin_rate_rad_s,
                                    params.spin_up_share, params.tilt_full_share])
         wn = params.natural_frequency_rad_s

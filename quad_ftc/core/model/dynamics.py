@@ -7,8 +7,10 @@ attitude model is the paper's: Euler angles with their rates as the rotational s
 import math
 
 import numpy as np
-from quad_ftc.core.jit import jit
+from quad_ftc.core.jit import jit, JIT_ENABLED
 from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
+from quad_ftc.core.model.integrate import rk4_step
+from quad_ftc.core.model.rotation import body_z, euler_matrix, euler_trig
 
 # State vector layout (12 floats).
 X, Y, Z = 0, 1, 2                        # position, world ENU [m]
@@ -17,21 +19,36 @@ VX, VY, VZ = 6, 7, 8                     # velocity, world [m/s]
 ROLL_RATE, PITCH_RATE, YAW_RATE = 9, 10, 11  # Euler rates [rad/s]
 STATE_SIZE = 12
 
-# Packed constants for the compiled kernel (index names for readability).
-(_M, _G, _L, _IX, _IY, _IZ, _JR, _B, _D, _KX, _KY, _KZ, _KPHI, _KTHETA, _KPSI,
- _FMAX) = range(16)
+# The vehicle's constants as the compiled kernels take them, by name: the fields of one
+# record (``plant_constants``). Kernels read ``p = constants[0]``, then ``p.mass_kg``.
+PLANT_CONSTANTS = np.dtype([(name, np.float64) for name in (
+    'mass_kg', 'gravity_m_s2', 'arm_length_m',
+    'inertia_x_kg_m2', 'inertia_y_kg_m2', 'inertia_z_kg_m2',   # Ix, Iy, Iz
+    'rotor_inertia_kg_m2',                                    # Jr
+    'thrust_coefficient_n_s2',                                # b
+    'drag_torque_coefficient_n_m_s2',                         # d
+    'drag_x_n_s_m', 'drag_y_n_s_m', 'drag_z_n_s_m',           # Kx, Ky, Kz (world)
+    'drag_roll_n_m_s', 'drag_pitch_n_m_s', 'drag_yaw_n_m_s',  # K_phi, K_theta, K_psi
+    'rotor_thrust_max_n')], align=True)
 
 
 def plant_constants(vehicle):
-    """Pack a VehicleParams into the float64 array the compiled kernels take."""
+    """Return a VehicleParams as the kernels take it: a one-element PLANT_CONSTANTS array.
+
+    A structured array, not a namedtuple: numba takes it from Python at the cost of a float
+    array, where a namedtuple costs 1-3 us more a call (measured), which the plant, the
+    detector and the reduced-attitude law would pay every tick. Without the jit it is a
+    recarray, whose records plain Python reads by attribute as numba does.
+    """
     ix, iy, iz = vehicle.inertia_kg_m2
     kx, ky, kz = vehicle.translational_drag_n_s_m
     kphi, ktheta, kpsi = vehicle.rotational_drag_n_m_s
-    return np.array([vehicle.mass_kg, vehicle.gravity_m_s2, vehicle.arm_length_m,
-                     ix, iy, iz, vehicle.rotor_inertia_kg_m2,
-                     vehicle.thrust_coefficient_n_s2, vehicle.drag_torque_coefficient_n_m_s2,
-                     kx, ky, kz, kphi, ktheta, kpsi, vehicle.rotor_thrust_max_n],
-                    dtype=np.float64)
+    constants = np.zeros(1, dtype=PLANT_CONSTANTS)
+    constants[0] = (vehicle.mass_kg, vehicle.gravity_m_s2, vehicle.arm_length_m, ix, iy, iz,
+                    vehicle.rotor_inertia_kg_m2, vehicle.thrust_coefficient_n_s2,
+                    vehicle.drag_torque_coefficient_n_m_s2, kx, ky, kz, kphi, ktheta, kpsi,
+                    vehicle.rotor_thrust_max_n)
+    return constants if JIT_ENABLED else constants.view(np.recarray)
 
 
 def mix(f1, f2, f3, f4, arm_length_m, thrust_coefficient, drag_coefficient):
@@ -92,82 +109,89 @@ def rotor_speeds_rad_s(forces_n, thrust_coefficient, rotor_thrust_max_n):
 
 
 @jit
-def _derivative(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, out):
-    """Paper eq. 1 (with the two typo fixes of docs/model.md): dx/dt of the 12-state model."""
-    s_phi = math.sin(x[ROLL])
-    c_phi = math.cos(x[ROLL])
-    s_theta = math.sin(x[PITCH])
-    c_theta = math.cos(x[PITCH])
-    s_psi = math.sin(x[YAW])
-    c_psi = math.cos(x[YAW])
+def delivered_wrench(forces_cmd_n, effectiveness, p):
+    """(U1, U_roll, U_pitch, U_yaw) the rotors deliver for held commands (both plants).
+
+    ``p``: the PLANT_CONSTANTS record (``plant_constants(vehicle)[0]``).
+
+    Commands are clamped to [0, rotor_thrust_max_n] (``clamp_thrust``); each rotor then
+    delivers ``effectiveness[i] * F_i`` (eq. 5, effectiveness = 1 - gamma).
+    """
+    f0 = effectiveness[0] * clamp_thrust(forces_cmd_n[0], p.rotor_thrust_max_n)
+    f1 = effectiveness[1] * clamp_thrust(forces_cmd_n[1], p.rotor_thrust_max_n)
+    f2 = effectiveness[2] * clamp_thrust(forces_cmd_n[2], p.rotor_thrust_max_n)
+    f3 = effectiveness[3] * clamp_thrust(forces_cmd_n[3], p.rotor_thrust_max_n)
+    return mix_compiled(f0, f1, f2, f3, p.arm_length_m, p.thrust_coefficient_n_s2,
+                        p.drag_torque_coefficient_n_m_s2)
+
+
+@jit
+def _derivative(x, inputs, out):
+    """Paper eq. 1 (with the two typo fixes of docs/model.md): dx/dt of the 12-state model.
+
+    ``inputs``: (U1, U_roll, U_pitch, U_yaw, Omega, the PLANT_CONSTANTS record), held over
+    the step.
+    """
+    u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs
+    trig = euler_trig(x[ROLL], x[PITCH], x[YAW])
+    axis_x, axis_y, _ = body_z(euler_matrix(trig))
+    c_phi = trig[1]
+    c_theta = trig[3]
     roll_rate = x[ROLL_RATE]
     pitch_rate = x[PITCH_RATE]
     yaw_rate = x[YAW_RATE]
-    mass = p[_M]
+    mass = p.mass_kg
     out[X] = x[VX]
     out[Y] = x[VY]
     out[Z] = x[VZ]
     out[ROLL] = roll_rate
     out[PITCH] = pitch_rate
     out[YAW] = yaw_rate
-    out[VX] = (u1 * (c_phi * s_theta * c_psi + s_phi * s_psi) - p[_KX] * x[VX]) / mass
-    out[VY] = (u1 * (c_phi * s_theta * s_psi - s_phi * c_psi) - p[_KY] * x[VY]) / mass
-    out[VZ] = -p[_G] + (u1 * c_phi * c_theta - p[_KZ] * x[VZ]) / mass
-    ix = p[_IX]
-    iy = p[_IY]
-    iz = p[_IZ]
-    jr = p[_JR]
+    out[VX] = (u1 * axis_x - p.drag_x_n_s_m * x[VX]) / mass
+    out[VY] = (u1 * axis_y - p.drag_y_n_s_m * x[VY]) / mass
+    # U1 c_phi c_theta as eq. 1 groups it, (U1 c_phi) c_theta: U1 R33 = U1 (c_phi c_theta)
+    # rounds differently, and the flights' numbers are this order's.
+    out[VZ] = -p.gravity_m_s2 + (u1 * c_phi * c_theta - p.drag_z_n_s_m * x[VZ]) / mass
+    ix = p.inertia_x_kg_m2
+    iy = p.inertia_y_kg_m2
+    iz = p.inertia_z_kg_m2
+    jr = p.rotor_inertia_kg_m2
     out[ROLL_RATE] = (u_roll + (iy - iz) * pitch_rate * yaw_rate - jr * pitch_rate * omega_res
-                      - p[_KPHI] * roll_rate) / ix
+                      - p.drag_roll_n_m_s * roll_rate) / ix
     out[PITCH_RATE] = (u_pitch + (iz - ix) * roll_rate * yaw_rate + jr * roll_rate * omega_res
-                       - p[_KTHETA] * pitch_rate) / iy
-    out[YAW_RATE] = (u_yaw + (ix - iy) * roll_rate * pitch_rate - p[_KPSI] * yaw_rate) / iz
+                       - p.drag_pitch_n_m_s * pitch_rate) / iy
+    out[YAW_RATE] = (u_yaw + (ix - iy) * roll_rate * pitch_rate
+                     - p.drag_yaw_n_m_s * yaw_rate) / iz
+
+
+_rk4 = rk4_step(_derivative)
 
 
 @jit
-def advance(x, forces_cmd_n, effectiveness, dt_s, n_steps, p):
+def advance(x, forces_cmd_n, effectiveness, dt_s, n_steps, constants):
     """Integrate the plant in place for ``n_steps`` RK4 steps of ``dt_s``.
 
     The rotor thrusts are held over the interval (zero-order hold, as a motor driver holds
-    its last command). Commands are clamped to [0, rotor_thrust_max_n] (``clamp_thrust``);
-    each rotor then delivers ``effectiveness[i] * F_i`` (eq. 5, effectiveness = 1 - gamma).
-    Returns the true wrench applied: (U1, U_roll, U_pitch, U_yaw).
+    its last command), as ``delivered_wrench`` gives them. ``constants``:
+    ``plant_constants``. Returns the true wrench applied: (U1, U_roll, U_pitch, U_yaw).
     """
-    return advance_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, p, np.empty((5, 12)))
+    return advance_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, constants,
+                        np.empty((5, 12)))
 
 
 @jit
-def advance_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, p, scratch):
+def advance_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, constants, scratch):
     """``advance`` with caller-owned work space (5 x 12 floats): the flight kernel's form.
 
     A loop of many flights then allocates nothing per tick; the arithmetic is identical.
     """
-    omega_res = residual_rotor_speed(forces_cmd_n, p[_B], p[_FMAX])
-    f0 = effectiveness[0] * clamp_thrust(forces_cmd_n[0], p[_FMAX])
-    f1 = effectiveness[1] * clamp_thrust(forces_cmd_n[1], p[_FMAX])
-    f2 = effectiveness[2] * clamp_thrust(forces_cmd_n[2], p[_FMAX])
-    f3 = effectiveness[3] * clamp_thrust(forces_cmd_n[3], p[_FMAX])
-    u1, u_roll, u_pitch, u_yaw = mix_compiled(f0, f1, f2, f3, p[_L], p[_B], p[_D])
-    k1 = scratch[0]
-    k2 = scratch[1]
-    k3 = scratch[2]
-    k4 = scratch[3]
-    tmp = scratch[4]
-    half = 0.5 * dt_s
-    sixth = dt_s / 6.0
+    p = constants[0]
+    omega_res = residual_rotor_speed(forces_cmd_n, p.thrust_coefficient_n_s2,
+                                     p.rotor_thrust_max_n)
+    u1, u_roll, u_pitch, u_yaw = delivered_wrench(forces_cmd_n, effectiveness, p)
+    inputs = (u1, u_roll, u_pitch, u_yaw, omega_res, p)
     for _ in range(n_steps):
-        _derivative(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, k1)
-        for j in range(12):
-            tmp[j] = x[j] + half * k1[j]
-        _derivative(tmp, u1, u_roll, u_pitch, u_yaw, omega_res, p, k2)
-        for j in range(12):
-            tmp[j] = x[j] + half * k2[j]
-        _derivative(tmp, u1, u_roll, u_pitch, u_yaw, omega_res, p, k3)
-        for j in range(12):
-            tmp[j] = x[j] + dt_s * k3[j]
-        _derivative(tmp, u1, u_roll, u_pitch, u_yaw, omega_res, p, k4)
-        for j in range(12):
-            x[j] += sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+        _rk4(x, dt_s, inputs, scratch)
     return u1, u_roll, u_pitch, u_yaw
 
 

@@ -6,74 +6,35 @@ child_frame_id). The node graph sends the state through these functions and back
 offline runner applies the same round trip to what its controllers see, so both give
 bit-identical numbers.
 
-Euler convention: ZYX (yaw psi, then pitch theta, then roll phi), body FLU, world ENU.
+Euler convention: ZYX (yaw psi, then pitch theta, then roll phi), body FLU, world ENU; the
+rotation maths itself is ``rotation``'s.
 """
 
 import math
 
 import numpy as np
-from quad_ftc.core.jit import jit
-
-# Below this |cos(pitch)| the Euler-rate map is singular (gimbal lock): clamp, so a tumbling
-# vehicle (e.g. after a total rotor loss) gives large but finite rates instead of NaN.
-_MIN_COS_PITCH = 1e-9
-
-
-@jit
-def _trig(roll, pitch, yaw):
-    """(sin, cos) of roll, pitch and yaw: the six values both conversions need."""
-    return (math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch), math.sin(yaw),
-            math.cos(yaw))
-
-
-@jit
-def euler_to_quaternion(roll, pitch, yaw):
-    """Convert ZYX Euler angles [rad] to a unit quaternion (x, y, z, w)."""
-    cr = math.cos(0.5 * roll)
-    sr = math.sin(0.5 * roll)
-    cp = math.cos(0.5 * pitch)
-    sp = math.sin(0.5 * pitch)
-    cy = math.cos(0.5 * yaw)
-    sy = math.sin(0.5 * yaw)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
-
-
-@jit
-def quaternion_to_euler(x, y, z, w):
-    """Convert a unit quaternion (x, y, z, w) to ZYX Euler angles (roll, pitch, yaw)."""
-    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    sin_pitch = 2.0 * (w * y - z * x)
-    pitch = math.asin(min(1.0, max(-1.0, sin_pitch)))
-    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-    return roll, pitch, yaw
+from quad_ftc.core.jit import jit, source
+from quad_ftc.core.model.rotation import (body_rates_to_euler_rates, euler_matrix,
+                                          euler_rates_to_body_rates, euler_to_quaternion,
+                                          euler_trig, MIN_COS_PITCH, quaternion_to_euler,
+                                          quaternion_to_euler_arguments, rotate,
+                                          rotate_transposed)
 
 
 @jit
 def state_to_odometry(state):
     """Convert the 12-state to Odometry fields (a 13-tuple, SI units).
 
-    Position (3), quaternion x y z w (4), body velocity (3), body angular velocity (3).
+    Position (3), quaternion x y z w (4), body velocity R^T v (3), body angular velocity
+    W(roll, pitch) times the Euler rates (3).
     """
     roll = state[3]
     pitch = state[4]
     yaw = state[5]
-    sr, cr, sp, cp, sy, cy = _trig(roll, pitch, yaw)
+    trig = euler_trig(roll, pitch, yaw)
     qx, qy, qz, qw = euler_to_quaternion(roll, pitch, yaw)
-    vx = state[6]
-    vy = state[7]
-    vz = state[8]
-    # v_body = R^T v_world, R = Rz(yaw) Ry(pitch) Rx(roll)
-    vbx = cp * cy * vx + cp * sy * vy - sp * vz
-    vby = ((sr * sp * cy - cr * sy) * vx + (sr * sp * sy + cr * cy) * vy + sr * cp * vz)
-    vbz = ((cr * sp * cy + sr * sy) * vx + (cr * sp * sy - sr * cy) * vy + cr * cp * vz)
-    droll = state[9]
-    dpitch = state[10]
-    dyaw = state[11]
-    # omega_body = W(roll, pitch) * euler_rates
-    p = droll - sp * dyaw
-    q = cr * dpitch + sr * cp * dyaw
-    r = -sr * dpitch + cr * cp * dyaw
+    vbx, vby, vbz = rotate_transposed(euler_matrix(trig), (state[6], state[7], state[8]))
+    p, q, r = euler_rates_to_body_rates(trig, (state[9], state[10], state[11]))
     return (state[0], state[1], state[2], qx, qy, qz, qw, vbx, vby, vbz, p, q, r)
 
 
@@ -81,20 +42,9 @@ def state_to_odometry(state):
 def odometry_to_state(fields):
     """Invert ``state_to_odometry``: return the 12-state as a tuple."""
     roll, pitch, yaw = quaternion_to_euler(fields[3], fields[4], fields[5], fields[6])
-    sr, cr, sp, cp, sy, cy = _trig(roll, pitch, yaw)
-    vbx = fields[7]
-    vby = fields[8]
-    vbz = fields[9]
-    vx = cp * cy * vbx + (sr * sp * cy - cr * sy) * vby + (cr * sp * cy + sr * sy) * vbz
-    vy = cp * sy * vbx + (sr * sp * sy + cr * cy) * vby + (cr * sp * sy - sr * cy) * vbz
-    vz = -sp * vbx + sr * cp * vby + cr * cp * vbz
-    p = fields[10]
-    q = fields[11]
-    r = fields[12]
-    cos_pitch = cp if abs(cp) > _MIN_COS_PITCH else math.copysign(_MIN_COS_PITCH, cp)
-    dyaw = (sr * q + cr * r) / cos_pitch
-    droll = p + sp * dyaw
-    dpitch = cr * q - sr * r
+    trig = euler_trig(roll, pitch, yaw)
+    vx, vy, vz = rotate(euler_matrix(trig), (fields[7], fields[8], fields[9]))
+    droll, dpitch, dyaw = body_rates_to_euler_rates(trig, (fields[10], fields[11], fields[12]))
     return (fields[0], fields[1], fields[2], roll, pitch, yaw, vx, vy, vz,
             droll, dpitch, dyaw)
 
@@ -130,13 +80,13 @@ def quaternion_to_euler_arrays(x, y, z, w):
 
 
 def _quaternion_to_euler_arrays(x, y, z, w):
-    roll = _elementwise(math.atan2, 2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    sin_pitch = 2.0 * (w * y - z * x)
+    roll_y, roll_x, sin_pitch, yaw_y, yaw_x = source(quaternion_to_euler_arguments)(x, y, z, w)
+    roll = _elementwise(math.atan2, roll_y, roll_x)
     # min(1.0, max(-1.0, s)) as Python and numba evaluate it: a NaN becomes -1.0.
     clamped = np.where(sin_pitch > -1.0, sin_pitch, -1.0)
     clamped = np.where(clamped < 1.0, clamped, 1.0)
     pitch = _elementwise(math.asin, clamped)
-    yaw = _elementwise(math.atan2, 2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    yaw = _elementwise(math.atan2, yaw_y, yaw_x)
     return roll, pitch, yaw
 
 
@@ -153,18 +103,16 @@ def odometry_to_state_arrays(fields):
 def _odometry_to_state_arrays(fields):
     roll, pitch, yaw = quaternion_to_euler_arrays(fields[:, 3], fields[:, 4], fields[:, 5],
                                                   fields[:, 6])
-    sr, cr, sp, cp, sy, cy = (_elementwise(function, angle) for angle in (roll, pitch, yaw)
-                              for function in (math.sin, math.cos))
-    vbx = fields[:, 7]
-    vby = fields[:, 8]
-    vbz = fields[:, 9]
-    vx = cp * cy * vbx + (sr * sp * cy - cr * sy) * vby + (cr * sp * cy + sr * sy) * vbz
-    vy = cp * sy * vbx + (sr * sp * sy + cr * cy) * vby + (cr * sp * sy - sr * cy) * vbz
-    vz = -sp * vbx + sr * cp * vby + cr * cp * vbz
+    trig = tuple(_elementwise(function, angle) for angle in (roll, pitch, yaw)
+                 for function in (math.sin, math.cos))
+    sr, cr, sp, cp = trig[0:4]
+    vx, vy, vz = source(rotate)(source(euler_matrix)(trig),
+                                (fields[:, 7], fields[:, 8], fields[:, 9]))
+    # body_rates_to_euler_rates, its clamp as np.where (a branch has no array form).
     p = fields[:, 10]
     q = fields[:, 11]
     r = fields[:, 12]
-    cos_pitch = np.where(np.abs(cp) > _MIN_COS_PITCH, cp, np.copysign(_MIN_COS_PITCH, cp))
+    cos_pitch = np.where(np.abs(cp) > MIN_COS_PITCH, cp, np.copysign(MIN_COS_PITCH, cp))
     dyaw = (sr * q + cr * r) / cos_pitch
     droll = p + sp * dyaw
     dpitch = cr * q - sr * r

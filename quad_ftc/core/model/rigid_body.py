@@ -22,13 +22,13 @@ body, the paper's coefficients). Near hover and at small angles it agrees with e
 test bounds the difference); the quaternion is renormalised after every RK4 step.
 """
 
-import math
-
 import numpy as np
 from quad_ftc.core.jit import jit
-from quad_ftc.core.model.dynamics import (clamp_thrust, mix_compiled, plant_constants,
-                                          residual_rotor_speed)
+from quad_ftc.core.model.dynamics import delivered_wrench, plant_constants, residual_rotor_speed
 from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
+from quad_ftc.core.model.integrate import rk4_step
+from quad_ftc.core.model.rotation import (body_z, quaternion_derivative, quaternion_normalized,
+                                          quaternion_to_matrix, rotate_transposed)
 
 RIGID_STATE_SIZE = 13
 # Layout of the 13-state.
@@ -37,8 +37,13 @@ POSITION, QUATERNION, VELOCITY, BODY_RATES = slice(0, 3), slice(3, 7), slice(7, 
 
 
 @jit
-def _rigid_derivative(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, out):
-    """d/dt of the 13-state (see the module docstring); ``p`` from ``plant_constants``."""
+def _rigid_derivative(x, inputs, out):
+    """d/dt of the 13-state (see the module docstring).
+
+    ``inputs``: (U1, U_roll, U_pitch, U_yaw, Omega, the PLANT_CONSTANTS record), held over
+    the step.
+    """
+    u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs
     qx = x[3]
     qy = x[4]
     qz = x[5]
@@ -46,64 +51,44 @@ def _rigid_derivative(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, out):
     wx = x[10]
     wy = x[11]
     wz = x[12]
-    mass = p[0]
+    mass = p.mass_kg
     out[0] = x[7]
     out[1] = x[8]
     out[2] = x[9]
-    out[3] = 0.5 * (qw * wx + qy * wz - qz * wy)
-    out[4] = 0.5 * (qw * wy + qz * wx - qx * wz)
-    out[5] = 0.5 * (qw * wz + qx * wy - qy * wx)
-    out[6] = -0.5 * (qx * wx + qy * wy + qz * wz)
-    # Body z in the world: the third column of R(quat).
-    bx = 2.0 * (qx * qz + qy * qw)
-    by = 2.0 * (qy * qz - qx * qw)
-    bz = 1.0 - 2.0 * (qx * qx + qy * qy)
-    out[7] = (u1 * bx - p[9] * x[7]) / mass
-    out[8] = (u1 * by - p[10] * x[8]) / mass
-    out[9] = -p[1] + (u1 * bz - p[11] * x[9]) / mass
-    ix = p[3]
-    iy = p[4]
-    iz = p[5]
-    jr = p[6]
-    out[10] = (u_roll - (iz - iy) * wy * wz - jr * wy * omega_res - p[12] * wx) / ix
-    out[11] = (u_pitch - (ix - iz) * wz * wx + jr * wx * omega_res - p[13] * wy) / iy
-    out[12] = (u_yaw - (iy - ix) * wx * wy - p[14] * wz) / iz
+    out[3], out[4], out[5], out[6] = quaternion_derivative(qx, qy, qz, qw, wx, wy, wz)
+    bx, by, bz = body_z(quaternion_to_matrix(qx, qy, qz, qw))
+    out[7] = (u1 * bx - p.drag_x_n_s_m * x[7]) / mass
+    out[8] = (u1 * by - p.drag_y_n_s_m * x[8]) / mass
+    out[9] = -p.gravity_m_s2 + (u1 * bz - p.drag_z_n_s_m * x[9]) / mass
+    ix = p.inertia_x_kg_m2
+    iy = p.inertia_y_kg_m2
+    iz = p.inertia_z_kg_m2
+    jr = p.rotor_inertia_kg_m2
+    out[10] = (u_roll - (iz - iy) * wy * wz - jr * wy * omega_res - p.drag_roll_n_m_s * wx) / ix
+    out[11] = (u_pitch - (ix - iz) * wz * wx + jr * wx * omega_res
+               - p.drag_pitch_n_m_s * wy) / iy
+    out[12] = (u_yaw - (iy - ix) * wx * wy - p.drag_yaw_n_m_s * wz) / iz
+
+
+_rk4 = rk4_step(_rigid_derivative)
 
 
 @jit
-def advance_rigid(x, forces_cmd_n, effectiveness, dt_s, n_steps, p):
+def advance_rigid(x, forces_cmd_n, effectiveness, dt_s, n_steps, constants):
     """Integrate the 13-state in place, ``n_steps`` RK4 steps of ``dt_s``, commands held.
 
-    Same actuator model as ``dynamics.advance``; returns the true wrench applied.
+    Same actuator model as ``dynamics.advance`` (``delivered_wrench``); the quaternion is
+    renormalised after each step. Returns the true wrench applied.
     """
-    omega_res = residual_rotor_speed(forces_cmd_n, p[7], p[15])
-    f = np.empty(4)
-    for i in range(4):
-        f[i] = effectiveness[i] * clamp_thrust(forces_cmd_n[i], p[15])
-    u1, u_roll, u_pitch, u_yaw = mix_compiled(f[0], f[1], f[2], f[3], p[2], p[7], p[8])
-    k1 = np.empty(13)
-    k2 = np.empty(13)
-    k3 = np.empty(13)
-    k4 = np.empty(13)
-    tmp = np.empty(13)
-    half = 0.5 * dt_s
-    sixth = dt_s / 6.0
+    p = constants[0]
+    omega_res = residual_rotor_speed(forces_cmd_n, p.thrust_coefficient_n_s2,
+                                     p.rotor_thrust_max_n)
+    u1, u_roll, u_pitch, u_yaw = delivered_wrench(forces_cmd_n, effectiveness, p)
+    inputs = (u1, u_roll, u_pitch, u_yaw, omega_res, p)
+    scratch = np.empty((5, RIGID_STATE_SIZE))
     for _ in range(n_steps):
-        _rigid_derivative(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, k1)
-        for j in range(13):
-            tmp[j] = x[j] + half * k1[j]
-        _rigid_derivative(tmp, u1, u_roll, u_pitch, u_yaw, omega_res, p, k2)
-        for j in range(13):
-            tmp[j] = x[j] + half * k2[j]
-        _rigid_derivative(tmp, u1, u_roll, u_pitch, u_yaw, omega_res, p, k3)
-        for j in range(13):
-            tmp[j] = x[j] + dt_s * k3[j]
-        _rigid_derivative(tmp, u1, u_roll, u_pitch, u_yaw, omega_res, p, k4)
-        for j in range(13):
-            x[j] += sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
-        norm = math.sqrt(x[3] * x[3] + x[4] * x[4] + x[5] * x[5] + x[6] * x[6])
-        for j in range(3, 7):
-            x[j] /= norm
+        _rk4(x, dt_s, inputs, scratch)
+        x[3], x[4], x[5], x[6] = quaternion_normalized(x[3], x[4], x[5], x[6])
     return u1, u_roll, u_pitch, u_yaw
 
 
@@ -118,16 +103,7 @@ def rigid_state_to_odometry(x):
     qy = x[4]
     qz = x[5]
     qw = x[6]
-    vx = x[7]
-    vy = x[8]
-    vz = x[9]
-    # v_body = R^T v_world, R = R(quat) body -> world
-    vbx = ((1.0 - 2.0 * (qy * qy + qz * qz)) * vx + 2.0 * (qx * qy + qz * qw) * vy
-           + 2.0 * (qx * qz - qy * qw) * vz)
-    vby = (2.0 * (qx * qy - qz * qw) * vx + (1.0 - 2.0 * (qx * qx + qz * qz)) * vy
-           + 2.0 * (qy * qz + qx * qw) * vz)
-    vbz = (2.0 * (qx * qz + qy * qw) * vx + 2.0 * (qy * qz - qx * qw) * vy
-           + (1.0 - 2.0 * (qx * qx + qy * qy)) * vz)
+    vbx, vby, vbz = rotate_transposed(quaternion_to_matrix(qx, qy, qz, qw), (x[7], x[8], x[9]))
     return (x[0], x[1], x[2], qx, qy, qz, qw, vbx, vby, vbz, x[10], x[11], x[12])
 
 
@@ -140,12 +116,6 @@ def rigid_state_from_euler(state):
     fields = state_to_odometry(np.asarray(state, dtype=np.float64))
     return np.array(tuple(state[0:3]) + tuple(fields[3:7]) + tuple(state[6:9])
                     + tuple(fields[10:13]), dtype=np.float64)
-
-
-def body_z_in_world(quaternion):
-    """Return the thrust axis (body z) in the world, from a unit quaternion (x, y, z, w)."""
-    qx, qy, qz, qw = quaternion
-    return (2.0 * (qx * qz + qy * qw), 2.0 * (qy * qz - qx * qw), 1.0 - 2.0 * (qx * qx + qy * qy))
 
 
 class RigidBodyPlant:
