@@ -237,9 +237,9 @@ class Recorder(QuadNode):
         complete_ns = min(self.last_ns.values())
         if complete_ns < 0 or self.writer is None:
             return
-        ready = [p for p in self.pending if p[0] <= complete_ns]
+        ready = [entry for entry in self.pending if entry[0] <= complete_ns]   # by t_ns
         if ready:
-            self.pending = [p for p in self.pending if p[0] > complete_ns]
+            self.pending = [entry for entry in self.pending if entry[0] > complete_ns]
             if not self._write_sorted(ready):
                 return
         self.unreported = 0
