@@ -25,7 +25,7 @@ from conftest import offline_flight
 import pytest
 from quad_ftc.node_list import flight_nodes, NODES, SIM_TIME_NODES, WIRING
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILE = ROOT / 'launch' / 'quad_ftc.launch.py'
 # A flight is 30 simulated s; under load (two cores, six processes) case 5 took 200 s.
 FLIGHT_TIMEOUT_S = 900.0
