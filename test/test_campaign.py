@@ -14,12 +14,18 @@ import sys
 import threading
 import time
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from quad_ftc.campaign.run import load_resolved, run_campaign
+from quad_ftc.campaign.results import (load_results, outcome_summary, row_at, row_differences,
+                                       worst_row, write_row_files)
+from quad_ftc.campaign.run import (CampaignError, ESTIMATED_DRONE_S_PER_WORKER_S,
+                                   estimated_wall_s, load_resolved, local_workers, resolved,
+                                   run_campaign)
 from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign
 from quad_ftc.cli import main
 from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.sim.scenario import load_controller
 import yaml
 
 VENV_BIN = Path(sys.executable).parent
@@ -211,6 +217,104 @@ def test_sigkill_of_the_runner_then_a_rerun_loses_and_duplicates_nothing(tmp_pat
     run_campaign(load_campaign(path), reference, workers=1)
     assert table.equals(_table(reference))
     assert not list((out / 'parts').glob('*'))   # merged
+
+
+def test_a_results_directory_loads_and_says_what_it_lacks(small, tmp_path):
+    path, table = small
+    campaign = load_campaign(path)
+    with pytest.raises(CampaignError, match='no campaign.yaml'):
+        load_results(tmp_path)
+    (tmp_path / 'campaign.yaml').write_text(yaml.safe_dump(resolved(campaign), sort_keys=False))
+    with pytest.raises(CampaignError, match=r'no results.parquet yet \(finish the campaign'):
+        load_results(tmp_path)
+    pq.write_table(table, tmp_path / 'results.parquet')
+    loaded, results = load_results(tmp_path)
+    assert loaded.fingerprint() == campaign.fingerprint()
+    assert results.equals(table)
+
+
+def test_the_worst_row_has_the_largest_value_and_comes_first_among_equals(small):
+    _, table = small
+    rows = table.to_pylist()
+    # A float metric (unset where control was lost), and an int column full of ties.
+    for column in ('roll_rmse_post_fault_deg', 'sample_index'):
+        largest = max(r[column] for r in rows if r[column] is not None)
+        row, found = worst_row(table, column)
+        assert found == rows[row] and found[column] == largest
+        assert row == min(r['row'] for r in rows if r[column] == largest)
+    with pytest.raises(CampaignError, match=r'^nope: not a column of the results \(metrics: .*'
+                                            'roll_rmse_post_fault_deg'):
+        worst_row(table, 'nope')
+    empty = pa.table({'row': [0, 1], 'x_deg': pa.array([None, None], pa.float64())})
+    with pytest.raises(CampaignError, match='^x_deg: no row has a value$'):
+        worst_row(empty, 'x_deg')
+
+
+def test_a_row_by_index_is_that_row_and_the_range_is_named(small):
+    _, table = small
+    assert row_at(table, 21) == (21, table.to_pylist()[21])
+    for outside in (-1, table.num_rows):
+        with pytest.raises(CampaignError, match=rf'^{outside}: the campaign has rows '
+                                                rf'0\.\.{table.num_rows - 1}$'):
+            row_at(table, outside)
+
+
+def test_a_rows_files_hold_its_scenario(small, tmp_path):
+    path, table = small
+    campaign = load_campaign(path)
+    scenario = campaign.scenario(21)
+    files = write_row_files(campaign, 21, tmp_path / 'row21')
+    assert sorted(files) == ['case', 'controller', 'flight', 'vehicle']
+    for file in files.values():
+        assert file.read_text().startswith(f'# Row 21 of campaign small ({scenario.hash})\n')
+    assert yaml.safe_load(files['case'].read_text()) == scenario.case
+    assert yaml.safe_load(files['vehicle'].read_text()) == scenario.vehicle
+    assert load_controller(str(files['controller'])).law == table.to_pylist()[21]['law']
+
+
+def test_a_flown_rows_differences_leave_out_the_machine_and_the_rows_own_columns():
+    row = {'row': 3, 'case.faults[0].loss': 0.3, 'outcome': 'recovered',
+           'roll_rmse_post_fault_deg': 0.5, 'wall_time_s': 1.0}
+    card = {'outcome': 'recovered', 'roll_rmse_post_fault_deg': 0.5, 'wall_time_s': 9.0}
+    assert row_differences(row, card) == []
+    assert row_differences(row, {**card, 'outcome': 'degraded',
+                                 'roll_rmse_post_fault_deg': 0.6}) == [
+        'outcome', 'roll_rmse_post_fault_deg']
+
+
+def test_the_outcome_summary_counts_every_row_per_controller(small):
+    _, table = small
+    lines = outcome_summary(table).splitlines()
+    header = lines[0].split()
+    assert header[0] == 'controller' and len(lines) == 3   # nasmc, masmc
+    rows = table.to_pylist()
+    for line in lines[1:]:
+        controller, *counts = line.split()
+        assert counts == [str(sum(1 for r in rows if r['controller'] == controller
+                                  and r['outcome'] == outcome)) for outcome in header[1:]]
+    assert sum(int(n) for line in lines[1:] for n in line.split()[1:]) == len(rows)
+
+
+def test_the_row_options_name_themselves_in_their_one_line_errors(small, tmp_path, capsys):
+    path, table = small
+    (tmp_path / 'campaign.yaml').write_text(yaml.safe_dump(resolved(load_campaign(path)),
+                                                           sort_keys=False))
+    pq.write_table(table, tmp_path / 'results.parquet')
+    out = str(tmp_path / 'files')
+    for option, message in ((['--row', '99'], '--row 99: the campaign has rows 0..31'),
+                            (['--worst', 'nope'], '--worst nope: not a column of the results '
+                                                  '(metrics: ')):
+        assert main(['campaign', 'case', str(tmp_path), *option, '--out', out]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f'quad-ftc: error: {message}') and err.count('\n') == 1, err
+
+
+def test_the_run_estimate_is_simulated_time_over_the_workers_speed(small):
+    path, _ = small
+    campaign = load_campaign(path)
+    assert local_workers(3) == 3 and local_workers(None) == (os.cpu_count() or 1)
+    assert estimated_wall_s(campaign, 2) == pytest.approx(
+        campaign.simulated_seconds() / (2 * ESTIMATED_DRONE_S_PER_WORKER_S), rel=1e-15)
 
 
 def test_a_row_reproduces_with_sim(small, tmp_path, capsys):

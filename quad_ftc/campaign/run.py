@@ -43,6 +43,16 @@ class CampaignError(Exception):
     """The campaign cannot run as asked (its directory, its cluster); one line."""
 
 
+def local_workers(workers=None):
+    """Return the local worker processes a run asks for: ``workers``, or every core."""
+    return workers or os.cpu_count() or 1
+
+
+def estimated_wall_s(campaign, workers):
+    """Return about how long ``campaign`` takes on ``workers`` local workers [s]."""
+    return campaign.simulated_seconds() / (ESTIMATED_DRONE_S_PER_WORKER_S * workers)
+
+
 # -- one batch (runs in the worker) ------------------------------------------------------
 
 def run_batch(campaign, rows):
@@ -333,8 +343,7 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
         executor = _Dask(scheduler)
         where = f'the Dask cluster at {scheduler}'
     else:
-        workers = workers or os.cpu_count() or 1
-        workers = max(1, min(workers, len(work) or 1))
+        workers = max(1, min(local_workers(workers), len(work) or 1))
         executor = _InProcess() if workers == 1 else _LocalPool(workers)
         where = f'{workers} local worker{"s" if workers > 1 else ""}'
     done = len(campaign) - len(missing)

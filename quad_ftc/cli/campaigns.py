@@ -1,0 +1,147 @@
+"""``quad-ftc campaign run``, ``case``, ``fly`` and ``report``: parse, call campaign/, print."""
+
+from pathlib import Path
+import sys
+
+from quad_ftc.cli.common import add_graph_options, print_cards, UserError
+from quad_ftc.cli.flights import fly_one
+from quad_ftc.recording import add_recording_arguments
+
+
+def _campaign_run(args):
+    from quad_ftc.analysis.progress import Progress
+    from quad_ftc.campaign.results import outcome_summary
+    from quad_ftc.campaign.run import (CampaignError, done_rows, estimated_wall_s, local_workers,
+                                       run_campaign)
+    from quad_ftc.campaign.spec import load_campaign
+    if args.workers is not None and args.workers < 1:
+        raise UserError(f'--workers {args.workers}: expected at least 1')
+    if args.batch_flights is not None and args.batch_flights < 1:
+        raise UserError(f'--batch-flights {args.batch_flights}: expected at least 1')
+    campaign = load_campaign(args.file)
+    out = Path(args.out) if args.out else Path('campaigns') / campaign.name
+    workers = local_workers(args.workers)
+    how = f'on the Dask cluster at {args.scheduler}' if args.scheduler else \
+        f'on {workers} local worker{"s" if workers > 1 else ""}'
+    estimate = '' if args.scheduler else \
+        f', about {estimated_wall_s(campaign, workers):.0f} s'
+    print(f'campaign {campaign.name}: {len(campaign)} flights, '
+          f'{campaign.simulated_seconds():.0f} simulated s{estimate} {how}; results in {out}/',
+          file=sys.stderr)
+    try:
+        with Progress(len(campaign), f'campaign {campaign.name}', unit='flights') as bar:
+            table = run_campaign(campaign, out, workers=args.workers,
+                                 scheduler=args.scheduler, progress=bar,
+                                 log=lambda text: print(text, file=sys.stderr),
+                                 batch_rows=args.batch_flights)
+    except CampaignError as exc:
+        raise UserError(str(exc)) from None
+    except KeyboardInterrupt:
+        print(f'quad-ftc: interrupted: {len(done_rows(out))} of {len(campaign)} flights are '
+              f'written in {out}/; run the same command again to finish', file=sys.stderr)
+        return 130
+    print(outcome_summary(table))
+    print(f'results: {out / "results.parquet"}')
+    return 0
+
+
+def _results(directory):
+    """Return (campaign, results table) of a results directory, or a UserError."""
+    from quad_ftc.campaign.results import load_results
+    from quad_ftc.campaign.run import CampaignError
+    try:
+        return load_results(directory)
+    except CampaignError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _row(args, table):
+    """Find the row --row or --worst names: (row index, its dict)."""
+    from quad_ftc.campaign.results import row_at, worst_row
+    from quad_ftc.campaign.run import CampaignError
+    try:
+        return worst_row(table, args.worst) if args.worst else row_at(table, args.row)
+    except CampaignError as exc:   # the library names the value; the option is ours
+        raise UserError(f'{"--worst" if args.worst else "--row"} {exc}') from None
+
+
+def _campaign_case(args):
+    from quad_ftc.campaign.results import write_row_files
+    campaign, table = _results(args.dir)
+    row, _ = _row(args, table)
+    files = write_row_files(campaign, row, Path(args.out))
+    print(f'row {row}: ' + ', '.join(str(p) for p in files.values()))
+    print(f'quad-ftc sim --case {files["case"]} --controller {files["controller"]} '
+          f'--flight {files["flight"]} --vehicle {files["vehicle"]}')
+    return 0
+
+
+def _campaign_fly(args):
+    from quad_ftc.campaign.results import row_differences, write_row_files
+    campaign, table = _results(args.dir)
+    row, expected = _row(args, table)
+    files = write_row_files(campaign, row, Path(args.dir) / 'rows' / f'row_{row}')
+    out = Path(args.out) if args.out else Path(args.dir) / 'rows' / f'row_{row}_bag'
+    card = fly_one(args, files['case'], files['controller'], files['flight'],
+                   files['vehicle'], out, f'row {row} of campaign {campaign.name}')
+    differ = row_differences(expected, card)
+    print_cards([card], args.json)
+    if differ:
+        print(f"the bag's scorecard differs from row {row} in: {', '.join(differ)}",
+              file=sys.stderr)
+        return 1
+    print(f"the bag's scorecard equals row {row} of {args.dir}/results.parquet",
+          file=sys.stderr)
+    return 0
+
+
+def _campaign_report(args):
+    from quad_ftc.campaign.report import write_campaign_report
+    campaign, table = _results(args.dir)
+    out = Path(args.out) if args.out else Path(args.dir) / 'report'
+    page, count = write_campaign_report(campaign, table, out)
+    print(f'report: {page} ({count} figures)')
+    return 0
+
+
+# -- the commands ------------------------------------------------------------------------
+
+def add_campaign(commands):
+    campaign = commands.add_parser('campaign', help='fault-tolerance campaigns: thousands of '
+                                                    'flights over faults and model errors')
+    campaign_commands = campaign.add_subparsers(dest='campaign_command', required=True)
+    run = campaign_commands.add_parser('run', help='fly every row of a campaign file (resumes '
+                                                   'where an earlier run stopped)')
+    run.add_argument('file', metavar='FILE', help='a name under config/campaigns/ or a path')
+    run.add_argument('--out', help='results directory (default: campaigns/NAME)')
+    run.add_argument('--workers', type=int, help='local worker processes (default: every '
+                                                 'core)')
+    run.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                     help='run on this Dask distributed scheduler instead of local workers')
+    run.add_argument('--batch-flights', type=int, metavar='N',
+                     help='flights per batch, the unit that lands on disk (default: about '
+                          '10 simulated minutes)')
+    run.set_defaults(run=_campaign_run)
+    for name, helptext in (('case', "write a row's case, controller, flight and vehicle files "
+                                    '(quad-ftc sim on them reproduces the row)'),
+                           ('fly', 'fly a row through the ROS 2 node graph to a bag and check '
+                                   'its scorecard equals the row')):
+        sub = campaign_commands.add_parser(name, help=helptext)
+        sub.add_argument('dir', metavar='DIR', help='a campaign results directory')
+        which = sub.add_mutually_exclusive_group(required=True)
+        which.add_argument('--row', type=int, help='row index')
+        which.add_argument('--worst', metavar='METRIC',
+                           help='the row with the largest value of this column')
+        if name == 'case':
+            sub.add_argument('--out', required=True, help='directory for the four files')
+            sub.set_defaults(run=_campaign_case)
+        else:
+            sub.add_argument('--out', help='bag directory (default: DIR/rows/row_K_bag)')
+            sub.add_argument('--json', action='store_true')
+            add_graph_options(sub)
+            add_recording_arguments(sub)
+            sub.set_defaults(run=_campaign_fly)
+    creport = campaign_commands.add_parser('report', help='envelope figures and one HTML page')
+    creport.add_argument('dir', metavar='DIR', help='a campaign results directory')
+    creport.add_argument('--out', help='report directory (default: DIR/report)')
+    creport.set_defaults(run=_campaign_report)

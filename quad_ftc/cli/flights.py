@@ -1,0 +1,265 @@
+"""``quad-ftc sim``, ``fly`` and ``rerun``: fly a case offline, through the node graph, or again.
+
+``fly_one`` flies one plan through the graph and scores its bag; ``campaign fly`` uses it too.
+"""
+
+from pathlib import Path
+import sys
+
+from quad_ftc.cli.common import (add_fail_on_loss, add_graph_options, exit_status,
+                                 print_cards, requested_domain, UserError)
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import check_run_length, load_case, load_controller, load_flight
+from quad_ftc.recording import add_recording_arguments
+
+
+def _simulate(args):
+    case, controllers, flight, vehicle = _resolve(args)
+    cards = []
+    for controller in controllers:
+        log, wall_s = run_case(case, controller, flight, vehicle)
+        cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
+                               has_network=controller.uses_network))
+    print_cards(cards, args.json)
+    return exit_status(args, cards)
+
+
+def _resolve(args):
+    """Validate the files before anything starts; return (case, controller, flight, vehicle)."""
+    vehicle = load_vehicle(args.vehicle)
+    flight = load_flight(args.flight)
+    case = load_case(args.case)
+    check_run_length(case, flight)
+    controllers = [load_controller(c) for c in args.controller or ['masmc']]
+    return case, controllers, flight, vehicle
+
+
+def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label,
+            extra=None, commands=None):
+    """Fly one plan through the graph, validate and score its bag.
+
+    ``extra``: more ``--ros-args`` per node (FlightPlan.extra); ``commands``: programs run
+    in nodes' places (FlightPlan.commands).
+    """
+    from quad_ftc.analysis.bag_log import read_flight
+    from quad_ftc.bag import BagError, validate_bag
+    from quad_ftc.launcher import FlightError, FlightPlan
+    from quad_ftc.recording import RecordingFailed
+    if out.exists():
+        raise UserError(f'{out} exists; a bag is never overwritten (choose another --out)')
+    from quad_ftc.nodes.plant_sim import FIELDS as PLANT_FIELDS
+
+    # Checked here by plant_sim's own field, not 6 s into the flight by plant_sim.
+    PLANT_FIELDS['real_time_factor'].parse(args.real_time_factor, '--real-time-factor')
+    recorder_args = _check_recording(args, case_file, controller_file, flight_file, out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),
+                      Path(flight_file).resolve(), out.resolve(),
+                      Path(vehicle_file).resolve() if vehicle_file else None,
+                      lockstep=not args.free_running, real_time_factor=args.real_time_factor,
+                      extra={**(extra or {}), 'recorder': recorder_args},
+                      commands=commands or {})
+    how = 'one process' if args.composed else 'one process per node'
+    from quad_ftc.analysis.progress import Progress
+    from quad_ftc.graph.environment import flight_domain
+    domain_id, domain_text = requested_domain(args)
+    try:
+        with flight_domain(domain_id) as domain:
+            if domain_id is None:
+                domain_text += f' ({domain}, claimed)'
+            print(f'flying {label} through the node graph ({how}, {domain_text}) ...',
+                  file=sys.stderr)
+            wall_s = _fly_in(args, plan, domain, Progress(1.0, label))
+    except RecordingFailed as exc:   # one line: the cause, the bag, what was kept
+        raise UserError(str(exc)) from None
+    except (FlightError, RuntimeError, TimeoutError) as exc:
+        raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
+    try:
+        summary = validate_bag(out)
+        flight = read_flight(out)
+    except BagError as exc:
+        raise UserError(f'the bag is not valid: {exc}') from None
+    card = scorecard(flight.log, load_vehicle(vehicle_file), flight.case_name,
+                     flight.controller_name, wall_s, has_network=flight.has_network)
+    card['bag'] = str(out)
+    card['bag_messages'] = summary['messages']
+    if flight.parameter_changes:
+        card['parameter_changes'] = flight.parameter_changes
+    print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
+          file=sys.stderr)
+    return card
+
+
+def _fly_in(args, plan, domain, bar):
+    """Fly ``plan`` in ``domain`` (one process per node, or composed); return the wall time."""
+    from quad_ftc.launcher import fly
+    with bar:
+        if args.composed:
+            from quad_ftc.ros.composed import fly_composed
+            wall_s = fly_composed(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
+        else:
+            wall_s = fly(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
+        bar.update(1.0)
+    return wall_s
+
+
+def _check_recording(args, case_file, controller_file, flight_file, out):
+    """Return the recorder's bag options; refuse a flight whose bag the disk cannot hold."""
+    from quad_ftc.recording import check_space, recorder_options
+    compression, recorder_args = recorder_options(args)
+    if not args.no_space_check:
+        check_space(out, load_case(case_file).duration_s, load_flight(flight_file),
+                    compression, load_controller(controller_file).law)
+    return recorder_args
+
+
+def _fly(args):
+    from quad_ftc.cli.bags import write_report
+    from quad_ftc.launcher import default_flight_file, default_out
+    case, controllers, _, _ = _resolve(args)
+    if args.out and len(controllers) > 1:
+        raise UserError('--out names one bag: give one --controller with it')
+    commands = {law: _node_commands(args, law) for law in {c.law for c in controllers}}
+    cards = [fly_one(args, case.source, controller.source,
+                     args.flight or default_flight_file(), args.vehicle,
+                     Path(args.out) if args.out else default_out(case.name, controller.law),
+                     f'{case.name} with {controller.law}' + ''.join(
+                         f', {n}: {argv[0]}' for n, argv in commands[controller.law].items()),
+                     commands=commands[controller.law])
+             for controller in controllers]
+    print_cards(cards, args.json)
+    if not args.json:
+        for card in cards:
+            print(f'{card["controller"]} bag: {card["bag"]}')
+    if args.report is not None:
+        page, _ = write_report([card['bag'] for card in cards], args.report)
+        print(f'report: {page}', file=sys.stderr if args.json else sys.stdout)
+    return exit_status(args, cards)
+
+
+def _node_commands(args, law):
+    """Map each ``--node NAME=COMMAND`` to its argv: programs flown in nodes' places.
+
+    Anything else is refused in one line naming what is wrong.
+    """
+    import shlex
+
+    from quad_ftc.node_list import flight_nodes
+    nodes = [n for n in flight_nodes(law) if n != 'plant_sim']
+    commands = {}
+    for text in args.node or ():
+        name, sep, command = text.partition('=')
+        try:
+            argv = shlex.split(command)
+        except ValueError as exc:
+            raise UserError(f'--node {text}: {exc}') from None
+        if not sep or not argv:
+            raise UserError(f'--node {text}: expected NAME=COMMAND, e.g. '
+                            "--node attitude_controller='./my_node --ros-args -p kp:=400.0'")
+        if name == 'plant_sim':
+            raise UserError('--node plant_sim: plant_sim is the lockstep itself and cannot be '
+                            'replaced (docs/protocol.md)')
+        if name not in nodes:
+            raise UserError(f'--node {name}: not a node of a {law} flight (one of: '
+                            f'{", ".join(nodes)})')
+        if name in commands:
+            raise UserError(f'--node {name}: given twice')
+        commands[name] = argv
+    if commands and args.composed:
+        raise UserError('--node runs a program in its own process: not with --composed')
+    return commands
+
+
+def _rerun(args):
+    import tempfile
+
+    from quad_ftc.analysis.provenance import (describe_change, parameter_changes, replayed_faults,
+                                              scenario_files)
+    from quad_ftc.bag import BagError, open_bag
+    from quad_ftc.launcher import default_out
+    try:
+        with open_bag(args.bag) as bag:
+            custom = dict(bag.custom_data)
+            changes = parameter_changes(bag, custom)
+        # The faults set at run time fly again at the ticks they acted; other runtime
+        # changes (gains) are the recorded controller's, and are named, not replayed.
+        fault_args, others = replayed_faults(custom, changes)
+        for change in others:
+            print(f'quad-ftc: rerun: not replayed: runtime change {describe_change(change)}',
+                  file=sys.stderr)
+        with tempfile.TemporaryDirectory() as tmp:
+            case_file, flight_file, recorded, vehicle = scenario_files(custom, args.bag, tmp)
+            controller = load_controller(args.controller) if args.controller else \
+                load_controller(recorded)
+            case = load_case(case_file)
+            out = Path(args.out) if args.out else default_out(case.name, controller.law)
+            card = fly_one(args, case_file, controller.source, flight_file, vehicle,
+                           out, f'{case.name} (from {args.bag}) with {controller.law}',
+                           extra={'fault_injector': fault_args} if fault_args else None)
+    except BagError as exc:
+        raise UserError(str(exc)) from None
+    print_cards([card], args.json)
+    return exit_status(args, [card])
+
+
+# -- the commands ------------------------------------------------------------------------
+
+def add_sim(commands):
+    sim = commands.add_parser('sim', help='fly a case offline and print its scorecard')
+    sim.add_argument('--case', required=True,
+                     help='a name under config/cases/ (case1..case6) or a YAML path')
+    sim.add_argument('--controller', action='append',
+                     help='nasmc, masmc, active_ftc or a parameter file; repeat to compare '
+                          'side by side (default: masmc)')
+    sim.add_argument('--flight', help='loop rates and position gains (default: '
+                                      'config/flight.yaml)')
+    sim.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
+    sim.add_argument('--json', action='store_true',
+                     help='print the scorecard as JSON (a list if several controllers)')
+    add_fail_on_loss(sim)
+    sim.set_defaults(run=_simulate)
+
+
+def add_fly(commands):
+    fly = commands.add_parser('fly', help='fly a case through the ROS 2 node graph, record '
+                                          'it to an MCAP bag and print its scorecard')
+    _case_options(fly)
+    fly.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
+    fly.add_argument('--report', nargs='?', const='', metavar='DIR',
+                     help='then write the report of the flights (figures, HTML page) into '
+                          'DIR (default: FIRST_BAG.report)')
+    add_graph_options(fly)
+    fly.add_argument('--node', action='append', metavar='NAME=COMMAND',
+                     help='fly COMMAND (a program of yours, split as a shell would) in place '
+                          "of node NAME, e.g. attitude_controller='./my_node --ros-args -p "
+                          "kp:=400.0' (repeatable; docs/protocol.md says what it must do)")
+    add_recording_arguments(fly)
+    add_fail_on_loss(fly)
+    fly.set_defaults(run=_fly)
+
+
+def add_rerun(commands):
+    rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
+                                              'fault, same reference) with another controller')
+    rerun.add_argument('bag', metavar='BAG')
+    rerun.add_argument('--controller', help='nasmc, masmc, active_ftc or a parameter file '
+                                            '(default: the recorded controller and gains)')
+    rerun.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
+    rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
+    add_graph_options(rerun)
+    add_recording_arguments(rerun)
+    add_fail_on_loss(rerun)
+    rerun.set_defaults(run=_rerun)
+
+
+def _case_options(sub):
+    sub.add_argument('--case', required=True,
+                     help='a name under config/cases/ (case1..case6) or a YAML path')
+    sub.add_argument('--controller', action='append',
+                     help='nasmc, masmc, active_ftc or a parameter file (default: masmc)')
+    sub.add_argument('--flight', help='loop rates and position gains (default: '
+                                      'config/flight.yaml)')
+    sub.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
+    sub.add_argument('--json', action='store_true', help='print the scorecard as JSON')
