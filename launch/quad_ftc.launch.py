@@ -58,19 +58,25 @@ def flies_with(name):
     return IfCondition(PythonExpression(tokens + ['False']))
 
 
-def generate_launch_description():
-    """Every node of quad_ftc.node_list, wired as ``quad-ftc fly`` wires them."""
-    config = os.path.join(get_package_share_directory('quad_ftc'), 'config')
+def node_parameters(config):
+    """Return {node: its ``parameters``}: its files, then its values (node_list.wiring)."""
     files = {'flight': os.path.join(config, 'flight.yaml'),
              'controller': PathJoinSubstitution([config, [LaunchConfiguration('controller'),
                                                           '.yaml']])}
     values = flight_values(config)
-    nodes = []
+    out = {}
     for name in NODES:
         file_keys, parameters = wiring(name, values)
-        nodes.append(Node(package='quad_ftc', executable=name, name=name, output='screen',
-                          parameters=[files[key] for key in file_keys] + [parameters],
-                          condition=flies_with(name)))
+        out[name] = [files[key] for key in file_keys] + [parameters]
+    return out
+
+
+def generate_launch_description():
+    """Every node of quad_ftc.node_list, wired as ``quad-ftc fly`` wires them."""
+    config = os.path.join(get_package_share_directory('quad_ftc'), 'config')
+    nodes = [Node(package='quad_ftc', executable=name, name=name, output='screen',
+                  parameters=parameters, condition=flies_with(name))
+             for name, parameters in node_parameters(config).items()]
     return LaunchDescription([
         # Stay on this host unless the user's environment says otherwise.
         SetEnvironmentVariable('ROS_AUTOMATIC_DISCOVERY_RANGE', EnvironmentVariable(

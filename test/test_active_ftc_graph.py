@@ -86,8 +86,8 @@ def test_the_report_draws_the_spinning_flight(case5_bags, tmp_path):
     assert 'spinning_flight' in Path(page).read_text()
     assert [c['reduced_attitude_from_s'] for c in cards] == [5.008, None]
     # The curves are the bag's numbers: rotor 2's estimate and its applied effectiveness.
-    from quad_ftc.analysis.report import _pyplot
-    plt = _pyplot()
+    from quad_ftc.analysis.report import load_pyplot
+    plt = load_pyplot()
     fig = spinning_flight(plt, 'case5', group)
     log = group[0].flight.log
     estimate_axis = fig.axes[4]

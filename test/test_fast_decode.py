@@ -16,9 +16,10 @@ from mcap.stream_reader import breakup_chunk
 import numpy as np
 import pytest
 from quad_ftc.analysis import cdr
-from quad_ftc.analysis.bag_log import (_provenance, _READS, JOINT_ARRAYS, NEEDED, OPTIONAL,
-                                       read_flight, read_topics)
-from quad_ftc.bag import _mcap, BagError, BagWriter, jazzy_typestore, open_bag, TopicSpec
+from quad_ftc.analysis.bag_log import (flight_provenance, JOINT_ARRAYS, NEEDED, OPTIONAL,
+                                       read_flight, read_topics, TOPIC_READS)
+from quad_ftc.bag import (BagError, BagWriter, data_section, jazzy_typestore, open_bag,
+                          TopicSpec)
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.model import frames
 from quad_ftc.core.score.metrics import scorecard
@@ -91,7 +92,7 @@ def _reference_flight(path):
         rows['tele'].append(tuple(law.position) + tuple(law.velocity) + tuple(law.effort)
                             if law is not None else (0.0,) * 9)
     tele = np.array(rows['tele'], dtype=np.float64).reshape(-1, 9)
-    _, regulates_xy, _ = _provenance(custom)
+    _, regulates_xy, _ = flight_provenance(custom)
     pos_ref, att_ref = np.array(rows['pos_ref']), np.array(rows['att_ref'])
     if regulates_xy is None:
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
@@ -140,8 +141,8 @@ def _check_decode(msgtype, payloads, arrays=None, width=None, pad=()):
     ``arrays``: a JointState's (the fields the scorer reads from the others). Returns how
     many messages the vectorized path left to rosbags.
     """
-    fields = arrays or next(f for t, f, _ in _READS.values() if t == msgtype)
-    width = next(w for t, _, w in _READS.values() if t == msgtype) if width is None else width
+    fields = arrays or next(f for t, f, _ in TOPIC_READS.values() if t == msgtype)
+    width = next(w for t, _, w in TOPIC_READS.values() if t == msgtype) if width is None else width
     pieces, starts, ends, at = [], [], [], 0
     for i, payload in enumerate(payloads):
         gap = pad[i % len(pad)] if pad else 0
@@ -335,7 +336,7 @@ def test_every_message_of_a_flight_decodes_as_rosbags_decodes_it(flight_bag):
         assert set(topics) == set(NEEDED + OPTIONAL)
         payloads = {t: [bytes(d) for _, _, d in bag.messages(t)] for t in topics}
     for topic in topics:
-        msgtype, arrays, width = _READS[topic]
+        msgtype, arrays, width = TOPIC_READS[topic]
         assert len(payloads[topic]) >= 100
         assert _check_decode(msgtype, payloads[topic], arrays, width, pad=(1, 6)) == 0, topic
 
@@ -364,21 +365,21 @@ def test_chunk_positions_equal_mcaps_parse(flight_bag, tmp_path, which):
     bag = flight_bag if which == 'flight' else _foreign_bag(
         tmp_path / 'foreign', np.random.default_rng(1), '')
     mcap = next(bag.glob('*.mcap'))
-    buf = _mcap.map_file(mcap)
+    buf = data_section.map_file(mcap)
     schemas, channels = {}, {}
     checked = 0
-    for offset, record, _ in _mcap.walk(buf, mcap.name, len(buf), {}, {}):
+    for offset, record, _ in data_section.walk(buf, mcap.name, len(buf), {}, {}):
         if not isinstance(record, Chunk):
             continue
-        data = bytes(_mcap.open_chunk(record, 'chunk'))
+        data = bytes(data_section.open_chunk(record, 'chunk'))
         messages = [r for r in breakup_chunk(record) if isinstance(r, Message)]   # mcap's
-        found = _mcap.chunk_positions(data, 'chunk', schemas, channels)
+        found = data_section.chunk_positions(data, 'chunk', schemas, channels)
         assert found[1].tolist() == [msg.channel_id for msg in messages]
         assert [data[o + 31:o + 9 + n] for o, n in zip(found[0], found[2])] == \
             [msg.data for msg in messages]
         # A record cut short, or a length running past the chunk: one line naming the chunk.
         with pytest.raises(BagError, match='chunk: '):
-            _mcap.chunk_positions(data[:-1], 'chunk', schemas, channels)
+            data_section.chunk_positions(data[:-1], 'chunk', schemas, channels)
         checked += 1
     assert checked >= (1 if which == 'flight' else 10)
 
@@ -402,7 +403,7 @@ def _foreign_bag(path, rng, compression, with_internals=True, cmd_sizes=(0, 4, 4
     ticks only, internals missing on some, setpoints every 5 ticks from the second tick.
     """
     names = NEEDED + (OPTIONAL if with_internals else ())
-    topics = [TopicSpec(t, _READS[t][0]) for t in names]
+    topics = [TopicSpec(t, TOPIC_READS[t][0]) for t in names]
     start_ns = 1_734_000_000 * 10**9 + 123
     with BagWriter(path, topics, chunk_size=20_000, compression=compression) as bag:
         for k in range(300):
@@ -473,8 +474,8 @@ def test_a_chunk_hidden_by_a_damaged_opcode_is_an_error(flight_bag, tmp_path):
     damaged = tmp_path / 'damaged'
     shutil.copytree(flight_bag, damaged)
     mcap = next(damaged.glob('*.mcap'))
-    buf = _mcap.map_file(mcap)
-    offset = next(o for o, record, _ in _mcap.walk(buf, mcap.name, len(buf), {}, {})
+    buf = data_section.map_file(mcap)
+    offset = next(o for o, record, _ in data_section.walk(buf, mcap.name, len(buf), {}, {})
                   if isinstance(record, Chunk))
     del buf
     data = bytearray(mcap.read_bytes())

@@ -173,7 +173,7 @@ def test_the_launch_description_is_built_from_the_wiring_table():
     from launch import LaunchContext
     from launch.actions import DeclareLaunchArgument
     from launch_ros.actions import Node
-    from launch_ros.utilities import evaluate_parameters
+    from launch_ros.utilities import evaluate_parameters, normalize_parameters
     spec = importlib.util.spec_from_file_location('quad_ftc_launch',
                                                   ROOT / 'launch' / 'quad_ftc.launch.py')
     module = importlib.util.module_from_spec(spec)
@@ -187,10 +187,12 @@ def test_the_launch_description_is_built_from_the_wiring_table():
             context.launch_configurations.setdefault(entity.name, entity.default_value[0].text)
     nodes = [e for e in description.entities if isinstance(e, Node)]
     assert [n.node_executable for n in nodes] == list(NODES)
+    # What a Node does with its parameters when it runs (normalize, then evaluate in the
+    # context), through launch_ros's public functions.
+    parameters_of = module.node_parameters(str(share / 'config'))
     for node in nodes:
         name = node.node_executable
-        node._perform_substitutions(context)
-        evaluated = evaluate_parameters(context, node._Node__parameters)
+        evaluated = evaluate_parameters(context, normalize_parameters(parameters_of[name]))
         files = [str(p) for p in evaluated if isinstance(p, Path)]
         params = {}
         for group in evaluated:

@@ -1,7 +1,8 @@
 """The package's import graph: each layer imports only layers below it, and nothing cycles.
 
 Every import counts, at module top or inside a function, so a cycle cannot hide in a
-function-local import.
+function-local import. And no module reaches into another's private names (``_name``), of
+quad_ftc or of a library: what a module shares is public in it.
 """
 
 import ast
@@ -105,3 +106,79 @@ def test_no_import_cycle():
 def test_the_layers_name_every_module():
     for module in import_graph():
         layer_of(module)
+
+
+def _private(name):
+    return name.startswith('_') and not (name.startswith('__') and name.endswith('__'))
+
+
+def private_reaches(path, module):
+    """Yield (line, dotted name) of each private name ``module`` takes from outside its holder.
+
+    A ``_name`` belongs to the module or package that holds it: modules of that package (a
+    package-private ``bag/_format.py``) may import it, nothing else. Counted: the module
+    paths and names of every import, and attributes read off an imported name
+    (``module._attr``).
+    """
+    tree = ast.parse(path.read_text(), str(path))
+    package = module if path.name == '__init__.py' else module.rpartition('.')[0]
+    imported = {}   # local name -> the dotted name it was imported as
+
+    def reaches(dotted):
+        parts = dotted.split('.')
+        for i, part in enumerate(parts):
+            holder = '.'.join(parts[:i])
+            if _private(part) and not (module == holder or module.startswith(holder + '.')):
+                return True
+        return False
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                imported[alias.asname or alias.name.split('.')[0]] = \
+                    alias.name if alias.asname else alias.name.split('.')[0]
+                if reaches(alias.name):
+                    yield node.lineno, alias.name
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ''
+            if node.level:
+                anchor = package.rsplit('.', node.level - 1)[0] if node.level > 1 else package
+                base = f'{anchor}.{base}' if base else anchor
+            for alias in node.names:
+                dotted = f'{base}.{alias.name}'
+                imported[alias.asname or alias.name] = dotted
+                if reaches(dotted):
+                    yield node.lineno, dotted
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) \
+                and node.value.id in imported:
+            dotted = f'{imported[node.value.id]}.{node.attr}'
+            if reaches(dotted):
+                yield node.lineno, dotted
+
+
+def test_no_module_imports_a_private_name_of_another():
+    found = [f'{path.relative_to(PACKAGE.parent)}:{line}: {dotted}'
+             for path in sorted(PACKAGE.rglob('*.py'))
+             for line, dotted in private_reaches(path, module_name(path))]
+    assert not found, 'private names taken from another module:\n' + '\n'.join(found)
+
+
+def test_the_private_name_check_sees_each_kind_of_reach(tmp_path):
+    # What the check above must catch, and what it must let through: (source, importer).
+    cases = {
+        ('from quad_ftc.analysis.report import _pyplot', 'quad_ftc.campaign.report'): True,
+        ('from quad_ftc.bag._mcap import gather', 'quad_ftc.analysis.cdr'): True,
+        ('from rclpy._rclpy_pybind11 import RCLError', 'quad_ftc.ros.common'): True,
+        ('import quad_ftc.bag.writer as w\nw._Topic', 'quad_ftc.bag.check'): True,
+        ('from .writer import _Topic', 'quad_ftc.bag.check'): True,
+        ('from . import _mcap', 'quad_ftc.bag.check'): False,   # package-private, inside
+        ('from ._format import BagError', 'quad_ftc.bag'): False,   # the package's __init__
+        ('from quad_ftc import __version__', 'quad_ftc.cli'): False,
+        ('from quad_ftc.bag import BagError', 'quad_ftc.cli.bags'): False,
+    }
+    for (source, importer), reaches in cases.items():
+        name = '__init__.py' if importer == 'quad_ftc.bag' else 'module.py'
+        path = tmp_path / name
+        path.write_text(source + '\n')
+        assert bool(list(private_reaches(path, importer))) is reaches, source

@@ -79,8 +79,8 @@ def test_report_scorecards_equal_the_offline_flights(report):
 
 
 def test_overlay_draws_each_bag_with_its_controller_and_the_logged_numbers(bags):
-    from quad_ftc.analysis.report import _pyplot
-    plt = _pyplot()
+    from quad_ftc.analysis.report import load_pyplot
+    plt = load_pyplot()
     groups = group_by_case(load_flights([bags['case2_nasmc'], bags['case2_masmc']]))
     assert list(groups) == ['case2']
     group = groups['case2']
@@ -105,8 +105,8 @@ def test_overlay_draws_each_bag_with_its_controller_and_the_logged_numbers(bags)
 
 
 def test_position_figure_zooms_at_each_fault(bags):
-    from quad_ftc.analysis.report import _pyplot, ZOOM_AFTER_S, ZOOM_BEFORE_S
-    plt = _pyplot()
+    from quad_ftc.analysis.report import load_pyplot, ZOOM_AFTER_S, ZOOM_BEFORE_S
+    plt = load_pyplot()
     group = group_by_case(load_flights([bags['case3_masmc']]))['case3']
     fig = positions(plt, 'case3', group)
     # Case 3: faults at 50 s and 70 s, so a full-flight column and two zoom columns.

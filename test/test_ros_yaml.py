@@ -12,8 +12,10 @@ from quad_ftc.core.config.parse import ConfigError
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.sim.scenario import load_controller, load_flight
 from quad_ftc.nodes.attitude_controller import AttitudeControllerNode
-from rclpy._rclpy_pybind11 import RCLInvalidROSArgsError   # rcl refused the file
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.impl.implementation_singleton import rclpy_implementation
+
+RCLInvalidROSArgsError = rclpy_implementation.RCLInvalidROSArgsError   # rcl refused the file
 
 MASMC = (config_dir() / 'masmc.yaml').read_text()
 FLIGHT = (config_dir() / 'flight.yaml').read_text()

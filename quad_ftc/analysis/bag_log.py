@@ -39,7 +39,7 @@ class BagFlight:
     parameter_changes: list = ()   # runtime `ros2 param set`s (analysis/provenance.py)
 
 
-def _provenance(custom):
+def flight_provenance(custom):
     """(case name, regulates_xy or None, controller name) from the bag's metadata."""
     case_name = controller = None
     regulates_xy = None
@@ -63,7 +63,7 @@ def _provenance(custom):
 JOINT_ARRAYS = ('position', 'velocity', 'effort')
 _POINT = ('points[0].transforms[0]', 'points[0].velocities[0].angular',
           'points[0].accelerations[0].angular')
-_READS = {
+TOPIC_READS = {
     '/quad/state': (cdr.ODOMETRY, ('pose.pose', 'twist.twist'), 13),
     '/quad/rotor_cmd': (cdr.JOINT_STATE, ('effort',), 4),
     '/quad/rotor_effectiveness': (cdr.JOINT_STATE, ('position',), 4),
@@ -130,10 +130,10 @@ def read_topics(path, allow_truncated=False):
         topics = [t for t in NEEDED + OPTIONAL + ACTIVE_FTC if t in bag.topics]
         for topic in topics:
             msgtype = bag.topics[topic].msgtype
-            if msgtype != _READS[topic][0]:
+            if msgtype != TOPIC_READS[topic][0]:
                 raise BagError(f'{path}: topic {topic} has type {msgtype}, expected '
-                               f'{_READS[topic][0]}')
-        decoders = {t: cdr.Decoder(*_READS[t], functools.partial(bag.decode, t),
+                               f'{TOPIC_READS[topic][0]}')
+        decoders = {t: cdr.Decoder(*TOPIC_READS[t], functools.partial(bag.decode, t),
                                    bag.definitions(t)) for t in topics}
         parts = {t: [] for t in topics}
         for buffer, spans in bag.message_spans(topics):
@@ -142,7 +142,7 @@ def read_topics(path, allow_truncated=False):
         custom = dict(bag.custom_data)
         counts = {name: info.count for name, info in bag.topics.items()}
         changes = parameter_changes(bag, custom)
-    rows = {t: TopicRows.of(parts.get(t, []), _READS[t][2])
+    rows = {t: TopicRows.of(parts.get(t, []), TOPIC_READS[t][2])
             for t in NEEDED + OPTIONAL + ACTIVE_FTC}
     return rows, custom, counts, changes
 
@@ -218,7 +218,7 @@ def _assemble(path, rows, custom, counts):
     tele = np.zeros((len(ticks_ns), 9))
     tele[has_law] = internals.values[law_at[has_law]]
 
-    case_name, regulates_xy, controller = _provenance(custom)
+    case_name, regulates_xy, controller = flight_provenance(custom)
     if regulates_xy is None:   # a bag without provenance: cases 1-2 hold x, y and pitch
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
     state = odometry_to_state_arrays(states.values[state_at])

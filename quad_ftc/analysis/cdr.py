@@ -18,7 +18,7 @@ canonical re-serialization of it is read by the same path.
 
 import numpy as np
 from quad_ftc.bag import jazzy_typestore
-from quad_ftc.bag._mcap import gather
+from quad_ftc.bag.data_section import gather
 from quad_ftc.core.timing import NS_PER_S
 from rosbags.interfaces import Nodetype
 

@@ -104,7 +104,8 @@ def group_by_case(flights):
     return groups
 
 
-def _pyplot():
+def load_pyplot():
+    """Return matplotlib's pyplot on the Agg backend (every figure of a report draws on it)."""
     # Agg: no display, no Tk; imported here so score/replay never pay for matplotlib.
     import matplotlib
     matplotlib.use('Agg')
@@ -331,7 +332,7 @@ _DRAW = {name: globals()[name] for name in FIGURES + tuple(OPTIONAL_FIGURES)}
 
 def render_figures(groups, out_dir, progress=None):
     """Write every figure of every case; return {case: {figure: png path}}."""
-    plt = _pyplot()
+    plt = load_pyplot()
     written = {}
     for case, group in groups.items():
         written[case] = {}
@@ -388,7 +389,8 @@ def _provenance_block(f):
     return '\n'.join(parts)
 
 
-_STYLE = """
+# The CSS of a report page (the campaign report shares it).
+PAGE_STYLE = """
 body { font-family: sans-serif; margin: 2em auto; max-width: 1100px; color: #222; }
 h1 { font-size: 1.4em; } h2 { font-size: 1.2em; margin-top: 2em; }
 table.scorecard { border-collapse: collapse; font-size: 0.9em; }
@@ -402,7 +404,7 @@ pre { background: #f7f7f7; padding: 0.5em; overflow-x: auto; font-size: 0.8em; }
 
 # After load, every figure that decoded is marked, and the body says how many did: a reader
 # sees a warning for a broken figure, and the headless-browser test reads the same marks.
-_LOAD_CHECK = """
+FIGURE_LOAD_CHECK = """
 window.addEventListener('load', function () {
   var images = document.querySelectorAll('figure img'), loaded = 0;
   images.forEach(function (img) {
@@ -441,8 +443,8 @@ def write_html(path, groups, figures):
     body.extend(_provenance_block(f) for group in groups.values() for f in group)
     page = ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             '<title>quad_ftc flight report</title>'
-            f'<style>{_STYLE}</style></head><body>\n' + '\n'.join(body)
-            + f'\n<script>{_LOAD_CHECK}</script>\n</body></html>\n')
+            f'<style>{PAGE_STYLE}</style></head><body>\n' + '\n'.join(body)
+            + f'\n<script>{FIGURE_LOAD_CHECK}</script>\n</body></html>\n')
     Path(path).write_text(page, encoding='utf-8')
     return path
 

@@ -3,7 +3,7 @@
 No rclpy: messages are rosbags message objects (``jazzy_typestore().types[...]``) serialized
 with rosbags' typestore, so equal messages give equal bytes. ``writer`` writes with mcap's
 Writer, ``reader`` reads (one file or a split bag, compressed chunks or not), ``check``
-validates and repairs; ``_mcap`` is the one pass over a file's data section they share.
+validates and repairs; ``data_section`` is the one pass over a file's data section they share.
 """
 
 from ._format import BagError, QosSpec, TopicSpec

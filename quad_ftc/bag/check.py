@@ -1,6 +1,6 @@
 """Checking a bag as ``mcapcheck -rosbag2`` does, and repairing a truncated or damaged one.
 
-Both read each file with the one data-section pass of :mod:`._mcap`; the summary with
+Both read each file with the one data-section pass of :mod:`.data_section`; the summary with
 mcap's reader. mcap-python has no recovery and rosbags refuses a file without a footer, so
 repair is written here: every complete chunk is rewritten into a new, valid bag.
 """
@@ -12,12 +12,12 @@ import warnings
 
 from mcap.records import Chunk, DataEnd, Header, Message
 
-from . import _mcap as m
+from . import data_section as m
 from ._format import BagError, load_yaml, METADATA_FILE, parse_qos_profiles
 from .reader import (
     BagReader, custom_from_records, FileInfo, jazzy_typestore, open_file, resolve, ROSBAG2_RECORD,
 )
-from .writer import _Topic, BagWriter
+from .writer import BagWriter, RawTopic
 
 
 def _expect(condition, message):
@@ -132,8 +132,8 @@ def repair_bag(src, dst=None):
     messages recovered; chunks failing their CRC are skipped with a warning.
     """
     skipped = []
-    bag = BagReader(src, _salvage=skipped.append)
-    bag_dir, files = bag.path, [info.path for info in bag._files]
+    bag = BagReader(src, salvage=skipped.append)
+    bag_dir, files = bag.path, [info.path for info in bag.files]
     for exc in skipped:
         warnings.warn(f'repair skipped a corrupted chunk: {exc}', stacklevel=2)
     types, raw_topics = jazzy_typestore(), []
@@ -142,11 +142,11 @@ def repair_bag(src, dst=None):
         encoding, text = bag.schemas[topic.msgtype]
         type_hash = topic.type_hash or (types.hash_rihs01(topic.msgtype)
                                         if topic.msgtype in types.fielddefs else '')
-        raw_topics.append(_Topic(topic.name, topic.msgtype, topic.qos_profiles, type_hash,
-                                 text, encoding))
+        raw_topics.append(RawTopic(topic.name, topic.msgtype, topic.qos_profiles, type_hash,
+                                   text, encoding))
     custom = {**custom_from_records(bag.mcap_metadata), **bag.custom_data}
     custom['quad_ftc_repair'] = (
-        f'{bag.message_count} messages recovered from {sum(i.chunks for i in bag._files)} '
+        f'{bag.message_count} messages recovered from {sum(i.chunks for i in bag.files)} '
         f'complete chunks of {", ".join(p.name for p in files)}'
         + (f'; {len(skipped)} corrupted chunks skipped' if skipped else ''))
     out_dir, file_name = Path(dst or bag_dir.parent / f'.{bag_dir.name}.repair-tmp'), None

@@ -2,7 +2,7 @@
 
 The summary, header and metadata records come from mcap's ``SeekingReader`` (the summary
 CRC, which it does not check, is checked here); the data section from the one pass of
-:mod:`._mcap`. A file without a summary (its writer killed) is read by that pass alone.
+:mod:`.data_section`. A file without a summary (its writer killed) is read by that pass alone.
 """
 
 import contextlib
@@ -15,7 +15,7 @@ from mcap.reader import SeekingReader
 from mcap.records import Chunk, Footer, Header, Metadata
 import numpy as np
 
-from . import _mcap as m
+from . import data_section as m
 from ._format import (
     BagError, load_yaml, METADATA_FILE, parse_qos_profiles, QosSpec,
 )
@@ -234,19 +234,20 @@ class BagReader(contextlib.AbstractContextManager):
         message_count, start_ns, end_ns: Totals over the bag (times None when empty).
         schemas: ``{msgtype: (encoding, definition text)}``.
         mcap_metadata: ``[(record name, mapping)]`` of the rosbag2/custom data records.
+        files: The FileInfo of each MCAP file, in split order.
     """
 
-    def __init__(self, path, allow_truncated=False, _salvage=None):
+    def __init__(self, path, allow_truncated=False, salvage=None):
         """Open the bag, read its summary (or scan it when truncated) and metadata.
 
-        ``_salvage`` (for repair) scans every file, passing each chunk that fails its checks
-        to ``_salvage`` and leaving it out.
+        ``salvage`` (for repair) scans every file, passing each chunk that fails its checks
+        to ``salvage`` and leaving it out.
         """
         self.path, self.metadata, files = resolve(path)
-        self._skip = None if _salvage is None else (lambda exc: None)
-        self._files = [open_file(p, self.path, allow_truncated, _salvage) for p in files]
-        self.truncated = not all(f.complete for f in self._files)
-        self.mcap_metadata = [rec for f in self._files for rec in f.metadata_records]
+        self._skip = None if salvage is None else (lambda exc: None)
+        self.files = [open_file(p, self.path, allow_truncated, salvage) for p in files]
+        self.truncated = not all(f.complete for f in self.files)
+        self.mcap_metadata = [rec for f in self.files for rec in f.metadata_records]
         if self.metadata is not None:
             custom = self.metadata.get('custom_data')
             self.custom_data = {str(k): str(v) for k, v in custom.items()} \
@@ -254,7 +255,7 @@ class BagReader(contextlib.AbstractContextManager):
         else:
             self.custom_data = custom_from_records(self.mcap_metadata)
         self.topics, self.schemas = {}, {}
-        for info in self._files:
+        for info in self.files:
             for chan in info.channels.values():
                 schema = info.schemas.get(chan.schema_id)
                 msgtype = schema.name if schema else ''
@@ -270,8 +271,8 @@ class BagReader(contextlib.AbstractContextManager):
                     chan.topic, msgtype, count, QosSpec.from_profiles(profiles), profiles,
                     chan.metadata.get('topic_type_hash', ''), chan.message_encoding)
         self.message_count = sum(t.count for t in self.topics.values())
-        self.start_ns = min((f.start for f in self._files if f.start is not None), default=None)
-        self.end_ns = max((f.end for f in self._files if f.end is not None), default=None)
+        self.start_ns = min((f.start for f in self.files if f.start is not None), default=None)
+        self.end_ns = max((f.end for f in self.files if f.end is not None), default=None)
 
     def _wanted(self, topics):
         if topics is None:
@@ -286,7 +287,7 @@ class BagReader(contextlib.AbstractContextManager):
     def records(self, topics=None):
         """Yield (topic, log_time_ns, publish_time_ns, sequence, cdr_bytes) in file order."""
         wanted = self._wanted(topics)
-        for info in self._files:
+        for info in self.files:
             channels = info.channels
             ids = [cid for cid, chan in channels.items() if wanted and chan.topic in wanted]
             for located in file_chunks(info, self._skip):
@@ -307,7 +308,7 @@ class BagReader(contextlib.AbstractContextManager):
         Nothing is sliced or decoded per message.
         """
         wanted = self._wanted(topics)
-        for info in self._files:
+        for info in self.files:
             for chunk in file_chunks(info):
                 by_topic = {}
                 for cid in np.unique(chunk.cids).tolist():

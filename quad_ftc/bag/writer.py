@@ -28,7 +28,7 @@ DEFAULT_CHUNK_SIZE = 768 * 1024
 LIBRARY = f'quad_ftc {_VERSION} (mcap-python {_MCAP_VERSION})'
 COMPRESSIONS = ('', 'zstd', 'lz4')
 # What a file of the bag registers for a topic: its channel and its schema.
-_Topic = namedtuple('_Topic', 'name msgtype profiles type_hash msgdef encoding')
+RawTopic = namedtuple('RawTopic', 'name msgtype profiles type_hash msgdef encoding')
 
 
 class BagWriteError(BagError):
@@ -139,9 +139,10 @@ class BagWriter(contextlib.AbstractContextManager):
         if not isinstance(msgtype, str) or msgtype not in self._ts.fielddefs:
             raise BagError(f'topic {name}: unknown message type {msgtype!r} (expected a '
                            'pkg/msg/Name of the rosbags ROS 2 Jazzy typestore)')
-        self._topics[name] = _Topic(name, msgtype, [spec.qos.profile()],
-                                    self._ts.hash_rihs01(msgtype),
-                                    self._ts.generate_msgdef(msgtype, ros_version=2)[0], 'ros2msg')
+        self._topics[name] = RawTopic(name, msgtype, [spec.qos.profile()],
+                                      self._ts.hash_rihs01(msgtype),
+                                      self._ts.generate_msgdef(msgtype, ros_version=2)[0],
+                                      'ros2msg')
 
     @property
     def files(self):

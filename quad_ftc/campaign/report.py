@@ -23,7 +23,7 @@ import html
 from pathlib import Path
 
 import numpy as np
-from quad_ftc.analysis.report import _LOAD_CHECK, _pyplot, _STYLE
+from quad_ftc.analysis.report import FIGURE_LOAD_CHECK, load_pyplot, PAGE_STYLE
 from quad_ftc.core.score.metrics import LOSS_OUTCOMES, OUTCOMES
 
 OUTCOME_COLOURS = {'no_fault': '#bbbbbb', 'recovered': '#009E73', 'degraded': '#F0E442',
@@ -221,7 +221,7 @@ def difference_figure(plt, rows, x, y, facet, controllers):
 
 def write_campaign_report(campaign, table, out_dir):
     """Draw the figures and write report.html into ``out_dir``; return (page, figure count)."""
-    plt = _pyplot()
+    plt = load_pyplot()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = table.to_pylist()
@@ -281,8 +281,8 @@ def _page(campaign, rows, controllers, x, y, facet, figures):
     body.append('<h2>Campaign file</h2><pre>' + html.escape(_yaml(campaign.raw)) + '</pre>')
     return ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             f'<title>quad_ftc campaign {html.escape(campaign.name)}</title>'
-            f'<style>{_STYLE}</style></head><body>\n' + '\n'.join(body)
-            + f'\n<script>{_LOAD_CHECK}</script>\n</body></html>\n')
+            f'<style>{PAGE_STYLE}</style></head><body>\n' + '\n'.join(body)
+            + f'\n<script>{FIGURE_LOAD_CHECK}</script>\n</body></html>\n')
 
 
 def _yaml(data):

@@ -189,12 +189,12 @@ def resolved(campaign):
 
 def campaign_from_resolved(data, where):
     """Rebuild the Campaign recorded in a campaign.yaml."""
-    from quad_ftc.campaign.spec import _axis, CAMPAIGN_FIELDS
+    from quad_ftc.campaign.spec import CAMPAIGN_FIELDS, parse_axis
     from quad_ftc.core.config.parse import parse_fields
     try:
         raw = data['campaign']
         values = parse_fields(raw, CAMPAIGN_FIELDS, f'{where}: campaign:')
-        axes = {key: [_axis(path, spec, f'{where}: campaign: {key}', key == 'grid')
+        axes = {key: [parse_axis(path, spec, f'{where}: campaign: {key}', key == 'grid')
                       for path, spec in (values[key] or {}).items()]
                 for key in ('grid', 'random')}
         return Campaign(data['source'], raw, values['name'], values['description'],
@@ -273,12 +273,34 @@ def _worker_init():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class _SpawnKeepingHandles:
+    """The spawn start method, keeping a handle on every process it starts.
+
+    A ProcessPoolExecutor starts its workers through its ``mp_context``'s ``Process``; this
+    context is multiprocessing's own spawn context but for noting each one, so the pool's
+    workers can be ended by handle (the executor has no public way to name them).
+    """
+
+    def __init__(self):
+        self.context = multiprocessing.get_context('spawn')
+        self.processes = []
+
+    def Process(self, *args, **kwargs):   # noqa: N802 - multiprocessing's context API
+        process = self.context.Process(*args, **kwargs)
+        self.processes.append(process)
+        return process
+
+    def __getattr__(self, name):
+        return getattr(self.context, name)
+
+
 class _LocalPool:
     """N local worker processes (spawned: a clean interpreter each, numba loaded once)."""
 
     def __init__(self, workers):
+        self.context = _SpawnKeepingHandles()
         self.pool = concurrent.futures.ProcessPoolExecutor(
-            workers, mp_context=multiprocessing.get_context('spawn'), initializer=_worker_init)
+            workers, mp_context=self.context, initializer=_worker_init)
 
     def run(self, campaign, work):
         futures = {self.pool.submit(run_batch, campaign, rows): rows for rows in work}
@@ -286,7 +308,7 @@ class _LocalPool:
             yield futures[future], future.result()
 
     def close(self):
-        processes = list((getattr(self.pool, '_processes', None) or {}).values())
+        processes = list(self.context.processes)
         self.pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:   # ours, by handle: an interrupted batch is dropped
             if process.is_alive():

@@ -363,7 +363,8 @@ def _number(value, where):
     return Field('float').parse(value, where)
 
 
-def _axis(path, spec, where, grid):
+def parse_axis(path, spec, where, grid):
+    """Return the Axis of ``path`` from its ``spec`` (a grid's or a random sample's)."""
     root, steps = parse_path(path, where)
     spot = join_where(where, path)
     kinds = GRID_KINDS if grid else RANDOM_KINDS
@@ -450,7 +451,7 @@ def campaign_from_mapping(data, source):
         if not isinstance(values[key], dict):
             raise ConfigError(f'{spot}: expected a mapping of axis path to its values, got '
                               f'{quote(values[key])}')
-        axes[key] = [_axis(path, spec, spot, kind) for path, spec in values[key].items()]
+        axes[key] = [parse_axis(path, spec, spot, kind) for path, spec in values[key].items()]
     paths = [a.path for a in axes['grid'] + axes['random']]
     if len(set(paths)) != len(paths):
         raise ConfigError(f'{where} an axis is both in grid and random')

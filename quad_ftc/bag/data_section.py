@@ -1,19 +1,20 @@
 """The one pass over an MCAP file's data section, and where each chunk's messages are.
 
-Records are parsed by mcap's ``StreamReader`` over a memory map of the file (``FileView``:
-reads are zero-copy and stop at the end of the file, so a corrupted length can neither read
-past it nor allocate what it claims). Hand-written, for scoring's speed (mcap's
-``iter_messages`` takes 1.7 s to walk a 100 s flight's bag that the scorer reads and scores
-in 0.3 s): message index records are skipped unparsed (no CRC covers them, and mcap parses
-their entries one by one); a chunk's records are walked by their 9-byte headers alone, its
-messages kept as arrays of record offsets, channel ids and lengths.
+The data section and each chunk's records are walked by their 9-byte headers (opcode,
+length); a record the pass needs is parsed by mcap's public ``StreamReader`` over a memory
+map of just that record (``FileView``: reads are zero-copy and stop at the record's end, so a
+corrupted length can neither read past it nor allocate what it claims). Hand-written, for
+scoring's speed (mcap's ``iter_messages`` takes 1.7 s to walk a 100 s flight's bag that the
+scorer reads and scores in 0.3 s): message index records are skipped unparsed (no CRC covers
+them, and mcap parses their entries one by one); a chunk's messages are kept as arrays of
+record offsets, channel ids and lengths.
 """
 
 import mmap
 import struct
 import zlib
 
-from mcap.exceptions import EndOfFile, InvalidMagic, McapError, RecordLengthLimitExceeded
+from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, DataEnd, Message, Schema
 from mcap.stream_reader import CRCValidationError, get_chunk_data_stream, StreamReader
@@ -27,6 +28,7 @@ FOOTER_SIZE = 9 + 20 + len(MAGIC)   # the footer record and the closing magic
 CORRUPTION = (McapError, struct.error, UnicodeDecodeError, OverflowError, ValueError,
               IndexError, KeyError)
 _RECORD_HEAD = struct.Struct('<BQ')   # opcode, length of the record body
+_OPCODES = frozenset(int(o) for o in Opcode)   # what mcap parses; other records are skipped
 
 
 def map_file(path):
@@ -60,19 +62,6 @@ class FileView:
         return self.pos
 
 
-class _Records(StreamReader):
-    """mcap's StreamReader noting each record's offset, skipping message indexes unparsed."""
-
-    offset = 0
-
-    def _read_record(self, opcode, length):
-        self.offset = self._stream.count - 9
-        if opcode == Opcode.MESSAGE_INDEX:
-            self._stream.read(length)
-            return None
-        return super()._read_record(opcode, length)
-
-
 def record_at(buf, offset):
     """Return the record at ``offset`` (mcap's parse), or None if there is none."""
     try:
@@ -80,6 +69,25 @@ def record_at(buf, offset):
                                  record_size_limit=len(buf)).records, None)
     except CORRUPTION:
         return None
+
+
+class _RecordView(FileView):
+    """One record's bytes: a read past its end is a field claiming more than the record holds."""
+
+    def read(self, n=-1):
+        pos = self.pos
+        if n < 0:
+            n = self.end - pos
+        elif n > self.end - pos:
+            raise EndOfFile()
+        self.pos = pos + n
+        return self.buf[pos:pos + n]
+
+
+def _parse(buf, start, stop):
+    """Return the one record in ``buf[start:stop]``, parsed by mcap (a chunk left whole)."""
+    return next(StreamReader(_RecordView(buf, start, stop), skip_magic=True, emit_chunks=True,
+                             record_size_limit=stop - start).records)
 
 
 class Located:
@@ -182,35 +190,44 @@ def walk(buf, name, end, schemas, channels, check_crc=False, on_bad_chunk=None):
     """Yield (offset, record, Located or None) of the data section: the one pass of a file.
 
     Every reader, the validator and repair share it. Records are mcap's parse, to DataEnd or
-    ``end``; chunks are not broken up. A Chunk record or a Message record outside chunks
-    comes with its Located; schemas and channels found anywhere are added to
-    ``schemas``/``channels``. A record cut off by ``end`` (a truncated file) ends the pass
-    with ``(offset, None, None)``. A chunk that fails its checks raises BagError, or is
-    passed to ``on_bad_chunk`` and yielded with a None Located. ``check_crc`` verifies the
-    data section CRC at DataEnd.
+    ``end``; chunks are not broken up, message indexes and records of unknown opcodes are
+    skipped. A Chunk record or a Message record outside chunks comes with its Located;
+    schemas and channels found anywhere are added to ``schemas``/``channels``. A record cut
+    off by ``end`` (a truncated file) ends the pass with ``(its offset, None, None)``. A chunk
+    that fails its checks raises BagError, or is passed to ``on_bad_chunk`` (the BagError) and
+    yielded with a None Located (or not at all if mcap cannot parse the record). A record's
+    header is trusted for its length alone, and no field of a record is read past its end.
+    ``check_crc`` verifies the data section CRC at DataEnd.
     """
-    view = FileView(buf, 0, end)
-    reader = _Records(view, emit_chunks=True, validate_crcs=check_crc, record_size_limit=end)
-    stream, done, number = reader.records, 8, 0
+    if buf[:len(MAGIC)] != MAGIC:
+        raise BagError(f'{name}: not an MCAP file (bad magic)')
+    head, at, number = _RECORD_HEAD.unpack_from, len(MAGIC), 0
     while True:
+        if at + _RECORD_HEAD.size > end:   # cut off by the end (or the end, without DataEnd)
+            yield at, None, None
+            return
+        opcode, length = head(buf, at)
+        stop = at + _RECORD_HEAD.size + length
+        if stop > end:
+            yield at, None, None
+            return
+        if opcode == Opcode.MESSAGE_INDEX or opcode not in _OPCODES:
+            at = stop
+            continue
+        if opcode == Opcode.CHUNK:
+            where, number = f'{name}: chunk {number} at byte offset {at}', number + 1
         try:
-            record = next(stream, None)
-        except InvalidMagic:
-            raise BagError(f'{name}: not an MCAP file (bad magic)') from None
-        except CRCValidationError as exc:
-            raise BagError(f'{name}: data section CRC mismatch (stored '
-                           f'0x{exc.expected:08x}, computed 0x{exc.actual:08x})') from None
-        except (EndOfFile, RecordLengthLimitExceeded, struct.error):   # cut off by the end
-            yield max(reader.offset, done), None, None
-            return
+            record = _parse(buf, at, stop)
         except CORRUPTION as exc:
-            raise BagError(f'{name}: malformed record at byte offset {reader.offset} '
-                           f'({type(exc).__name__})') from None
-        if record is None:
-            return
-        offset, located = reader.offset, None
+            if opcode != Opcode.CHUNK or on_bad_chunk is None:
+                raise BagError(f'{name}: malformed record at byte offset {at} '
+                               f'({type(exc).__name__})') from None
+            # Its length is sound (it ends within the file): the pass goes on after it.
+            on_bad_chunk(BagError(f'{where}: malformed chunk record ({type(exc).__name__})'))
+            at = stop
+            continue
+        located = None
         if isinstance(record, Chunk):
-            where, number = f'{name}: chunk {number} at byte offset {offset}', number + 1
             try:
                 located = Located(open_chunk(record, where), where, schemas, channels,
                                   (record.message_start_time, record.message_end_time))
@@ -219,12 +236,19 @@ def walk(buf, name, end, schemas, channels, check_crc=False, on_bad_chunk=None):
                     raise
                 on_bad_chunk(exc)
         elif isinstance(record, Message):   # outside any chunk (an unchunked file)
-            located = Located(buf[offset:offset + 31 + len(record.data)],
-                              f'{name}: message at byte offset {offset}', schemas, channels,
+            located = Located(buf[at:at + 31 + len(record.data)],
+                              f'{name}: message at byte offset {at}', schemas, channels,
                               (record.log_time, record.log_time))
         elif isinstance(record, (Channel, Schema)):
             (channels if isinstance(record, Channel) else schemas)[record.id] = record
-        yield offset, record, located
+        elif isinstance(record, DataEnd) and check_crc and record.data_section_crc:
+            # The CRC covers every byte before the DataEnd record, the magic included.
+            computed = zlib.crc32(buf[:at])
+            if computed != record.data_section_crc:
+                raise BagError(f'{name}: data section CRC mismatch (stored '
+                               f'0x{record.data_section_crc:08x}, computed '
+                               f'0x{computed:08x})')
+        yield at, record, located
         if isinstance(record, DataEnd):
             return
-        done = view.pos
+        at = stop
