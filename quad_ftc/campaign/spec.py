@@ -43,7 +43,7 @@ from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, CON
 ROOTS = ('case', 'controller', 'flight', 'vehicle')
 GRID_KINDS = ('values', 'linspace')
 RANDOM_KINDS = ('uniform', 'normal', 'choice')
-MAX_ROWS = 1_000_000
+MAX_FLIGHTS = 1_000_000   # rows of a campaign: one flight each
 MAX_AXIS_VALUES = 100_000
 _NORMAL_REDRAWS = 1000    # a truncated normal is drawn until it falls within its bounds
 
@@ -54,7 +54,7 @@ CAMPAIGN_FIELDS = {
     'controllers': Field('any', default=['masmc']),
     'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1),
     'grid': Field('any', default={}),
-    'samples': Field('int', default=1, minimum=1, maximum=MAX_ROWS),
+    'samples': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS),
     'random': Field('any', default={}),
 }
 BASE_FIELDS = {
@@ -474,8 +474,8 @@ def campaign_from_mapping(data, source):
     campaign = Campaign(source, data, values['name'], values['description'], bases,
                         controllers, values['seed'], axes['grid'],
                         values['samples'], axes['random'])
-    if len(campaign) > MAX_ROWS:
-        raise ConfigError(f'{where} {len(campaign)} flights; at most {MAX_ROWS}')
+    if len(campaign) > MAX_FLIGHTS:
+        raise ConfigError(f'{where} {len(campaign)} flights; at most {MAX_FLIGHTS}')
     for row in range(len(campaign)):
         campaign.build(row)
     return campaign

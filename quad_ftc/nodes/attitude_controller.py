@@ -22,7 +22,7 @@ from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.ros.common import QuadNode, run
 from quad_ftc.ros.messages import (active_law, estimate_from_message, internals_writer,
                                    law_internals, rotor_command_writer, setpoint_from_wire)
-from quad_ftc.ros.wire import odometry_fields, stamp_ns
+from quad_ftc.ros.wire import cdr_stamp_ns, odometry_fields
 
 FIELDS = {
     **{k: f for k, f in CONTROLLER_FIELDS.items() if k != 'controller'},
@@ -115,13 +115,13 @@ class AttitudeControllerNode(QuadNode):
         self._try_update()
 
     def _on_setpoint(self, data):
-        t_ns = stamp_ns(data)
+        t_ns = cdr_stamp_ns(data)
         if t_ns != self.setpoint_ns:   # not the one in force again
             self.setpoints[t_ns] = data
             self._try_update()
 
     def _on_thrust(self, data):
-        t_ns = stamp_ns(data)
+        t_ns = cdr_stamp_ns(data)
         if t_ns != self.setpoint_ns:
             self.thrusts[t_ns] = data
             self._try_update()

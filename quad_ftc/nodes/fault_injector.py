@@ -26,7 +26,7 @@ from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.topics import POSITION_TICK_STATE, ROTOR_NAMES
 from quad_ftc.ros.common import QuadNode, run, set_stamp
 from quad_ftc.ros.messages import effectiveness_writer
-from quad_ftc.ros.wire import stamp_ns
+from quad_ftc.ros.wire import cdr_stamp_ns
 from rclpy.parameter import Parameter
 
 FIELDS = {
@@ -97,7 +97,7 @@ class FaultInjector(QuadNode):
                      for i, e in enumerate(scheduled))
 
     def _on_state(self, data):
-        t_ns = stamp_ns(data)   # only the stamp is needed: no deserialization
+        t_ns = cdr_stamp_ns(data)   # only the stamp is needed: no deserialization
         if t_ns in self.sent:
             # A tick plant_sim republished (it waited input_timeout_s for it): the same
             # answers again, from that tick on, in case ours never reached it.

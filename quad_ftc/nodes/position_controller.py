@@ -13,7 +13,7 @@ from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.graph.topics import POSITION_TICK_STATE
 from quad_ftc.ros.common import QuadNode, run
 from quad_ftc.ros.messages import setpoint_values, setpoint_writers
-from quad_ftc.ros.wire import odometry_fields, stamp_ns
+from quad_ftc.ros.wire import cdr_stamp_ns, odometry_fields
 
 FIELDS = {**INPUT_FIELDS, **FLIGHT_FIELDS}
 
@@ -53,7 +53,7 @@ class PositionControllerNode(QuadNode):
         self.last_setpoint = None   # (trajectory, thrust) in force, as published
 
     def _on_state(self, data):
-        t_ns = stamp_ns(data)
+        t_ns = cdr_stamp_ns(data)
         if t_ns == self.last_ns or not is_position_tick(t_ns, self.period_ns, self.every):
             # The plant republished a tick it waits for: the setpoint in force again, for an
             # attitude controller that never got it (restarted: the setpoints are a stream,

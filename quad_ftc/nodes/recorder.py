@@ -19,7 +19,7 @@ from quad_ftc.graph.topics import recorded_in, topic
 from quad_ftc.node_list import EXIT_DISCOVERY_INCOMPLETE, EXIT_WRITE_FAILED
 from quad_ftc.recording import RECORDING_FAILED
 from quad_ftc.ros.common import QuadNode, run, set_stamp
-from quad_ftc.ros.wire import stamp_ns
+from quad_ftc.ros.wire import cdr_stamp_ns
 from rclpy.clock import Clock as RosClock
 from rclpy.clock import ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
@@ -120,7 +120,7 @@ class Recorder(QuadNode):
         def on_message(data):
             if self.write_error:
                 return
-            t_ns = stamp_ns(data)
+            t_ns = cdr_stamp_ns(data)
             self.last_receive_wall = time.monotonic()
             if stream:
                 if t_ns <= previous[0]:

@@ -103,7 +103,7 @@ def _order(data):
     return '<' if data[1] == 1 else '>'
 
 
-def stamp_ns(data):
+def cdr_stamp_ns(data):
     """Stamp [ns] of a serialized stamped message (its first field is a builtin Time)."""
     sec, nanosec = struct.unpack_from(_order(data) + 'iI', data, 4)
     return sec * NS_PER_S + nanosec
@@ -137,7 +137,7 @@ def odometry_fields(data):
     offset = _align8(_skip_string(data, offset, order))     # child_frame_id
     pose = struct.unpack_from(order + '7d', data, offset)   # position, orientation
     twist = struct.unpack_from(order + '6d', data, offset + 8 * (7 + _COVARIANCE))
-    return stamp_ns(data), pose + twist
+    return cdr_stamp_ns(data), pose + twist
 
 
 def odometry_size(data):
@@ -150,7 +150,7 @@ def odometry_size(data):
 def joint_state_arrays(data):
     """(t_ns, position, velocity, effort) of a serialized sensor_msgs/JointState."""
     arrays, _ = _joint_state(data)
-    return (stamp_ns(data), *arrays)
+    return (cdr_stamp_ns(data), *arrays)
 
 
 def joint_state_size(data):
@@ -214,7 +214,7 @@ def trajectory_point(data):
     first, _ = _trajectory(data)
     if first is None:
         raise ValueError('a MultiDOFJointTrajectory without points')
-    return (stamp_ns(data), *first)
+    return (cdr_stamp_ns(data), *first)
 
 
 def trajectory_size(data):
@@ -226,7 +226,7 @@ def vector3_stamped(data):
     """(t_ns, (x, y, z)) of a serialized geometry_msgs/Vector3Stamped."""
     order = _order(data)
     offset = _align8(_skip_string(data, 12, order))
-    return stamp_ns(data), struct.unpack_from(order + '3d', data, offset)
+    return cdr_stamp_ns(data), struct.unpack_from(order + '3d', data, offset)
 
 
 def vector3_stamped_size(data):
