@@ -153,7 +153,7 @@ def repair_bag(src, dst=None):
     if dst is None:   # in place: the new file replaces the old ones once it is complete
         shutil.rmtree(out_dir, ignore_errors=True)
         file_name = files[0].name if len(files) == 1 else f'{bag_dir.name}_0.mcap'
-    with BagWriter(out_dir, (), custom, _raw_topics=raw_topics, _file_name=file_name) as writer:
+    with BagWriter(out_dir, (), custom, raw_topics=raw_topics, file_name=file_name) as writer:
         for topic, log_time, pub_time, seq, data in bag.records():
             writer.write_raw(topic, log_time, data, pub_time, seq)
     if dst is None:

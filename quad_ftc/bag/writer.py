@@ -93,13 +93,17 @@ class BagWriter(contextlib.AbstractContextManager):
         max_file_bytes: Start a new file once a file holds this many bytes (0: no limit).
         max_file_duration_ns: Start a new file when a message's log time is more than this
             after the file's first (0: no limit).
+        raw_topics: :class:`RawTopic` records registered as they are (repair: a bag's own
+            channels and schemas, types outside the typestore included).
+        file_name: The one file's name (repair in place keeps it; default: the directory's
+            name, _0.mcap, _1.mcap...).
 
     Writes raise :class:`BagWriteError` when the disk refuses them.
     """
 
     def __init__(self, path, topics, metadata=None, chunk_size=DEFAULT_CHUNK_SIZE, *,
-                 compression='', max_file_bytes=0, max_file_duration_ns=0, _raw_topics=(),
-                 _file_name=None):
+                 compression='', max_file_bytes=0, max_file_duration_ns=0, raw_topics=(),
+                 file_name=None):
         """Check every argument, create the directory and start the first file."""
         self.path = Path(path)
         if os.path.lexists(self.path):
@@ -111,12 +115,12 @@ class BagWriter(contextlib.AbstractContextManager):
         self._max_bytes = _integer(max_file_bytes, 'max_file_bytes', 0, 'bytes')
         self._max_ns = _integer(max_file_duration_ns, 'max_file_duration_ns')
         self._ts = jazzy_typestore()
-        self._topics = {topic.name: topic for topic in _raw_topics}
+        self._topics = {topic.name: topic for topic in raw_topics}
         for spec in [topics] if isinstance(topics, TopicSpec) else topics:
             self._add_topic(spec)
         self._sequences, self._channels = dict.fromkeys(self._topics, 0), {}
         self._custom = _custom_data(metadata or {})
-        self._fixed_name = _file_name
+        self._fixed_name = file_name
         # [name, first and last log time, {topic: count}] of each file; 2**64: no message yet
         self._files = []
         self._closed = False
