@@ -184,21 +184,29 @@ class RecorderNode(Node):
         return super()._shutdown_process(context, send_sigint=True)
 
 
-def generate_launch_description():
-    """Every node of quad_ftc.node_list, wired and stopped as ``quad-ftc fly`` does."""
-    config = os.path.join(get_package_share_directory('quad_ftc'), 'config')
+def node_parameters(config):
+    """Return {node: its ``parameters``}: its files, then its values (node_list.wiring)."""
     files = {'flight': os.path.join(config, 'flight.yaml'),
              'controller': [PathJoinSubstitution([config, LaunchConfiguration('controller')]),
                             '.yaml']}
     values = flight_values(config)
+    parameters = {}
+    for name in NODES:
+        file_keys, values_of = wiring(name, values)
+        parameters[name] = [files[key] for key in file_keys] + [values_of]
+    return parameters
+
+
+def generate_launch_description():
+    """Every node of quad_ftc.node_list, wired and stopped as ``quad-ftc fly`` does."""
+    config = os.path.join(get_package_share_directory('quad_ftc'), 'config')
+    parameters = node_parameters(config)
 
     def options(name):
-        file_keys, parameters = wiring(name, values)
         # exec_name: launch's label for the process (the recorder's command is python's).
         return {'package': 'quad_ftc', 'executable': name, 'name': name, 'exec_name': name,
                 'output': 'screen', 'condition': flies_with(name),
-                'sigterm_timeout': str(STOP_TIMEOUT_S),
-                'parameters': [files[key] for key in file_keys] + [parameters]}
+                'sigterm_timeout': str(STOP_TIMEOUT_S), 'parameters': parameters[name]}
 
     end = FlightEnd(lambda: RecorderNode(end, prefix=[
         OWN_SESSION, LaunchConfiguration('launch-prefix', default='')], **options(RECORDER)))

@@ -44,7 +44,7 @@ from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, CON
 ROOTS = ('case', 'controller', 'flight', 'vehicle')
 GRID_KINDS = ('values', 'linspace')
 RANDOM_KINDS = ('uniform', 'normal', 'choice')
-MAX_ROWS = 1_000_000
+MAX_FLIGHTS = 1_000_000   # rows of a campaign: one flight each
 MAX_AXIS_VALUES = 100_000
 _NORMAL_REDRAWS = 1000    # a truncated normal is drawn until it falls within its bounds
 
@@ -55,7 +55,7 @@ CAMPAIGN_FIELDS = {
     'controllers': Field('any', default=['masmc']),
     'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1),
     'grid': Field('any', default={}),
-    'samples': Field('int', default=1, minimum=1, maximum=MAX_ROWS),
+    'samples': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS),
     'random': Field('any', default={}),
 }
 BASE_FIELDS = {
@@ -364,7 +364,8 @@ def _number(value, where):
     return Field('float').parse(value, where)
 
 
-def _axis(path, spec, where, grid):
+def parse_axis(path, spec, where, grid):
+    """Return the Axis of ``path`` from its ``spec`` (a grid's or a random sample's)."""
     root, steps = parse_path(path, where)
     spot = join_where(where, path)
     kinds = GRID_KINDS if grid else RANDOM_KINDS
@@ -451,7 +452,7 @@ def campaign_from_mapping(data, source):
         if not isinstance(values[key], dict):
             raise ConfigError(f'{spot}: expected a mapping of axis path to its values, got '
                               f'{quote(values[key])}')
-        axes[key] = [_axis(path, spec, spot, kind) for path, spec in values[key].items()]
+        axes[key] = [parse_axis(path, spec, spot, kind) for path, spec in values[key].items()]
     paths = [a.path for a in axes['grid'] + axes['random']]
     if len(set(paths)) != len(paths):
         raise ConfigError(f'{where} an axis is both in grid and random')
@@ -474,8 +475,8 @@ def campaign_from_mapping(data, source):
     campaign = Campaign(source, data, values['name'], values['description'], bases,
                         controllers, values['seed'], axes['grid'],
                         values['samples'], axes['random'])
-    if len(campaign) > MAX_ROWS:
-        raise ConfigError(f'{where} {len(campaign)} flights; at most {MAX_ROWS}')
+    if len(campaign) > MAX_FLIGHTS:
+        raise ConfigError(f'{where} {len(campaign)} flights; at most {MAX_FLIGHTS}')
     for row in range(len(campaign)):
         campaign.build(row)
     return campaign

@@ -124,10 +124,11 @@ def test_the_launch_description_is_built_from_the_wiring_table(ament_environment
     from launch.actions import DeclareLaunchArgument, SetEnvironmentVariable
     from launch.utilities import perform_substitutions
     from launch_ros.actions import Node
-    from launch_ros.utilities import evaluate_parameters
+    from launch_ros.utilities import evaluate_parameters, normalize_parameters
     monkeypatch.delenv('FASTRTPS_DEFAULT_PROFILES_FILE', raising=False)
     monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
-    description = _launch_module().generate_launch_description()
+    module = _launch_module()
+    description = module.generate_launch_description()
     context = LaunchContext()
     context.launch_configurations.update({'case': 'case1', 'controller': 'active_ftc',
                                           'out': '/bags/x'})
@@ -146,10 +147,12 @@ def test_the_launch_description_is_built_from_the_wiring_table(ament_environment
                            str(config / 'fastdds_localhost.xml')}
     nodes = [e for e in description.entities if isinstance(e, Node)]
     assert [n.node_executable for n in nodes] == list(NODES)
+    # What a Node does with its parameters when it runs (normalize, then evaluate in the
+    # context), through launch_ros's public functions.
+    parameters_of = module.node_parameters(str(config))
     for node in nodes:
         name = node.node_executable
-        node._perform_substitutions(context)
-        evaluated = evaluate_parameters(context, node._Node__parameters)
+        evaluated = evaluate_parameters(context, normalize_parameters(parameters_of[name]))
         files = [str(p) for p in evaluated if isinstance(p, Path)]
         params = {}
         for group in evaluated:
