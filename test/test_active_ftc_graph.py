@@ -141,12 +141,12 @@ def test_the_attitude_controller_does_not_switch_to_or_from_active_ftc_in_flight
     try:
         result = node.set_parameters([Parameter('controller', value='active_ftc')])[0]
         assert not result.successful and 'read-only' in result.reason   # no law switches
-        assert node.controller.law.name == 'masmc'
+        assert node.controller.smc.name == 'masmc'
     finally:
         node.destroy_node()
     node = AttitudeControllerNode(cli_args=ros_args(config_dir() / 'active_ftc.yaml'),
                                   context=context)
     try:
-        assert node.active_ftc and node.controller.name == 'active_ftc'
+        assert node.controller.uses_detector and node.controller.name == 'active_ftc'
     finally:
         node.destroy_node()

@@ -14,8 +14,10 @@ import numpy as np
 import pytest
 
 from quad_ftc.core.control.attitude import AttitudeController, Masmc, Nasmc, SmcParams
+from quad_ftc.core.control.interface import AttitudeCommand, Observation
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.model.dynamics import Plant, ROLL, YAW
+from quad_ftc.core.model.frames import state_to_odometry
 from quad_ftc.core.model.vehicle import load_vehicle
 
 DT_S = 0.002   # the attitude loop at 500 Hz
@@ -24,6 +26,12 @@ LAWS = [Nasmc, Masmc]
 
 def _controller(law_class, vehicle):
     return AttitudeController(law_class(SmcParams(), vehicle.inertia_kg_m2, DT_S), vehicle)
+
+
+def _observation(angles, rates):
+    """Build the Observation of a vehicle at the origin with these Euler angles and rates."""
+    state = (0.0, 0.0, 0.0) + tuple(angles) + (0.0, 0.0, 0.0) + tuple(rates)
+    return Observation(state_to_odometry(np.array(state)), state)
 
 
 def _setpoint(vehicle, angles=(0.0, 0.0, 0.0), thrust_n=None):
@@ -36,8 +44,10 @@ def test_at_the_setpoint_the_rotors_share_the_thrust_equally(law_class):
     vehicle = load_vehicle()
     controller = _controller(law_class, vehicle)
     for thrust_n in (vehicle.hover_thrust_n, 2.0, 9.0):
-        forces = controller.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                   _setpoint(vehicle, thrust_n=thrust_n))
+        command = controller.update(0.0, _observation((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                                    _setpoint(vehicle, thrust_n=thrust_n))
+        assert isinstance(command, AttitudeCommand) and command.active_law is None
+        forces = command.rotor_forces_n
         # No error, no rate: no torque, and the mixer's inverse splits U1 four ways.
         assert forces == pytest.approx((thrust_n / 4.0,) * 4, rel=1e-12)
 
@@ -53,8 +63,10 @@ def test_an_attitude_error_commands_the_torque_that_reduces_it(law_class, axis):
     controller = _controller(law_class, vehicle)
     angles = [0.0, 0.0, 0.0]
     angles[axis] = math.radians(5.0)
-    f1, f2, f3, f4 = controller.update(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                       _setpoint(vehicle, tuple(angles)))
+    command = controller.update(0.0, _observation((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+                                _setpoint(vehicle, tuple(angles)))
+    f1, f2, f3, f4 = command.rotor_forces_n
+    assert command.attitude_ref_rad == tuple(angles)   # the setpoint, at its own stamp
     assert f1 + f2 + f3 + f4 == pytest.approx(vehicle.hover_thrust_n, rel=1e-12)
     torques = controller.torques_n_m
     assert torques[axis] > 0.0
@@ -93,7 +105,8 @@ def test_flown_on_the_plant_the_attitude_converges_to_the_setpoint(law_class):
     errors = []
     for k in range(1000):   # 2 s
         x = plant.state
-        forces = controller.update(k * DT_S, tuple(x[ROLL:YAW + 1]), tuple(x[9:12]), setpoint)
+        forces = controller.update(k * DT_S, _observation(x[ROLL:YAW + 1], x[9:12]),
+                                   setpoint).rotor_forces_n
         assert all(0.0 <= f <= vehicle.rotor_thrust_max_n for f in forces)
         plant.step(forces, (1.0,) * 4, 2)
         errors.append(np.degrees(np.max(np.abs(plant.state[ROLL:YAW + 1] - setpoint_rad))))

@@ -4,10 +4,9 @@ from hypothesis import given, HealthCheck, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
-from quad_ftc.core.control.position import AttitudeSetpoint
+from quad_ftc.core.control.position import AttitudeSetpoint, extrapolate_compiled
 from quad_ftc.core.jit import JIT_ENABLED
 from quad_ftc.core.model.vehicle import load_vehicle
-from quad_ftc.core.sim import flight_kernel
 from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import case_from_mapping, load_case, load_controller, load_flight
 
@@ -78,8 +77,8 @@ def test_setpoint_extrapolation_is_the_setpoints_own(stamp, dt, values):
     setpoint = AttitudeSetpoint(stamp, tuple(values[0:3]), tuple(values[3:6]),
                                 tuple(values[6:9]), 6.0)
     angles, rates, _ = setpoint.at(stamp + dt)
-    assert flight_kernel._extrapolate(stamp, tuple(values[0:3]), tuple(values[3:6]),
-                                      tuple(values[6:9]), stamp + dt) == (angles, rates)
+    assert extrapolate_compiled(setpoint, stamp + dt)[:2] == (angles, rates)   # the kernels'
+
     # and on arrays, as the bag scorer calls it: the same floats
     array_setpoint = AttitudeSetpoint(np.array([stamp]), *(tuple(np.array([v]) for v in
                                                                  values[i:i + 3])

@@ -24,7 +24,7 @@ def test_the_parameter_file_alone_chooses_the_law(context):
         node = AttitudeControllerNode(cli_args=ros_args(CONFIG / 'flight.yaml',
                                                         CONFIG / f'{name}.yaml'), context=context)
         try:
-            assert node.controller.law.name == name
+            assert node.controller.smc.name == name
             assert list(node.get_parameter('reaching_gain_beta').value) == [50.0] * 3
             assert node.get_parameter('use_sim_time').value is False   # not set here
         finally:
@@ -45,13 +45,13 @@ def test_a_bad_parameter_file_is_refused_naming_the_parameter(context, tmp_path)
 def test_a_bad_runtime_set_is_refused_and_the_node_keeps_its_values(context):
     node = AttitudeControllerNode(cli_args=ros_args(CONFIG / 'masmc.yaml'), context=context)
     try:
-        law = node.controller.law
+        law = node.controller.smc
         result = node.set_parameters([Parameter('surface_slope_c', Parameter.Type.DOUBLE_ARRAY,
                                                 [5.0, 5.0, -5.0])])[0]
         assert not result.successful
         assert 'surface_slope_c[2]' in result.reason and '> 0' in result.reason
         assert list(node.get_parameter('surface_slope_c').value) == [5.0, 5.0, 5.0]
-        assert node.controller.law is law   # untouched
+        assert node.controller.smc is law   # untouched
     finally:
         node.destroy_node()
 
@@ -61,10 +61,10 @@ def test_the_law_cannot_be_switched_at_run_time(context):
     # while the bag's provenance (and its score) said MASMC.
     node = AttitudeControllerNode(cli_args=ros_args(CONFIG / 'masmc.yaml'), context=context)
     try:
-        law = node.controller.law
+        law = node.controller.smc
         result = node.set_parameters([Parameter('controller', value='nasmc')])[0]
         assert not result.successful and 'read-only' in result.reason
-        assert node.controller.law is law and law.name == 'masmc'
+        assert node.controller.smc is law and law.name == 'masmc'
         assert node.get_parameter('controller').value == 'masmc'
     finally:
         node.destroy_node()

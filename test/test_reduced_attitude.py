@@ -6,14 +6,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
 import pytest
-from quad_ftc.core.control.position import PositionController, PositionGains
+from quad_ftc.core.control.interface import Observation
+from quad_ftc.core.control.position import PositionController, PositionGains, ReferenceSample
 from quad_ftc.core.control.reduced_attitude import (allocate_axis_first, primary_frame,
                                                     ReducedAttitude, ReducedAttitudeParams,
                                                     relaxed_hover, shape_demand, thrust_demand,
                                                     YAW_SIGNS)
 from quad_ftc.core.model.dynamics import plant_constants, residual_rotor_speed
+from quad_ftc.core.model.frames import state_to_odometry
 from quad_ftc.core.model.rigid_body import body_z_in_world, rigid_state_to_odometry, RigidBodyPlant
-from quad_ftc.core.sim.reference import ReferenceSample
 
 DT_S = 0.002
 
@@ -74,8 +75,11 @@ def test_thrust_demand_reads_eq_33_backwards(vehicle, acceleration, yaw):
     # force demand with the yaw it sees; with that yaw, the setpoint gives it back.
     loop = PositionController(PositionGains(), vehicle.mass_kg, vehicle.gravity_m_s2, 0.01)
     reference = ReferenceSample((0.0, 0.0, 1.0), (0.0, 0.0, 0.0), tuple(acceleration), 0.0)
-    setpoint = loop.update(0.0, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), yaw, reference)
-    n_d, vertical_n = thrust_demand(setpoint.angles_rad, setpoint.thrust_n, yaw)
+    state = (0.0, 0.0, 1.0, 0.0, 0.0, yaw) + (0.0,) * 6
+    setpoint = loop.update(0.0, Observation(state_to_odometry(np.array(state)), state),
+                           reference)
+    n_d, vertical_n = thrust_demand(setpoint.angles_rad, setpoint.thrust_n,
+                                    setpoint.yaw_used_rad)
     force = vehicle.mass_kg * np.array([acceleration[0], acceleration[1],
                                         acceleration[2] + vehicle.gravity_m_s2])
     assert np.array(n_d) * setpoint.thrust_n == pytest.approx(force, abs=1e-9)

@@ -78,21 +78,14 @@ def test_each_joint_state_writer_writes_the_message_rclpy_and_rosbags_read(write
                                                      for i in range(3)))
 
 
-def test_internals_carry_the_law_s_surface_gamma_and_fault_estimate():
-    class Law:
-        surface = _Array([1.0, 2.0, 3.0])
-        gamma_hat = _Array([4.0, 5.0, 6.0])
-        fault_estimate = _Array([7.0, 8.0, 9.0])
+def test_internals_carry_the_command_s_surface_switching_gain_and_fault_estimate():
+    # AttitudeCommand.telemetry: s (3), Gamma_hat (3), W^T V (3).
     msg = deserialize_message(
-        messages.internals_writer().encode(0, messages.law_internals(Law)), JointState)
+        messages.internals_writer().encode(0, tuple(float(v) for v in range(1, 10))),
+        JointState)
     assert list(msg.name) == list(AXIS_NAMES)
     assert list(msg.position) == [1, 2, 3] and list(msg.velocity) == [4, 5, 6]
     assert list(msg.effort) == [7, 8, 9]
-
-
-class _Array(list):
-    def tolist(self):
-        return list(self)
 
 
 @settings(max_examples=200, deadline=None)

@@ -60,3 +60,32 @@ class Kernel:
 def jit(function):
     """Compile ``function`` in nopython mode on first call, cached on disk; identity if off."""
     return Kernel(function) if JIT_ENABLED else function
+
+
+def specialised(kernel, *examples):
+    """``kernel`` for a Python call site, compiled for the types of ``examples``.
+
+    numba's dispatcher types every argument on every call, and a namedtuple (a named
+    bundle) misses its fast path: about 4 us a bundle, against 0.5 for a float or an array.
+    The first call compiles (or loads) ``kernel`` for the examples' types; every call then
+    goes to that specialisation directly, unboxing only: the per-tick calls of ClosedLoop
+    and the nodes. An argument of another kind than its example is converted (an int where
+    a float was: exactly) or refused (TypeError), except an array, which must have its
+    example's dtype, dimensions and layout (C-contiguous float64 here): arrays passed this
+    way are an object's own, allocated once. The examples are types, never run. Identity
+    without numba.
+    """
+    if not JIT_ENABLED:
+        return kernel
+    entry = None
+
+    def call(*args):
+        nonlocal entry
+        if entry is None:
+            import numba
+            dispatcher = kernel.dispatcher() if isinstance(kernel, Kernel) else kernel
+            entry = dispatcher.compile(tuple(numba.typeof(a) for a in examples))
+        return entry(*args)
+
+    functools.update_wrapper(call, getattr(kernel, 'py_func', kernel))
+    return call

@@ -11,17 +11,16 @@ commands: no topic of their own, one publish less per tick.)
 """
 
 from quad_ftc.core.config.parse import Field
-from quad_ftc.core.control.active_ftc import ActiveFtc
+from quad_ftc.core.control.interface import Observation
 from quad_ftc.core.model.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.model.frames import odometry_to_state
 from quad_ftc.core.sim.build import make_attitude_controller
-from quad_ftc.core.sim.runner import warm_up_active_ftc_kernels
 from quad_ftc.core.sim.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
                                         FLIGHT_FIELDS, INPUT_FIELDS)
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.ros.common import QuadNode, run
-from quad_ftc.ros.messages import (active_law, estimate_from_message, internals_writer,
-                                   law_internals, rotor_command_writer, setpoint_from_wire)
+from quad_ftc.ros.messages import (active_law, detection_from_message, internals_writer,
+                                   rotor_command_writer, setpoint_from_wire)
 from quad_ftc.ros.wire import odometry_fields, stamp_ns
 
 FIELDS = {
@@ -55,9 +54,8 @@ class AttitudeControllerNode(QuadNode):
         self.subscribe('/quad/rotor_effectiveness_estimate', self._on_estimate)
         self.subscribe('/quad/attitude_setpoint', self._on_setpoint, raw=True)
         self.subscribe('/quad/thrust_setpoint', self._on_thrust, raw=True)
-        if self.config['controller'].law == ActiveFtc.name:
-            warm_up_active_ftc_kernels()   # its kernels, before "ready" (see core/sim/runner.py)
         self._reset()
+        self.controller.warm_up()   # its own kernels, before "ready" (see core/sim/runner.py)
         self.publish_provenance()
         self.get_logger().info(f'attitude law: {self.config["controller"].law}')
 
@@ -84,11 +82,9 @@ class AttitudeControllerNode(QuadNode):
         self.period_ns = period_ns(config['flight'].attitude_rate_hz)
         self.every = config['flight'].position_every
         self.last_ns = -1
-        self.active_ftc = config['controller'].law == ActiveFtc.name
-        self.setpoint_yaw_rad = 0.0   # the yaw the position loop inverted with (eq. 33)
         self.published_law = None
         if not keep_inputs:
-            self.estimates = {}      # t_ns -> (estimate, total-loss rotor), active_ftc
+            self.detections = {}     # t_ns -> Detection, for a law that uses the detector
             self.state = None        # (t_ns, x, Odometry fields) waiting to be used
             self.setpoints = {}      # t_ns -> serialized trajectory
             self.thrusts = {}        # t_ns -> serialized thrust
@@ -110,8 +106,8 @@ class AttitudeControllerNode(QuadNode):
         self._try_update()
 
     def _on_estimate(self, msg):
-        t_ns, estimate, total_loss_rotor = estimate_from_message(msg)
-        self.estimates[t_ns] = (estimate, total_loss_rotor)
+        t_ns, detection = detection_from_message(msg)
+        self.detections[t_ns] = detection
         self._try_update()
 
     def _on_setpoint(self, data):
@@ -131,9 +127,10 @@ class AttitudeControllerNode(QuadNode):
         ready = [s for s in self.setpoints if s in self.thrusts and s <= t_ns]
         if ready:
             newest = max(ready)
-            self.setpoint = setpoint_from_wire(self.setpoints[newest], self.thrusts[newest])
+            # The yaw the position loop inverted it with (eq. 33): this tick's state's.
+            self.setpoint = setpoint_from_wire(self.setpoints[newest], self.thrusts[newest],
+                                               self.state[1][5])
             self.setpoint_ns = newest
-            self.setpoint_yaw_rad = self.state[1][5]   # the state the loop inverted it with
             for stamps in (self.setpoints, self.thrusts):
                 for s in [s for s in stamps if s <= newest]:
                     del stamps[s]
@@ -147,33 +144,31 @@ class AttitudeControllerNode(QuadNode):
         due = is_position_tick(t_ns, self.period_ns, self.every)
         if setpoint is None or (due and setpoint.stamp_s != stamp_to_s(t_ns)):
             return   # this tick's setpoint is still on its way
-        if self.active_ftc and t_ns not in self.estimates:
+        c = self.controller
+        if c.uses_detector and t_ns not in self.detections:
             return   # the fault detector's fit of this tick is still on its way
         self.state = None
         self.last_ns = t_ns
         self.on_tick(t_ns)
-        c = self.controller
-        if self.active_ftc:
-            estimate, total_loss_rotor = self.estimates.pop(t_ns)
-            for stale in [s for s in self.estimates if s < t_ns]:
-                del self.estimates[stale]
-            forces = c.update(stamp_to_s(t_ns), x, fields, setpoint, self.setpoint_yaw_rad,
-                              estimate, total_loss_rotor)
-        else:
-            forces = c.update(stamp_to_s(t_ns), x[3:6], x[9:12], setpoint)
+        detection = self.detections.pop(t_ns, None)
+        for stale in [s for s in self.detections if s < t_ns]:
+            del self.detections[stale]
+        command = c.update(stamp_to_s(t_ns), Observation(fields, x, detection), setpoint)
+        forces = command.rotor_forces_n
         v = c.vehicle
         speeds = rotor_speeds_rad_s(forces, v.thrust_coefficient_n_s2, v.rotor_thrust_max_n)
         self.last_command = self.command_wire.encode(t_ns, (*speeds, *forces))
         # The command releases the tick, so it goes last: a node killed between two
         # publishes leaves the plant waiting for tick k (a fresh node answers it whole),
         # never a tick the plant integrated without its internals in the bag.
-        self.internals_pub.publish(self.internals_wire.encode(t_ns, law_internals(c.law)))
-        if self.active_ftc and self.published_law != c.active_law:
-            self.publish_latched(self.law_pub,
-                                 active_law(t_ns, c.active_law, c.abandoned_rotor))
-            self.published_law = c.active_law
-            if c.active_law:
-                self.get_logger().warning(f'rotor {c.abandoned_rotor} lost: the '
+        self.internals_pub.publish(self.internals_wire.encode(t_ns, command.telemetry))
+        if command.active_law is not None and command.active_law != self.published_law:
+            # A switching controller's law in force: at start, and on the switch.
+            self.publish_latched(self.law_pub, active_law(t_ns, command.active_law,
+                                                          command.abandoned_rotor))
+            self.published_law = command.active_law
+            if command.active_law:
+                self.get_logger().warning(f'rotor {command.abandoned_rotor} lost: the '
                                           'reduced-attitude law flies from now on')
         self.rotor_pub.publish(self.last_command)
 

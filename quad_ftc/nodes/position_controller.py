@@ -6,6 +6,7 @@ PositionController and publishes the attitude and thrust setpoints. In cases 1-2
 altitude and passes the filtered roll reference.
 """
 
+from quad_ftc.core.control.interface import Observation
 from quad_ftc.core.model.frames import odometry_to_state
 from quad_ftc.core.sim.build import make_position_controller
 from quad_ftc.core.sim.scenario import FLIGHT_FIELDS, INPUT_FIELDS
@@ -67,10 +68,11 @@ class PositionControllerNode(QuadNode):
             self._reset()
         self.last_ns = t_ns
         self.on_tick(t_ns)
-        x = odometry_to_state(odometry_fields(data)[1])
+        fields = odometry_fields(data)[1]
         t_s = stamp_to_s(t_ns)
         reference = self.config['case'].reference.sample(t_s)
-        setpoint = self.loop.update(t_s, x[0:3], x[6:9], x[5], reference)
+        setpoint = self.loop.update(t_s, Observation(fields, odometry_to_state(fields)),
+                                    reference)
         values, thrust_n = setpoint_values(setpoint, reference)
         trajectory = self.trajectory_wire.encode(t_ns, values)
         thrust = self.thrust_wire.encode(t_ns, (thrust_n,))

@@ -7,6 +7,7 @@ says why), from these same mappings.
 
 from geometry_msgs.msg import Transform, Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
+from quad_ftc.core.control.interface import Detection
 from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.model.frames import euler_to_quaternion, quaternion_to_euler, state_to_odometry
 from quad_ftc.core.timing import stamp_to_s
@@ -109,12 +110,16 @@ def setpoint_writers():
             Template(lambda v: _thrust(0, v[0]), 1, vector3_stamped_size))
 
 
-def setpoint_from_wire(trajectory, thrust):
-    """Rebuild the AttitudeSetpoint from its two serialized messages (angles via quaternion)."""
+def setpoint_from_wire(trajectory, thrust, yaw_used_rad=0.0):
+    """Rebuild the AttitudeSetpoint from its two serialized messages (angles via quaternion).
+
+    ``yaw_used_rad``: the yaw the position loop inverted it with, which no message carries
+    (the receiver's state of the setpoint's tick).
+    """
     t_ns, transforms, velocities, accelerations = trajectory_point(trajectory)
     return AttitudeSetpoint(stamp_to_s(t_ns), quaternion_to_euler(*transforms[0][3:7]),
                             velocities[0][3:6], accelerations[0][3:6],
-                            vector3_stamped(thrust)[1][2])
+                            vector3_stamped(thrust)[1][2], yaw_used_rad)
 
 
 def odometry_writer():
@@ -133,14 +138,13 @@ def effectiveness_writer():
 
 
 def internals_writer():
-    """``encode(t_ns, law_internals(law))``: the law's telemetry as bytes (topic table)."""
+    """``encode(t_ns, command.telemetry)``: an AttitudeCommand's telemetry as bytes.
+
+    Over roll, pitch, yaw (topic table): position = s_i, velocity = Gamma_hat_i, effort =
+    W_i^T V.
+    """
     return Template(lambda v: joint_state(0, position=v[0:3], velocity=v[3:6], effort=v[6:9],
                                           names=AXIS_NAMES), 9, joint_state_size)
-
-
-def law_internals(law):
-    """List the law's telemetry over roll, pitch, yaw: surface, Gamma_hat, fault estimate."""
-    return (*law.surface.tolist(), *law.gamma_hat.tolist(), *law.fault_estimate.tolist())
 
 
 def effectiveness_estimate(t_ns, detector):
@@ -150,10 +154,11 @@ def effectiveness_estimate(t_ns, detector):
                        effort=detector.alarm.tolist())
 
 
-def estimate_from_message(msg):
-    """(t_ns, estimate (4), the rotor at or near total loss (1..4, 0 none)) of a message."""
+def detection_from_message(msg):
+    """(t_ns, the Detection) of an ``effectiveness_estimate`` message."""
     total = [i + 1 for i, flag in enumerate(msg.velocity) if flag == 1.0]
-    return stamp_ns(msg.header.stamp), tuple(msg.position), (total[0] if total else 0)
+    return stamp_ns(msg.header.stamp), Detection(tuple(msg.position), tuple(msg.effort),
+                                                 total[0] if total else 0)
 
 
 ACTIVE_LAW_NAMES = ('law', 'rotor')

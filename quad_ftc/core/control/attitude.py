@@ -1,17 +1,22 @@
 """Adaptive sliding-mode attitude laws: NASMC (eq. 12-17, 23) and MASMC (eq. 24-28).
 
 Split as PX4 splits ``AttitudeControl`` from ``mc_att_control``: ``Nasmc`` and ``Masmc``
-are the control laws (explicit dt and state, ``update()`` returns torques);
+are the control laws (explicit dt and state, ``step()`` returns torques);
 ``AttitudeController`` wraps a law with what a vehicle needs around it (setpoint
-extrapolation, the known model terms, allocation to rotor thrusts).
+extrapolation, the known model terms, allocation to rotor thrusts) behind the controller
+interface (``update(t_s, observation, setpoint)``, core/control/interface.py).
 """
 
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import numpy as np
-from quad_ftc.core.jit import jit
-from quad_ftc.core.model.dynamics import allocate, residual_rotor_speed
+from quad_ftc.core.control.interface import AttitudeCommand
+from quad_ftc.core.control.position import extrapolate_compiled, SETPOINT_TYPES, STATE_TYPES
+from quad_ftc.core.jit import jit, specialised
+from quad_ftc.core.model.dynamics import (allocate, PITCH, PITCH_RATE, residual_rotor_speed,
+                                          ROLL, ROLL_RATE, YAW, YAW_RATE)
 
 AXES = ('roll', 'pitch', 'yaw')
 
@@ -26,34 +31,77 @@ def sat(s):
     return s
 
 
+class Airframe(NamedTuple):
+    """The nominal vehicle around a law: its d_i (eq. 8-11) and the allocation (eq. 1)."""
+
+    inertia_kg_m2: tuple              # (I_x, I_y, I_z): the law's 1/h_i
+    rotor_inertia_kg_m2: float        # J_r
+    thrust_coefficient_n_s2: float    # b
+    drag_torque_coefficient_n_m_s2: float   # d
+    arm_length_m: float               # L
+    rotor_thrust_max_n: float
+
+
+def airframe_of(vehicle, inertia_kg_m2=None):
+    """Pack a VehicleParams as an Airframe (with the law's nominal inertia if given)."""
+    inertia = vehicle.inertia_kg_m2 if inertia_kg_m2 is None else inertia_kg_m2
+    return Airframe(tuple(float(i) for i in inertia), float(vehicle.rotor_inertia_kg_m2),
+                    float(vehicle.thrust_coefficient_n_s2),
+                    float(vehicle.drag_torque_coefficient_n_m_s2),
+                    float(vehicle.arm_length_m), float(vehicle.rotor_thrust_max_n))
+
+
 @jit
-def known_model_terms(rates, forces_n, inertia_kg_m2, rotor_inertia_kg_m2,
-                      thrust_coefficient, rotor_thrust_max_n):
+def known_model_terms(rates, forces_n, airframe):
     """d_1..d_3 of eq. 8-11 [rad/s^2]: cross-inertia and gyroscopic terms."""
-    omega = residual_rotor_speed(forces_n, thrust_coefficient, rotor_thrust_max_n)
-    ix, iy, iz = inertia_kg_m2
+    omega = residual_rotor_speed(forces_n, airframe.thrust_coefficient_n_s2,
+                                 airframe.rotor_thrust_max_n)
+    ix, iy, iz = airframe.inertia_kg_m2
+    jr = airframe.rotor_inertia_kg_m2
     p, q, r = rates
-    return ((iy - iz) / ix * q * r - rotor_inertia_kg_m2 / ix * q * omega,
-            (iz - ix) / iy * p * r + rotor_inertia_kg_m2 / iy * p * omega,
+    return ((iy - iz) / ix * q * r - jr / ix * q * omega,
+            (iz - ix) / iy * p * r + jr / iy * p * omega,
             (ix - iy) / iz * p * q)
 
 
 # Rows of the gain matrix handed to the kernel (columns: roll, pitch, yaw).
 _C, _BETA, _ALPHA2, _ALPHA1, _INERTIA = range(5)
+# Where s_i, Gamma_hat_i and W_i^T V sit in a law's telemetry (the log's and the internals
+# topic's order).
+SURFACE, SWITCHING_GAIN, FAULT_ESTIMATE = 0, 3, 6
+TELEMETRY_SIZE = 9
+
+
+class SmcLaw(NamedTuple):
+    """A sliding-mode law's gains and adaptive state, as ``smc_step`` takes them.
+
+    The arrays are the law object's own and advance in place.
+    """
+
+    gains: np.ndarray        # (5, 3): rows c, beta, alpha2, alpha1, nominal inertia I_i
+    rbf: np.ndarray          # (2, K): centres c_k and 1 / (2 b_k^2); K = 0 for NASMC
+    dt_s: float
+    weights: np.ndarray      # (3, K): W_i (eq. 28)
+    telemetry: np.ndarray    # (9,): s_i, Gamma_hat_i (state), W_i^T V of the last step
+    torques_n_m: np.ndarray  # (3,): (U_roll, U_pitch, U_yaw) of the last step
 
 
 @jit
-def smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, gains, rbf, dt_s,
-             gamma_hat, weights, surface, fault_estimate, torques):
-    """One step of the sliding-mode law on all three axes; NASMC when ``weights`` is empty.
+def smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, law):
+    """One step of the sliding-mode law on all three axes; NASMC when ``law.weights`` is empty.
 
     e = x - x_d, s = e' + c e                                       (eq. 12-13)
     u = I (-d - c e' + x''_d - W^T V(z) - Gamma_hat sat(s) - beta s)   (eq. 23 / 27)
     Gamma_hat' = alpha2 |s|                                          (eq. 17 / 28)
     W' = alpha1 s V(z), V_k = exp(-|z - c_k|^2 / (2 b_k^2)), z = (e, e')  (eq. 24-28)
-    Adaptive states advance by explicit Euler after their use in u. ``rbf`` rows are the
-    centres c_k and 1 / (2 b_k^2). Writes surface, fault_estimate (W^T V) and torques.
+    Adaptive states advance by explicit Euler after their use in u. ``law`` is an SmcLaw:
+    writes its telemetry (s, Gamma_hat, W^T V) and torques.
     """
+    gains = law.gains
+    rbf = law.rbf
+    weights = law.weights
+    telemetry = law.telemetry
+    dt_s = law.dt_s
     for i in range(3):
         error = angles[i] - angles_d[i]
         error_rate = rates[i] - rates_d[i]
@@ -67,11 +115,41 @@ def smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, gains, rbf
             estimate += weights[i, k] * v
             weights[i, k] += weight_rate * v
         accel = (-known_terms[i] - gains[_C, i] * error_rate + accels_d[i] - estimate
-                 - gamma_hat[i] * sat(s) - gains[_BETA, i] * s)
-        torques[i] = accel * gains[_INERTIA, i]
-        gamma_hat[i] += dt_s * gains[_ALPHA2, i] * abs(s)
-        surface[i] = s
-        fault_estimate[i] = estimate
+                 - telemetry[SWITCHING_GAIN + i] * sat(s) - gains[_BETA, i] * s)
+        law.torques_n_m[i] = accel * gains[_INERTIA, i]
+        telemetry[SWITCHING_GAIN + i] += dt_s * gains[_ALPHA2, i] * abs(s)
+        telemetry[SURFACE + i] = s
+        telemetry[FAULT_ESTIMATE + i] = estimate
+
+
+@jit
+def smc_command(t_s, state, setpoint, forces_prev_n, law, airframe):
+    """One attitude tick of NASMC or MASMC: the rotor thrusts and the angles tracked.
+
+    The setpoint extrapolated to ``t_s``, d_i from the last command ``forces_prev_n`` (its
+    residual rotor speed), the law's step (``smc_step``) on the observed 12-state, and the
+    torques allocated with the setpoint's thrust U1. Returns (F1..F4 [N], angles_d [rad]).
+    AttitudeController.update and the flight kernel both call it.
+    """
+    angles_d, rates_d, accels_d = extrapolate_compiled(setpoint, t_s)
+    rates = (state[ROLL_RATE], state[PITCH_RATE], state[YAW_RATE])
+    known = known_model_terms(rates, forces_prev_n, airframe)
+    smc_step((state[ROLL], state[PITCH], state[YAW]), rates, angles_d, rates_d, accels_d,
+             known, law)
+    torques = law.torques_n_m
+    forces = allocate(setpoint.thrust_n, torques[0], torques[1], torques[2],
+                      airframe.arm_length_m, airframe.thrust_coefficient_n_s2,
+                      airframe.drag_torque_coefficient_n_m_s2)
+    return forces, angles_d
+
+
+# AttitudeController.update's call (ClosedLoop's and the nodes', every tick), for these
+# types: a tick's floats and tuples, a law's own bundles (see ``jit.specialised``).
+smc_command_call = specialised(
+    smc_command, 0.0, STATE_TYPES, SETPOINT_TYPES, (0.0,) * 4,
+    SmcLaw(np.zeros((5, 3)), np.zeros((2, 0)), 0.0, np.zeros((3, 0)), np.zeros(TELEMETRY_SIZE),
+           np.zeros(3)),
+    Airframe((0.0,) * 3, 0.0, 0.0, 0.0, 0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -81,7 +159,7 @@ class SmcParams:
     c: tuple = (5.0, 5.0, 5.0)            # sliding surface slope [1/s]
     beta: tuple = (50.0, 50.0, 50.0)      # proportional reaching gain [1/s]
     alpha2: tuple = (150.0, 150.0, 150.0)  # switching-gain adaptation rate
-    gamma_hat_initial: tuple = (0.0, 0.0, 0.0)
+    switching_gain_initial: tuple = (0.0, 0.0, 0.0)   # Gamma_hat_i(0)
     # MASMC only: the RBF network (eq. 24-26)
     alpha1: tuple = (50.0, 50.0, 50.0)    # weight adaptation rate
     rbf_centres: tuple = (-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5)  # same for e and e_dot
@@ -92,7 +170,7 @@ class SmcParams:
 class Nasmc:
     """NASMC, the paper's baseline: s = e' + c e, adaptive switching gain Gamma_hat.
 
-    State: Gamma_hat (3); the last s and torques are kept for telemetry. ``update`` takes
+    State: Gamma_hat (3); the last s and torques are kept for telemetry. ``step`` takes
     the angles, rates and the setpoint with its derivatives, and d_i of eq. 8-11.
     """
 
@@ -105,28 +183,29 @@ class Nasmc:
         self.params = params
         self.dt_s = float(dt_s)
         self.inertia_kg_m2 = tuple(inertia_kg_m2)  # nominal: the law's 1/h_i
-        self._gains = np.array([params.c, params.beta, params.alpha2, params.alpha1,
-                                self.inertia_kg_m2], dtype=np.float64)
+        gains = np.array([params.c, params.beta, params.alpha2, params.alpha1,
+                          self.inertia_kg_m2], dtype=np.float64)
         centres = params.rbf_centres if self.uses_network else ()
         widths = params.rbf_widths if self.uses_network else ()
         if len(centres) != len(widths):
             raise ValueError('rbf_centres and rbf_widths must have the same length')
-        self._rbf = np.array([centres, [1.0 / (2.0 * b * b) for b in widths]],
-                             dtype=np.float64).reshape(2, len(centres))
+        rbf = np.array([centres, [1.0 / (2.0 * b * b) for b in widths]],
+                       dtype=np.float64).reshape(2, len(centres))
         self.weights = np.zeros((3, len(centres)))   # W_i(0) = 0 (eq. 28)
         # One buffer, so telemetry is copied out in one call: views on it follow.
-        self.telemetry = np.zeros(9)
-        self.surface = self.telemetry[0:3]          # s_i of the last update
-        self.gamma_hat = self.telemetry[3:6]        # Gamma_hat_i
-        self.gamma_hat[:] = params.gamma_hat_initial
-        self.fault_estimate = self.telemetry[6:9]   # W^T V [rad/s^2]; zero without a network
+        self.telemetry = np.zeros(TELEMETRY_SIZE)
+        self.surface = self.telemetry[SURFACE:SURFACE + 3]     # s_i of the last step
+        self.switching_gain = self.telemetry[SWITCHING_GAIN:SWITCHING_GAIN + 3]  # Gamma_hat_i
+        self.switching_gain[:] = params.switching_gain_initial
+        # W^T V [rad/s^2]; zero without a network
+        self.fault_estimate = self.telemetry[FAULT_ESTIMATE:FAULT_ESTIMATE + 3]
         self.torques_n_m = np.zeros(3)
+        self.bundle = SmcLaw(gains, rbf, self.dt_s, self.weights, self.telemetry,
+                             self.torques_n_m)
 
-    def update(self, angles, rates, angles_d, rates_d, accels_d, known_terms):
+    def step(self, angles, rates, angles_d, rates_d, accels_d, known_terms):
         """Torques (U_roll, U_pitch, U_yaw) [N m]; advances the adaptive state by dt."""
-        smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, self._gains,
-                 self._rbf, self.dt_s, self.gamma_hat, self.weights, self.surface,
-                 self.fault_estimate, self.torques_n_m)
+        smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, self.bundle)
         return self.torques_n_m
 
 
@@ -141,33 +220,35 @@ class Masmc(Nasmc):
     uses_network = True
 
 
-CONTROL_LAWS = {'nasmc': Nasmc, 'masmc': Masmc}
+# The sliding-mode laws (name -> class): what AttitudeController wraps and the flight
+# kernel compiles.
+SMC_LAWS = {'nasmc': Nasmc, 'masmc': Masmc}
 
 
 class AttitudeController:
-    """A control law plus the vehicle around it: setpoint in, rotor thrusts out.
+    """A sliding-mode law plus the vehicle around it: the controller interface's update.
 
-    Holds the last rotor command: the residual rotor speed Omega in the gyroscopic terms
-    d_i comes from it.
+    ``update(t_s, observation, setpoint)`` gives the AttitudeCommand (core/control/
+    interface.py). Holds the last rotor command: the residual rotor speed Omega in the
+    gyroscopic terms d_i comes from it.
     """
 
-    def __init__(self, law, vehicle):
-        self.law = law
+    uses_detector = False
+
+    def __init__(self, smc, vehicle):
+        self.smc = smc          # the Nasmc or Masmc it runs
         self.vehicle = vehicle
+        self.airframe = airframe_of(vehicle, smc.inertia_kg_m2)
         hover = vehicle.hover_rotor_thrust_n
         self.forces_n = (hover, hover, hover, hover)
-        self.torques_n_m = (0.0, 0.0, 0.0)
-        self.reference = None   # (angles_d, rates_d, accels_d) of the last update
+        self.torques_n_m = smc.torques_n_m   # of the last update (a view)
 
-    def update(self, t_s, angles, rates, setpoint):
-        """Rotor thrust commands F1..F4 [N] for the state at ``t_s``."""
-        self.reference = angles_d, rates_d, accels_d = setpoint.at(t_s)
-        v = self.vehicle
-        known = known_model_terms(rates, self.forces_n, self.law.inertia_kg_m2,
-                                  v.rotor_inertia_kg_m2, v.thrust_coefficient_n_s2,
-                                  v.rotor_thrust_max_n)
-        roll, pitch, yaw = self.torques_n_m = tuple(self.law.update(
-            angles, rates, angles_d, rates_d, accels_d, known).tolist())
-        self.forces_n = allocate(setpoint.thrust_n, roll, pitch, yaw, v.arm_length_m,
-                                 v.thrust_coefficient_n_s2, v.drag_torque_coefficient_n_m_s2)
-        return self.forces_n
+    def update(self, t_s, observation, setpoint):
+        """Give the AttitudeCommand for the Observation at ``t_s`` and the AttitudeSetpoint."""
+        self.forces_n, angles_d = smc_command_call(t_s, observation.state, setpoint,
+                                                   self.forces_n, self.smc.bundle,
+                                                   self.airframe)
+        return AttitudeCommand(self.forces_n, angles_d, tuple(self.smc.telemetry.tolist()))
+
+    def warm_up(self):
+        """Nothing to compile beyond what ``runner.warm_up_kernels`` flies through."""

@@ -2,14 +2,36 @@
 
 from dataclasses import dataclass
 import math
+from typing import NamedTuple
 
 import numpy as np
+from quad_ftc.core.jit import jit, specialised
+from quad_ftc.core.model.dynamics import VX, X, YAW
+from quad_ftc.core.model.frames import euler_to_quaternion, quaternion_to_euler
 
-from quad_ftc.core.jit import jit
+
+def extrapolate(setpoint, t_s):
+    """Extrapolate ``setpoint`` to ``t_s`` along its own derivatives: (angles, rates, accels).
+
+    The attitude loop runs several times per position-loop period; following the
+    reference's known rate and acceleration in between avoids a staircase reference. Plain
+    Python (the bag scorer calls it on arrays); ``extrapolate_compiled`` is the same source
+    compiled, for the kernels.
+    """
+    dt = t_s - setpoint.stamp_s
+    (a0, a1, a2), (r0, r1, r2), accels = (setpoint.angles_rad, setpoint.rates_rad_s,
+                                          setpoint.accelerations_rad_s2)
+    c0, c1, c2 = accels
+    half_dt = 0.5 * dt
+    return ((a0 + dt * (r0 + half_dt * c0), a1 + dt * (r1 + half_dt * c1),
+             a2 + dt * (r2 + half_dt * c2)),
+            (r0 + dt * c0, r1 + dt * c1, r2 + dt * c2), accels)
 
 
-@dataclass(frozen=True)
-class AttitudeSetpoint:
+extrapolate_compiled = jit(extrapolate)
+
+
+class AttitudeSetpoint(NamedTuple):
     """What the position loop hands the attitude loop, valid from ``stamp_s``.
 
     Angles, rates and accelerations are (roll, pitch, yaw) [rad, rad/s, rad/s^2].
@@ -20,21 +42,42 @@ class AttitudeSetpoint:
     rates_rad_s: tuple
     accelerations_rad_s2: tuple
     thrust_n: float
+    # The yaw of the state the loop inverted eq. 33 with: the frame the roll and pitch
+    # setpoints are in (the reduced-attitude law needs it; the message does not carry it,
+    # the attitude controller takes it from the state of the setpoint's tick).
+    yaw_used_rad: float = 0.0
 
     def at(self, t_s):
-        """Extrapolate the setpoint to ``t_s`` along its own derivatives.
+        """Extrapolate the setpoint to ``t_s`` (``extrapolate``)."""
+        return extrapolate(self, t_s)
 
-        The attitude loop runs several times per position-loop period; following the
-        reference's known rate and acceleration in between avoids a staircase reference.
-        """
-        dt = t_s - self.stamp_s
-        (a0, a1, a2), (r0, r1, r2), accels = (self.angles_rad, self.rates_rad_s,
-                                              self.accelerations_rad_s2)
-        c0, c1, c2 = accels
-        half_dt = 0.5 * dt
-        return ((a0 + dt * (r0 + half_dt * c0), a1 + dt * (r1 + half_dt * c1),
-                 a2 + dt * (r2 + half_dt * c2)),
-                (r0 + dt * c0, r1 + dt * c1, r2 + dt * c2), accels)
+
+@jit
+def through_message(setpoint):
+    """Give the setpoint as the attitude loop receives it: angles via the message's quaternion.
+
+    ``frames.observed_angles`` compiled: what /quad/attitude_setpoint does to it in the graph.
+    """
+    qx, qy, qz, qw = euler_to_quaternion(setpoint.angles_rad[0], setpoint.angles_rad[1],
+                                         setpoint.angles_rad[2])
+    return AttitudeSetpoint(setpoint.stamp_s, quaternion_to_euler(qx, qy, qz, qw),
+                            setpoint.rates_rad_s, setpoint.accelerations_rad_s2,
+                            setpoint.thrust_n, setpoint.yaw_used_rad)
+
+
+class ReferenceSample(NamedTuple):
+    """The reference at one instant (``sim/reference.py`` samples it): the position loop's input.
+
+    ``has_roll``: cases 1-2, where the roll setpoint is the filtered roll reference ``roll``
+    itself (angle [rad], rate [rad/s], acceleration [rad/s^2]).
+    """
+
+    position_m: tuple
+    velocity_m_s: tuple
+    acceleration_m_s2: tuple
+    yaw_rad: float
+    has_roll: bool = False
+    roll: tuple = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -46,45 +89,71 @@ class PositionGains:
     ki: tuple = (1.0, 1.0, 1.0)   # 1/s^3
 
 
+class PositionLoop(NamedTuple):
+    """The position loop's constants, as ``position_step`` takes them."""
+
+    kp: tuple              # 1/s^2, per axis (x, y, z)
+    kd: tuple              # 1/s
+    ki: tuple              # 1/s^3
+    dt_s: float            # the loop's period
+    mass_kg: float         # nominal
+    gravity_m_s2: float
+    regulate_xy: bool      # False in cases 1-2: X_bar = Y_bar = 0
+
+
 @jit
-def position_step(position_m, velocity_m_s, yaw_rad, ref_position_m, ref_velocity_m_s,
-                  ref_acceleration_m_s2, ref_yaw_rad, has_roll, roll_ref, kp, kd, ki,
-                  error_integral_m_s, dt_s, mass_kg, gravity_m_s2, regulate_xy):
+def position_step(t_s, state, reference, loop, error_integral_m_s):
     """Eq. 32 (PID virtual accelerations) and eq. 33 (thrust and attitude that give them).
 
-    ``error_integral_m_s`` (3) is advanced in place. ``has_roll``: cases 1-2, the roll
-    setpoint is the filtered roll reference ``roll_ref`` (angle, rate, acceleration) and the
-    pitch setpoint 0. Returns (roll_d, pitch_d, yaw_d [rad], roll rate [rad/s], roll
-    acceleration [rad/s^2], thrust U1 [N]).
+    ``state``: the observed 12-state at ``t_s``; ``reference``: a ReferenceSample;
+    ``loop``: a PositionLoop; ``error_integral_m_s`` (3) is advanced in place. Returns the
+    AttitudeSetpoint stamped ``t_s``.
     """
     x_bar = 0.0   # X_bar, Y_bar, Z_bar [m/s^2]
     y_bar = 0.0
     z_bar = 0.0
     for i in range(3):
-        if i < 2 and not regulate_xy:
+        if i < 2 and not loop.regulate_xy:
             continue
-        error = ref_position_m[i] - position_m[i]
-        error_integral_m_s[i] += error * dt_s
-        virtual = (ref_acceleration_m_s2[i] + kd[i] * (ref_velocity_m_s[i] - velocity_m_s[i])
-                   + kp[i] * error + ki[i] * error_integral_m_s[i])
+        error = reference.position_m[i] - state[X + i]
+        error_integral_m_s[i] += error * loop.dt_s
+        virtual = (reference.acceleration_m_s2[i]
+                   + loop.kd[i] * (reference.velocity_m_s[i] - state[VX + i])
+                   + loop.kp[i] * error + loop.ki[i] * error_integral_m_s[i])
         if i == 0:
             x_bar = virtual
         elif i == 1:
             y_bar = virtual
         else:
             z_bar = virtual
-    lift = z_bar + gravity_m_s2
+    mass_kg = loop.mass_kg
+    lift = z_bar + loop.gravity_m_s2
     thrust_n = mass_kg * math.sqrt(x_bar * x_bar + y_bar * y_bar + lift * lift)
+    yaw_rad = state[YAW]
     s_psi = math.sin(yaw_rad)
     c_psi = math.cos(yaw_rad)
-    if has_roll:
-        return roll_ref[0], 0.0, ref_yaw_rad, roll_ref[1], roll_ref[2], thrust_n
+    if reference.has_roll:
+        roll = reference.roll
+        return AttitudeSetpoint(t_s, (roll[0], 0.0, reference.yaw_rad), (roll[1], 0.0, 0.0),
+                                (roll[2], 0.0, 0.0), thrust_n, yaw_rad)
     ratio = mass_kg * (x_bar * s_psi - y_bar * c_psi) / thrust_n
     roll_d = math.asin(min(1.0, max(-1.0, ratio)))
     # The paper prints acos(...), which cannot be negative; atan2 keeps the sign.
     pitch_d = math.atan2(x_bar * c_psi + y_bar * s_psi, lift)
     # The loop gives angles only: their derivatives are taken as zero.
-    return roll_d, pitch_d, ref_yaw_rad, 0.0, 0.0, thrust_n
+    return AttitudeSetpoint(t_s, (roll_d, pitch_d, reference.yaw_rad), (0.0, 0.0, 0.0),
+                            (0.0, 0.0, 0.0), thrust_n, yaw_rad)
+
+
+# Python's per-tick calls (PositionController.update, the runner's through_message), for
+# these types: a tick's floats and tuples, a loop's own bundles (see ``jit.specialised``).
+SETPOINT_TYPES = AttitudeSetpoint(0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0)
+STATE_TYPES = (0.0,) * 12
+position_step_call = specialised(
+    position_step, 0.0, STATE_TYPES,
+    ReferenceSample((0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 0.0, False, (0.0,) * 3),
+    PositionLoop((0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 0.0, 0.0, 0.0, False), np.zeros(3))
+through_message_call = specialised(through_message, SETPOINT_TYPES)
 
 
 class PositionController:
@@ -99,20 +168,12 @@ class PositionController:
         if not dt_s > 0.0:
             raise ValueError(f'position loop step must be > 0 s, got {dt_s!r}')
         self.gains = gains
-        self.mass_kg = mass_kg
-        self.gravity_m_s2 = gravity_m_s2
-        self.dt_s = dt_s
-        self.regulate_xy = regulate_xy
+        self.loop = PositionLoop(tuple(gains.kp), tuple(gains.kd), tuple(gains.ki),
+                                 float(dt_s), float(mass_kg), float(gravity_m_s2),
+                                 bool(regulate_xy))
         self.error_integral_m_s = np.zeros(3)
 
-    def update(self, t_s, position_m, velocity_m_s, yaw_rad, reference):
-        """One PID step at ``t_s``; returns the AttitudeSetpoint."""
-        has_roll = reference.roll is not None
-        roll_d, pitch_d, yaw_d, roll_rate_d, roll_acc_d, thrust_n = position_step(
-            tuple(position_m), tuple(velocity_m_s), yaw_rad, tuple(reference.position_m),
-            tuple(reference.velocity_m_s), tuple(reference.acceleration_m_s2),
-            reference.yaw_rad, has_roll, reference.roll if has_roll else (0.0, 0.0, 0.0),
-            self.gains.kp, self.gains.kd, self.gains.ki, self.error_integral_m_s, self.dt_s,
-            self.mass_kg, self.gravity_m_s2, self.regulate_xy)
-        return AttitudeSetpoint(t_s, (roll_d, pitch_d, yaw_d), (roll_rate_d, 0.0, 0.0),
-                                (roll_acc_d, 0.0, 0.0), thrust_n)
+    def update(self, t_s, observation, reference):
+        """One PID step at ``t_s`` (an Observation, a ReferenceSample): the AttitudeSetpoint."""
+        return position_step_call(t_s, observation.state, reference, self.loop,
+                                  self.error_integral_m_s)

@@ -1,13 +1,16 @@
 """A flight's parts built from its files: plant, position loop, attitude law, detector.
 
 The runner, the compiled kernel and the nodes build them here, so each starts from the same
-initial state whichever path flies it.
+initial state whichever path flies it. This is the one place that reads which controller a
+file names: what is built then answers the controller interface (core/control/interface.py)
+whatever the law.
 """
 
 from quad_ftc.core.config.parse import ConfigError
 from quad_ftc.core.control.active_ftc import ActiveFtc
-from quad_ftc.core.control.attitude import AttitudeController, CONTROL_LAWS
+from quad_ftc.core.control.attitude import AttitudeController, SMC_LAWS
 from quad_ftc.core.control.detection import FaultDetector
+from quad_ftc.core.control.interface import Detection
 from quad_ftc.core.control.position import PositionController
 from quad_ftc.core.model.dynamics import Plant
 from quad_ftc.core.model.rigid_body import RigidBodyPlant
@@ -23,15 +26,42 @@ def make_attitude_controller(controller, vehicle, flight):
             return ActiveFtc(controller.active_ftc, vehicle, 1.0 / flight.attitude_rate_hz)
         except ValueError as exc:
             raise ConfigError(f'{controller.source}: reduced_spin_rate_rad_s: {exc}') from None
-    law = CONTROL_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
-                                       1.0 / flight.attitude_rate_hz)
-    return AttitudeController(law, vehicle)
+    smc = SMC_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
+                                   1.0 / flight.attitude_rate_hz)
+    return AttitudeController(smc, vehicle)
+
+
+class Detector:
+    """A law's fault detector as the tick calls it: tick k's fit in, its Detection out.
+
+    ``fault_detector`` None (a law that uses none): ``detect`` gives None, so the
+    observation has no detection and the log no detection columns.
+    """
+
+    def __init__(self, fault_detector=None):
+        self.fault_detector = fault_detector
+
+    def detect(self, odometry, state, forces_cmd_n):
+        """Fit the tick that ended at this state (commands ``forces_cmd_n`` held over it)."""
+        detector = self.fault_detector
+        if detector is None:
+            return None
+        detector.update(odometry, state, forces_cmd_n)
+        return detection_of(detector)
+
+
+def detection_of(detector):
+    """Read the Detection a FaultDetector holds after its update."""
+    return Detection(tuple(detector.estimate.tolist()), tuple(detector.alarm.tolist()),
+                     detector.total_loss_rotor)
 
 
 def make_detector(controller, case, vehicle, flight):
-    """Build active_ftc's fault detector, on the model of the plant this case flies."""
-    return FaultDetector(controller.active_ftc.detector, vehicle, 1.0 / flight.attitude_rate_hz,
-                         plant_model_of(case, flight))
+    """Build the law's detector: active_ftc's on the case's plant model, else a null one."""
+    if controller.law != ActiveFtc.name:
+        return Detector()
+    return Detector(FaultDetector(controller.active_ftc.detector, vehicle,
+                                  1.0 / flight.attitude_rate_hz, plant_model_of(case, flight)))
 
 
 def make_position_controller(case, vehicle, flight):

@@ -71,9 +71,33 @@ class FlightLog:
         return self.regulates_xy == other.regulates_xy
 
 
-# Column widths of a flat row, in FlightLog field order.
-_WIDTHS = (1, 12, 3, 3, 4, 4, 3, 3, 3)
-ROW_FLOATS = sum(_WIDTHS)   # 36 float64 a tick: what bounds a flight's memory
+# The columns of a flat row, in FlightLog field order: (field, width). The one table of log
+# columns: the row offsets below, the builder, ``table_to_log`` and the flight kernel's writes
+# all come from it.
+LOG_COLUMNS = (('t_s', 1), ('state', 12), ('position_ref_m', 3), ('attitude_ref_rad', 3),
+               ('rotor_force_cmd_n', 4), ('effectiveness', 4), ('surface', 3),
+               ('switching_gain', 3), ('fault_estimate', 3))
+# active_ftc's columns (a second table: a flight without a detector has none).
+DETECTION_COLUMNS = (('effectiveness_estimate', 4), ('detector_alarm', 4), ('active_law', 1))
+
+
+def _offsets(columns):
+    """Where each column of ``columns`` starts in a row, and the row's width."""
+    starts = []
+    column = 0
+    for _, width in columns:
+        starts.append(column)
+        column += width
+    return tuple(starts), column
+
+
+# ROW_FLOATS (36 float64 a tick) is what bounds a flight's memory.
+(T_S, STATE, POSITION_REF, ATTITUDE_REF, ROTOR_FORCE_CMD, EFFECTIVENESS, SURFACE,
+ SWITCHING_GAIN, FAULT_ESTIMATE), ROW_FLOATS = _offsets(LOG_COLUMNS)
+# A law's telemetry (s, Gamma_hat, W^T V: AttitudeCommand.telemetry) is the row's last
+# three columns, in its own order.
+TELEMETRY = SURFACE
+_, DETECTION_FLOATS = _offsets(DETECTION_COLUMNS)
 
 
 class FlightLogBuilder:
@@ -87,30 +111,44 @@ class FlightLogBuilder:
         self.regulates_xy = regulates_xy
         self._table = np.empty((int(capacity), ROW_FLOATS))
         self._n = 0
-        self._detection = None   # (capacity, 9): active_ftc's columns, on first use
+        self._detection = None   # (capacity, DETECTION_FLOATS): on first use
 
-    def append(self, t_s, state, position_ref_m, attitude_ref_rad, rotor_force_cmd_n,
-               effectiveness, telemetry):
-        """One tick: tuples of floats; ``telemetry`` is s, Gamma_hat, W^T V (9 floats)."""
-        self._table[self._n] = ((t_s,) + state + position_ref_m + attitude_ref_rad
-                                + rotor_force_cmd_n + effectiveness + telemetry)
+    def append(self, t_s, state, position_ref_m, command, effectiveness, detection=None):
+        """One tick: tuples of floats, the tick's AttitudeCommand and Detection (or None).
+
+        A flight with a detector adds DETECTION_COLUMNS: its estimate and alarms, and the
+        command's active law.
+        """
+        self._table[self._n] = ((t_s,) + state + position_ref_m + command.attitude_ref_rad
+                                + command.rotor_forces_n + effectiveness + command.telemetry)
+        if detection is not None:
+            if self._detection is None:
+                self._detection = np.zeros((len(self._table), DETECTION_FLOATS))
+            self._detection[self._n] = (detection.effectiveness + detection.alarm
+                                        + (command.active_law,))
         self._n += 1
-
-    def append_detection(self, estimate, alarm, active_law):
-        """Add active_ftc's columns to the last row: 4 estimates, 4 alarm flags, the law."""
-        if self._detection is None:
-            self._detection = np.zeros((len(self._table), 9))
-        self._detection[self._n - 1] = estimate + alarm + (active_law,)
 
     def build(self):
         """Return the FlightLog of every appended row."""
         log = table_to_log(self._table[:self._n], self.regulates_xy)
         if self._detection is not None:
-            extra = self._detection[:self._n]
-            log.effectiveness_estimate = extra[:, 0:4].copy()
-            log.detector_alarm = extra[:, 4:8].copy()
-            log.active_law = extra[:, 8].copy()
+            for name, array in zip((name for name, _ in DETECTION_COLUMNS),
+                                   _split(self._detection[:self._n], DETECTION_COLUMNS)):
+                setattr(log, name, array)
         return log
+
+
+def _split(table, columns, column_major=False):
+    """Cut ``table`` into the arrays of ``columns`` (see ``table_to_log``)."""
+    arrays = []
+    for start, (_, width) in zip(_offsets(columns)[0], columns):
+        if column_major:
+            block = table[start:start + width]
+            arrays.append(block[0] if width == 1 else block.T)
+        else:
+            block = table[:, start:start + width]
+            arrays.append(block[:, 0].copy() if width == 1 else block.copy())
+    return arrays
 
 
 def table_to_log(table, regulates_xy, column_major=False):
@@ -121,14 +159,6 @@ def table_to_log(table, regulates_xy, column_major=False):
     columns (no copy: what the flight kernel writes, since every metric reads whole
     columns). Either way the values, and so the scorecard, are the same.
     """
-    arrays = []
-    column = 0
-    for width in _WIDTHS:
-        if column_major:
-            block = table[column:column + width]
-            arrays.append(block[0] if width == 1 else block.T)
-        else:
-            block = table[:, column:column + width]
-            arrays.append(block[:, 0].copy() if width == 1 else block.copy())
-        column += width
-    return FlightLog(*arrays, regulates_xy=regulates_xy)
+    return FlightLog(**dict(zip((name for name, _ in LOG_COLUMNS),
+                                _split(table, LOG_COLUMNS, column_major))),
+                     regulates_xy=regulates_xy)

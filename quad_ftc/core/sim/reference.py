@@ -6,11 +6,10 @@ responses), so a reference is a pure function of time: every node and the offlin
 sample the same numbers at any rate, with no filter state to keep in step.
 """
 
-from dataclasses import dataclass
 import math
 
 import numpy as np
-
+from quad_ftc.core.control.position import ReferenceSample
 from quad_ftc.core.jit import jit
 
 # Eq. 34: phi_d'' + 3 phi_d' + 4 phi_d = 4 phi_r.
@@ -79,17 +78,6 @@ def filter_sample(t_s, initial, jump_t_s, jump_size, wn2, decay, wd):
     return y, dy, ddy
 
 
-@dataclass(frozen=True)
-class ReferenceSample:
-    """The reference at one instant: position, its derivatives, yaw, optional roll."""
-
-    position_m: tuple
-    velocity_m_s: tuple
-    acceleration_m_s2: tuple
-    yaw_rad: float
-    roll: tuple = None   # (phi_d [rad], rate [rad/s], accel [rad/s^2]) in cases 1-2
-
-
 class RollProfileReference:
     """Cases 1-2: hold position, track the filtered roll profile (eq. 34)."""
 
@@ -101,7 +89,7 @@ class RollProfileReference:
 
     def sample(self, t_s):
         """Sample the reference at ``t_s``."""
-        return ReferenceSample(self.position_m, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
+        return ReferenceSample(self.position_m, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, True,
                                self.roll.sample(t_s))
 
 

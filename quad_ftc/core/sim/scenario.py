@@ -15,7 +15,7 @@ from quad_ftc.core.config.parse import (ConfigError, describe_non_file, Field, j
                                         load_yaml_mapping, parse_fields, quote, ros_parameters)
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.control.active_ftc import ActiveFtc, ActiveFtcParams
-from quad_ftc.core.control.attitude import CONTROL_LAWS, SmcParams
+from quad_ftc.core.control.attitude import SMC_LAWS, SmcParams
 from quad_ftc.core.control.detection import DetectorParams, PLANT_MODELS
 from quad_ftc.core.control.position import PositionGains
 from quad_ftc.core.control.reduced_attitude import ReducedAttitudeParams
@@ -204,7 +204,7 @@ def load_case(name_or_path):
 
 # The attitude controllers a parameter file may name: the paper's two laws, and active_ftc
 # (MASMC, the fault detector and the reduced-attitude law): name -> class.
-CONTROLLERS = {**CONTROL_LAWS, ActiveFtc.name: ActiveFtc}
+CONTROLLERS = {**SMC_LAWS, ActiveFtc.name: ActiveFtc}
 CONTROLLER_NAMES = tuple(CONTROLLERS)
 
 
@@ -306,7 +306,7 @@ CONTROLLER_FIELDS = {
                                          **_GAIN,
                                          description='adaptation rate alpha_i2 of Gamma_hat '
                                                      '(eq. 17)'),
-    'switching_gain_initial': Field('floats', default=SmcParams.gamma_hat_initial, length=3,
+    'switching_gain_initial': Field('floats', default=SmcParams.switching_gain_initial, length=3,
                                     **_GAIN, description='Gamma_hat_i(0)'),
     'network_adaptation_alpha1': Field('floats', default=SmcParams.alpha1, length=3,
                                        **_GAIN,
@@ -348,7 +348,7 @@ def controller_from_parameters(params, where, ros_types=False):
                           f'({len(values["rbf_centres"])}), got {len(values["rbf_widths"])}')
     smc = SmcParams(c=values['surface_slope_c'], beta=values['reaching_gain_beta'],
                     alpha2=values['switching_adaptation_alpha2'],
-                    gamma_hat_initial=values['switching_gain_initial'],
+                    switching_gain_initial=values['switching_gain_initial'],
                     alpha1=values['network_adaptation_alpha1'],
                     rbf_centres=values['rbf_centres'], rbf_widths=values['rbf_widths'])
     active = None
