@@ -4,7 +4,7 @@ The offline ClosedLoop (core/sim/runner.py) calls the compiled per-tick function
 about 10 us a tick, most of it Python calling small kernels. ``fly`` runs the same tick
 order (the runner's docstring) inside one compiled function that calls the very same
 per-tick functions (frames, position_step, through_message, smc_command,
-schedule_effectiveness, end_code, advance_with) on the same bundles, so its log is
+schedule_effectiveness, write_row, end_code, advance_with) on the same bundles, so its log is
 bit-identical to ClosedLoop's (tests on cases 1-4 and on generated cases) at well under a
 microsecond a tick. Campaigns and ``quad-ftc sim`` fly through it; the graph nodes keep
 calling the per-tick functions one at a time.
@@ -26,9 +26,7 @@ from quad_ftc.core.model.faults import schedule_effectiveness
 from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
 from quad_ftc.core.sim.build import (make_attitude_controller, make_plant,
                                      make_position_controller, tick_count)
-from quad_ftc.core.sim.flight_log import (ATTITUDE_REF, EFFECTIVENESS, POSITION_REF,
-                                          ROTOR_FORCE_CMD, ROW_FLOATS, STATE, T_S, table_to_log,
-                                          TELEMETRY)
+from quad_ftc.core.sim.flight_log import ROW_FLOATS, table_to_log, write_row
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
 from quad_ftc.core.sim.termination import end_code, FLYING
@@ -110,26 +108,6 @@ def sample_reference(t_s, filters):
     y, vy, ay = _filter(filters, 1, t_s)
     z, vz, az = _filter(filters, 2, t_s)
     return ReferenceSample((x, y, z), (vx, vy, vz), (ax, ay, az), 0.0, False, (0.0, 0.0, 0.0))
-
-
-@jit
-def write_row(log, k, t_s, state, position_ref_m, attitude_ref_rad, forces_n, effectiveness,
-              telemetry):
-    """Tick ``k``'s row of ``log`` (column-major, ROW_FLOATS x ticks: each column one array).
-
-    The offsets are flight_log's, from its one table of columns.
-    """
-    log[T_S, k] = t_s
-    for j in range(12):
-        log[STATE + j, k] = state[j]
-    for j in range(3):
-        log[POSITION_REF + j, k] = position_ref_m[j]
-        log[ATTITUDE_REF + j, k] = attitude_ref_rad[j]
-    for j in range(4):
-        log[ROTOR_FORCE_CMD + j, k] = forces_n[j]
-        log[EFFECTIVENESS + j, k] = effectiveness[j]
-    for j in range(9):
-        log[TELEMETRY + j, k] = telemetry[j]
 
 
 @jit

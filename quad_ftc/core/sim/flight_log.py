@@ -7,7 +7,7 @@ Both then go through the same ``quad_ftc.core.metrics.scorecard``.
 from dataclasses import dataclass, fields
 
 import numpy as np
-
+from quad_ftc.core.jit import jit, specialised
 from quad_ftc.core.model.dynamics import mix
 
 
@@ -100,8 +100,33 @@ TELEMETRY = SURFACE
 _, DETECTION_FLOATS = _offsets(DETECTION_COLUMNS)
 
 
+@jit
+def write_row(log, k, t_s, state, position_ref_m, attitude_ref_rad, forces_n, effectiveness,
+              telemetry):
+    """Write tick ``k`` into ``log``, ROW_FLOATS x ticks (column-major: a column an array).
+
+    The offsets are LOG_COLUMNS'; ClosedLoop's builder and the flight kernel both write so.
+    """
+    log[T_S, k] = t_s
+    for j in range(12):
+        log[STATE + j, k] = state[j]
+    for j in range(3):
+        log[POSITION_REF + j, k] = position_ref_m[j]
+        log[ATTITUDE_REF + j, k] = attitude_ref_rad[j]
+    for j in range(4):
+        log[ROTOR_FORCE_CMD + j, k] = forces_n[j]
+        log[EFFECTIVENESS + j, k] = effectiveness[j]
+    for j in range(9):
+        log[TELEMETRY + j, k] = telemetry[j]
+
+
+# The builder's per-tick call, for a tick's floats and tuples (``jit.specialised``).
+_write_row_call = specialised(write_row, np.zeros((ROW_FLOATS, 1)), 0, 0.0, (0.0,) * 12,
+                              (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, (0.0,) * 4, (0.0,) * 9)
+
+
 class FlightLogBuilder:
-    """Fills a preallocated table, one flat row per tick; converts to a FlightLog at the end.
+    """Fills a preallocated table, one tick a column; converts to a FlightLog at the end.
 
     ``capacity``: the most ticks the flight can have (its tick count); memory is
     ROW_FLOATS * 8 bytes a tick whatever the flight does.
@@ -109,7 +134,7 @@ class FlightLogBuilder:
 
     def __init__(self, regulates_xy, capacity):
         self.regulates_xy = regulates_xy
-        self._table = np.empty((int(capacity), ROW_FLOATS))
+        self._table = np.empty((ROW_FLOATS, int(capacity)))
         self._n = 0
         self._detection = None   # (capacity, DETECTION_FLOATS): on first use
 
@@ -119,18 +144,19 @@ class FlightLogBuilder:
         A flight with a detector adds DETECTION_COLUMNS: its estimate and alarms, and the
         command's active law.
         """
-        self._table[self._n] = ((t_s,) + state + position_ref_m + command.attitude_ref_rad
-                                + command.rotor_forces_n + effectiveness + command.telemetry)
+        _write_row_call(self._table, self._n, t_s, state, position_ref_m,
+                        command.attitude_ref_rad, command.rotor_forces_n, effectiveness,
+                        command.telemetry)
         if detection is not None:
             if self._detection is None:
-                self._detection = np.zeros((len(self._table), DETECTION_FLOATS))
+                self._detection = np.zeros((self._table.shape[1], DETECTION_FLOATS))
             self._detection[self._n] = (detection.effectiveness + detection.alarm
                                         + (command.active_law,))
         self._n += 1
 
     def build(self):
-        """Return the FlightLog of every appended row."""
-        log = table_to_log(self._table[:self._n], self.regulates_xy)
+        """Return the FlightLog of every appended tick."""
+        log = table_to_log(self._table[:, :self._n], self.regulates_xy, column_major=True)
         if self._detection is not None:
             for name, array in zip((name for name, _ in DETECTION_COLUMNS),
                                    _split(self._detection[:self._n], DETECTION_COLUMNS)):
