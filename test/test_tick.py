@@ -103,3 +103,21 @@ def test_a_row_comes_back_as_it_went_in():
             tuple(log.fault_estimate[k]) == take[6]
         assert tuple(log.effectiveness_estimate[k]) == take[7]
         assert tuple(log.detector_alarm[k]) == take[8] and log.active_law[k] == k
+
+
+def test_the_specialised_per_tick_call_is_the_kernel():
+    # jit.specialised skips numba's dispatch, not its arithmetic; an int where a float was
+    # is converted exactly (identity without numba).
+    from quad_ftc.core.control.attitude import smc_command, smc_command_call
+    vehicle, flight = load_vehicle(), load_flight()
+    a, b = (make_attitude_controller(load_controller('masmc'), vehicle, flight)
+            for _ in range(2))
+    state = _observation(roll_rad=0.01).state
+    for k in range(3):
+        ints = AttitudeSetpoint(0, (0, 0, 0), (0, 0, 0), (0, 0, 0), 6, 0)
+        floats = AttitudeSetpoint(0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 6.0, 0.0)
+        first = smc_command_call(k, state, ints, a.forces_n, a.smc.bundle, a.airframe)
+        second = smc_command(k * 1.0, state, floats, b.forces_n, b.smc.bundle, b.airframe)
+        assert first == second
+        assert np.array_equal(a.smc.telemetry, b.smc.telemetry)
+        a.forces_n, b.forces_n = first[0], second[0]

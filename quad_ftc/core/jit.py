@@ -21,10 +21,11 @@ JIT_ENABLED = (os.environ.get('QUAD_FTC_NO_JIT') != '1'
 class Kernel:
     """A function compiled by numba on its first call; ``py_func`` is the plain source."""
 
-    def __init__(self, function):
+    def __init__(self, function, inline=False):
         """Wrap ``function``; nothing is imported or compiled yet."""
         functools.update_wrapper(self, function)
         self.py_func = function
+        self.inline = inline
         self._dispatcher = None
 
     def dispatcher(self):
@@ -39,7 +40,9 @@ class Kernel:
                 if isinstance(callee, Kernel) and callee is not self:
                     callee.dispatcher()
             # fastmath stays off: IEEE semantics keep runs bit-identical across processes.
-            self._dispatcher = numba.njit(cache=True, fastmath=False)(self.py_func)
+            self._dispatcher = numba.njit(cache=True, fastmath=False,
+                                          inline='always' if self.inline else 'never')(
+                                              self.py_func)
             # Hot loops call kernels by module global (``advance`` once a tick): every
             # quad_ftc module's name for this kernel now means the dispatcher itself, so a
             # call costs what an eager @njit's does, not an extra Python frame.
@@ -57,9 +60,17 @@ class Kernel:
         return self.dispatcher()(*args, **kwargs)
 
 
-def jit(function):
-    """Compile ``function`` in nopython mode on first call, cached on disk; identity if off."""
-    return Kernel(function) if JIT_ENABLED else function
+def jit(function=None, *, inline=False):
+    """Compile ``function`` in nopython mode on first call, cached on disk; identity if off.
+
+    ``@jit(inline=True)``: a kernel that calls it gets its body in place of the call
+    (numba's ``inline='always'``, same arithmetic). For a per-tick function the flight
+    kernel calls once a tick, whose tuple results a call boundary would pass through
+    memory (about 5 % of the kernel's tick for ``smc_command``).
+    """
+    if function is None:
+        return functools.partial(jit, inline=inline)
+    return Kernel(function, inline) if JIT_ENABLED else function
 
 
 def specialised(kernel, *examples):

@@ -122,7 +122,7 @@ def smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, law):
         telemetry[FAULT_ESTIMATE + i] = estimate
 
 
-@jit
+@jit(inline=True)
 def smc_command(t_s, state, setpoint, forces_prev_n, law, airframe):
     """One attitude tick of NASMC or MASMC: the rotor thrusts and the angles tracked.
 

@@ -117,6 +117,16 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults):
     The bundles are this module's; the plant's state, the law's adaptive state and the
     position loop's integral advance in place.
     """
+    # The bundles' parts, named once before the loop.
+    x = plant.state
+    constants = plant.constants
+    scratch = plant.scratch
+    law = attitude.law
+    airframe = attitude.airframe
+    telemetry = law.telemetry
+    loop = position.loop
+    integral = position.error_integral_m_s
+    rotor, loss, onset_s, ramp_s, end_s = faults
     forces = attitude.initial_forces_n
     setpoint = AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
                                 0.0)
@@ -124,22 +134,20 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults):
                              (0.0, 0.0, 0.0))
     for k in range(ticks.count):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
-        state = odometry_to_state(state_to_odometry(plant.state))      # 1. sample
+        state = odometry_to_state(state_to_odometry(x))                # 1. sample
         if k % ticks.position_every == 0:                              # 2. position loop
             sample = sample_reference(t_s, reference)
-            setpoint = through_message(position_step(t_s, state, sample, position.loop,
-                                                     position.error_integral_m_s))
+            setpoint = through_message(position_step(t_s, state, sample, loop, integral))
         forces, angles_d = smc_command(t_s, state, setpoint, forces,   # 3. attitude law
-                                       attitude.law, attitude.airframe)
-        eff = schedule_effectiveness(t_s, faults.rotor, faults.loss,   # 4. faults
-                                     faults.onset_s, faults.ramp_s, faults.end_s)
-        write_row(log, k, t_s, state, sample.position_m, angles_d, forces, eff,
-                  attitude.law.telemetry)
-        code = end_code(plant.state, forces, state)
+                                       law, airframe)
+        eff = schedule_effectiveness(t_s, rotor, loss, onset_s, ramp_s,   # 4. faults
+                                     end_s)
+        write_row(log, k, t_s, state, sample.position_m, angles_d, forces, eff, telemetry)
+        code = end_code(x, forces, state)
         if code != FLYING:
             return k + 1, code
-        advance_with(plant.state, forces, eff, ticks.physics_dt_s,    # 5. integrate
-                     ticks.physics_substeps, plant.constants, plant.scratch)
+        advance_with(x, forces, eff, ticks.physics_dt_s,               # 5. integrate
+                     ticks.physics_substeps, constants, scratch)
     return ticks.count, FLYING
 
 
