@@ -241,7 +241,7 @@ class AttitudeController:
         self.airframe = airframe_of(vehicle, smc.inertia_kg_m2)
         hover = vehicle.hover_rotor_thrust_n
         self.forces_n = (hover, hover, hover, hover)
-        self.torques_n_m = smc.torques_n_m   # of the last update (a view)
+        self.torques_n_m = smc.torques_n_m   # the law's own array: the last update's
 
     def update(self, t_s, observation, setpoint):
         """Give the AttitudeCommand for the Observation at ``t_s`` and the AttitudeSetpoint."""

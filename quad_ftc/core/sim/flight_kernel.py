@@ -117,7 +117,9 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults):
     The bundles are this module's; the plant's state, the law's adaptive state and the
     position loop's integral advance in place.
     """
-    # The bundles' parts, named once before the loop.
+    # The bundles' parts, named once before the loop: the loop then holds the arrays
+    # themselves (with smc_command inlined, about 7 % less a tick than reading them out of
+    # the bundles every tick; an in-process A/B on case 3).
     x = plant.state
     constants = plant.constants
     scratch = plant.scratch
