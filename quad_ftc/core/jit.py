@@ -21,10 +21,11 @@ JIT_ENABLED = (os.environ.get('QUAD_FTC_NO_JIT') != '1'
 class Kernel:
     """A function compiled by numba on its first call; ``py_func`` is the plain source."""
 
-    def __init__(self, function):
+    def __init__(self, function, inline=False):
         """Wrap ``function``; nothing is imported or compiled yet."""
         functools.update_wrapper(self, function)
         self.py_func = function
+        self.inline = inline
         self._dispatcher = None
 
     def dispatcher(self):
@@ -44,7 +45,9 @@ class Kernel:
                 if isinstance(cell.cell_contents, Kernel):
                     cell.cell_contents = cell.cell_contents.dispatcher()
             # fastmath stays off: IEEE semantics keep runs bit-identical across processes.
-            self._dispatcher = numba.njit(cache=True, fastmath=False)(self.py_func)
+            self._dispatcher = numba.njit(cache=True, fastmath=False,
+                                          inline='always' if self.inline else 'never')(
+                                              self.py_func)
             # Hot loops call kernels by module global (``advance`` once a tick): every
             # quad_ftc module's name for this kernel now means the dispatcher itself, so a
             # call costs what an eager @njit's does, not an extra Python frame.
@@ -62,9 +65,46 @@ class Kernel:
         return self.dispatcher()(*args, **kwargs)
 
 
-def jit(function):
-    """Compile ``function`` in nopython mode on first call, cached on disk; identity if off."""
-    return Kernel(function) if JIT_ENABLED else function
+def jit(function=None, *, inline=False):
+    """Compile ``function`` in nopython mode on first call, cached on disk; identity if off.
+
+    ``@jit(inline=True)``: a kernel that calls it gets its body in place of the call
+    (numba's ``inline='always'``, same arithmetic). For a per-tick function the flight
+    kernel calls once a tick, whose tuple results a call boundary would pass through
+    memory (about 5 % of the kernel's tick for ``smc_command``).
+    """
+    if function is None:
+        return functools.partial(jit, inline=inline)
+    return Kernel(function, inline) if JIT_ENABLED else function
+
+
+def specialised(kernel, *examples):
+    """``kernel`` for a Python call site, compiled for the types of ``examples``.
+
+    numba's dispatcher types every argument on every call, and a namedtuple (a named
+    bundle) misses its fast path: about 4 us a bundle, against 0.5 for a float or an array.
+    The first call compiles (or loads) ``kernel`` for the examples' types; every call then
+    goes to that specialisation directly, unboxing only: the per-tick calls of ClosedLoop
+    and the nodes. An argument of another kind than its example is converted (an int where
+    a float was: exactly) or refused (TypeError), except an array, which must have its
+    example's dtype, dimensions and layout (C-contiguous float64 here): arrays passed this
+    way are an object's own, allocated once. The examples are types, never run. Identity
+    without numba.
+    """
+    if not JIT_ENABLED:
+        return kernel
+    entry = None
+
+    def call(*args):
+        nonlocal entry
+        if entry is None:
+            import numba
+            dispatcher = kernel.dispatcher() if isinstance(kernel, Kernel) else kernel
+            entry = dispatcher.compile(tuple(numba.typeof(a) for a in examples))
+        return entry(*args)
+
+    functools.update_wrapper(call, getattr(kernel, 'py_func', kernel))
+    return call
 
 
 def source(function):
