@@ -182,3 +182,21 @@ def test_the_private_name_check_sees_each_kind_of_reach(tmp_path):
         path = tmp_path / name
         path.write_text(source + '\n')
         assert bool(list(private_reaches(path, importer))) is reaches, source
+
+
+MAX_PARAMETERS = 12   # beyond this, a function takes a named bundle (issue 21)
+
+
+def test_no_function_takes_more_than_twelve_parameters():
+    crowded = []
+    for path in sorted(PACKAGE.rglob('*.py')):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                names = [a.arg for a in node.args.posonlyargs + node.args.args
+                         + node.args.kwonlyargs]
+                if names[:1] in (['self'], ['cls']):
+                    names = names[1:]
+                if len(names) > MAX_PARAMETERS:
+                    crowded.append(f'{path.relative_to(PACKAGE.parent)}:{node.lineno} '
+                                   f'{node.name}: {len(names)} parameters')
+    assert not crowded, '\n'.join(crowded)

@@ -245,7 +245,7 @@ class AttitudeController:
 
     def update(self, t_s, observation, setpoint):
         """Give the AttitudeCommand for the Observation at ``t_s`` and the AttitudeSetpoint."""
-        self.forces_n, angles_d = smc_command_call(t_s, observation.state, setpoint,
+        self.forces_n, angles_d = smc_command_call(t_s, observation.euler_state, setpoint,
                                                    self.forces_n, self.smc.bundle,
                                                    self.airframe)
         return AttitudeCommand(self.forces_n, angles_d, tuple(self.smc.telemetry.tolist()))

@@ -34,7 +34,8 @@ class Observation(NamedTuple):
     """What a controller sees of tick k: the plant's state through nav_msgs/Odometry."""
 
     odometry: tuple           # the 13 Odometry fields (``frames.state_to_odometry``)
-    state: tuple              # the Euler 12-state from them (``frames.odometry_to_state``)
+    euler_state: tuple        # the Euler 12-state from them (``frames.odometry_to_state``),
+    #                           whichever plant flies (the rigid body's own state has 13)
     detection: Detection = None   # the fault detector's, for a law that uses it
 
 

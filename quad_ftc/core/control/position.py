@@ -175,5 +175,5 @@ class PositionController:
 
     def update(self, t_s, observation, reference):
         """One PID step at ``t_s`` (an Observation, a ReferenceSample): the AttitudeSetpoint."""
-        return position_step_call(t_s, observation.state, reference, self.loop,
+        return position_step_call(t_s, observation.euler_state, reference, self.loop,
                                   self.error_integral_m_s)

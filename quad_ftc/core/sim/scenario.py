@@ -89,15 +89,15 @@ class Case:
     mass_scale: float = 1.0      # plant only, like inertia_scale: the law keeps nominal
 
 
-MAX_ROWS = 10_000   # waypoints or roll steps in one reference
+MAX_TABLE_ROWS = 10_000   # rows of one table of a case file: waypoints, roll steps, faults
 
 
 def _time_rows(rows, width, where, what, bound):
     """Validate [t_s, v1, ...] rows: non-decreasing times in [0, MAX_TIME_S], |v| <= bound."""
     if not isinstance(rows, list) or not rows:
         raise ConfigError(f'{where}: expected a non-empty list of [{what}]')
-    if len(rows) > MAX_ROWS:
-        raise ConfigError(f'{where}: {len(rows)} rows; at most {MAX_ROWS}')
+    if len(rows) > MAX_TABLE_ROWS:
+        raise ConfigError(f'{where}: {len(rows)} rows; at most {MAX_TABLE_ROWS}')
     out = []
     last_t = -math.inf
     values_field = Field('floats', length=width - 1, minimum=-bound, maximum=bound)
@@ -152,8 +152,9 @@ def case_from_mapping(data, source):
     faults_where = join_where(where, 'faults')
     if not isinstance(values['faults'], list):
         raise ConfigError(f'{faults_where}: expected a list of faults')
-    if len(values['faults']) > MAX_ROWS:
-        raise ConfigError(f'{faults_where}: {len(values["faults"])} faults; at most {MAX_ROWS}')
+    if len(values['faults']) > MAX_TABLE_ROWS:
+        raise ConfigError(f'{faults_where}: {len(values["faults"])} faults; '
+                          f'at most {MAX_TABLE_ROWS}')
     faults = [fault_from_mapping(f, f'{faults_where}[{i}]')
               for i, f in enumerate(values['faults'])]
     for i, fault in enumerate(faults):

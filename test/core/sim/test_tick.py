@@ -59,9 +59,9 @@ def test_a_law_without_a_detector_observes_none():
     vehicle, flight = load_vehicle(), load_flight()
     case = load_case('case2')
     assert make_detector(load_controller('masmc'), case, vehicle, flight).detect(
-        _observation().odometry, _observation().state, (1.0,) * 4) is None
+        _observation().odometry, _observation().euler_state, (1.0,) * 4) is None
     detection = make_detector(load_controller('active_ftc'), case, vehicle, flight).detect(
-        _observation().odometry, _observation().state, (1.0,) * 4)
+        _observation().odometry, _observation().euler_state, (1.0,) * 4)
     assert detection == HEALTHY   # the first tick has nothing to fit: the healthy prior
 
 
@@ -112,7 +112,7 @@ def test_the_specialised_per_tick_call_is_the_kernel():
     vehicle, flight = load_vehicle(), load_flight()
     a, b = (make_attitude_controller(load_controller('masmc'), vehicle, flight)
             for _ in range(2))
-    state = _observation(roll_rad=0.01).state
+    state = _observation(roll_rad=0.01).euler_state
     for k in range(3):
         ints = AttitudeSetpoint(0, (0, 0, 0), (0, 0, 0), (0, 0, 0), 6, 0)
         floats = AttitudeSetpoint(0.0, (0.0,) * 3, (0.0,) * 3, (0.0,) * 3, 6.0, 0.0)
