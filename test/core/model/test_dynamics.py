@@ -91,23 +91,6 @@ def test_total_loss_of_one_rotor_does_not_crash_the_simulator(vehicle):
     assert abs(plant.state[ROLL]) > 10.0   # it did tumble
 
 
-def test_rk4_error_falls_as_dt_to_the_fourth(vehicle):
-    # A tilted, spinning vehicle: compare the end state at dt and dt/2 against dt/8.
-    start = [0.0, 0.0, 1.0, 0.3, -0.2, 0.1, 0.5, 0.0, 0.0, 2.0, -1.0, 3.0]
-    forces = [1.2, 1.9, 1.5, 1.7]
-
-    def end_state(dt):
-        plant = Plant(vehicle, dt, start)
-        for _ in range(round(1.0 / dt)):
-            plant.step(forces, [1.0] * 4)
-        return plant.state.copy()
-
-    ref = end_state(1e-3 / 8)
-    err_1 = np.max(np.abs(end_state(1e-3) - ref))
-    err_2 = np.max(np.abs(end_state(5e-4) - ref))
-    assert 10.0 < err_1 / err_2 < 22.0   # 2^4 = 16
-
-
 def test_gyroscopic_and_cross_terms_couple_the_axes(vehicle):
     # Pitch and yaw rates with Iy != Iz drive roll: (Iy - Iz) q r / Ix (eq. 1).
     plant = Plant(vehicle, 1e-4, [0.0, 0.0, 1.0, 0, 0, 0, 0, 0, 0, 0.0, 1.0, 1.0])

@@ -12,7 +12,9 @@ from hypothesis import strategies as st
 import numpy as np
 import pytest
 from quad_ftc.core.jit import jit
+from quad_ftc.core.model.dynamics import Plant
 from quad_ftc.core.model.integrate import rk4_step
+from quad_ftc.core.model.rigid_body import RigidBodyPlant
 
 
 @jit
@@ -104,3 +106,21 @@ def test_a_zero_step_changes_nothing():
     x = np.array([0.3, -0.7])
     oscillator_step(x, 0.0, (5.0,), np.empty((5, 2)))
     assert list(x) == [0.3, -0.7]
+
+
+@pytest.mark.parametrize('plant_class', [Plant, RigidBodyPlant])
+def test_each_plant_through_the_one_rk4_step_is_fourth_order(vehicle, plant_class):
+    # A tilted, spinning vehicle: compare the end state at dt and dt/2 against dt/8.
+    start = [0.0, 0.0, 1.0, 0.3, -0.2, 0.1, 0.5, 0.0, 0.0, 2.0, -1.0, 3.0]
+    forces = [1.2, 1.9, 1.5, 1.7]
+
+    def end_state(dt):
+        plant = plant_class(vehicle, dt, start)
+        for _ in range(round(1.0 / dt)):
+            plant.step(forces, [1.0] * 4)
+        return plant.state.copy()
+
+    ref = end_state(1e-3 / 8)
+    err_1 = np.max(np.abs(end_state(1e-3) - ref))
+    err_2 = np.max(np.abs(end_state(5e-4) - ref))
+    assert 10.0 < err_1 / err_2 < 22.0   # 2^4 = 16

@@ -83,22 +83,6 @@ def test_torque_free_spin_keeps_angular_momentum_and_energy(vehicle, rates, angl
     assert np.linalg.norm(plant.state[3:7]) == pytest.approx(1.0, abs=1e-14)
 
 
-def test_rk4_error_falls_as_dt_to_the_fourth(vehicle):
-    start = [0.0, 0.0, 1.0, 0.3, -0.2, 0.1, 0.5, 0.0, 0.0, 2.0, -1.0, 3.0]
-    forces = [1.2, 1.9, 1.5, 1.7]
-
-    def end_state(dt):
-        plant = RigidBodyPlant(vehicle, dt, start)
-        for _ in range(round(1.0 / dt)):
-            plant.step(forces, [1.0] * 4)
-        return plant.state.copy()
-
-    ref = end_state(1e-3 / 8)
-    err_1 = np.max(np.abs(end_state(1e-3) - ref))
-    err_2 = np.max(np.abs(end_state(5e-4) - ref))
-    assert 10.0 < err_1 / err_2 < 22.0   # 2^4 = 16
-
-
 def test_gyroscopic_and_cross_terms_are_newton_euler(vehicle):
     # Body rates q = r = 1 rad/s, no torque: Ix p' = -(Iz - Iy) q r (Euler's equations),
     # with the sign of eq. 1's (Iy - Iz) theta' psi' at zero attitude.
