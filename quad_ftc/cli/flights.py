@@ -3,23 +3,29 @@
 ``fly_one`` flies one plan through the graph and scores its bag; ``campaign fly`` uses it too.
 """
 
+from dataclasses import replace
 from pathlib import Path
 import sys
 
 from quad_ftc.cli.common import (add_fail_on_loss, add_graph_options, exit_status,
                                  print_cards, requested_domain, UserError)
+from quad_ftc.core.config.parse import ConfigError
 from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.score.metrics import scorecard
 from quad_ftc.core.sim.runner import run_case
-from quad_ftc.core.sim.scenario import check_run_length, load_case, load_controller, load_flight
+from quad_ftc.core.sim.scenario import (CASE_FIELDS, check_run_length, load_case,
+                                        load_controller, load_flight)
+from quad_ftc.core.sim.world import load_world
 from quad_ftc.recording import add_recording_arguments
 
 
 def _simulate(args):
     case, controllers, flight, vehicle = _resolve(args)
+    world = load_world(args.world)
+    world.check_rates(flight.attitude_rate_hz)
     cards = []
     for controller in controllers:
-        log, wall_s = run_case(case, controller, flight, vehicle)
+        log, wall_s = run_case(case, controller, flight, vehicle, world=world)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
                                has_network=controller.uses_network))
     print_cards(cards, args.json)
@@ -31,6 +37,8 @@ def _resolve(args):
     vehicle = load_vehicle(args.vehicle)
     flight = load_flight(args.flight)
     case = load_case(args.case)
+    if getattr(args, 'seed', None) is not None:
+        case = replace(case, seed=args.seed)
     check_run_length(case, flight)
     controllers = [load_controller(c) for c in args.controller or ['masmc']]
     return case, controllers, flight, vehicle
@@ -216,6 +224,7 @@ def add_sim(commands):
     sim.add_argument('--flight', help='loop rates and position gains (default: '
                                       'config/flight.yaml)')
     sim.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
+    add_world_options(sim)
     sim.add_argument('--json', action='store_true',
                      help='print the scorecard as JSON (a list if several controllers)')
     add_fail_on_loss(sim)
@@ -252,6 +261,24 @@ def add_rerun(commands):
     add_recording_arguments(rerun)
     add_fail_on_loss(rerun)
     rerun.set_defaults(run=_rerun)
+
+
+def _seed(text):
+    """``--seed``: the case file's own field, so the same bounds and the same message."""
+    import argparse
+    try:
+        return CASE_FIELDS['seed'].parse(int(text), 'seed')
+    except ValueError as exc:   # ConfigError is one
+        raise argparse.ArgumentTypeError(str(exc) if isinstance(exc, ConfigError) else
+                                         f'expected a whole number >= 0, got {text!r}')
+
+
+def add_world_options(sub):
+    """``--world NAME|FILE`` and ``--seed N`` (a world flight's sensors, rotors and air)."""
+    sub.add_argument('--world', help='a name under config/worlds/ (ideal, px4_sitl, harsh) or '
+                                     'a YAML path (default: ideal)')
+    sub.add_argument('--seed', type=_seed, metavar='N',
+                     help="seed of the world's noise and gusts (default: the case's seed)")
 
 
 def _case_options(sub):

@@ -125,14 +125,14 @@ def delivered_wrench(forces_cmd_n, effectiveness, p):
                         p.drag_torque_coefficient_n_m_s2)
 
 
-@jit
-def _derivative(x, inputs, out):
+@jit(inline=True)
+def eq1_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind_x, wind_y, wind_z, out):
     """Paper eq. 1 (with the two typo fixes of docs/model.md): dx/dt of the 12-state model.
 
-    ``inputs``: (U1, U_roll, U_pitch, U_yaw, Omega, the PLANT_CONSTANTS record), held over
-    the step.
+    The wrench (U1 [N], torques [N m]) and Omega [rad/s] are what the rotors deliver; ``p``
+    the PLANT_CONSTANTS record. Translational drag acts on the air-relative velocity v - w,
+    ``wind_*`` [m/s] in the world (0 in still air, where v - 0.0 is v to the bit).
     """
-    u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs
     trig = euler_trig(x[ROLL], x[PITCH], x[YAW])
     axis_x, axis_y, _ = body_z(euler_matrix(trig))
     c_phi = trig[1]
@@ -147,11 +147,11 @@ def _derivative(x, inputs, out):
     out[ROLL] = roll_rate
     out[PITCH] = pitch_rate
     out[YAW] = yaw_rate
-    out[VX] = (u1 * axis_x - p.drag_x_n_s_m * x[VX]) / mass
-    out[VY] = (u1 * axis_y - p.drag_y_n_s_m * x[VY]) / mass
+    out[VX] = (u1 * axis_x - p.drag_x_n_s_m * (x[VX] - wind_x)) / mass
+    out[VY] = (u1 * axis_y - p.drag_y_n_s_m * (x[VY] - wind_y)) / mass
     # U1 c_phi c_theta as eq. 1 groups it, (U1 c_phi) c_theta: U1 R33 = U1 (c_phi c_theta)
     # rounds differently, and the flights' numbers are this order's.
-    out[VZ] = -p.gravity_m_s2 + (u1 * c_phi * c_theta - p.drag_z_n_s_m * x[VZ]) / mass
+    out[VZ] = -p.gravity_m_s2 + (u1 * c_phi * c_theta - p.drag_z_n_s_m * (x[VZ] - wind_z)) / mass
     ix = p.inertia_x_kg_m2
     iy = p.inertia_y_kg_m2
     iz = p.inertia_z_kg_m2
@@ -162,6 +162,13 @@ def _derivative(x, inputs, out):
                        - p.drag_pitch_n_m_s * pitch_rate) / iy
     out[YAW_RATE] = (u_yaw + (ix - iy) * roll_rate * pitch_rate
                      - p.drag_yaw_n_m_s * yaw_rate) / iz
+
+
+@jit
+def _derivative(x, inputs, out):
+    """Eq. 1 in still air; ``inputs``: (U1, U_roll, U_pitch, U_yaw, Omega, constants record)."""
+    u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs
+    eq1_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, 0.0, 0.0, 0.0, out)
 
 
 _rk4 = rk4_step(_derivative)

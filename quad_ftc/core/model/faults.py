@@ -4,6 +4,16 @@ A fault on rotor i scales its thrust by (1 - gamma_i), gamma in [0, 1]: 0 health
 loss. Each fault has an onset, an optional linear ramp to its full gamma and an optional
 end; several faults may act at once, and on one rotor they combine multiplicatively (two
 independent damages each keep their fraction).
+
+What is lost (``mode``):
+- ``propeller`` (the default, the paper's eq. 5): a damaged propeller. The motor keeps
+  following its command, so the rotor's speed, and its gyroscopic torque J_r Omega, stay;
+  thrust and drag torque are (1 - gamma) of what that speed gives.
+- ``motor``: a weakened or stopped motor. The speed command is sqrt(1 - gamma) of the
+  commanded one (the same steady thrust as a propeller fault), and thrust, drag torque and
+  the gyroscope follow the rotor's actual speed: a total loss stops the rotor (with the
+  world's spin-down time constant, core/sim/world.py), as Gazebo's motor failure sets the
+  joint speed to 0 (PX4-SITL_gazebo-classic gazebo_motor_model.cpp:282-286).
 """
 
 from dataclasses import dataclass
@@ -22,7 +32,11 @@ FAULT_FIELDS = {
     'onset_s': Field('float', required=True, minimum=0.0),
     'ramp_s': Field('float', default=0.0, minimum=0.0),
     'end_s': Field('float', default=None, minimum=0.0),
+    'mode': Field('str', default='propeller', choices=('propeller', 'motor'),
+                  description='what is lost: the propeller (speed and gyroscope stay) or the '
+                              'motor (the rotor slows or stops)'),
 }
+FAULT_MODES = FAULT_FIELDS['mode'].choices
 
 
 @dataclass(frozen=True)
@@ -34,6 +48,7 @@ class RotorFault:
     onset_s: float
     ramp_s: float = 0.0
     end_s: float = None
+    mode: str = 'propeller'
 
     def loss_at(self, t_s):
         """Gamma of this fault at time ``t_s`` [s]."""
@@ -120,16 +135,33 @@ class FaultSchedule:
     def __init__(self, faults=()):
         self.faults = tuple(sorted(faults, key=lambda f: (f.onset_s, f.rotor)))
         # Column arrays, for the compiled per-tick function (and the flight kernel).
-        self.arrays = (np.array([f.rotor - 1 for f in self.faults], dtype=np.int64),
-                       np.array([f.loss for f in self.faults], dtype=np.float64),
-                       np.array([f.onset_s for f in self.faults], dtype=np.float64),
-                       np.array([f.ramp_s for f in self.faults], dtype=np.float64),
-                       np.array([math.inf if f.end_s is None else f.end_s
-                                 for f in self.faults], dtype=np.float64))
+        self.arrays = self._columns(self.faults)
+        # The same columns split by mode: a world flight applies the two differently.
+        self.propeller_arrays = self._columns([f for f in self.faults if f.mode == 'propeller'])
+        self.motor_arrays = self._columns([f for f in self.faults if f.mode == 'motor'])
+
+    @staticmethod
+    def _columns(faults):
+        return (np.array([f.rotor - 1 for f in faults], dtype=np.int64),
+                np.array([f.loss for f in faults], dtype=np.float64),
+                np.array([f.onset_s for f in faults], dtype=np.float64),
+                np.array([f.ramp_s for f in faults], dtype=np.float64),
+                np.array([math.inf if f.end_s is None else f.end_s for f in faults],
+                         dtype=np.float64))
+
+    @property
+    def has_motor_faults(self):
+        """Tell whether a fault of ``mode: motor`` is in the schedule (it needs a world path)."""
+        return len(self.motor_arrays[0]) > 0
 
     def effectiveness(self, t_s):
         """Return each rotor's thrust factor, 1 - gamma, at ``t_s`` (a 4-tuple)."""
         return schedule_effectiveness(t_s, *self.arrays)
+
+    def split_effectiveness(self, t_s):
+        """(propeller, motor) factors at ``t_s``: each the product over its mode's faults."""
+        return (schedule_effectiveness(t_s, *self.propeller_arrays),
+                schedule_effectiveness(t_s, *self.motor_arrays))
 
     def onsets_s(self):
         """Onset times of the faults, in order."""

@@ -36,14 +36,13 @@ POSITION, QUATERNION, VELOCITY, BODY_RATES = slice(0, 3), slice(3, 7), slice(7, 
     slice(10, 13)
 
 
-@jit
-def _rigid_derivative(x, inputs, out):
-    """d/dt of the 13-state (see the module docstring).
+@jit(inline=True)
+def rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind_x, wind_y, wind_z, out):
+    """d/dt of the 13-state (see the module docstring) for the wrench the rotors deliver.
 
-    ``inputs``: (U1, U_roll, U_pitch, U_yaw, Omega, the PLANT_CONSTANTS record), held over
-    the step.
+    As ``dynamics.eq1_motion``: drag on the air-relative velocity v - w, ``wind_*`` [m/s]
+    in the world (0 in still air).
     """
-    u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs
     qx = x[3]
     qy = x[4]
     qz = x[5]
@@ -57,9 +56,9 @@ def _rigid_derivative(x, inputs, out):
     out[2] = x[9]
     out[3], out[4], out[5], out[6] = quaternion_derivative(qx, qy, qz, qw, wx, wy, wz)
     bx, by, bz = body_z(quaternion_to_matrix(qx, qy, qz, qw))
-    out[7] = (u1 * bx - p.drag_x_n_s_m * x[7]) / mass
-    out[8] = (u1 * by - p.drag_y_n_s_m * x[8]) / mass
-    out[9] = -p.gravity_m_s2 + (u1 * bz - p.drag_z_n_s_m * x[9]) / mass
+    out[7] = (u1 * bx - p.drag_x_n_s_m * (x[7] - wind_x)) / mass
+    out[8] = (u1 * by - p.drag_y_n_s_m * (x[8] - wind_y)) / mass
+    out[9] = -p.gravity_m_s2 + (u1 * bz - p.drag_z_n_s_m * (x[9] - wind_z)) / mass
     ix = p.inertia_x_kg_m2
     iy = p.inertia_y_kg_m2
     iz = p.inertia_z_kg_m2
@@ -68,6 +67,13 @@ def _rigid_derivative(x, inputs, out):
     out[11] = (u_pitch - (ix - iz) * wz * wx + jr * wx * omega_res
                - p.drag_pitch_n_m_s * wy) / iy
     out[12] = (u_yaw - (iy - ix) * wx * wy - p.drag_yaw_n_m_s * wz) / iz
+
+
+@jit
+def _rigid_derivative(x, inputs, out):
+    """Give d/dt of the 13-state in still air; ``inputs``: (U1, torques, Omega, p)."""
+    u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs
+    rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, 0.0, 0.0, 0.0, out)
 
 
 _rk4 = rk4_step(_rigid_derivative)

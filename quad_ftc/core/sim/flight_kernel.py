@@ -10,7 +10,9 @@ microsecond a tick. Campaigns and ``quad-ftc sim`` fly through it; the graph nod
 calling the per-tick functions one at a time.
 
 Covered: the paper's plant (eq. 1) with a sliding-mode law (NASMC or MASMC) and the PID
-position loop, any case, flight and vehicle file. Anything else flies through ClosedLoop
+position loop, any case, flight, vehicle and world file (the world's steps are
+core/sim/world_tick.py's functions, as ClosedLoop calls them; its noise is drawn for every
+tick before the call, TICK_NORMALS floats a tick). Anything else flies through ClosedLoop
 (``supports``).
 """
 
@@ -24,12 +26,17 @@ from quad_ftc.core.jit import jit, JIT_ENABLED
 from quad_ftc.core.model.dynamics import advance_with, plant_constants
 from quad_ftc.core.model.faults import schedule_effectiveness
 from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
+from quad_ftc.core.model.rotors import WithRotors
 from quad_ftc.core.sim.build import (make_attitude_controller, make_plant,
                                      make_position_controller, tick_count)
-from quad_ftc.core.sim.flight_log import ROW_FLOATS, table_to_log, write_row
+from quad_ftc.core.sim.flight_log import (attach_world_columns, ROW_FLOATS, table_to_log,
+                                          WORLD_FLOATS, write_row, write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
+from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
+from quad_ftc.core.sim.world_tick import (flight_world, IDEAL, world_actuate, world_advance,
+                                          world_arrays, world_sense, world_wind, WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -49,6 +56,19 @@ class PlantArrays(NamedTuple):
     state: np.ndarray        # the 12-state, advanced in place
     constants: np.ndarray    # ``dynamics.plant_constants``
     scratch: np.ndarray      # (5, 12) RK4 work space
+    full_state: np.ndarray   # in a world: the 12-state then the rotor speeds (``state`` is
+    #                          its view); in the ideal world ``state`` itself
+
+
+class WorldFlight(NamedTuple):
+    """The world of a flight, or an inert one (``on`` False: the ideal world's code)."""
+
+    on: bool
+    arrays: WorldArrays
+    normals: np.ndarray      # (ticks, TICK_NORMALS): streams.tick_normals
+    table: np.ndarray        # (WORLD_FLOATS, ticks): the log's world columns
+    propeller: tuple         # FaultColumns of the propeller faults
+    motor: tuple             # and of the motor faults
 
 
 class AttitudeLoop(NamedTuple):
@@ -111,16 +131,17 @@ def sample_reference(t_s, filters):
 
 
 @jit
-def fly_kernel(log, ticks, plant, attitude, position, reference, faults):
+def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
     """Fly every tick into ``log`` (ROW_FLOATS x ticks.count); return (ticks written, end code).
 
     The bundles are this module's; the plant's state, the law's adaptive state and the
-    position loop's integral advance in place.
+    position loop's integral advance in place (and, in a world, ``world``'s arrays).
     """
     # The bundles' parts, named once before the loop: the loop then holds the arrays
     # themselves (with smc_command inlined, about 7 % less a tick than reading them out of
     # the bundles every tick; an in-process A/B on case 3).
     x = plant.state
+    full = plant.full_state
     constants = plant.constants
     scratch = plant.scratch
     law = attitude.law
@@ -129,6 +150,8 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults):
     loop = position.loop
     integral = position.error_integral_m_s
     rotor, loss, onset_s, ramp_s, end_s = faults
+    in_world = world.on
+    w = world.arrays
     forces = attitude.initial_forces_n
     setpoint = AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
                                 0.0)
@@ -136,12 +159,35 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults):
                              (0.0, 0.0, 0.0))
     for k in range(ticks.count):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
-        state = odometry_to_state(state_to_odometry(x))                # 1. sample
+        truth = state_to_odometry(x)                                   # 1. sample
+        odometry = truth
+        if in_world:
+            normals = world.normals[k]
+            world_wind(k, w, normals)
+            odometry = world_sense(k, full, truth, w, normals, constants)
+        state = odometry_to_state(odometry)
         if k % ticks.position_every == 0:                              # 2. position loop
             sample = sample_reference(t_s, reference)
             setpoint = through_message(position_step(t_s, state, sample, loop, integral))
         forces, angles_d = smc_command(t_s, state, setpoint, forces,   # 3. attitude law
                                        law, airframe)
+        if in_world:
+            applied = world_actuate(k, forces, w)                      # 4. command delay
+            p_rotor, p_loss, p_onset, p_ramp, p_end = world.propeller  # 5. faults by mode
+            propeller = schedule_effectiveness(t_s, p_rotor, p_loss, p_onset, p_ramp, p_end)
+            m_rotor, m_loss, m_onset, m_ramp, m_end = world.motor
+            motor = schedule_effectiveness(t_s, m_rotor, m_loss, m_onset, m_ramp, m_end)
+            eff = (propeller[0] * motor[0], propeller[1] * motor[1], propeller[2] * motor[2],
+                   propeller[3] * motor[3])
+            write_row(log, k, t_s, odometry_to_state(truth), sample.position_m, angles_d,
+                      forces, eff, telemetry)
+            write_world_row(world.table, k, state, w.imu_sample, w.wind_m_s, full)
+            code = end_code(x, applied, state)
+            if code != FLYING:
+                return k + 1, code
+            world_advance(full, applied, propeller, motor, w,              # 6. integrate
+                          ticks.physics_dt_s, ticks.physics_substeps, constants)
+            continue
         eff = schedule_effectiveness(t_s, rotor, loss, onset_s, ramp_s,   # 4. faults
                                      end_s)
         write_row(log, k, t_s, state, sample.position_m, angles_d, forces, eff, telemetry)
@@ -185,11 +231,22 @@ def _filters(reference):
                             size, n, consts)
 
 
-def fly(case, controller, flight, vehicle):
+def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks):
+    """Build the WorldFlight of a flight: the world's bundle and every tick's noise, or inert."""
+    on = world is not None
+    arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n, 12)
+    normals = (tick_normals(entropy, 0, n_ticks, arrays.pose_every) if on
+               else np.zeros((1, 1)))
+    table = np.empty((WORLD_FLOATS, n_ticks if on else 1))
+    return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
+                       FaultColumns(*case.faults.motor_arrays))
+
+
+def fly(case, controller, flight, vehicle, world=None, entropy=None):
     """Fly ``case`` in one compiled call; return (FlightLog, end code).
 
     The plant, law and position loop are built by the runner's own constructors, so their
-    initial state is ClosedLoop's.
+    initial state is ClosedLoop's; ``world``, ``entropy`` are as ClosedLoop's.
     """
     check_run_length(case, flight)
     plant = make_plant(case, vehicle, flight)
@@ -197,12 +254,21 @@ def fly(case, controller, flight, vehicle):
     position = make_position_controller(case, vehicle, flight)
     n_ticks = tick_count(case, flight)
     table = np.empty((ROW_FLOATS, n_ticks))
+    world = flight_world(world, case, flight)
+    entropy = (case.seed,) if entropy is None else tuple(entropy)
+    in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n, n_ticks)
+    full = plant.state
+    if world is not None:
+        full = WithRotors(plant, attitude.forces_n).full_state
     written, code = fly_kernel(
         table,
         Ticks(n_ticks, period_ns(flight.attitude_rate_hz), flight.position_every,
               flight.physics_substeps, plant.dt_s),
-        PlantArrays(plant.state, plant_constants(plant.vehicle), np.empty((5, 12))),
+        PlantArrays(plant.state, plant_constants(plant.vehicle), np.empty((5, 12)), full),
         AttitudeLoop(attitude.smc.bundle, attitude.airframe, attitude.forces_n),
         PositionPid(position.loop, position.error_integral_m_s),
-        _filters(case.reference), FaultColumns(*case.faults.arrays))
-    return table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True), code
+        _filters(case.reference), FaultColumns(*case.faults.arrays), in_world)
+    log = table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True)
+    if world is not None:
+        attach_world_columns(log, in_world.table[:, :written])
+    return log, code

@@ -34,6 +34,12 @@ class FlightLog:
     effectiveness_estimate: np.ndarray = None   # (n, 4): estimated 1 - gamma per rotor
     detector_alarm: np.ndarray = None           # (n, 4): 1 where the rotor is in alarm
     active_law: np.ndarray = None               # (n,): index into ACTIVE_LAWS (0 MASMC)
+    # World flights only (None in the ideal world; ``state`` is then still the truth): what
+    # the controllers read at t_s[k] (after the delay), the IMU sample, the air, the rotors.
+    measured_state: np.ndarray = None           # (n, 12): the dynamics layout
+    imu: np.ndarray = None                      # (n, 6): gyro [rad/s], accel [m/s^2], body
+    wind_m_s: np.ndarray = None                 # (n, 3): air velocity over the tick, world
+    rotor_speed_rad_s: np.ndarray = None        # (n, 4): at t_s[k]
 
     def __len__(self):
         return len(self.t_s)
@@ -79,6 +85,8 @@ LOG_COLUMNS = (('t_s', 1), ('state', 12), ('position_ref_m', 3), ('attitude_ref_
                ('switching_gain', 3), ('fault_estimate', 3))
 # active_ftc's columns (a second table: a flight without a detector has none).
 DETECTION_COLUMNS = (('effectiveness_estimate', 4), ('detector_alarm', 4), ('active_law', 1))
+# A world flight's columns (a third table: an ideal flight has none).
+WORLD_COLUMNS = (('measured_state', 12), ('imu', 6), ('wind_m_s', 3), ('rotor_speed_rad_s', 4))
 
 
 def _offsets(columns):
@@ -98,6 +106,7 @@ def _offsets(columns):
 # three columns, in its own order.
 TELEMETRY = SURFACE
 _, DETECTION_FLOATS = _offsets(DETECTION_COLUMNS)
+(MEASURED_STATE, IMU, WIND, ROTOR_SPEED), WORLD_FLOATS = _offsets(WORLD_COLUMNS)
 
 
 @jit
@@ -125,6 +134,28 @@ _write_row_call = specialised(write_row, np.zeros((ROW_FLOATS, 1)), 0, 0.0, (0.0
                               (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, (0.0,) * 4, (0.0,) * 9)
 
 
+@jit
+def write_world_row(table, k, measured_state, imu, wind_m_s, x):
+    """Write tick ``k``'s world columns (WORLD_FLOATS x ticks); rotor speeds end ``x``."""
+    for j in range(12):
+        table[MEASURED_STATE + j, k] = measured_state[j]
+    for j in range(6):
+        table[IMU + j, k] = imu[j]
+    for j in range(3):
+        table[WIND + j, k] = wind_m_s[j]
+    base = len(x) - 4
+    for j in range(4):
+        table[ROTOR_SPEED + j, k] = x[base + j]
+
+
+def attach_world_columns(log, table):
+    """Set a FlightLog's world columns from a (WORLD_FLOATS, ticks) table (views)."""
+    for name, array in zip((name for name, _ in WORLD_COLUMNS),
+                           _split(table, WORLD_COLUMNS, column_major=True)):
+        setattr(log, name, array)
+    return log
+
+
 class FlightLogBuilder:
     """Fills a preallocated table, one tick a column; converts to a FlightLog at the end.
 
@@ -137,6 +168,12 @@ class FlightLogBuilder:
         self._table = np.empty((ROW_FLOATS, int(capacity)))
         self._n = 0
         self._detection = None   # (capacity, DETECTION_FLOATS): on first use
+        self.world_table = None  # (WORLD_FLOATS, capacity): a world flight's (``with_world``)
+
+    def with_world(self):
+        """Keep the world columns too (the caller writes them with ``write_world_row``)."""
+        self.world_table = np.empty((WORLD_FLOATS, self._table.shape[1]))
+        return self
 
     def append(self, t_s, state, position_ref_m, command, effectiveness, detection=None):
         """One tick: tuples of floats, the tick's AttitudeCommand and Detection (or None).
@@ -161,6 +198,8 @@ class FlightLogBuilder:
             for name, array in zip((name for name, _ in DETECTION_COLUMNS),
                                    _split(self._detection[:self._n], DETECTION_COLUMNS)):
                 setattr(log, name, array)
+        if self.world_table is not None:
+            attach_world_columns(log, self.world_table[:, :self._n])
         return log
 
 

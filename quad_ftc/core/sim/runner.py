@@ -15,6 +15,11 @@ position_controller does 2, attitude_controller 3), so both give the same number
 compiled kernel (flight_kernel.py) is this loop for the sliding-mode laws on the paper's
 plant, calling the same per-tick functions.
 
+In a world (core/sim/world.py; not the ideal one) the world's steps enter this order as
+core/sim/world_tick.py says: the air first, the sensors in step 1 (the controllers read the
+measured, delayed odometry; the log keeps the truth and adds what they read), the command
+delay before step 4, the faults split by mode, and the plant with rotor speeds in step 5.
+
 For a law that uses the fault detector (active_ftc), step 2 is followed by the detector
 (the fault_detector node): it fits the tick that has just ended, [t_k-1, t_k), from the
 state at t_k and the commands of t_k-1, and its Detection is in step 3's observation,
@@ -32,21 +37,30 @@ from quad_ftc.core.control.position import through_message_call
 from quad_ftc.core.jit import JIT_ENABLED
 from quad_ftc.core.model.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.model.frames import odometry_to_state
+from quad_ftc.core.model.rotors import WithRotors
 from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.sim import flight_kernel
 from quad_ftc.core.sim.build import (make_attitude_controller, make_detector, make_plant,
                                      make_position_controller, tick_count)
-from quad_ftc.core.sim.flight_log import FlightLogBuilder
+from quad_ftc.core.sim.flight_log import FlightLogBuilder, write_world_row
 from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, load_controller,
                                         load_flight, plant_model_of)
+from quad_ftc.core.sim.streams import TickNoise
 from quad_ftc.core.sim.termination import end_of_flight
+from quad_ftc.core.sim.world_tick import (flight_world, world_actuate, world_advance,
+                                          world_arrays, world_sense, world_wind)
 from quad_ftc.core.timing import period_ns, stamp_to_s
 
 
 class ClosedLoop:
-    """Plant, faults, position loop, detector and attitude law wired in one process."""
+    """Plant, faults, position loop, detector and attitude law wired in one process.
 
-    def __init__(self, case, controller, flight, vehicle):
+    ``world``: a World (core/sim/world.py); None or one that ``flight_world`` finds ideal
+    flies today's ideal loop. ``entropy``: the seed of the world's noise (default the
+    case's ``seed``).
+    """
+
+    def __init__(self, case, controller, flight, vehicle, world=None, entropy=None):
         check_run_length(case, flight)
         self.case = case
         self.flight = flight
@@ -59,11 +73,26 @@ class ClosedLoop:
         self.reference = None
         self.log = FlightLogBuilder(case.reference.regulates_xy, tick_count(case, flight))
         self.end = None   # (outcome, reason) once the flight has ended early
+        self.world = flight_world(world, case, flight)
+        if self.world is not None:
+            entropy = (case.seed,) if entropy is None else tuple(entropy)
+            self.world_state = world_arrays(self.world, entropy, flight, vehicle,
+                                            self.attitude.forces_n, len(self.plant.state))
+            self.noise = TickNoise(entropy, self.world_state.pose_every)
+            self.plant = WithRotors(self.plant, self.attitude.forces_n)
+            self.log.with_world()
 
     def step(self, k):
         """Run tick ``k`` (see the module docstring); return (outcome, reason) if it ends."""
         t_s = stamp_to_s(k * self.tick_period_ns)
-        odometry = self.plant.odometry_fields()                           # 1. sample
+        truth = self.plant.odometry_fields()                              # 1. sample
+        if self.world is None:
+            odometry = truth
+        else:
+            normals = self.noise.row(k)
+            world_wind(k, self.world_state, normals)
+            odometry = world_sense(k, self.plant.full_state, truth, self.world_state, normals,
+                                   self.plant.constants)
         state = odometry_to_state(odometry)
         if k % self.flight.position_every == 0:                           # 2. position
             self.reference = self.case.reference.sample(t_s)
@@ -73,6 +102,24 @@ class ClosedLoop:
                                          self.attitude.forces_n)
         command = self.attitude.update(t_s, Observation(odometry, state, detection),
                                        self.setpoint)                     # 3. attitude
+        if self.world is None:
+            return self._ideal_end(k, t_s, state, command, detection)
+        applied = world_actuate(k, command.rotor_forces_n, self.world_state)   # 4. delay
+        propeller, motor = self.case.faults.split_effectiveness(t_s)     # 5. faults
+        effectiveness = tuple(a * b for a, b in zip(propeller, motor))
+        true_state = odometry_to_state(truth)
+        write_world_row(self.log.world_table, k, state, self.world_state.imu_sample,
+                        self.world_state.wind_m_s, self.plant.full_state)
+        self.log.append(t_s, true_state, self.reference.position_m, command, effectiveness,
+                        detection)
+        self.end = end_of_flight(self.plant.state, applied, state)
+        if self.end is None:                                              # 6. integrate
+            world_advance(self.plant.full_state, applied, propeller, motor, self.world_state,
+                          self.plant.dt_s, self.flight.physics_substeps, self.plant.constants)
+        return self.end
+
+    def _ideal_end(self, k, t_s, state, command, detection):
+        """Run steps 4-5 in the ideal world: today's faults, log and integration."""
         effectiveness = self.case.faults.effectiveness(t_s)               # 4. faults
         self.log.append(t_s, state, self.reference.position_m, command, effectiveness,
                         detection)
@@ -83,8 +130,10 @@ class ClosedLoop:
         return self.end
 
 
-def run_case(case, controller, flight, vehicle, compiled=None):
+def run_case(case, controller, flight, vehicle, compiled=None, world=None, entropy=None):
     """Fly ``case`` offline; return (FlightLog, wall time [s]).
+
+    ``world``, ``entropy``: as ClosedLoop's.
 
     ``compiled``: fly in one compiled call (core/sim/flight_kernel.py; the default where it
     covers the flight) or tick by tick through ClosedLoop (False). Both give the same log,
@@ -95,9 +144,9 @@ def run_case(case, controller, flight, vehicle, compiled=None):
             controller, replace(flight, plant_model=plant_model_of(case, flight)))
     start = time.perf_counter()
     if compiled:
-        log, _ = flight_kernel.fly(case, controller, flight, vehicle)
+        log, _ = flight_kernel.fly(case, controller, flight, vehicle, world, entropy)
         return log, time.perf_counter() - start
-    loop = ClosedLoop(case, controller, flight, vehicle)
+    loop = ClosedLoop(case, controller, flight, vehicle, world, entropy)
     for k in range(tick_count(case, flight)):
         if loop.step(k):
             break

@@ -48,6 +48,8 @@ CASE_FIELDS = {
     # A case that needs a plant model (spinning flight: rigid_body) says so; it overrides
     # the flight file's plant_model for this case (``plant_model_of``).
     'plant_model': Field('str', default=None, choices=PLANT_MODELS),
+    # Seeds every random stream of a world flight (core/sim/streams.py); ``--seed`` overrides.
+    'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1),
 }
 INITIAL_STATE_FIELDS = {
     'position_m': Field('floats', default=(0.0, 0.0, 0.0), length=3, **_POSITION),
@@ -87,6 +89,7 @@ class Case:
     raw: dict = field(default_factory=dict, compare=False)   # the file, for provenance
     plant_model: str = None      # None: the flight file's (``plant_model_of``)
     mass_scale: float = 1.0      # plant only, like inertia_scale: the law keeps nominal
+    seed: int = 0                # of a world flight's noise (core/sim/streams.py)
 
 
 MAX_TABLE_ROWS = 10_000   # rows of one table of a case file: waypoints, roll steps, faults
@@ -173,7 +176,8 @@ def case_from_mapping(data, source):
                      + init['euler_rate_rad_s'])
     return Case(values['name'], str(source), values['duration_s'], values['inertia_scale'],
                 reference, FaultSchedule(faults), initial_state, values['description'],
-                raw=data, plant_model=values['plant_model'], mass_scale=values['mass_scale'])
+                raw=data, plant_model=values['plant_model'], mass_scale=values['mass_scale'],
+                seed=values['seed'])
 
 
 def resolve_config_file(name_or_path, folder, what, known=None):

@@ -273,7 +273,9 @@ def test_a_spin_about_z_turns_the_quaternion_about_z():
     lambda v: np.linalg.norm(v) > 1e-3))
 def test_normalising_keeps_the_direction_and_makes_the_norm_one(values):
     q = np.array(rot.quaternion_normalized(*values))
-    assert np.linalg.norm(q) == pytest.approx(1.0, abs=3e-16)
+    # Each component rounds (half an ulp) and so does the norm's own sum and root: a few
+    # eps, e.g. 1 - 3.3e-16 for (5.38, 6.36, 2.38, 2.38).
+    assert np.linalg.norm(q) == pytest.approx(1.0, abs=2 * np.finfo(float).eps)
     assert q * np.linalg.norm(values) == pytest.approx(values, rel=1e-15, abs=1e-15)
 
 

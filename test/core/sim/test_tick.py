@@ -10,7 +10,7 @@ from quad_ftc.core.model.frames import observed_angles, odometry_to_state, state
 from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.sim.build import make_attitude_controller, make_detector
 from quad_ftc.core.sim.flight_log import (DETECTION_COLUMNS, FlightLog, FlightLogBuilder,
-                                          LOG_COLUMNS, ROW_FLOATS)
+                                          LOG_COLUMNS, ROW_FLOATS, WORLD_COLUMNS)
 from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 
 LAWS = ('nasmc', 'masmc', 'active_ftc')
@@ -75,7 +75,7 @@ def test_the_setpoint_goes_through_its_message_as_frames_says():
 
 def test_the_log_columns_are_the_flight_logs_fields_in_order():
     names = [f.name for f in fields(FlightLog) if f.name != 'regulates_xy']
-    table = [name for name, _ in LOG_COLUMNS] + [name for name, _ in DETECTION_COLUMNS]
+    table = [name for name, _ in LOG_COLUMNS + DETECTION_COLUMNS + WORLD_COLUMNS]
     assert table == names
     assert ROW_FLOATS == sum(width for _, width in LOG_COLUMNS) == 36
 

@@ -1,0 +1,206 @@
+"""Rotors with dynamics: their speeds in the plant state, and the plants' step in a world.
+
+In the ideal world (today's numbers) a rotor's thrust follows its command within the tick:
+``dynamics.advance`` holds the commanded thrusts over the tick. In a world with rotor
+dynamics (core/sim/world.py) each rotor's speed w_i [rad/s] is four more states after the
+plant's own (12 of eq. 1, 13 of the rigid body), with the first-order lag of PX4's Gazebo
+motor model on rotor speed (PX4-SITL_gazebo-classic include/common.h:121-160; spin-up and
+spin-down time constants of its own, iris.sdf.jinja:358-359):
+
+    w_i' = (w_cmd,i - w_i) / tau,  tau = tau_up if w_cmd,i > w_i else tau_down
+
+integrated by the same RK4 step as the body (the lag's RK4 error at dt / tau = 0.08 is
+2.7e-8 of the step's change). From the actual speeds: thrust F_i = e_i b w_i^2 and drag
+torque e_i d w_i^2 (e_i the propeller's effectiveness, eq. 5), the residual speed
+Omega = -w_1 + w_2 - w_3 + w_4 of the rotor gyroscope (eq. 1). The speed command is
+sqrt(m_i F_cmd,i / b), F_cmd clamped to [0, rotor_thrust_max_n] (so w <= sqrt(max / b)),
+m_i the motor's effectiveness (faults.py ``mode: motor``).
+
+Without dynamics (``ROTOR_INSTANT``) the speed is set to its command at each tick and held:
+the ideal world's thrust, with a motor fault's lower speed in the gyroscope.
+"""
+
+import math
+
+import numpy as np
+from quad_ftc.core.jit import jit
+from quad_ftc.core.model.dynamics import (clamp_thrust, eq1_motion, mix_compiled,
+                                          plant_constants, STATE_SIZE)
+from quad_ftc.core.model.integrate import rk4_step
+from quad_ftc.core.model.rigid_body import rigid_motion, RIGID_STATE_SIZE
+from quad_ftc.core.model.rotation import (euler_matrix, euler_trig, quaternion_normalized,
+                                          quaternion_to_matrix, rotate_transposed)
+
+ROTOR_COUNT = 4
+# rotor_constants layout: kind, 1 / tau_up [1/s], 1 / tau_down [1/s]
+ROTOR_INSTANT, ROTOR_FIRST_ORDER = 0.0, 1.0
+
+
+def rotor_constants(dynamics, time_constant_up_s=None, time_constant_down_s=None):
+    """Pack a world's rotor model for the kernels: (kind, 1/tau_up, 1/tau_down), float64."""
+    if dynamics == 'none':
+        return np.array([ROTOR_INSTANT, 0.0, 0.0])
+    for name, tau in (('time_constant_up_s', time_constant_up_s),
+                      ('time_constant_down_s', time_constant_down_s)):
+        if not (tau is not None and tau > 0.0):
+            raise ValueError(f'{name} must be > 0 s, got {tau!r}')
+    return np.array([ROTOR_FIRST_ORDER, 1.0 / time_constant_up_s, 1.0 / time_constant_down_s])
+
+
+@jit
+def speed_command_rad_s(force_cmd_n, motor_effectiveness, p):
+    """Return a rotor's speed command [rad/s]: sqrt(m F / b) of its clamped thrust command."""
+    return math.sqrt(motor_effectiveness * clamp_thrust(force_cmd_n, p.rotor_thrust_max_n)
+                     / p.thrust_coefficient_n_s2)
+
+
+@jit
+def set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command,
+                       inv_tau):
+    """Fill ``command`` and ``inv_tau`` (4 each) for a tick; an instant rotor jumps to it.
+
+    ``x[base:base + 4]`` are the rotor speeds. The time constant of each rotor is chosen once
+    a tick (its command is held, so the speed never crosses it within the tick).
+    """
+    for i in range(ROTOR_COUNT):
+        w_cmd = speed_command_rad_s(forces_cmd_n[i], motor_effectiveness[i], p)
+        command[i] = w_cmd
+        if rotors[0] == ROTOR_INSTANT:
+            x[base + i] = w_cmd
+            inv_tau[i] = 0.0
+        elif w_cmd > x[base + i]:
+            inv_tau[i] = rotors[1]
+        else:
+            inv_tau[i] = rotors[2]
+
+
+@jit(inline=True)
+def rotor_wrench(x, base, propeller_effectiveness, p):
+    """(U1, U_roll, U_pitch, U_yaw, Omega) the rotors at speeds ``x[base:base + 4]`` give."""
+    b = p.thrust_coefficient_n_s2
+    w0 = x[base]
+    w1 = x[base + 1]
+    w2 = x[base + 2]
+    w3 = x[base + 3]
+    u1, u_roll, u_pitch, u_yaw = mix_compiled(
+        propeller_effectiveness[0] * (b * (w0 * w0)), propeller_effectiveness[1] * (b * (w1 * w1)),
+        propeller_effectiveness[2] * (b * (w2 * w2)), propeller_effectiveness[3] * (b * (w3 * w3)),
+        p.arm_length_m, b, p.drag_torque_coefficient_n_m_s2)
+    return u1, u_roll, u_pitch, u_yaw, -w0 + w1 - w2 + w3
+
+
+@jit(inline=True)
+def _rotor_lag(x, base, command, inv_tau, out):
+    for i in range(ROTOR_COUNT):
+        out[base + i] = (command[i] - x[base + i]) * inv_tau[i]
+
+
+@jit
+def _eq1_world_derivative(x, inputs, out):
+    """Give d/dt of eq. 1 with rotor speeds x[12:16]; ``inputs``: (command, 1/tau, e, wind, p)."""
+    command, inv_tau, propeller, wind, p = inputs
+    u1, u_roll, u_pitch, u_yaw, omega_res = rotor_wrench(x, STATE_SIZE, propeller, p)
+    eq1_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind[0], wind[1], wind[2], out)
+    _rotor_lag(x, STATE_SIZE, command, inv_tau, out)
+
+
+@jit
+def _rigid_world_derivative(x, inputs, out):
+    """Give d/dt of the rigid body with rotor speeds x[13:17] (inputs as for eq. 1's)."""
+    command, inv_tau, propeller, wind, p = inputs
+    u1, u_roll, u_pitch, u_yaw, omega_res = rotor_wrench(x, RIGID_STATE_SIZE, propeller, p)
+    rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind[0], wind[1], wind[2], out)
+    _rotor_lag(x, RIGID_STATE_SIZE, command, inv_tau, out)
+
+
+_eq1_rk4 = rk4_step(_eq1_world_derivative)
+_rigid_rk4 = rk4_step(_rigid_world_derivative)
+
+
+@jit
+def advance_in_world(x, forces_cmd_n, propeller_effectiveness, motor_effectiveness, wind_m_s,
+                     dt_s, n_steps, constants, rotors, scratch):
+    """Integrate a plant with rotor speeds in place: ``n_steps`` RK4 steps, inputs held.
+
+    ``x``: the plant state then 4 rotor speeds (16 floats: eq. 1; 17: the rigid body, whose
+    quaternion is renormalised after each step, as ``rigid_body.advance_rigid``).
+    ``wind_m_s``: the air's velocity in the world, held over the steps. ``rotors``:
+    ``rotor_constants``. ``scratch``: (7, len(x)): RK4's 5 rows, then the speed commands
+    and 1/tau.
+    """
+    p = constants[0]
+    base = len(x) - ROTOR_COUNT
+    command = scratch[5, :ROTOR_COUNT]
+    inv_tau = scratch[6, :ROTOR_COUNT]
+    set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command, inv_tau)
+    inputs = (command, inv_tau, propeller_effectiveness, wind_m_s, p)
+    work = scratch[:5]
+    if base == STATE_SIZE:
+        for _ in range(n_steps):
+            _eq1_rk4(x, dt_s, inputs, work)
+    else:
+        for _ in range(n_steps):
+            _rigid_rk4(x, dt_s, inputs, work)
+            x[3], x[4], x[5], x[6] = quaternion_normalized(x[3], x[4], x[5], x[6])
+
+
+@jit
+def specific_force_m_s2(x, propeller_effectiveness, wind_m_s, constants):
+    """Return what an accelerometer at the CoM reads, body frame [m/s^2]: (thrust + drag) / m.
+
+    From the state and rotor speeds ``x`` (either plant with rotors) and the air's velocity:
+    thrust along body z, plus R^T of the world drag -K (v - w); gravity is not felt.
+    """
+    p = constants[0]
+    base = len(x) - ROTOR_COUNT
+    u1, _, _, _, _ = rotor_wrench(x, base, propeller_effectiveness, p)
+    if base == STATE_SIZE:
+        body_to_world = euler_matrix(euler_trig(x[3], x[4], x[5]))
+        v = 6
+    else:
+        body_to_world = quaternion_to_matrix(x[3], x[4], x[5], x[6])
+        v = 7
+    drag_x, drag_y, drag_z = rotate_transposed(body_to_world, (
+        -p.drag_x_n_s_m * (x[v] - wind_m_s[0]), -p.drag_y_n_s_m * (x[v + 1] - wind_m_s[1]),
+        -p.drag_z_n_s_m * (x[v + 2] - wind_m_s[2])))
+    m = p.mass_kg
+    return drag_x / m, drag_y / m, (u1 + drag_z) / m
+
+
+class WithRotors:
+    """A plant (``dynamics.Plant``, ``rigid_body.RigidBodyPlant``) with rotor speeds.
+
+    ``full_state`` is the plant's state followed by the four speeds [rad/s], which start at
+    rest on ``initial_forces_n`` (the steady speeds of the initial command, as the ideal
+    world's thrust is at t = 0); the plant's ``state`` is a view of its first part, so
+    everything that reads it (odometry, termination) reads the truth.
+    """
+
+    def __init__(self, plant, initial_forces_n):
+        self.plant = plant
+        self.model = plant.model
+        self.vehicle = plant.vehicle
+        self.dt_s = plant.dt_s
+        self.constants = plant_constants(plant.vehicle)
+        p = self.constants[0]
+        speeds = [speed_command_rad_s(float(f), 1.0, p) for f in initial_forces_n]
+        self.full_state = np.concatenate([plant.state, speeds])
+        plant.state = self.full_state[:len(plant.state)]
+
+    @property
+    def state(self):
+        """Return the plant's own part of ``full_state`` (a view)."""
+        return self.plant.state
+
+    @property
+    def rotor_speeds_rad_s(self):
+        """Return the four rotor speeds (a view)."""
+        return self.full_state[-ROTOR_COUNT:]
+
+    def odometry_fields(self):
+        """Return the plant's odometry fields (the truth)."""
+        return self.plant.odometry_fields()
+
+    def observed_state(self):
+        """Return the truth's Euler 12-state through the Odometry conversion."""
+        return self.plant.observed_state()

@@ -1,0 +1,92 @@
+"""The random numbers of a world flight: keyed blocks of standard normals, drawn by NumPy.
+
+No compiled function draws a random number. numba's generators may differ from NumPy's by
+ULPs and cannot be shared with a node or with QUAD_FTC_NO_JIT=1; here every path (the
+offline loop, the compiled kernel, plant_sim) reads the same arrays, so the same seed gives
+the same flight to the bit.
+
+Block b of stream s is ``PCG64(SeedSequence(entropy, spawn_key=(s, b)))``'s next
+BLOCK_ROWS x width standard normals: a pure function of (entropy, stream, block). Blocks
+are drawn in any order and only when read, and a stream nobody reads shifts no other.
+``entropy`` is the flight's seed (``quad-ftc sim --seed S``: (S,)) or a campaign row's
+(seed, grid point, sample, replicate).
+
+A tick's normals are one row of TICK_NORMALS floats (``tick_normals``): the IMU's white
+noise and bias walk, the pose noise (on pose ticks; zeros between), the Dryden filter's.
+The turn-on bias is drawn once (``turn_on_normals``).
+"""
+
+import numpy as np
+
+BLOCK_ROWS = 4096
+# stream id: (name, width)
+STREAMS = {1: ('gyro_white', 3), 2: ('gyro_walk', 3), 3: ('accel_white', 3),
+           4: ('accel_walk', 3), 5: ('turn_on', 6), 6: ('pose', 9), 7: ('dryden', 5)}
+# Where each part of a tick's row starts (ints: compiled code slices with them).
+IMU_WHITE_AT = 0     # 6: gyro x y z, accel x y z (core/model/sensors.imu_measure)
+IMU_WALK_AT = 6      # 6, the same order (sensors.imu_bias_walk)
+POSE_AT = 12         # 9 (sensors.noisy_pose)
+DRYDEN_AT = 21       # 5 (wind.dryden_start / dryden_step)
+TICK_NORMALS = 26
+_TICK_LAYOUT = ((1, 0), (3, 3), (2, 6), (4, 9), (7, 21))   # stream, first column
+
+
+def stream_block(entropy, stream, block):
+    """Block ``block`` of stream ``stream`` (BLOCK_ROWS x its width) for ``entropy``."""
+    width = STREAMS[stream][1]
+    sequence = np.random.SeedSequence(list(entropy), spawn_key=(stream, block))
+    return np.random.Generator(np.random.PCG64(sequence)).standard_normal((BLOCK_ROWS, width))
+
+
+def stream_rows(entropy, stream, start, stop):
+    """Rows [start, stop) of a stream, across its blocks."""
+    width = STREAMS[stream][1]
+    out = np.empty((max(stop - start, 0), width))
+    row = start
+    while row < stop:
+        block, offset = divmod(row, BLOCK_ROWS)
+        take = min(BLOCK_ROWS - offset, stop - row)
+        out[row - start:row - start + take] = stream_block(entropy, stream, block)[
+            offset:offset + take]
+        row += take
+    return out
+
+
+def tick_normals(entropy, start, stop, pose_every):
+    """Return the normals of ticks [start, stop): (stop - start, TICK_NORMALS), C order.
+
+    Pose sample j (tick j * pose_every) reads row j of the pose stream; other ticks' pose
+    columns are 0 (never read).
+    """
+    out = np.zeros((max(stop - start, 0), TICK_NORMALS))
+    for stream, column in _TICK_LAYOUT:
+        out[:, column:column + STREAMS[stream][1]] = stream_rows(entropy, stream, start, stop)
+    first = -(-start // pose_every)           # the first pose sample at or after ``start``
+    last = -(-stop // pose_every)             # one past the last before ``stop``
+    if last > first:
+        rows = stream_rows(entropy, 6, first, last)
+        out[first * pose_every - start::pose_every, POSE_AT:POSE_AT + 9][:last - first] = rows
+    return out
+
+
+def turn_on_normals(entropy):
+    """Return the six normals of the IMU's turn-on bias (gyro x y z, accel x y z)."""
+    return stream_rows(entropy, 5, 0, 1)[0].copy()
+
+
+class TickNoise:
+    """Tick rows on demand, one BLOCK_ROWS chunk at a time (the loop and plant_sim)."""
+
+    def __init__(self, entropy, pose_every):
+        self.entropy = tuple(int(e) for e in entropy)
+        self.pose_every = int(pose_every)
+        self._first = None
+        self._chunk = None
+
+    def row(self, k):
+        """Return the normals of tick ``k`` (a TICK_NORMALS view)."""
+        if self._first is None or not self._first <= k < self._first + BLOCK_ROWS:
+            self._first = k - k % BLOCK_ROWS
+            self._chunk = tick_normals(self.entropy, self._first, self._first + BLOCK_ROWS,
+                                       self.pose_every)
+        return self._chunk[k - self._first]

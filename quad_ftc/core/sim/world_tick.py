@@ -1,0 +1,208 @@
+"""A world's part of the tick: wind, sensors, delays and the plant with rotor speeds.
+
+Tick k of a world flight (core/sim/runner.py writes the whole order; the compiled kernel and
+plant_sim call these same functions in it):
+
+  0. ``world_wind``: the air of tick k, steady plus Dryden row k, held over the tick;
+  1. ``world_sense``: from the truth at t_k, the IMU sample (bias walk, then truth + bias +
+     white noise) and the measured odometry: the pose drawn on pose ticks and held between,
+     the body rates the gyro's (or the truth's), into the measurement ring; the controllers
+     read the row of tick max(k - N, 0) (N = the world's delay in ticks);
+  2-3. the position loop, the detector and the attitude law, on the measured odometry;
+  4. ``world_actuate``: the command into the command ring; what acts over the tick is the
+     command of tick k - D (the initial command before tick D);
+  5. faults, split by mode (propeller, motor: core/model/faults.py);
+  6. ``world_advance``: the plant and its rotor speeds over [t_k, t_k+1).
+
+The accelerometer at t_k reads the specific force of the state at t_k with the air of tick k
+and the propeller effectiveness that acted over the tick before (the one plant_sim holds
+when it publishes tick k: the fault injector answers after).
+
+Everything a tick changes is in the WorldArrays bundle (advanced in place); its random
+numbers come in as a row of streams.tick_normals, never drawn here.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+from quad_ftc.core.jit import jit
+from quad_ftc.core.model.rotors import (advance_in_world, rotor_constants, ROTOR_COUNT,
+                                        specific_force_m_s2)
+from quad_ftc.core.model.sensors import (imu_bias_start, imu_bias_walk, imu_constants,
+                                         imu_measure, noisy_pose, pose_sigmas)
+from quad_ftc.core.model.wind import (dryden_constants, dryden_gust_m_s, dryden_start,
+                                      dryden_step)
+from quad_ftc.core.sim.streams import (DRYDEN_AT, IMU_WALK_AT, IMU_WHITE_AT, POSE_AT,
+                                       turn_on_normals)
+from quad_ftc.core.sim.world import World
+
+ODOMETRY_FIELDS = 13   # frames.state_to_odometry's tuple
+IDEAL = World('ideal', '<ideal>', 'name: ideal\n')   # config/worlds/ideal.yaml's content
+
+
+class WorldArrays(NamedTuple):
+    """A world as the tick functions take it: constants, and state advanced in place."""
+
+    has_imu: bool
+    has_pose: bool            # pose noise (an odometry section)
+    gyro_rates: bool          # the odometry's body rates are the gyro sample
+    has_wind: bool
+    has_gusts: bool           # Dryden on
+    measurement_delay: int    # N ticks
+    command_delay: int        # D ticks
+    pose_every: int           # attitude ticks per pose sample
+    imu: np.ndarray           # (2, 4) sensors.imu_constants
+    imu_bias: np.ndarray      # (6,) gyro, accel [rad/s, m/s^2]
+    pose_sigmas: np.ndarray   # (3,) position m, velocity m/s, attitude rad (per sample)
+    pose_hold: np.ndarray     # (13,) the last pose sample (odometry fields)
+    measured_ring: np.ndarray  # (N + 1, 13)
+    command_ring: np.ndarray   # (D + 1, 4) [N]
+    initial_forces_n: np.ndarray   # (4,) what acts before tick D
+    dryden: np.ndarray        # wind.dryden_constants
+    dryden_state: np.ndarray  # (5,)
+    steady_wind_m_s: np.ndarray   # (3,) world
+    wind_m_s: np.ndarray      # (3,) this tick's air velocity, world
+    rotors: np.ndarray        # rotors.rotor_constants
+    last_propeller: np.ndarray   # (4,) propeller effectiveness of the tick before
+    imu_sample: np.ndarray    # (6,) this tick's gyro [rad/s] and accel [m/s^2]
+    scratch: np.ndarray       # (7, plant state + 4) advance_in_world's work space
+
+
+def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
+    """Build a world's bundle for one flight (the turn-on bias drawn from ``entropy``)."""
+    dt_s = 1.0 / flight.attitude_rate_hz
+    scale = world.noise_scale
+    imu = np.zeros((2, 4))
+    bias = np.zeros(6)
+    if world.imu is not None:
+        imu = imu_constants(**world.imu, noise_scale=scale, dt_s=dt_s)
+        imu_bias_start(bias, turn_on_normals(entropy), imu)
+    odometry = world.odometry
+    sigmas = np.zeros(3)
+    if odometry is not None:
+        sigmas = pose_sigmas(odometry['position_noise_density_m_rthz'],
+                             odometry['velocity_noise_density_m_s_rthz'],
+                             odometry['attitude_noise_density_rad_rthz'],
+                             flight.attitude_rate_hz / world.pose_every(flight.attitude_rate_hz),
+                             scale)
+    n_delay = world.measurement_delay_ticks(flight.attitude_rate_hz)
+    d_delay = world.command_delay_ticks
+    wind = world.wind
+    gusts = wind is not None and any(s > 0.0 for s in wind['dryden_sigma_m_s'])
+    dryden = (dryden_constants(wind['dryden_sigma_m_s'], wind['dryden_altitude_m'],
+                               wind['dryden_airspeed_m_s'], dt_s) if gusts
+              else dryden_constants((0.0, 0.0, 0.0), 2.0, 1.0, dt_s))
+    rotors = world.rotors
+    return WorldArrays(
+        world.imu is not None, odometry is not None,
+        odometry is not None and odometry['body_rates'] == 'gyro', wind is not None, gusts,
+        n_delay, d_delay, world.pose_every(flight.attitude_rate_hz), imu, bias, sigmas,
+        np.zeros(ODOMETRY_FIELDS), np.zeros((n_delay + 1, ODOMETRY_FIELDS)),
+        np.zeros((d_delay + 1, ROTOR_COUNT)), np.array(initial_forces_n, dtype=np.float64),
+        dryden, np.zeros(5),
+        np.array(wind['steady_m_s'] if wind else (0.0, 0.0, 0.0), dtype=np.float64),
+        np.zeros(3),
+        rotor_constants('none') if rotors is None else rotor_constants(
+            rotors['dynamics'], rotors['time_constant_up_s'], rotors['time_constant_down_s']),
+        np.ones(ROTOR_COUNT), np.zeros(6), np.zeros((7, state_size + ROTOR_COUNT)))
+
+
+def flight_world(world, case, flight):
+    """Return the world a flight of ``case`` flies by the world path (None: the ideal loop).
+
+    A world with every part off is the ideal world, flown by today's code to the bit,
+    unless the case has a motor fault (``mode: motor``), which needs the rotor speeds:
+    it then flies the world path in that ideal world. The world's rates are checked
+    against the flight's.
+    """
+    if world is None:
+        if not case.faults.has_motor_faults:
+            return None
+        world = IDEAL
+    if world.ideal and not case.faults.has_motor_faults:
+        return None
+    world.check_rates(flight.attitude_rate_hz)
+    return world
+
+
+@jit
+def world_wind(k, world, normals):
+    """Step 0: the air velocity of tick k (world, m/s) into ``world.wind_m_s``."""
+    if not world.has_wind:
+        return
+    gust_u = 0.0
+    gust_v = 0.0
+    gust_w = 0.0
+    if world.has_gusts:
+        if k == 0:
+            dryden_start(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
+        else:
+            dryden_step(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
+        gust_u, gust_v, gust_w = dryden_gust_m_s(world.dryden_state, world.dryden)
+    world.wind_m_s[0] = world.steady_wind_m_s[0] + gust_u
+    world.wind_m_s[1] = world.steady_wind_m_s[1] + gust_v
+    world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
+
+
+@jit
+def world_sense(k, x, truth, world, normals, constants):
+    """Step 1: tick k's IMU sample and the measured odometry the controllers read now.
+
+    ``x``: the plant state with rotor speeds; ``truth``: its odometry fields (13-tuple).
+    Returns the measured odometry of tick max(k - N, 0) (13-tuple).
+    """
+    accel = specific_force_m_s2(x, world.last_propeller, world.wind_m_s, constants)
+    gyro = (truth[10], truth[11], truth[12])
+    sample = world.imu_sample
+    if world.has_imu:
+        if k > 0:
+            imu_bias_walk(world.imu_bias, normals[IMU_WALK_AT:IMU_WALK_AT + 6], world.imu)
+        measured = imu_measure(gyro, accel, world.imu_bias,
+                               normals[IMU_WHITE_AT:IMU_WHITE_AT + 6], world.imu)
+        for j in range(6):
+            sample[j] = measured[j]
+    else:
+        for j in range(3):
+            sample[j] = gyro[j]
+            sample[3 + j] = accel[j]
+    hold = world.pose_hold
+    if k % world.pose_every == 0:
+        if world.has_pose:
+            pose = noisy_pose(truth, normals[POSE_AT:POSE_AT + 9], world.pose_sigmas)
+            for j in range(ODOMETRY_FIELDS):
+                hold[j] = pose[j]
+        else:
+            for j in range(ODOMETRY_FIELDS):
+                hold[j] = truth[j]
+    ring = world.measured_ring
+    size = world.measurement_delay + 1
+    row = ring[k % size]
+    for j in range(10):
+        row[j] = hold[j]
+    for j in range(3):
+        row[10 + j] = sample[j] if world.gyro_rates else truth[10 + j]
+    m = ring[max(k - world.measurement_delay, 0) % size]
+    return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], m[12])
+
+
+@jit
+def world_actuate(k, forces_cmd_n, world):
+    """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple."""
+    size = world.command_delay + 1
+    slot = world.command_ring[k % size]
+    for j in range(ROTOR_COUNT):
+        slot[j] = forces_cmd_n[j]
+    if k < world.command_delay:
+        a = world.initial_forces_n
+    else:
+        a = world.command_ring[(k - world.command_delay) % size]
+    return (a[0], a[1], a[2], a[3])
+
+
+@jit
+def world_advance(x, applied_n, propeller, motor, world, dt_s, n_steps, constants):
+    """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air."""
+    advance_in_world(x, applied_n, propeller, motor, world.wind_m_s, dt_s, n_steps, constants,
+                     world.rotors, world.scratch)
+    for j in range(ROTOR_COUNT):
+        world.last_propeller[j] = propeller[j]
