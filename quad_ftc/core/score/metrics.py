@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from quad_ftc.core.model.dynamics import mix, PITCH, ROLL, X, YAW, Z
+from quad_ftc.core.model.dynamics import mix, PITCH, ROLL, ROLL_RATE, VX, X, YAW, Z
 from quad_ftc.core.sim.termination import CRASHED, DIVERGED, GROUND_TOLERANCE_M, GROUND_Z_M
 
 ATTITUDE_BAND_DEG = 0.1
@@ -90,6 +90,14 @@ DEFINITIONS = (
      f'{ESTIMATE_SETTLE_S:g} s of each event, where the rotor is commanded'),
     ('reduced_attitude_from_s', 'active_ftc only: when the reduced-attitude law took over '
      '(`null`: MASMC flew throughout)'),
+    ('measured_{position,velocity,attitude,rate}_error_{rms,max}_{m,m_s,deg,rad_s}',
+     'world flights only '
+     '(absent in the ideal world, where the controllers read the truth): what the controllers '
+     'read at each tick (`measured_state`: noisy, held between pose samples, delayed) against '
+     'the truth at that tick. Position |p̂ − p| [m], velocity |v̂ − v| [m/s], attitude the '
+     'angle of the rotation between the measured and the true attitude [deg], rate |η̂̇ − η̇| '
+     'of the Euler rates [rad/s]; RMS and largest over the flight. The other metrics score '
+     'the truth'),
     ('sim_time_s, wall_time_s', 'simulated and wall-clock duration of the loop'),
 )
 
@@ -450,6 +458,56 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
                      'attitude_loss_deg': ATTITUDE_LOSS_DEG, 'altitude_loss_m': ALTITUDE_LOSS_M,
                      'position_band_m': POSITION_BAND_M}
     card['finite'] = outcome != DIVERGED
+    if log.measured_state is not None:
+        card.update(measurement_errors(log.measured_state, log.state))
+    return card
+
+
+def _half_angle_quaternions(euler_rad):
+    """Quaternions (w, x, y, z) of ZYX Euler angle rows (n, 3), as arrays."""
+    half = 0.5 * euler_rad
+    cr, cp, cy = np.cos(half).T
+    sr, sp, sy = np.sin(half).T
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+def attitude_difference_deg(euler_a_rad, euler_b_rad):
+    """Angle of the rotation between two attitudes, per row of Euler angles [deg].
+
+    2 atan2(|vector part|, |w|) of q_a^-1 q_b: accurate at small angles, where the arccos
+    of a dot product loses half the digits.
+    """
+    aw, ax, ay, az = _half_angle_quaternions(euler_a_rad)
+    bw, bx, by, bz = _half_angle_quaternions(euler_b_rad)
+    w = aw * bw + ax * bx + ay * by + az * bz
+    vx = aw * bx - ax * bw - ay * bz + az * by
+    vy = aw * by + ax * bz - ay * bw - az * bx
+    vz = aw * bz - ax * by + ay * bx - az * bw
+    return np.degrees(2.0 * np.arctan2(np.sqrt(vx * vx + vy * vy + vz * vz), np.abs(w)))
+
+
+MEASUREMENT_UNITS = {'position': 'm', 'velocity': 'm_s', 'attitude': 'deg', 'rate': 'rad_s'}
+
+
+def measurement_errors(measured_state, true_state):
+    """The measured-vs-true keys of a world flight (DEFINITIONS), from two (n, 12) logs."""
+    errors = {
+        'position': np.linalg.norm(measured_state[:, X:X + 3] - true_state[:, X:X + 3], axis=1),
+        'velocity': np.linalg.norm(measured_state[:, VX:VX + 3] - true_state[:, VX:VX + 3],
+                                   axis=1),
+        'attitude': attitude_difference_deg(measured_state[:, ROLL:ROLL + 3],
+                                            true_state[:, ROLL:ROLL + 3]),
+        'rate': np.linalg.norm(measured_state[:, ROLL_RATE:ROLL_RATE + 3]
+                               - true_state[:, ROLL_RATE:ROLL_RATE + 3], axis=1),
+    }
+    card = {}
+    for name, error in errors.items():
+        unit = MEASUREMENT_UNITS[name]
+        card[f'measured_{name}_error_rms_{unit}'] = (_finite_or_none(_rms(error))
+                                                     if len(error) else None)
+        card[f'measured_{name}_error_max_{unit}'] = (_finite_or_none(float(np.max(error)))
+                                                     if len(error) else None)
     return card
 
 
