@@ -78,7 +78,7 @@ def imu_constants(gyro_noise_density_rad_s_rthz, gyro_random_walk_rad_s2_rthz,
                   accel_noise_density_m_s2_rthz, accel_random_walk_m_s3_rthz,
                   accel_bias_correlation_time_s, accel_turn_on_bias_sigma_m_s2, noise_scale,
                   dt_s):
-    """The IMU's discrete constants for one sample period ``dt_s``: a float64 (2, 4) array.
+    """Return the IMU's discrete constants for one sample period ``dt_s``: float64 (2, 4).
 
     Row GYRO [rad/s], row ACCEL [m/s^2]; columns WHITE_SIGMA = N scale / sqrt(dt)
     (gazebo_imu_plugin.cpp:198), BIAS_PHI = exp(-dt / tau_b), BIAS_SIGMA =
@@ -143,7 +143,7 @@ def imu_measure(gyro_true_rad_s, accel_true_m_s2, bias6, white6, constants):
 
 def pose_sigmas(position_noise_density_m_rthz, velocity_noise_density_m_s_rthz,
                 attitude_noise_density_rad_rthz, pose_rate_hz, noise_scale):
-    """Per-sample stds of the pose noise: float64 (3,), [m, m/s, rad] (POSE_* indices).
+    """Return the per-sample stds of the pose noise: float64 (3,), [m, m/s, rad] (POSE_*).
 
     sigma = N sqrt(rate / 2) scale, as RotorPy's external_mocap.py turns a density into a
     per-sample std (5e-4 m/sqrt(Hz) at 100 Hz: 3.54 mm). ValueError names the argument:
@@ -162,7 +162,7 @@ def pose_sigmas(position_noise_density_m_rthz, velocity_noise_density_m_s_rthz,
 
 @jit
 def noisy_pose(fields13, normals9, sigmas3):
-    """The Odometry fields a motion-capture system reports: a 13-tuple.
+    """Return the Odometry fields a motion-capture system reports: a 13-tuple.
 
     ``fields13`` as ``frames.state_to_odometry`` returns them (position, quaternion x y z w,
     body velocity, body rates). Position + sigma_p n[0:3]; quaternion q (x) exp(dphi / 2),

@@ -117,7 +117,7 @@ def _lateral_axis(sigma_m_s, time_constant_s, dt_s):
 
 
 def dryden_constants(sigma_m_s, altitude_m, airspeed_m_s, dt_s):
-    """The Dryden generator's constants for a step ``dt_s``: float64 DRYDEN_CONSTANTS_SHAPE.
+    """Return the Dryden generator's constants for a step ``dt_s``: DRYDEN_CONSTANTS_SHAPE.
 
     ``sigma_m_s``: the rms of (u, v, w) [m/s], each >= 0 (0 gives exactly 0 on its axis);
     ``altitude_m`` sets the scale lengths (``dryden_scale_lengths_m``); ``airspeed_m_s`` V
@@ -173,7 +173,7 @@ def dryden_step(state5, normals5, constants):
 
 @jit
 def dryden_gust_m_s(state5, constants):
-    """The gust (u, v, w) [m/s], world ENU: u, C_v x_v, C_w x_w."""
+    """Return the gust (u, v, w) [m/s], world ENU: u, C_v x_v, C_w x_w."""
     return (state5[GUST_U],
             constants[V, OUT_1] * state5[GUST_V] + constants[V, OUT_2] * state5[GUST_V + 1],
             constants[W, OUT_1] * state5[GUST_W] + constants[W, OUT_2] * state5[GUST_W + 1])
