@@ -491,7 +491,7 @@ MEASUREMENT_UNITS = {'position': 'm', 'velocity': 'm_s', 'attitude': 'deg', 'rat
 
 
 def measurement_errors(measured_state, true_state):
-    """The measured-vs-true keys of a world flight (DEFINITIONS), from two (n, 12) logs."""
+    """Compute the measured-vs-true keys of a world flight (DEFINITIONS) from two (n, 12) logs."""
     errors = {
         'position': np.linalg.norm(measured_state[:, X:X + 3] - true_state[:, X:X + 3], axis=1),
         'velocity': np.linalg.norm(measured_state[:, VX:VX + 3] - true_state[:, VX:VX + 3],

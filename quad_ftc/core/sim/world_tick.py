@@ -52,7 +52,8 @@ class WorldArrays(NamedTuple):
     command_delay: int        # D ticks
     pose_every: int           # attitude ticks per pose sample
     imu: np.ndarray           # (2, 4) sensors.imu_constants
-    imu_bias: np.ndarray      # (6,) gyro, accel [rad/s, m/s^2]
+    imu_bias: np.ndarray      # (6,) gyro, accel [rad/s, m/s^2]: the random walk (from 0)
+    imu_turn_on: np.ndarray   # (6,) the turn-on bias, constant over the flight
     pose_sigmas: np.ndarray   # (3,) position m, velocity m/s, attitude rad (per sample)
     pose_hold: np.ndarray     # (13,) the last pose sample (odometry fields)
     measured_ring: np.ndarray  # (N + 1, 13)
@@ -73,10 +74,12 @@ def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
     dt_s = 1.0 / flight.attitude_rate_hz
     scale = world.noise_scale
     imu = np.zeros((2, 4))
-    bias = np.zeros(6)
+    turn_on = np.zeros(6)
     if world.imu is not None:
         imu = imu_constants(**world.imu, noise_scale=scale, dt_s=dt_s)
-        imu_bias_start(bias, turn_on_normals(entropy), imu)
+        # Gazebo's IMU: a turn-on bias that stays, plus a random walk from 0
+        # (gazebo_imu_plugin.cpp:195-235), not a walk started at the turn-on draw.
+        imu_bias_start(turn_on, turn_on_normals(entropy), imu)
     odometry = world.odometry
     sigmas = np.zeros(3)
     if odometry is not None:
@@ -96,7 +99,8 @@ def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
     return WorldArrays(
         world.imu is not None, odometry is not None,
         odometry is not None and odometry['body_rates'] == 'gyro', wind is not None, gusts,
-        n_delay, d_delay, world.pose_every(flight.attitude_rate_hz), imu, bias, sigmas,
+        n_delay, d_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6), turn_on,
+        sigmas,
         np.zeros(ODOMETRY_FIELDS), np.zeros((n_delay + 1, ODOMETRY_FIELDS)),
         np.zeros((d_delay + 1, ROTOR_COUNT)), np.array(initial_forces_n, dtype=np.float64),
         dryden, np.zeros(5),
@@ -157,8 +161,11 @@ def world_sense(k, x, truth, world, normals, constants):
     if world.has_imu:
         if k > 0:
             imu_bias_walk(world.imu_bias, normals[IMU_WALK_AT:IMU_WALK_AT + 6], world.imu)
-        measured = imu_measure(gyro, accel, world.imu_bias,
-                               normals[IMU_WHITE_AT:IMU_WHITE_AT + 6], world.imu)
+        on = world.imu_turn_on
+        measured = imu_measure((gyro[0] + on[0], gyro[1] + on[1], gyro[2] + on[2]),
+                               (accel[0] + on[3], accel[1] + on[4], accel[2] + on[5]),
+                               world.imu_bias, normals[IMU_WHITE_AT:IMU_WHITE_AT + 6],
+                               world.imu)
         for j in range(6):
             sample[j] = measured[j]
     else:

@@ -38,8 +38,8 @@ def _speed(force_n, vehicle):
 
 
 @pytest.mark.parametrize('plant_class', [Plant, RigidBodyPlant])
-@pytest.mark.parametrize('direction, tau_s, dt_s', [('up', TAU_UP_S, 0.0005),
-                                                     ('down', TAU_DOWN_S, 0.001)])
+@pytest.mark.parametrize('direction, tau_s, dt_s', [
+    ('up', TAU_UP_S, 0.0005), ('down', TAU_DOWN_S, 0.001)])
 def test_a_rotor_speed_step_is_first_order_with_its_time_constant(plant_class, direction,
                                                                   tau_s, dt_s):
     hover = load_vehicle().hover_rotor_thrust_n

@@ -47,7 +47,7 @@ def test_the_shipped_worlds_load_and_only_ideal_is_ideal():
 
 @pytest.mark.parametrize('fields, message', [
     ({'imu': {'gyro_noise_densty_rad_s_rthz': 1.0}},
-     "<test>: imu.gyro_noise_densty_rad_s_rthz: unknown key (did you mean "
+     '<test>: imu.gyro_noise_densty_rad_s_rthz: unknown key (did you mean '
      "'gyro_noise_density_rad_s_rthz'?)"),
     ({'rotors': {'dynamics': 'first_order_speed'}},
      "<test>: rotors: missing required key 'time_constant_up_s' (dynamics first_order_speed)"),
