@@ -24,7 +24,7 @@ from quad_ftc.analysis.progress import Progress
 from quad_ftc.core.model.dynamics import PITCH, ROLL, X, YAW, Z
 from quad_ftc.core.score.metrics import (ATTITUDE_BAND_DEG, event_label, EVENT_ROWS, fault_onsets,
                                          format_scorecards, format_value, POSITION_BAND_M,
-                                         SCORECARD_ROWS, true_fault_term)
+                                         scorecard_rows, true_fault_term)
 
 # Figure name -> caption in the HTML page.
 CAPTIONS = {
@@ -362,7 +362,7 @@ def _scorecard_table(cards):
     head = ''.join(f'<th>{html.escape(c["case"])}<br>{html.escape(c["controller"])}</th>'
                    for c in cards)
     rows = [f'<tr><th>metric</th>{head}</tr>']
-    for key, label, fmt in SCORECARD_ROWS:
+    for key, label, fmt in scorecard_rows(cards):
         cells = ''.join(f'<td>{html.escape(format_value(c.get(key), fmt))}</td>'
                         for c in cards)
         rows.append(f'<tr><td>{html.escape(label)}</td>{cells}</tr>')

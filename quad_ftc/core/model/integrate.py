@@ -1,6 +1,7 @@
 """The one fixed-step integrator of the plants: the classical fourth-order Runge-Kutta step.
 
-    k1 = f(x),  k2 = f(x + dt/2 k1),  k3 = f(x + dt/2 k2),  k4 = f(x + dt k3)
+    k1 = f(t, x),  k2 = f(t + dt/2, x + dt/2 k1),  k3 = f(t + dt/2, x + dt/2 k2),
+    k4 = f(t + dt, x + dt k3)
     x <- x + dt/6 (k1 + 2 k2 + 2 k3 + k4)
 
 Its local error is O(dt^5) and its global error O(dt^4): halving dt divides the error of a
@@ -12,13 +13,16 @@ from quad_ftc.core.jit import jit
 
 
 def rk4_step(derivative):
-    """Return a compiled RK4 step for dx/dt = ``derivative(x, inputs, out)``.
+    """Return a compiled RK4 step for dx/dt = ``derivative(x, inputs, stage, out)``.
 
     ``derivative`` (a compiled function) writes dx/dt at ``x`` into ``out``; ``inputs`` is
-    whatever it takes besides the state, held over the step (a tuple: the wrench, the
-    residual rotor speed and the plant constants). The step is
+    whatever it takes besides the state (a tuple: the wrench, the residual rotor speed and
+    the plant constants); ``stage`` says where in the step the call is: 0 at its start (k1),
+    1 at its middle (k2, k3), 2 at its end (k4). A derivative whose inputs are held over the
+    step ignores it; one whose inputs move within the step (rotor speeds with dynamics,
+    core/model/rotors.py) reads its inputs of that instant. The step is
     ``step(x, dt_s, inputs, scratch)``: it advances ``x`` (1-D float64) in place by ``dt_s``
-    and works in ``scratch`` (5 x len(x) floats: k1..k4 and the stage state), so a loop of
+    and works in ``scratch`` (5 x len(x) floats: k1..k4 and the trial state), so a loop of
     steps allocates nothing.
 
     One factory, one compiled step per derivative (numba specialises a closure on the
@@ -29,20 +33,20 @@ def rk4_step(derivative):
         k2 = scratch[1]
         k3 = scratch[2]
         k4 = scratch[3]
-        stage = scratch[4]
+        trial = scratch[4]   # the state where k2..k4 are evaluated
         n = x.shape[0]
         half = 0.5 * dt_s
         sixth = dt_s / 6.0
-        derivative(x, inputs, k1)
+        derivative(x, inputs, 0, k1)
         for j in range(n):
-            stage[j] = x[j] + half * k1[j]
-        derivative(stage, inputs, k2)
+            trial[j] = x[j] + half * k1[j]
+        derivative(trial, inputs, 1, k2)
         for j in range(n):
-            stage[j] = x[j] + half * k2[j]
-        derivative(stage, inputs, k3)
+            trial[j] = x[j] + half * k2[j]
+        derivative(trial, inputs, 1, k3)
         for j in range(n):
-            stage[j] = x[j] + dt_s * k3[j]
-        derivative(stage, inputs, k4)
+            trial[j] = x[j] + dt_s * k3[j]
+        derivative(trial, inputs, 2, k4)
         for j in range(n):
             x[j] += sixth * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
 

@@ -70,7 +70,7 @@ def rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind_x, wind_y, wi
 
 
 @jit
-def _rigid_derivative(x, inputs, out):
+def _rigid_derivative(x, inputs, stage, out):
     """Give d/dt of the 13-state in still air; ``inputs``: (U1, torques, Omega, p)."""
     u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs
     rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, 0.0, 0.0, 0.0, out)

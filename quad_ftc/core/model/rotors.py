@@ -2,22 +2,22 @@
 
 In the ideal world (today's numbers) a rotor's thrust follows its command within the tick:
 ``dynamics.advance`` holds the commanded thrusts over the tick. In a world with rotor
-dynamics (core/sim/world.py) each rotor's speed w_i [rad/s] is four more states after the
-plant's own (12 of eq. 1, 13 of the rigid body), with the first-order lag of PX4's Gazebo
-motor model on rotor speed (PX4-SITL_gazebo-classic include/common.h:121-160; spin-up and
-spin-down time constants of its own, iris.sdf.jinja:358-359):
+dynamics (core/sim/world.py) each rotor's speed w_i [rad/s] follows the first-order lag of
+PX4's Gazebo motor model on rotor speed (PX4-SITL_gazebo-classic include/common.h:121-160;
+spin-up and spin-down time constants of its own, iris.sdf.jinja:358-359):
 
     w_i' = (w_cmd,i - w_i) / tau,  tau = tau_up if w_cmd,i > w_i else tau_down
 
-integrated by the same RK4 step as the body (the lag's RK4 error at dt / tau = 0.08 is
-2.7e-8 of the step's change). From the actual speeds: thrust F_i = e_i b w_i^2 and drag
+solved exactly over each physics step (w_cmd is held): the speeds are four numbers after the
+plant's state (``WithRotors.full_state``), and the RK4 step of the body reads the thrusts of
+the step's start, middle and end. From the actual speeds: thrust F_i = e_i b w_i^2 and drag
 torque e_i d w_i^2 (e_i the propeller's effectiveness, eq. 5), the residual speed
 Omega = -w_1 + w_2 - w_3 + w_4 of the rotor gyroscope (eq. 1). The speed command is
 sqrt(m_i F_cmd,i / b), F_cmd clamped to [0, rotor_thrust_max_n] (so w <= sqrt(max / b)),
 m_i the motor's effectiveness (faults.py ``mode: motor``).
 
-Without dynamics (``ROTOR_INSTANT``) the speed is set to its command at each tick and held:
-the ideal world's thrust, with a motor fault's lower speed in the gyroscope.
+Without dynamics (``ROTOR_INSTANT``) the speed is its command at once (a decay of 0): the
+ideal world's thrust, with a motor fault's lower speed in the gyroscope.
 """
 
 import math
@@ -32,19 +32,29 @@ from quad_ftc.core.model.rotation import (euler_matrix, euler_trig, quaternion_n
                                           quaternion_to_matrix, rotate_transposed)
 
 ROTOR_COUNT = 4
-# rotor_constants layout: kind, 1 / tau_up [1/s], 1 / tau_down [1/s]
+# rotor_constants layout: kind, then e^(-h/2tau), e^(-h/tau) spinning up, the same down
 ROTOR_INSTANT, ROTOR_FIRST_ORDER = 0.0, 1.0
 
 
-def rotor_constants(dynamics, time_constant_up_s=None, time_constant_down_s=None):
-    """Pack a world's rotor model for the kernels: (kind, 1/tau_up, 1/tau_down), float64."""
+def rotor_constants(dynamics, time_constant_up_s=None, time_constant_down_s=None,
+                    physics_dt_s=None):
+    """Pack a world's rotor model for the kernels (float64): kind, then per direction the
+    speed's decay over half a physics step and over a whole one, e^(-h/2tau), e^(-h/tau).
+
+    ``none``: a decay of 0, so the speed is its command at once.
+    """
     if dynamics == 'none':
-        return np.array([ROTOR_INSTANT, 0.0, 0.0])
-    for name, tau in (('time_constant_up_s', time_constant_up_s),
-                      ('time_constant_down_s', time_constant_down_s)):
-        if not (tau is not None and tau > 0.0):
-            raise ValueError(f'{name} must be > 0 s, got {tau!r}')
-    return np.array([ROTOR_FIRST_ORDER, 1.0 / time_constant_up_s, 1.0 / time_constant_down_s])
+        return np.array([ROTOR_INSTANT, 0.0, 0.0, 0.0, 0.0])
+    for name, value in (('time_constant_up_s', time_constant_up_s),
+                        ('time_constant_down_s', time_constant_down_s),
+                        ('physics_dt_s', physics_dt_s)):
+        if not (value is not None and value > 0.0):
+            raise ValueError(f'{name} must be > 0 s, got {value!r}')
+    h = physics_dt_s
+    return np.array([ROTOR_FIRST_ORDER,
+                     math.exp(-0.5 * h / time_constant_up_s), math.exp(-h / time_constant_up_s),
+                     math.exp(-0.5 * h / time_constant_down_s),
+                     math.exp(-h / time_constant_down_s)])
 
 
 @jit
@@ -55,33 +65,26 @@ def speed_command_rad_s(force_cmd_n, motor_effectiveness, p):
 
 
 @jit
-def set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command,
-                       inv_tau):
-    """Fill ``command`` and ``inv_tau`` (4 each) for a tick; an instant rotor jumps to it.
+def set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command, decay):
+    """Fill ``command`` (4) and ``decay`` (4 x 2: half step, whole step) for a tick.
 
-    ``x[base:base + 4]`` are the rotor speeds. The time constant of each rotor is chosen once
-    a tick (its command is held, so the speed never crosses it within the tick).
+    ``x[base:base + 4]`` are the rotor speeds. Each rotor's time constant is chosen once a
+    tick: its command is held, so its speed never crosses it within the tick.
     """
     for i in range(ROTOR_COUNT):
         w_cmd = speed_command_rad_s(forces_cmd_n[i], motor_effectiveness[i], p)
         command[i] = w_cmd
         if rotors[0] == ROTOR_INSTANT:
-            x[base + i] = w_cmd
-            inv_tau[i] = 0.0
-        elif w_cmd > x[base + i]:
-            inv_tau[i] = rotors[1]
-        else:
-            inv_tau[i] = rotors[2]
+            x[base + i] = w_cmd   # from the step's start
+        up = 1 if w_cmd > x[base + i] else 3
+        decay[i, 0] = rotors[up]
+        decay[i, 1] = rotors[up + 1]
 
 
 @jit(inline=True)
-def rotor_wrench(x, base, propeller_effectiveness, p):
-    """(U1, U_roll, U_pitch, U_yaw, Omega) the rotors at speeds ``x[base:base + 4]`` give."""
+def rotor_wrench(w0, w1, w2, w3, propeller_effectiveness, p):
+    """(U1, U_roll, U_pitch, U_yaw, Omega) of rotors at speeds w0..w3 [rad/s]."""
     b = p.thrust_coefficient_n_s2
-    w0 = x[base]
-    w1 = x[base + 1]
-    w2 = x[base + 2]
-    w3 = x[base + 3]
     u1, u_roll, u_pitch, u_yaw = mix_compiled(
         propeller_effectiveness[0] * (b * (w0 * w0)), propeller_effectiveness[1] * (b * (w1 * w1)),
         propeller_effectiveness[2] * (b * (w2 * w2)), propeller_effectiveness[3] * (b * (w3 * w3)),
@@ -90,31 +93,51 @@ def rotor_wrench(x, base, propeller_effectiveness, p):
 
 
 @jit(inline=True)
-def _rotor_lag(x, base, command, inv_tau, out):
-    for i in range(ROTOR_COUNT):
-        out[base + i] = (command[i] - x[base + i]) * inv_tau[i]
+def _stage_wrenches(x, base, command, decay, propeller, p, wrench):
+    """The rotors' wrench at a step's start, middle and end (rows 0, 1, 2 of ``wrench``).
+
+    The lag's exact solution: w(t) = w_cmd + (w(0) - w_cmd) e^(-t/tau).
+    """
+    for row in range(3):
+        w0 = x[base]
+        w1 = x[base + 1]
+        w2 = x[base + 2]
+        w3 = x[base + 3]
+        if row > 0:
+            j = row - 1
+            w0 = command[0] + (w0 - command[0]) * decay[0, j]
+            w1 = command[1] + (w1 - command[1]) * decay[1, j]
+            w2 = command[2] + (w2 - command[2]) * decay[2, j]
+            w3 = command[3] + (w3 - command[3]) * decay[3, j]
+        u1, u_roll, u_pitch, u_yaw, omega_res = rotor_wrench(w0, w1, w2, w3, propeller, p)
+        wrench[row, 0] = u1
+        wrench[row, 1] = u_roll
+        wrench[row, 2] = u_pitch
+        wrench[row, 3] = u_yaw
+        wrench[row, 4] = omega_res
 
 
 @jit
-def _eq1_world_derivative(x, inputs, out):
-    """Give d/dt of eq. 1 with rotor speeds x[12:16]; ``inputs``: (command, 1/tau, e, wind, p)."""
-    command, inv_tau, propeller, wind, p = inputs
-    u1, u_roll, u_pitch, u_yaw, omega_res = rotor_wrench(x, STATE_SIZE, propeller, p)
-    eq1_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind[0], wind[1], wind[2], out)
-    _rotor_lag(x, STATE_SIZE, command, inv_tau, out)
+def _eq1_world_derivative(x, inputs, stage, out):
+    """Give d/dt of eq. 1 in moving air; ``inputs``: (stage wrenches, wind, p)."""
+    wrench, wind, p = inputs
+    eq1_motion(x, wrench[stage, 0], wrench[stage, 1], wrench[stage, 2], wrench[stage, 3],
+               wrench[stage, 4], p, wind[0], wind[1], wind[2], out)
 
 
 @jit
-def _rigid_world_derivative(x, inputs, out):
-    """Give d/dt of the rigid body with rotor speeds x[13:17] (inputs as for eq. 1's)."""
-    command, inv_tau, propeller, wind, p = inputs
-    u1, u_roll, u_pitch, u_yaw, omega_res = rotor_wrench(x, RIGID_STATE_SIZE, propeller, p)
-    rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind[0], wind[1], wind[2], out)
-    _rotor_lag(x, RIGID_STATE_SIZE, command, inv_tau, out)
+def _rigid_world_derivative(x, inputs, stage, out):
+    """Give d/dt of the rigid body in moving air; ``inputs`` as eq. 1's."""
+    wrench, wind, p = inputs
+    rigid_motion(x, wrench[stage, 0], wrench[stage, 1], wrench[stage, 2], wrench[stage, 3],
+                 wrench[stage, 4], p, wind[0], wind[1], wind[2], out)
 
 
 _eq1_rk4 = rk4_step(_eq1_world_derivative)
 _rigid_rk4 = rk4_step(_rigid_world_derivative)
+# advance_in_world's work space: RK4's 5 rows, then the speed commands (row 5), the decays
+# (rows 6-9, 2 columns) and the three instants' wrenches (rows 10-12, 5 columns).
+SCRATCH_ROWS = 13
 
 
 @jit
@@ -122,26 +145,31 @@ def advance_in_world(x, forces_cmd_n, propeller_effectiveness, motor_effectivene
                      dt_s, n_steps, constants, rotors, scratch):
     """Integrate a plant with rotor speeds in place: ``n_steps`` RK4 steps, inputs held.
 
-    ``x``: the plant state then 4 rotor speeds (16 floats: eq. 1; 17: the rigid body, whose
-    quaternion is renormalised after each step, as ``rigid_body.advance_rigid``).
-    ``wind_m_s``: the air's velocity in the world, held over the steps. ``rotors``:
-    ``rotor_constants``. ``scratch``: (7, len(x)): RK4's 5 rows, then the speed commands
-    and 1/tau.
+    ``x``: the plant state then its 4 rotor speeds (16 floats: eq. 1; 17: the rigid body,
+    whose quaternion is renormalised after each step, as ``rigid_body.advance_rigid``). RK4
+    integrates the plant; each step's rotor thrusts come from the lag's exact solution at
+    the step's start, middle and end (RK4's three instants). ``wind_m_s``: the air's
+    velocity in the world, held over the steps. ``rotors``: ``rotor_constants``.
+    ``scratch``: (SCRATCH_ROWS, len(x)).
     """
     p = constants[0]
     base = len(x) - ROTOR_COUNT
+    body = x[:base]
     command = scratch[5, :ROTOR_COUNT]
-    inv_tau = scratch[6, :ROTOR_COUNT]
-    set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command, inv_tau)
-    inputs = (command, inv_tau, propeller_effectiveness, wind_m_s, p)
+    decay = scratch[6:10, :2]
+    wrench = scratch[10:13, :5]
+    set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command, decay)
+    inputs = (wrench, wind_m_s, p)
     work = scratch[:5]
-    if base == STATE_SIZE:
-        for _ in range(n_steps):
-            _eq1_rk4(x, dt_s, inputs, work)
-    else:
-        for _ in range(n_steps):
-            _rigid_rk4(x, dt_s, inputs, work)
+    for _ in range(n_steps):
+        _stage_wrenches(x, base, command, decay, propeller_effectiveness, p, wrench)
+        if base == STATE_SIZE:
+            _eq1_rk4(body, dt_s, inputs, work)
+        else:
+            _rigid_rk4(body, dt_s, inputs, work)
             x[3], x[4], x[5], x[6] = quaternion_normalized(x[3], x[4], x[5], x[6])
+        for i in range(ROTOR_COUNT):
+            x[base + i] = command[i] + (x[base + i] - command[i]) * decay[i, 1]
 
 
 @jit
@@ -153,7 +181,8 @@ def specific_force_m_s2(x, propeller_effectiveness, wind_m_s, constants):
     """
     p = constants[0]
     base = len(x) - ROTOR_COUNT
-    u1, _, _, _, _ = rotor_wrench(x, base, propeller_effectiveness, p)
+    u1, _, _, _, _ = rotor_wrench(x[base], x[base + 1], x[base + 2], x[base + 3],
+                                  propeller_effectiveness, p)
     if base == STATE_SIZE:
         body_to_world = euler_matrix(euler_trig(x[3], x[4], x[5]))
         v = 6

@@ -598,6 +598,20 @@ SCORECARD_ROWS = (
 )
 
 
+# A world flight's rows too (after SCORECARD_ROWS; an ideal flight's table has none).
+WORLD_ROWS = (
+    ('measured_position_error_rms_m', 'measured - true position, RMS [m]', '{:.4f}'),
+    ('measured_attitude_error_rms_deg', 'measured - true attitude, RMS [deg]', '{:.4f}'),
+    ('measured_rate_error_rms_rad_s', 'measured - true rates, RMS [rad/s]', '{:.4f}'),
+)
+
+
+def scorecard_rows(cards):
+    """Return the rows for these cards: SCORECARD_ROWS, and WORLD_ROWS if any card has them."""
+    world = any(WORLD_ROWS[0][0] in card for card in cards)
+    return SCORECARD_ROWS + (WORLD_ROWS if world else ())
+
+
 def format_value(value, fmt):
     """Format a table cell: ``n/a`` for None."""
     return 'n/a' if value is None else fmt.format(value)
@@ -609,7 +623,7 @@ def format_scorecards(cards):
     label_width = max(len(label) for _, label, _ in SCORECARD_ROWS + EVENT_ROWS) + 2
     widths = [max(14, len(h)) for h in headers]
     lines = [' ' * label_width + '  ' + '  '.join(h.rjust(w) for h, w in zip(headers, widths))]
-    for key, label, fmt in SCORECARD_ROWS:
+    for key, label, fmt in scorecard_rows(cards):
         lines.append(label.ljust(label_width) + '  ' + '  '.join(
             format_value(c.get(key), fmt).rjust(w) for c, w in zip(cards, widths)))
     for header, card in zip(headers, cards):
@@ -628,9 +642,10 @@ def format_comparison(card_a, card_b):
     """Two scorecards side by side with B - A for every numeric row."""
     table = format_scorecards([card_a, card_b]).splitlines()
     out = [table[0] + '   B - A'.rjust(14)]
-    for line, (key, _, fmt) in zip(table[1:], SCORECARD_ROWS):
+    rows = scorecard_rows([card_a, card_b])
+    for line, (key, _, fmt) in zip(table[1:], rows):
         a, b = card_a.get(key), card_b.get(key)
         numeric = isinstance(a, float) and isinstance(b, float)
         out.append(line + (fmt.format(b - a) if numeric else '').rjust(14))
-    out.extend(table[1 + len(SCORECARD_ROWS):])
+    out.extend(table[1 + len(rows):])
     return '\n'.join(out)

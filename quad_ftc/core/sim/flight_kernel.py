@@ -35,8 +35,9 @@ from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
 from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
-from quad_ftc.core.sim.world_tick import (flight_world, IDEAL, world_actuate, world_advance,
-                                          world_arrays, world_sense, world_wind, WorldArrays)
+from quad_ftc.core.sim.world_tick import (flight_world, IDEAL, streams_used, world_actuate,
+                                          world_advance, world_arrays, world_sense, world_wind,
+                                          WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -235,8 +236,8 @@ def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_tic
     """Build the WorldFlight of a flight: the world's bundle and every tick's noise, or inert."""
     on = world is not None
     arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n, 12)
-    normals = (tick_normals(entropy, 0, n_ticks, arrays.pose_every) if on
-               else np.zeros((1, 1)))
+    normals = (tick_normals(entropy, 0, n_ticks, arrays.pose_every, streams_used(arrays))
+               if on else np.zeros((1, 1)))
     table = np.empty((WORLD_FLOATS, n_ticks if on else 1))
     return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))

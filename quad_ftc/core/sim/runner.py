@@ -47,8 +47,8 @@ from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, loa
                                         load_flight, plant_model_of)
 from quad_ftc.core.sim.streams import TickNoise
 from quad_ftc.core.sim.termination import end_of_flight
-from quad_ftc.core.sim.world_tick import (flight_world, world_actuate, world_advance,
-                                          world_arrays, world_sense, world_wind)
+from quad_ftc.core.sim.world_tick import (flight_world, streams_used, world_actuate,
+                                          world_advance, world_arrays, world_sense, world_wind)
 from quad_ftc.core.timing import period_ns, stamp_to_s
 
 
@@ -78,7 +78,8 @@ class ClosedLoop:
             entropy = (case.seed,) if entropy is None else tuple(entropy)
             self.world_state = world_arrays(self.world, entropy, flight, vehicle,
                                             self.attitude.forces_n, len(self.plant.state))
-            self.noise = TickNoise(entropy, self.world_state.pose_every)
+            self.noise = TickNoise(entropy, self.world_state.pose_every,
+                                   streams_used(self.world_state))
             self.plant = WithRotors(self.plant, self.attitude.forces_n)
             self.log.with_world()
 

@@ -38,10 +38,11 @@ def stream_block(entropy, stream, block):
     return np.random.Generator(np.random.PCG64(sequence)).standard_normal((BLOCK_ROWS, width))
 
 
-def stream_rows(entropy, stream, start, stop):
-    """Rows [start, stop) of a stream, across its blocks."""
+def stream_rows(entropy, stream, start, stop, out=None):
+    """Rows [start, stop) of a stream, across its blocks (into ``out`` if given, a view)."""
     width = STREAMS[stream][1]
-    out = np.empty((max(stop - start, 0), width))
+    if out is None:
+        out = np.empty((max(stop - start, 0), width))
     row = start
     while row < stop:
         block, offset = divmod(row, BLOCK_ROWS)
@@ -52,20 +53,27 @@ def stream_rows(entropy, stream, start, stop):
     return out
 
 
-def tick_normals(entropy, start, stop, pose_every):
+ALL_STREAMS = frozenset(STREAMS)
+
+
+def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS):
     """Return the normals of ticks [start, stop): (stop - start, TICK_NORMALS), C order.
 
     Pose sample j (tick j * pose_every) reads row j of the pose stream; other ticks' pose
-    columns are 0 (never read).
+    columns are 0 (never read), and so are the columns of the streams not in ``used`` (a
+    world without an IMU reads none of its four: drawing them would cost a third of its
+    tick, and keyed blocks make leaving them out change nothing else).
     """
     out = np.zeros((max(stop - start, 0), TICK_NORMALS))
     for stream, column in _TICK_LAYOUT:
-        out[:, column:column + STREAMS[stream][1]] = stream_rows(entropy, stream, start, stop)
+        if stream in used:
+            stream_rows(entropy, stream, start, stop,
+                        out[:, column:column + STREAMS[stream][1]])
     first = -(-start // pose_every)           # the first pose sample at or after ``start``
     last = -(-stop // pose_every)             # one past the last before ``stop``
-    if last > first:
-        rows = stream_rows(entropy, 6, first, last)
-        out[first * pose_every - start::pose_every, POSE_AT:POSE_AT + 9][:last - first] = rows
+    if last > first and 6 in used:
+        stream_rows(entropy, 6, first, last,
+                    out[first * pose_every - start::pose_every, POSE_AT:POSE_AT + 9])
     return out
 
 
@@ -77,9 +85,10 @@ def turn_on_normals(entropy):
 class TickNoise:
     """Tick rows on demand, one BLOCK_ROWS chunk at a time (the loop and plant_sim)."""
 
-    def __init__(self, entropy, pose_every):
+    def __init__(self, entropy, pose_every, used=ALL_STREAMS):
         self.entropy = tuple(int(e) for e in entropy)
         self.pose_every = int(pose_every)
+        self.used = used
         self._first = None
         self._chunk = None
 
@@ -88,5 +97,5 @@ class TickNoise:
         if self._first is None or not self._first <= k < self._first + BLOCK_ROWS:
             self._first = k - k % BLOCK_ROWS
             self._chunk = tick_normals(self.entropy, self._first, self._first + BLOCK_ROWS,
-                                       self.pose_every)
+                                       self.pose_every, self.used)
         return self._chunk[k - self._first]

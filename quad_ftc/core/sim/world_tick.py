@@ -27,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 from quad_ftc.core.jit import jit
 from quad_ftc.core.model.rotors import (advance_in_world, rotor_constants, ROTOR_COUNT,
-                                        specific_force_m_s2)
+                                        SCRATCH_ROWS, specific_force_m_s2)
 from quad_ftc.core.model.sensors import (imu_bias_start, imu_bias_walk, imu_constants,
                                          imu_measure, noisy_pose, pose_sigmas)
 from quad_ftc.core.model.wind import (dryden_constants, dryden_gust_m_s, dryden_start,
@@ -66,7 +66,7 @@ class WorldArrays(NamedTuple):
     rotors: np.ndarray        # rotors.rotor_constants
     last_propeller: np.ndarray   # (4,) propeller effectiveness of the tick before
     imu_sample: np.ndarray    # (6,) this tick's gyro [rad/s] and accel [m/s^2]
-    scratch: np.ndarray       # (7, plant state + 4) advance_in_world's work space
+    scratch: np.ndarray       # (SCRATCH_ROWS, plant state + 4) advance_in_world's work space
 
 
 def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
@@ -107,8 +107,10 @@ def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
         np.array(wind['steady_m_s'] if wind else (0.0, 0.0, 0.0), dtype=np.float64),
         np.zeros(3),
         rotor_constants('none') if rotors is None else rotor_constants(
-            rotors['dynamics'], rotors['time_constant_up_s'], rotors['time_constant_down_s']),
-        np.ones(ROTOR_COUNT), np.zeros(6), np.zeros((7, state_size + ROTOR_COUNT)))
+            rotors['dynamics'], rotors['time_constant_up_s'], rotors['time_constant_down_s'],
+            1.0 / flight.physics_rate_hz),
+        np.ones(ROTOR_COUNT), np.zeros(6),
+        np.zeros((SCRATCH_ROWS, state_size + ROTOR_COUNT)))
 
 
 def flight_world(world, case, flight):
@@ -129,7 +131,19 @@ def flight_world(world, case, flight):
     return world
 
 
-@jit
+def streams_used(arrays):
+    """The noise streams (streams.STREAMS ids) a world's tick reads."""
+    used = set()
+    if arrays.has_imu:
+        used |= {1, 2, 3, 4}
+    if arrays.has_pose:
+        used.add(6)
+    if arrays.has_gusts:
+        used.add(7)
+    return frozenset(used)
+
+
+@jit(inline=True)
 def world_wind(k, world, normals):
     """Step 0: the air velocity of tick k (world, m/s) into ``world.wind_m_s``."""
     if not world.has_wind:
@@ -148,7 +162,7 @@ def world_wind(k, world, normals):
     world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
 
 
-@jit
+@jit(inline=True)
 def world_sense(k, x, truth, world, normals, constants):
     """Step 1: tick k's IMU sample and the measured odometry the controllers read now.
 
@@ -192,7 +206,7 @@ def world_sense(k, x, truth, world, normals, constants):
     return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], m[12])
 
 
-@jit
+@jit(inline=True)
 def world_actuate(k, forces_cmd_n, world):
     """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple."""
     size = world.command_delay + 1
@@ -206,7 +220,7 @@ def world_actuate(k, forces_cmd_n, world):
     return (a[0], a[1], a[2], a[3])
 
 
-@jit
+@jit(inline=True)
 def world_advance(x, applied_n, propeller, motor, world, dt_s, n_steps, constants):
     """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air."""
     advance_in_world(x, applied_n, propeller, motor, world.wind_m_s, dt_s, n_steps, constants,

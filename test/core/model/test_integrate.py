@@ -18,21 +18,21 @@ from quad_ftc.core.model.rigid_body import RigidBodyPlant
 
 
 @jit
-def _linear(x, inputs, out):
+def _linear(x, inputs, stage, out):
     """Write x' = lambda x, lambda = inputs[0] (each component)."""
     for j in range(x.shape[0]):
         out[j] = inputs[0] * x[j]
 
 
 @jit
-def _oscillator(x, inputs, out):
+def _oscillator(x, inputs, stage, out):
     """Write (position, velocity)' = (velocity, -omega^2 position), omega = inputs[0] [rad/s]."""
     out[0] = x[1]
     out[1] = -inputs[0] * inputs[0] * x[0]
 
 
 @jit
-def _constant(x, inputs, out):
+def _constant(x, inputs, stage, out):
     """Write x' = inputs (a rate per component)."""
     for j in range(x.shape[0]):
         out[j] = inputs[j]

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from quad_ftc.core.model.dynamics import Plant, plant_constants
 from quad_ftc.core.model.rigid_body import RigidBodyPlant
-from quad_ftc.core.model.rotors import (advance_in_world, rotor_constants, specific_force_m_s2,
-                                        WithRotors)
+from quad_ftc.core.model.rotors import (advance_in_world, rotor_constants, SCRATCH_ROWS,
+                                        specific_force_m_s2, WithRotors)
 from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import case_from_mapping, load_case, load_controller, load_flight
@@ -23,8 +23,8 @@ def _spin(plant_class, forces_from_n, forces_to_n, dt_s, steps, effectiveness=(1
     """Rotor speeds after each of ``steps`` physics steps of a held command step."""
     vehicle = load_vehicle()
     plant = WithRotors(plant_class(vehicle, dt_s), forces_from_n)
-    rotors = rotor_constants('first_order_speed', TAU_UP_S, TAU_DOWN_S)
-    scratch = np.empty((7, len(plant.full_state)))
+    rotors = rotor_constants('first_order_speed', TAU_UP_S, TAU_DOWN_S, dt_s)
+    scratch = np.empty((SCRATCH_ROWS, len(plant.full_state)))
     speeds = [plant.rotor_speeds_rad_s.copy()]
     for _ in range(steps):
         advance_in_world(plant.full_state, tuple(forces_to_n), effectiveness, motor,
@@ -50,12 +50,12 @@ def test_a_rotor_speed_step_is_first_order_with_its_time_constant(plant_class, d
     w0, w1 = _speed(start, vehicle), _speed(end, vehicle)
     t_s = dt_s * np.arange(steps + 1)
     exact = w1 + (w0 - w1) * np.exp(-t_s / tau_s)
-    # RK4 on w' = (w_c - w) / tau: local error (dt / tau)^5 / 120 of the remaining step
-    # (3e-8 at dt / tau = 0.04-0.08), summed over the steps: well inside 1e-6 of the step.
-    assert np.max(np.abs(speeds[:, 0] - exact)) < 1e-6 * abs(w1 - w0)
+    # The lag's exact solution, step by step: rounding only (a few ulps a step).
+    assert np.max(np.abs(speeds[:, 0] - exact)) < 1e-12 * abs(w1 - w0)
     at_tau = round(tau_s / dt_s)   # tau is a whole number of steps here
     fraction = (speeds[at_tau, 0] - w0) / (w1 - w0)
-    assert fraction == pytest.approx(ONE_E, abs=1e-6)
+    assert fraction == pytest.approx(ONE_E, abs=1e-12)
+    assert (speeds[at_tau - 1, 0] - w0) / (w1 - w0) < ONE_E   # not one step early
     assert np.all(speeds == speeds[:, :1])   # four equal rotors stay equal
 
 
@@ -63,8 +63,8 @@ def test_thrust_and_the_accelerometer_follow_the_speed_not_the_command():
     vehicle = load_vehicle()
     hover = vehicle.hover_rotor_thrust_n
     plant = WithRotors(Plant(vehicle, 0.001), (hover,) * 4)
-    rotors = rotor_constants('first_order_speed', TAU_UP_S, TAU_DOWN_S)
-    scratch = np.empty((7, 16))
+    rotors = rotor_constants('first_order_speed', TAU_UP_S, TAU_DOWN_S, 0.001)
+    scratch = np.empty((SCRATCH_ROWS, 16))
     # At rest on the hover command: the accelerometer reads the thrust, 4 b w^2 / m = g.
     f0 = specific_force_m_s2(plant.full_state, (1.0,) * 4, np.zeros(3), plant.constants)
     assert f0 == pytest.approx((0.0, 0.0, vehicle.gravity_m_s2), abs=1e-12)
@@ -96,7 +96,7 @@ def test_a_stopped_motor_spins_down_with_the_spin_down_time_constant():
     _, speeds = _spin(Plant, (hover,) * 4, (hover,) * 4, dt_s, 100, motor=(0.0, 1.0, 1.0, 1.0))
     t_s = dt_s * np.arange(101)
     assert speeds[:, 0] == pytest.approx(_speed(hover, vehicle) * np.exp(-t_s / TAU_DOWN_S),
-                                         rel=1e-6)
+                                         rel=1e-12)
     assert np.all(speeds[:, 1:] == speeds[0, 1])   # the others hold the hover speed
     # A propeller fault: the speed follows the command, whatever the thrust lost.
     _, speeds = _spin(Plant, (hover,) * 4, (hover,) * 4, dt_s, 100,
@@ -139,7 +139,7 @@ def test_a_lost_motor_and_a_lost_propeller_fly_differently(rotors):
     else:
         ticks = np.arange(1, 6)
         w0 = motor.rotor_speed_rad_s[onset, 1]
-        assert lost[:5] == pytest.approx(w0 * np.exp(-ticks * 0.002 / TAU_DOWN_S), rel=1e-6)
+        assert lost[:5] == pytest.approx(w0 * np.exp(-ticks * 0.002 / TAU_DOWN_S), rel=1e-12)
     speeds = propeller.rotor_speed_rad_s
     if speeds is None:   # the ideal path: the speeds are the commands'
         speeds = np.sqrt(np.clip(propeller.rotor_force_cmd_n, 0.0, vehicle.rotor_thrust_max_n)

@@ -248,3 +248,27 @@ def test_the_scorecard_scores_the_truth_and_adds_what_the_controllers_saw():
     assert card['measured_attitude_error_max_deg'] < 1.0
     ideal_card = scorecard(_fly(_hover_case(), None), vehicle, 'hover', 'masmc')
     assert not any(key.startswith('measured_') for key in ideal_card)
+
+
+def test_a_recorded_hovers_imu_noise_has_the_configured_density():
+    # 200 s of hover (1e5 ticks) in a world of IMU white noise only: the controllers read
+    # the truth, the vehicle hovers exactly (attitude and rates 0, thrust m g), so the log's
+    # IMU columns minus (0, 0, 0, 0, 0, g) are the noise. Its boxcar Welch PSD (97 segments
+    # of 1024, 5-250 Hz: 501 bins) has the level 2 N^2 within 5 / sqrt(K B) = 2.3 % (one
+    # bin's relative std is 1 / sqrt(K)), each bin inside chi2_2K / 2K at alpha 1e-6 / B.
+    from noise_statistics import chi2_ratio_bounds, welch_psd
+    px4 = load_world('px4_sitl').imu
+    densities = (px4['gyro_noise_density_rad_s_rthz'], px4['accel_noise_density_m_s2_rthz'])
+    world = _world(imu={'gyro_noise_density_rad_s_rthz': densities[0],
+                        'accel_noise_density_m_s2_rthz': densities[1]})
+    log = _fly(_hover_case(200.0), world, entropy=(22,))
+    assert np.all(log.state[:, 3:12] == 0.0)
+    noise = log.imu - (0.0, 0.0, 0.0, 0.0, 0.0, load_vehicle().gravity_m_s2)
+    for axis in range(6):
+        f, psd, segments = welch_psd(noise[:, axis], 1.0 / 500.0, 1024)
+        band = (f >= 5.0) & (f < 250.0)
+        ratio = psd[band] / (2.0 * densities[axis // 3] ** 2)
+        assert segments == 97 and ratio.size == 501
+        assert abs(ratio.mean() - 1.0) < 5.0 / math.sqrt(segments * ratio.size)
+        lo, hi = chi2_ratio_bounds(2 * segments, 1e-6 / ratio.size)
+        assert lo < ratio.min() and ratio.max() < hi

@@ -1,0 +1,127 @@
+"""The results table in a realistic world: cases 1-6, NASMC, MASMC and active_ftc, seeds.
+
+Flies every case with every law in the ideal world once (it has no noise) and in a world
+(default px4_sitl) with seeds 1..N, offline (`quad-ftc sim`'s code: the compiled kernel for
+NASMC and MASMC, the tick loop for active_ftc), and prints the README's table: per case and
+law, the case's key metric in the ideal world and its median [min, max] over the seeds in
+the world, with the outcome counts. Also the sim speed of the world against the ideal one,
+measured in the same process (the figure issue 22 asks for: at least 0.7x).
+
+Run: .venv/bin/python bench/world_results.py [--world px4_sitl] [--seeds 10] [--json FILE]
+"""
+
+import argparse
+from collections import Counter
+import json
+import statistics
+import time
+
+from bench_offline import machine
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import (case_from_mapping, load_case, load_controller,
+                                        load_flight)
+from quad_ftc.core.sim.world import load_world
+
+CASES = ('case1', 'case2', 'case3', 'case4', 'case5', 'case6')
+LAWS = ('nasmc', 'masmc', 'active_ftc')
+# The metric a case is about: the roll profile's error (cases 1-2), the position (3-6).
+KEY_METRIC = {'case1': 'roll_rmse_post_fault_deg', 'case2': 'roll_rmse_post_fault_deg',
+              'case3': 'position_rmse_m', 'case4': 'position_rmse_m',
+              'case5': 'position_rmse_m', 'case6': 'position_rmse_m'}
+UNIT = {'roll_rmse_post_fault_deg': '°', 'position_rmse_m': ' m'}
+SHORT = {'recovered': 'rec', 'degraded': 'deg', 'lost_altitude': 'alt', 'lost_attitude': 'att',
+         'crashed': 'crash', 'diverged': 'div', 'no_fault': 'ok'}
+
+
+def _card(case, law, world, seed):
+    vehicle, flight = load_vehicle(), load_flight()
+    controller = load_controller(law)
+    log, wall_s = run_case(case, controller, flight, vehicle, world=world, entropy=(seed,))
+    card = scorecard(log, vehicle, case.name, law, wall_s, has_network=controller.uses_network)
+    return card
+
+
+def _format(value, unit):
+    if value is None:
+        return 'n/a'
+    return f'{value:.3g}{unit}'
+
+
+def _cell(cards, key):
+    values = [c[key] for c in cards if c.get(key) is not None]
+    counts = Counter(SHORT[c['outcome']] for c in cards)
+    outcomes = ' '.join(f'{n} {name}' for name, n in counts.most_common())
+    if not values:
+        return f'n/a ({outcomes})'
+    unit = UNIT[key]
+    return (f'{_format(statistics.median(values), unit)} [{_format(min(values), unit)}, '
+            f'{_format(max(values), unit)}] ({outcomes})')
+
+
+def _speed(world, repeat=5):
+    """Simulated s flown per wall s, ideal vs the world, best of ``repeat`` (MASMC).
+
+    On a 100 s hover with a half loss of rotor 2 at 50 s, a flight both worlds fly to its
+    end (a crash would shorten the world's flight and flatter its speed).
+    """
+    case = case_from_mapping({
+        'name': 'hover100', 'duration_s': 100.0,
+        'reference': {'kind': 'waypoints', 'waypoints': [[0.0, 0.0, 0.0, 1.0]]},
+        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
+        'faults': [{'rotor': 2, 'loss': 0.5, 'onset_s': 50.0}]}, '<bench>')
+    figures = {}
+    for name, w in (('ideal', None), ('world', world)):
+        _card(case, 'masmc', w, 1)   # warm-up: numba's cache
+        cards = [_card(case, 'masmc', w, seed) for seed in range(1, repeat + 1)]
+        figures[name] = max(c['sim_time_s'] / c['wall_time_s'] for c in cards)
+        figures[name + '_outcomes'] = Counter(c['outcome'] for c in cards)
+    return figures
+
+
+def main():
+    """Fly the table, print it and the speed figure."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--world', default='px4_sitl')
+    parser.add_argument('--seeds', type=int, default=10)
+    parser.add_argument('--json', help='write every scorecard here')
+    parser.add_argument('--speed-only', action='store_true')
+    args = parser.parse_args()
+    world = load_world(args.world)
+    print(f'machine: {machine()}')
+    if args.speed_only:
+        return _print_speed(world)
+    start = time.perf_counter()
+    rows, everything = [], []
+    for case_name in CASES:
+        case = load_case(case_name)
+        key = KEY_METRIC[case_name]
+        for law in LAWS:
+            ideal = _card(case, law, None, 0)
+            world_cards = [_card(case, law, world, seed) for seed in range(1, args.seeds + 1)]
+            everything += [ideal] + world_cards
+            rows.append(f'| {case_name} | {law} | {_format(ideal.get(key), UNIT[key])} '
+                        f'({SHORT[ideal["outcome"]]}) | {_cell(world_cards, key)} |')
+    print(f'{len(everything)} flights in {time.perf_counter() - start:.0f} s wall')
+    print()
+    print(f'| case | law | ideal | {world.name}, {args.seeds} seeds: median [min, max] '
+          '(outcomes) |')
+    print('|---|---|---|---|')
+    print('\n'.join(rows))
+    print()
+    _print_speed(world)
+    if args.json:
+        with open(args.json, 'w') as out:
+            json.dump(everything, out, indent=1)
+
+
+def _print_speed(world):
+    speed = _speed(world)
+    print(f'sim speed, 100 s hover MASMC (best of 5): ideal {speed["ideal"]:.0f}x real time '
+          f'({dict(speed["ideal_outcomes"])}), {world.name} {speed["world"]:.0f}x '
+          f'({dict(speed["world_outcomes"])}): {speed["world"] / speed["ideal"]:.2f} of ideal')
+
+
+if __name__ == '__main__':
+    main()
