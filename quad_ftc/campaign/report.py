@@ -15,6 +15,10 @@ Figures:
 - survival: the fraction of flights that kept control, over the x axis;
 - difference: the second controller's attitude RMSE minus the first's [deg] (blue: the
   second is better).
+
+With ``seeds: N`` (or a world), every row over its replicates: ``summary.parquet``
+(results.replicate_summary: the median and p95 of every metric and the outcome counts), and
+on the page a table of the outcome counts and the headline metrics' median and p95.
 """
 
 import base64
@@ -24,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 from quad_ftc.analysis.report import FIGURE_LOAD_CHECK, load_pyplot, PAGE_STYLE
+from quad_ftc.campaign.results import replicate_summary
 from quad_ftc.core.score.metrics import LOSS_OUTCOMES, OUTCOMES
 
 OUTCOME_COLOURS = {'no_fault': '#bbbbbb', 'recovered': '#009E73', 'degraded': '#F0E442',
@@ -41,6 +46,10 @@ CAPTIONS = {
                   'negative (blue): the second is better.',
 }
 DPI = 100
+# The metrics the page's replicate table shows (summary.parquet has every one).
+HEADLINE_METRICS = ('roll_rmse_post_fault_deg', 'pitch_rmse_post_fault_deg', 'recovery_time_s',
+                    'altitude_drop_m')
+MAX_PAGE_SUMMARY_ROWS = 300   # a page stays readable; summary.parquet has every row
 
 
 def _numeric(values):
@@ -199,7 +208,7 @@ def difference_figure(plt, rows, x, y, facet, controllers):
     first, second = controllers[:2]
     by_key = {}
     for row in rows:
-        key = (row['grid_index'], row['sample_index'])
+        key = (row['grid_index'], row['sample_index'], row.get('replicate', 0))
         by_key.setdefault(key, {})[row['controller']] = row
     diffs = []
     for pair in by_key.values():
@@ -249,8 +258,13 @@ def write_campaign_report(campaign, table, out_dir):
             fig.savefig(path, dpi=DPI, metadata={'Software': None})
             plt.close(fig)
             figures[name] = path
+    import pyarrow.parquet as pq
+    summary = replicate_summary(table, [a.column for a in campaign.axes
+                                        if a.path not in ('case', 'world')])
+    pq.write_table(summary, out_dir / 'summary.parquet')
     page = out_dir / 'report.html'
-    page.write_text(_page(campaign, rows, controllers, x, y, facet, figures), encoding='utf-8')
+    page.write_text(_page(campaign, rows, controllers, x, y, facet, figures, summary),
+                    encoding='utf-8')
     return page, len(figures)
 
 
@@ -266,19 +280,52 @@ def _summary_table(rows, controllers):
     return '<table class="scorecard">' + '\n'.join(lines) + '</table>'
 
 
-def _page(campaign, rows, controllers, x, y, facet, figures):
+def _number(value):
+    return 'n/a' if value is None else f'{value:.4g}'
+
+
+def _replicate_table(summary):
+    """Make the page's table of every row over its replicates ('' when each flew once)."""
+    rows = summary.to_pylist()
+    if not rows or max(r['flights'] for r in rows) < 2:
+        return ''
+    seen = [o for o in OUTCOMES if any(r[f'outcome_{o}'] for r in rows)]
+    metrics = [m for m in HEADLINE_METRICS if f'median_{m}' in summary.column_names]
+    identity = [c for c in summary.column_names[:summary.column_names.index('flights')]
+                if c not in ('law', 'grid_index', 'sample_index')]
+    head = ''.join(f'<th>{html.escape(c)}</th>' for c in identity + ['flights'] + seen)
+    head += ''.join(f'<th>{html.escape(m)} median</th><th>p95</th>' for m in metrics)
+    lines = [f'<tr>{head}</tr>']
+    for r in rows[:MAX_PAGE_SUMMARY_ROWS]:
+        cells = [html.escape(str(r[c])) for c in identity] + [str(r['flights'])]
+        cells += [str(r[f'outcome_{o}']) for o in seen]
+        for m in metrics:
+            cells += [_number(r[f'median_{m}']), _number(r[f'p95_{m}'])]
+        lines.append('<tr>' + ''.join(f'<td>{c}</td>' for c in cells) + '</tr>')
+    shown = (f'the first {MAX_PAGE_SUMMARY_ROWS} of {len(rows)} rows; '
+             if len(rows) > MAX_PAGE_SUMMARY_ROWS else '')
+    return ('<h2>Every row over its replicates</h2><p>Outcome counts, and the median and p95 '
+            f'of the headline metrics over the replicates that have a value ({shown}every '
+            'metric in <code>summary.parquet</code>).</p><table class="scorecard" '
+            'id="replicates">' + '\n'.join(lines) + '</table>')
+
+
+def _page(campaign, rows, controllers, x, y, facet, figures, summary):
     body = [f'<h1>quad_ftc campaign report: {html.escape(campaign.name)}</h1>',
             f'<p>{html.escape(campaign.description)}</p>',
             f'<p>{len(rows)} flights; x: <code>{html.escape(str(x))}</code>, y: '
             f'<code>{html.escape(str(y))}</code>, columns: '
             f'<code>{html.escape(str(facet))}</code>.</p>',
-            _summary_table(rows, controllers)]
+            _summary_table(rows, controllers), _replicate_table(summary)]
     for name, png in figures.items():
         data = base64.b64encode(Path(png).read_bytes()).decode('ascii')
         body.append(f'<figure><img id="{name}" alt="{name}" src="data:image/png;base64,'
                     f'{data}"><figcaption>{html.escape(CAPTIONS[name])} '
                     f'(<code>{Path(png).name}</code>)</figcaption></figure>')
     body.append('<h2>Campaign file</h2><pre>' + html.escape(_yaml(campaign.raw)) + '</pre>')
+    for world in campaign.worlds:   # the worlds the rows start from (their provenance)
+        body.append(f'<h2>World file <code>{html.escape(world.world_file)}</code></h2><pre>'
+                    + html.escape(world.text) + '</pre>')
     return ('<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
             f'<title>quad_ftc campaign {html.escape(campaign.name)}</title>'
             f'<style>{PAGE_STYLE}</style></head><body>\n' + '\n'.join(body)

@@ -8,6 +8,7 @@ functions of the library (the command line parses and prints). Errors are Campai
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 from quad_ftc.campaign.run import CampaignError, load_resolved
 from quad_ftc.core.score.metrics import OUTCOMES
 import yaml
@@ -17,6 +18,14 @@ import yaml
 MACHINE_KEYS = ('wall_time_s',)
 # Suffixes of the metric columns (units), named when a metric is not found.
 METRIC_SUFFIXES = ('_deg', '_m', '_s')
+# The columns that say which flight a row is (not metrics of it).
+ROW_COLUMNS = ('row', 'scenario_hash', 'controller', 'law', 'case', 'world', 'grid_index',
+               'sample_index', 'replicate', 'entropy')
+# Numeric columns that are no metric of the flight: the machine's wall time, the count of
+# the case's fault events (the same in every replicate).
+NOT_METRICS = ('wall_time_s', 'fault_events')
+# The replicates' percentile the summary gives besides the median.
+SUMMARY_PERCENTILE = 95
 
 
 def load_results(directory):
@@ -56,8 +65,9 @@ def row_at(table, row):
 def write_row_files(campaign, row, out):
     """Write row ``row``'s case, controller, flight and vehicle files into ``out``.
 
-    Returns {'case', 'controller', 'flight', 'vehicle': path}: ``quad-ftc sim`` on them
-    reproduces the row.
+    Returns {'case', 'controller', 'flight', 'vehicle': path}, and 'world' for a campaign in
+    a world (the row's world file: the base world with the row's values): ``quad-ftc sim``
+    on them (``sim_command``) reproduces the row.
     """
     scenario = campaign.scenario(row)
     out = Path(out)
@@ -67,10 +77,34 @@ def write_row_files(campaign, row, out):
                             {'/**': {'ros__parameters': scenario.controller_parameters}}),
              'flight': (out / 'flight.yaml', {'/**': {'ros__parameters': scenario.flight}}),
              'vehicle': (out / 'vehicle.yaml', scenario.vehicle)}
+    if scenario.world is not None:
+        files['world'] = (out / 'world.yaml', scenario.world)
     for path, mapping in files.values():
         path.write_text(f'# Row {row} of campaign {campaign.name} ({scenario.hash})\n'
                         + yaml.safe_dump(mapping, sort_keys=False))
     return {name: path for name, (path, _) in files.items()}
+
+
+def sim_command(campaign, row, files):
+    """Return the ``quad-ftc sim`` command line that flies row ``row`` from its ``files``."""
+    command = (f'quad-ftc sim --case {files["case"]} --controller {files["controller"]} '
+               f'--flight {files["flight"]} --vehicle {files["vehicle"]}')
+    if 'world' in files:   # the row's noise: its entropy, not the case's seed
+        command += f' --world {files["world"]} --seed {campaign.scenario(row).entropy_text}'
+    return command
+
+
+def graph_refusal(campaign, row):
+    """Why row ``row`` cannot fly through the node graph (None: it can).
+
+    The graph flies the ideal world only, so far (issue 22's graph part): a row in another
+    world would fly another flight than its row.
+    """
+    world = campaign.build(row).world
+    if world is None or world.ideal:
+        return None
+    return (f'row {row} flies in the world {world.name}; the node graph flies the ideal world '
+            'only, so far: quad-ftc campaign case and quad-ftc sim reproduce the row offline')
 
 
 def row_differences(expected, card):
@@ -93,3 +127,57 @@ def outcome_summary(table):
     for c in controllers:
         lines.append(c.ljust(width) + ''.join(str(counts[(c, o)]).rjust(15) for o in seen))
     return '\n'.join(lines)
+
+
+def _metric_columns(table, axis_columns):
+    """Return the numeric columns of a results table that are metrics of the flight."""
+    import pyarrow as pa
+    skip = set(ROW_COLUMNS) | set(NOT_METRICS) | set(axis_columns)
+    return [f.name for f in table.schema if f.name not in skip
+            and (pa.types.is_floating(f.type) or pa.types.is_integer(f.type))]
+
+
+def replicate_summary(table, axis_columns=()):
+    """One row per campaign row over its replicates (``seeds: N``): a pyarrow Table.
+
+    Rows are (grid point, sample, controller) in the table's order. Each gives the row's
+    identity (controller, law, case, world, grid_index, sample_index, the axis columns
+    ``axis_columns``), ``flights`` (its replicates), ``first_row`` (replicate 0's row),
+    ``outcome_<name>``: how many replicates ended so, for every outcome, and for every
+    metric (every numeric column but the row's identity and NOT_METRICS)
+    ``median_<metric>`` and ``p95_<metric>`` over the replicates that have a value (a lost
+    flight has no post-fault RMSE: the outcome counts say how many); None where none has.
+    The p95 is NumPy's default percentile (linear between order statistics, Hyndman and
+    Fan's type 7): with 5 replicates it is the 4th largest plus 0.8 of the way to the largest.
+    """
+    import pyarrow as pa
+    metrics = _metric_columns(table, axis_columns)
+    rows = table.to_pylist()
+    groups = {}
+    for row in rows:
+        key = (row['grid_index'], row['sample_index'], row['controller'])
+        groups.setdefault(key, []).append(row)
+    named = ('controller', 'law', 'case', 'world', 'grid_index', 'sample_index')
+    identity = [c for c in (*named, *axis_columns) if c in table.column_names]
+    fields = [table.schema.field(c) for c in identity]
+    fields += [pa.field('flights', pa.int64()), pa.field('first_row', pa.int64())]
+    fields += [pa.field(f'outcome_{o}', pa.int64()) for o in OUTCOMES]
+    for metric in metrics:
+        fields += [pa.field(f'median_{metric}', pa.float64()),
+                   pa.field(f'p95_{metric}', pa.float64())]
+    out = []
+    for members in groups.values():
+        summary = {c: members[0][c] for c in identity}
+        summary['flights'] = len(members)
+        summary['first_row'] = min(r['row'] for r in members)
+        counts = Counter(r['outcome'] for r in members)
+        summary.update({f'outcome_{o}': counts[o] for o in OUTCOMES})
+        for metric in metrics:
+            values = [float(r[metric]) for r in members if r[metric] is not None]
+            summary[f'median_{metric}'] = float(np.median(values)) if values else None
+            summary[f'p95_{metric}'] = (float(np.percentile(values, SUMMARY_PERCENTILE))
+                                        if values else None)
+        out.append(summary)
+    schema = pa.schema(fields)
+    return pa.Table.from_pydict({f.name: [r[f.name] for r in out] for f in fields},
+                                schema=schema)

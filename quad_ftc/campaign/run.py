@@ -1,8 +1,10 @@
 """Running a campaign: batches of rows, locally or on a Dask cluster, landing atomically.
 
-Every row is flown by the compiled flight kernel (core/sim/flight_kernel.py) and scored by the
-one scorecard; only the row of scalars is kept, never the flight log, so memory does not
-grow with the campaign. Rows are computed in batches (contiguous ranges of rows); each
+Every row is flown by ``run_case`` (the compiled flight kernel, core/sim/flight_kernel.py,
+where it covers the flight; ClosedLoop for active_ftc), in the row's world with its noise
+seeded by the row's (seed, grid point, sample, replicate), and scored by the one
+scorecard; only the row of scalars is kept, never the flight log, so memory does not grow
+with the campaign. Rows are computed in batches (contiguous ranges of rows); each
 finished batch is written as its own Parquet file under ``DIR/parts/`` by an atomic rename,
 so an interrupted run (Ctrl-C, SIGKILL, a lost worker) loses nothing already written and
 the same command recomputes only the missing rows. When every row is there, the parts are
@@ -62,23 +64,30 @@ def run_batch(campaign, rows):
     from quad_ftc.core.sim.runner import run_case
     out = []
     for row in rows:
-        scenario, case, controller, flight, vehicle = campaign.build(row)
-        log, wall_s = run_case(case, controller, flight, vehicle)
+        scenario, case, controller, flight, vehicle, world = campaign.build(row)
+        # No world named: world None, today's call to the bit (the entropy is unused).
+        log, wall_s = run_case(case, controller, flight, vehicle, world=world,
+                               entropy=None if world is None else scenario.entropy)
         card = scorecard(log, vehicle, case.name, controller.law, wall_s,
                          has_network=controller.uses_network)
-        out.append(row_of(campaign, scenario, case, card))
+        out.append(row_of(campaign, scenario, case, card, world))
     return out
 
 
-def row_of(campaign, scenario, case, card):
+def row_of(campaign, scenario, case, card, world=None):
     """Make the results row of a scenario and its scorecard (see ``to_table``)."""
     row = {'row': scenario.row, 'scenario_hash': scenario.hash,
            'controller': scenario.controller.label, 'law': card['controller'],
            'case': case.name, 'grid_index': scenario.grid_index,
            'sample_index': scenario.sample_index}
+    if campaign.has_world_columns:
+        row.update(world='ideal' if world is None else world.name,
+                   replicate=scenario.replicate, entropy=scenario.entropy_text)
     for axis in campaign.axes:
-        if axis.path != 'case':   # the case axis is the case column itself
-            row[axis.column] = scenario.values[axis.path]
+        if axis.path not in ('case', 'world'):   # those are the case and world columns
+            value = scenario.values[axis.path]
+            # A list value (a wind vector) is kept as its JSON text.
+            row[axis.column] = json.dumps(value) if isinstance(value, (list, dict)) else value
     for key, value in card.items():
         if key not in _SKIPPED_KEYS:
             row[key] = value
@@ -94,6 +103,8 @@ def _axis_type(axis):
     if axis.kind in ('uniform', 'normal'):
         return pa.float64()
     values = list(axis.spec) if axis.kind == 'choice' else axis.grid_values()
+    if any(isinstance(v, (list, dict)) for v in values):
+        return pa.string()
     if all(isinstance(v, bool) for v in values):
         return pa.bool_()
     if all(isinstance(v, int) and not isinstance(v, bool) for v in values):
@@ -109,7 +120,10 @@ def to_table(campaign, rows):
     fields = [('row', pa.int64()), ('scenario_hash', pa.string()), ('controller', pa.string()),
               ('law', pa.string()), ('case', pa.string()), ('grid_index', pa.int64()),
               ('sample_index', pa.int64())]
-    fields += [(axis.column, _axis_type(axis)) for axis in campaign.axes if axis.path != 'case']
+    if campaign.has_world_columns:
+        fields += [('world', pa.string()), ('replicate', pa.int64()), ('entropy', pa.string())]
+    fields += [(axis.column, _axis_type(axis)) for axis in campaign.axes
+               if axis.path not in ('case', 'world')]
     named = {name for name, _ in fields}
     for key in rows[0]:
         if key in named:
@@ -180,17 +194,25 @@ def _alive(pid_text):
 # -- the resolved campaign (campaign.yaml) ---------------------------------------------
 
 def resolved(campaign):
-    """Return what campaign.yaml records: enough to rebuild every row without the files."""
-    return {'name': campaign.name, 'source': campaign.source, 'fingerprint':
-            campaign.fingerprint(), 'rows': len(campaign), 'campaign': campaign.raw,
-            'bases': [b.__dict__ for b in campaign.bases],
-            'controllers': [c.__dict__ for c in campaign.controllers],
-            'package_version': __version__, 'git_revision': git_revision()}
+    """Return what campaign.yaml records: enough to rebuild every row without the files.
+
+    A campaign in a world adds the base worlds' text and NumPy's version (a noise stream
+    is the same for the same seed on the same NumPy build: core/sim/streams.py).
+    """
+    record = {'name': campaign.name, 'source': campaign.source, 'fingerprint':
+              campaign.fingerprint(), 'rows': len(campaign), 'campaign': campaign.raw,
+              'bases': [b.__dict__ for b in campaign.bases],
+              'controllers': [c.__dict__ for c in campaign.controllers],
+              'package_version': __version__, 'git_revision': git_revision()}
+    if campaign.uses_world:
+        import numpy as np
+        record.update(worlds=[w.record() for w in campaign.worlds], numpy_version=np.__version__)
+    return record
 
 
 def campaign_from_resolved(data, where):
     """Rebuild the Campaign recorded in a campaign.yaml."""
-    from quad_ftc.campaign.spec import CAMPAIGN_FIELDS, parse_axis
+    from quad_ftc.campaign.spec import CAMPAIGN_FIELDS, parse_axis, WorldBase
     from quad_ftc.core.config.parse import parse_fields
     try:
         raw = data['campaign']
@@ -201,7 +223,8 @@ def campaign_from_resolved(data, where):
         return Campaign(data['source'], raw, values['name'], values['description'],
                         [Base(**b) for b in data['bases']],
                         [Controller(**c) for c in data['controllers']], values['seed'],
-                        axes['grid'], values['samples'], axes['random'])
+                        axes['grid'], values['samples'], axes['random'],
+                        [WorldBase(**w) for w in data.get('worlds') or []], values['seeds'])
     except (KeyError, TypeError) as exc:
         raise ConfigError(f'{where}: not a campaign record ({exc})') from None
 

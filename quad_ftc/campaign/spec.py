@@ -15,33 +15,49 @@ A campaign file (``config/campaigns/*.yaml``) reads::
       case.initial_state.euler_rad[0]: {normal: {mean: 0.0, std: 0.05, min: -0.2, max: 0.2}}
       case.faults[1].rotor: {choice: [1, 3]}
 
-An axis path starts at ``case``, ``controller``, ``flight`` or ``vehicle`` and walks the
-file's keys (``.key``), list items (``[i]``, ``[*]`` for every item; an index one past the
-end appends an item) of that file's mapping. ``case`` alone picks the base case itself (its
-values are names or paths). Rows are every grid point, times ``samples`` draws, times every
+An axis path starts at ``case``, ``controller``, ``flight``, ``vehicle`` or ``world`` and
+walks the file's keys (``.key``), list items (``[i]``, ``[*]`` for every item; an index one
+past the end appends an item) of that file's mapping. ``case`` alone picks the base case
+itself, ``world`` alone the base world (their values are names or paths).
+
+A campaign may name a base world (``world: px4_sitl``, core/sim/world.py; default ideal) and
+vary any world field as ``world.<field>`` or ``world.<section>.<field>`` (the paths
+``world.world_field_paths()`` lists). A section the base world leaves off and an axis sets
+is switched on with its other fields at their defaults (``rotors``: the first-order speed
+model; a time constant the axes do not give is refused). ``seeds: N`` flies every row N
+times: replicate r of grid point g, sample i draws its world's noise from the entropy
+(seed, g, i, r).
+
+Rows are every grid point, times ``samples`` draws, times ``seeds`` replicates, times every
 controller, in that order; a row's draws come from a generator seeded by (seed, grid point,
 sample), so a row is the same whoever computes it, wherever.
 """
 
 from dataclasses import dataclass
+import difflib
+import functools
 import hashlib
 import json
 import math
 from pathlib import Path
 import re
+from typing import NamedTuple
 
 import numpy as np
 from quad_ftc.core.config.names import NameField
 from quad_ftc.core.config.parse import (ConfigError, cut, Field, join_where, load_yaml_mapping,
-                                        parse_fields, quote, ros_parameters)
+                                        parse_fields, parse_yaml, quote, ros_parameters)
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.model.vehicle import vehicle_from_mapping
 from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, CONTROLLER_FIELDS,
                                         controller_from_parameters, FLIGHT_FIELDS,
                                         flight_from_parameters, known_controllers,
                                         resolve_config_file)
+from quad_ftc.core.sim.world import (DEFAULT_WORLD, SECTIONS, World, world_field_paths,
+                                     WORLD_FIELDS, world_from_mapping, world_from_text)
 
-ROOTS = ('case', 'controller', 'flight', 'vehicle')
+ROOTS = ('case', 'controller', 'flight', 'vehicle', 'world')
+WHOLE_FILE_ROOTS = ('case', 'world')   # a grid axis of names or paths: the base file itself
 GRID_KINDS = ('values', 'linspace')
 RANDOM_KINDS = ('uniform', 'normal', 'choice')
 MAX_FLIGHTS = 1_000_000   # rows of a campaign: one flight each
@@ -57,6 +73,8 @@ CAMPAIGN_FIELDS = {
     'grid': Field('any', default={}),
     'samples': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS),
     'random': Field('any', default={}),
+    'world': Field('str', default='', max_length=4096),   # name or path; '' = none named
+    'seeds': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS),
 }
 BASE_FIELDS = {
     'case': Field('str', required=True),
@@ -118,6 +136,23 @@ class Base:
 
 
 @dataclass(frozen=True)
+class WorldBase:
+    """A base world: its file and the text read from it (the world's provenance)."""
+
+    world_file: str
+    text: str
+
+    @property
+    def mapping(self):
+        """Return the world file's mapping, a copy each time: a row changes its own."""
+        return _copy(_parsed_world(self.text, self.world_file))
+
+    def record(self):
+        """Return what campaign.yaml keeps of this world (``WorldBase(**record)`` rebuilds it)."""
+        return {'world_file': self.world_file, 'text': self.text}
+
+
+@dataclass(frozen=True)
 class Controller:
     """One controller to compare: its label, file and parameters."""
 
@@ -139,20 +174,55 @@ class Scenario:
     controller_parameters: dict
     flight: dict
     vehicle: dict
+    replicate: int = 0
+    world: dict = None    # the row's world mapping (None: the campaign names no world)
+    entropy: tuple = None   # (seed, grid point, sample, replicate): the world's noise
 
     @property
     def hash(self):   # noqa: A003 - the scenario's hash, a column of the results
-        """First 16 hex digits of the SHA-256 of the resolved files (canonical JSON)."""
-        text = json.dumps([self.case, self.controller_parameters, self.flight, self.vehicle],
-                          sort_keys=True, separators=(',', ':'))
+        """First 16 hex digits of the SHA-256 of the resolved files (canonical JSON).
+
+        A row in a world that is not the ideal one hashes its world too (without its name:
+        the same content is the same flight) and its noise's entropy, so replicates are
+        distinct scenarios; an ideal row hashes as before worlds existed.
+        """
+        files = [self.case, self.controller_parameters, self.flight, self.vehicle]
+        if self.world is not None and not ideal_mapping(self.world):
+            files += [{k: v for k, v in self.world.items() if k not in ('name', 'description')},
+                      list(self.entropy)]
+        text = json.dumps(files, sort_keys=True, separators=(',', ':'))
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+    @property
+    def entropy_text(self):
+        """The entropy as ``quad-ftc sim --seed`` takes it: ``SEED,GRID,SAMPLE,REPLICATE``."""
+        return ','.join(str(e) for e in self.entropy)
+
+
+class BuiltRow(NamedTuple):
+    """A row validated: its scenario and the objects a flight takes."""
+
+    scenario: Scenario
+    case: object          # scenario.Case
+    controller: object    # scenario.ControllerConfig
+    flight: object        # scenario.FlightConfig
+    vehicle: object       # vehicle.Vehicle
+    world: World          # None: the campaign names no world (the ideal loop)
+
+
+def ideal_mapping(world):
+    """Tell whether a (valid) world mapping is the ideal world (World.ideal, unvalidated)."""
+    rotors = world.get('rotors')
+    return (all(world.get(key) is None for key in ('imu', 'odometry', 'wind'))
+            and (rotors is None or rotors.get('dynamics') == 'none')
+            and not world.get('command_delay_ticks'))
 
 
 class Campaign:
     """A validated campaign: its rows, enumerable in order, each buildable on its own."""
 
     def __init__(self, source, raw, name, description, bases, controllers, seed, grid,
-                 samples, random_axes):
+                 samples, random_axes, worlds=(), seeds=1):
         self.source = str(source)
         self.raw = raw
         self.name = name
@@ -163,12 +233,28 @@ class Campaign:
         self.grid = grid
         self.samples = samples if random_axes else 1
         self.random = random_axes
+        self.worlds = list(worlds)   # one per value of a ``world`` axis, else one; or none
+        self.seeds = seeds
         self.grid_points = math.prod(len(a.grid_values()) for a in grid) if grid else 1
-        self._shared = None   # (grid index, sample index, case, flight, vehicle) of the last
+        self._shared = None   # ((grid index, sample index), case, flight, vehicle, world)
 
     def __len__(self):
-        """Rows: grid points x samples x controllers."""
-        return self.grid_points * self.samples * len(self.controllers)
+        """Rows: grid points x samples x seeds x controllers."""
+        return self.grid_points * self.samples * self.seeds * len(self.controllers)
+
+    @property
+    def uses_world(self):
+        """Tell whether the campaign names a world or varies one (its rows carry a world)."""
+        return bool(self.worlds)
+
+    @property
+    def has_world_columns(self):
+        """Tell whether the results carry world, replicate and entropy columns.
+
+        A campaign that names no world and flies each row once has the table it had before
+        worlds existed, to the bit.
+        """
+        return self.uses_world or self.seeds > 1
 
     @property
     def axes(self):
@@ -177,9 +263,11 @@ class Campaign:
 
     def fingerprint(self):
         """Hash everything the rows depend on (the resolved base files included)."""
-        text = json.dumps({'raw': self.raw, 'bases': [b.__dict__ for b in self.bases],
-                           'controllers': [c.__dict__ for c in self.controllers]},
-                          sort_keys=True, default=str)
+        hashed = {'raw': self.raw, 'bases': [b.__dict__ for b in self.bases],
+                  'controllers': [c.__dict__ for c in self.controllers]}
+        if self.worlds:   # absent without a world: earlier directories keep their print
+            hashed['worlds'] = [w.record() for w in self.worlds]
+        text = json.dumps(hashed, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
     def scenario(self, row):
@@ -187,7 +275,7 @@ class Campaign:
         if not 0 <= row < len(self):
             raise IndexError(f'row {row} not in 0..{len(self) - 1}')
         controller = self.controllers[row % len(self.controllers)]
-        point = row // len(self.controllers)
+        point, replicate = divmod(row // len(self.controllers), self.seeds)
         grid_index, sample_index = divmod(point, self.samples)
         values = {}
         remainder = grid_index
@@ -209,22 +297,29 @@ class Campaign:
         files = {'case': _copy(base.case),
                  'controller': _with_defaults(controller.parameters, CONTROLLER_FIELDS),
                  'flight': _with_defaults(base.flight, FLIGHT_FIELDS),
-                 'vehicle': _copy(base.vehicle)}
+                 'vehicle': _copy(base.vehicle), 'world': None}
+        if self.worlds:
+            world = self.worlds[0]
+            if 'world' in values:
+                world = next(w for w in self.worlds
+                             if w.world_file == _world_key(values['world']))
+            files['world'] = _switch_on_sections(world.mapping, self.axes)
         for axis in self.axes:
-            if axis.path != 'case':
+            if axis.path not in WHOLE_FILE_ROOTS:
                 _assign(files[axis.root], axis.steps, values[axis.path], axis.path)
         # Parameter files are read with ROS 2's types: a double is written as one.
         _as_doubles(files['controller'], CONTROLLER_FIELDS)
         _as_doubles(files['flight'], FLIGHT_FIELDS)
         return Scenario(row, grid_index, sample_index, controller, values, files['case'],
-                        files['controller'], files['flight'], files['vehicle'])
+                        files['controller'], files['flight'], files['vehicle'], replicate,
+                        files['world'], (self.seed, grid_index, sample_index, replicate))
 
     def build(self, row):
-        """Row ``row`` validated: (Scenario, Case, ControllerConfig, FlightConfig, Vehicle).
+        """Return row ``row`` validated: a BuiltRow (its scenario and the objects a flight takes).
 
         Errors name the campaign file, the row and the axis values that made it. The rows
-        of one grid point and sample (one per controller, consecutive) share their case,
-        flight and vehicle: those are validated once.
+        of one grid point and sample (one per replicate and controller, consecutive) share
+        their case, flight, vehicle and world: those are validated once.
         """
         try:
             scenario = self.scenario(row)
@@ -238,13 +333,17 @@ class Campaign:
                 flight = flight_from_parameters(scenario.flight, f'{where}: flight:')
                 vehicle = vehicle_from_mapping(scenario.vehicle, f'{where}: vehicle:')
                 check_run_length(case, flight)
-                self._shared = key, case, flight, vehicle
-            _, case, flight, vehicle = self._shared
+                world = None
+                if scenario.world is not None:
+                    world = world_from_mapping(scenario.world, f'{where}: world')
+                    world.check_rates(flight.attitude_rate_hz, f'{where}: world:')
+                self._shared = key, case, flight, vehicle, world
+            _, case, flight, vehicle, world = self._shared
             controller = controller_from_parameters(scenario.controller_parameters,
                                                     f'{where}: controller:')
         except ConfigError as exc:
             raise ConfigError(cut(str(exc), 280)) from None
-        return scenario, case, controller, flight, vehicle
+        return BuiltRow(scenario, case, controller, flight, vehicle, world)
 
     def __getstate__(self):
         """Pickle without the cache of validated objects (workers rebuild their own)."""
@@ -290,8 +389,37 @@ def _copy(data):
     return data
 
 
+@functools.lru_cache(maxsize=64)
+def _parsed_world(text, source):
+    """Parse a world file's text once per process (every row of a campaign starts from it)."""
+    return parse_yaml(text, source)
+
+
 def _base_key(name_or_path):
     return str(resolve_config_file(name_or_path, 'cases', 'case'))
+
+
+def _world_key(name_or_path):
+    return str(resolve_config_file(name_or_path, 'worlds', 'world'))
+
+
+def _switch_on_sections(world, axes):
+    """Give every world section an axis addresses all its fields (defaults where unset).
+
+    A section the base world leaves off is switched on so (``rotors`` with the first-order
+    speed model, the one a time constant belongs to), and a list field the file leaves to
+    its default can be addressed item by item (``world.wind.dryden_sigma_m_s[*]``).
+    """
+    for axis in axes:
+        if axis.root != 'world' or not axis.steps or axis.steps[0][1] not in SECTIONS:
+            continue
+        section = axis.steps[0][1]
+        if not isinstance(world.get(section), dict):
+            if world.get(section) is not None:
+                continue   # not a mapping: world_from_mapping says so, naming the row
+            world[section] = {'dynamics': 'first_order_speed'} if section == 'rotors' else {}
+        world[section] = _with_defaults(world[section], SECTIONS[section])
+    return world
 
 
 def _describe(values):
@@ -353,7 +481,7 @@ def parse_path(path, where):
         else:
             steps.append(('index', int(match.group(2))))
         position = match.end()
-    if root == 'case' and not steps:
+    if root in WHOLE_FILE_ROOTS and not steps:
         return root, ()
     if not steps:
         raise ConfigError(f'{where}: {quote(path)}: name a field under {root}')
@@ -364,9 +492,35 @@ def _number(value, where):
     return Field('float').parse(value, where)
 
 
+def _check_world_path(path, steps, where):
+    """Refuse a ``world.*`` path that names no world field (one line, with a hint)."""
+    known = ['world.' + p for p in world_field_paths()]
+    kind, key = steps[0]
+    section = key if kind == 'key' and key in SECTIONS else None
+    fields = SECTIONS[section] if section else {k: f for k, f in WORLD_FIELDS.items()
+                                                if k != 'name' and k not in SECTIONS}
+    field_step = steps[1] if section else steps[0]
+    if section and len(steps) == 1:
+        raise ConfigError(f"{where}: {quote(path)}: name a field of the world's {section} "
+                          f'section ({", ".join(fields)})'[:300])
+    name = field_step[1] if field_step[0] == 'key' else None
+    if name not in fields:
+        close = difflib.get_close_matches(path.split('[')[0], known, n=1, cutoff=0.6)
+        hint = f'did you mean {close[0]!r}?' if close else \
+            f'one of {", ".join(fields)}' if section else \
+            'world.FIELD or world.SECTION.FIELD: docs/campaigns.md'
+        raise ConfigError(f'{where}: {quote(path)}: not a world field ({hint})'[:300])
+    rest = steps[2:] if section else steps[1:]
+    if rest and (fields[name].kind != 'floats' or len(rest) > 1 or rest[0][0] == 'key'):
+        raise ConfigError(f'{where}: {quote(path)}: {name} is a {fields[name].kind}, not a '
+                          'list of numbers ([i] or [*] address a list item)')
+
+
 def parse_axis(path, spec, where, grid):
     """Return the Axis of ``path`` from its ``spec`` (a grid's or a random sample's)."""
     root, steps = parse_path(path, where)
+    if root == 'world' and steps:
+        _check_world_path(path, steps, where)
     spot = join_where(where, path)
     kinds = GRID_KINDS if grid else RANDOM_KINDS
     if not isinstance(spec, dict) or len(spec) != 1 or next(iter(spec)) not in kinds:
@@ -420,6 +574,34 @@ def _load_base(case, flight, vehicle, where):
                 load_yaml_mapping(vehicle_file))
 
 
+def _load_worlds(name, axes, where):
+    """Load the base worlds: the ``world`` axis's, or the named one; none if none is in play."""
+    grid_world = next((a for a in axes['grid'] if a.path == 'world'), None)
+    names = [name or DEFAULT_WORLD]
+    spot = join_where(where, 'world')
+    if grid_world:
+        names = grid_world.grid_values()
+        spot = f'{join_where(where, "grid")}.world.values'
+    elif not name and not any(a.root == 'world' for a in axes['grid'] + axes['random']):
+        return []
+    worlds = []
+    for i, value in enumerate(names):
+        at = f'{spot}[{i}]' if grid_world else spot
+        if not isinstance(value, str):
+            raise ConfigError(f'{at}: expected a world name or path, got {quote(value)}')
+        try:
+            path = resolve_config_file(value, 'worlds', 'world')
+            load_yaml_mapping(path)   # the usual size, binary and duplicate-key checks
+            text = path.read_text(encoding='utf-8')
+            world_from_text(text, path)
+        except ConfigError as exc:
+            raise ConfigError(f'{at}: {exc}') from None
+        if any(w.world_file == str(path) for w in worlds):
+            raise ConfigError(f'{at}: {quote(value)} is listed twice')
+        worlds.append(WorldBase(str(path), text))
+    return worlds
+
+
 def campaign_from_mapping(data, source):
     """Validate a campaign mapping read from ``source``; build every row once to check it."""
     where = f'{source}:'
@@ -456,9 +638,10 @@ def campaign_from_mapping(data, source):
     paths = [a.path for a in axes['grid'] + axes['random']]
     if len(set(paths)) != len(paths):
         raise ConfigError(f'{where} an axis is both in grid and random')
-    case_axis = next((a for a in axes['random'] if a.path == 'case'), None)
-    if case_axis:
-        raise ConfigError(f'{join_where(where, "random")}.case: the base case is a grid axis')
+    whole = next((a for a in axes['random'] if a.path in WHOLE_FILE_ROOTS), None)
+    if whole:
+        raise ConfigError(f'{join_where(where, "random")}.{whole.path}: the base {whole.path} '
+                          'is a grid axis')
     case_names = [base['case']]
     grid_case = next((a for a in axes['grid'] if a.path == 'case'), None)
     if grid_case:
@@ -472,9 +655,10 @@ def campaign_from_mapping(data, source):
                  for name in case_names]
     except ConfigError as exc:
         raise ConfigError(f'{base_where}: {exc}') from None
+    worlds = _load_worlds(values['world'], axes, where)
     campaign = Campaign(source, data, values['name'], values['description'], bases,
                         controllers, values['seed'], axes['grid'],
-                        values['samples'], axes['random'])
+                        values['samples'], axes['random'], worlds, values['seeds'])
     if len(campaign) > MAX_FLIGHTS:
         raise ConfigError(f'{where} {len(campaign)} flights; at most {MAX_FLIGHTS}')
     for row in range(len(campaign)):

@@ -66,20 +66,22 @@ def _row(args, table):
 
 
 def _campaign_case(args):
-    from quad_ftc.campaign.results import write_row_files
+    from quad_ftc.campaign.results import sim_command, write_row_files
     campaign, table = _results(args.dir)
     row, _ = _row(args, table)
     files = write_row_files(campaign, row, Path(args.out))
     print(f'row {row}: ' + ', '.join(str(p) for p in files.values()))
-    print(f'quad-ftc sim --case {files["case"]} --controller {files["controller"]} '
-          f'--flight {files["flight"]} --vehicle {files["vehicle"]}')
+    print(sim_command(campaign, row, files))
     return 0
 
 
 def _campaign_fly(args):
-    from quad_ftc.campaign.results import row_differences, write_row_files
+    from quad_ftc.campaign.results import graph_refusal, row_differences, write_row_files
     campaign, table = _results(args.dir)
     row, expected = _row(args, table)
+    refusal = graph_refusal(campaign, row)
+    if refusal:
+        raise UserError(refusal)
     files = write_row_files(campaign, row, Path(args.dir) / 'rows' / f'row_{row}')
     out = Path(args.out) if args.out else Path(args.dir) / 'rows' / f'row_{row}_bag'
     card = fly_one(args, files['case'], files['controller'], files['flight'],

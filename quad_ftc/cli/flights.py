@@ -23,9 +23,12 @@ def _simulate(args):
     case, controllers, flight, vehicle = _resolve(args)
     world = load_world(args.world)
     world.check_rates(flight.attitude_rate_hz)
+    # --seed S: the case's seed, entropy (S,); --seed S,G,I,R: a campaign row's entropy.
+    entropy = args.seed if args.seed is not None and len(args.seed) > 1 else None
     cards = []
     for controller in controllers:
-        log, wall_s = run_case(case, controller, flight, vehicle, world=world)
+        log, wall_s = run_case(case, controller, flight, vehicle, world=world,
+                               entropy=entropy)
         cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
                                has_network=controller.uses_network))
     print_cards(cards, args.json)
@@ -37,8 +40,8 @@ def _resolve(args):
     vehicle = load_vehicle(args.vehicle)
     flight = load_flight(args.flight)
     case = load_case(args.case)
-    if getattr(args, 'seed', None) is not None:
-        case = replace(case, seed=args.seed)
+    if getattr(args, 'seed', None) is not None and len(args.seed) == 1:
+        case = replace(case, seed=args.seed[0])
     check_run_length(case, flight)
     controllers = [load_controller(c) for c in args.controller or ['masmc']]
     return case, controllers, flight, vehicle
@@ -264,13 +267,21 @@ def add_rerun(commands):
 
 
 def _seed(text):
-    """``--seed``: the case file's own field, so the same bounds and the same message."""
+    """``--seed N`` or ``N,G,I,R``: each the case file's seed field (bounds, message).
+
+    Several numbers are a campaign row's entropy (seed, grid point, sample, replicate:
+    ``quad-ftc campaign case`` prints them); one is the case's seed, entropy (N,).
+    """
     import argparse
+    parts = text.split(',')
+    if len(parts) > 8:
+        raise argparse.ArgumentTypeError(f'at most 8 numbers, got {len(parts)}')
     try:
-        return CASE_FIELDS['seed'].parse(int(text), 'seed')
+        return tuple(CASE_FIELDS['seed'].parse(int(part), 'seed') for part in parts)
     except ValueError as exc:   # ConfigError is one
         raise argparse.ArgumentTypeError(str(exc) if isinstance(exc, ConfigError) else
-                                         f'expected a whole number >= 0, got {text!r}')
+                                         f'expected a whole number >= 0 (or a campaign '
+                                         f"row's N,G,I,R), got {text!r}")
 
 
 def add_world_options(sub):
@@ -278,7 +289,8 @@ def add_world_options(sub):
     sub.add_argument('--world', help='a name under config/worlds/ (ideal, px4_sitl, harsh) or '
                                      'a YAML path (default: ideal)')
     sub.add_argument('--seed', type=_seed, metavar='N',
-                     help="seed of the world's noise and gusts (default: the case's seed)")
+                     help="seed of the world's noise and gusts (default: the case's seed); "
+                          "a campaign row's SEED,GRID,SAMPLE,REPLICATE")
 
 
 def _case_options(sub):
