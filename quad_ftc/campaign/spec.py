@@ -499,17 +499,21 @@ def _check_world_path(path, steps, where):
     section = key if kind == 'key' and key in SECTIONS else None
     fields = SECTIONS[section] if section else {k: f for k, f in WORLD_FIELDS.items()
                                                 if k != 'name' and k not in SECTIONS}
-    field_step = steps[1] if section else steps[0]
     if section and len(steps) == 1:
         raise ConfigError(f"{where}: {quote(path)}: name a field of the world's {section} "
-                          f'section ({", ".join(fields)})'[:300])
+                          f'section ({", ".join(fields)})')
+    field_step = steps[1] if section else steps[0]
     name = field_step[1] if field_step[0] == 'key' else None
     if name not in fields:
-        close = difflib.get_close_matches(path.split('[')[0], known, n=1, cutoff=0.6)
-        hint = f'did you mean {close[0]!r}?' if close else \
-            f'one of {", ".join(fields)}' if section else \
-            'world.FIELD or world.SECTION.FIELD: docs/campaigns.md'
-        raise ConfigError(f'{where}: {quote(path)}: not a world field ({hint})'[:300])
+        # Within a known section, a close field of it or the section's list; else any path.
+        close = ([f for f in fields if f.startswith(str(name))]
+                 or difflib.get_close_matches(str(name), list(fields), n=1)) if section else \
+            difflib.get_close_matches(path.split('[')[0], known, n=1)
+        prefix = f'world.{section}.' if section else ''
+        hint = f'did you mean {prefix + close[0]!r}?' if close else \
+            f'the {section} section has {", ".join(fields)}' if section else \
+            'world.FIELD or world.SECTION.FIELD, docs/campaigns.md'
+        raise ConfigError(cut(f'{where}: {quote(path)}: not a world field ({hint})', 300))
     rest = steps[2:] if section else steps[1:]
     if rest and (fields[name].kind != 'floats' or len(rest) > 1 or rest[0][0] == 'key'):
         raise ConfigError(f'{where}: {quote(path)}: {name} is a {fields[name].kind}, not a '

@@ -455,7 +455,7 @@ def test_rows_of_the_papers_cases_are_their_offline_scorecards(tmp_path):
 
 
 # The campaigns docs/campaigns.md ships, with the number of flights it gives for each.
-SHIPPED = {'severity': 504, 'mismatch': 336, 'rbf': 120, 'rotor_loss': 88}
+SHIPPED = {'severity': 504, 'mismatch': 336, 'rbf': 120, 'rotor_loss': 88, 'px4_sitl_seeds': 60}
 
 
 def test_every_shipped_campaign_loads_with_the_flights_the_docs_give():
