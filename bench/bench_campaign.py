@@ -11,6 +11,10 @@ Prints:
 - the severity campaign (504 flights of 30 s), the mismatch campaign (336) and severity
   with four inertia draws per point (2016) on 1 and on 2 local workers: simulated
   drone-seconds per wall second;
+- px4_sitl_seeds (60 flights of cases 1-2 in the px4_sitl world) against the same rows in
+  the ideal world, in this process, each best of 3, interleaved (the same minute of the
+  machine): flights per second and flown drone-seconds per second (a crashed flight ends
+  early, so both are given);
 - the runner's RSS before and after a campaign of ``--flights`` short flights (rows only,
   no flight logs kept).
 """
@@ -99,6 +103,28 @@ def campaign_speed():
                   f'{seconds / wall:.0f} drone-s per wall s (start-up included)')
 
 
+def world_speed():
+    spec = yaml.safe_load((ROOT / 'config' / 'campaigns' / 'px4_sitl_seeds.yaml').read_text())
+    campaigns = {name: campaign_from_mapping({**spec, 'world': name}, f'<{name}>')
+                 for name in ('ideal', 'px4_sitl')}
+    for campaign in campaigns.values():
+        run_batch(campaign, [0, 1])   # compile or load the kernels
+    best = {name: float('inf') for name in campaigns}
+    flown = {}
+    for _ in range(3):
+        for name, campaign in campaigns.items():
+            start = time.perf_counter()
+            rows = run_batch(campaign, range(len(campaign)))
+            best[name] = min(best[name], time.perf_counter() - start)
+            flown[name] = sum(r['sim_time_s'] for r in rows)
+    n = len(campaigns['ideal'])
+    for name in campaigns:
+        print(f'px4_sitl_seeds rows in {name}: {n} flights in {best[name]:.2f} s, '
+              f'{n / best[name]:.1f} flights/s, {flown[name] / best[name]:.0f} flown drone-s '
+              f'per wall s ({flown[name]:.0f} s flown)')
+    print(f'  px4_sitl / ideal: {best["ideal"] / best["px4_sitl"]:.2f}x the flights per second')
+
+
 def memory(flights):
     case = {'name': 'short', 'duration_s': 1.0,
             'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
@@ -130,6 +156,7 @@ def main():
     print(f'machine: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}')
     single_flight()
     campaign_speed()
+    world_speed()
     memory(args.flights)
 
 

@@ -335,7 +335,10 @@ class Campaign:
                 check_run_length(case, flight)
                 world = None
                 if scenario.world is not None:
-                    world = world_from_mapping(scenario.world, f'{where}: world')
+                    # Its text (provenance) as canonical JSON, a YAML document too: a
+                    # tenth of the time of yaml.safe_dump, paid once per grid point.
+                    world = world_from_mapping(scenario.world, f'{where}: world',
+                                               json.dumps(scenario.world, sort_keys=True))
                     world.check_rates(flight.attitude_rate_hz, f'{where}: world:')
                 self._shared = key, case, flight, vehicle, world
             _, case, flight, vehicle, world = self._shared

@@ -103,6 +103,8 @@ def _campaign_report(args):
     out = Path(args.out) if args.out else Path(args.dir) / 'report'
     page, count = write_campaign_report(campaign, table, out)
     print(f'report: {page} ({count} figures)')
+    print(f'every row over its replicates (median, p95, outcome counts): '
+          f'{out / "summary.parquet"}')
     return 0
 
 

@@ -300,3 +300,21 @@ def test_the_shipped_world_campaign_flies_both_cases_in_px4_sitl():
     last = campaign.build(len(campaign) - 1)
     assert last.case.name == 'case2' and last.world.noise_scale == 2.0
     assert last.scenario.entropy == (2019, 5, 0, 4)
+
+
+def test_active_ftc_rows_fly_closed_loop_in_the_rows_world():
+    from quad_ftc.campaign.spec import campaign_from_mapping
+    campaign = campaign_from_mapping({
+        'name': 'ftc', 'base': {'case': 'case5'}, 'controllers': ['active_ftc'],
+        'world': 'px4_sitl', 'seeds': 2,
+        'grid': {'case.duration_s': {'values': [2.0]},
+                 'case.faults[0].onset_s': {'values': [1.0]}}}, '<ftc>')
+    rows = run_batch(campaign, [0, 1])
+    assert rows[0]['roll_rmse_pre_fault_deg'] != rows[1]['roll_rmse_pre_fault_deg']
+    built = campaign.build(1)
+    log, _ = run_case(built.case, built.controller, built.flight, built.vehicle,
+                      compiled=False, world=built.world, entropy=(0, 0, 0, 1))
+    card = scorecard(log, built.vehicle, built.case.name, built.controller.law,
+                     has_network=built.controller.uses_network)
+    for key in ('outcome', 'roll_rmse_pre_fault_deg', 'detection_delay_s', 'altitude_drop_m'):
+        assert rows[1][key] == card[key], key
