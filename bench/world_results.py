@@ -61,7 +61,7 @@ def _cell(cards, key):
 
 
 def _speed(world, repeat=5):
-    """Simulated s flown per wall s, ideal vs the world, best of ``repeat`` (MASMC).
+    """Measure simulated s flown per wall s, ideal vs the world, best of ``repeat`` (MASMC).
 
     On a 100 s hover with a half loss of rotor 2 at 50 s, a flight both worlds fly to its
     end (a crash would shorten the world's flight and flatter its speed).

@@ -9,6 +9,13 @@ from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 from quad_ftc.launcher import claim_domain_id
 
+CHROMIUM = '/usr/bin/chromium'
+# The flags the machine's probe found necessary: no sandbox as root, and no background
+# networking (a closed network refuses Chromium's own connections at every start).
+CHROMIUM_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
+                  '--no-first-run', '--disable-background-networking',
+                  '--disable-component-update', '--disable-sync')
+
 
 @functools.lru_cache(maxsize=None)
 def offline_flight(case_name, controller_name):

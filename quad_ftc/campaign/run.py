@@ -28,6 +28,7 @@ from quad_ftc import __version__, git_revision
 from quad_ftc.campaign.spec import Base, Campaign, Controller
 from quad_ftc.core.config.names import safe_name
 from quad_ftc.core.config.parse import ConfigError
+from quad_ftc.core.score.metrics import MEASUREMENT_KEYS
 import yaml
 
 # A batch is about this many simulated seconds: long enough that scheduling costs nothing
@@ -122,6 +123,9 @@ def to_table(campaign, rows):
               ('sample_index', pa.int64())]
     if campaign.has_world_columns:
         fields += [('world', pa.string()), ('replicate', pa.int64()), ('entropy', pa.string())]
+        # A world flight's scorecard has these and an ideal one not: every batch of a
+        # campaign that may mix them has them (null in the ideal rows), one schema for all.
+        fields += [(key, pa.float64()) for key in MEASUREMENT_KEYS]
     fields += [(axis.column, _axis_type(axis)) for axis in campaign.axes
                if axis.path not in ('case', 'world')]
     named = {name for name, _ in fields}

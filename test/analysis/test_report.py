@@ -11,7 +11,7 @@ import re
 import shutil
 import subprocess
 
-from conftest import fly_composed_bags, offline_flight
+from conftest import CHROMIUM, CHROMIUM_FLAGS, fly_composed_bags, offline_flight
 import numpy as np
 import pytest
 from quad_ftc.analysis.progress import Progress
@@ -21,12 +21,6 @@ from quad_ftc.cli import main
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.model.dynamics import ROLL, Z
 
-CHROMIUM = '/usr/bin/chromium'
-# The flags the machine's probe found necessary: no sandbox as root, and no background
-# networking (a closed network refuses Chromium's own connections at every start).
-CHROMIUM_FLAGS = ('--headless', '--no-sandbox', '--disable-gpu', '--disable-quic',
-                  '--no-first-run', '--disable-background-networking',
-                  '--disable-component-update', '--disable-sync')
 FLIGHTS = [(f'case{n}_masmc', config_dir() / 'cases' / f'case{n}.yaml', 'masmc')
            for n in (1, 2, 3, 4)] + [('case2_nasmc', config_dir() / 'cases' / 'case2.yaml',
                                       'nasmc')]

@@ -349,7 +349,7 @@ def test_campaign_fly_gives_a_bag_that_scores_to_its_row(small, tmp_path, domain
 
 
 def test_the_campaign_report_renders_every_figure_in_chromium(small, tmp_path):
-    from test_report import CHROMIUM, CHROMIUM_FLAGS
+    from conftest import CHROMIUM, CHROMIUM_FLAGS
     path, _ = small
     directory = tmp_path / 'camp'
     run_campaign(load_campaign(path), directory, workers=1)

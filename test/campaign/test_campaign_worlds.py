@@ -166,6 +166,12 @@ def test_a_world_grid_axis_flies_each_world_and_ideal_rows_are_todays(tmp_path):
         assert {k: v for k, v in r.items() if k not in skip} == \
             {k: v for k, v in twin.items() if k not in skip}
     assert rows[8]['scenario_hash'] != rows[10]['scenario_hash']   # px4_sitl: two flights
+    # One schema for both: the world rows' measured-vs-true keys, null in the ideal rows
+    # (a table made of ideal rows first must still take them).
+    from quad_ftc.campaign.run import to_table
+    table = to_table(load_campaign(both), rows)
+    measured = table.column('measured_position_error_rms_m').to_pylist()
+    assert measured[:8] == [None] * 8 and all(v > 0.0 for v in measured[8:])
 
 
 def test_provenance_keeps_the_world_text_and_rebuilds_every_row(noisy):

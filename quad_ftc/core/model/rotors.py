@@ -27,7 +27,7 @@ from quad_ftc.core.jit import jit
 from quad_ftc.core.model.dynamics import (clamp_thrust, eq1_motion, mix_compiled,
                                           plant_constants, STATE_SIZE)
 from quad_ftc.core.model.integrate import rk4_step
-from quad_ftc.core.model.rigid_body import rigid_motion, RIGID_STATE_SIZE
+from quad_ftc.core.model.rigid_body import rigid_motion
 from quad_ftc.core.model.rotation import (euler_matrix, euler_trig, quaternion_normalized,
                                           quaternion_to_matrix, rotate_transposed)
 
@@ -38,10 +38,11 @@ ROTOR_INSTANT, ROTOR_FIRST_ORDER = 0.0, 1.0
 
 def rotor_constants(dynamics, time_constant_up_s=None, time_constant_down_s=None,
                     physics_dt_s=None):
-    """Pack a world's rotor model for the kernels (float64): kind, then per direction the
-    speed's decay over half a physics step and over a whole one, e^(-h/2tau), e^(-h/tau).
+    """Pack a world's rotor model for the kernels: a float64 array.
 
-    ``none``: a decay of 0, so the speed is its command at once.
+    Its kind, then per direction (up, down) the speed's decay over half a physics step and
+    over a whole one, e^(-h/2tau) and e^(-h/tau). ``none``: decays of 0, so the speed is its
+    command at once.
     """
     if dynamics == 'none':
         return np.array([ROTOR_INSTANT, 0.0, 0.0, 0.0, 0.0])
@@ -94,7 +95,7 @@ def rotor_wrench(w0, w1, w2, w3, propeller_effectiveness, p):
 
 @jit(inline=True)
 def _stage_wrenches(x, base, command, decay, propeller, p, wrench):
-    """The rotors' wrench at a step's start, middle and end (rows 0, 1, 2 of ``wrench``).
+    """Write the rotors' wrench at a step's start, middle and end (rows 0-2 of ``wrench``).
 
     The lag's exact solution: w(t) = w_cmd + (w(0) - w_cmd) e^(-t/tau).
     """

@@ -488,6 +488,9 @@ def attitude_difference_deg(euler_a_rad, euler_b_rad):
 
 
 MEASUREMENT_UNITS = {'position': 'm', 'velocity': 'm_s', 'attitude': 'deg', 'rate': 'rad_s'}
+# The keys ``measurement_errors`` adds to a world flight's scorecard, in order.
+MEASUREMENT_KEYS = tuple(f'measured_{name}_error_{stat}_{unit}'
+                         for name, unit in MEASUREMENT_UNITS.items() for stat in ('rms', 'max'))
 
 
 def measurement_errors(measured_state, true_state):

@@ -132,7 +132,7 @@ def flight_world(world, case, flight):
 
 
 def streams_used(arrays):
-    """The noise streams (streams.STREAMS ids) a world's tick reads."""
+    """Return the noise streams (streams.STREAMS ids) a world's tick reads."""
     used = set()
     if arrays.has_imu:
         used |= {1, 2, 3, 4}
