@@ -58,14 +58,14 @@ def rotor_constants(dynamics, time_constant_up_s=None, time_constant_down_s=None
                      math.exp(-h / time_constant_down_s)])
 
 
-@jit
+@jit(inline=True)
 def speed_command_rad_s(force_cmd_n, motor_effectiveness, p):
     """Return a rotor's speed command [rad/s]: sqrt(m F / b) of its clamped thrust command."""
     return math.sqrt(motor_effectiveness * clamp_thrust(force_cmd_n, p.rotor_thrust_max_n)
                      / p.thrust_coefficient_n_s2)
 
 
-@jit
+@jit(inline=True)
 def set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command, decay):
     """Fill ``command`` (4) and ``decay`` (4 x 2: half step, whole step) for a tick.
 
@@ -94,51 +94,52 @@ def rotor_wrench(w0, w1, w2, w3, propeller_effectiveness, p):
 
 
 @jit(inline=True)
-def _stage_wrenches(x, base, command, decay, propeller, p, wrench):
-    """Write the rotors' wrench at a step's start, middle and end (rows 0-2 of ``wrench``).
+def _speeds_at(x, base, command, decay, j):
+    """Return the speeds after a share j of a step (0: half, 1: whole): the exact lag.
 
-    The lag's exact solution: w(t) = w_cmd + (w(0) - w_cmd) e^(-t/tau).
+    w(t) = w_cmd + (w(0) - w_cmd) e^(-t/tau).
     """
-    for row in range(3):
-        w0 = x[base]
-        w1 = x[base + 1]
-        w2 = x[base + 2]
-        w3 = x[base + 3]
-        if row > 0:
-            j = row - 1
-            w0 = command[0] + (w0 - command[0]) * decay[0, j]
-            w1 = command[1] + (w1 - command[1]) * decay[1, j]
-            w2 = command[2] + (w2 - command[2]) * decay[2, j]
-            w3 = command[3] + (w3 - command[3]) * decay[3, j]
-        u1, u_roll, u_pitch, u_yaw, omega_res = rotor_wrench(w0, w1, w2, w3, propeller, p)
-        wrench[row, 0] = u1
-        wrench[row, 1] = u_roll
-        wrench[row, 2] = u_pitch
-        wrench[row, 3] = u_yaw
-        wrench[row, 4] = omega_res
+    return (command[0] + (x[base] - command[0]) * decay[0, j],
+            command[1] + (x[base + 1] - command[1]) * decay[1, j],
+            command[2] + (x[base + 2] - command[2]) * decay[2, j],
+            command[3] + (x[base + 3] - command[3]) * decay[3, j])
+
+
+@jit(inline=True)
+def _stage_wrenches(x, base, command, decay, propeller, p):
+    """Return the rotors' wrench at a step's start, middle and end: three 5-tuples.
+
+    Tuples, not an array, so the RK4 step and its derivative take no array in their inputs
+    (each array a call passes costs two reference counts: 30 % of a world tick, measured).
+    """
+    mid = _speeds_at(x, base, command, decay, 0)
+    end = _speeds_at(x, base, command, decay, 1)
+    return (rotor_wrench(x[base], x[base + 1], x[base + 2], x[base + 3], propeller, p),
+            rotor_wrench(mid[0], mid[1], mid[2], mid[3], propeller, p),
+            rotor_wrench(end[0], end[1], end[2], end[3], propeller, p))
 
 
 @jit
 def _eq1_world_derivative(x, inputs, stage, out):
     """Give d/dt of eq. 1 in moving air; ``inputs``: (stage wrenches, wind, p)."""
     wrench, wind, p = inputs
-    eq1_motion(x, wrench[stage, 0], wrench[stage, 1], wrench[stage, 2], wrench[stage, 3],
-               wrench[stage, 4], p, wind[0], wind[1], wind[2], out)
+    u1, u_roll, u_pitch, u_yaw, omega_res = wrench[stage]
+    eq1_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind[0], wind[1], wind[2], out)
 
 
 @jit
 def _rigid_world_derivative(x, inputs, stage, out):
     """Give d/dt of the rigid body in moving air; ``inputs`` as eq. 1's."""
     wrench, wind, p = inputs
-    rigid_motion(x, wrench[stage, 0], wrench[stage, 1], wrench[stage, 2], wrench[stage, 3],
-                 wrench[stage, 4], p, wind[0], wind[1], wind[2], out)
+    u1, u_roll, u_pitch, u_yaw, omega_res = wrench[stage]
+    rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind[0], wind[1], wind[2], out)
 
 
 _eq1_rk4 = rk4_step(_eq1_world_derivative)
 _rigid_rk4 = rk4_step(_rigid_world_derivative)
-# advance_in_world's work space: RK4's 5 rows, then the speed commands (row 5), the decays
-# (rows 6-9, 2 columns) and the three instants' wrenches (rows 10-12, 5 columns).
-SCRATCH_ROWS = 13
+# advance_in_world's work space: RK4's 5 rows, then the speed commands (row 5) and the
+# decays (rows 6-9, 2 columns).
+SCRATCH_ROWS = 10
 
 
 @jit
@@ -158,12 +159,11 @@ def advance_in_world(x, forces_cmd_n, propeller_effectiveness, motor_effectivene
     body = x[:base]
     command = scratch[5, :ROTOR_COUNT]
     decay = scratch[6:10, :2]
-    wrench = scratch[10:13, :5]
     set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command, decay)
-    inputs = (wrench, wind_m_s, p)
+    wind = (wind_m_s[0], wind_m_s[1], wind_m_s[2])
     work = scratch[:5]
     for _ in range(n_steps):
-        _stage_wrenches(x, base, command, decay, propeller_effectiveness, p, wrench)
+        inputs = (_stage_wrenches(x, base, command, decay, propeller_effectiveness, p), wind, p)
         if base == STATE_SIZE:
             _eq1_rk4(body, dt_s, inputs, work)
         else:
@@ -173,7 +173,7 @@ def advance_in_world(x, forces_cmd_n, propeller_effectiveness, motor_effectivene
             x[base + i] = command[i] + (x[base + i] - command[i]) * decay[i, 1]
 
 
-@jit
+@jit(inline=True)
 def specific_force_m_s2(x, propeller_effectiveness, wind_m_s, constants):
     """Return what an accelerometer at the CoM reads, body frame [m/s^2]: (thrust + drag) / m.
 

@@ -115,7 +115,7 @@ def imu_bias_start(bias6, normals6, constants):
         bias6[3 + i] = constants[ACCEL, TURN_ON_SIGMA] * normals6[3 + i]
 
 
-@jit
+@jit(inline=True)
 def imu_bias_walk(bias6, normals6, constants):
     """Advance the bias one IMU sample period, in place: b <- phi b + sigma_bd n."""
     for i in range(3):
@@ -124,7 +124,7 @@ def imu_bias_walk(bias6, normals6, constants):
                         + constants[ACCEL, BIAS_SIGMA] * normals6[3 + i])
 
 
-@jit
+@jit(inline=True)
 def imu_measure(gyro_true_rad_s, accel_true_m_s2, bias6, white6, constants):
     """One IMU sample: truth + bias + sigma_d m, a 6-tuple (gyro x y z [rad/s], accel [m/s^2]).
 
@@ -160,7 +160,7 @@ def pose_sigmas(position_noise_density_m_rthz, velocity_noise_density_m_s_rthz,
                      attitude_noise_density_rad_rthz * root * noise_scale], dtype=np.float64)
 
 
-@jit
+@jit(inline=True)
 def noisy_pose(fields13, normals9, sigmas3):
     """Return the Odometry fields a motion-capture system reports: a 13-tuple.
 

@@ -156,7 +156,7 @@ def dryden_start(state5, normals5, constants):
                           + constants[axis, START_22] * normals5[at + 1])
 
 
-@jit
+@jit(inline=True)
 def dryden_step(state5, normals5, constants):
     """Advance one step dt in place: u <- a u + sigma_u sqrt(1 - a^2) n; x <- Phi x + L_q n."""
     state5[GUST_U] = (constants[U, PHI_11] * state5[GUST_U]
@@ -171,7 +171,7 @@ def dryden_step(state5, normals5, constants):
                           + constants[axis, NOISE_22] * normals5[at + 1])
 
 
-@jit
+@jit(inline=True)
 def dryden_gust_m_s(state5, constants):
     """Return the gust (u, v, w) [m/s], world ENU: u, C_v x_v, C_w x_w."""
     return (state5[GUST_U],

@@ -134,7 +134,7 @@ _write_row_call = specialised(write_row, np.zeros((ROW_FLOATS, 1)), 0, 0.0, (0.0
                               (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, (0.0,) * 4, (0.0,) * 9)
 
 
-@jit
+@jit(inline=True)
 def write_world_row(table, k, measured_state, imu, wind_m_s, x):
     """Write tick ``k``'s world columns (WORLD_FLOATS x ticks); rotor speeds end ``x``."""
     for j in range(12):

@@ -143,7 +143,7 @@ def streams_used(arrays):
     return frozenset(used)
 
 
-@jit(inline=True)
+@jit
 def world_wind(k, world, normals):
     """Step 0: the air velocity of tick k (world, m/s) into ``world.wind_m_s``."""
     if not world.has_wind:
@@ -162,7 +162,7 @@ def world_wind(k, world, normals):
     world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
 
 
-@jit(inline=True)
+@jit
 def world_sense(k, x, truth, world, normals, constants):
     """Step 1: tick k's IMU sample and the measured odometry the controllers read now.
 
@@ -206,7 +206,7 @@ def world_sense(k, x, truth, world, normals, constants):
     return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], m[12])
 
 
-@jit(inline=True)
+@jit
 def world_actuate(k, forces_cmd_n, world):
     """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple."""
     size = world.command_delay + 1
@@ -220,7 +220,7 @@ def world_actuate(k, forces_cmd_n, world):
     return (a[0], a[1], a[2], a[3])
 
 
-@jit(inline=True)
+@jit
 def world_advance(x, applied_n, propeller, motor, world, dt_s, n_steps, constants):
     """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air."""
     advance_in_world(x, applied_n, propeller, motor, world.wind_m_s, dt_s, n_steps, constants,
