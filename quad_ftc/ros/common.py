@@ -72,6 +72,7 @@ _KINDS = {
     'bool': (Parameter.Type.BOOL, False),
     'str': (Parameter.Type.STRING, ''),
     'floats': (Parameter.Type.DOUBLE_ARRAY, [0.0]),
+    'ints': (Parameter.Type.INTEGER_ARRAY, []),
 }
 
 
@@ -88,6 +89,9 @@ class QuadNode(Node):
 
     read_only = ()   # parameters that cannot change once the node runs
     warms_kernels = False   # True: the node calls the core's compiled kernels on each tick
+    # Parameters left out of the provenance while at their default: those a later feature
+    # added (a world flight's), so that a flight without it records the bytes it did.
+    provenance_omits_default = ()
 
     def __init__(self, name, fields, **kwargs):
         super().__init__(name, **kwargs)
@@ -130,6 +134,11 @@ class QuadNode(Node):
         default = field.default if field.default is not None else fallback
         if field.kind == 'floats':
             default = [float(v) for v in default]
+        if field.kind == 'ints' and not default:
+            # An empty list says nothing of its type (rclpy would declare a byte array):
+            # declared by type, it reads None until set, which parameter_values makes ().
+            self.declare_parameter(key, ptype, descriptor)
+            return
         self.declare_parameter(key, default, descriptor)
 
     def parameter_values(self, overrides=()):
@@ -141,6 +150,8 @@ class QuadNode(Node):
         for key, field in self._fields.items():   # arrays come back as array('d')
             if field.kind == 'floats':
                 values[key] = [float(v) for v in values[key]]
+            elif field.kind == 'ints':
+                values[key] = [int(v) for v in values[key] or ()]
         return values
 
     def check_fields(self, values):
@@ -240,8 +251,13 @@ class QuadNode(Node):
     def publish_provenance(self, extra=None):
         """Publish this node's parameters (latched) for the recorder's bag metadata."""
         pub = self.publisher_for('/quad/provenance')
+        values = self.parameter_values()
+        for key in self.provenance_omits_default:
+            default = self._fields[key].default
+            if values[key] == default or (not values[key] and not default):
+                del values[key]
         info = {'node': self.get_fully_qualified_name(), 'package_version': __version__,
-                'parameters': self.parameter_values()}
+                'parameters': values}
         info['parameters']['use_sim_time'] = self.get_parameter('use_sim_time').value
         info.update(extra or {})
         pub.publish(String(data=yaml.safe_dump(info, sort_keys=True)))

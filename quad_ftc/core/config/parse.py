@@ -304,7 +304,7 @@ class Field:
     def __init__(self, kind, default=None, required=False, minimum=None, maximum=None,
                  length=None, choices=None, exclusive_minimum=False, max_length=None,
                  description=''):
-        self.kind = kind  # 'float', 'int', 'bool', 'str', 'floats', 'any'
+        self.kind = kind  # 'float', 'int', 'bool', 'str', 'floats', 'ints', 'any'
         self.default = default
         self.required = required
         self.minimum = minimum
@@ -376,6 +376,16 @@ class Field:
                                   f'{len(value)}')
             return tuple(self._check_number(v, f'{where}[{i}]', ros_types)
                          for i, v in enumerate(value))
+        if self.kind == 'ints':
+            # A list of whole numbers, possibly empty (a world flight's entropy: empty is
+            # the case's seed); each element checked as an 'int' field is.
+            if not isinstance(value, (list, tuple)):
+                raise ConfigError(f'{where}: expected a list of integers, got {quote(value)}')
+            if self.max_length is not None and len(value) > self.max_length:
+                raise ConfigError(f'{where}: expected at most {self.max_length} integers, got '
+                                  f'{len(value)}')
+            element = Field('int', minimum=self.minimum, maximum=self.maximum)
+            return tuple(element.parse(v, f'{where}[{i}]') for i, v in enumerate(value))
         raise AssertionError(self.kind)
 
 

@@ -35,8 +35,9 @@ from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
 from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
-from quad_ftc.core.sim.world_tick import (flight_world, IDEAL, world_actuate, world_advance,
-                                          world_arrays, world_sense, world_wind, WorldArrays)
+from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, world_actuate,
+                                          world_advance, world_arrays, world_sense, world_wind,
+                                          WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -255,7 +256,7 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     n_ticks = tick_count(case, flight)
     table = np.empty((ROW_FLOATS, n_ticks))
     world = flight_world(world, case, flight)
-    entropy = (case.seed,) if entropy is None else tuple(entropy)
+    entropy = flight_entropy(case, entropy)
     in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n, n_ticks)
     full = plant.state
     if world is not None:

@@ -37,7 +37,6 @@ from quad_ftc.core.control.position import through_message_call
 from quad_ftc.core.jit import JIT_ENABLED
 from quad_ftc.core.model.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.model.frames import odometry_to_state
-from quad_ftc.core.model.rotors import WithRotors
 from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.sim import flight_kernel
 from quad_ftc.core.sim.build import (make_attitude_controller, make_detector, make_plant,
@@ -45,10 +44,8 @@ from quad_ftc.core.sim.build import (make_attitude_controller, make_detector, ma
 from quad_ftc.core.sim.flight_log import FlightLogBuilder, write_world_row
 from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, load_controller,
                                         load_flight, plant_model_of)
-from quad_ftc.core.sim.streams import TickNoise
 from quad_ftc.core.sim.termination import end_of_flight
-from quad_ftc.core.sim.world_tick import (flight_world, world_actuate, world_advance,
-                                          world_arrays, world_sense, world_wind)
+from quad_ftc.core.sim.world_tick import flight_entropy, flight_world, WorldPlant
 from quad_ftc.core.timing import period_ns, stamp_to_s
 
 
@@ -75,11 +72,9 @@ class ClosedLoop:
         self.end = None   # (outcome, reason) once the flight has ended early
         self.world = flight_world(world, case, flight)
         if self.world is not None:
-            entropy = (case.seed,) if entropy is None else tuple(entropy)
-            self.world_state = world_arrays(self.world, entropy, flight, vehicle,
-                                            self.attitude.forces_n, len(self.plant.state))
-            self.noise = TickNoise(entropy, self.world_state.pose_every)
-            self.plant = WithRotors(self.plant, self.attitude.forces_n)
+            self.in_world = WorldPlant(self.plant, self.world, flight_entropy(case, entropy),
+                                       flight, vehicle, self.attitude.forces_n)
+            self.plant = self.in_world.plant
             self.log.with_world()
 
     def step(self, k):
@@ -89,10 +84,7 @@ class ClosedLoop:
         if self.world is None:
             odometry = truth
         else:
-            normals = self.noise.row(k)
-            world_wind(k, self.world_state, normals)
-            odometry = world_sense(k, self.plant.full_state, truth, self.world_state, normals,
-                                   self.plant.constants)
+            truth, odometry = self.in_world.sense(k)
         state = odometry_to_state(odometry)
         if k % self.flight.position_every == 0:                           # 2. position
             self.reference = self.case.reference.sample(t_s)
@@ -104,18 +96,15 @@ class ClosedLoop:
                                        self.setpoint)                     # 3. attitude
         if self.world is None:
             return self._ideal_end(k, t_s, state, command, detection)
-        applied = world_actuate(k, command.rotor_forces_n, self.world_state)   # 4. delay
         propeller, motor = self.case.faults.split_effectiveness(t_s)     # 5. faults
         effectiveness = tuple(a * b for a, b in zip(propeller, motor))
-        true_state = odometry_to_state(truth)
-        write_world_row(self.log.world_table, k, state, self.world_state.imu_sample,
-                        self.world_state.wind_m_s, self.plant.full_state)
-        self.log.append(t_s, true_state, self.reference.position_m, command, effectiveness,
-                        detection)
-        self.end = end_of_flight(self.plant.state, applied, state)
-        if self.end is None:                                              # 6. integrate
-            world_advance(self.plant.full_state, applied, propeller, motor, self.world_state,
-                          self.plant.dt_s, self.flight.physics_substeps, self.plant.constants)
+        arrays = self.in_world.arrays
+        write_world_row(self.log.world_table, k, state, arrays.imu_sample, arrays.wind_m_s,
+                        self.plant.full_state)
+        self.log.append(t_s, odometry_to_state(truth), self.reference.position_m, command,
+                        effectiveness, detection)
+        # 4. the command delay, the end of the flight, 6. integrate (world_tick.WorldPlant)
+        self.end = self.in_world.step(k, command.rotor_forces_n, propeller, motor, state)
         return self.end
 
     def _ideal_end(self, k, t_s, state, command, detection):

@@ -20,6 +20,11 @@ when it publishes tick k: the fault injector answers after).
 
 Everything a tick changes is in the WorldArrays bundle (advanced in place); its random
 numbers come in as a row of streams.tick_normals, never drawn here.
+
+``WorldPlant`` is steps 0-1 and 4-6 around a plant, for the two callers that take a tick at
+a time, the offline ClosedLoop and the graph's plant_sim (which senses when it publishes
+tick k and steps when the tick's rotor command arrives): one sequence of calls, so the two
+fly the same numbers. The compiled kernel calls the same functions in its own loop.
 """
 
 from typing import NamedTuple
@@ -27,13 +32,14 @@ from typing import NamedTuple
 import numpy as np
 from quad_ftc.core.jit import jit
 from quad_ftc.core.model.rotors import (advance_in_world, rotor_constants, ROTOR_COUNT,
-                                        specific_force_m_s2)
+                                        specific_force_m_s2, WithRotors)
 from quad_ftc.core.model.sensors import (imu_bias_start, imu_bias_walk, imu_constants,
                                          imu_measure, noisy_pose, pose_sigmas)
 from quad_ftc.core.model.wind import (dryden_constants, dryden_gust_m_s, dryden_start,
                                       dryden_step)
 from quad_ftc.core.sim.streams import (DRYDEN_AT, IMU_WALK_AT, IMU_WHITE_AT, POSE_AT,
-                                       turn_on_normals)
+                                       TickNoise, turn_on_normals)
+from quad_ftc.core.sim.termination import end_of_flight
 from quad_ftc.core.sim.world import World
 
 ODOMETRY_FIELDS = 13   # frames.state_to_odometry's tuple
@@ -123,6 +129,68 @@ def flight_world(world, case, flight):
         return None
     world.check_rates(flight.attitude_rate_hz)
     return world
+
+
+def flight_entropy(case, entropy=None):
+    """Return the entropy of a flight's noise: ``entropy`` as ints, or (case.seed,) if empty.
+
+    ``quad-ftc sim --seed S`` gives (S,); a campaign row (seed, grid point, sample,
+    replicate); plant_sim's ``world_entropy`` parameter, empty by default.
+    """
+    return (case.seed,) if entropy is None or len(entropy) == 0 else tuple(
+        int(e) for e in entropy)
+
+
+class WorldPlant:
+    """A plant flown in a world: the truth with rotor speeds, the world's state, its noise.
+
+    Tick k is ``sense(k)`` (steps 0-1, at t_k) and then, on the tick's rotor command,
+    ``step(k, ...)`` (steps 4 and 6, with the end of the flight between): ClosedLoop calls
+    them in one go, plant_sim when it publishes tick k and when its inputs are in.
+    ``plant``: the plant as ``build.make_plant`` makes it (its state becomes a view of
+    ``full_state``); ``initial_forces_n``: the rotor command before the first one (the
+    attitude law's initial command: hover), at whose steady speeds the rotors start.
+    """
+
+    def __init__(self, plant, world, entropy, flight, vehicle, initial_forces_n):
+        self.plant = WithRotors(plant, initial_forces_n)
+        self.arrays = world_arrays(world, entropy, flight, vehicle, initial_forces_n,
+                                   len(plant.state))
+        self.noise = TickNoise(entropy, self.arrays.pose_every)
+        self.substeps = flight.physics_substeps
+
+    @property
+    def full_state(self):
+        """Return the plant's state and the rotor speeds [rad/s] (the array advanced)."""
+        return self.plant.full_state
+
+    def sense(self, k):
+        """Run steps 0-1 of tick k (air, IMU, odometry); return (truth, measured).
+
+        Both are Odometry field tuples (13): the truth at t_k, and what the controllers read
+        at t_k (world_sense). Called once per tick, in tick order (the walks advance).
+        """
+        truth = self.plant.odometry_fields()
+        normals = self.noise.row(k)
+        world_wind(k, self.arrays, normals)
+        measured = world_sense(k, self.plant.full_state, truth, self.arrays, normals,
+                               self.plant.constants)
+        return truth, measured
+
+    def step(self, k, forces_cmd_n, propeller, motor, measured_state):
+        """Run steps 4-6 of tick k; return (outcome, reason) if the flight ends here, else None.
+
+        ``forces_cmd_n``: the tick's rotor command (into the command delay); ``propeller``,
+        ``motor``: the effectiveness of each fault mode over the tick; ``measured_state``:
+        the 12-state the controllers saw (termination checks it is finite). The end of the
+        flight is judged on the truth and the command that acts (core/sim/termination.py).
+        """
+        applied = world_actuate(k, forces_cmd_n, self.arrays)
+        end = end_of_flight(self.plant.state, applied, measured_state)
+        if end is None:
+            world_advance(self.plant.full_state, applied, propeller, motor, self.arrays,
+                          self.plant.dt_s, self.substeps, self.plant.constants)
+        return end
 
 
 @jit
