@@ -77,12 +77,29 @@ class FlightPlan:
     # node -> argv of a program run in its place (docs/protocol.md: a node of your own);
     # it gets the graph's environment, not the node's arguments.
     commands: dict = field(default_factory=dict)
+    # The world flown in (a name under config/worlds/ or a path; None: ideal) and the
+    # entropy of its noise (a tuple of ints; None: the case's seed).
+    world: str = None
+    entropy: tuple = None
 
     @functools.cached_property
     def law(self):
         """Return the attitude law the controller file names (which nodes and topics fly)."""
         from quad_ftc.core.sim.scenario import load_controller
         return load_controller(self.controller_file).law
+
+    @functools.cached_property
+    def in_world(self):
+        """Tell whether this flight flies a world (core/sim/world_tick.flight_world).
+
+        Not only a world that is not ideal: a case with a motor fault needs the rotor speeds
+        in any world. A file that is not valid says False here: the nodes refuse it, each
+        with its own one-line message, as for any flight.
+        """
+        try:
+            return flight_in_world(self.case_file, self.flight_file, self.world)
+        except ConfigError:
+            return False
 
     def nodes(self):
         """Return the nodes of this flight, in start order (``node_list.flight_nodes``)."""
@@ -92,7 +109,10 @@ class FlightPlan:
         """Return this flight's values for node_list.wiring (its FLIGHT_VALUES)."""
         return {'case_file': self.case_file, 'vehicle_file': self.vehicle_file,
                 'law': self.law, 'out': self.out, 'lockstep': self.lockstep,
-                'real_time_factor': float(self.real_time_factor)}
+                'real_time_factor': float(self.real_time_factor),
+                'world': None if self.world is None else str(self.world),
+                'world_entropy': [int(e) for e in self.entropy] if self.entropy else None,
+                'world_topics': True if self.in_world else None}
 
     def arguments(self, name):
         """``--ros-args`` of node ``name``, from node_list.WIRING."""
@@ -105,6 +125,19 @@ class FlightPlan:
         for key, value in parameters.items():
             args += ['-p', f'{key}:={_ros_text(value)}']
         return args + list(self.extra.get(name, ()))
+
+
+def flight_in_world(case_file, flight_file, world=None):
+    """Tell whether a flight of ``case_file`` in ``world`` (None: ideal) flies a world.
+
+    As plant_sim decides it (core/sim/world_tick.flight_world), so the recorder records the
+    world's topics exactly when plant_sim publishes them. ConfigError names a bad file.
+    """
+    from quad_ftc.core.sim.scenario import load_case, load_flight
+    from quad_ftc.core.sim.world import load_world
+    from quad_ftc.core.sim.world_tick import flight_world
+    return flight_world(load_world(str(world) if world else None), load_case(case_file),
+                        load_flight(flight_file)) is not None
 
 
 def _ros_text(value):

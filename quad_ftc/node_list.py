@@ -44,7 +44,8 @@ SIM_TIME_NODES = ()
 # ``--composed`` and the launch file all build their arguments from this table.
 FLIGHT_FILE = 'flight'        # config/flight.yaml or --flight: every node reads it
 WIRING = {
-    'recorder': {'files': (), 'parameters': {'controller': 'law', 'out': 'out'}},
+    'recorder': {'files': (), 'parameters': {'controller': 'law', 'out': 'out',
+                                             'world_topics': 'world_topics'}},
     'fault_injector': {'files': (), 'parameters': {'case': 'case_file'}},
     'fault_detector': {'files': ('controller',),
                        'parameters': {'case': 'case_file', 'vehicle_file': 'vehicle_file'}},
@@ -56,7 +57,8 @@ WIRING = {
                   'parameters': {'case': 'case_file', 'vehicle_file': 'vehicle_file',
                                  'controller': 'law', 'wait_for_recorder': True,
                                  'lockstep': 'lockstep',
-                                 'real_time_factor': 'real_time_factor'}},
+                                 'real_time_factor': 'real_time_factor',
+                                 'world': 'world', 'world_entropy': 'world_entropy'}},
 }
 # The values of a flight the table refers to: name -> what it is. A value the flight leaves
 # unset (None: no --vehicle) is not passed, so the node keeps its default.
@@ -67,6 +69,10 @@ FLIGHT_VALUES = {
     'out': 'the bag directory',
     'lockstep': 'true: lockstep; false: free-running',
     'real_time_factor': 'free-running speed (simulated seconds per wall second)',
+    'world': 'the world file (config/worlds/NAME.yaml or a path; unset: ideal)',
+    'world_entropy': "the entropy of the world's noise, a list of whole numbers (unset: the "
+                     "case's seed)",
+    'world_topics': 'true in a world flight (the recorder records its topics; unset: ideal)',
 }
 
 # Exit statuses of the node executables (beside 0 and the signals).

@@ -22,6 +22,8 @@ PAYLOAD_BYTES = {
     '/quad/fault_injector/status': 496, '/quad/plant_sim/status': 512,
     '/quad/fault_detector/status': 700, '/quad/attitude_controller/active_law': 76,
     '/quad/parameter_changes': 120,
+    # World flights only.
+    '/quad/state/truth': 724, '/quad/imu': 324, '/quad/wind': 52, '/quad/rotor_speed': 116,
 }
 # Messages per simulated second of the topics not published every tick: /clock every
 # CLOCK_EVERY_TICKS ticks, setpoints at the position rate (None below), statuses once a
@@ -45,19 +47,22 @@ COMPRESSIONS = ('none', 'zstd', 'lz4')
 RECORDING_FAILED = 'recording failed: '
 
 
-def message_rates_hz(flight, controller='masmc'):
-    """Messages per simulated second on each topic a flight of ``controller`` records."""
+def message_rates_hz(flight, controller='masmc', world=False):
+    """Messages per simulated second on each topic a flight of ``controller`` records.
+
+    ``world``: a world flight (its topics too).
+    """
     per_topic = {'/clock': flight.attitude_rate_hz / CLOCK_EVERY_TICKS,
                  '/quad/attitude_setpoint': flight.position_rate_hz,
                  '/quad/thrust_setpoint': flight.position_rate_hz, **EVENT_RATES_HZ}
     return {t.name: flight.attitude_rate_hz if t.per_tick else per_topic[t.name]
-            for t in recorded_in(controller)}
+            for t in recorded_in(controller, world)}
 
 
-def bag_bytes_per_s(flight, compression='', controller='masmc'):
+def bag_bytes_per_s(flight, compression='', controller='masmc', world=False):
     """Bytes of bag per simulated second (MCAP records and their indexes)."""
     raw = sum(rate * (PAYLOAD_BYTES[name] + RECORD_OVERHEAD_BYTES)
-              for name, rate in message_rates_hz(flight, controller).items())
+              for name, rate in message_rates_hz(flight, controller, world).items())
     return raw * COMPRESSED_FRACTION[compression]
 
 
@@ -78,9 +83,9 @@ def recording_failure(log_text):
     return None
 
 
-def check_space(out, duration_s, flight, compression='', controller='masmc'):
+def check_space(out, duration_s, flight, compression='', controller='masmc', world=False):
     """Raise ConfigError (one line) when the filesystem of ``out`` cannot hold the bag."""
-    need = bag_bytes_per_s(flight, compression, controller) * duration_s
+    need = bag_bytes_per_s(flight, compression, controller, world) * duration_s
     where = Path(out).resolve()
     while not where.exists():
         where = where.parent

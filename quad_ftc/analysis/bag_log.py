@@ -3,6 +3,11 @@
 The true fault comes from /quad/rotor_effectiveness, the reference from the setpoint
 topics, the state from /quad/state through the same Odometry conversion the controllers
 use: a bag recorded with plain ``ros2 bag record`` of these topics scores too.
+
+A world flight's bag (its plant_sim publishes /quad/state/truth) scores the vehicle: the
+state is the truth, and /quad/state, what the controllers read, is the log's measured
+state; the IMU, wind and rotor speed columns come from their topics, and the effectiveness
+is position times effort (the propeller and the motor faults), as ClosedLoop logs it.
 """
 
 from dataclasses import dataclass
@@ -24,6 +29,12 @@ NEEDED = ('/quad/state', '/quad/rotor_cmd', '/quad/rotor_effectiveness',
 OPTIONAL = ('/quad/attitude_controller/internals',)
 # active_ftc flights only: the fault detector's estimate and the law in force.
 ACTIVE_FTC = ('/quad/rotor_effectiveness_estimate', '/quad/attitude_controller/active_law')
+# World flights only: the truth, the IMU sample, the air and the rotor speeds (FlightLog order).
+TRUTH = '/quad/state/truth'
+WORLD = (TRUTH, '/quad/imu', '/quad/wind', '/quad/rotor_speed')
+# The motor faults' effectiveness: /quad/rotor_effectiveness's effort, read apart (empty in
+# a case without motor faults: all 1).
+EFFORT = '/quad/rotor_effectiveness effort'
 
 
 @dataclass
@@ -72,7 +83,13 @@ TOPIC_READS = {
     '/quad/attitude_controller/internals': (cdr.JOINT_STATE, JOINT_ARRAYS, 9),
     '/quad/rotor_effectiveness_estimate': (cdr.JOINT_STATE, JOINT_ARRAYS, 12),
     '/quad/attitude_controller/active_law': (cdr.JOINT_STATE, ('position',), 2),
+    TRUTH: (cdr.ODOMETRY, ('pose.pose', 'twist.twist'), 13),
+    '/quad/imu': (cdr.IMU, ('angular_velocity', 'linear_acceleration'), 6),
+    '/quad/wind': (cdr.VECTOR3_STAMPED, ('vector',), 3),
+    '/quad/rotor_speed': (cdr.JOINT_STATE, ('velocity',), 4),
 }
+# Reads of a topic besides its TOPIC_READS one: name -> (topic, type, field paths, width).
+SECOND_READS = {EFFORT: ('/quad/rotor_effectiveness', cdr.JOINT_STATE, ('effort',), 4)}
 # Stamps below this convert to seconds exactly alike as int64 arrays and as Python ints.
 _EXACT_NS = 2**53
 
@@ -127,23 +144,27 @@ def read_topics(path, allow_truncated=False):
         if missing:
             raise BagError(f'{path}: not a quad_ftc flight: missing topic(s) '
                            f'{", ".join(missing)}')
-        topics = [t for t in NEEDED + OPTIONAL + ACTIVE_FTC if t in bag.topics]
+        topics = [t for t in NEEDED + OPTIONAL + ACTIVE_FTC + WORLD if t in bag.topics]
         for topic in topics:
             msgtype = bag.topics[topic].msgtype
             if msgtype != TOPIC_READS[topic][0]:
                 raise BagError(f'{path}: topic {topic} has type {msgtype}, expected '
                                f'{TOPIC_READS[topic][0]}')
-        decoders = {t: cdr.Decoder(*TOPIC_READS[t], functools.partial(bag.decode, t),
-                                   bag.definitions(t)) for t in topics}
-        parts = {t: [] for t in topics}
+        reads = {t: (t, *TOPIC_READS[t]) for t in topics}
+        reads.update({name: read for name, read in SECOND_READS.items() if read[0] in topics})
+        decoders = {name: cdr.Decoder(*read[1:], functools.partial(bag.decode, read[0]),
+                                      bag.definitions(read[0])) for name, read in reads.items()}
+        parts = {name: [] for name in reads}
         for buffer, spans in bag.message_spans(topics):
-            for topic, (starts, ends) in spans.items():
-                parts[topic].append(decoders[topic](buffer, starts, ends))
+            for name, read in reads.items():
+                if read[0] in spans:
+                    parts[name].append(decoders[name](buffer, *spans[read[0]]))
         custom = dict(bag.custom_data)
         counts = {name: info.count for name, info in bag.topics.items()}
         changes = parameter_changes(bag, custom)
-    rows = {t: TopicRows.of(parts.get(t, []), TOPIC_READS[t][2])
-            for t in NEEDED + OPTIONAL + ACTIVE_FTC}
+    widths = {**{t: TOPIC_READS[t][2] for t in NEEDED + OPTIONAL + ACTIVE_FTC + WORLD},
+              **{name: read[3] for name, read in SECOND_READS.items()}}
+    rows = {name: TopicRows.of(parts.get(name, []), width) for name, width in widths.items()}
     return rows, custom, counts, changes
 
 
@@ -174,6 +195,12 @@ def _assemble(path, rows, custom, counts):
     states, commands = rows['/quad/state'], rows['/quad/rotor_cmd']
     ticks_ns, state_at, command_at = np.intersect1d(states.stamps_ns, commands.stamps_ns,
                                                     assume_unique=True, return_indices=True)
+    in_world = bool(len(rows[TRUTH].stamps_ns))
+    if in_world:   # a complete tick has every world topic too (a cut bag ends on one)
+        complete = np.ones(len(ticks_ns), dtype=bool)
+        for topic in WORLD:
+            complete &= rows[topic].find(ticks_ns)[1]
+        ticks_ns, state_at, command_at = (a[complete] for a in (ticks_ns, state_at, command_at))
     if not len(ticks_ns):
         raise BagError(f'{path}: no complete tick (state and rotor command) in the bag')
     attitude, thrust = rows['/quad/attitude_setpoint'], rows['/quad/thrust_setpoint']
@@ -207,10 +234,11 @@ def _assemble(path, rows, custom, counts):
     eff_at, has_eff = effectiveness.find(ticks_ns)
     _check_usable(path, '/quad/rotor_effectiveness', effectiveness, eff_at[has_eff],
                   'expected 4 position values (rotor effectiveness)')
+    applied = _applied_effectiveness(effectiveness, rows[EFFORT])
     # Tick k holds the effectiveness of the last tick at or before it that had a message.
     last = np.maximum.accumulate(np.where(has_eff, np.arange(len(ticks_ns)), -1))
     eff = np.ones((len(ticks_ns), 4))
-    eff[last >= 0] = effectiveness.values[eff_at[last[last >= 0]]]
+    eff[last >= 0] = applied[eff_at[last[last >= 0]]]
     internals = rows['/quad/attitude_controller/internals']
     law_at, has_law = internals.find(ticks_ns)
     _check_usable(path, '/quad/attitude_controller/internals', internals, law_at[has_law],
@@ -221,17 +249,46 @@ def _assemble(path, rows, custom, counts):
     case_name, regulates_xy, controller = flight_provenance(custom)
     if regulates_xy is None:   # a bag without provenance: cases 1-2 hold x, y and pitch
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
-    state = odometry_to_state_arrays(states.values[state_at])
-    detection = _detection_columns(path, rows, ticks_ns, state, setpoint_ns[used][held],
+    # What the controllers read: the state itself, or in a world its measurement.
+    seen = odometry_to_state_arrays(states.values[state_at])
+    world = _world_columns(path, rows, ticks_ns, seen) if in_world else {}
+    detection = _detection_columns(path, rows, ticks_ns, seen, setpoint_ns[used][held],
                                    att_ref)
-    log = FlightLog(t_s, state, pos_ref, att_ref,
+    log = FlightLog(t_s, world.pop('state', seen), pos_ref, att_ref,
                     np.ascontiguousarray(commands.values[command_at]), eff,
                     tele[:, 0:3].copy(), tele[:, 3:6].copy(), tele[:, 6:9].copy(),
-                    regulates_xy=regulates_xy, **detection)
+                    regulates_xy=regulates_xy, **detection, **world)
     has_network = bool(np.any(log.fault_estimate != 0.0)) if controller is None \
         else uses_network(controller)
     return BagFlight(log, case_name or 'unknown', controller or
                      ('masmc' if has_network else 'nasmc'), has_network, custom, counts)
+
+
+def _applied_effectiveness(position, effort):
+    """Each message's effectiveness as it acts: position times effort, where it has an effort.
+
+    A case without motor faults sends none (all 1): its position is the effectiveness.
+    """
+    values = position.values
+    if np.any(effort.usable):
+        if not np.array_equal(effort.stamps_ns, position.stamps_ns):   # the same messages
+            raise AssertionError('one topic decoded to two sets of stamps')
+        values = values.copy()
+        values[effort.usable] = values[effort.usable] * effort.values[effort.usable]
+    return values
+
+
+def _world_columns(path, rows, ticks_ns, measured):
+    """Return a world flight's columns at each tick: the truth as ``state``, WORLD_COLUMNS'."""
+    columns = {}
+    for topic, what in zip(WORLD, ('13 odometry values', '6 gyro and accelerometer values',
+                                   '3 air velocity values', '4 velocity values (rotor speeds)')):
+        at, _ = rows[topic].find(ticks_ns)   # found at every complete tick
+        _check_usable(path, topic, rows[topic], at, f'expected {what}')
+        columns[topic] = rows[topic].values[at]
+    return {'state': odometry_to_state_arrays(columns[TRUTH]), 'measured_state': measured,
+            'imu': columns['/quad/imu'], 'wind_m_s': columns['/quad/wind'],
+            'rotor_speed_rad_s': columns['/quad/rotor_speed']}
 
 
 def _detection_columns(path, rows, ticks_ns, state, setpoint_stamps_ns, att_ref):
@@ -240,7 +297,8 @@ def _detection_columns(path, rows, ticks_ns, state, setpoint_stamps_ns, att_ref)
     The estimate of each tick (held over a tick without one); the law in force (its last
     message at or before the tick, MASMC before any); and, on the ticks the reduced-attitude
     law flew, the attitude reference's yaw set to the yaw of the state at the setpoint's
-    stamp, as the law took it (``ActiveFtc.update``). ``att_ref`` is changed in place.
+    stamp, as the law took it (``ActiveFtc.update``; ``state``: what the law read, in a
+    world the measured state). ``att_ref`` is changed in place.
     """
     estimates = rows['/quad/rotor_effectiveness_estimate']
     if not len(estimates.stamps_ns):

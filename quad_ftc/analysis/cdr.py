@@ -26,6 +26,7 @@ ODOMETRY = 'nav_msgs/msg/Odometry'
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 TRAJECTORY = 'trajectory_msgs/msg/MultiDOFJointTrajectory'
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
+IMU = 'sensor_msgs/msg/Imu'
 
 _SIZES = {'bool': 1, 'byte': 1, 'char': 1, 'int8': 1, 'uint8': 1, 'int16': 2, 'uint16': 2,
           'int32': 4, 'uint32': 4, 'float32': 4, 'int64': 8, 'uint64': 8, 'float64': 8}

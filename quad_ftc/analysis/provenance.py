@@ -1,5 +1,7 @@
 """A bag's provenance back into files: the case, the flight rates and gains, the controller.
 
+A world flight's bag also gives its world file and the entropy of its noise (``world_of``).
+
 ``quad-ftc rerun`` flies the recorded scenario again (same fault, same reference) with
 another controller, from nothing but the bag's metadata and its runtime parameter changes
 (/quad/parameter_changes: the fault_injector's are replayed at the ticks they acted).
@@ -127,6 +129,21 @@ def scenario_files(custom, bag_path, out_dir):
                                 {k: attitude[k] for k in CONTROLLER_FIELDS if k in attitude})
     vehicle = plant.get('vehicle_file') or None
     return case_file, flight_file, controller_file, vehicle
+
+
+def world_of(custom, out_dir):
+    """Write a world flight's recorded world file into ``out_dir``: (its path, the entropy).
+
+    (None, None) for an ideal flight's bag (it records neither). The entropy is the one the
+    noise was drawn from (plant_sim's, the case's seed when it was given none).
+    """
+    text = custom.get('quad_ftc/world_yaml')
+    if text is None:
+        return None, None
+    world_file = Path(out_dir) / 'world.yaml'
+    world_file.write_text(text)
+    entropy = yaml.safe_load(custom.get('quad_ftc/world_entropy') or '[]')
+    return world_file, tuple(int(e) for e in entropy) or None
 
 
 def vehicle_file_of(custom):

@@ -45,11 +45,12 @@ def _resolve(args):
 
 
 def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, label,
-            extra=None, commands=None):
+            extra=None, commands=None, world=None, entropy=None):
     """Fly one plan through the graph, validate and score its bag.
 
     ``extra``: more ``--ros-args`` per node (FlightPlan.extra); ``commands``: programs run
-    in nodes' places (FlightPlan.commands).
+    in nodes' places (FlightPlan.commands); ``world``, ``entropy``: the world and the seed
+    of its noise (FlightPlan's: None, the ideal world and the case's seed).
     """
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.bag import BagError, validate_bag
@@ -61,14 +62,18 @@ def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, la
 
     # Checked here by plant_sim's own field, not 6 s into the flight by plant_sim.
     PLANT_FIELDS['real_time_factor'].parse(args.real_time_factor, '--real-time-factor')
-    recorder_args = _check_recording(args, case_file, controller_file, flight_file, out)
-    out.parent.mkdir(parents=True, exist_ok=True)
+    flight_rates = load_flight(flight_file)
+    if world is not None:   # refused here in one line, not by plant_sim once it starts
+        load_world(world).check_rates(flight_rates.attitude_rate_hz)
     plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),
                       Path(flight_file).resolve(), out.resolve(),
                       Path(vehicle_file).resolve() if vehicle_file else None,
                       lockstep=not args.free_running, real_time_factor=args.real_time_factor,
-                      extra={**(extra or {}), 'recorder': recorder_args},
-                      commands=commands or {})
+                      commands=commands or {}, world=world,
+                      entropy=tuple(entropy) if entropy else None)
+    plan.extra = {**(extra or {}), 'recorder': _check_recording(
+        args, case_file, controller_file, flight_file, out, plan.in_world)}
+    out.parent.mkdir(parents=True, exist_ok=True)
     how = 'one process' if args.composed else 'one process per node'
     from quad_ftc.analysis.progress import Progress
     from quad_ftc.graph.environment import flight_domain
@@ -113,13 +118,16 @@ def _fly_in(args, plan, domain, bar):
     return wall_s
 
 
-def _check_recording(args, case_file, controller_file, flight_file, out):
-    """Return the recorder's bag options; refuse a flight whose bag the disk cannot hold."""
+def _check_recording(args, case_file, controller_file, flight_file, out, world=False):
+    """Return the recorder's bag options; refuse a flight whose bag the disk cannot hold.
+
+    ``world``: a world flight (its topics are recorded too).
+    """
     from quad_ftc.recording import check_space, recorder_options
     compression, recorder_args = recorder_options(args)
     if not args.no_space_check:
         check_space(out, load_case(case_file).duration_s, load_flight(flight_file),
-                    compression, load_controller(controller_file).law)
+                    compression, load_controller(controller_file).law, world)
     return recorder_args
 
 
@@ -130,12 +138,14 @@ def _fly(args):
     if args.out and len(controllers) > 1:
         raise UserError('--out names one bag: give one --controller with it')
     commands = {law: _node_commands(args, law) for law in {c.law for c in controllers}}
+    entropy = None if args.seed is None else (args.seed,)   # as `quad-ftc sim --seed`
+    world = f', world {args.world}' if args.world else ''
     cards = [fly_one(args, case.source, controller.source,
                      args.flight or default_flight_file(), args.vehicle,
                      Path(args.out) if args.out else default_out(case.name, controller.law),
-                     f'{case.name} with {controller.law}' + ''.join(
+                     f'{case.name} with {controller.law}{world}' + ''.join(
                          f', {n}: {argv[0]}' for n, argv in commands[controller.law].items()),
-                     commands=commands[controller.law])
+                     commands=commands[controller.law], world=args.world, entropy=entropy)
              for controller in controllers]
     print_cards(cards, args.json)
     if not args.json:
@@ -184,7 +194,7 @@ def _rerun(args):
     import tempfile
 
     from quad_ftc.analysis.provenance import (describe_change, parameter_changes, replayed_faults,
-                                              scenario_files)
+                                              scenario_files, world_of)
     from quad_ftc.bag import BagError, open_bag
     from quad_ftc.launcher import default_out
     try:
@@ -199,13 +209,16 @@ def _rerun(args):
                   file=sys.stderr)
         with tempfile.TemporaryDirectory() as tmp:
             case_file, flight_file, recorded, vehicle = scenario_files(custom, args.bag, tmp)
+            # A world flight: the same world file and entropy, so the same noise and gusts.
+            world, entropy = world_of(custom, tmp)
             controller = load_controller(args.controller) if args.controller else \
                 load_controller(recorded)
             case = load_case(case_file)
             out = Path(args.out) if args.out else default_out(case.name, controller.law)
             card = fly_one(args, case_file, controller.source, flight_file, vehicle,
                            out, f'{case.name} (from {args.bag}) with {controller.law}',
-                           extra={'fault_injector': fault_args} if fault_args else None)
+                           extra={'fault_injector': fault_args} if fault_args else None,
+                           world=world, entropy=entropy)
     except BagError as exc:
         raise UserError(str(exc)) from None
     print_cards([card], args.json)
@@ -240,6 +253,7 @@ def add_fly(commands):
                      help='then write the report of the flights (figures, HTML page) into '
                           'DIR (default: FIRST_BAG.report)')
     add_graph_options(fly)
+    add_world_options(fly)
     fly.add_argument('--node', action='append', metavar='NAME=COMMAND',
                      help='fly COMMAND (a program of yours, split as a shell would) in place '
                           "of node NAME, e.g. attitude_controller='./my_node --ros-args -p "

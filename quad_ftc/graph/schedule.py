@@ -25,7 +25,8 @@ import itertools
 from typing import NamedTuple
 
 from quad_ftc.core.timing import NS_PER_S, stamp_to_s
-from quad_ftc.graph.topics import POSITION_TICK_STATE, RECORDER_WINDOW_TICKS, topic
+from quad_ftc.graph.topics import (POSITION_TICK_STATE, RECORDER_WINDOW_TICKS, topic,
+                                   world_topics)
 from quad_ftc.node_list import flight_nodes, NODES
 
 INPUTS = ('/quad/rotor_cmd', '/quad/rotor_effectiveness')
@@ -81,11 +82,12 @@ def parse_runs(text):
     return [tuple(int(v) for v in run.split('-')) for run in text.split()]
 
 
-def missing_peers(peers, controller, wait_for_recorder, recorder_ready):
+def missing_peers(peers, controller, wait_for_recorder, recorder_ready, world=False):
     """Nodes the topic table says must be on the graph before tick 0, that are not.
 
     ``peers(name, kind)``: the node names publishing (``'pub'``) or reading (``'sub'``)
-    topic ``name`` now; ``recorder_ready``: the recorder has said it sees every publisher.
+    topic ``name`` now; ``recorder_ready``: the recorder has said it sees every publisher;
+    ``world``: a world flight, whose own topics' readers (the recorder) must be there too.
     """
     missing = []
     for name in INPUTS:
@@ -94,7 +96,10 @@ def missing_peers(peers, controller, wait_for_recorder, recorder_ready):
     if wait_for_recorder and not recorder_ready:
         missing.append('recorder (ready: sees every publisher)')
     flying = flight_nodes(controller)
-    for name in ('/quad/state', POSITION_TICK_STATE):   # tick 0 must reach every reader
+    states = ('/quad/state', POSITION_TICK_STATE)
+    if world:
+        states += tuple(t.name for t in world_topics())
+    for name in states:   # tick 0 must reach every reader
         readers = peers(name, 'sub')
         for node in topic(name).subscribers:
             if node in NODES and node not in flying:
@@ -330,8 +335,9 @@ class FreeRun(TickSchedule):
     mode = 'free-running'
 
     def __init__(self, n_ticks, period_ns, position_every, hover_thrust_n, real_time_factor,
-                 wait_for_recorder=False):
+                 wait_for_recorder=False, healthy=(1.0,) * 4):
         super().__init__(n_ticks, period_ns, position_every, wait_for_recorder)
+        self.healthy = healthy   # the effectiveness before the first one (all 1)
         self.real_time_factor = real_time_factor   # simulated seconds per wall second
         self.hover_thrust_n = hover_thrust_n   # each rotor's command before the first one
         self.forces, self.forces_ns = None, -1   # the newest command received, its stamp
@@ -408,7 +414,7 @@ class FreeRun(TickSchedule):
         if not self.started or self.done or self.k >= self.due:
             return None
         forces = self.forces if self.forces is not None else (self.hover_thrust_n,) * 4
-        return Tick(self.k, forces, self._newest_effectiveness()[1] or (1.0,) * 4)
+        return Tick(self.k, forces, self._newest_effectiveness()[1] or self.healthy)
 
     def stepped(self, _now_ns=None):
         """Tick k (``next_tick``) is integrated: account for late inputs, go to tick k + 1."""

@@ -32,6 +32,8 @@ BODY_FRAME = 'base_link'
 ROTOR_NAMES = ('rotor_1', 'rotor_2', 'rotor_3', 'rotor_4')
 # The state on position ticks only: the nodes that act once a position tick wake 5x less.
 POSITION_TICK_STATE = '/quad/state/position_ticks'
+# A world flight's true state, for the recorder only (docs/protocol.md).
+TRUTH_STATE = '/quad/state/truth'
 AXIS_NAMES = ('roll', 'pitch', 'yaw')
 
 
@@ -69,6 +71,7 @@ class Topic:
     meaning: str
     per_tick: bool = True   # published once per attitude tick in lockstep
     only_with: tuple = ()   # the controllers whose flights have it (empty: every flight)
+    world_only: bool = False   # only in a world flight (core/sim/world_tick.flight_world)
 
 
 STREAM = Qos()
@@ -84,18 +87,41 @@ TOPICS = (
           'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
           'vehicle state at t_k: pose in odom (the paper plant: quaternion from ZYX Euler; '
           'the rigid body: its own quaternion), twist in base_link (REP 105); covariances '
-          'unused (zero)'),
+          'unused (zero). In a world flight the state as measured (noise, bias, delay: '
+          'what the controllers read), still stamped t_k; the truth is /quad/state/truth'),
     Topic(POSITION_TICK_STATE, 'nav_msgs/msg/Odometry', 'plant_sim',
           ('position_controller', 'fault_injector'), STREAM,
           'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
           '/quad/state decimated for the slower nodes: the same message, on every position '
           'tick (before /quad/state) and on every tick plant_sim republishes; not recorded '
           '(the bag has /quad/state)', per_tick=False),
+    Topic(TRUTH_STATE, 'nav_msgs/msg/Odometry', 'plant_sim', ('recorder',), STREAM,
+          'm, m/s, rad/s', f'{WORLD_FRAME} -> {BODY_FRAME}',
+          "world flights: the vehicle's true state at t_k, laid out as /quad/state; for the "
+          'bag alone (the scorecard scores the vehicle): no controller or detector reads it',
+          world_only=True),
+    Topic('/quad/imu', 'sensor_msgs/msg/Imu', 'plant_sim', ('recorder',), STREAM,
+          'rad/s, m/s^2', BODY_FRAME,
+          'world flights: the IMU sample of t_k (noise, bias): angular_velocity = gyro, '
+          'linear_acceleration = accelerometer (specific force); orientation_covariance[0] '
+          '= -1 (no orientation); each covariance diagonal = the per-sample white-noise '
+          'variance', world_only=True),
+    Topic('/quad/wind', 'geometry_msgs/msg/Vector3Stamped', 'plant_sim', ('recorder',), STREAM,
+          'm/s', WORLD_FRAME,
+          'world flights: the air velocity over [t_k, t_k+1) (steady plus gusts), in odom',
+          world_only=True),
+    Topic('/quad/rotor_speed', 'sensor_msgs/msg/JointState', 'plant_sim', ('recorder',),
+          STREAM, 'rad/s', '-',
+          'world flights: per rotor (rotor_1..rotor_4) velocity = the rotor speed at t_k (the '
+          "plant's rotor dynamics; /quad/rotor_cmd's velocity is the command)",
+          world_only=True),
     Topic('/quad/rotor_effectiveness', 'sensor_msgs/msg/JointState', 'fault_injector',
           ('plant_sim', 'recorder'), STREAM, '1 (fraction)', '-',
           'per rotor (name rotor_1..rotor_4) position = effectiveness 1 - gamma_i applied '
-          'over [t_k, t_k+1); one message per tick, sent a position period ahead (all the '
-          'ticks up to the next position tick, on its state); the fault in force, latched: '
+          'over [t_k, t_k+1) (of the propeller faults, the runtime losses included); effort '
+          '= that of the motor faults (mode: motor), only in a case with one (empty: all 1); '
+          'one message per tick, sent a position period ahead (all the ticks up to the next '
+          'position tick, on its state); the fault in force, latched: '
           '/quad/fault_injector/status'),
     Topic('/quad/attitude_setpoint', 'trajectory_msgs/msg/MultiDOFJointTrajectory',
           'position_controller', ('attitude_controller', 'recorder'), STREAM,
@@ -179,9 +205,18 @@ def topic(name):
     return BY_NAME[name]
 
 
-def recorded_in(controller):
-    """Return the rows a flight with attitude law ``controller`` records (of RECORDED)."""
-    return tuple(t for t in RECORDED if not t.only_with or controller in t.only_with)
+def recorded_in(controller, world=False):
+    """Return the rows a flight with attitude law ``controller`` records (of RECORDED).
+
+    ``world``: a world flight's (its sensors, truth, air and rotors: ``world_only`` rows).
+    """
+    return tuple(t for t in RECORDED if (not t.only_with or controller in t.only_with)
+                 and (world or not t.world_only))
+
+
+def world_topics():
+    """Return the rows only a world flight has (plant_sim publishes, the recorder records)."""
+    return tuple(t for t in TOPICS if t.world_only)
 
 
 def markdown_table():

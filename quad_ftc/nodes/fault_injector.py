@@ -14,6 +14,11 @@ schedule is known ahead, and the node wakes once a position period instead of ev
 republished tick gets the same messages again, from its own tick on. A DiagnosticArray with
 one status per rotor (latched: the fault in force) goes out on a change of a rotor's level,
 when a change has settled, and every simulated second, stamped with its tick.
+
+A case with a fault of ``mode: motor`` (core/model/faults.py) sends the two modes apart, as
+the plant applies them: position = the propeller faults' effectiveness times the runtime
+losses, effort = the motor faults'. Any other case sends no effort (read as all 1), so its
+messages keep their bytes. The status grades the product of the two.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -66,7 +71,8 @@ class FaultInjector(QuadNode):
         self.effectiveness_pub = self.publisher_for('/quad/rotor_effectiveness')
         self.status_pub = self.publisher_for('/quad/fault_injector/status')
         self.subscribe(POSITION_TICK_STATE, self._on_state, raw=True)
-        self.effectiveness_wire = effectiveness_writer()
+        self.motor = self.config['case'].faults.has_motor_faults
+        self.effectiveness_wire = effectiveness_writer(self.motor)
         flight = self.config['flight']
         self.period_ns = period_ns(flight.attitude_rate_hz)
         self.every = flight.position_every
@@ -91,10 +97,18 @@ class FaultInjector(QuadNode):
         self.get_logger().warning(f'runtime losses now {losses} (from the next position tick)')
 
     def effectiveness_at(self, t_s):
-        """Return each rotor's effectiveness at ``t_s``: the schedule times runtime losses."""
-        scheduled = self.config['case'].faults.effectiveness(t_s)
+        """Return each rotor's effectiveness at ``t_s``: the schedule times runtime losses.
+
+        With motor faults in the case: (propeller faults times runtime losses, motor faults),
+        8 floats, as the message carries them.
+        """
+        faults = self.config['case'].faults
+        if self.motor:
+            scheduled, motor = faults.split_effectiveness(t_s)
+        else:
+            scheduled, motor = faults.effectiveness(t_s), ()
         return tuple(e * (1.0 - self.config[f'rotor_{i + 1}_loss'])
-                     for i, e in enumerate(scheduled))
+                     for i, e in enumerate(scheduled)) + tuple(motor)
 
     def _on_state(self, data):
         t_ns = cdr_stamp_ns(data)   # only the stamp is needed: no deserialization
@@ -116,6 +130,9 @@ class FaultInjector(QuadNode):
             effectiveness = self.effectiveness_at(stamp_to_s(tick_ns))
             self.sent[tick_ns] = self.effectiveness_wire.encode(tick_ns, effectiveness)
             self.effectiveness_pub.publish(self.sent[tick_ns])
+            if self.motor:   # the status grades what acts: propeller times motor
+                effectiveness = tuple(a * b for a, b in zip(effectiveness[:ROTOR_COUNT],
+                                                            effectiveness[ROTOR_COUNT:]))
             self._report(tick_ns, effectiveness)
 
     def _report(self, t_ns, effectiveness):

@@ -33,24 +33,46 @@ Every such decision (which tick, when, with which inputs; what a tick publishes;
 flight ends) is quad_ftc/graph/schedule.py's, which has no ROS in it (test_schedule.py);
 this node declares the parameters, turns messages into arrays, calls the schedule and the
 core plant, and publishes.
+
+A world (``world``: config/worlds/, core/sim/world.py) is this node's too: its sensors,
+delays, rotor dynamics, wind and noise streams (a sensor node of its own would add a DDS
+hop to every lockstep tick and a second owner of the truth). The flight then takes
+ClosedLoop's world order through core/sim/world_tick.WorldPlant: as tick k becomes the
+current one, the air and the sensors of t_k (``sense``), whose measured odometry goes out on
+/quad/state (the controllers and the detector read it) and the truth, IMU sample, air and
+rotor speeds on the world's own topics (for the recorder); on the tick's rotor command and
+effectiveness (propeller and motor faults apart), the command delay, the end of the flight
+and the integration (``step``). The noise is drawn from ``world_entropy`` (empty: the case's
+seed), as ``quad-ftc sim --seed`` draws it, so the two fly one flight to the bit. The ideal
+world (the default) runs none of this and publishes nothing more.
 """
 
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from quad_ftc.core.config.parse import Field
+import numpy as np
+from quad_ftc.core.config.parse import ConfigError, Field
+from quad_ftc.core.model.frames import odometry_to_state
+from quad_ftc.core.model.rotors import ROTOR_COUNT
+from quad_ftc.core.model.sensors import ACCEL, GYRO, WHITE_SIGMA
 from quad_ftc.core.sim.build import make_plant, tick_count
 from quad_ftc.core.sim.runner import warm_up_active_ftc_kernels
-from quad_ftc.core.sim.scenario import check_run_length, FLIGHT_FIELDS, INPUT_FIELDS
+from quad_ftc.core.sim.scenario import CASE_FIELDS, check_run_length, FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.sim.termination import end_of_flight
+from quad_ftc.core.sim.world import DEFAULT_WORLD, load_world
+from quad_ftc.core.sim.world_tick import flight_entropy, flight_world, WorldPlant
 from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.schedule import (FreeRun, gone_inputs, Lockstep, LONG_LATE_RUN_S,
                                      missing_peers)
-from quad_ftc.graph.topics import POSITION_TICK_STATE
+from quad_ftc.graph.topics import POSITION_TICK_STATE, TRUTH_STATE
 from quad_ftc.ros.common import QuadNode, run, set_stamp, stamp_ns
-from quad_ftc.ros.messages import odometry_writer
+from quad_ftc.ros.messages import imu_writer, odometry_writer, rotor_speed_writer, wind_writer
 from quad_ftc.ros.wire import joint_state_arrays
 from rosgraph_msgs.msg import Clock
+
+HEALTHY = (1.0,) * ROTOR_COUNT   # the effectiveness of a rotor no fault touches
+# A world flight's entropy: a seed, or a campaign row's (seed, grid point, sample, replicate).
+MAX_ENTROPY_WORDS = 8
 
 FIELDS = {
     **INPUT_FIELDS,
@@ -77,6 +99,15 @@ FIELDS = {
     'controller': Field('str', default='masmc',
                         description="the flight's attitude law: which nodes must be up before "
                                     'tick 0 (active_ftc adds fault_detector)'),
+    'world': Field('str', default=DEFAULT_WORLD,
+                   description='the world flown in: a name under config/worlds/ (ideal, '
+                               'px4_sitl, harsh) or a YAML path (ideal: no sensors, delays, '
+                               'rotor dynamics or wind)'),
+    'world_entropy': Field('ints', default=(), minimum=CASE_FIELDS['seed'].minimum,
+                           maximum=CASE_FIELDS['seed'].maximum, max_length=MAX_ENTROPY_WORDS,
+                           description="entropy of the world's noise, whole numbers >= 0 "
+                                       "([]: [the case's seed]; quad-ftc fly --seed S: [S]; a "
+                                       'campaign row: [seed, grid point, sample, replicate])'),
 }
 
 
@@ -85,7 +116,8 @@ class PlantSim(QuadNode):
 
     node_name = 'plant_sim'
     read_only = ('case', 'vehicle_file', 'physics_rate_hz', 'attitude_rate_hz', 'position_rate_hz',
-                 'lockstep', 'wait_for_recorder', 'controller', 'plant_model')
+                 'lockstep', 'wait_for_recorder', 'controller', 'plant_model', 'world',
+                 'world_entropy')
     warms_kernels = True
 
     def __init__(self, **node_options):
@@ -97,27 +129,69 @@ class PlantSim(QuadNode):
         self.substeps = flight.physics_substeps
         ticks = (tick_count(case, flight), period_ns(flight.attitude_rate_hz),
                  flight.position_every)
+        self.odometry = odometry_writer()
+        self.world = self.config['world_flight']   # None: the ideal world's code
+        self.in_world = None
+        healthy = HEALTHY
+        if self.world is not None:
+            self._start_world(case, vehicle, flight)
+            healthy = (HEALTHY, HEALTHY)   # (propeller, motor) before the first message
         if self.config['lockstep']:
             self.schedule = Lockstep(*ticks, self.config['wait_for_recorder'])
         else:
             self.schedule = FreeRun(*ticks, vehicle.hover_rotor_thrust_n,
                                     self.config['real_time_factor'],
-                                    self.config['wait_for_recorder'])
+                                    self.config['wait_for_recorder'], healthy)
         self.last_warning_ns = None   # monotonic: the last 'waiting for' line
         self.timer = None             # free-running: the wall timer that paces the ticks
         self.clock_pub = self.publisher_for('/clock')
         self.state_pub = self.publisher_for('/quad/state')
         self.position_state_pub = self.publisher_for(POSITION_TICK_STATE)
         self.status_pub = self.publisher_for('/quad/plant_sim/status')
-        self.odometry = odometry_writer()
         self.subscribe('/quad/rotor_cmd', self._on_rotor_cmd, raw=True)
         self.subscribe('/quad/rotor_effectiveness', self._on_effectiveness, raw=True)
         self.subscribe('/quad/recorder/progress', self._on_recorder_progress)
-        self.publish_provenance({'case_file': str(case.source)})
+        provenance = {'case_file': str(case.source)}
+        if self.world is not None:
+            # What `quad-ftc rerun` needs to fly the same flight again: the world file as
+            # read, the entropy, and numpy's version (its streams are per build: numpy's
+            # random compatibility policy).
+            provenance.update({'world_yaml': self.world.text, 'world_entropy': list(
+                self.entropy), 'numpy_version': np.__version__})
+        # An ideal flight records what it did before worlds existed (its bag's bytes).
+        self.publish_provenance(provenance, omit=() if self.world is not None else (
+            'world', 'world_entropy'))
         self.create_timer(0.1, self._watchdog)
+        world = '' if self.world is None else f', world {self.world.name} (entropy ' \
+            f'{list(self.entropy)})'
         self.get_logger().info(
             f'{case.name}: {self.schedule.n_ticks} ticks of {self.schedule.period_ns / 1e6:g} '
-            f'ms, {self.schedule.mode}')
+            f'ms, {self.schedule.mode}{world}')
+
+    def _start_world(self, case, vehicle, flight):
+        """Own the world: its plant with rotors, its state, its topics; sense tick 0."""
+        # The rotor command before the first one, as the attitude law starts from it
+        # (core/control/attitude.py: hover on each rotor) and ClosedLoop passes it.
+        hover = (vehicle.hover_rotor_thrust_n,) * ROTOR_COUNT
+        self.entropy = flight_entropy(case, self.config['world_entropy'])
+        # A throwaway tick first, on a plant of its own: the world's kernels compile (or load
+        # from numba's cache) before "ready", not on the first tick of the flight.
+        spare = WorldPlant(make_plant(case, vehicle, flight), self.world, self.entropy, flight,
+                           vehicle, hover)
+        _, measured = spare.sense(0)
+        spare.step(0, hover, HEALTHY, HEALTHY, odometry_to_state(measured))
+        self.in_world = WorldPlant(self.plant, self.world, self.entropy, flight, vehicle, hover)
+        self.plant = self.in_world.plant   # the truth: its state is a view of full_state
+        imu = self.in_world.arrays.imu
+        self.imu_wire = imu_writer(float(imu[GYRO, WHITE_SIGMA]) ** 2,
+                                   float(imu[ACCEL, WHITE_SIGMA]) ** 2)
+        self.wind_wire = wind_writer()
+        self.rotor_speed_wire = rotor_speed_writer()
+        self.world_pubs = [self.publisher_for(name) for name in
+                           (TRUTH_STATE, '/quad/imu', '/quad/wind', '/quad/rotor_speed')]
+        self.sensed = None         # tick k's /quad/state and world messages (bytes)
+        self.measured_state = None   # tick k's measured 12-state (termination checks it)
+        self._sense(0, 0)
 
     @property
     def k(self):
@@ -130,9 +204,14 @@ class PlantSim(QuadNode):
         return self.schedule.n_ticks
 
     def validate(self, values):
-        """Load the case, the vehicle and the rates named by the parameters."""
+        """Load the case, the vehicle, the rates and the world named by the parameters."""
         config = self.load_inputs(values, case=True, vehicle=True, flight=True)
         check_run_length(config['case'], config['flight'])
+        try:   # the world flown (None: the ideal world's code), its rates checked
+            config['world_flight'] = flight_world(load_world(values['world'] or None),
+                                                  config['case'], config['flight'])
+        except ConfigError as exc:
+            raise ConfigError(f'{self.node_name}: {exc}') from None
         return config
 
     def apply_config(self, config):
@@ -164,7 +243,7 @@ class PlantSim(QuadNode):
             return
         missing = missing_peers(self.peers, self.config['controller'],
                                 self.config['wait_for_recorder'],
-                                self.schedule.recorded_ns is not None)
+                                self.schedule.recorded_ns is not None, self.world is not None)
         if missing:
             if self.last_warning_ns is None or now_ns - self.last_warning_ns > 2 * NS_PER_S:
                 self.last_warning_ns = now_ns
@@ -189,7 +268,9 @@ class PlantSim(QuadNode):
             self._advance()
 
     def _on_effectiveness(self, data):
-        t_ns, effectiveness, _, _ = joint_state_arrays(data)
+        t_ns, effectiveness, _, motor = joint_state_arrays(data)
+        if self.world is not None:   # the two fault modes act apart (empty effort: all 1)
+            effectiveness = (effectiveness, motor or HEALTHY)
         if self.schedule.rotor_effectiveness(t_ns, effectiveness):
             self._advance()
 
@@ -222,9 +303,17 @@ class PlantSim(QuadNode):
             self._integrate(tick)
 
     def _integrate(self, tick):
-        if self._ends_here(tick.forces_n):
-            return
-        self.plant.step(tick.forces_n, tick.effectiveness, self.substeps)
+        if self.in_world is None:
+            if self._ends_here(tick.forces_n):
+                return
+            self.plant.step(tick.forces_n, tick.effectiveness, self.substeps)
+        else:
+            propeller, motor = tick.effectiveness
+            end = self.in_world.step(tick.k, tick.forces_n, propeller, motor,
+                                     self.measured_state)
+            if end is not None:
+                self._end_flight(end)
+                return
         after = self.schedule.stepped(time.monotonic_ns())
         self._log_long_run(after.late_run)
         if self.schedule.at_a_tenth():
@@ -236,6 +325,8 @@ class PlantSim(QuadNode):
         if after.complete:
             self._finish()
             return
+        if self.in_world is not None:   # every tick's sensors, published or not
+            self._sense(self.k, self.schedule.t_ns)
         if after.status:
             self._publish_status(self.schedule.t_ns)
         if after.publish:
@@ -251,12 +342,27 @@ class PlantSim(QuadNode):
         end = end_of_flight(state, forces, self.plant.observed_state())
         if end is None:
             return False
+        self._end_flight(end)
+        return True
+
+    def _end_flight(self, end):
+        """End the flight at tick k with the core's (outcome, reason), not integrated."""
         outcome, reason = end
         self.get_logger().warning(f'flight ended at t = {stamp_to_s(self.schedule.t_ns):g}'
                                   f' s (tick {self.k}): {outcome}: {reason}')
         self._log_long_run(self.schedule.end())
         self._finish()
-        return True
+
+    def _sense(self, k, t_ns):
+        """Tick k's sensors in a world (once per tick, in order): what tick k publishes."""
+        truth, measured = self.in_world.sense(k)
+        self.measured_state = odometry_to_state(measured)
+        arrays = self.in_world.arrays
+        speeds = self.in_world.full_state[-ROTOR_COUNT:]
+        self.sensed = (self.odometry.encode(t_ns, measured), (
+            self.odometry.encode(t_ns, truth), self.imu_wire.encode(t_ns, arrays.imu_sample),
+            self.wind_wire.encode(t_ns, arrays.wind_m_s),
+            self.rotor_speed_wire.encode(t_ns, speeds)))
 
     # Outputs ------------------------------------------------------------------------------
     def _publish_tick(self, clock_since=None, republish=False):
@@ -276,10 +382,16 @@ class PlantSim(QuadNode):
             msg = Clock()
             set_stamp(msg.clock, t_ns)
             self.clock_pub.publish(msg)
-        state = self.odometry.encode(t_ns, self.plant.odometry_fields())
+        if self.in_world is None:
+            state = self.odometry.encode(t_ns, self.plant.odometry_fields())
+        else:
+            state = self.sensed[0]   # the measured odometry the controllers read
         if position:
             self.position_state_pub.publish(state)
         self.state_pub.publish(state)
+        if self.in_world is not None:   # for the recorder, after what the loop waits on
+            for pub, data in zip(self.world_pubs, self.sensed[1]):
+                pub.publish(data)
 
     def _finish(self):
         """Publish the final status, and the log line, once the flight is over."""

@@ -5,7 +5,9 @@ header stamp as log time, sorted by (stamp, topic) once every lockstep topic has
 that stamp, so a bag's order is the simulation's, not the scheduler's. Its progress goes
 back to plant_sim, which holds the loop when the recorder falls behind: nothing is lost.
 Provenance (each node's parameters, the case file, package version, git revision) goes into
-the bag's metadata. SIGINT/SIGTERM drain what is in flight and close the bag.
+the bag's metadata; a world flight's also the world file as flown, the entropy of its noise
+and numpy's version (from plant_sim's provenance), so ``quad-ftc rerun`` flies it again.
+SIGINT/SIGTERM drain what is in flight and close the bag.
 """
 
 import os
@@ -33,6 +35,9 @@ FIELDS = {
     'controller': Field('str', default='masmc',
                         description="the flight's attitude law: its topics are recorded "
                                     "(active_ftc adds the fault detector's)"),
+    'world_topics': Field('bool', default=False,
+                          description="a world flight: plant_sim's truth, IMU, wind and rotor "
+                                      'speed topics are recorded too'),
     'progress_every_ticks': Field('int', default=25, minimum=1,
                                   description='report progress to plant_sim every this many '
                                               'ticks'),
@@ -52,6 +57,10 @@ FIELDS = {
 }
 # A lockstep topic still silent this far into the flight (simulated) gets a warning.
 SILENT_TOPIC_AFTER_NS = 400_000_000
+# plant_sim's provenance of a world flight -> the bag's metadata key it is also kept under.
+WORLD_PROVENANCE = {'world_yaml': 'quad_ftc/world_yaml',
+                    'world_entropy': 'quad_ftc/world_entropy',
+                    'numpy_version': 'quad_ftc/numpy_version'}
 
 
 def SteadyClock():   # noqa: N802 - reads like the clock type it makes
@@ -63,13 +72,14 @@ class Recorder(QuadNode):
     """Raw subscriptions on every recorded topic, into one BagWriter."""
 
     node_name = 'recorder'
-    read_only = ('out', 'controller', 'compression', 'max_bag_size_bytes', 'max_bag_duration_s')
+    read_only = ('out', 'controller', 'compression', 'max_bag_size_bytes', 'max_bag_duration_s',
+                 'world_topics')
 
     def __init__(self, **node_options):
         super().__init__(self.node_name, FIELDS, **node_options)
         out = self.config['out'] or os.path.join(
             'bags', time.strftime('flight_%Y%m%d_%H%M%S'))
-        rows = recorded_in(self.config['controller'])
+        rows = recorded_in(self.config['controller'], self.config['world_topics'])
         self.named_publishers = {t.name: t.publisher for t in rows
                                  if not t.publisher.startswith('every')}
         per_tick = tuple(t.name for t in rows if t.per_tick)
@@ -105,7 +115,8 @@ class Recorder(QuadNode):
         self.subscribe('/quad/provenance', self._on_provenance)
         # On wall time: when plant_sim holds the loop for us, simulated time stands still.
         self.create_timer(0.05, self._report_if_new, clock=SteadyClock())
-        self.publish_provenance()
+        # An ideal flight's bag keeps the bytes it had before worlds existed.
+        self.publish_provenance(omit=() if self.config['world_topics'] else ('world_topics',))
         self.get_logger().info(f'{len(rows)} topics to record into {out}')
 
     def _callback(self, name):
@@ -256,6 +267,11 @@ class Recorder(QuadNode):
             return
         self._set_custom(f'quad_ftc/parameters{node}', msg.data)
         self.provenance_wall.setdefault(str(node).lstrip('/'), time.monotonic())
+        for key, custom_key in WORLD_PROVENANCE.items():
+            if key in info:   # entropy as YAML flow text: [1] or [7, 0, 3, 2]
+                value = info[key]
+                self._set_custom(custom_key, value if isinstance(value, str) else
+                                 yaml.safe_dump(value, default_flow_style=True).strip())
         case_file = info.get('case_file')
         if case_file and not self.has_case:
             try:

@@ -89,9 +89,6 @@ class QuadNode(Node):
 
     read_only = ()   # parameters that cannot change once the node runs
     warms_kernels = False   # True: the node calls the core's compiled kernels on each tick
-    # Parameters left out of the provenance while at their default: those a later feature
-    # added (a world flight's), so that a flight without it records the bytes it did.
-    provenance_omits_default = ()
 
     def __init__(self, name, fields, **kwargs):
         super().__init__(name, **kwargs)
@@ -248,14 +245,16 @@ class QuadNode(Node):
                                         qos_profile(row.qos, reader=True), raw=raw,
                                         event_callbacks=event_callbacks)
 
-    def publish_provenance(self, extra=None):
-        """Publish this node's parameters (latched) for the recorder's bag metadata."""
+    def publish_provenance(self, extra=None, omit=()):
+        """Publish this node's parameters (latched) for the recorder's bag metadata.
+
+        ``omit``: parameters left out, those of a feature the flight does not use (a world
+        flight's in an ideal one), so that such a flight records what it did before the
+        feature existed.
+        """
         pub = self.publisher_for('/quad/provenance')
-        values = self.parameter_values()
-        for key in self.provenance_omits_default:
-            default = self._fields[key].default
-            if values[key] == default or (not values[key] and not default):
-                del values[key]
+        values = {key: value for key, value in self.parameter_values().items()
+                  if key not in omit}
         info = {'node': self.get_fully_qualified_name(), 'package_version': __version__,
                 'parameters': values}
         info['parameters']['use_sim_time'] = self.get_parameter('use_sim_time').value

@@ -14,9 +14,10 @@ from quad_ftc.core.model.rotation import euler_to_quaternion, quaternion_to_eule
 from quad_ftc.core.timing import stamp_to_s
 from quad_ftc.graph.topics import AXIS_NAMES, BODY_FRAME, ROTOR_NAMES, WORLD_FRAME
 from quad_ftc.ros.common import set_stamp, stamp_ns
-from quad_ftc.ros.wire import (joint_state_size, odometry_size, Template, trajectory_point,
-                               trajectory_size, vector3_stamped, vector3_stamped_size)
-from sensor_msgs.msg import JointState
+from quad_ftc.ros.wire import (imu_size, joint_state_size, odometry_size, Template,
+                               trajectory_point, trajectory_size, vector3_stamped,
+                               vector3_stamped_size)
+from sensor_msgs.msg import Imu, JointState
 from trajectory_msgs.msg import MultiDOFJointTrajectory, MultiDOFJointTrajectoryPoint
 
 
@@ -133,9 +134,56 @@ def rotor_command_writer():
     return Template(lambda v: joint_state(0, velocity=v[:4], effort=v[4:]), 8, joint_state_size)
 
 
-def effectiveness_writer():
-    """``encode(t_ns, effectiveness)``: /quad/rotor_effectiveness as bytes (topic table)."""
+def effectiveness_writer(motor=False):
+    """``encode(t_ns, effectiveness)``: /quad/rotor_effectiveness as bytes (topic table).
+
+    ``motor``: a case with motor faults: ``encode(t_ns, propeller + motor)`` (8 floats), the
+    motor faults' effectiveness in ``effort``.
+    """
+    if motor:
+        return Template(lambda v: joint_state(0, position=v[:4], effort=v[4:]), 8,
+                        joint_state_size)
     return Template(lambda v: joint_state(0, position=v), 4, joint_state_size)
+
+
+def rotor_speed_writer():
+    """``encode(t_ns, speeds_rad_s)``: /quad/rotor_speed as bytes (topic table)."""
+    return Template(lambda v: joint_state(0, velocity=v), 4, joint_state_size)
+
+
+def _wind(values):
+    wind = Vector3Stamped()
+    wind.header.frame_id = WORLD_FRAME
+    wind.vector.x, wind.vector.y, wind.vector.z = values
+    return wind
+
+
+def wind_writer():
+    """``encode(t_ns, wind_m_s)``: /quad/wind as bytes, the air velocity in odom."""
+    return Template(_wind, 3, vector3_stamped_size)
+
+
+def imu_message(t_ns, sample, gyro_variance, accel_variance):
+    """Make /quad/imu's Imu: ``sample`` gyro xyz [rad/s] then accelerometer xyz [m/s^2].
+
+    No orientation (orientation_covariance[0] = -1, REP 145); each covariance's diagonal the
+    per-sample variance of its sensor's white noise ([rad/s]^2, [m/s^2]^2).
+    """
+    msg = Imu()
+    set_stamp(msg.header.stamp, t_ns)
+    msg.header.frame_id = BODY_FRAME
+    msg.orientation_covariance[0] = -1.0
+    w, a = msg.angular_velocity, msg.linear_acceleration
+    w.x, w.y, w.z, a.x, a.y, a.z = sample
+    for i in (0, 4, 8):
+        msg.angular_velocity_covariance[i] = gyro_variance
+        msg.linear_acceleration_covariance[i] = accel_variance
+    return msg
+
+
+def imu_writer(gyro_variance, accel_variance):
+    """``encode(t_ns, sample)``: /quad/imu as bytes; the variances are the world's."""
+    return Template(lambda v: imu_message(0, v, gyro_variance, accel_variance), 6, imu_size)
 
 
 def internals_writer():

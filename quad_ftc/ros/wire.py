@@ -229,6 +229,22 @@ def vector3_stamped(data):
     return cdr_stamp_ns(data), struct.unpack_from(order + '3d', data, offset)
 
 
+def imu_size(data):
+    """Give the length of the serialized sensor_msgs/Imu at the start of ``data``."""
+    # After the header: orientation (4) and its covariance (9), angular velocity (3) and
+    # its covariance (9), linear acceleration (3) and its covariance (9), all doubles.
+    return _align8(_skip_string(data, 12, _order(data))) + 8 * 37
+
+
+def imu_sample(data):
+    """(t_ns, gyro xyz, accel xyz) of a serialized sensor_msgs/Imu."""
+    order = _order(data)
+    offset = _align8(_skip_string(data, 12, order)) + 8 * (4 + 9)
+    gyro = struct.unpack_from(order + '3d', data, offset)
+    accel = struct.unpack_from(order + '3d', data, offset + 8 * (3 + 9))
+    return cdr_stamp_ns(data), gyro, accel
+
+
 def vector3_stamped_size(data):
     """Give the length of the serialized Vector3Stamped at the start of ``data``."""
     return _align8(_skip_string(data, 12, _order(data))) + 24
