@@ -23,7 +23,7 @@ PAYLOAD_BYTES = {
     '/quad/fault_detector/status': 700, '/quad/attitude_controller/active_law': 76,
     '/quad/parameter_changes': 120,
     # World flights only.
-    '/quad/state/truth': 724, '/quad/imu': 324, '/quad/wind': 52, '/quad/rotor_speed': 116,
+    '/quad/state/truth': 724, '/quad/imu': 324, '/quad/wind': 52, '/quad/rotor_speed': 120,
 }
 # Messages per simulated second of the topics not published every tick: /clock every
 # CLOCK_EVERY_TICKS ticks, setpoints at the position rate (None below), statuses once a

@@ -133,14 +133,14 @@ class QuadNode(Node):
             default = [float(v) for v in default]
         if field.kind == 'ints' and not default:
             # An empty list says nothing of its type (rclpy would declare a byte array):
-            # declared by type, it reads None until set, which parameter_values makes ().
+            # declared by type, it is unset until given, which parameter_values reads as ().
             self.declare_parameter(key, ptype, descriptor)
             return
         self.declare_parameter(key, default, descriptor)
 
     def parameter_values(self, overrides=()):
         """Every declared parameter as a plain dict (``overrides``: pending Parameters)."""
-        values = {key: self.get_parameter(key).value for key in self._fields}
+        values = {key: self._parameter_value(key) for key in self._fields}
         for param in overrides:
             if param.name in values:
                 values[param.name] = param.value
@@ -150,6 +150,13 @@ class QuadNode(Node):
             elif field.kind == 'ints':
                 values[key] = [int(v) for v in values[key] or ()]
         return values
+
+    def _parameter_value(self, key):
+        """Return a parameter's value; an int array declared by type and never set: ()."""
+        if self._fields[key].kind == 'ints':
+            return self.get_parameter_or(key, Parameter(key, Parameter.Type.INTEGER_ARRAY,
+                                                        [])).value
+        return self.get_parameter(key).value
 
     def check_fields(self, values):
         """Check every value against its Field (as a file's would be); return ``values``.

@@ -186,3 +186,109 @@ def test_a_free_running_composed_flight_keeps_wall_time_and_accounts_for_every_t
     assert statuses[0]['mode'] == 'free-running' and final['ticks'] == '500'
     assert len(late) == len(set(late)) == int(final['late_ticks'])
     assert states == 500 - int(final['unpublished_ticks'])
+
+
+def _provenance_of(context, node, timeout_s=10.0):
+    """The provenance ``node`` published (latched), read by a node of this process."""
+    import time
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    import yaml
+    reader = rclpy.create_node('test_provenance_reader', context=context)
+    got = []
+    reader.create_subscription(String, '/quad/provenance', lambda msg: got.append(msg.data),
+                               QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                                          durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(reader)
+    executor.add_node(node)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while not got and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+        assert got, f'no provenance from {node.get_name()} in {timeout_s:g} s'
+        return yaml.safe_load(got[0])
+    finally:
+        executor.shutdown()
+        reader.destroy_node()
+
+
+WORLD_TOPICS = ('/quad/state/truth', '/quad/imu', '/quad/wind', '/quad/rotor_speed')
+
+
+def _published(node):
+    return {name for name, _ in node.get_publisher_names_and_types_by_node(
+        node.get_name(), node.get_namespace())}
+
+
+def test_plant_sim_publishes_no_world_topic_nor_parameter_in_the_ideal_world(context):
+    # The ideal world (the default) flies today's code: no truth, IMU, wind or rotor speed
+    # topic, and a provenance without the world's parameters (so its bags keep their bytes).
+    node = PlantSim(cli_args=ros_args(case='case1'), context=context)
+    try:
+        assert node.world is None and node.in_world is None
+        published = _published(node)
+        assert '/quad/state' in published and not published & set(WORLD_TOPICS)
+        provenance = _provenance_of(context, node)
+        assert 'world' not in provenance['parameters']
+        assert 'world_entropy' not in provenance['parameters']
+        assert not {'world_yaml', 'world_entropy', 'numpy_version'} & set(provenance)
+    finally:
+        node.destroy_node()
+
+
+def test_plant_sim_in_a_world_publishes_its_sensors_and_records_its_provenance(context):
+    import numpy as np
+    from quad_ftc.core.model.sensors import ACCEL, GYRO, WHITE_SIGMA
+    from quad_ftc.core.model.vehicle import load_vehicle
+    from quad_ftc.core.sim.runner import run_case
+    from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
+    from quad_ftc.core.sim.world import load_world
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import Imu
+    node = PlantSim(cli_args=ros_args(case='case1', world='px4_sitl', world_entropy='[3]'),
+                    context=context)
+    try:
+        assert node.world.name == 'px4_sitl' and node.entropy == (3,)
+        assert set(WORLD_TOPICS) <= _published(node)
+        provenance = _provenance_of(context, node)
+        assert provenance['parameters']['world'] == 'px4_sitl'
+        assert provenance['parameters']['world_entropy'] == [3]
+        assert provenance['world_yaml'] == load_world('px4_sitl').text
+        assert provenance['world_entropy'] == [3]
+        assert provenance['numpy_version'] == np.__version__
+        # Tick 0's IMU message: the sample ClosedLoop logs for the same seed, in base_link,
+        # no orientation, the white noise's per-sample variance on each diagonal.
+        imu = deserialize_message(node.sensed[1][1], Imu)
+        offline, _ = run_case(load_case('case1'), load_controller('masmc'), load_flight(),
+                              load_vehicle(), compiled=False, world=load_world('px4_sitl'),
+                              entropy=(3,))
+        w, a = imu.angular_velocity, imu.linear_acceleration
+        assert (w.x, w.y, w.z, a.x, a.y, a.z) == tuple(offline.imu[0])
+        assert imu.header.frame_id == 'base_link'
+        assert (imu.header.stamp.sec, imu.header.stamp.nanosec) == (0, 0)
+        assert imu.orientation_covariance[0] == -1.0
+        constants = node.in_world.arrays.imu
+        dt_s = 1.0 / load_flight().attitude_rate_hz   # sigma_d = N / sqrt(dt), PX4's plugin
+        assert np.isclose(np.sqrt(imu.angular_velocity_covariance[0]), 1.8665e-4 / np.sqrt(dt_s))
+        for covariance, row in ((imu.angular_velocity_covariance, GYRO),
+                                (imu.linear_acceleration_covariance, ACCEL)):
+            variance = float(constants[row, WHITE_SIGMA]) ** 2
+            assert list(covariance) == [variance if i in (0, 4, 8) else 0.0 for i in range(9)]
+    finally:
+        node.destroy_node()
+
+
+def test_a_bad_world_or_entropy_is_refused_in_one_line(context, tmp_path):
+    with pytest.raises(ConfigError, match=r'^plant_sim: world_entropy\[1\]: must be >= 0, '
+                                          r'got -1$'):
+        PlantSim(cli_args=ros_args(case='case1', world='px4_sitl', world_entropy='[1, -1]'),
+                 context=context)
+    with pytest.raises(ConfigError, match="^plant_sim: .*'no_such_world'"):
+        PlantSim(cli_args=ros_args(case='case1', world='no_such_world'), context=context)
+    odd = tmp_path / 'odd.yaml'   # a delay that is no whole number of 2 ms ticks
+    odd.write_text('name: odd\nodometry: {delay_s: 0.003}\n')
+    with pytest.raises(ConfigError, match=r'^plant_sim: .*odometry.delay_s: 0.003 s is not a '
+                                          r'whole number of attitude ticks'):
+        PlantSim(cli_args=ros_args(case='case1', world=str(odd)), context=context)

@@ -55,7 +55,9 @@ def test_the_odometry_writer_writes_the_bytes_rclpy_writes(t_ns, fields):
 @pytest.mark.parametrize('writer, shape', [
     (messages.rotor_command_writer, (0, 4, 4)),
     (messages.effectiveness_writer, (4, 0, 0)),
+    (lambda: messages.effectiveness_writer(motor=True), (4, 0, 4)),   # motor faults: effort
     (messages.internals_writer, (3, 3, 3)),
+    (messages.rotor_speed_writer, (0, 4, 0)),
 ])
 def test_each_joint_state_writer_writes_the_message_rclpy_and_rosbags_read(writer, shape):
     n = sum(shape)
@@ -185,3 +187,33 @@ def test_a_stranger_s_trajectory_reads_its_first_point(t_ns, frame, joints, poin
     assert transforms[-1] == (0.0, joints - 1, 1.0, 0.0, 0.0, joints - 1, 1.0)
     assert velocities[0][3:] == (0.0, 0.0, 2.0) and accelerations[0][3:] == (0.0, 0.0, 3.0)
     assert wire.trajectory_size(data) == len(data)
+
+
+def test_the_imu_writer_writes_rclpys_message_with_no_orientation_and_the_variances():
+    from sensor_msgs.msg import Imu
+    sample = (0.01, -0.02, 0.03, 0.1, -0.2, 9.81)   # gyro rad/s, accelerometer m/s^2
+    t_ns = 3 * 10 ** 9 + 4_000_000
+    data = messages.imu_writer(1.5e-5, 2.5e-4).encode(t_ns, sample)
+    msg = deserialize_message(data, Imu)
+    assert msg.header.frame_id == 'base_link'
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (3, 4_000_000)
+    w, a = msg.angular_velocity, msg.linear_acceleration
+    assert (w.x, w.y, w.z, a.x, a.y, a.z) == sample
+    assert list(msg.orientation_covariance) == [-1.0] + [0.0] * 8   # REP 145: none
+    diagonal = [1.0 if i in (0, 4, 8) else 0.0 for i in range(9)]
+    assert list(msg.angular_velocity_covariance) == [1.5e-5 * d for d in diagonal]
+    assert list(msg.linear_acceleration_covariance) == [2.5e-4 * d for d in diagonal]
+    rclpy_data = bytes(serialize_message(msg))
+    assert data == _rosbags_bytes(rclpy_data[:len(data)], 'sensor_msgs/msg/Imu')
+    assert wire.imu_size(data) == len(data)
+    assert wire.imu_sample(data) == (t_ns, sample[:3], sample[3:])
+
+
+def test_the_wind_writer_writes_the_air_velocity_in_odom():
+    from geometry_msgs.msg import Vector3Stamped
+    data = messages.wind_writer().encode(2_000_000, (0.5, -1.25, 0.125))
+    msg = deserialize_message(data, Vector3Stamped)
+    assert msg.header.frame_id == 'odom'
+    assert (msg.vector.x, msg.vector.y, msg.vector.z) == (0.5, -1.25, 0.125)
+    assert wire.vector3_stamped(data) == (2_000_000, (0.5, -1.25, 0.125))
+    assert wire.vector3_stamped_size(data) == len(data)
