@@ -1,6 +1,7 @@
 """Launch the quad_ftc graph with a full ROS 2 install (``ros2 launch``).
 
     ros2 launch quad_ftc quad_ftc.launch.py case:=case2 controller:=masmc out:=bags/run1
+    ros2 launch quad_ftc quad_ftc.launch.py case:=case2 world:=px4_sitl seed:=1 out:=bags/w1
 
 Which nodes fly, and each node's parameter files and parameters, come from
 quad_ftc.node_list (FLIGHT_VALUES, WIRING), the table ``quad-ftc fly`` builds its command
@@ -13,6 +14,7 @@ cannot run on a pip-wheel install; there, ``quad-ftc fly`` starts the same execu
 import os
 import shlex
 import sys
+from typing import List
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -22,12 +24,14 @@ from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit, OnShutdown
 from launch.events import matches_action, Shutdown
 from launch.events.process import ShutdownProcess
+from launch.substitution import Substitution
 from launch.substitutions import (EnvironmentVariable, LaunchConfiguration,
                                   PathJoinSubstitution, PythonExpression)
+from launch.utilities import normalize_to_list_of_substitutions, perform_substitutions
 from launch_ros.actions import Node
 from launch_ros.parameter_descriptions import ParameterValue
 from quad_ftc.graph.environment import DEFAULT_DISCOVERY_RANGE, fastdds_variables
-from quad_ftc.launcher import RECORDER_RESTARTS, STOP_TIMEOUT_S
+from quad_ftc.launcher import flight_in_world, RECORDER_RESTARTS, STOP_TIMEOUT_S
 from quad_ftc.node_list import CONTROLLER_NODES, EXIT_DISCOVERY_INCOMPLETE, NODES, wiring
 
 # Launch arguments: name -> (default, description). Each feeds one of node_list's
@@ -39,11 +43,43 @@ ARGUMENTS = {
     'vehicle_file': ('', 'vehicle parameter YAML ("" = config/vehicle.yaml)'),
     'lockstep': ('true', 'true: lockstep; false: free-running'),
     'real_time_factor': ('1.0', 'free-running speed, simulated seconds per wall second'),
+    'world': ('ideal', 'world name under config/worlds (ideal, px4_sitl, harsh) or a YAML path'),
+    'seed': ('', 'seed of the world\'s noise and gusts ("" = the case\'s seed)'),
 }
 RECORDER = 'recorder'
 # The recorder runs in a session of its own (graph/own_session.py): a terminal's Ctrl-C,
 # sent to launch's whole process group, does not reach it; FlightEnd stops it last.
 OWN_SESSION = f'{shlex.quote(sys.executable)} -m quad_ftc.graph.own_session '
+
+
+class FlightWorld(Substitution):
+    """A world value the arguments give only with the case's file: found as the launch runs.
+
+    ``entropy``: plant_sim's world_entropy, [seed], or [the case's seed] without one (what
+    plant_sim takes for an empty one; a launch parameter cannot be left out). ``topics``:
+    whether the flight flies a world (launcher.flight_in_world: a world that is not ideal,
+    or a motor fault in any), so the recorder records the world's topics.
+    """
+
+    def __init__(self, what, case_file, flight_file):
+        super().__init__()
+        self.what = what
+        self.case_file = normalize_to_list_of_substitutions(case_file)
+        self.flight_file = flight_file
+
+    def describe(self):
+        """Name it in launch's messages."""
+        return f'FlightWorld({self.what})'
+
+    def perform(self, context):
+        """Return the value as parameter text: '[1]', 'true'."""
+        from quad_ftc.core.sim.scenario import load_case
+        case_file = perform_substitutions(context, self.case_file)
+        if self.what == 'entropy':
+            seed = perform_substitutions(context, [LaunchConfiguration('seed')]).strip()
+            return f'[{seed or load_case(case_file).seed}]'
+        world = perform_substitutions(context, [LaunchConfiguration('world')])
+        return 'true' if flight_in_world(case_file, self.flight_file, world) else 'false'
 
 
 def flight_values(config):
@@ -54,13 +90,19 @@ def flight_values(config):
     # Text or substitutions only inside PathJoinSubstitution (a nested list is refused by
     # launch): the suffix is appended to the joined path.
     case_file = [PathJoinSubstitution([config, 'cases', LaunchConfiguration('case')]), '.yaml']
+    flight_file = os.path.join(config, 'flight.yaml')
     return {'case_file': ParameterValue(case_file, value_type=str),
             'vehicle_file': text('vehicle_file'),
             'law': text('controller'),
             'out': text('out'),
             'lockstep': ParameterValue(LaunchConfiguration('lockstep'), value_type=bool),
             'real_time_factor': ParameterValue(LaunchConfiguration('real_time_factor'),
-                                               value_type=float)}
+                                               value_type=float),
+            'world': text('world'),
+            'world_entropy': ParameterValue(FlightWorld('entropy', case_file, flight_file),
+                                            value_type=List[int]),
+            'world_topics': ParameterValue(FlightWorld('topics', case_file, flight_file),
+                                           value_type=bool)}
 
 
 def flies_with(name):

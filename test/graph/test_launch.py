@@ -177,7 +177,7 @@ def _environment(domain_id):
 
 def test_show_args_lists_every_argument(ament_environment, domain_id):
     arguments = _launch_module().ARGUMENTS
-    assert len(arguments) == 6
+    assert len(arguments) == 8
     if not _importable('ros2cli', 'ros2launch'):
         pytest.skip("--show-args is ros2launch's (ros2cli): " + HOW_TO_INSTALL)
     result = subprocess.run(_launch_command(ament_environment, ['--show-args']),
@@ -217,16 +217,15 @@ def _end_everything(launch, log_text):
             os.kill(pid, signal.SIGKILL)
 
 
-@pytest.mark.graph
-@pytest.mark.slow
-@pytest.mark.parametrize('case, law', [('case2', 'masmc'), ('case5', 'active_ftc')])
-def test_ros2_launch_flies_to_a_bag_that_scores_as_sim_and_ends_by_itself(
-        ament_environment, domain_id, tmp_path, case, law):
-    from quad_ftc.analysis.bag_log import score_bag
+def _launch_flight(ament_environment, domain_id, tmp_path, case, law, *more):
+    """Fly ``ros2 launch`` with these arguments; check it ended as quad-ftc fly ends one.
+
+    Returns (the bag, wall seconds).
+    """
     bag = tmp_path / 'bag'
     log_path = tmp_path / 'launch.log'
     command = _launch_command(ament_environment, [f'case:={case}', f'controller:={law}',
-                                                  f'out:={bag}'])
+                                                  f'out:={bag}', *more])
     with open(log_path, 'wb') as log:
         launch = subprocess.Popen(command, env=_environment(domain_id), cwd=tmp_path,
                                   stdin=subprocess.DEVNULL, stdout=log,
@@ -252,9 +251,34 @@ def test_ros2_launch_flies_to_a_bag_that_scores_as_sim_and_ends_by_itself(
         r'\[INFO\] \[(\w+)-\d+\]: process has finished cleanly', text)]
     assert order[0] == 'plant_sim' and order[-1] == 'recorder', order
     assert sorted(order) == sorted(flight_nodes(law)), order
-    wall_s = time.monotonic() - start
+    return bag, time.monotonic() - start
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+@pytest.mark.parametrize('case, law', [('case2', 'masmc'), ('case5', 'active_ftc')])
+def test_ros2_launch_flies_to_a_bag_that_scores_as_sim_and_ends_by_itself(
+        ament_environment, domain_id, tmp_path, case, law):
+    from quad_ftc.analysis.bag_log import score_bag
+    bag, wall_s = _launch_flight(ament_environment, domain_id, tmp_path, case, law)
     card = score_bag(bag)[2]
     _, offline = offline_flight(case, law)
     differ = {key: (card.get(key), value) for key, value in offline.items()
               if key != 'wall_time_s' and card.get(key) != value}
     assert not differ, f'the bag scores unlike quad-ftc sim ({wall_s:.0f} s flight): {differ}'
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_ros2_launch_flies_a_world_flight_as_sim_flies_it(ament_environment, domain_id,
+                                                         tmp_path):
+    from quad_ftc.analysis.bag_log import read_flight
+    from quad_ftc.core.model.vehicle import load_vehicle
+    from quad_ftc.core.sim.runner import run_case
+    from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
+    from quad_ftc.core.sim.world import load_world
+    bag, _ = _launch_flight(ament_environment, domain_id, tmp_path, 'case2', 'masmc',
+                            'world:=px4_sitl', 'seed:=1')
+    offline, _ = run_case(load_case('case2'), load_controller('masmc'), load_flight(),
+                          load_vehicle(), world=load_world('px4_sitl'), entropy=(1,))
+    assert read_flight(bag).log.equals(offline)
