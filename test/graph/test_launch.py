@@ -271,7 +271,7 @@ def test_ros2_launch_flies_to_a_bag_that_scores_as_sim_and_ends_by_itself(
 @pytest.mark.graph
 @pytest.mark.slow
 def test_ros2_launch_flies_a_world_flight_as_sim_flies_it(ament_environment, domain_id,
-                                                         tmp_path):
+                                                          tmp_path):
     from quad_ftc.analysis.bag_log import read_flight
     from quad_ftc.core.model.vehicle import load_vehicle
     from quad_ftc.core.sim.runner import run_case

@@ -139,8 +139,8 @@ def test_another_seed_is_another_flight(world_flight, tmp_path, domain_id):
     assert not np.array_equal(log.state, seed_1.state)
 
 
-def test_a_motor_fault_flies_apart_from_the_propeller_faults_over_the_graph(tmp_path,
-                                                                              domain_id):
+def test_a_motor_fault_flies_apart_from_the_propeller_faults_over_the_graph(
+        tmp_path, domain_id):
     # A stopped motor (mode: motor) in the ideal world: the world path all the same (the
     # rotor speeds), its effectiveness in /quad/rotor_effectiveness's effort.
     case_file = _short_case2(tmp_path, duration_s=2.0, loss=1.0, mode='motor')

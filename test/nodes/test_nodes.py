@@ -189,7 +189,7 @@ def test_a_free_running_composed_flight_keeps_wall_time_and_accounts_for_every_t
 
 
 def _provenance_of(context, node, timeout_s=10.0):
-    """The provenance ``node`` published (latched), read by a node of this process."""
+    """Return the provenance ``node`` published (latched), read by a node of this process."""
     import time
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
