@@ -21,6 +21,8 @@ from quad_ftc.graph.schedule import (format_runs, FreeRun, gone_inputs, LateTick
                                      missing_peers, parse_runs)
 from quad_ftc.graph.topics import POSITION_TICK_STATE, RECORDER_WINDOW_TICKS
 
+WORLD_TOPICS = ('/quad/state/truth', '/quad/imu', '/quad/wind', '/quad/rotor_speed')
+
 T_NS = period_ns(500.0)   # config/flight.yaml's attitude rate
 MS = 1_000_000            # ns
 ONES = (1.0,) * 4
@@ -281,6 +283,13 @@ def test_the_flight_starts_once_every_node_the_table_names_is_on_the_graph():
     assert missing_peers(peers, 'masmc', True, False) == [
         'recorder (ready: sees every publisher)']
     assert missing_peers(peers, 'masmc', True, True) == []
+    # A world flight's tick 0 must reach the recorder on the world's topics too.
+    assert missing_peers(peers, 'masmc', True, True, world=True) == [
+        f'recorder (reader of {name})' for name in WORLD_TOPICS]
+    assert missing_peers(peers, 'masmc', False, False, world=True) == []
+    for name in WORLD_TOPICS:
+        graph[(name, 'sub')] = {'recorder'}
+    assert missing_peers(peers, 'masmc', True, True, world=True) == []
     graph[('/quad/rotor_effectiveness', 'pub')] = set()
     assert missing_peers(peers, 'masmc', False, False) == [
         'fault_injector (publisher of /quad/rotor_effectiveness)']
