@@ -3,6 +3,7 @@
 Prints the real-time factor, the mean wall time per lockstep tick and each node's CPU time.
 Default: case 3 (100 simulated seconds), MASMC. Target (issue 3): at least 5x real time.
 Run: .venv/bin/python bench/bench_graph.py [--case case3] [--controller masmc] [--composed]
+     [--world px4_sitl [--seed 1]]   (a world flight: its sensors, rotors, wind and topics)
 """
 
 import argparse
@@ -35,6 +36,10 @@ def main():
                         help='ROS_DOMAIN_ID (default: a free one, claimed)')
     parser.add_argument('--composed', action='store_true',
                         help='every node in this one process instead of one process each')
+    parser.add_argument('--world', default=None,
+                        help='fly in this world (config/worlds/ name or path; default ideal)')
+    parser.add_argument('--seed', type=int, default=None,
+                        help="seed of the world's noise (default: the case's)")
     args = parser.parse_args()
     case, controller = load_case(args.case), load_controller(args.controller)
     ticks = tick_count(case, load_flight())
@@ -71,7 +76,8 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / 'bag'
         plan = FlightPlan(Path(case.source).resolve(), Path(controller.source).resolve(),
-                          default_flight_file(), out)
+                          default_flight_file(), out, world=args.world,
+                          entropy=None if args.seed is None else (args.seed,))
         start = time.monotonic()
         stats = {'latency': ''}
         if args.composed:
@@ -86,8 +92,9 @@ def main():
             done = [line for line in plant_log.read_text().splitlines() if 'tick wall' in line]
             stats['latency'] = done[-1].split('; ', 1)[-1] if done else ''
     how = 'all nodes in one process' if args.composed else 'one process per node'
-    print(f'{case.name} {controller.law}: {case.duration_s:g} s simulated, {ticks} ticks, '
-          f'recorder on, {how}')
+    world = f', world {args.world}' if args.world else ''
+    print(f'{case.name} {controller.law}{world}: {case.duration_s:g} s simulated, {ticks} '
+          f'ticks, recorder on, {how}')
     print(f'flight: {wall_s:.2f} s wall (incl. start-up), {case.duration_s / wall_s:.2f}x real '
           f'time, {wall_s / ticks * 1e6:.0f} us per tick; with shutdown and bag close '
           f'{total_s:.2f} s')

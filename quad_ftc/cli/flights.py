@@ -62,9 +62,11 @@ def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, la
 
     # Checked here by plant_sim's own field, not 6 s into the flight by plant_sim.
     PLANT_FIELDS['real_time_factor'].parse(args.real_time_factor, '--real-time-factor')
-    flight_rates = load_flight(flight_file)
     if world is not None:   # refused here in one line, not by plant_sim once it starts
-        load_world(world).check_rates(flight_rates.attitude_rate_hz)
+        loaded = load_world(world)
+        loaded.check_rates(load_flight(flight_file).attitude_rate_hz)
+        if str(loaded.source) == str(world):   # a path (a name is found in config/worlds/)
+            world = str(Path(world).resolve())   # the nodes need not run where it was given
     plan = FlightPlan(Path(case_file).resolve(), Path(controller_file).resolve(),
                       Path(flight_file).resolve(), out.resolve(),
                       Path(vehicle_file).resolve() if vehicle_file else None,
