@@ -72,6 +72,7 @@ _KINDS = {
     'bool': (Parameter.Type.BOOL, False),
     'str': (Parameter.Type.STRING, ''),
     'floats': (Parameter.Type.DOUBLE_ARRAY, [0.0]),
+    'ints': (Parameter.Type.INTEGER_ARRAY, []),
 }
 
 
@@ -130,18 +131,32 @@ class QuadNode(Node):
         default = field.default if field.default is not None else fallback
         if field.kind == 'floats':
             default = [float(v) for v in default]
+        if field.kind == 'ints' and not default:
+            # An empty list says nothing of its type (rclpy would declare a byte array):
+            # declared by type, it is unset until given, which parameter_values reads as ().
+            self.declare_parameter(key, ptype, descriptor)
+            return
         self.declare_parameter(key, default, descriptor)
 
     def parameter_values(self, overrides=()):
         """Every declared parameter as a plain dict (``overrides``: pending Parameters)."""
-        values = {key: self.get_parameter(key).value for key in self._fields}
+        values = {key: self._parameter_value(key) for key in self._fields}
         for param in overrides:
             if param.name in values:
                 values[param.name] = param.value
         for key, field in self._fields.items():   # arrays come back as array('d')
             if field.kind == 'floats':
                 values[key] = [float(v) for v in values[key]]
+            elif field.kind == 'ints':
+                values[key] = [int(v) for v in values[key] or ()]
         return values
+
+    def _parameter_value(self, key):
+        """Return a parameter's value; an int array declared by type and never set: ()."""
+        if self._fields[key].kind == 'ints':
+            return self.get_parameter_or(key, Parameter(key, Parameter.Type.INTEGER_ARRAY,
+                                                        [])).value
+        return self.get_parameter(key).value
 
     def check_fields(self, values):
         """Check every value against its Field (as a file's would be); return ``values``.
@@ -237,11 +252,18 @@ class QuadNode(Node):
                                         qos_profile(row.qos, reader=True), raw=raw,
                                         event_callbacks=event_callbacks)
 
-    def publish_provenance(self, extra=None):
-        """Publish this node's parameters (latched) for the recorder's bag metadata."""
+    def publish_provenance(self, extra=None, omit=()):
+        """Publish this node's parameters (latched) for the recorder's bag metadata.
+
+        ``omit``: parameters left out, those of a feature the flight does not use (a world
+        flight's in an ideal one), so that such a flight records what it did before the
+        feature existed.
+        """
         pub = self.publisher_for('/quad/provenance')
+        values = {key: value for key, value in self.parameter_values().items()
+                  if key not in omit}
         info = {'node': self.get_fully_qualified_name(), 'package_version': __version__,
-                'parameters': self.parameter_values()}
+                'parameters': values}
         info['parameters']['use_sim_time'] = self.get_parameter('use_sim_time').value
         info.update(extra or {})
         pub.publish(String(data=yaml.safe_dump(info, sort_keys=True)))
