@@ -12,6 +12,7 @@ Run: .venv/bin/python bench/world_results.py [--world px4_sitl] [--seeds 10] [--
 
 import argparse
 from collections import Counter
+from dataclasses import replace
 import json
 import statistics
 import time
@@ -20,8 +21,7 @@ from bench_offline import machine
 from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.score.metrics import scorecard
 from quad_ftc.core.sim.runner import run_case
-from quad_ftc.core.sim.scenario import (case_from_mapping, load_case, load_controller,
-                                        load_flight)
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 from quad_ftc.core.sim.world import load_world
 
 CASES = ('case1', 'case2', 'case3', 'case4', 'case5', 'case6')
@@ -63,21 +63,32 @@ def _cell(cards, key):
 def _speed(world, repeat=5):
     """Measure simulated s flown per wall s, ideal vs the world, best of ``repeat`` (MASMC).
 
-    On a 100 s hover with a half loss of rotor 2 at 50 s, a flight both worlds fly to its
-    end (a crash would shorten the world's flight and flatter its speed).
+    Case 2 (30 s). The paper's laws crash in px4_sitl (a flight cut short flatters its
+    speed: the noise of the whole duration is drawn before the first tick), so the
+    per-tick figure is taken in the world with ``noise_scale: 0``, which runs the same code
+    and draws the same normals (scaled by 0) and flies the case to its end.
     """
-    case = case_from_mapping({
-        'name': 'hover100', 'duration_s': 100.0,
-        'reference': {'kind': 'waypoints', 'waypoints': [[0.0, 0.0, 0.0, 1.0]]},
-        'initial_state': {'position_m': [0.0, 0.0, 1.0]},
-        'faults': [{'rotor': 2, 'loss': 0.5, 'onset_s': 50.0}]}, '<bench>')
+    case = load_case('case2')
+    silent = replace(world, noise_scale=0.0)
     figures = {}
-    for name, w in (('ideal', None), ('world', world)):
+    for name, w in (('ideal', None), ('world', silent), ('world_as_is', world)):
         _card(case, 'masmc', w, 1)   # warm-up: numba's cache
         cards = [_card(case, 'masmc', w, seed) for seed in range(1, repeat + 1)]
         figures[name] = max(c['sim_time_s'] / c['wall_time_s'] for c in cards)
-        figures[name + '_outcomes'] = Counter(c['outcome'] for c in cards)
+        figures[name + '_flights_s'] = max(1.0 / c['wall_time_s'] for c in cards)
+        figures[name + '_outcomes'] = dict(Counter(c['outcome'] for c in cards))
     return figures
+
+
+def _print_speed(world):
+    f = _speed(world)
+    print('sim speed, case 2 MASMC, best of 5, run_case wall (kernel, log, world set-up):')
+    print(f'  ideal: {f["ideal"]:.0f}x real time ({f["ideal_outcomes"]})')
+    print(f'  {world.name}, noise_scale 0: {f["world"]:.0f}x ({f["world_outcomes"]}): '
+          f'{f["world"] / f["ideal"]:.2f} of ideal')
+    print(f'  {world.name}: {f["world_as_is_flights_s"]:.0f} flights/s against ideal\'s '
+          f'{f["ideal_flights_s"]:.0f} ({f["world_as_is_outcomes"]}): '
+          f'{f["world_as_is_flights_s"] / f["ideal_flights_s"]:.2f} of ideal')
 
 
 def main():
@@ -114,13 +125,6 @@ def main():
     if args.json:
         with open(args.json, 'w') as out:
             json.dump(everything, out, indent=1)
-
-
-def _print_speed(world):
-    speed = _speed(world)
-    print(f'sim speed, 100 s hover MASMC (best of 5): ideal {speed["ideal"]:.0f}x real time '
-          f'({dict(speed["ideal_outcomes"])}), {world.name} {speed["world"]:.0f}x '
-          f'({dict(speed["world_outcomes"])}): {speed["world"] / speed["ideal"]:.2f} of ideal')
 
 
 if __name__ == '__main__':

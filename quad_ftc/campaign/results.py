@@ -94,19 +94,6 @@ def sim_command(campaign, row, files):
     return command
 
 
-def graph_refusal(campaign, row):
-    """Why row ``row`` cannot fly through the node graph (None: it can).
-
-    The graph flies the ideal world only, so far (issue 22's graph part): a row in another
-    world would fly another flight than its row.
-    """
-    world = campaign.build(row).world
-    if world is None or world.ideal:
-        return None
-    return (f'row {row} flies in the world {world.name}; the node graph flies the ideal world '
-            'only, so far: quad-ftc campaign case and quad-ftc sim reproduce the row offline')
-
-
 def row_differences(expected, card):
     """Return the keys of row ``expected`` whose value the scorecard ``card`` does not equal.
 

@@ -76,16 +76,16 @@ def _campaign_case(args):
 
 
 def _campaign_fly(args):
-    from quad_ftc.campaign.results import graph_refusal, row_differences, write_row_files
+    from quad_ftc.campaign.results import row_differences, write_row_files
     campaign, table = _results(args.dir)
     row, expected = _row(args, table)
-    refusal = graph_refusal(campaign, row)
-    if refusal:
-        raise UserError(refusal)
     files = write_row_files(campaign, row, Path(args.dir) / 'rows' / f'row_{row}')
     out = Path(args.out) if args.out else Path(args.dir) / 'rows' / f'row_{row}_bag'
+    # A row in a world flies its world with its own noise (the entropy of its replicate).
+    entropy = campaign.scenario(row).entropy if 'world' in files else None
     card = fly_one(args, files['case'], files['controller'], files['flight'],
-                   files['vehicle'], out, f'row {row} of campaign {campaign.name}')
+                   files['vehicle'], out, f'row {row} of campaign {campaign.name}',
+                   world=files.get('world'), entropy=entropy)
     differ = row_differences(expected, card)
     print_cards([card], args.json)
     if differ:

@@ -205,11 +205,15 @@ def test_a_world_rows_files_and_seed_reproduce_it_with_sim(noisy, tmp_path, caps
             assert card[key] == value, key
 
 
-def test_a_world_row_is_refused_by_the_graph_in_one_line(noisy, capsys):
-    _, directory, _ = noisy
-    assert main(['campaign', 'fly', str(directory), '--row', '3']) == 2
+def test_a_world_row_flies_through_the_graph_as_its_row(noisy, capsys, domain_id, tmp_path):
+    # Row 3: noise scale 0, replicate 1, MASMC: the graph flies the row's world with the
+    # row's entropy, and its bag scores as the row.
+    _, directory, table = noisy
+    out = tmp_path / 'row3_bag'
+    assert main(['campaign', 'fly', str(directory), '--row', '3', '--out', str(out),
+                 '--domain-id', str(domain_id), '--json']) == 0
     err = capsys.readouterr().err
-    assert err.count('\n') == 1 and 'flies in the world px4_sitl' in err, err
+    assert "the bag's scorecard equals row 3" in err, err
 
 
 def test_the_report_gives_every_row_over_its_replicates(noisy, tmp_path):

@@ -37,7 +37,7 @@ from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, streams_used,
                                           world_actuate, world_advance, world_arrays,
-                                          world_sense, world_wind, WorldArrays)
+                                          world_sense, WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -153,6 +153,13 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
     rotor, loss, onset_s, ramp_s, end_s = faults
     in_world = world.on
     w = world.arrays
+    command_ring = w.command_ring
+    initial_forces = w.initial_forces_n
+    wind = w.wind_m_s
+    rotors = w.rotors
+    world_scratch = w.scratch
+    last_propeller = w.last_propeller
+    imu_sample = w.imu_sample
     forces = attitude.initial_forces_n
     setpoint = AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
                                 0.0)
@@ -164,7 +171,6 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
         odometry = truth
         if in_world:
             normals = world.normals[k]
-            world_wind(k, w, normals)
             odometry = world_sense(k, full, truth, w, normals, constants)
         state = odometry_to_state(odometry)
         if k % ticks.position_every == 0:                              # 2. position loop
@@ -173,7 +179,7 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
         forces, angles_d = smc_command(t_s, state, setpoint, forces,   # 3. attitude law
                                        law, airframe)
         if in_world:
-            applied = world_actuate(k, forces, w)                      # 4. command delay
+            applied = world_actuate(k, forces, command_ring, initial_forces)   # 4. delay
             p_rotor, p_loss, p_onset, p_ramp, p_end = world.propeller  # 5. faults by mode
             propeller = schedule_effectiveness(t_s, p_rotor, p_loss, p_onset, p_ramp, p_end)
             m_rotor, m_loss, m_onset, m_ramp, m_end = world.motor
@@ -182,12 +188,13 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
                    propeller[3] * motor[3])
             write_row(log, k, t_s, odometry_to_state(truth), sample.position_m, angles_d,
                       forces, eff, telemetry)
-            write_world_row(world.table, k, state, w.imu_sample, w.wind_m_s, full)
+            write_world_row(world.table, k, state, imu_sample, wind, full)
             code = end_code(x, applied, state)
             if code != FLYING:
                 return k + 1, code
-            world_advance(full, applied, propeller, motor, w,              # 6. integrate
-                          ticks.physics_dt_s, ticks.physics_substeps, constants)
+            world_advance(full, applied, propeller, motor, wind, ticks.physics_dt_s,  # 6.
+                          ticks.physics_substeps, constants, rotors, world_scratch,
+                          last_propeller)
             continue
         eff = schedule_effectiveness(t_s, rotor, loss, onset_s, ramp_s,   # 4. faults
                                      end_s)

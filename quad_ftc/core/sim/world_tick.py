@@ -3,8 +3,8 @@
 Tick k of a world flight (core/sim/runner.py writes the whole order; the compiled kernel and
 plant_sim call these same functions in it):
 
-  0. ``world_wind``: the air of tick k, steady plus Dryden row k, held over the tick;
-  1. ``world_sense``: from the truth at t_k, the IMU sample (bias walk, then truth + bias +
+  0. ``world_sense`` first: the air of tick k, steady plus Dryden row k, held over the tick;
+  1. then, from the truth at t_k, the IMU sample (bias walk, then truth + bias +
      white noise) and the measured odometry: the pose drawn on pose ticks and held between,
      the body rates the gyro's (or the truth's), into the measurement ring; the controllers
      read the row of tick max(k - N, 0) (N = the world's delay in ticks);
@@ -190,7 +190,6 @@ class WorldPlant:
         """
         truth = self.plant.odometry_fields()
         normals = self.noise.row(k)
-        world_wind(k, self.arrays, normals)
         measured = world_sense(k, self.plant.full_state, truth, self.arrays, normals,
                                self.plant.constants)
         return truth, measured
@@ -203,40 +202,40 @@ class WorldPlant:
         the 12-state the controllers saw (termination checks it is finite). The end of the
         flight is judged on the truth and the command that acts (core/sim/termination.py).
         """
-        applied = world_actuate(k, forces_cmd_n, self.arrays)
+        arrays = self.arrays
+        applied = world_actuate(k, forces_cmd_n, arrays.command_ring, arrays.initial_forces_n)
         end = end_of_flight(self.plant.state, applied, measured_state)
         if end is None:
-            world_advance(self.plant.full_state, applied, propeller, motor, self.arrays,
-                          self.plant.dt_s, self.substeps, self.plant.constants)
+            world_advance(self.plant.full_state, applied, propeller, motor, arrays.wind_m_s,
+                          self.plant.dt_s, self.substeps, self.plant.constants, arrays.rotors,
+                          arrays.scratch, arrays.last_propeller)
         return end
 
 
 @jit
-def world_wind(k, world, normals):
-    """Step 0: the air velocity of tick k (world, m/s) into ``world.wind_m_s``."""
-    if not world.has_wind:
-        return
-    gust_u = 0.0
-    gust_v = 0.0
-    gust_w = 0.0
-    if world.has_gusts:
-        if k == 0:
-            dryden_start(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
-        else:
-            dryden_step(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
-        gust_u, gust_v, gust_w = dryden_gust_m_s(world.dryden_state, world.dryden)
-    world.wind_m_s[0] = world.steady_wind_m_s[0] + gust_u
-    world.wind_m_s[1] = world.steady_wind_m_s[1] + gust_v
-    world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
-
-
-@jit
 def world_sense(k, x, truth, world, normals, constants):
-    """Step 1: tick k's IMU sample and the measured odometry the controllers read now.
+    """Run steps 0-1: tick k's air, IMU sample and the measured odometry the controllers read.
 
     ``x``: the plant state with rotor speeds; ``truth``: its odometry fields (13-tuple).
-    Returns the measured odometry of tick max(k - N, 0) (13-tuple).
+    The air of tick k goes into ``world.wind_m_s`` (steady plus Dryden row k, held over
+    the tick). Returns the measured odometry of tick max(k - N, 0) (13-tuple).
+
+    One call for the air and the sensors: each call that takes the bundle pays two
+    reference counts for each of its arrays (about 100 ns, measured).
     """
+    if world.has_wind:
+        gust_u = 0.0
+        gust_v = 0.0
+        gust_w = 0.0
+        if world.has_gusts:
+            if k == 0:
+                dryden_start(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
+            else:
+                dryden_step(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
+            gust_u, gust_v, gust_w = dryden_gust_m_s(world.dryden_state, world.dryden)
+        world.wind_m_s[0] = world.steady_wind_m_s[0] + gust_u
+        world.wind_m_s[1] = world.steady_wind_m_s[1] + gust_v
+        world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
     accel = specific_force_m_s2(x, world.last_propeller, world.wind_m_s, constants)
     gyro = (truth[10], truth[11], truth[12])
     sample = world.imu_sample
@@ -275,23 +274,33 @@ def world_sense(k, x, truth, world, normals, constants):
 
 
 @jit
-def world_actuate(k, forces_cmd_n, world):
-    """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple."""
-    size = world.command_delay + 1
-    slot = world.command_ring[k % size]
+def world_actuate(k, forces_cmd_n, command_ring, initial_forces_n):
+    """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple.
+
+    ``command_ring``: (D + 1, 4), WorldArrays'; ``initial_forces_n`` acts before tick D.
+    """
+    size = command_ring.shape[0]
+    delay = size - 1
+    slot = command_ring[k % size]
     for j in range(ROTOR_COUNT):
         slot[j] = forces_cmd_n[j]
-    if k < world.command_delay:
-        a = world.initial_forces_n
+    if k < delay:
+        a = initial_forces_n
     else:
-        a = world.command_ring[(k - world.command_delay) % size]
+        a = command_ring[(k - delay) % size]
     return (a[0], a[1], a[2], a[3])
 
 
 @jit
-def world_advance(x, applied_n, propeller, motor, world, dt_s, n_steps, constants):
-    """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air."""
-    advance_in_world(x, applied_n, propeller, motor, world.wind_m_s, dt_s, n_steps, constants,
-                     world.rotors, world.scratch)
+def world_advance(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants, rotors,
+                  scratch, last_propeller):
+    """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air.
+
+    The bundle's arrays it needs, not the bundle (WorldArrays: ``wind_m_s``, ``rotors``,
+    ``scratch``, ``last_propeller``, which keeps ``propeller`` for the next accelerometer
+    sample): a call pays two reference counts for each array it is passed.
+    """
+    advance_in_world(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants,
+                     rotors, scratch)
     for j in range(ROTOR_COUNT):
-        world.last_propeller[j] = propeller[j]
+        last_propeller[j] = propeller[j]

@@ -129,7 +129,8 @@ def test_a_command_acts_exactly_d_ticks_later():
     for delay in (0, 1, 3):
         arrays = world_arrays(_world(command_delay_ticks=delay), (0,), flight, vehicle,
                               initial, 12)
-        applied = [world_actuate(k, (10.0 + k, 0.0, 0.0, -float(k)), arrays)
+        applied = [world_actuate(k, (10.0 + k, 0.0, 0.0, -float(k)), arrays.command_ring,
+                                 arrays.initial_forces_n)
                    for k in range(8)]
         for k, forces in enumerate(applied):
             expected = initial if k < delay else (10.0 + k - delay, 0.0, 0.0,
