@@ -143,7 +143,7 @@ def _fly(args):
     if args.out and len(controllers) > 1:
         raise UserError('--out names one bag: give one --controller with it')
     commands = {law: _node_commands(args, law) for law in {c.law for c in controllers}}
-    entropy = None if args.seed is None else (args.seed,)   # as `quad-ftc sim --seed`
+    entropy = args.seed   # a tuple: (S,) is the case seed S, as `quad-ftc sim --seed S`
     world = f', world {args.world}' if args.world else ''
     cards = [fly_one(args, case.source, controller.source,
                      args.flight or default_flight_file(), args.vehicle,

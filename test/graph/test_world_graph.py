@@ -123,13 +123,14 @@ def test_rerun_flies_the_same_world_flight_again(world_flight, tmp_path, domain_
 
 
 def test_another_seed_is_another_flight(world_flight, tmp_path, domain_id):
+    # Through the command line a user types: `quad-ftc fly --world px4_sitl --seed 2`.
     case_file = _short_case2(tmp_path, duration_s=2.0)
-    saved = dict(__import__('os').environ)
-    try:
-        fly_composed(_plan(case_file, tmp_path / 'bag', seed=2), domain_id=domain_id,
-                     timeout_s=600, discovery_range='OFF')
-    finally:
-        restore_environment(saved)
+    result = subprocess.run(
+        QUAD_FTC + ['fly', '--case', str(case_file), '--controller', 'masmc', '--world',
+                    'px4_sitl', '--seed', '2', '--composed', '--out', str(tmp_path / 'bag'),
+                    '--domain-id', str(domain_id), '--json'],
+        capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
     log = read_flight(tmp_path / 'bag').log
     assert log.equals(_offline(case_file, 'px4_sitl', 2))
     seed_1 = _offline(case_file, 'px4_sitl', 1)
