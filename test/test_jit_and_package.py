@@ -138,7 +138,9 @@ def test_the_wiring_table_drives_the_launchers_arguments_for_every_node(law, veh
                       Path('/bags/out'), Path(vehicle) if vehicle else None, lockstep=False,
                       real_time_factor=2.5)
     values = {'case_file': '/c/case.yaml', 'vehicle_file': vehicle, 'law': law,
-              'out': '/bags/out', 'lockstep': False, 'real_time_factor': 2.5}
+              'out': '/bags/out', 'lockstep': False, 'real_time_factor': 2.5,
+              # the ideal world: no world parameter is passed (test_world_graph: a world's)
+              'world': None, 'world_entropy': None, 'world_topics': None}
     paths = {'flight': '/c/f.yaml', 'controller': str(config_dir() / f'{law}.yaml')}
     assert plan.nodes() == flight_nodes(law)
     for name in plan.nodes():
