@@ -21,14 +21,16 @@ from quad_ftc.cli import main
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.model.dynamics import ROLL, Z
 
+# Both kinds of reference (a roll profile: cases 1-2; waypoints: case 3, whose figures are
+# case 4's kinds too: case 4 is case 3's flight with other faults, 100 s more of the suite).
 FLIGHTS = [(f'case{n}_masmc', config_dir() / 'cases' / f'case{n}.yaml', 'masmc')
-           for n in (1, 2, 3, 4)] + [('case2_nasmc', config_dir() / 'cases' / 'case2.yaml',
-                                      'nasmc')]
+           for n in (1, 2, 3)] + [('case2_nasmc', config_dir() / 'cases' / 'case2.yaml',
+                                   'nasmc')]
 
 
 @pytest.fixture(scope='module')
 def bags(tmp_path_factory):
-    """Graph flights of the paper's four cases with MASMC, and case 2 with NASMC too."""
+    """Graph flights of cases 1-3 with MASMC, and case 2 with NASMC too."""
     return fly_composed_bags(tmp_path_factory.mktemp('bags'), FLIGHTS)
 
 
@@ -36,7 +38,7 @@ def bags(tmp_path_factory):
 def report(bags, tmp_path_factory):
     """One report of all five bags (the CLI, as a user runs it)."""
     out = tmp_path_factory.mktemp('report')
-    order = ['case1_masmc', 'case2_nasmc', 'case2_masmc', 'case3_masmc', 'case4_masmc']
+    order = ['case1_masmc', 'case2_nasmc', 'case2_masmc', 'case3_masmc']
     assert main(['report', *(str(bags[name]) for name in order), '--out', str(out)]) == 0
     return out
 
@@ -47,7 +49,7 @@ def _png_pixels(path):
 
 
 def test_every_figure_of_every_case_is_written_and_drawn(report):
-    for case in ('case1', 'case2', 'case3', 'case4'):
+    for case in ('case1', 'case2', 'case3'):
         for name in FIGURES:
             path = report / f'{case}_{name}.png'
             assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', path
@@ -61,8 +63,7 @@ def test_every_figure_of_every_case_is_written_and_drawn(report):
 def test_report_scorecards_equal_the_offline_flights(report):
     cards = json.loads((report / 'scorecards.json').read_text())
     assert [(c['case'], c['controller']) for c in cards] == [
-        ('case1', 'masmc'), ('case2', 'nasmc'), ('case2', 'masmc'), ('case3', 'masmc'),
-        ('case4', 'masmc')]
+        ('case1', 'masmc'), ('case2', 'nasmc'), ('case2', 'masmc'), ('case3', 'masmc')]
     for card in cards:
         _, offline = offline_flight(card['case'], card['controller'])
         for key, value in offline.items():

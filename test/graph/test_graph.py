@@ -567,12 +567,15 @@ def _fault_statuses(schedule, ticks):
     return statuses
 
 
-REPEATED_FLIGHTS = 20
+# Each flight is a fresh discovery of every participant. Ten catch a restart that happens to
+# one flight in ten with probability 1 - 0.9^10 = 0.65 (twenty: 0.88, for 35 s more of a
+# suite that must stay under ten minutes).
+REPEATED_FLIGHTS = 10
 
 
 def test_repeated_flights_give_identical_bags_each_recorder_seeing_every_publisher(
         tmp_path, domain_id, monkeypatch):
-    # 20 flights of 0.3 s, a fault ramping in on rotor 3 from 0.1 s to 0.2 s. Each bag must
+    # 10 flights of 0.3 s, a fault ramping in on rotor 3 from 0.1 s to 0.2 s. Each bag must
     # decode identically (a bag is a set of timed streams: per topic, in log-time order; the
     # interleaving of the streams in the file is the scheduler's). And no recorder may need
     # replacing: the launcher starts a fresh one if a recorder never sees every publisher

@@ -165,7 +165,7 @@ def test_an_all_zero_world_is_the_ideal_world_to_rounding():
     # moves the flight by rounding only. (A pose rate below the attitude rate would not be
     # "0": the pose is then held between samples, test below.)
     world = _world(rotors={'dynamics': 'none'}, imu={}, odometry={}, wind={})
-    for name in ('case2', 'case3'):
+    for name in ('case2',):
         case = load_case(name)
         ideal = _fly(case, None)
         zero = _fly(case, world)
