@@ -26,6 +26,7 @@ from quad_ftc.core.model.dynamics import ROLL, Z
 FLIGHTS = [(f'case{n}_masmc', config_dir() / 'cases' / f'case{n}.yaml', 'masmc')
            for n in (1, 2, 3)] + [('case2_nasmc', config_dir() / 'cases' / 'case2.yaml',
                                    'nasmc')]
+CASES_IN_REPORT = 3   # its figures are per case
 
 
 @pytest.fixture(scope='module')
@@ -121,7 +122,7 @@ def test_position_figure_zooms_at_each_fault(bags):
 def test_html_page_is_self_contained_and_holds_scorecard_and_provenance(report, bags):
     page = (report / 'report.html').read_text()
     sources = re.findall(r'src="([^"]*)"', page)
-    assert len(sources) == 4 * len(FIGURES)
+    assert len(sources) == CASES_IN_REPORT * len(FIGURES)
     assert all(s.startswith('data:image/png;base64,') for s in sources)
     # Nothing to fetch: no links, no remote scripts or styles, no URLs at all.
     assert not re.search(r'https?://|<link|@import|<script src', page)
@@ -148,7 +149,7 @@ def test_html_page_renders_every_figure_in_headless_chromium(report, tmp_path):
                              f'stderr ends: {(exc.stderr or b"")[-2000:]!r}') from None
     assert result.returncode == 0, result.stderr[-2000:]
     dom = result.stdout
-    total = 4 * len(FIGURES)
+    total = CASES_IN_REPORT * len(FIGURES)
     assert f'data-figures-loaded="{total}/{total}"' in dom, dom[-500:]
     assert dom.count('data-loaded="yes"') == total
     assert 'class="figure-failed"' not in dom

@@ -55,7 +55,6 @@ class WorldArrays(NamedTuple):
     has_wind: bool
     has_gusts: bool           # Dryden on
     measurement_delay: int    # N ticks
-    command_delay: int        # D ticks
     pose_every: int           # attitude ticks per pose sample
     imu: np.ndarray           # (2, 4) sensors.imu_constants
     imu_bias: np.ndarray      # (6,) gyro, accel [rad/s, m/s^2]: the random walk (from 0)
@@ -63,7 +62,7 @@ class WorldArrays(NamedTuple):
     pose_sigmas: np.ndarray   # (3,) position m, velocity m/s, attitude rad (per sample)
     pose_hold: np.ndarray     # (13,) the last pose sample (odometry fields)
     measured_ring: np.ndarray  # (N + 1, 13)
-    command_ring: np.ndarray   # (D + 1, 4) [N]
+    command_ring: np.ndarray   # (D + 1, 4) [N]: D = the command delay in ticks
     initial_forces_n: np.ndarray   # (4,) what acts before tick D
     dryden: np.ndarray        # wind.dryden_constants
     dryden_state: np.ndarray  # (5,)
@@ -105,7 +104,7 @@ def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
     return WorldArrays(
         world.imu is not None, odometry is not None,
         odometry is not None and odometry['body_rates'] == 'gyro', wind is not None, gusts,
-        n_delay, d_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6), turn_on,
+        n_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6), turn_on,
         sigmas,
         np.zeros(ODOMETRY_FIELDS), np.zeros((n_delay + 1, ODOMETRY_FIELDS)),
         np.zeros((d_delay + 1, ROTOR_COUNT)), np.array(initial_forces_n, dtype=np.float64),
