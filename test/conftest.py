@@ -34,6 +34,29 @@ def vehicle():
     return load_vehicle()
 
 
+@pytest.fixture(scope='session', autouse=True)
+def numba_cache_warm(request):
+    """Compile the kernels every node compiles, once, here, before a graph test starts one.
+
+    On a clean clone numba's disk cache is empty, and the first graph flight's five node
+    processes would each compile the same kernels at once on two cores; compiled here, they
+    all load them. Only when the session has a graph test (the fast tier pays nothing).
+    """
+    if not any(item.get_closest_marker('graph') for item in request.session.items):
+        return
+    from quad_ftc.core.sim.runner import (ClosedLoop, warm_up_active_ftc_kernels,
+                                          warm_up_kernels)
+    from quad_ftc.core.sim.world import load_world
+    warm_up_kernels()
+    warm_up_active_ftc_kernels()
+    world = load_world('px4_sitl')   # plant_sim's world tick, on either plant
+    for case, law in (('case2', 'masmc'), ('case5', 'active_ftc')):
+        loop = ClosedLoop(load_case(case), load_controller(law), load_flight(), load_vehicle(),
+                          world, (0,))
+        loop.step(0)
+        loop.step(1)
+
+
 @pytest.fixture
 def domain_id(monkeypatch):
     """Give the test a ROS_DOMAIN_ID of its own and LOCALHOST discovery (this process too).
