@@ -34,6 +34,21 @@ def vehicle():
     return load_vehicle()
 
 
+def campaign_refused_in_one_line(path, tmp_path, capsys, words):
+    """Check that `quad-ftc campaign run PATH` refuses the file in one line.
+
+    Exit 2, one short line naming the file and each of ``words``, no results written.
+    """
+    from quad_ftc.cli import main
+    assert main(['campaign', 'run', str(path), '--out', str(tmp_path / 'never')]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and len(err) <= 400, err
+    assert str(path) in err
+    for word in words:
+        assert word in err, f'{word!r} missing from: {err}'
+    assert not (tmp_path / 'never').exists()
+
+
 @pytest.fixture(scope='session', autouse=True)
 def numba_cache_warm(request):
     """Compile the kernels every node compiles, once, here, before a graph test starts one.

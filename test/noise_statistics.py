@@ -10,6 +10,17 @@ approximation (good to a few 1e-3 relative for nu >= 30; the tests use nu >= 100
 import math
 
 import numpy as np
+from quad_ftc.core.jit import JIT_ENABLED
+
+
+def normals(seed, shape):
+    """Return standard normals of a fixed seed (PCG64, as the project's streams)."""
+    return np.random.Generator(np.random.PCG64(seed)).standard_normal(shape)
+
+
+def compiled(kernel):
+    """Return the dispatcher a test's kernel can call (numba types no Kernel object)."""
+    return kernel.dispatcher() if JIT_ENABLED else kernel
 
 
 def normal_quantile(p):

@@ -14,6 +14,7 @@ import sys
 import threading
 import time
 
+from conftest import campaign_refused_in_one_line
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
@@ -410,14 +411,7 @@ MALFORMED = [
 @pytest.mark.parametrize('change, words', MALFORMED,
                          ids=[f'{i:02d}' for i in range(len(MALFORMED))])
 def test_malformed_campaign_files_are_one_line(tmp_path, capsys, change, words):
-    path = _files(tmp_path, **change)
-    assert main(['campaign', 'run', str(path), '--out', str(tmp_path / 'never')]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and len(err) <= 400, err
-    assert str(path) in err
-    for word in words:
-        assert word in err, f'{word!r} missing from: {err}'
-    assert not (tmp_path / 'never').exists()
+    campaign_refused_in_one_line(_files(tmp_path, **change), tmp_path, capsys, words)
 
 
 def test_the_shipped_campaigns_load():

@@ -8,6 +8,7 @@ compiled kernel; the summary's statistics are checked against values worked out 
 import json
 from pathlib import Path
 
+from conftest import campaign_refused_in_one_line
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -293,14 +294,7 @@ WORLD_MALFORMED = [
 @pytest.mark.parametrize('change, words', WORLD_MALFORMED,
                          ids=[f'{i:02d}' for i in range(len(WORLD_MALFORMED))])
 def test_bad_world_axes_are_one_line(tmp_path, capsys, change, words):
-    path = _files(tmp_path, **change)
-    assert main(['campaign', 'run', str(path), '--out', str(tmp_path / 'never')]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and len(err) <= 400, err
-    assert str(path) in err
-    for word in words:
-        assert word in err, f'{word!r} missing from: {err}'
-    assert not (tmp_path / 'never').exists()
+    campaign_refused_in_one_line(_files(tmp_path, **change), tmp_path, capsys, words)
 
 
 def test_the_shipped_world_campaign_flies_both_cases_in_px4_sitl():

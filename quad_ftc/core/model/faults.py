@@ -36,7 +36,6 @@ FAULT_FIELDS = {
                   description='what is lost: the propeller (speed and gyroscope stay) or the '
                               'motor (the rotor slows or stops)'),
 }
-FAULT_MODES = FAULT_FIELDS['mode'].choices
 
 
 @dataclass(frozen=True)

@@ -11,12 +11,12 @@ evaluated by hand (decimal arithmetic at 40 digits), on PX4's iris set before 20
 from decimal import Decimal, localcontext
 import math
 
-from noise_statistics import (allan_theory, ar1_spectrum, chi2_ratio_bounds,
-                              gauss_markov_allan_variance, overlapping_allan_variance,
+from noise_statistics import (allan_theory, ar1_spectrum, chi2_ratio_bounds, compiled,
+                              gauss_markov_allan_variance, normals, overlapping_allan_variance,
                               welch_psd)
 import numpy as np
 import pytest
-from quad_ftc.core.jit import jit, JIT_ENABLED, source
+from quad_ftc.core.jit import jit, source
 from quad_ftc.core.model.frames import state_to_odometry
 from quad_ftc.core.model.sensors import (ACCEL, BIAS_PHI, BIAS_SIGMA, GYRO, imu_bias_start,
                                          imu_bias_walk, imu_constants, imu_measure,
@@ -37,17 +37,8 @@ SENSORS = ((GYRO, slice(0, 3)), (ACCEL, slice(3, 6)))
 IMU_DT_S = 1.0 / 500.0            # the attitude rate, = the IMU rate in a world
 
 
-def normals(seed, shape):
-    return np.random.Generator(np.random.PCG64(seed)).standard_normal(shape)
-
-
 def iris_constants(noise_scale=1.0, dt_s=IMU_DT_S, **changes):
     return imu_constants(**{**IRIS, **changes}, noise_scale=noise_scale, dt_s=dt_s)
-
-
-def compiled(kernel):
-    """Return the dispatcher a test's kernel can call (numba types no Kernel object)."""
-    return kernel.dispatcher() if JIT_ENABLED else kernel
 
 
 _walk = compiled(imu_bias_walk)

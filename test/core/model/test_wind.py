@@ -11,10 +11,11 @@ them; scale lengths at 2 m from the design's section 1 (L_w = 2.0 m, L_u = L_v =
 
 import math
 
-from noise_statistics import band_mean_variance_factor, chi2_ratio_bounds, welch_psd
+from noise_statistics import (band_mean_variance_factor, chi2_ratio_bounds, compiled, normals,
+                              welch_psd)
 import numpy as np
 import pytest
-from quad_ftc.core.jit import jit, JIT_ENABLED, source
+from quad_ftc.core.jit import jit, source
 from quad_ftc.core.model.wind import (dryden_constants, DRYDEN_CONSTANTS_SHAPE,
                                       dryden_gust_m_s, dryden_scale_lengths_m, dryden_start,
                                       DRYDEN_STATE_SIZE, dryden_step, NOISE_11, NOISE_21,
@@ -28,15 +29,6 @@ SIGMA_M_S = (1.0, 1.5, 0.7)           # three different rms values, to tell the 
 L_U_M, L_V_M, L_W_M = dryden_scale_lengths_m(ALTITUDE_M)
 T_S = {U: L_U_M / AIRSPEED_M_S, V: L_V_M / AIRSPEED_M_S, W: L_W_M / AIRSPEED_M_S}
 SAMPLES = 2 ** 20
-
-
-def normals(seed, shape):
-    return np.random.Generator(np.random.PCG64(seed)).standard_normal(shape)
-
-
-def compiled(kernel):
-    """Return the dispatcher a test's kernel can call (numba types no Kernel object)."""
-    return kernel.dispatcher() if JIT_ENABLED else kernel
 
 
 _start = compiled(dryden_start)
