@@ -51,8 +51,8 @@ from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.model.vehicle import vehicle_from_mapping
 from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, CONTROLLER_FIELDS,
                                         controller_from_parameters, FLIGHT_FIELDS,
-                                        flight_from_parameters, known_controllers,
-                                        resolve_config_file)
+                                        flight_from_parameters, resolve_config_file,
+                                        resolve_controller)
 from quad_ftc.core.sim.world import (DEFAULT_WORLD, SECTIONS, World, world_field_paths,
                                      WORLD_FIELDS, world_from_mapping, world_from_text)
 
@@ -65,21 +65,30 @@ MAX_AXIS_VALUES = 100_000
 _NORMAL_REDRAWS = 1000    # a truncated normal is drawn until it falls within its bounds
 
 CAMPAIGN_FIELDS = {
-    'name': NameField(required=True),   # campaigns/NAME/: a name, not a path
-    'description': Field('str', default=''),
-    'base': Field('any', required=True),
-    'controllers': Field('any', default=['masmc']),
-    'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1),
-    'grid': Field('any', default={}),
-    'samples': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS),
-    'random': Field('any', default={}),
-    'world': Field('str', default='', max_length=4096),   # name or path; '' = none named
-    'seeds': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS),
+    'name': NameField(required=True,   # campaigns/NAME/: a name, not a path
+                      description='the results folder, campaigns/NAME/'),
+    'description': Field('str', default='', description='one line for people'),
+    'base': Field('any', required=True, description='the base scenario (a base section)'),
+    'controllers': Field('any', default=['masmc'],
+                         description='the laws compared: names (any case) or parameter files'),
+    'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1,
+                  description='seeds the random axes and the world noise of every row'),
+    'grid': Field('any', default={},
+                  description='axes swept: path -> {values: [...]} or {linspace: [a, b, n]}'),
+    'samples': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS,
+                     description='draws of the random axes per grid point'),
+    'random': Field('any', default={},
+                    description='axes drawn: path -> {uniform|normal|choice: ...}'),
+    'world': Field('str', default='', max_length=4096,   # name or path; '' = none named
+                   description='the world of every row: a name or path ("": ideal)'),
+    'seeds': Field('int', default=1, minimum=1, maximum=MAX_FLIGHTS,
+                   description='replicates of each row with other noise'),
 }
 BASE_FIELDS = {
-    'case': Field('str', required=True),
-    'flight': Field('str', default=''),
-    'vehicle': Field('str', default=''),
+    'case': Field('str', required=True, description='a case name or path'),
+    'flight': Field('str', default='', description='a flight file ("": config/flight.yaml)'),
+    'vehicle': Field('str', default='',
+                     description='a vehicle file ("": config/vehicle.yaml)'),
 }
 _STEP = re.compile(r'\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+|\*)\]')
 
@@ -625,11 +634,10 @@ def campaign_from_mapping(data, source):
             raise ConfigError(f'{controllers_where}[{i}]: expected a name or a path, got '
                               f'{quote(name)}')
         try:
-            path = resolve_config_file(name, '.', 'controller', known_controllers())
+            path, label = resolve_controller(name)
             params = ros_parameters(load_yaml_mapping(path), path)
         except ConfigError as exc:
             raise ConfigError(f'{controllers_where}[{i}]: {exc}') from None
-        label = name if name in known_controllers() else Path(name).stem
         controllers.append(Controller(label, str(path), params))
     labels = [c.label for c in controllers]
     if len(set(labels)) != len(labels):

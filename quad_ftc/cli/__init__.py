@@ -13,7 +13,7 @@ import argparse
 import sys
 
 from quad_ftc import __version__
-from quad_ftc.cli import bags, campaigns, flights
+from quad_ftc.cli import bags, campaigns, flights, reference
 from quad_ftc.cli.common import EXIT_LOST_CONTROL, EXIT_USER_ERROR, UserError
 from quad_ftc.core.config.parse import ConfigError
 
@@ -22,7 +22,7 @@ __all__ = ['build_parser', 'EXIT_LOST_CONTROL', 'EXIT_USER_ERROR', 'main', 'User
 # The sub-commands, in the order ``quad-ftc --help`` lists them.
 COMMANDS = (flights.add_sim, flights.add_fly, flights.add_rerun, bags.add_score,
             bags.add_compare, bags.add_report, bags.add_replay, campaigns.add_campaign,
-            bags.add_bag)
+            bags.add_bag, reference.add_reference)
 
 
 def build_parser():

@@ -3,7 +3,9 @@
 ``fly_one`` flies one plan through the graph and scores its bag; ``campaign fly`` uses it too.
 """
 
+from contextlib import contextmanager
 from dataclasses import replace
+import os
 from pathlib import Path
 import sys
 
@@ -82,6 +84,7 @@ def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, la
     how = 'one process' if args.composed else 'one process per node'
     from quad_ftc.analysis.progress import Progress
     from quad_ftc.graph.environment import flight_domain
+    logs = []   # where the nodes' logs went (_fly_in)
     domain_id, domain_text = requested_domain(args)
     try:
         with flight_domain(domain_id) as domain:
@@ -89,11 +92,12 @@ def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, la
                 domain_text += f' ({domain}, claimed)'
             print(f'flying {label} through the node graph ({how}, {domain_text}) ...',
                   file=sys.stderr)
-            wall_s = _fly_in(args, plan, domain, Progress(1.0, label))
+            wall_s = _fly_in(args, plan, domain, Progress(1.0, label), logs)
     except RecordingFailed as exc:   # one line: the cause, the bag, what was kept
         raise UserError(str(exc)) from None
     except (FlightError, RuntimeError, TimeoutError) as exc:
-        raise UserError(f'flight failed: {exc}\npartial bag: {out}') from None
+        where = f'\nnode logs: {logs[0]}' if logs else ''
+        raise UserError(f'flight failed: {exc}\npartial bag: {out}{where}') from None
     try:
         summary = validate_bag(out)
         flight = read_flight(out)
@@ -105,22 +109,64 @@ def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, la
     card['bag_messages'] = summary['messages']
     if flight.parameter_changes:
         card['parameter_changes'] = flight.parameter_changes
-    print(f'bag: {out} ({summary["messages"]} messages, valid), node logs: {out}.logs/',
-          file=sys.stderr)
+    where = f', node logs: {logs[0]}' if logs else ''
+    print(f'bag: {out} ({summary["messages"]} messages, valid){where}', file=sys.stderr)
     return card
 
 
-def _fly_in(args, plan, domain, bar):
-    """Fly ``plan`` in ``domain`` (one process per node, or composed); return the wall time."""
+def _fly_in(args, plan, domain, bar, logs):
+    """Fly ``plan`` in ``domain`` (one process per node, or composed); return the wall time.
+
+    ``logs`` (a list) receives where the nodes' logs went, if anywhere: the launcher's
+    BAG.logs/ folder (a file a node), or with ``--composed`` the one file BAG.logs/composed.log.
+    """
     from quad_ftc.launcher import fly
-    with bar:
-        if args.composed:
-            from quad_ftc.ros.composed import fly_composed
-            wall_s = fly_composed(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
-        else:
+    if not args.composed:
+        logs.append(f'{plan.out}.logs/')
+        with bar:
             wall_s = fly(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
-        bar.update(1.0)
+            bar.update(1.0)
+        return wall_s
+    from quad_ftc.ros.composed import fly_composed
+    log_file = Path(f'{plan.out}.logs') / 'composed.log'
+    with stderr_to(log_file) as terminal:
+        if terminal is not None:
+            logs.append(str(log_file))
+            bar.stream = terminal   # the bar stays on the terminal, alone on its line
+        with bar:
+            wall_s = fly_composed(plan, domain_id=domain, timeout_s=args.timeout, progress=bar)
+            bar.update(1.0)
     return wall_s
+
+
+@contextmanager
+def stderr_to(path):
+    """Send this process's file descriptor 2 to ``path`` for a while; yield the old stderr.
+
+    A composed flight's nodes log through rcutils, which writes to the process's stderr
+    (C stdio, not sys.stderr): between the bar's redraws, their lines would break it. The
+    yielded stream is the terminal's stderr, for the bar; None (nothing redirected) when
+    ``path`` cannot be created (a full disk: the flight reports that itself).
+    """
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        log_fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    except OSError:
+        yield None
+        return
+    sys.stderr.flush()
+    saved_fd = os.dup(2)
+    terminal = os.fdopen(saved_fd, 'w', closefd=False)
+    os.dup2(log_fd, 2)
+    os.close(log_fd)
+    try:
+        yield terminal
+    finally:
+        sys.stderr.flush()
+        terminal.flush()
+        os.dup2(saved_fd, 2)
+        terminal.close()
+        os.close(saved_fd)
 
 
 def _check_recording(args, case_file, controller_file, flight_file, out, world=False):

@@ -10,13 +10,12 @@ the law in force, at start and on the switch. (Its torques are the mixer of the 
 commands: no topic of their own, one publish less per tick.)
 """
 
-from quad_ftc.core.config.parse import Field
 from quad_ftc.core.control.interface import Observation
 from quad_ftc.core.model.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.model.frames import odometry_to_state
 from quad_ftc.core.sim.build import make_attitude_controller
 from quad_ftc.core.sim.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
-                                        FLIGHT_FIELDS, INPUT_FIELDS)
+                                        FLIGHT_FIELDS, INPUT_FIELDS, LawField)
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.ros.common import QuadNode, run
 from quad_ftc.ros.messages import (active_law, detection_from_message, internals_writer,
@@ -26,8 +25,8 @@ from quad_ftc.ros.wire import cdr_stamp_ns, odometry_fields
 FIELDS = {
     **{k: f for k, f in CONTROLLER_FIELDS.items() if k != 'controller'},
     # Not required here (a node without a file flies MASMC), otherwise the file's field.
-    'controller': Field('str', default='masmc', choices=CONTROLLER_FIELDS['controller'].choices,
-                        description=CONTROLLER_FIELDS['controller'].description),
+    'controller': LawField(default='masmc',
+                           description=CONTROLLER_FIELDS['controller'].description),
     'vehicle_file': INPUT_FIELDS['vehicle_file'],
     **FLIGHT_FIELDS,
 }

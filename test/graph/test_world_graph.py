@@ -131,6 +131,10 @@ def test_another_seed_is_another_flight(world_flight, tmp_path, domain_id):
                     '--domain-id', str(domain_id), '--json'],
         capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
+    # The nodes' lines are in the log the command names, not among its own lines.
+    logs = tmp_path / 'bag.logs' / 'composed.log'
+    assert f'node logs: {logs}' in result.stderr and 'attitude law: masmc' in logs.read_text()
+    assert 'attitude law' not in result.stderr
     log = read_flight(tmp_path / 'bag').log
     assert log.equals(_offline(case_file, 'px4_sitl', 2))
     seed_1 = _offline(case_file, 'px4_sitl', 1)

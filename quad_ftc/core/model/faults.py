@@ -27,11 +27,17 @@ from quad_ftc.core.jit import jit
 ROTOR_COUNT = 4
 
 FAULT_FIELDS = {
-    'rotor': Field('int', required=True, choices=(1, 2, 3, 4)),
-    'loss': Field('float', required=True, minimum=0.0, maximum=1.0),  # gamma
-    'onset_s': Field('float', required=True, minimum=0.0),
-    'ramp_s': Field('float', default=0.0, minimum=0.0),
-    'end_s': Field('float', default=None, minimum=0.0),
+    'rotor': Field('int', required=True, choices=(1, 2, 3, 4),
+                   description='which rotor: 1 front, 2 right, 3 rear, 4 left (docs/model.md)'),
+    'loss': Field('float', required=True, minimum=0.0, maximum=1.0,  # gamma
+                  description='loss of effectiveness gamma (eq. 5): 0 healthy, 1 total loss'),
+    'onset_s': Field('float', required=True, minimum=0.0,
+                     description='when the fault starts [s]; before duration_s'),
+    'ramp_s': Field('float', default=0.0, minimum=0.0,
+                    description='the loss grows linearly from 0 over this long [s] (0: a '
+                                'step)'),
+    'end_s': Field('float', default=None, minimum=0.0,
+                   description='when the rotor is whole again [s] (none: never)'),
     'mode': Field('str', default='propeller', choices=('propeller', 'motor'),
                   description='what is lost: the propeller (speed and gyroscope stay) or the '
                               'motor (the rotor slows or stops)'),

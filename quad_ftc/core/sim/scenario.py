@@ -37,38 +37,62 @@ MAX_ROLL_STEP_DEG = 90.0
 _POSITION = {'minimum': -MAX_DISTANCE_M, 'maximum': MAX_DISTANCE_M}
 
 CASE_FIELDS = {
-    'name': NameField(required=True),   # bags/CASE_LAW_TIME: a name, not a path
-    'description': Field('str', default=''),
-    'duration_s': Field('float', required=True, maximum=MAX_TIME_S, **_POSITIVE),
-    'inertia_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3),
-    'mass_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3),
-    'reference': Field('any', required=True),
-    'initial_state': Field('any', default={}),
-    'faults': Field('any', default=[]),
+    'name': NameField(required=True,   # bags/CASE_LAW_TIME: a name, not a path
+                      description='names the bags (bags/CASE_LAW_TIME) and scorecards'),
+    'description': Field('str', default='', description='one line for people'),
+    'duration_s': Field('float', required=True, maximum=MAX_TIME_S, **_POSITIVE,
+                        description='simulated length of the flight [s]'),
+    'inertia_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3,
+                           description="the plant's inertia over the vehicle file's (the "
+                                       'controllers keep the nominal one)'),
+    'mass_scale': Field('float', default=1.0, minimum=1e-3, maximum=1e3,
+                        description="the plant's mass over the vehicle file's (the "
+                                    'controllers keep the nominal one)'),
+    'reference': Field('any', required=True,
+                       description='what is tracked: a roll_profile or waypoints section'),
+    'initial_state': Field('any', default={},
+                           description='the state at t = 0 (an initial_state section)'),
+    'faults': Field('any', default=[],
+                    description='rotor faults, a list of fault sections (none: a healthy '
+                                'flight)'),
     # A case that needs a plant model (spinning flight: rigid_body) says so; it overrides
     # the flight file's plant_model for this case (``plant_model_of``).
-    'plant_model': Field('str', default=None, choices=PLANT_MODELS),
+    'plant_model': Field('str', default=None, choices=PLANT_MODELS,
+                         description="the plant this case needs, over the flight file's "
+                                     "(none: the flight file's)"),
     # Seeds every random stream of a world flight (core/sim/streams.py); ``--seed`` overrides.
-    'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1),
+    'seed': Field('int', default=0, minimum=0, maximum=2**63 - 1,
+                  description="seeds a world flight's noise and gusts (--seed overrides)"),
 }
 INITIAL_STATE_FIELDS = {
-    'position_m': Field('floats', default=(0.0, 0.0, 0.0), length=3, **_POSITION),
+    'position_m': Field('floats', default=(0.0, 0.0, 0.0), length=3, **_POSITION,
+                        description='x, y, z, world ENU [m] (z up, >= 0)'),
     'velocity_m_s': Field('floats', default=(0.0, 0.0, 0.0), length=3,
-                          minimum=-MAX_SPEED_M_S, maximum=MAX_SPEED_M_S),
+                          minimum=-MAX_SPEED_M_S, maximum=MAX_SPEED_M_S,
+                          description='velocity, world ENU [m/s]'),
     'euler_rad': Field('floats', default=(0.0, 0.0, 0.0), length=3, minimum=-math.pi,
-                       maximum=math.pi),
+                       maximum=math.pi, description='roll, pitch, yaw [rad] (eq. 1)'),
     'euler_rate_rad_s': Field('floats', default=(0.0, 0.0, 0.0), length=3,
-                              minimum=-MAX_RATE_RAD_S, maximum=MAX_RATE_RAD_S),
+                              minimum=-MAX_RATE_RAD_S, maximum=MAX_RATE_RAD_S,
+                              description='roll, pitch, yaw rates [rad/s] (eq. 1)'),
 }
 REFERENCE_KINDS = ('roll_profile', 'waypoints')
 ROLL_PROFILE_FIELDS = {
-    'kind': Field('str', required=True, choices=REFERENCE_KINDS),
-    'position_m': Field('floats', required=True, length=3, **_POSITION),
-    'roll_steps_deg': Field('any', required=True),   # [[t_s, roll_deg], ...]
+    'kind': Field('str', required=True, choices=REFERENCE_KINDS,
+                  description='roll_profile: hold a position, track roll steps'),
+    'position_m': Field('floats', required=True, length=3, **_POSITION,
+                        description='the altitude held is z [m]; x, y are not regulated '
+                                    '(the roll steps move the vehicle sideways)'),
+    'roll_steps_deg': Field('any', required=True,   # [[t_s, roll_deg], ...]
+                            description=f'[[t_s, roll_deg], ...]: roll from t_s on, times '
+                                        f'not decreasing, |roll| <= {MAX_ROLL_STEP_DEG:g} deg'),
 }
 WAYPOINT_FIELDS = {
-    'kind': Field('str', required=True, choices=REFERENCE_KINDS),
-    'waypoints': Field('any', required=True),        # [[t_s, x, y, z], ...]
+    'kind': Field('str', required=True, choices=REFERENCE_KINDS,
+                  description='waypoints: fly to positions in turn'),
+    'waypoints': Field('any', required=True,        # [[t_s, x, y, z], ...]
+                       description='[[t_s, x_m, y_m, z_m], ...]: the position from t_s on, '
+                                   'world ENU, times not decreasing'),
 }
 # The eq. 1 attitude state is singular at pitch +-90 deg (gimbal lock).
 MAX_INITIAL_PITCH_RAD = math.radians(89.0)
@@ -214,6 +238,30 @@ CONTROLLERS = {**SMC_LAWS, ActiveFtc.name: ActiveFtc}
 CONTROLLER_NAMES = tuple(CONTROLLERS)
 
 
+def law_name(text):
+    """Return a law's name as the law table spells it, else ``text`` unchanged.
+
+    The one place a law's name is matched: ``MASMC`` and ``Masmc`` are ``masmc`` on the
+    command line (``--controller``), in a parameter file (``controller:``), a node's
+    parameter and a campaign's ``controllers``. What is not a law's name (a path, a typo)
+    comes back as given, so its error quotes what was written.
+    """
+    if isinstance(text, str) and text.lower() in CONTROLLERS:
+        return text.lower()
+    return text
+
+
+class LawField(Field):
+    """A ``controller`` field: one of CONTROLLER_NAMES, matched without regard to case."""
+
+    def __init__(self, **options):
+        super().__init__('str', choices=CONTROLLER_NAMES, **options)
+
+    def parse(self, value, where, ros_types=False):
+        """Return the law's name as the table spells it, or raise ConfigError."""
+        return super().parse(law_name(value), where, ros_types)
+
+
 def uses_network(law):
     """Tell whether attitude law ``law`` (a name) runs MASMC's RBF network.
 
@@ -297,11 +345,12 @@ MAX_RBF_CENTRES = 64     # per-tick cost grows with them: 3 x K exp() a tick
 RBF_WIDTH_MIN = 1e-3     # 1 / (2 b^2) = 5e5: beyond it the network sees a delta, not a bump
 _GAIN = {'minimum': 0.0, 'maximum': MAX_GAIN}
 CONTROLLER_FIELDS = {
-    'controller': Field('str', required=True, choices=CONTROLLER_NAMES,
-                        description='attitude law: nasmc (eq. 23), masmc (eq. 27) or '
-                                    'active_ftc (MASMC, then the reduced-attitude law once the '
-                                    'fault detector finds a rotor lost); chosen by the '
-                                    'parameter file, fixed once the node runs'),
+    'controller': LawField(required=True,
+                           description='attitude law: nasmc (eq. 23), masmc (eq. 27) or '
+                                       'active_ftc (MASMC, then the reduced-attitude law once '
+                                       'the fault detector finds a rotor lost); chosen by the '
+                                       'parameter file, fixed once the node runs; any case '
+                                       '(MASMC is masmc)'),
     'surface_slope_c': Field('floats', default=SmcParams.c, length=3, maximum=MAX_GAIN,
                              **_POSITIVE,
                              description='sliding surface slope c_i, roll pitch yaw [1/s] '
@@ -371,9 +420,20 @@ def known_controllers():
                   if (config_dir() / f'{law}.yaml').is_file())
 
 
+def resolve_controller(name_or_path):
+    """Return (the parameter file, its label) of ``--controller NAME_OR_PATH``.
+
+    A law's name in any case (``MASMC``) is config/masmc.yaml, labelled ``masmc``; a path is
+    itself, labelled by its stem.
+    """
+    name = law_name(name_or_path)
+    path = resolve_config_file(name, '.', 'controller', known_controllers())
+    return path, name if name in known_controllers() else Path(name_or_path).stem
+
+
 def load_controller(name_or_path):
-    """Load ``nasmc``/``masmc``/``active_ftc`` (config/NAME.yaml) or a parameter file."""
-    path = resolve_config_file(name_or_path, '.', 'controller', known_controllers())
+    """Load ``nasmc``/``masmc``/``active_ftc`` (config/NAME.yaml, any case) or a file."""
+    path, _ = resolve_controller(name_or_path)
     data = load_yaml_mapping(path)
     return controller_from_parameters(ros_parameters(data, path), f'{path}:', ros_types=True)
 

@@ -43,22 +43,43 @@ ROTORS_FIELDS = {
                                   description='spin-down time constant of rotor speed [s]'),
 }
 IMU_FIELDS = {
-    'gyro_noise_density_rad_s_rthz': Field('float', default=0.0, **_DENSITY),
-    'gyro_random_walk_rad_s2_rthz': Field('float', default=0.0, **_DENSITY),
-    'gyro_bias_correlation_time_s': Field('float', default=1000.0, **_TAU),
-    'gyro_turn_on_bias_sigma_rad_s': Field('float', default=0.0, **_DENSITY),
-    'accel_noise_density_m_s2_rthz': Field('float', default=0.0, **_DENSITY),
-    'accel_random_walk_m_s3_rthz': Field('float', default=0.0, **_DENSITY),
-    'accel_bias_correlation_time_s': Field('float', default=300.0, **_TAU),
-    'accel_turn_on_bias_sigma_m_s2': Field('float', default=0.0, **_DENSITY),
+    'gyro_noise_density_rad_s_rthz': Field('float', default=0.0, **_DENSITY,
+                                           description='gyro white noise density '
+                                                       '[rad/s/sqrt(Hz)]'),
+    'gyro_random_walk_rad_s2_rthz': Field('float', default=0.0, **_DENSITY,
+                                          description='gyro bias random walk '
+                                                      '[rad/s^2/sqrt(Hz)]'),
+    'gyro_bias_correlation_time_s': Field('float', default=1000.0, **_TAU,
+                                          description='gyro bias correlation time [s]'),
+    'gyro_turn_on_bias_sigma_rad_s': Field('float', default=0.0, **_DENSITY,
+                                           description='rms of the gyro bias at turn-on '
+                                                       '[rad/s]'),
+    'accel_noise_density_m_s2_rthz': Field('float', default=0.0, **_DENSITY,
+                                           description='accelerometer white noise density '
+                                                       '[m/s^2/sqrt(Hz)]'),
+    'accel_random_walk_m_s3_rthz': Field('float', default=0.0, **_DENSITY,
+                                         description='accelerometer bias random walk '
+                                                     '[m/s^3/sqrt(Hz)]'),
+    'accel_bias_correlation_time_s': Field('float', default=300.0, **_TAU,
+                                           description='accelerometer bias correlation time '
+                                                       '[s]'),
+    'accel_turn_on_bias_sigma_m_s2': Field('float', default=0.0, **_DENSITY,
+                                           description='rms of the accelerometer bias at '
+                                                       'turn-on [m/s^2]'),
 }
 ODOMETRY_FIELDS = {
     'pose_rate_hz': Field('float', default=None, minimum=0.0, exclusive_minimum=True,
                           maximum=1e6, description='pose samples a second; divides the '
                                                    'attitude rate'),
-    'position_noise_density_m_rthz': Field('float', default=0.0, **_DENSITY),
-    'velocity_noise_density_m_s_rthz': Field('float', default=0.0, **_DENSITY),
-    'attitude_noise_density_rad_rthz': Field('float', default=0.0, **_DENSITY),
+    'position_noise_density_m_rthz': Field('float', default=0.0, **_DENSITY,
+                                           description='position noise density '
+                                                       '[m/sqrt(Hz)]'),
+    'velocity_noise_density_m_s_rthz': Field('float', default=0.0, **_DENSITY,
+                                             description='velocity noise density '
+                                                         '[m/s/sqrt(Hz)]'),
+    'attitude_noise_density_rad_rthz': Field('float', default=0.0, **_DENSITY,
+                                             description='attitude noise density '
+                                                         '[rad/sqrt(Hz)]'),
     'body_rates': Field('str', default='gyro', choices=('gyro', 'truth'),
                         description='the body rates in the odometry: the IMU gyro sample '
                                     '(as a rate loop reads) or the truth'),
@@ -79,14 +100,20 @@ WIND_FIELDS = {
                                                             'passes at [m/s]'),
 }
 WORLD_FIELDS = {
-    'name': NameField(required=True),
-    'description': Field('str', default=''),
-    'noise_scale': Field('float', default=1.0, minimum=0.0, maximum=100.0),
-    'rotors': Field('any', default=None),
-    'imu': Field('any', default=None),
-    'odometry': Field('any', default=None),
-    'command_delay_ticks': Field('int', default=0, minimum=0, maximum=100),
-    'wind': Field('any', default=None),
+    'name': NameField(required=True, description="the world's name (scorecards, bags)"),
+    'description': Field('str', default='', description='one line for people'),
+    'noise_scale': Field('float', default=1.0, minimum=0.0, maximum=100.0,
+                         description='multiplies every sensor noise, random walk and turn-on '
+                                     'sigma'),
+    'rotors': Field('any', default=None, description='a rotors section (none: thrust '
+                                                     'follows the command)'),
+    'imu': Field('any', default=None, description='an imu section (none: no IMU)'),
+    'odometry': Field('any', default=None, description='an odometry section (none: the '
+                                                       'controllers read the true state)'),
+    'command_delay_ticks': Field('int', default=0, minimum=0, maximum=100,
+                                 description='rotor commands act this many attitude ticks '
+                                             'after they were computed'),
+    'wind': Field('any', default=None, description='a wind section (none: still air)'),
 }
 SECTIONS = {'rotors': ROTORS_FIELDS, 'imu': IMU_FIELDS, 'odometry': ODOMETRY_FIELDS,
             'wind': WIND_FIELDS}
