@@ -24,7 +24,9 @@ Checked on every run (exit 1 if one fails): each graph flight's scorecard equals
 
 Left out, because it varies from run to run at one commit or names a place, not a number:
 
-* ``wall_time_s`` (the machine's wall clock) and a card's ``bag`` (the bag's own path).
+* ``wall_time_s`` and ``compile_s`` (the machine's wall clock; ``compile_s``, numba's
+  compile and cache-load time, is in ``quad-ftc sim``'s cards only) and a card's ``bag``
+  (the bag's own path).
 * In bags, the absolute paths of the checkout and of the bag (in the provenance: case file,
   recorder ``out``) become ``<repo>`` and ``<tmp>``, and the value of
   ``quad_ftc/git_revision`` becomes ``<git_revision>`` (a commit, and what a refactor
@@ -77,14 +79,14 @@ GRAPH_FLIGHTS = (('case5', 'active_ftc', False), ('case2', 'nasmc', False),
 REPORT_FLIGHTS = (('case2', 'nasmc', False), ('case2', 'masmc', False),
                   ('case5', 'active_ftc', False))
 # Scorecard keys that measure the machine or name a file, not the flight.
-WALL_CLOCK_KEYS = ('wall_time_s',)
+WALL_CLOCK_KEYS = ('wall_time_s', 'compile_s')   # compile_s: numba's, `quad-ftc sim` only
 PATH_KEYS = ('bag',)
 # Keys a graph card has that an offline one has not (the bag's message count).
 GRAPH_ONLY_KEYS = ('bag_messages',)
 JOBS = 2   # parallel subprocesses: the machine has 2 cores, shared
 FLY_TIMEOUT_S = 1200
 LEFT_OUT = (
-    'scorecards: wall_time_s (wall clock); graph cards: bag (its path)',
+    'scorecards: wall_time_s, compile_s (wall clock); graph cards: bag (its path)',
     'bags: absolute checkout and bag paths -> <repo>/<tmp>; quad_ftc/git_revision value -> '
     '<git_revision>',
     'bags: split of the provenance over quad_ftc_custom_data records, their place between '

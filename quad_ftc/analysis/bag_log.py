@@ -21,6 +21,7 @@ from quad_ftc.core.control.position import AttitudeSetpoint
 from quad_ftc.core.model.frames import odometry_to_state_arrays, quaternion_to_euler_arrays
 from quad_ftc.core.sim.flight_log import FlightLog
 from quad_ftc.core.sim.scenario import uses_network
+from quad_ftc.core.sim.termination import CRASHED, DIVERGED
 from quad_ftc.core.timing import stamp_to_s
 import yaml
 
@@ -339,4 +340,30 @@ def score_bag(path):
     card['bag'] = str(path)
     if flight.parameter_changes:   # the faults they made are in the applied effectiveness
         card['parameter_changes'] = flight.parameter_changes
+    name_if_incomplete(card, flight)
     return flight, vehicle, card
+
+
+def name_if_incomplete(card, flight):
+    """Say in ``card`` that the bag holds less of the flight than its case flew, if so.
+
+    A bag cut short (the recorder killed, a full disk) and repaired ends before the case's
+    duration_s without a crash or divergence to end it: its metrics score what was
+    recorded, so the card says ``incomplete`` (what was recorded, and the repair) and its
+    outcome_reason starts with it (issue 24: a repaired 17.5 of 30 s scored ``degraded``).
+    """
+    try:
+        duration_s = float(yaml.safe_load(flight.custom_data['quad_ftc/case_yaml'])
+                           ['duration_s'])
+    except (KeyError, TypeError, ValueError, yaml.YAMLError):
+        return
+    t_s = flight.log.t_s
+    tick_s = float(t_s[1] - t_s[0]) if len(t_s) > 1 else 0.0
+    if card['outcome'] in (CRASHED, DIVERGED) or card['sim_time_s'] >= duration_s - tick_s:
+        return
+    text = f'{card["sim_time_s"]:g} of {duration_s:g} s recorded'
+    repair = flight.custom_data.get('quad_ftc_repair')
+    if repair:
+        text += f' (a repaired bag: {repair})'
+    card['incomplete'] = text
+    card['outcome_reason'] = f'incomplete flight, {text}; {card["outcome_reason"]}'

@@ -58,7 +58,7 @@ def _numeric(values):
 
 def layout(campaign, rows):
     """(x axis path, y axis path or None, facet axis path or None) for the figures."""
-    grid = [a.path for a in campaign.grid]
+    grid = [campaign.columns[a.path] for a in campaign.grid]
     distinct = {p: sorted({r[p] for r in rows}, key=str) for p in grid}
     numeric = [p for p in grid if _numeric(distinct[p]) and len(distinct[p]) > 1]
 
@@ -71,7 +71,7 @@ def layout(campaign, rows):
     facet = pick('rotor', grid) or next((p for p in grid if p not in (x, y)
                                          and len(distinct[p]) > 1), None)
     if x is None and campaign.random:
-        x = campaign.random[0].path
+        x = campaign.columns[campaign.random[0].path]
     return x, y, facet
 
 
@@ -259,7 +259,7 @@ def write_campaign_report(campaign, table, out_dir):
             plt.close(fig)
             figures[name] = path
     import pyarrow.parquet as pq
-    summary = replicate_summary(table, [a.column for a in campaign.axes
+    summary = replicate_summary(table, [campaign.columns[a.path] for a in campaign.axes
                                         if a.path not in ('case', 'world')])
     pq.write_table(summary, out_dir / 'summary.parquet')
     page = out_dir / 'report.html'

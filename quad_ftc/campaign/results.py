@@ -9,7 +9,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from quad_ftc.campaign.run import CampaignError, load_resolved
+from quad_ftc.campaign.run import AXIS_PATHS_KEY, CampaignError, load_resolved
 from quad_ftc.core.score.metrics import OUTCOMES
 import yaml
 
@@ -26,6 +26,81 @@ ROW_COLUMNS = ('row', 'scenario_hash', 'controller', 'law', 'case', 'world', 'gr
 NOT_METRICS = ('wall_time_s', 'fault_events')
 # The replicates' percentile the summary gives besides the median.
 SUMMARY_PERCENTILE = 95
+
+
+# results.parquet's columns that say which flight a row is, and the ones after the metrics:
+# (name, type, meaning). The schema page (docs/reference.md) is made from these.
+IDENTITY_COLUMNS = (
+    ('row', 'int64', 'the row: 0 .. rows - 1, in the order grid points x samples x seeds x '
+                     'controllers (``quad-ftc campaign case DIR --row N``)'),
+    ('scenario_hash', 'string', "SHA-256 (64 hex digits) of the row's four resolved files "
+                                '(case, controller, flight, vehicle; in a world other than '
+                                'ideal, its world and entropy too): the same hash, the same '
+                                'flight'),
+    ('controller', 'string', "the campaign's label of the law: its name (``masmc``) or its "
+                             "parameter file's stem"),
+    ('law', 'string', 'the attitude law the parameter file names (nasmc, masmc, active_ftc)'),
+    ('case', 'string', "the case's name"),
+    ('grid_index', 'int64', "which grid point: 0 .. product of the grid axes' lengths - 1"),
+    ('sample_index', 'int64', 'which draw of the random axes at that grid point: 0 .. '
+                              'samples - 1'),
+)
+WORLD_COLUMNS = (
+    ('world', 'string', "the row's world (a campaign that names a world or seeds only)"),
+    ('replicate', 'int64', 'which of the seeds: 0 .. seeds - 1'),
+    ('entropy', 'string', "the noise's entropy ``SEED,GRID,SAMPLE,REPLICATE``, as "
+                          '``quad-ftc sim --seed`` takes it'),
+)
+TRAILING_COLUMNS = (
+    ('outcome_time_s', 'float64 or null', 'when the outcome happened [s] (for recovered, when '
+                                          'the error entered the band for good; null for '
+                                          'degraded and no_fault)'),
+    ('outcome_reason', 'string', 'what the scorecard saw to decide the outcome'),
+    ('finite', 'bool', 'every logged value is finite (false: the flight diverged)'),
+    ('fault_events', 'int64', "how many fault events the case's schedule has"),
+    ('events_json', 'string', "the scorecard's per-event list (onset, rotor, loss, recovery "
+                              '...) as JSON text'),
+)
+
+
+def results_schema_markdown():
+    """Render the table of results.parquet's columns (docs/reference.md; a test checks it)."""
+    from quad_ftc.core.score.metrics import DEFINITIONS
+    lines = ['| column | type | meaning |', '|---|---|---|']
+
+    def add(name, kind, meaning):
+        meaning = ' '.join(meaning.split()).replace('|', '\\|')
+        lines.append(f'| `{name}` | {kind} | {meaning} |')
+    for column in IDENTITY_COLUMNS + WORLD_COLUMNS:
+        add(*column)
+    add('AXIS', 'per axis', "one column per axis but ``case`` and ``world``: the path's last "
+        'key (``case.faults[0].loss`` is ``loss``, ``world.noise_scale`` is '
+        '``noise_scale``), longer only where two axes or another column would share it '
+        "(``faults_0_loss``, ``faults_1_loss``); its path is in the column's metadata "
+        "(``path``) and the table's (``quad_ftc_axis_paths``: results.axis_paths)")
+    for name, meaning in DEFINITIONS:
+        if name == 'faults[]':
+            continue
+        kind = 'string' if name == 'outcome' else 'float64 or null'
+        add(name, kind, meaning)
+    for column in TRAILING_COLUMNS:
+        add(*column)
+    return '\n'.join(lines).replace('``', '`')
+
+
+def axis_paths(table):
+    """Return {column: axis path} of a results table (a pyarrow Table or Schema, or a path).
+
+    ``axis_paths('campaigns/severity/results.parquet')`` gives ``{'loss':
+    'case.faults[0].loss', ...}``: the paths the short column names stand for.
+    """
+    import json
+
+    import pyarrow.parquet as pq
+    if isinstance(table, (str, Path)):
+        table = pq.read_schema(table)
+    schema = getattr(table, 'schema', table)
+    return json.loads((schema.metadata or {}).get(AXIS_PATHS_KEY.encode(), b'{}'))
 
 
 def load_results(directory):

@@ -41,6 +41,8 @@ ESTIMATED_DRONE_S_PER_WORKER_S = 2000.0
 _TEXT_KEYS = ('outcome', 'outcome_reason')
 _BOOL_KEYS = ('finite',)
 _SKIPPED_KEYS = ('case', 'controller', 'bag', 'bands', 'faults')
+# results.parquet's schema metadata: {column: axis path} as JSON (``axis_paths``).
+AXIS_PATHS_KEY = 'quad_ftc_axis_paths'
 
 
 class CampaignError(Exception):
@@ -52,9 +54,72 @@ def local_workers(workers=None):
     return workers or os.cpu_count() or 1
 
 
+# A local worker's start-up besides numba's cache load (measured in the calibration): a
+# spawned interpreter importing numpy, numba, pyarrow and quad_ftc.
+WORKER_START_S = 1.0
+
+
 def estimated_wall_s(campaign, workers):
-    """Return about how long ``campaign`` takes on ``workers`` local workers [s]."""
+    """Return about how long ``campaign`` takes on ``workers`` local workers [s].
+
+    From the simulated time alone (ESTIMATED_DRONE_S_PER_WORKER_S, the compiled kernel's
+    speed): a rough figure before anything flew. ``run_campaign(..., estimate=...)``
+    measures the first flight of each controller instead (``calibrate``).
+    """
     return campaign.simulated_seconds() / (ESTIMATED_DRONE_S_PER_WORKER_S * workers)
+
+
+def calibration_rows(campaign, missing):
+    """Return {controller label: its first row in ``missing``} (rows cycle the controllers)."""
+    first = {}
+    count = len(campaign.controllers)
+    for row in missing:
+        first.setdefault(campaign.controllers[row % count].label, row)
+        if len(first) == count:
+            break
+    return first
+
+
+def calibrate(campaign, out_dir, missing):
+    """Fly the first missing row of each controller here and write it; return what it took.
+
+    Returns ({label: wall seconds of one row}, {label: row}, numba's compile and cache-load
+    seconds). A row's cost is its law's and plant's (the compiled kernel or the Python tick
+    loop: active_ftc, the rigid body, 50x apart) plus building and scoring it, so a
+    measured row predicts the others of its controller far better than the simulated time
+    does (issue 24: "about 0 s" for 2 min 17 s). The rows flown are results like any other.
+    """
+    from quad_ftc.core.jit import compile_timer
+    seconds, rows, jit_s = {}, calibration_rows(campaign, missing), 0.0
+    for label, row in rows.items():
+        with compile_timer() as compile_s:
+            start = time.perf_counter()
+            results = run_batch(campaign, [row])
+            elapsed_s = time.perf_counter() - start
+            compiling_s = compile_s()
+        seconds[label] = max(elapsed_s - compiling_s, 1e-4)
+        jit_s += compiling_s
+        _write_atomically(to_table(campaign, results),
+                          out_dir / 'parts' / f'rows-{row:07d}-{row:07d}.parquet')
+    return seconds, rows, jit_s
+
+
+def calibrated_estimate_s(campaign, rest, seconds, workers, jit_s):
+    """Return how long the rows ``rest`` take on ``workers`` local workers [s] (``calibrate``).
+
+    Each row costs its controller's measured row; the workers share them (at most one per
+    core); a pool of processes adds each worker's start-up (numba's cache load, measured,
+    and WORKER_START_S).
+    """
+    count = len(campaign.controllers)
+    per_label = {}
+    for row in rest:
+        label = campaign.controllers[row % count].label
+        per_label[label] = per_label.get(label, 0) + 1
+    flights_s = sum(n * seconds[label] for label, n in per_label.items())
+    parallel = max(1, min(workers, os.cpu_count() or 1, len(rest) or 1))
+    start_s = 0.0 if workers == 1 or not rest else jit_s + WORKER_START_S
+    return start_s + flights_s / parallel
 
 
 # -- one batch (runs in the worker) ------------------------------------------------------
@@ -88,7 +153,8 @@ def row_of(campaign, scenario, case, card, world=None):
         if axis.path not in ('case', 'world'):   # those are the case and world columns
             value = scenario.values[axis.path]
             # A list value (a wind vector) is kept as its JSON text.
-            row[axis.column] = json.dumps(value) if isinstance(value, (list, dict)) else value
+            column = campaign.columns[axis.path]
+            row[column] = json.dumps(value) if isinstance(value, (list, dict)) else value
     for key, value in card.items():
         if key not in _SKIPPED_KEYS:
             row[key] = value
@@ -126,8 +192,8 @@ def to_table(campaign, rows):
         # A world flight's scorecard has these and an ideal one not: every batch of a
         # campaign that may mix them has them (null in the ideal rows), one schema for all.
         fields += [(key, pa.float64()) for key in MEASUREMENT_KEYS]
-    fields += [(axis.column, _axis_type(axis)) for axis in campaign.axes
-               if axis.path not in ('case', 'world')]
+    axes = [axis for axis in campaign.axes if axis.path not in ('case', 'world')]
+    fields += [(campaign.columns[axis.path], _axis_type(axis)) for axis in axes]
     named = {name for name, _ in fields}
     for key in rows[0]:
         if key in named:
@@ -136,7 +202,12 @@ def to_table(campaign, rows):
             pa.bool_() if key in _BOOL_KEYS else pa.int64() if key == 'fault_events' else \
             pa.float64()
         fields.append((key, kind))
-    schema = pa.schema(fields)
+    # An axis's column keeps its path (``case.faults[0].loss``) in its field's metadata, and
+    # the table all of them (AXIS_PATHS_KEY): a short name never loses what it varies.
+    paths = {campaign.columns[axis.path]: axis.path for axis in axes}
+    schema = pa.schema([pa.field(name, kind, metadata={'path': paths[name]} if name in paths
+                                 else None) for name, kind in fields],
+                       metadata={AXIS_PATHS_KEY: json.dumps(paths)})
     columns = {name: [r.get(name) for r in rows] for name in schema.names}
     for name, kind in fields:
         if kind == pa.float64():
@@ -384,20 +455,32 @@ def _interrupted(signum, _frame):
 
 
 def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None, log=None,
-                 batch_rows=None):
+                 batch_rows=None, estimate=None):
     """Compute every missing row of ``campaign`` into ``out_dir``; return the results table.
 
     ``workers``: local worker processes (default: every core); ``scheduler``: a Dask
     scheduler address (tcp://HOST:PORT), instead of local workers. ``progress``: an
     analysis.progress.Progress over the campaign's rows. ``log``: a function for one-line
     messages (default: none). ``batch_rows``: rows per batch (default: about BATCH_DRONE_S
-    of flight). Raises CampaignError; KeyboardInterrupt after what was written is safe on
-    disk.
+    of flight). ``estimate``: a function called with (seconds, {label: seconds a row})
+    once the first missing row of each controller has flown here (``calibrate``), before
+    the others start. Raises CampaignError; KeyboardInterrupt after what was written is
+    safe on disk.
     """
     out_dir = Path(out_dir)
     missing = _prepare(campaign, out_dir)
-    work = batches(campaign, missing, batch_rows)
     say = log or (lambda text: None)
+    start = time.monotonic()
+    if not missing:
+        say(f'nothing to do: all {len(campaign)} rows done in {out_dir}/')
+    rest = missing
+    if estimate is not None and missing and not scheduler:
+        seconds, flown, jit_s = calibrate(campaign, out_dir, missing)
+        rest = [row for row in missing if row not in set(flown.values())]
+        planned = min(local_workers(workers), len(batches(campaign, rest, batch_rows)) or 1)
+        estimate(time.monotonic() - start
+                 + calibrated_estimate_s(campaign, rest, seconds, planned, jit_s), seconds)
+    work = batches(campaign, rest, batch_rows)
     if scheduler:
         executor = _Dask(scheduler)
         where = f'the Dask cluster at {scheduler}'
@@ -405,13 +488,12 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
         workers = max(1, min(local_workers(workers), len(work) or 1))
         executor = _InProcess() if workers == 1 else _LocalPool(workers)
         where = f'{workers} local worker{"s" if workers > 1 else ""}'
-    done = len(campaign) - len(missing)
+    done = len(campaign) - len(rest)
     if progress is not None:
         progress.update(done)
     # SIGTERM ends the run like Ctrl-C (signals reach the main thread only).
     main_thread = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _interrupted) if main_thread else None
-    start = time.monotonic()
     try:
         for rows, results in executor.run(campaign, work):
             name = f'rows-{rows[0]:07d}-{rows[-1]:07d}.parquet'
@@ -423,6 +505,8 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
         executor.close()
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
+    if progress is not None:
+        progress.close()   # the bar's line ends before the next line is printed
     if missing:
         say(f'{len(missing)} flights in {time.monotonic() - start:.1f} s on {where}')
     table = _merge(campaign, out_dir)

@@ -49,6 +49,7 @@ from quad_ftc.core.config.parse import (ConfigError, cut, Field, join_where, loa
                                         parse_fields, parse_yaml, quote, ros_parameters)
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.model.vehicle import vehicle_from_mapping
+from quad_ftc.core.score.metrics import MEASUREMENT_KEYS, SCORECARD_ROWS, WORLD_ROWS
 from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, CONTROLLER_FIELDS,
                                         controller_from_parameters, FLIGHT_FIELDS,
                                         flight_from_parameters, resolve_config_file,
@@ -90,6 +91,14 @@ BASE_FIELDS = {
     'vehicle': Field('str', default='',
                      description='a vehicle file ("": config/vehicle.yaml)'),
 }
+# The results' columns that are no axis (run.row_of, the scorecard's keys): an axis's column
+# never takes one of these names.
+RESERVED_COLUMNS = frozenset(('row', 'scenario_hash', 'controller', 'law', 'case', 'world',
+                              'grid_index', 'sample_index', 'replicate', 'entropy', 'outcome',
+                              'outcome_reason', 'finite', 'fault_events', 'events_json',
+                              'compile_s', 'faults', 'bands', 'bag')
+                             + tuple(key for key, _, _ in SCORECARD_ROWS + WORLD_ROWS)
+                             + MEASUREMENT_KEYS)
 _STEP = re.compile(r'\.([A-Za-z_][A-Za-z0-9_]*)|\[(\d+|\*)\]')
 
 
@@ -102,11 +111,6 @@ class Axis:
     steps: tuple          # ('key', name) | ('index', i) | ('all', None)
     kind: str             # values | linspace | uniform | normal | choice
     spec: object          # the values (grid), or the distribution's parameters
-
-    @property
-    def column(self):
-        """The results table's column for this axis (the ``case`` axis: the case name's)."""
-        return self.path
 
     def grid_values(self):
         """Every value of a grid axis, in order."""
@@ -130,6 +134,42 @@ class Axis:
                 return value
         raise ConfigError(f'{self.path}: normal(mean {mean:g}, std {std:g}) gave no value in '
                           f'[{low:g}, {high:g}] in {_NORMAL_REDRAWS} draws')
+
+
+def _column_candidates(axis):
+    """Return an axis's column names, shortest first: ``loss``, ``faults_0_loss``, ...
+
+    The path's last key; then every key and index after the root (``[*]`` left out); then
+    with the root too (``case_faults_0_loss``).
+    """
+    if axis.path in WHOLE_FILE_ROOTS:   # the case's or world's name: its own column
+        return (axis.path,)
+    parts = [str(value) for kind, value in axis.steps if kind != 'all']
+    keys = [value for kind, value in axis.steps if kind == 'key']
+    return (keys[-1] if keys else axis.root, '_'.join(parts), '_'.join([axis.root, *parts]))
+
+
+def axis_columns(axes):
+    """Return {axis path: its column of results.parquet} for a campaign's ``axes``.
+
+    Short, as a researcher types them (``df['loss']``, ``df['onset_s']``, ``df['rotor']``):
+    the path's last key, unless another axis or a column that is no axis (RESERVED_COLUMNS)
+    has that name; then the axes that share it take the next longer name
+    (``faults_0_loss``, ``faults_1_loss``), and the root's too if need be. The paths stay
+    in the table's metadata (run.to_table) and in campaign.yaml.
+    """
+    candidates = {a.path: _column_candidates(a) for a in axes}
+    level = dict.fromkeys(candidates, 0)
+    while True:
+        names = {path: options[min(level[path], len(options) - 1)]
+                 for path, options in candidates.items()}
+        clash = [path for path, name in names.items()
+                 if (list(names.values()).count(name) > 1 or name in RESERVED_COLUMNS)
+                 and path not in WHOLE_FILE_ROOTS and level[path] < len(candidates[path]) - 1]
+        if not clash:
+            return names
+        for path in clash:
+            level[path] += 1
 
 
 @dataclass(frozen=True)
@@ -189,7 +229,7 @@ class Scenario:
 
     @property
     def hash(self):   # noqa: A003 - the scenario's hash, a column of the results
-        """First 16 hex digits of the SHA-256 of the resolved files (canonical JSON).
+        """The SHA-256 of the resolved files (canonical JSON), all 64 hex digits.
 
         A row in a world that is not the ideal one hashes its world too (without its name:
         the same content is the same flight) and its noise's entropy, so replicates are
@@ -200,7 +240,7 @@ class Scenario:
             files += [{k: v for k, v in self.world.items() if k not in ('name', 'description')},
                       list(self.entropy)]
         text = json.dumps(files, sort_keys=True, separators=(',', ':'))
-        return hashlib.sha256(text.encode()).hexdigest()[:16]
+        return hashlib.sha256(text.encode()).hexdigest()
 
     @property
     def entropy_text(self):
@@ -245,6 +285,7 @@ class Campaign:
         self.worlds = list(worlds)   # one per value of a ``world`` axis, else one; or none
         self.seeds = seeds
         self.grid_points = math.prod(len(a.grid_values()) for a in grid) if grid else 1
+        self.columns = axis_columns(self.axes)   # axis path -> its results column
         self._shared = None   # ((grid index, sample index), case, flight, vehicle, world)
 
     def __len__(self):

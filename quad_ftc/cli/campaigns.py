@@ -12,7 +12,7 @@ def _campaign_run(args):
     from quad_ftc.analysis.progress import Progress
     from quad_ftc.campaign.results import outcome_summary
     from quad_ftc.campaign.run import (CampaignError, default_out_dir, done_rows,
-                                       estimated_wall_s, local_workers, run_campaign)
+                                       local_workers, run_campaign)
     from quad_ftc.campaign.spec import load_campaign
     if args.workers is not None and args.workers < 1:
         raise UserError(f'--workers {args.workers}: expected at least 1')
@@ -23,17 +23,21 @@ def _campaign_run(args):
     workers = local_workers(args.workers)
     how = f'on the Dask cluster at {args.scheduler}' if args.scheduler else \
         f'on {workers} local worker{"s" if workers > 1 else ""}'
-    estimate = '' if args.scheduler else \
-        f', about {estimated_wall_s(campaign, workers):.0f} s'
     print(f'campaign {campaign.name}: {len(campaign)} flights, '
-          f'{campaign.simulated_seconds():.0f} simulated s{estimate} {how}; results in {out}/',
+          f'{campaign.simulated_seconds():.0f} simulated s {how}; results in {out}/',
           file=sys.stderr)
+
+    def estimate(seconds, per_row):
+        each = ', '.join(f'{label} {s:.3g} s' for label, s in per_row.items())
+        print(f'estimate: about {seconds:.0f} s in all (a flight takes {each}, measured on '
+              'the first of each)', file=sys.stderr)
     try:
         with Progress(len(campaign), f'campaign {campaign.name}', unit='flights') as bar:
             table = run_campaign(campaign, out, workers=args.workers,
                                  scheduler=args.scheduler, progress=bar,
                                  log=lambda text: print(text, file=sys.stderr),
-                                 batch_rows=args.batch_flights)
+                                 batch_rows=args.batch_flights,
+                                 estimate=None if args.scheduler else estimate)
     except CampaignError as exc:
         raise UserError(str(exc)) from None
     except KeyboardInterrupt:

@@ -29,10 +29,13 @@ def _simulate(args):
     entropy = args.seed if args.seed is not None and len(args.seed) > 1 else None
     cards = []
     for controller in controllers:
+        timings = {}
         log, wall_s = run_case(case, controller, flight, vehicle, world=world,
-                               entropy=entropy)
-        cards.append(scorecard(log, vehicle, case.name, controller.law, wall_s,
-                               has_network=controller.uses_network))
+                               entropy=entropy, timings=timings)
+        card = scorecard(log, vehicle, case.name, controller.law, wall_s,
+                         has_network=controller.uses_network)
+        card['compile_s'] = timings['compile_s']   # apart from the flight's wall time
+        cards.append(card)
     print_cards(cards, args.json)
     return exit_status(args, cards)
 

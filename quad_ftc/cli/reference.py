@@ -136,6 +136,13 @@ def reference_markdown(out='docs/reference.md'):
              '[the user guide](user_guide.md).', '']
     for heading, what, fields in sections():
         parts += [f'## {heading}', '', what, '', field_table(fields), '']
+    from quad_ftc.campaign.results import results_schema_markdown
+    parts += ['## Campaign results: the columns of `results.parquet`', '',
+              "One row per flight (`pandas.read_parquet('campaigns/NAME/results.parquet')`); "
+              'a campaign that names no world and flies each row once has no world columns. '
+              'Metrics a flight does not have are null (a lost flight has no post-fault '
+              'RMSE: its outcome says why); the metrics are defined in '
+              '[the scorecard](scorecard.md).', '', results_schema_markdown(), '']
     return '\n'.join(parts)
 
 

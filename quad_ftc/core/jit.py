@@ -9,10 +9,12 @@ numba itself is imported only when a kernel is first called: importing it costs 
 ``replay``) would otherwise pay for nothing.
 """
 
+from contextlib import contextmanager
 import functools
 import importlib.util
 import os
 import sys
+import time
 
 JIT_ENABLED = (os.environ.get('QUAD_FTC_NO_JIT') != '1'
                and importlib.util.find_spec('numba') is not None)
@@ -113,3 +115,24 @@ def source(function):
     For numpy arrays: the same operations element-wise, without importing numba.
     """
     return getattr(function, 'py_func', function)
+
+
+@contextmanager
+def compile_timer():
+    """Yield a function that returns the seconds numba spent in the block so far [s].
+
+    What a first flight pays once and a later one not: importing numba, and compiling a
+    kernel or loading it from numba's disk cache (numba holds its compiler lock for both,
+    and reports the lock's hold time as the ``numba:compiler_lock`` event). A flight's
+    wall time leaves it out, so the first law flown does not look slow (issue 24:
+    8.8 s against 0.13 s); 0 without numba.
+    """
+    if not JIT_ENABLED:
+        yield lambda: 0.0
+        return
+    start = time.perf_counter()
+    from numba.core import event
+    imported_s = time.perf_counter() - start
+    listener = event.TimingListener()
+    with event.install_listener('numba:compiler_lock', listener):
+        yield lambda: imported_s + (listener.duration if listener.done else 0.0)

@@ -139,6 +139,14 @@ def test_compare_replay_rerun_report_and_repair_read_split_bags(split_bag, tmp_p
     assert repair_bag(cut, tmp_path / 'fixed') == kept
     assert validate_bag(tmp_path / 'fixed')['messages'] == kept
     assert kept > validate_bag(split_bag)['messages'] * 3 // 4
+    # What was kept is scored, and the card says it is not the whole flight.
+    card = score_bag(tmp_path / 'fixed')[2]
+    recorded = f'{card["sim_time_s"]:g} of {CASE["duration_s"]:g} s recorded'
+    assert 0.6 < card['sim_time_s'] < CASE['duration_s']
+    assert card['incomplete'].startswith(f'{recorded} (a repaired bag: {kept} messages '
+                                         'recovered from ')
+    assert card['outcome_reason'].startswith(f'incomplete flight, {recorded} (a repaired bag')
+    assert 'incomplete' not in single.card and 'incomplete' not in split.card
 
 
 @pytest.fixture(scope='module')

@@ -5,6 +5,7 @@ with the ``dask`` command line on 127.0.0.1, a runner killed with SIGKILL, a wor
 mid-campaign, graph flights of campaign rows.
 """
 
+import io
 import json
 import os
 from pathlib import Path
@@ -18,11 +19,14 @@ from conftest import campaign_refused_in_one_line
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from quad_ftc.campaign.results import (load_results, outcome_summary, row_at, row_differences,
+from quad_ftc.analysis.progress import Progress
+from quad_ftc.campaign.results import (axis_paths, load_results, outcome_summary,
+                                       results_schema_markdown, row_at, row_differences,
                                        worst_row, write_row_files)
-from quad_ftc.campaign.run import (CampaignError, ESTIMATED_DRONE_S_PER_WORKER_S,
-                                   estimated_wall_s, load_resolved, local_workers, resolved,
-                                   run_campaign)
+from quad_ftc.campaign.run import (calibrated_estimate_s, CampaignError,
+                                   ESTIMATED_DRONE_S_PER_WORKER_S, estimated_wall_s,
+                                   load_resolved, local_workers, resolved, run_campaign,
+                                   WORKER_START_S)
 from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign
 from quad_ftc.cli import main
 from quad_ftc.core.config.parse import ConfigError
@@ -62,8 +66,18 @@ def small(tmp_path_factory):
     """Give the small campaign's file and its table computed in this process (one worker)."""
     tmp = tmp_path_factory.mktemp('small')
     path = _files(tmp)
-    run_campaign(load_campaign(path), tmp / 'reference', workers=1)
+    stream, estimates = io.StringIO(), []
+    start = time.monotonic()
+    with Progress(32, 'small', stream=stream, enabled=True, unit='flights') as bar:
+        run_campaign(load_campaign(path), tmp / 'reference', workers=1, progress=bar,
+                     log=lambda text: stream.write(text + '\n'),
+                     estimate=lambda s, per_row: estimates.append((s, per_row)))
+    SMALL_RUN.update(wall_s=time.monotonic() - start, estimates=estimates,
+                     output=stream.getvalue())
     return path, _table(tmp / 'reference')
+
+
+SMALL_RUN = {}   # how the small campaign's run went: its wall time, estimate and output
 
 
 def test_the_small_campaign_has_its_rows_in_order(small):
@@ -75,16 +89,48 @@ def test_the_small_campaign_has_its_rows_in_order(small):
     assert [r['controller'] for r in rows[:4]] == ['nasmc', 'masmc', 'nasmc', 'masmc']
     # Two samples per grid point, drawn per (seed, grid point, sample): distinct, in bounds,
     # shared by both controllers of a sample.
-    scales = [r['case.inertia_scale'] for r in rows]
+    scales = [r['inertia_scale'] for r in rows]
     assert scales[0] == scales[1] != scales[2] == scales[3]
     assert all(0.9 <= s <= 1.1 for s in scales)
-    assert rows[0]['case.faults[0].loss'] == 0.0 and rows[0]['outcome'] == 'no_fault'
-    assert rows[-1]['case.faults[0].loss'] == 0.9 and rows[-1]['case.faults[0].rotor'] == 3
+    assert rows[0]['loss'] == 0.0 and rows[0]['outcome'] == 'no_fault'
+    assert rows[-1]['loss'] == 0.9 and rows[-1]['rotor'] == 3
     assert len({r['scenario_hash'] for r in rows}) == 32
     # MASMC recovers a 30 % loss on rotor 2 where NASMC does not (case 1's finding).
-    thirty = [r for r in rows if r['case.faults[0].loss'] == 0.3]
+    thirty = [r for r in rows if r['loss'] == 0.3]
     assert {r['outcome'] for r in thirty if r['controller'] == 'masmc'} == {'recovered'}
     assert {r['outcome'] for r in thirty if r['controller'] == 'nasmc'} == {'degraded'}
+
+
+def _documented_columns():
+    """Every column name the schema table of docs/reference.md lists (patterns expanded)."""
+    import itertools
+    import re
+    names = set()
+    for line in results_schema_markdown().splitlines()[2:]:
+        for name in line.split('`')[1].split(', '):
+            name = name.replace('{axis}', '{roll,pitch,yaw}')
+            parts = re.split(r'\{([^}]*)\}', name)
+            options = [[p] if i % 2 == 0 else p.split(',') for i, p in enumerate(parts)]
+            names |= {''.join(c) for c in itertools.product(*options)}
+    return names
+
+
+def test_the_results_have_short_documented_columns_pandas_reads(small):
+    path, _ = small
+    directory = path.parent / 'reference'
+    table = pq.read_table(directory / 'results.parquet')
+    axes = {'rotor': 'case.faults[0].rotor', 'loss': 'case.faults[0].loss',
+            'inertia_scale': 'case.inertia_scale'}
+    assert axis_paths(table) == axes == axis_paths(directory / 'results.parquet')
+    assert table.schema.field('loss').metadata == {b'path': b'case.faults[0].loss'}
+    undocumented = set(table.column_names) - _documented_columns() - set(axes)
+    assert undocumented == set()
+    assert len(table.column('scenario_hash')[0].as_py()) == 64   # all of the SHA-256
+    import pandas as pd
+    frame = pd.read_parquet(directory / 'results.parquet')
+    assert frame['loss'].tolist() == table.column('loss').to_pylist()
+    counts = frame.groupby('controller')['outcome'].count().to_dict()
+    assert counts == {'masmc': 16, 'nasmc': 16}
 
 
 def test_two_local_workers_give_the_same_table(small, tmp_path):
@@ -308,6 +354,26 @@ def test_the_row_options_name_themselves_in_their_one_line_errors(small, tmp_pat
         assert main(['campaign', 'case', str(tmp_path), *option, '--out', out]) == 2
         err = capsys.readouterr().err
         assert err.startswith(f'quad-ftc: error: {message}') and err.count('\n') == 1, err
+
+
+def test_the_run_estimate_is_measured_on_a_first_flight_and_holds_within_2x(small, tmp_path):
+    path, table = small
+    (estimate_s, per_row), = SMALL_RUN['estimates']
+    assert set(per_row) == {'nasmc', 'masmc'} and all(0 < s < 1 for s in per_row.values())
+    assert 0.5 < SMALL_RUN['wall_s'] / estimate_s < 2.0, (SMALL_RUN['wall_s'], estimate_s)
+    # The bar's last line ends before the run's own line; the rows it measured are results.
+    bar, line = SMALL_RUN['output'].rsplit('\r', 1)[1].split('\n')[:2]
+    assert bar.startswith('small [##############################] 100%')
+    assert line.startswith('32 flights in ') and line.endswith(' s on 1 local worker')
+    # A finished directory: nothing flies, and the run says so.
+    log = []
+    again = run_campaign(load_campaign(path), path.parent / 'reference', workers=1,
+                         log=log.append, estimate=lambda *_: log.append('estimated'))
+    assert log == [f'nothing to do: all 32 rows done in {path.parent / "reference"}/']
+    assert again.drop_columns(['wall_time_s']).equals(table)
+    cost = calibrated_estimate_s(load_campaign(path), list(range(8, 32)),
+                                 {'nasmc': 0.5, 'masmc': 0.25}, 2, jit_s=2.0)
+    assert cost == pytest.approx(2.0 + WORKER_START_S + 12 * 0.75 / min(2, os.cpu_count()))
 
 
 def test_the_run_estimate_is_simulated_time_over_the_workers_speed(small):

@@ -81,8 +81,8 @@ def test_seeds_fly_every_row_n_times_with_the_rows_entropy(noisy):
 def test_the_noise_scale_axis_changes_the_noise_the_controllers_read(noisy):
     _, _, table = noisy
     rows = table.to_pylist()
-    quiet = [x for x in rows if x['world.noise_scale'] == 0.0]
-    loud = [x for x in rows if x['world.noise_scale'] == 1.0]
+    quiet = [x for x in rows if x['noise_scale'] == 0.0]
+    loud = [x for x in rows if x['noise_scale'] == 1.0]
     # Noise scale 0 leaves the lag, the delay and the gusts; this vehicle's drag acts at the
     # centre of mass, so gusts never torque it: before the fault the attitude is exact.
     assert {x['roll_rmse_pre_fault_deg'] for x in quiet} == {0.0}
@@ -110,7 +110,7 @@ def test_a_rotor_time_constant_axis_reaches_the_flight(tmp_path):
                   grid={'world.rotors.time_constant_up_s': {'values': [0.0125, 0.05]}})
     campaign = load_campaign(path)
     rows = run_batch(campaign, [0, 1])
-    assert [r['world.rotors.time_constant_up_s'] for r in rows] == [0.0125, 0.05]
+    assert [r['time_constant_up_s'] for r in rows] == [0.0125, 0.05]
     for row, tau_s in ((0, 0.0125), (1, 0.05)):
         built = campaign.build(row)
         assert built.world.rotors['time_constant_up_s'] == tau_s

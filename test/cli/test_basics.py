@@ -96,3 +96,27 @@ def test_a_composed_flights_node_output_goes_to_its_log_not_through_the_bar(tmp_
     (tmp_path / 'file').write_text('')
     with stderr_to(tmp_path / 'file' / 'x.logs' / 'composed.log') as terminal:
         assert terminal is None
+
+
+def test_an_axis_column_is_its_paths_last_key_unless_another_has_it():
+    from quad_ftc.campaign.spec import Axis, axis_columns
+    # The axes of config/campaigns/severity.yaml, one value each.
+    severity = campaign_from_mapping({'name': 's', 'base': {'case': 'case1'}, 'grid': {
+        'case.faults[0].rotor': {'values': [2]}, 'case.faults[0].loss': {'values': [0.5]},
+        'case.faults[0].onset_s': {'values': [14.0]}}}, 's.yaml')
+    assert severity.columns == {'case.faults[0].rotor': 'rotor', 'case.faults[0].loss': 'loss',
+                                'case.faults[0].onset_s': 'onset_s'}
+
+    def axis(path, *steps):
+        return Axis(path, path.split('.')[0], steps, 'values', [1.0])
+    two = axis_columns([axis('case.faults[0].loss', ('key', 'faults'), ('index', 0),
+                             ('key', 'loss')),
+                        axis('case.faults[1].loss', ('key', 'faults'), ('index', 1),
+                             ('key', 'loss')),
+                        axis('world.wind.steady_m_s[*]', ('key', 'wind'),
+                             ('key', 'steady_m_s'), ('all', None)),
+                        axis('case.outcome', ('key', 'outcome'))])
+    assert two == {'case.faults[0].loss': 'faults_0_loss', 'case.faults[1].loss':
+                   'faults_1_loss', 'world.wind.steady_m_s[*]': 'steady_m_s',
+                   'case.outcome': 'case_outcome'}   # outcome: the scorecard's column
+

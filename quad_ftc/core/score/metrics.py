@@ -98,7 +98,9 @@ DEFINITIONS = (
      'angle of the rotation between the measured and the true attitude [deg], rate |η̂̇ − η̇| '
      'of the Euler rates [rad/s]; RMS and largest over the flight. The other metrics score '
      'the truth'),
-    ('sim_time_s, wall_time_s', 'simulated and wall-clock duration of the loop'),
+    ('sim_time_s, wall_time_s', 'simulated and wall-clock duration of the loop; the wall '
+     "time leaves out numba's import, compilation and cache loads, which `quad-ftc sim` "
+     'gives apart as `compile_s` (a first flight pays them, later ones not)'),
 )
 
 
@@ -609,10 +611,15 @@ WORLD_ROWS = (
 )
 
 
+# An offline flight's compile and cache-load time (``quad-ftc sim``), apart from its wall time.
+COMPILE_ROWS = (('compile_s', 'numba compile/cache load [s]', '{:.3f}'),)
+
+
 def scorecard_rows(cards):
-    """Return the rows for these cards: SCORECARD_ROWS, and WORLD_ROWS if any card has them."""
+    """Return the rows for these cards: SCORECARD_ROWS, and WORLD_ROWS, COMPILE_ROWS if had."""
     world = any(WORLD_ROWS[0][0] in card for card in cards)
-    return SCORECARD_ROWS + (WORLD_ROWS if world else ())
+    compile_time = any(COMPILE_ROWS[0][0] in card for card in cards)
+    return SCORECARD_ROWS + (WORLD_ROWS if world else ()) + (COMPILE_ROWS if compile_time else ())
 
 
 def format_value(value, fmt):

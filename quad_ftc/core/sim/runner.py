@@ -34,7 +34,7 @@ from quad_ftc.core.control.active_ftc import ActiveFtc
 from quad_ftc.core.control.attitude import SMC_LAWS
 from quad_ftc.core.control.interface import Observation
 from quad_ftc.core.control.position import through_message_call
-from quad_ftc.core.jit import JIT_ENABLED
+from quad_ftc.core.jit import compile_timer, JIT_ENABLED
 from quad_ftc.core.model.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.model.frames import odometry_to_state
 from quad_ftc.core.model.vehicle import load_vehicle
@@ -119,10 +119,13 @@ class ClosedLoop:
         return self.end
 
 
-def run_case(case, controller, flight, vehicle, compiled=None, world=None, entropy=None):
+def run_case(case, controller, flight, vehicle, compiled=None, world=None, entropy=None,
+             timings=None):
     """Fly ``case`` offline; return (FlightLog, wall time [s]).
 
-    ``world``, ``entropy``: as ClosedLoop's.
+    ``world``, ``entropy``: as ClosedLoop's. The wall time is the flight's own: numba's
+    import, compilation and cache loads during it are left out (``jit.compile_timer``),
+    and ``timings`` (a dict), if given, receives them as ``compile_s``.
 
     ``compiled``: fly in one compiled call (core/sim/flight_kernel.py; the default where it
     covers the flight) or tick by tick through ClosedLoop (False). Both give the same log,
@@ -131,16 +134,21 @@ def run_case(case, controller, flight, vehicle, compiled=None, world=None, entro
     if compiled is None:   # the plant is the case's if it names one (cases 5-6)
         compiled = flight_kernel.supports(
             controller, replace(flight, plant_model=plant_model_of(case, flight)))
-    start = time.perf_counter()
-    if compiled:
-        log, _ = flight_kernel.fly(case, controller, flight, vehicle, world, entropy)
-        return log, time.perf_counter() - start
-    loop = ClosedLoop(case, controller, flight, vehicle, world, entropy)
-    for k in range(tick_count(case, flight)):
-        if loop.step(k):
-            break
-    wall_s = time.perf_counter() - start
-    return loop.log.build(), wall_s
+    start = time.perf_counter()   # before numba's import, which compile_s counts too
+    with compile_timer() as compile_s:
+        if compiled:
+            log, _ = flight_kernel.fly(case, controller, flight, vehicle, world, entropy)
+        else:
+            loop = ClosedLoop(case, controller, flight, vehicle, world, entropy)
+            for k in range(tick_count(case, flight)):
+                if loop.step(k):
+                    break
+            log = loop.log.build()
+        total_s = time.perf_counter() - start
+        compiling_s = compile_s()
+    if timings is not None:
+        timings['compile_s'] = compiling_s
+    return log, max(total_s - compiling_s, 0.0)
 
 
 def warm_up_kernels():
