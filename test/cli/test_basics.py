@@ -120,3 +120,27 @@ def test_an_axis_column_is_its_paths_last_key_unless_another_has_it():
                    'faults_1_loss', 'world.wind.steady_m_s[*]': 'steady_m_s',
                    'case.outcome': 'case_outcome'}   # outcome: the scorecard's column
 
+
+def test_the_set_up_says_what_it_does_and_the_demo_shows_a_result_first():
+    makefile = (ROOT / 'Makefile').read_text()
+    rule = makefile[makefile.index('$(STAMP): '):makefile.index('\nvenv: ')]
+    assert '--quiet' not in rule and rule.count('pip install') == 3   # pip's own progress
+    steps = [line.split('"')[1] for line in rule.splitlines() if '@echo "[' in line]
+    assert [s[:5] for s in steps] == ['[1/4]', '[2/4]', '[3/4]', '[4/4]']
+    assert 'set-up done in $$((' in rule
+    # What `make demo` runs, in order (make -n prints it and runs nothing).
+    import subprocess
+    dry = subprocess.run(['make', '-n', 'demo'], cwd=ROOT, capture_output=True, text=True,
+                         timeout=30, check=True).stdout.splitlines()
+    sim = dry.index('.venv/bin/quad-ftc sim --case case2 --controller nasmc --controller masmc')
+    fly = dry.index('.venv/bin/quad-ftc fly --case case2 --controller nasmc --controller '
+                    'masmc --report')
+    how = next(i for i, line in enumerate(dry) if 'How to read a scorecard' in line)
+    assert sim < fly < how
+    guide = ' '.join(line.split('"')[1] for line in dry[how:] if line.startswith('echo "'))
+    for words in ("'roll RMSE after fault'", 'recovered (back within 0.1 deg for good)',
+                  'docs/scorecard.md', "'bag:' lines above", "'report:' page in a browser"):
+        assert words in guide, words
+    from quad_ftc.core.score.metrics import SCORECARD_ROWS
+    assert ('roll_rmse_post_fault_deg', 'roll RMSE after fault [deg]', '{:.4f}') in \
+        SCORECARD_ROWS   # the row the guide names, as the table prints it
