@@ -64,6 +64,9 @@ ZOOM_BEFORE_S = 1.0
 ZOOM_AFTER_S = 6.0
 # One colour per bag (colour-blind-safe Okabe-Ito); the reference is always black, dashed.
 COLOURS = ('#0072B2', '#D55E00', '#009E73', '#CC79A7', '#E69F00', '#56B4E9', '#F0E442')
+# One colour per rotor where rotors share a panel (the detector's effectiveness), apart from
+# the bags' (Paul Tol's muted scheme; also colour-blind safe).
+ROTOR_COLOURS = ('#332288', '#117733', '#AA4499', '#999933')
 DPI = 110
 
 
@@ -118,9 +121,13 @@ def _subplots(plt, *args, **kwargs):
     return plt.subplots(*args, layout='constrained', **kwargs)
 
 
+FAULT_LINE_LABEL = 'fault onset'
+BAND_LABEL = f'±{ATTITUDE_BAND_DEG:g}° recovery band'
+
+
 def _mark_faults(ax, onsets_s):
-    for t0 in onsets_s:
-        ax.axvline(t0, color='0.5', linestyle=':', linewidth=0.9)
+    for t0 in onsets_s:   # one legend entry however many onsets (the legend merges labels)
+        ax.axvline(t0, color='0.5', linestyle=':', linewidth=0.9, label=FAULT_LINE_LABEL)
 
 
 def _finish(fig, axes, title, xlabel='time [s]'):
@@ -129,7 +136,12 @@ def _finish(fig, axes, title, xlabel='time [s]'):
         ax.grid(True, linewidth=0.3, alpha=0.6)
     for ax in (axes[-1] if axes.ndim > 1 else axes[-1:]):
         ax.set_xlabel(xlabel)
-    handles, labels = axes.flat[0].get_legend_handles_labels()
+    # Every labelled line of every panel (the fault line, a band, the rotors), once each.
+    legend = {}
+    for ax in axes.flat:
+        for handle, label in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(label, handle)
+    handles, labels = list(legend.values()), list(legend)
     if handles:   # 'outside': constrained layout keeps a band for it below the axes
         fig.legend(handles, labels, loc='outside lower center', ncol=min(len(labels), 4),
                    frameon=False, fontsize='small')
@@ -158,7 +170,7 @@ def roll_tracking(plt, case, group):
         _, torques = log.commanded_wrench(f.vehicle)
         axes[2].plot(log.t_s, torques[:, 0], color=colour, linewidth=0.8)
     for band in (-ATTITUDE_BAND_DEG, ATTITUDE_BAND_DEG):
-        axes[1].axhline(band, color='0.6', linewidth=0.6, linestyle='--')
+        axes[1].axhline(band, color='0.6', linewidth=0.6, linestyle='--', label=BAND_LABEL)
     axes[0].set_ylabel('roll [deg]')
     axes[1].set_ylabel('roll error [deg]')
     axes[2].set_ylabel('roll torque U2 [N m]')
@@ -175,10 +187,14 @@ def positions(plt, case, group):
                           squeeze=False, gridspec_kw={'width_ratios': [3] + [1.3] * len(onsets)})
     ref = _longest(group)   # flights that crashed end early: the reference runs on
     for row, (axis, name) in enumerate(((X, 'x'), (X + 1, 'y'), (Z, 'z'))):
+        # A roll-profile case (1-2) regulates altitude only: x and y drift as the roll
+        # steps push the vehicle sideways, against no reference (none is drawn).
+        regulated = axis == Z or ref.regulates_xy
         for col in range(columns):
             ax = axes[row, col]
-            ax.plot(ref.t_s, ref.position_ref_m[:, axis], 'k--', linewidth=1.0,
-                    label='reference')
+            if regulated:
+                ax.plot(ref.t_s, ref.position_ref_m[:, axis], 'k--', linewidth=1.0,
+                        label='reference')
             for colour, f in zip(COLOURS, group):
                 log = f.flight.log
                 ax.plot(log.t_s, log.state[:, axis], color=colour, linewidth=1.0,
@@ -186,13 +202,15 @@ def positions(plt, case, group):
             _mark_faults(ax, onsets)
             if col:
                 t0 = onsets[col - 1]
-                _zoom(ax, ref.t_s, [ref.position_ref_m[:, axis]]
+                _zoom(ax, ref.t_s, [ref.position_ref_m[:, axis]] * regulated
                       + [f.flight.log.state[:, axis] for f in group],
                       t0 - ZOOM_BEFORE_S, t0 + ZOOM_AFTER_S)
                 if row == 0:
                     ax.set_title(f'fault at {t0:g} s', fontsize='small')
-        axes[row, 0].set_ylabel(f'{name} [m]')
-    return _finish(fig, axes, f'{case}: position and reference, zoomed at each fault')
+        axes[row, 0].set_ylabel(f'{name} [m]' if regulated else f'{name} [m], not regulated')
+    return _finish(fig, axes, f'{case}: position and reference, zoomed at each fault'
+                   + ('' if ref.regulates_xy else ' (x, y not regulated: altitude and roll '
+                                                  'only)'))
 
 
 def _longest(group):
@@ -240,7 +258,7 @@ def sliding_surfaces(plt, case, group):
                             label=f.label)
             axes[i, 1].plot(log.t_s, log.switching_gain[:, i], color=colour, linewidth=1.0)
         axes[i, 0].set_ylabel(f's_{name} [rad/s]')
-        axes[i, 1].set_ylabel(f'Gamma_hat_{name}')
+        axes[i, 1].set_ylabel(f'Γ̂_{name} [rad/s²]')   # it adds to the law's e'' (eq. 23)
         for ax in axes[i]:
             _mark_faults(ax, onsets)
     return _finish(fig, axes, f'{case}: sliding surfaces and adaptive switching gains')
@@ -291,7 +309,8 @@ def spinning_flight(plt, case, group):
     fig, axes = _subplots(plt, 5, 1, figsize=(8, 10), sharex=True)
     onsets = _onsets_s(group)
     ref = _longest(group)
-    axes[0].axhline(POSITION_BAND_M, color='0.6', linewidth=0.6, linestyle='--')
+    axes[0].axhline(POSITION_BAND_M, color='0.6', linewidth=0.6, linestyle='--',
+                    label=f'{POSITION_BAND_M:g} m recovery band')
     axes[1].plot(ref.t_s, ref.position_ref_m[:, Z], 'k--', linewidth=1.0, label='reference')
     for colour, f in zip(COLOURS, group):
         log = f.flight.log
@@ -306,16 +325,18 @@ def spinning_flight(plt, case, group):
         tilt = np.degrees(np.arccos(np.clip(np.cos(s[:, ROLL]) * np.cos(s[:, PITCH]), -1, 1)))
         axes[3].plot(log.t_s, tilt, color=colour, linewidth=0.8)
         if log.effectiveness_estimate is not None:
-            for rotor in range(4):
-                axes[4].plot(log.t_s, log.effectiveness_estimate[:, rotor], color=colour,
-                             linewidth=1.0, alpha=0.5 + 0.125 * rotor)
-                axes[4].plot(log.t_s, log.effectiveness[:, rotor], color=colour,
+            for rotor, rotor_colour in enumerate(ROTOR_COLOURS):
+                axes[4].plot(log.t_s, log.effectiveness_estimate[:, rotor],
+                             color=rotor_colour, linewidth=1.0,
+                             label=f'rotor {rotor + 1} (estimate solid, applied dashed)')
+                axes[4].plot(log.t_s, log.effectiveness[:, rotor], color=rotor_colour,
                              linewidth=0.8, linestyle='--')
             reduced = np.flatnonzero(log.active_law > 0.0)
             if len(reduced):
                 for ax in axes:
                     ax.axvspan(log.t_s[reduced[0]], log.t_s[reduced[-1]], color=colour,
-                               alpha=0.07, linewidth=0)
+                               alpha=0.07, linewidth=0,
+                               label=f'{f.label}: reduced-attitude law flying')
     axes[0].set_ylabel('|p - p_ref| [m]')
     axes[1].set_ylabel('z [m]')
     axes[2].set_ylabel('yaw rate r [rad/s]')

@@ -5,7 +5,11 @@ the loss axis (a path ending in ``loss``) runs along x, the onset axis (``onset_
 y, the rotor axis (``rotor``) or another discrete axis picks the column, each controller a
 row; without those, the first two numeric grid axes are x and y. Where several rows fall
 in one cell (random samples, axes not drawn), the cell shows the mean of the metric and
-the most frequent outcome.
+the most frequent outcome. Axes are labelled from a name table (AXIS_LABELS: ``loss γ``,
+``fault onset [s]``); a short list of grid values (onsets 5, 14, 20 s) is drawn as
+categories; without a y axis the metrics are curves over x, not a map one cell high; an
+empty panel says why. With a loss axis, the envelope table (the largest loss survived and
+recovered per law x rotor x onset) is on the page and in NAME_envelope.csv and .tex.
 
 Figures:
 - outcome: the outcome of every cell (recovered, degraded, lost, crashed, ...);
@@ -46,6 +50,31 @@ CAPTIONS = {
                   'negative (blue): the second is better.',
 }
 DPI = 100
+# Axis labels of the figures, by results column (campaign/spec.py axis_columns): what a paper
+# prints. A column not named here is labelled from its name and unit suffix (``axis_label``).
+AXIS_LABELS = {'loss': 'loss γ of the faulty rotor', 'onset_s': 'fault onset [s]',
+               'rotor': 'faulty rotor', 'ramp_s': 'fault ramp [s]', 'end_s': 'fault end [s]',
+               'inertia_scale': 'plant inertia / nominal', 'mass_scale': 'plant mass / nominal',
+               'noise_scale': 'sensor noise scale', 'duration_s': 'flight duration [s]',
+               'rbf_widths': 'RBF width b', 'network_adaptation_alpha1': 'RBF adaptation α1',
+               'switching_adaptation_alpha2': 'switching adaptation α2',
+               'delay_s': 'measurement delay [s]', 'case': 'case', 'world': 'world'}
+UNIT_SUFFIXES = (('_m_s', 'm/s'), ('_rad_s', 'rad/s'), ('_deg', 'deg'), ('_rad', 'rad'),
+                 ('_hz', 'Hz'), ('_s', 's'), ('_m', 'm'), ('_n', 'N'))
+# Why a panel of a figure can be empty: said on the panel, not left for the reader to guess.
+BLANK_PANEL = {
+    'attitude_rmse': 'no value: control was lost in every flight here',
+    'recovery': 'no value: no flight here settled in the 0.1° band for good\n'
+                '(degraded or lost: see the outcome map)',
+    'difference': 'no value: a law lost control in every flight here',
+}
+# A grid axis of at most this many listed values (``values:``, not ``linspace``) is drawn
+# as categories: equal cells labelled with the values (onsets 5, 14, 20 s), not a scale.
+MAX_CATEGORIES = 12
+# The loss and the law's outcome columns of the envelope table (``envelope_rows``).
+ENVELOPE_GROUPS = ('rotor', 'onset_s')
+KEPT_OUTCOMES = ('no_fault', 'recovered', 'degraded')
+SETTLED_OUTCOMES = ('no_fault', 'recovered')
 # The metrics the page's replicate table shows (summary.parquet has every one).
 HEADLINE_METRICS = ('roll_rmse_post_fault_deg', 'pitch_rmse_post_fault_deg', 'recovery_time_s',
                     'altitude_drop_m')
@@ -56,8 +85,24 @@ def _numeric(values):
     return all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values)
 
 
+def axis_label(column):
+    """Return the label of a results column on a figure (AXIS_LABELS, else name [unit])."""
+    if column in AXIS_LABELS:
+        return AXIS_LABELS[column]
+    for suffix, unit in UNIT_SUFFIXES:
+        if column.endswith(suffix):
+            return f'{column[:-len(suffix)].replace("_", " ")} [{unit}]'
+    return column.replace('_', ' ')
+
+
+def categorical_columns(campaign):
+    """Return the columns of grid axes drawn as categories (MAX_CATEGORIES, ``values:``)."""
+    return {campaign.columns[a.path] for a in campaign.grid
+            if a.kind == 'values' and len(a.grid_values()) <= MAX_CATEGORIES}
+
+
 def layout(campaign, rows):
-    """(x axis path, y axis path or None, facet axis path or None) for the figures."""
+    """(x axis column, y axis column or None, facet axis column or None) for the figures."""
     grid = [campaign.columns[a.path] for a in campaign.grid]
     distinct = {p: sorted({r[p] for r in rows}, key=str) for p in grid}
     numeric = [p for p in grid if _numeric(distinct[p]) and len(distinct[p]) > 1]
@@ -103,6 +148,35 @@ def _grid_image(cells, xs, ys, value):
     return image
 
 
+def _tick(value):
+    return f'{value:g}' if isinstance(value, float) else str(value)
+
+
+def _coordinates(values, categorical):
+    """Return (cell edges, tick positions and labels or None) of an axis's sorted values.
+
+    ``[None]``: no such axis (one row of cells, no ticks). A categorical axis has equal
+    cells labelled with its values; a numeric one cells halfway between its values.
+    """
+    if values == [None]:
+        return np.array([-0.5, 0.5]), ([], [])
+    if categorical:
+        ticks = (list(range(len(values))), [_tick(v) for v in values])
+        return np.arange(len(values) + 1) - 0.5, ticks
+    return _edges_of(values), None
+
+
+def _place(ax, xs, ys, x_categorical, y_categorical):
+    """Return the cell edges of a map over ``xs`` x ``ys`` and set its ticks."""
+    x_edges, x_ticks = _coordinates(xs, x_categorical)
+    y_edges, y_ticks = _coordinates(ys, y_categorical)
+    if x_ticks is not None:
+        ax.set_xticks(*x_ticks)
+    if y_ticks is not None:
+        ax.set_yticks(*y_ticks)
+    return x_edges, y_edges
+
+
 def _panels(plt, rows, x, y, facet, controllers):
     facets = sorted({r[facet] for r in rows}, key=str) if facet else [None]
     fig, axes = plt.subplots(len(controllers), len(facets), squeeze=False, sharex=True,
@@ -113,20 +187,33 @@ def _panels(plt, rows, x, y, facet, controllers):
         for j, value in enumerate(facets):
             members = [r for r in rows if r['controller'] == controller
                        and (facet is None or r[facet] == value)]
-            title = controller + (f', {facet.split(".")[-1]} {value}' if facet else '')
+            title = controller + (f', {axis_label(facet)} {_tick(value)}' if facet else '')
             axes[i, j].set_title(title, fontsize='small')
             yield fig, axes, axes[i, j], members
     for ax in axes[-1]:
-        ax.set_xlabel(x)
+        ax.set_xlabel(axis_label(x))
     for ax in axes[:, 0]:
-        ax.set_ylabel(y or '')
+        ax.set_ylabel(axis_label(y) if y else '')
 
 
-def _heatmap(plt, rows, x, y, facet, controllers, value, cmap, label, log_scale=False):
-    """One colour scale for every panel (they are compared with each other)."""
+def _say_blank(ax, text):
+    """Write on an empty panel why it is empty (BLANK_PANEL)."""
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha='center', va='center',
+            fontsize='x-small', color='#444444', wrap=True)
+
+
+def _heatmap(plt, rows, x, y, facet, controllers, value, cmap, label, log_scale=False,
+             cats=(), blank=''):
+    """One colour scale for every panel (they are compared with each other).
+
+    Without a y axis (a campaign of one swept axis besides the rotor), curves instead:
+    the metric over x, a line per controller (``_curves``).
+    """
     from matplotlib.colors import LogNorm, Normalize
+    if y is None:
+        return _curves(plt, rows, x, facet, controllers, value, label, log_scale, cats, blank)
     xs = sorted({r[x] for r in rows})
-    ys = sorted({r[y] for r in rows}) if y else [None]
+    ys = sorted({r[y] for r in rows})
     panels = [(fig, ax, _grid_image(_cells(members, x, y), xs, ys, value))
               for fig, _, ax, members in _panels(plt, rows, x, y, facet, controllers)]
     if not panels:
@@ -138,27 +225,62 @@ def _heatmap(plt, rows, x, y, facet, controllers, value, cmap, label, log_scale=
     else:
         norm = Normalize(*(values.min(), values.max()) if len(values) else (0.0, 1.0))
     for _, ax, image in panels:
-        mesh = ax.pcolormesh(*_edges(xs, ys), image, cmap=cmap, shading='flat', norm=norm)
+        edges = _place(ax, xs, ys, x in cats, y in cats)
+        mesh = ax.pcolormesh(*edges, image, cmap=cmap, shading='flat', norm=norm)
+        if not np.isfinite(image).any():
+            _say_blank(ax, blank)
     fig = panels[0][0]
     fig.colorbar(mesh, ax=fig.axes, label=label, shrink=0.8)
     return fig
 
 
-def _edges(xs, ys):
-    """Cell edges halfway between sorted axis values (unevenly spaced values stay true)."""
-    def edges(values):
-        if values == [None]:
-            return np.array([-0.5, 0.5])
-        v = np.asarray(values, dtype=float)
-        if len(v) == 1:
-            return np.array([v[0] - 0.5, v[0] + 0.5])
-        mid = (v[1:] + v[:-1]) / 2
-        return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
-    return edges(xs), edges(ys)
+def _curves(plt, rows, x, facet, controllers, value, label, log_scale, cats, blank):
+    """Draw the metric over x, a line per controller, a panel per facet (a 1-D campaign)."""
+    facets = sorted({r[facet] for r in rows}, key=str) if facet else [None]
+    fig, axes = plt.subplots(1, len(facets), squeeze=False, sharey=True,
+                             figsize=(2.8 * len(facets) + 1.2, 3.0), layout='constrained')
+    xs = sorted({r[x] for r in rows})
+    where = list(range(len(xs))) if x in cats else xs
+    for j, facet_value in enumerate(facets):
+        ax = axes[0, j]
+        drawn = False
+        for controller in controllers:
+            cells = _cells([r for r in rows if r['controller'] == controller
+                            and (facet is None or r[facet] == facet_value)], x, None)
+            ys = [value(cells[(xv, None)]) if (xv, None) in cells else np.nan for xv in xs]
+            finite = np.isfinite(ys)
+            drawn |= bool(finite.any())
+            ax.plot(where, ys, marker='.', label=controller + ('' if finite.any() else
+                                                               ' (no value)'))
+        if not drawn:   # no line to scale the axes: x still spans the campaign's values
+            _say_blank(ax, blank)
+            span = (where[-1] - where[0]) or 1.0
+            ax.set_xlim(where[0] - 0.05 * span, where[-1] + 0.05 * span)
+            ax.set_yticks([])
+        if x in cats:
+            ax.set_xticks(where, [_tick(v) for v in xs])
+        if log_scale and drawn:
+            ax.set_yscale('log')
+        ax.set_title(f'{axis_label(facet)} {_tick(facet_value)}' if facet else 'all flights',
+                     fontsize='small')
+        ax.set_xlabel(axis_label(x))
+        ax.grid(True, linewidth=0.3)
+    axes[0, 0].set_ylabel(label)
+    axes[0, 0].legend(fontsize='small')
+    return fig
 
 
-def outcome_figure(plt, rows, x, y, facet, controllers):
-    """Outcome map over (x, y), per controller and facet."""
+def _edges_of(values):
+    """Cell edges halfway between sorted values (unevenly spaced values stay true)."""
+    v = np.asarray(values, dtype=float)
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def outcome_figure(plt, rows, x, y, facet, controllers, cats=()):
+    """Outcome map over (x, y), per controller and facet (one row of cells without y)."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
     codes = {o: i for i, o in enumerate(OUTCOMES)}
@@ -169,7 +291,8 @@ def outcome_figure(plt, rows, x, y, facet, controllers):
     for fig, axes, ax, members in _panels(plt, rows, x, y, facet, controllers):
         image = _grid_image(_cells(members, x, y), xs, ys, lambda m: codes[
             Counter(r['outcome'] for r in m).most_common(1)[0][0]])
-        ax.pcolormesh(*_edges(xs, ys), image, cmap=cmap, vmin=-0.5, vmax=len(OUTCOMES) - 0.5,
+        edges = _place(ax, xs, ys, x in cats, y in cats)
+        ax.pcolormesh(*edges, image, cmap=cmap, vmin=-0.5, vmax=len(OUTCOMES) - 0.5,
                       shading='flat')
     seen = [o for o in OUTCOMES if any(r['outcome'] == o for r in rows)]
     fig.legend(handles=[Patch(color=OUTCOME_COLOURS[o], label=o) for o in seen],
@@ -177,12 +300,13 @@ def outcome_figure(plt, rows, x, y, facet, controllers):
     return fig
 
 
-def survival_figure(plt, rows, x, facet, controllers):
+def survival_figure(plt, rows, x, facet, controllers, cats=()):
     """Fraction of flights that kept control over x, one line per controller."""
     facets = sorted({r[facet] for r in rows}, key=str) if facet else [None]
     fig, axes = plt.subplots(1, len(facets), squeeze=False, sharey=True,
                              figsize=(2.8 * len(facets) + 1.2, 3.0), layout='constrained')
     xs = sorted({r[x] for r in rows})
+    where = list(range(len(xs))) if x in cats else xs
     for j, value in enumerate(facets):
         ax = axes[0, j]
         for controller in controllers:
@@ -192,18 +316,20 @@ def survival_figure(plt, rows, x, facet, controllers):
                            and (facet is None or r[facet] == value)]
                 kept.append(np.mean([r['outcome'] not in LOSS_OUTCOMES for r in members])
                             if members else np.nan)
-            ax.plot(xs, kept, marker='.', label=controller)
-        ax.set_title(f'{facet.split(".")[-1]} {value}' if facet else 'all flights',
+            ax.plot(where, kept, marker='.', label=controller)
+        if x in cats:
+            ax.set_xticks(where, [_tick(v) for v in xs])
+        ax.set_title(f'{axis_label(facet)} {_tick(value)}' if facet else 'all flights',
                      fontsize='small')
-        ax.set_xlabel(x)
+        ax.set_xlabel(axis_label(x))
         ax.set_ylim(-0.05, 1.05)
         ax.grid(True, linewidth=0.3)
-    axes[0, 0].set_ylabel('fraction kept control')
+    axes[0, 0].set_ylabel('fraction that kept control')
     axes[0, 0].legend(fontsize='small')
     return fig
 
 
-def difference_figure(plt, rows, x, y, facet, controllers):
+def difference_figure(plt, rows, x, y, facet, controllers, cats=()):
     """Second controller minus first, attitude RMSE, per facet."""
     first, second = controllers[:2]
     by_key = {}
@@ -221,11 +347,65 @@ def difference_figure(plt, rows, x, y, facet, controllers):
     limit = np.nanmax(np.abs([d['difference'] for d in diffs if d['difference'] is not None]
                              or [1.0]))
     fig = _heatmap(plt, diffs, x, y, facet, [f'{second} - {first}'],
-                   lambda m: _mean(r['difference'] for r in m), 'RdBu_r', 'deg')
-    for ax in fig.axes:
-        for mesh in ax.collections:
-            mesh.set_clim(-limit, limit)
+                   lambda m: _mean(r['difference'] for r in m), 'RdBu_r',
+                   f'attitude RMSE, {second} - {first} [deg]', cats=cats,
+                   blank=BLANK_PANEL['difference'])
+    if y is not None:
+        for ax in fig.axes:
+            for mesh in ax.collections:
+                mesh.set_clim(-limit, limit)
     return fig
+
+
+def envelope_rows(rows, controllers, x):
+    """Return the table a paper quotes: the largest loss survived and recovered.
+
+    One row per law x rotor x onset (the ENVELOPE_GROUPS columns the campaign has): the
+    largest loss ``x`` up to which every flight kept control (outcome no_fault, recovered
+    or degraded), and up to which every flight settled (no_fault or recovered), with the
+    flights counted. None: not even the smallest loss.
+    """
+    groups = [g for g in ENVELOPE_GROUPS if rows and g in rows[0] and g != x]
+    out = []
+    for controller in controllers:
+        mine = [r for r in rows if r['controller'] == controller]
+        for key in sorted({tuple(r[g] for g in groups) for r in mine}, key=str):
+            members = [r for r in mine if tuple(r[g] for g in groups) == key]
+            entry = {'controller': controller, **dict(zip(groups, key)),
+                     'flights': len(members)}
+            for name, good in (('survived', KEPT_OUTCOMES), ('recovered', SETTLED_OUTCOMES)):
+                largest = None
+                for loss in sorted({r[x] for r in members}):
+                    if all(r['outcome'] in good for r in members if r[x] == loss):
+                        largest = loss
+                    else:
+                        break
+                entry[f'largest_loss_{name}'] = largest
+            out.append(entry)
+    return out
+
+
+def write_envelope_tables(entries, out_dir, name):
+    """Write the envelope table as NAME_envelope.csv and NAME_envelope.tex; return both."""
+    import csv
+    columns = list(entries[0])
+    csv_path, tex_path = out_dir / f'{name}_envelope.csv', out_dir / f'{name}_envelope.tex'
+    with open(csv_path, 'w', newline='', encoding='utf-8') as stream:
+        writer = csv.DictWriter(stream, columns)
+        writer.writeheader()
+        writer.writerows({k: '' if v is None else v for k, v in e.items()} for e in entries)
+    heads = {'controller': 'law', 'rotor': 'rotor', 'onset_s': r'onset [s]',
+             'flights': 'flights', 'largest_loss_survived': r'largest $\gamma$ survived',
+             'largest_loss_recovered': r'largest $\gamma$ recovered'}
+    lines = [r'\begin{tabular}{' + 'l' + 'r' * (len(columns) - 1) + '}', r'\hline',
+             ' & '.join(heads.get(c, c.replace('_', r'\_')) for c in columns) + r' \\',
+             r'\hline']
+    for e in entries:
+        lines.append(' & '.join('--' if e[c] is None else _tick(e[c]).replace('_', r'\_')
+                                for c in columns) + r' \\')
+    lines += [r'\hline', r'\end{tabular}']
+    tex_path.write_text('\n'.join(lines) + '\n', encoding='utf-8')
+    return csv_path, tex_path
 
 
 def write_campaign_report(campaign, table, out_dir):
@@ -236,21 +416,25 @@ def write_campaign_report(campaign, table, out_dir):
     rows = table.to_pylist()
     controllers = list(dict.fromkeys(r['controller'] for r in rows))
     x, y, facet = layout(campaign, rows)
+    cats = categorical_columns(campaign)
     figures = {}
     if x is not None:
         builders = {
-            'outcome': lambda: outcome_figure(plt, rows, x, y, facet, controllers),
+            'outcome': lambda: outcome_figure(plt, rows, x, y, facet, controllers, cats),
             'attitude_rmse': lambda: _heatmap(plt, rows, x, y, facet, controllers,
                                               lambda m: _mean(_attitude_rmse(r) for r in m),
-                                              'viridis', 'deg', log_scale=True),
+                                              'viridis', 'post-fault attitude RMSE [deg]',
+                                              log_scale=True, cats=cats,
+                                              blank=BLANK_PANEL['attitude_rmse']),
             'recovery': lambda: _heatmap(plt, rows, x, y, facet, controllers,
                                          lambda m: _mean(r['recovery_time_s'] for r in m),
-                                         'magma_r', 's'),
-            'survival': lambda: survival_figure(plt, rows, x, facet, controllers),
+                                         'magma_r', 'recovery time [s]', cats=cats,
+                                         blank=BLANK_PANEL['recovery']),
+            'survival': lambda: survival_figure(plt, rows, x, facet, controllers, cats),
         }
         if len(controllers) >= 2:
             builders['difference'] = lambda: difference_figure(plt, rows, x, y, facet,
-                                                               controllers)
+                                                               controllers, cats)
         for name, build in builders.items():
             fig = build()
             fig.suptitle(f'campaign {campaign.name}: {CAPTIONS[name]}', fontsize='small')
@@ -258,13 +442,16 @@ def write_campaign_report(campaign, table, out_dir):
             fig.savefig(path, dpi=DPI, metadata={'Software': None})
             plt.close(fig)
             figures[name] = path
+    envelope = envelope_rows(rows, controllers, x) if x == 'loss' else []
+    if envelope:
+        write_envelope_tables(envelope, out_dir, campaign.name)
     import pyarrow.parquet as pq
     summary = replicate_summary(table, [campaign.columns[a.path] for a in campaign.axes
                                         if a.path not in ('case', 'world')])
     pq.write_table(summary, out_dir / 'summary.parquet')
     page = out_dir / 'report.html'
-    page.write_text(_page(campaign, rows, controllers, x, y, facet, figures, summary),
-                    encoding='utf-8')
+    page.write_text(_page(campaign, rows, controllers, (x, y, facet), figures, summary,
+                          envelope), encoding='utf-8')
     return page, len(figures)
 
 
@@ -310,13 +497,46 @@ def _replicate_table(summary):
             'id="replicates">' + '\n'.join(lines) + '</table>')
 
 
-def _page(campaign, rows, controllers, x, y, facet, figures, summary):
+def _axis_text(campaign, column, none):
+    """Return how the page names a figure axis: its label and the path it stands for."""
+    if column is None:
+        return none
+    path = next((p for p, c in campaign.columns.items() if c == column), column)
+    return (f'{html.escape(axis_label(column))} (<code>{html.escape(column)}</code>'
+            + (f' = <code>{html.escape(path)}</code>' if path != column else '') + ')')
+
+
+def _envelope_table(envelope, name):
+    """Make the page's envelope table (``envelope_rows``), with its CSV and LaTeX files."""
+    if not envelope:
+        return ''
+    columns = list(envelope[0])
+    head = ''.join(f'<th>{html.escape(axis_label(c) if c in AXIS_LABELS else c)}</th>'
+                   for c in columns)
+    lines = [f'<tr>{head}</tr>']
+    for e in envelope:
+        lines.append('<tr>' + ''.join(f'<td>{"none" if e[c] is None else _tick(e[c])}</td>'
+                                      for c in columns) + '</tr>')
+    return ('<h2>Envelope: the largest loss survived and recovered</h2><p>Per law, rotor and '
+            'onset: the largest loss γ up to which every flight kept control (outcome '
+            'no_fault, recovered or degraded: <code>largest_loss_survived</code>) and up '
+            'to which every flight settled in the 0.1° band (no_fault or recovered: '
+            '<code>largest_loss_recovered</code>); none: not even the smallest loss. Also '
+            f'as <code>{html.escape(name)}_envelope.csv</code> and '
+            f'<code>{html.escape(name)}_envelope.tex</code>.</p>'
+            '<table class="scorecard" id="envelope">' + '\n'.join(lines) + '</table>')
+
+
+def _page(campaign, rows, controllers, axes, figures, summary, envelope=()):
+    x, y, facet = axes
+    one_axis = 'none: one swept axis, so its metrics are curves over x'
     body = [f'<h1>quad_ftc campaign report: {html.escape(campaign.name)}</h1>',
             f'<p>{html.escape(campaign.description)}</p>',
-            f'<p>{len(rows)} flights; x: <code>{html.escape(str(x))}</code>, y: '
-            f'<code>{html.escape(str(y))}</code>, columns: '
-            f'<code>{html.escape(str(facet))}</code>.</p>',
-            _summary_table(rows, controllers), _replicate_table(summary)]
+            f'<p id="axes">{len(rows)} flights; x: {_axis_text(campaign, x, "none")}, y: '
+            f'{_axis_text(campaign, y, one_axis)}, columns: '
+            f'{_axis_text(campaign, facet, "none")}.</p>',
+            _summary_table(rows, controllers), _envelope_table(envelope, campaign.name),
+            _replicate_table(summary)]
     for name, png in figures.items():
         data = base64.b64encode(Path(png).read_bytes()).decode('ascii')
         body.append(f'<figure><img id="{name}" alt="{name}" src="data:image/png;base64,'

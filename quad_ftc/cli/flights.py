@@ -96,6 +96,7 @@ def fly_one(args, case_file, controller_file, flight_file, vehicle_file, out, la
             print(f'flying {label} through the node graph ({how}, {domain_text}) ...',
                   file=sys.stderr)
             wall_s = _fly_in(args, plan, domain, Progress(1.0, label), logs)
+            logs[:] = [text.replace(str(plan.out), str(out), 1) for text in logs]   # as given
     except RecordingFailed as exc:   # one line: the cause, the bag, what was kept
         raise UserError(str(exc)) from None
     except (FlightError, RuntimeError, TimeoutError) as exc:

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from quad_ftc.analysis.progress import Progress
 from quad_ftc.analysis.report import (fault_estimate, FIGURES, group_by_case, load_flights,
-                                      positions, roll_tracking)
+                                      positions, roll_tracking, sliding_surfaces)
 from quad_ftc.cli import main
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.core.model.dynamics import ROLL, Z
@@ -82,7 +82,8 @@ def test_overlay_draws_each_bag_with_its_controller_and_the_logged_numbers(bags)
     group = groups['case2']
     fig = roll_tracking(plt, 'case2', group)
     labels = [t.get_text() for t in fig.legends[0].texts]
-    assert labels == ['setpoint', 'nasmc', 'masmc']
+    # Every labelled line of every panel once: the fault line and the band have a name too.
+    assert labels == ['setpoint', 'nasmc', 'masmc', 'fault onset', '±0.1° recovery band']
     top = fig.axes[0]
     for f in group:   # the curve is the bag's roll, in degrees, not a resampled copy
         line = next(line for line in top.lines if line.get_label() == f.label)
@@ -93,10 +94,24 @@ def test_overlay_draws_each_bag_with_its_controller_and_the_logged_numbers(bags)
     # Only MASMC has a network: its estimate is drawn, NASMC shows the true term alone.
     fig = fault_estimate(plt, 'case2', group)
     labels = [t.get_text() for t in fig.legends[0].texts]
-    assert labels == ['nasmc: true f', 'masmc: estimate W^T V', 'masmc: true f']
+    assert labels == ['nasmc: true f', 'masmc: estimate W^T V', 'masmc: true f',
+                      'fault onset']
     estimate = next(line for line in fig.axes[0].lines
                     if line.get_label() == 'masmc: estimate W^T V')
     np.testing.assert_array_equal(estimate.get_ydata(), group[1].flight.log.fault_estimate[:, 0])
+    plt.close(fig)
+    # Case 2 regulates altitude only: x and y say so and have no reference to drift from.
+    fig = positions(plt, 'case2', group)
+    grid = np.array(fig.axes).reshape(3, 2)
+    assert [ax.get_ylabel() for ax in grid[:, 0]] == ['x [m], not regulated',
+                                                      'y [m], not regulated', 'z [m]']
+    assert [[line.get_label() for line in ax.lines if line.get_label() == 'reference']
+            for ax in grid[:, 0]] == [[], [], ['reference']]
+    assert fig.get_suptitle().endswith('(x, y not regulated: altitude and roll only)')
+    plt.close(fig)
+    fig = sliding_surfaces(plt, 'case2', group)
+    assert [ax.get_ylabel() for ax in np.array(fig.axes).reshape(3, 2)[:, 1]] == [
+        'Γ̂_roll [rad/s²]', 'Γ̂_pitch [rad/s²]', 'Γ̂_yaw [rad/s²]']   # eq. 17: it adds to e''
     plt.close(fig)
 
 

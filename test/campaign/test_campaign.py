@@ -431,6 +431,24 @@ def test_the_campaign_report_renders_every_figure_in_chromium(small, tmp_path):
     assert result.returncode == 0, result.stderr[-2000:]
     assert 'data-figures-loaded="5/5"' in result.stdout
     assert 'campaign small' in result.stdout and 'recovered' in result.stdout
+    # Named axes (rotor picks the column, no y axis: curves), and the envelope table.
+    dom = result.stdout
+    assert ('x: loss γ of the faulty rotor (<code>loss</code> = <code>case.faults[0].loss'
+            '</code>), y: none: one swept axis, so its metrics are curves over x, columns: '
+            'faulty rotor') in dom
+    assert 'id="envelope"' in dom and 'largest_loss_recovered' in dom
+    envelope = (directory / 'report' / 'small_envelope.csv').read_text().splitlines()
+    assert envelope[0] == ('controller,rotor,flights,largest_loss_survived,'
+                           'largest_loss_recovered')
+    assert envelope[1:] == ENVELOPE_OF_SMALL, envelope
+    tex = (directory / 'report' / 'small_envelope.tex').read_text()
+    assert tex.startswith('\\begin{tabular}{lrrrr}') and 'largest $\\gamma$ survived' in tex
+
+
+# The small campaign's envelope: law, rotor, flights, largest loss kept and settled (both
+# keep control to 0.6 and crash at 0.9; MASMC settles at 0.3, NASMC only without a fault).
+ENVELOPE_OF_SMALL = ['nasmc,2,8,0.6,0.0', 'nasmc,3,8,0.6,0.0', 'masmc,2,8,0.6,0.3',
+                     'masmc,3,8,0.6,0.3']
 
 
 def test_the_directory_remembers_its_campaign(small, tmp_path, capsys):

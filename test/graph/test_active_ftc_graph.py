@@ -94,6 +94,15 @@ def test_the_report_draws_the_spinning_flight(case5_bags, tmp_path):
     drawn = [line.get_ydata() for line in estimate_axis.get_lines()]
     assert any(np.array_equal(d, log.effectiveness_estimate[:, 1]) for d in drawn)
     assert any(np.array_equal(d, log.effectiveness[:, 1]) for d in drawn)
+    # A colour per rotor, named in the legend; the law's span and the band named too.
+    from quad_ftc.analysis.report import ROTOR_COLOURS
+    assert [line.get_color() for line in estimate_axis.get_lines()][:8] == [
+        c for c in ROTOR_COLOURS for _ in range(2)]   # estimate, applied; then the fault
+    labels = [t.get_text() for t in fig.legends[0].texts]
+    assert [f'rotor {i} (estimate solid, applied dashed)' for i in (1, 2, 3, 4)] == \
+        [label for label in labels if label.startswith('rotor ')]
+    assert {'0.3 m recovery band', 'fault onset',
+            'active_ftc: reduced-attitude law flying'} <= set(labels)
     plt.close(fig)
 
 
