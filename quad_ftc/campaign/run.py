@@ -55,8 +55,9 @@ def local_workers(workers=None):
 
 
 # A local worker's start-up besides numba's cache load (measured in the calibration): a
-# spawned interpreter importing numpy, numba, pyarrow and quad_ftc.
-WORKER_START_S = 1.0
+# spawned interpreter importing numpy, numba, pyarrow and quad_ftc (1.8-2.6 s on the
+# project's 2-core machine at load 8.5).
+WORKER_START_S = 2.0
 
 
 def estimated_wall_s(campaign, workers):
@@ -69,47 +70,69 @@ def estimated_wall_s(campaign, workers):
     return campaign.simulated_seconds() / (ESTIMATED_DRONE_S_PER_WORKER_S * workers)
 
 
-def calibration_rows(campaign, missing):
-    """Return {controller label: its first row in ``missing``} (rows cycle the controllers)."""
+# A calibration row faster than this is flown twice (its next row too), and the faster
+# counts: a compiled flight of 0.05 s pays about 0.1 s of first-call set-up besides numba's.
+CALIBRATE_AGAIN_BELOW_S = 1.0
+
+
+def calibration_rows(campaign, missing, count=1):
+    """Return {controller label: ``count`` rows of it in ``missing``} (rows cycle them).
+
+    From the middle of the missing rows on: a grid's first rows are its mildest corner (loss
+    0, a healthy flight, cheaper than a faulty one: active_ftc's detector and reduced law).
+    """
     first = {}
-    count = len(campaign.controllers)
-    for row in missing:
-        first.setdefault(campaign.controllers[row % count].label, row)
-        if len(first) == count:
+    controllers = len(campaign.controllers)
+    middle = len(missing) // 2
+    for row in list(missing[middle:]) + list(missing[:middle]):
+        rows = first.setdefault(campaign.controllers[row % controllers].label, [])
+        if len(rows) < count:
+            rows.append(row)
+        if len(first) == controllers and all(len(r) == count for r in first.values()):
             break
     return first
 
 
 def calibrate(campaign, out_dir, missing):
-    """Fly the first missing row of each controller here and write it; return what it took.
+    """Fly one or two missing rows of each controller here and write them; return the cost.
 
-    Returns ({label: wall seconds of one row}, {label: row}, numba's compile and cache-load
-    seconds). A row's cost is its law's and plant's (the compiled kernel or the Python tick
-    loop: active_ftc, the rigid body, 50x apart) plus building and scoring it, so a
+    Returns ({label: wall seconds of one row}, {label: [rows flown]}, numba's compile and
+    cache-load seconds); a row faster than CALIBRATE_AGAIN_BELOW_S is flown twice (the
+    faster counts). A row's cost is its law's and plant's (the compiled kernel or the Python
+    tick loop: active_ftc, the rigid body, 10x apart) plus building and scoring it, so a
     measured row predicts the others of its controller far better than the simulated time
     does (issue 24: "about 0 s" for 2 min 17 s). The rows flown are results like any other.
     """
     from quad_ftc.core.jit import compile_timer
-    seconds, rows, jit_s = {}, calibration_rows(campaign, missing), 0.0
-    for label, row in rows.items():
-        with compile_timer() as compile_s:
-            start = time.perf_counter()
-            results = run_batch(campaign, [row])
-            elapsed_s = time.perf_counter() - start
-            compiling_s = compile_s()
-        seconds[label] = max(elapsed_s - compiling_s, 1e-4)
-        jit_s += compiling_s
-        _write_atomically(to_table(campaign, results),
-                          out_dir / 'parts' / f'rows-{row:07d}-{row:07d}.parquet')
-    return seconds, rows, jit_s
+    seconds, flown, jit_s = {}, {}, 0.0
+    for label, rows in calibration_rows(campaign, missing, count=2).items():
+        flown[label] = []
+        for row in rows:
+            start = time.perf_counter()   # before numba's import, which compile_s counts
+            with compile_timer() as compile_s:
+                results = run_batch(campaign, [row])
+                elapsed_s = time.perf_counter() - start
+                compiling_s = compile_s()
+            row_s = max(elapsed_s - compiling_s, 1e-4)
+            seconds[label] = min(seconds.get(label, row_s), row_s)
+            jit_s += compiling_s
+            flown[label].append(row)
+            _write_atomically(to_table(campaign, results),
+                              out_dir / 'parts' / f'rows-{row:07d}-{row:07d}.parquet')
+            if seconds[label] >= CALIBRATE_AGAIN_BELOW_S:
+                break
+    return seconds, flown, jit_s
 
 
-def calibrated_estimate_s(campaign, rest, seconds, workers, jit_s):
+def calibrated_estimate_s(campaign, rest, seconds, workers, jit_s, load=None):
     """Return how long the rows ``rest`` take on ``workers`` local workers [s] (``calibrate``).
 
-    Each row costs its controller's measured row; the workers share them (at most one per
-    core); a pool of processes adds each worker's start-up (numba's cache load, measured,
-    and WORKER_START_S).
+    Each row costs its controller's measured row; the workers share them, as many at once
+    as there are idle cores: on a machine already busy (``load``, the 1-minute load
+    average, default the system's) a second worker mostly takes turns with the others'
+    processes (measured: 504 flights of severity in 30 s on 2 workers at load 8.5 on 2
+    cores, where 2 cores' worth of speed-up predicts 14 s). A pool of processes adds each
+    worker's start-up (numba's cache load, measured, and WORKER_START_S).
     """
     count = len(campaign.controllers)
     per_label = {}
@@ -117,7 +140,10 @@ def calibrated_estimate_s(campaign, rest, seconds, workers, jit_s):
         label = campaign.controllers[row % count].label
         per_label[label] = per_label.get(label, 0) + 1
     flights_s = sum(n * seconds[label] for label, n in per_label.items())
-    parallel = max(1, min(workers, os.cpu_count() or 1, len(rest) or 1))
+    cores = os.cpu_count() or 1
+    load = os.getloadavg()[0] if load is None else load
+    idle = max(0.0, 1.0 - load / cores)   # the share of the cores nobody else uses
+    parallel = 1.0 + (max(1, min(workers, cores, len(rest) or 1)) - 1) * idle
     start_s = 0.0 if workers == 1 or not rest else jit_s + WORKER_START_S
     return start_s + flights_s / parallel
 
@@ -476,7 +502,8 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
     rest = missing
     if estimate is not None and missing and not scheduler:
         seconds, flown, jit_s = calibrate(campaign, out_dir, missing)
-        rest = [row for row in missing if row not in set(flown.values())]
+        done_here = {row for rows in flown.values() for row in rows}
+        rest = [row for row in missing if row not in done_here]
         planned = min(local_workers(workers), len(batches(campaign, rest, batch_rows)) or 1)
         estimate(time.monotonic() - start
                  + calibrated_estimate_s(campaign, rest, seconds, planned, jit_s), seconds)

@@ -30,7 +30,8 @@ def _campaign_run(args):
     def estimate(seconds, per_row):
         each = ', '.join(f'{label} {s:.3g} s' for label, s in per_row.items())
         print(f'estimate: about {seconds:.0f} s in all (a flight takes {each}, measured on '
-              'the first of each)', file=sys.stderr)
+              'one or two flights of each here; the busier the machine, the longer)',
+              file=sys.stderr)
     try:
         with Progress(len(campaign), f'campaign {campaign.name}', unit='flights') as bar:
             table = run_campaign(campaign, out, workers=args.workers,

@@ -371,9 +371,13 @@ def test_the_run_estimate_is_measured_on_a_first_flight_and_holds_within_2x(smal
                          log=log.append, estimate=lambda *_: log.append('estimated'))
     assert log == [f'nothing to do: all 32 rows done in {path.parent / "reference"}/']
     assert again.drop_columns(['wall_time_s']).equals(table)
-    cost = calibrated_estimate_s(load_campaign(path), list(range(8, 32)),
-                                 {'nasmc': 0.5, 'masmc': 0.25}, 2, jit_s=2.0)
-    assert cost == pytest.approx(2.0 + WORKER_START_S + 12 * 0.75 / min(2, os.cpu_count()))
+
+    def cost(load):
+        return calibrated_estimate_s(load_campaign(path), list(range(8, 32)),
+                                     {'nasmc': 0.5, 'masmc': 0.25}, 2, jit_s=2.0, load=load)
+    # An idle machine: the two workers share the rows; a busy one: they take turns.
+    assert cost(0.0) == pytest.approx(2.0 + WORKER_START_S + 9.0 / min(2, os.cpu_count()))
+    assert cost(float(os.cpu_count())) == pytest.approx(2.0 + WORKER_START_S + 9.0)
 
 
 def test_the_run_estimate_is_simulated_time_over_the_workers_speed(small):
