@@ -28,6 +28,7 @@ def test_sim_in_a_world_is_run_case_in_it(capsys):
     expected = scorecard(log, vehicle, 'case1', 'masmc', None, has_network=True)
     card.pop('wall_time_s')
     expected.pop('wall_time_s')
+    assert card.pop('compile_s') >= 0.0   # sim's own key: numba's time, apart from the flight's
     assert card == json.loads(json.dumps(expected))
     assert card['measured_position_error_rms_m'] > 0.0
 
