@@ -16,7 +16,11 @@ Figures:
 - attitude_rmse: post-fault RMS attitude error (the larger of roll and pitch: a rotor on
   the pitch arm shows on pitch) [deg];
 - recovery: time back into the 0.1 deg band [s] (blank: never);
-- survival: the fraction of flights that kept control, over the x axis;
+- survival: the fraction of flights that kept control, over the x axis, with its 95 %
+  Wilson interval (a band: with 5 seeds a point is only known to about +-0.3);
+- detector (a campaign with active_ftc rows): the fault detector's false-alarm rate against
+  its detection delay, one point per setting of the campaign's controller axes (a threshold
+  sweep draws the ROC curve);
 - difference: the second controller's attitude RMSE minus the first's [deg] (blue: the
   second is better).
 
@@ -28,6 +32,7 @@ on the page a table of the outcome counts and the headline metrics' median and p
 import base64
 from collections import Counter
 import html
+import math
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +50,8 @@ CAPTIONS = {
     'recovery': 'Time from the first fault back into the 0.1 deg band, for good [s]; blank: '
                 'never.',
     'survival': 'Fraction of flights that kept control (outcome not lost_altitude, '
-                'lost_attitude, crashed or diverged).',
+                'lost_attitude, crashed or diverged); band: 95 % Wilson interval.',
+    'detector': 'Detector: false-alarm share vs median detection delay, per setting.',
     'difference': 'Second controller minus first: post-fault RMS attitude error [deg]; '
                   'negative (blue): the second is better.',
 }
@@ -79,6 +85,23 @@ SETTLED_OUTCOMES = ('no_fault', 'recovered')
 HEADLINE_METRICS = ('roll_rmse_post_fault_deg', 'pitch_rmse_post_fault_deg', 'recovery_time_s',
                     'altitude_drop_m')
 MAX_PAGE_SUMMARY_ROWS = 300   # a page stays readable; summary.parquet has every row
+WILSON_Z = 1.959963984540054  # the two-sided 95 % normal quantile of the survival band
+
+
+def wilson_interval(kept, flights, z=WILSON_Z):
+    """Wilson's score interval of a binomial proportion (Wilson 1927): (low, high).
+
+    Not p +- z sqrt(p (1 - p) / n), which is empty at p = 0 or 1, where survival usually
+    sits, and leaves [0, 1] near them: 5 of 5 kept gives (0.57, 1.0).
+    """
+    if flights <= 0:
+        return (math.nan, math.nan)
+    p = kept / flights
+    denominator = 1.0 + z * z / flights
+    centre = (p + z * z / (2.0 * flights)) / denominator
+    half = z * math.sqrt(p * (1.0 - p) / flights + z * z / (4.0 * flights * flights))
+    half /= denominator
+    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def _numeric(values):
@@ -310,13 +333,18 @@ def survival_figure(plt, rows, x, facet, controllers, cats=()):
     for j, value in enumerate(facets):
         ax = axes[0, j]
         for controller in controllers:
-            kept = []
+            kept, low, high = [], [], []
             for xv in xs:
                 members = [r for r in rows if r['controller'] == controller and r[x] == xv
                            and (facet is None or r[facet] == value)]
-                kept.append(np.mean([r['outcome'] not in LOSS_OUTCOMES for r in members])
-                            if members else np.nan)
-            ax.plot(where, kept, marker='.', label=controller)
+                count = sum(r['outcome'] not in LOSS_OUTCOMES for r in members)
+                kept.append(count / len(members) if members else np.nan)
+                band = wilson_interval(count, len(members))
+                low.append(band[0])
+                high.append(band[1])
+            line, = ax.plot(where, kept, marker='.', label=controller)
+            ax.fill_between(where, low, high, color=line.get_color(), alpha=0.15,
+                            linewidth=0)
         if x in cats:
             ax.set_xticks(where, [_tick(v) for v in xs])
         ax.set_title(f'{axis_label(facet)} {_tick(value)}' if facet else 'all flights',
@@ -326,6 +354,68 @@ def survival_figure(plt, rows, x, facet, controllers, cats=()):
         ax.grid(True, linewidth=0.3)
     axes[0, 0].set_ylabel('fraction that kept control')
     axes[0, 0].legend(fontsize='small')
+    return fig
+
+
+def detector_points(rows, settings):
+    """Points of the detector figure: one per law and setting of the ``settings`` columns.
+
+    Over the rows whose law ran the detector (``false_alarms`` not None): the share of
+    flights with at least one false alarm, and over the flights with a fault the detector
+    alarmed on, the median and 95th percentile of the detection delay [s], and the share of
+    those flights it missed. Returns [{controller, setting, flights, false_alarm_rate,
+    delay_median_s, delay_p95_s, missed}].
+    """
+    groups = {}
+    for row in rows:
+        if row.get('false_alarms') is None:
+            continue
+        key = (row['controller'], tuple(row[c] for c in settings))
+        groups.setdefault(key, []).append(row)
+    points = []
+    for (controller, setting), members in groups.items():
+        faulty = [r for r in members if r['fault_events']]
+        delays = [r['detection_delay_s'] for r in faulty if r['detection_delay_s'] is not None]
+        points.append({
+            'controller': controller, 'setting': setting, 'flights': len(members),
+            'false_alarm_rate': float(np.mean([r['false_alarms'] > 0 for r in members])),
+            'delay_median_s': float(np.median(delays)) if delays else None,
+            'delay_p95_s': float(np.percentile(delays, 95)) if delays else None,
+            'missed': (len(faulty) - len(delays)) / len(faulty) if faulty else None})
+    return points
+
+
+def detector_figure(plt, rows, settings):
+    """False-alarm share against detection delay: the ROC of a threshold sweep."""
+    points = detector_points(rows, settings)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), layout='constrained')
+    for controller in dict.fromkeys(p['controller'] for p in points):
+        mine = sorted((p for p in points if p['controller'] == controller
+                       and p['delay_median_s'] is not None), key=lambda p: p['setting'])
+        if not mine:
+            continue
+        delay_ms = np.array([p['delay_median_s'] for p in mine]) * 1e3
+        upper_ms = np.array([p['delay_p95_s'] for p in mine]) * 1e3 - delay_ms
+        rate = [p['false_alarm_rate'] for p in mine]
+        ax.errorbar(delay_ms, rate, xerr=[np.zeros_like(upper_ms), upper_ms], marker='o',
+                    capsize=2, label=controller)
+        for p, xv, yv in zip(mine, delay_ms, rate):
+            text = ', '.join(_tick(v) for v in p['setting'])
+            if p['missed']:
+                text += f' (missed {p["missed"]:.0%})'
+            ax.annotate(text, (xv, yv), textcoords='offset points', xytext=(4, 4),
+                        fontsize='x-small')
+    if not ax.lines:
+        _say_blank(ax, 'no value: the detector alarmed on no fault here')
+    ax.set_xlabel('detection delay, median (bar: to p95) [ms]')
+    ax.set_ylabel('share of flights with a false alarm')
+    ax.set_ylim(-0.05, 1.05)
+    ax.grid(True, linewidth=0.3)
+    if settings:
+        ax.set_title('points: ' + ', '.join(axis_label(c) for c in settings),
+                     fontsize='small')
+    if ax.lines:
+        ax.legend(fontsize='small')
     return fig
 
 
@@ -435,6 +525,10 @@ def write_campaign_report(campaign, table, out_dir):
         if len(controllers) >= 2:
             builders['difference'] = lambda: difference_figure(plt, rows, x, y, facet,
                                                                controllers, cats)
+        if any(r.get('false_alarms') is not None for r in rows):
+            settings = [campaign.columns[a.path] for a in campaign.axes
+                        if a.path.startswith('controller.')]
+            builders['detector'] = lambda: detector_figure(plt, rows, settings)
         for name, build in builders.items():
             fig = build()
             fig.suptitle(f'campaign {campaign.name}: {CAPTIONS[name]}', fontsize='small')
