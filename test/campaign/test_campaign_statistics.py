@@ -45,8 +45,8 @@ def test_detector_points_are_the_false_alarm_share_and_the_delays_of_each_settin
     assert (low['flights'], low['false_alarm_rate'], low['missed']) == (4, 0.5, 0.0)
     assert low['delay_median_s'] == pytest.approx(0.020)
     assert low['delay_p95_s'] == pytest.approx(0.010 + 0.95 * 0.020)
-    assert (high['false_alarm_rate'], high['missed'], high['delay_median_s']) == (0.0, 0.5,
-                                                                                   0.040)
+    assert (high['false_alarm_rate'], high['missed']) == (0.0, 0.5)
+    assert high['delay_median_s'] == 0.040
 
 
 def test_a_detector_threshold_sweep_draws_the_detector_figure(tmp_path):
