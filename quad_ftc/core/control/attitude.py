@@ -64,8 +64,13 @@ def known_model_terms(rates, forces_n, airframe):
             (ix - iy) / iz * p * q)
 
 
-# Rows of the gain matrix handed to the kernel (columns: roll, pitch, yaw).
-_C, _BETA, _ALPHA2, _ALPHA1, _INERTIA = range(5)
+# Rows of the gain matrix handed to the kernel (columns: roll, pitch, yaw): the paper's
+# gains, then the bounded-adaptation terms of the robust laws (docs/model.md, "Bounded
+# adaptation"). The paper's laws carry their neutral values (sigma 0, dead zone 0, bounds
+# inf, boundary layer 1 rad/s), which leave every floating-point result as eq. 17 / 28 give it.
+(_C, _BETA, _ALPHA2, _ALPHA1, _INERTIA, _SIGMA, _DEAD_ZONE, _GAMMA_MAX, _LAYER, _SIGMA_W,
+ _W_MAX) = range(11)
+GAIN_ROWS = 11
 # Where s_i, Gamma_hat_i and W_i^T V sit in a law's telemetry (the log's and the internals
 # topic's order).
 SURFACE, SWITCHING_GAIN, FAULT_ESTIMATE = 0, 3, 6
@@ -78,7 +83,8 @@ class SmcLaw(NamedTuple):
     The arrays are the law object's own and advance in place.
     """
 
-    gains: np.ndarray        # (5, 3): rows c, beta, alpha2, alpha1, nominal inertia I_i
+    gains: np.ndarray        # (11, 3): rows c, beta, alpha2, alpha1, nominal inertia I_i,
+    #                          sigma, dead zone, Gamma_max, boundary layer, sigma_W, W_max
     rbf: np.ndarray          # (2, K): centres c_k and 1 / (2 b_k^2); K = 0 for NASMC
     dt_s: float
     weights: np.ndarray      # (3, K): W_i (eq. 28)
@@ -91,11 +97,15 @@ def smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, law):
     """One step of the sliding-mode law on all three axes; NASMC when ``law.weights`` is empty.
 
     e = x - x_d, s = e' + c e                                       (eq. 12-13)
-    u = I (-d - c e' + x''_d - W^T V(z) - Gamma_hat sat(s) - beta s)   (eq. 23 / 27)
-    Gamma_hat' = alpha2 |s|                                          (eq. 17 / 28)
-    W' = alpha1 s V(z), V_k = exp(-|z - c_k|^2 / (2 b_k^2)), z = (e, e')  (eq. 24-28)
-    Adaptive states advance by explicit Euler after their use in u. ``law`` is an SmcLaw:
-    writes its telemetry (s, Gamma_hat, W^T V) and torques.
+    u = I (-d - c e' + x''_d - W^T V(z) - Gamma_hat sat(s / phi) - beta s)   (eq. 23 / 27)
+    Gamma_hat' = alpha2 (|s_D| - sigma Gamma_hat), Gamma_hat <= Gamma_max   (eq. 17 / 28; R1-R3)
+    W' = alpha1 (s_D V(z) - sigma_W W), |W_k| <= W_max                      (eq. 28; R4-R5)
+    V_k = exp(-|z - c_k|^2 / (2 b_k^2)), z = (e, e')                        (eq. 24-26)
+    s_D = s - clip(s, -delta, delta): the dead zone (R1). The paper's laws have sigma =
+    sigma_W = delta = 0, phi = 1 rad/s and no bounds: s_D = s, and each added operation
+    (x - 0, x * 1, min(x, inf)) returns its operand exactly, so they fly eq. 17 / 28 bit for
+    bit. Adaptive states advance by explicit Euler after their use in u. ``law`` is an
+    SmcLaw: writes its telemetry (s, Gamma_hat, W^T V) and torques.
     """
     gains = law.gains
     rbf = law.rbf
@@ -106,18 +116,28 @@ def smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, law):
         error = angles[i] - angles_d[i]
         error_rate = rates[i] - rates_d[i]
         s = error_rate + gains[_C, i] * error
+        dead_zone = gains[_DEAD_ZONE, i]
+        s_adapt = s - min(max(s, -dead_zone), dead_zone)   # R1: 0 inside the dead zone
         estimate = 0.0
-        weight_rate = dt_s * gains[_ALPHA1, i] * s
+        weight_rate = dt_s * gains[_ALPHA1, i] * s_adapt
+        weight_keep = 1.0 - dt_s * gains[_ALPHA1, i] * gains[_SIGMA_W, i]   # R4: leakage
+        weight_max = gains[_W_MAX, i]
         for k in range(weights.shape[1]):
             de = error - rbf[0, k]
             dr = error_rate - rbf[0, k]
             v = math.exp(-(de * de + dr * dr) * rbf[1, k])
             estimate += weights[i, k] * v
-            weights[i, k] += weight_rate * v
+            # R5: projection onto the box |W_ik| <= W_max
+            weights[i, k] = min(max(weights[i, k] * weight_keep + weight_rate * v,
+                                    -weight_max), weight_max)
+        gamma = telemetry[SWITCHING_GAIN + i]
         accel = (-known_terms[i] - gains[_C, i] * error_rate + accels_d[i] - estimate
-                 - telemetry[SWITCHING_GAIN + i] * sat(s) - gains[_BETA, i] * s)
+                 - gamma * sat(s / gains[_LAYER, i]) - gains[_BETA, i] * s)
         law.torques_n_m[i] = accel * gains[_INERTIA, i]
-        telemetry[SWITCHING_GAIN + i] += dt_s * gains[_ALPHA2, i] * abs(s)
+        # R2 (sigma-modification) and R3 (projection onto [0, Gamma_max])
+        gamma_keep = 1.0 - dt_s * gains[_ALPHA2, i] * gains[_SIGMA, i]
+        telemetry[SWITCHING_GAIN + i] = min(
+            gamma * gamma_keep + dt_s * gains[_ALPHA2, i] * abs(s_adapt), gains[_GAMMA_MAX, i])
         telemetry[SURFACE + i] = s
         telemetry[FAULT_ESTIMATE + i] = estimate
 
@@ -147,7 +167,8 @@ def smc_command(t_s, state, setpoint, forces_prev_n, law, airframe):
 # types: a tick's floats and tuples, a law's own bundles (see ``jit.specialised``).
 smc_command_call = specialised(
     smc_command, 0.0, STATE_TYPES, SETPOINT_TYPES, (0.0,) * 4,
-    SmcLaw(np.zeros((5, 3)), np.zeros((2, 0)), 0.0, np.zeros((3, 0)), np.zeros(TELEMETRY_SIZE),
+    SmcLaw(np.zeros((GAIN_ROWS, 3)), np.zeros((2, 0)), 0.0, np.zeros((3, 0)),
+           np.zeros(TELEMETRY_SIZE),
            np.zeros(3)),
     Airframe((0.0,) * 3, 0.0, 0.0, 0.0, 0.0, 0.0))
 
@@ -165,6 +186,20 @@ class SmcParams:
     rbf_centres: tuple = (-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5)  # same for e and e_dot
     # b_k: 2, the top of the 1-2 the literature uses; the rbf campaign chose it (README)
     rbf_widths: tuple = (2.0,) * 7
+    # The robust laws only (docs/model.md, "Bounded adaptation", R1-R5); these defaults are
+    # neutral: the paper's eq. 17 / 28 exactly. config/*_robust.yaml give the chosen values.
+    switching_leakage_sigma: tuple = (0.0, 0.0, 0.0)   # sigma_i of R2 [s]
+    adaptation_dead_zone_rad_s: tuple = (0.0, 0.0, 0.0)   # delta_i of R1, on |s|
+    switching_gain_max: tuple = (math.inf,) * 3   # Gamma_max of R3 [rad/s^2]
+    boundary_layer_rad_s: tuple = (1.0, 1.0, 1.0)   # phi_i: sat(s / phi) (the paper's: 1)
+    network_leakage_sigma: tuple = (0.0, 0.0, 0.0)   # sigma_W of R4 [s]
+    network_weight_max: tuple = (math.inf,) * 3   # W_max of R5 [rad/s^2]
+
+
+# The robust laws' fields, in SmcParams and in the gain matrix's rows (same order).
+ROBUST_FIELDS = ('switching_leakage_sigma', 'adaptation_dead_zone_rad_s', 'switching_gain_max',
+                 'boundary_layer_rad_s', 'network_leakage_sigma', 'network_weight_max')
+NEUTRAL_ROBUST = {name: getattr(SmcParams, name) for name in ROBUST_FIELDS}
 
 
 class Nasmc:
@@ -176,6 +211,7 @@ class Nasmc:
 
     name = 'nasmc'
     uses_network = False
+    robust = False   # True: the bounded-adaptation terms R1-R5 may be set
 
     def __init__(self, params, inertia_kg_m2, dt_s):
         if not dt_s > 0.0:
@@ -183,8 +219,22 @@ class Nasmc:
         self.params = params
         self.dt_s = float(dt_s)
         self.inertia_kg_m2 = tuple(inertia_kg_m2)  # nominal: the law's 1/h_i
+        robust = [getattr(params, name) for name in ROBUST_FIELDS]
+        if not self.robust and any(value != NEUTRAL_ROBUST[name]
+                                   for name, value in zip(ROBUST_FIELDS, robust)):
+            raise ValueError(f"{self.name} is the paper's law: its bounded-adaptation "
+                             f'parameters must be neutral (use {self.name}_robust)')
         gains = np.array([params.c, params.beta, params.alpha2, params.alpha1,
-                          self.inertia_kg_m2], dtype=np.float64)
+                          self.inertia_kg_m2, *robust], dtype=np.float64)
+        # The leakage's Euler factors (1 - dt alpha sigma) must stay in [0, 1]: beyond, the
+        # discrete law overshoots its fixed point and Gamma_hat or W changes sign each step.
+        for row, rate, name in ((_SIGMA, _ALPHA2, 'switching_leakage_sigma'),
+                                (_SIGMA_W, _ALPHA1, 'network_leakage_sigma')):
+            alpha = gains[rate]
+            product = self.dt_s * alpha * gains[row]
+            if np.any(product > 1.0):
+                raise ValueError(f'{name}: dt alpha sigma must be <= 1 (got '
+                                 f'{float(product.max()):.3g} at dt {self.dt_s:g} s)')
         centres = params.rbf_centres if self.uses_network else ()
         widths = params.rbf_widths if self.uses_network else ()
         if len(centres) != len(widths):
@@ -220,9 +270,23 @@ class Masmc(Nasmc):
     uses_network = True
 
 
+class NasmcRobust(Nasmc):
+    """NASMC with bounded adaptation (R1-R3 on Gamma_hat, a boundary layer phi)."""
+
+    name = 'nasmc_robust'
+    robust = True
+
+
+class MasmcRobust(Masmc):
+    """MASMC with bounded adaptation (R1-R3 on Gamma_hat, R1, R4-R5 on W, phi)."""
+
+    name = 'masmc_robust'
+    robust = True
+
+
 # The sliding-mode laws (name -> class): what AttitudeController wraps and the flight
-# kernel compiles.
-SMC_LAWS = {'nasmc': Nasmc, 'masmc': Masmc}
+# kernel compiles (one smc_step for all: the robust terms are gain rows).
+SMC_LAWS = {law.name: law for law in (Nasmc, Masmc, NasmcRobust, MasmcRobust)}
 
 
 class AttitudeController:

@@ -26,8 +26,11 @@ def make_attitude_controller(controller, vehicle, flight):
             return ActiveFtc(controller.active_ftc, vehicle, 1.0 / flight.attitude_rate_hz)
         except ValueError as exc:
             raise ConfigError(f'{controller.source}: reduced_spin_rate_rad_s: {exc}') from None
-    smc = SMC_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
-                                   1.0 / flight.attitude_rate_hz)
+    try:
+        smc = SMC_LAWS[controller.law](controller.params, vehicle.inertia_kg_m2,
+                                       1.0 / flight.attitude_rate_hz)
+    except ValueError as exc:   # a leakage too strong for this attitude rate (its field)
+        raise ConfigError(f'{controller.source}: {exc}') from None
     return AttitudeController(smc, vehicle)
 
 

@@ -159,7 +159,9 @@ def warm_up_kernels():
         'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
                       'roll_steps_deg': [[0.0, 0.0]]},
         'initial_state': {'position_m': [0.0, 0.0, 1.0]}, 'faults': []}, '<warm-up>')
-    for law in SMC_LAWS:   # tick by tick: the per-tick functions the nodes call
+    # Tick by tick: the per-tick functions the nodes call. The paper's two laws cover every
+    # type (weights (3, 0) and (3, K)); the robust laws are the same kernel on other values.
+    for law in (name for name, smc in SMC_LAWS.items() if not smc.robust):
         run_case(hover, load_controller(law), flight, vehicle, compiled=False)
     rotor_speeds_rad_s((vehicle.hover_rotor_thrust_n,) * 4, vehicle.thrust_coefficient_n_s2,
                        vehicle.rotor_thrust_max_n)

@@ -212,6 +212,9 @@ def load_case(name_or_path):
 # (MASMC, the fault detector and the reduced-attitude law): name -> class.
 CONTROLLERS = {**SMC_LAWS, ActiveFtc.name: ActiveFtc}
 CONTROLLER_NAMES = tuple(CONTROLLERS)
+# The laws with bounded adaptation (their robust_* parameters may leave the neutral values).
+ROBUST_LAWS = tuple(name for name, law in CONTROLLERS.items()
+                    if getattr(law, 'robust', False))
 
 
 def uses_network(law):
@@ -296,12 +299,42 @@ MAX_GAIN = 1e6
 MAX_RBF_CENTRES = 64     # per-tick cost grows with them: 3 x K exp() a tick
 RBF_WIDTH_MIN = 1e-3     # 1 / (2 b^2) = 5e5: beyond it the network sees a delta, not a bump
 _GAIN = {'minimum': 0.0, 'maximum': MAX_GAIN}
+# The robust laws' bounded adaptation (docs/model.md, "Bounded adaptation", R1-R5). The
+# defaults are neutral (the maxima's: MAX_GAIN, no bound a flight reaches); the paper's laws
+# refuse any other value and fly eq. 17 / 28 exactly (their bounds are inf).
+ROBUST_FIELDS = {
+    'switching_leakage_sigma': Field(
+        'floats', default=SmcParams.switching_leakage_sigma, length=3, **_GAIN,
+        description="sigma-modification of Gamma_hat (R2): Gamma_hat' = alpha2 (|s_D| - sigma "
+                    'Gamma_hat), roll pitch yaw [s]'),
+    'adaptation_dead_zone_rad_s': Field(
+        'floats', default=SmcParams.adaptation_dead_zone_rad_s, length=3, **_GAIN,
+        description='dead zone delta on s of both adaptive laws (R1): no adaptation while '
+                    '|s| < delta [rad/s]'),
+    'switching_gain_max': Field(
+        'floats', default=(MAX_GAIN,) * 3, length=3, **_GAIN,
+        description='projection bound Gamma_max of Gamma_hat (R3) [rad/s^2]'),
+    'boundary_layer_rad_s': Field(
+        'floats', default=SmcParams.boundary_layer_rad_s, length=3, minimum=0.0,
+        maximum=MAX_GAIN, exclusive_minimum=True,
+        description='boundary layer phi of the switching term sat(s / phi) [rad/s] (the '
+                    "paper's: 1)"),
+    'network_leakage_sigma': Field(
+        'floats', default=SmcParams.network_leakage_sigma, length=3, **_GAIN,
+        description="sigma-modification of the RBF weights (R4): W' = alpha1 (s_D V - "
+                    'sigma_W W) [s]'),
+    'network_weight_max': Field(
+        'floats', default=(MAX_GAIN,) * 3, length=3, **_GAIN,
+        description='projection bound of each RBF weight, |W_ik| <= W_max (R5) [rad/s^2]'),
+}
 CONTROLLER_FIELDS = {
     'controller': Field('str', required=True, choices=CONTROLLER_NAMES,
-                        description='attitude law: nasmc (eq. 23), masmc (eq. 27) or '
-                                    'active_ftc (MASMC, then the reduced-attitude law once the '
-                                    'fault detector finds a rotor lost); chosen by the '
-                                    'parameter file, fixed once the node runs'),
+                        description='attitude law: nasmc (eq. 23), masmc (eq. 27), '
+                                    'their bounded-adaptation variants nasmc_robust and '
+                                    'masmc_robust (docs/model.md), or active_ftc (MASMC, '
+                                    'then the reduced-attitude law once the fault detector '
+                                    'finds a rotor lost); chosen by the parameter file, '
+                                    'fixed once the node runs'),
     'surface_slope_c': Field('floats', default=SmcParams.c, length=3, maximum=MAX_GAIN,
                              **_POSITIVE,
                              description='sliding surface slope c_i, roll pitch yaw [1/s] '
@@ -325,6 +358,7 @@ CONTROLLER_FIELDS = {
     'rbf_widths': Field('floats', default=SmcParams.rbf_widths, max_length=MAX_RBF_CENTRES,
                         minimum=RBF_WIDTH_MIN, maximum=1e3,
                         description='MASMC RBF widths b_k, one per centre'),
+    **ROBUST_FIELDS,
     **DETECTOR_FIELDS,
     **REDUCED_ATTITUDE_FIELDS,
 }
@@ -352,11 +386,22 @@ def controller_from_parameters(params, where, ros_types=False):
     if len(values['rbf_centres']) != len(values['rbf_widths']):
         raise ConfigError(f'{join_where(where, "rbf_widths")}: expected one width per centre '
                           f'({len(values["rbf_centres"])}), got {len(values["rbf_widths"])}')
+    law = values['controller']
+    robust = {}
+    if law in ROBUST_LAWS:
+        robust = {key: values[key] for key in ROBUST_FIELDS}
+    else:
+        for key, robust_field in ROBUST_FIELDS.items():
+            if tuple(values[key]) != tuple(robust_field.default):
+                raise ConfigError(f'{join_where(where, key)}: only for '
+                                  f'{" and ".join(ROBUST_LAWS)} ({law} is the paper\'s law '
+                                  f'and flies it unmodified)')
     smc = SmcParams(c=values['surface_slope_c'], beta=values['reaching_gain_beta'],
                     alpha2=values['switching_adaptation_alpha2'],
                     switching_gain_initial=values['switching_gain_initial'],
                     alpha1=values['network_adaptation_alpha1'],
-                    rbf_centres=values['rbf_centres'], rbf_widths=values['rbf_widths'])
+                    rbf_centres=values['rbf_centres'], rbf_widths=values['rbf_widths'],
+                    **robust)
     active = None
     if values['controller'] == ActiveFtc.name:
         reduced = ReducedAttitudeParams(**{k[len('reduced_'):]: values[k]
