@@ -65,7 +65,8 @@ WIRING = {
 FLIGHT_VALUES = {
     'case_file': 'the case file (config/cases/NAME.yaml or a path)',
     'vehicle_file': 'the vehicle file (unset: config/vehicle.yaml)',
-    'law': 'the attitude law the controller file names (nasmc, masmc, active_ftc)',
+    'law': 'the attitude law the controller file names (nasmc, masmc, nasmc_robust, '
+           'masmc_robust, active_ftc)',
     'out': 'the bag directory',
     'lockstep': 'true: lockstep; false: free-running',
     'real_time_factor': 'free-running speed (simulated seconds per wall second)',

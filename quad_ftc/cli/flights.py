@@ -237,8 +237,8 @@ def add_sim(commands):
     sim.add_argument('--case', required=True,
                      help='a name under config/cases/ (case1..case6) or a YAML path')
     sim.add_argument('--controller', action='append',
-                     help='nasmc, masmc, active_ftc or a parameter file; repeat to compare '
-                          'side by side (default: masmc)')
+                     help='nasmc, masmc, nasmc_robust, masmc_robust, active_ftc or a '
+                          'parameter file; repeat to compare side by side (default: masmc)')
     sim.add_argument('--flight', help='loop rates and position gains (default: '
                                       'config/flight.yaml)')
     sim.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')
@@ -272,8 +272,9 @@ def add_rerun(commands):
     rerun = commands.add_parser('rerun', help="fly a bag's recorded scenario again (same "
                                               'fault, same reference) with another controller')
     rerun.add_argument('bag', metavar='BAG')
-    rerun.add_argument('--controller', help='nasmc, masmc, active_ftc or a parameter file '
-                                            '(default: the recorded controller and gains)')
+    rerun.add_argument('--controller', help='nasmc, masmc, nasmc_robust, masmc_robust, '
+                                            'active_ftc or a parameter file (default: the '
+                                            'recorded controller and gains)')
     rerun.add_argument('--out', help='bag directory to create (default: bags/CASE_LAW_TIME)')
     rerun.add_argument('--json', action='store_true', help='print the scorecard as JSON')
     add_graph_options(rerun)
@@ -313,7 +314,8 @@ def _case_options(sub):
     sub.add_argument('--case', required=True,
                      help='a name under config/cases/ (case1..case6) or a YAML path')
     sub.add_argument('--controller', action='append',
-                     help='nasmc, masmc, active_ftc or a parameter file (default: masmc)')
+                     help='nasmc, masmc, nasmc_robust, masmc_robust, active_ftc or a '
+                          'parameter file (default: masmc)')
     sub.add_argument('--flight', help='loop rates and position gains (default: '
                                       'config/flight.yaml)')
     sub.add_argument('--vehicle', help='vehicle parameters (default: config/vehicle.yaml)')

@@ -15,6 +15,7 @@ from quad_ftc.core.sim.scenario import load_case
 
 CASE2 = (config_dir() / 'cases' / 'case2.yaml').read_text()
 MASMC = (config_dir() / 'masmc.yaml').read_text()
+MASMC_ROBUST = (config_dir() / 'masmc_robust.yaml').read_text()
 FLIGHT = (config_dir() / 'flight.yaml').read_text()
 VEHICLE = (config_dir() / 'vehicle.yaml').read_text()
 
@@ -53,6 +54,19 @@ BAD_INPUTS = [
                                  'rbf_widths: [1.0, 1.0]'),
      ['rbf_widths', 'one width per centre']),
     ('controller', 'controller: masmc\n', ['ros__parameters']),
+    # The paper's law flies unmodified: a bounded-adaptation term is refused, not ignored.
+    ('controller', MASMC + '    switching_leakage_sigma: [0.01, 0.01, 0.01]\n',
+     ['switching_leakage_sigma', 'only for', 'masmc_robust', "paper's law"]),
+    # dt alpha2 sigma = 0.002 s * 150 * 5 s = 1.5: the Euler step overshoots the fixed point.
+    ('controller', MASMC_ROBUST.replace('switching_leakage_sigma: [0.002, 0.002, 0.002]',
+                                        'switching_leakage_sigma: [5.0, 0.002, 0.002]'),
+     ['switching_leakage_sigma', 'dt alpha sigma', '1.5']),
+    ('controller', MASMC_ROBUST.replace('boundary_layer_rad_s: [1.0, 1.0, 1.0]',
+                                        'boundary_layer_rad_s: [1.0, 0.0, 1.0]'),
+     ['boundary_layer_rad_s[1]', '> 0']),
+    ('controller', MASMC_ROBUST.replace('network_weight_max: [20.0, 20.0, 20.0]',
+                                        'network_weight_max: [20.0, 20.0, -20.0]'),
+     ['network_weight_max[2]', '>= 0']),
     ('flight', FLIGHT.replace('physics_rate_hz: 1000.0', 'physics_rate_hz: -1000.0'),
      ['physics_rate_hz', '>= 0.001']),
     ('flight', FLIGHT.replace('attitude_rate_hz: 500.0', 'attitude_rate_hz: 300.0'),
@@ -211,7 +225,7 @@ def test_files_that_are_not_text_say_what_they_are(tmp_path, capsys):
 def test_unknown_controller_lists_only_controllers(capsys):
     assert main(['sim', '--case', 'case1', '--controller', 'pid']) == 2
     err = capsys.readouterr().err
-    assert 'known: active_ftc, masmc, nasmc;' in err
+    assert 'known: active_ftc, masmc, masmc_robust, nasmc, nasmc_robust;' in err
     for not_a_controller in ('flight', 'vehicle'):
         assert not_a_controller not in err
 
