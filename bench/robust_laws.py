@@ -36,6 +36,7 @@ from quad_ftc.core.sim.world import load_world
 
 PAPER = ('nasmc', 'masmc')
 ROBUST = ('nasmc_robust', 'masmc_robust')
+RATIO_METRICS = ('roll_rmse_post_fault_deg', 'pitch_rmse_post_fault_deg')
 KEY_METRIC = {'case1': 'roll_rmse_post_fault_deg', 'case2': 'roll_rmse_post_fault_deg',
               'case3': 'position_rmse_m', 'case4': 'position_rmse_m'}
 
@@ -93,10 +94,13 @@ def hover(args, flown, world):
     case = hover_case(args.duration_s)
     print(f'fault-free hover, {args.duration_s:g} s, {world.name}, seeds 1..{args.seeds}')
     print('| law | outcome | Gamma_hat max, 1st half | 2nd half | 2nd / 1st | max |W_ik| '
-          'end | max |W^T V|, 1st half | 2nd half |')
-    print('|---|---|---|---|---|---|---|---|')
+          'end | max |W^T V|, 1st half | 2nd half | rotor cmd std, 2nd half [N] | '
+          'ticks at a clamp [%] |')
+    print('|---|---|---|---|---|---|---|---|---|---|')
+    thrust_max_n = flown.vehicle.rotor_thrust_max_n
     for law in ROBUST:
-        rows = {'first': [], 'second': [], 'ratio': [], 'w': [], 'est1': [], 'est2': []}
+        rows = {'first': [], 'second': [], 'ratio': [], 'w': [], 'est1': [], 'est2': [],
+                'spread': [], 'clamp': []}
         outcomes = []
         for seed in range(1, args.seeds + 1):
             log, card, weights = flown.fly(case, law, world, seed)
@@ -111,13 +115,20 @@ def hover(args, flown, world):
             estimate = np.abs(log.fault_estimate)
             rows['est1'].append(float(estimate[:n // 2].max()))
             rows['est2'].append(float(estimate[n // 2:].max()))
+            # Chattering: the spread of each rotor's command about its mean, and the share
+            # of rotor-ticks at 0 or F_max.
+            forces = log.rotor_force_cmd_n
+            rows['spread'].append(float(forces[n // 2:].std(axis=0).max()))
+            rows['clamp'].append(100.0 * float(np.mean((forces <= 0.0)
+                                                       | (forces >= thrust_max_n))))
             if args.verbose:
                 print(f'  {law} seed {seed}: {card["outcome"]} t {log.t_s[-1]:.1f} s, Gamma '
                       f'{first:.3g} / {second:.3g}, |W| {rows["w"][-1]:.3g}', flush=True)
         counts = ', '.join(f'{outcomes.count(o)} {o}' for o in sorted(set(outcomes)))
         print(f'| {law} | {counts} | {_stats(rows["first"])} | {_stats(rows["second"])} | '
               f'{_stats(rows["ratio"])} | {_stats(rows["w"])} | {_stats(rows["est1"])} | '
-              f'{_stats(rows["est2"])} |', flush=True)
+              f'{_stats(rows["est2"])} | {_stats(rows["spread"])} | '
+              f'{_stats(rows["clamp"])} |', flush=True)
 
 
 def cases(args, flown, world):
@@ -144,20 +155,20 @@ def cases(args, flown, world):
                   f'{_stats([c.get("roll_rmse_post_fault_deg") for c in cards], 4)} | '
                   f'{counts} |', flush=True)
         for pair in (PAPER, ROBUST):
-            values = []
-            for n_card, m_card in zip(per_seed[pair[0]], per_seed[pair[1]]):
-                n_v, m_v = n_card.get('roll_rmse_post_fault_deg'), m_card.get(
-                    'roll_rmse_post_fault_deg')
-                values.append(m_v / n_v if n_v and m_v is not None else None)
-            ratios[(name, pair[1])] = values
+            for metric in RATIO_METRICS + (key,) * (key not in RATIO_METRICS):
+                values = []
+                for n_card, m_card in zip(per_seed[pair[0]], per_seed[pair[1]]):
+                    n_v, m_v = n_card.get(metric), m_card.get(metric)
+                    values.append(m_v / n_v if n_v and m_v is not None else None)
+                ratios[(name, pair[1], metric)] = values
     print()
-    print(f'MASMC / NASMC post-fault roll RMSE in {world.name}, per seed: median [min, max] '
-          '(seeds where MASMC is better)')
-    for (name, law), values in ratios.items():
+    print(f'MASMC / NASMC in {world.name}, per seed: median [min, max] (seeds where MASMC '
+          'is better; n/a: a crash, no post-fault metric)')
+    for (name, law, metric), values in ratios.items():
         flying = [v for v in values if v is not None]
         better = sum(v < 1.0 for v in flying)
-        print(f'  {name} {law:>12} / {law.replace("masmc", "nasmc"):<12}: {_stats(flying)} '
-              f'({better} of {len(values)})')
+        print(f'  {name} {law:>12} / {law.replace("masmc", "nasmc"):<12} {metric:<26}: '
+              f'{_stats(flying)} ({better} of {len(values)})')
 
 
 def fault_end(args, flown, world):

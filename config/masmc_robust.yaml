@@ -15,8 +15,8 @@
     rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
     # Bounded adaptation (docs/model.md R1-R5), roll pitch yaw:
     adaptation_dead_zone_rad_s: [0.02, 0.02, 0.02]  # R1 delta [rad/s]
-    switching_leakage_sigma: [0.002, 0.002, 0.002]  # R2 sigma [s]
-    switching_gain_max: [30.0, 30.0, 30.0]          # R3 Gamma_max [rad/s^2]
+    switching_leakage_sigma: [0.004, 0.004, 0.004]  # R2 sigma [s]
+    switching_gain_max: [15.0, 15.0, 15.0]          # R3 Gamma_max [rad/s^2]
     boundary_layer_rad_s: [1.0, 1.0, 1.0]           # phi: the paper's sat(s)
     network_leakage_sigma: [0.001, 0.001, 0.001]    # R4 sigma_W [s]
     network_weight_max: [20.0, 20.0, 20.0]          # R5 W_max [rad/s^2]

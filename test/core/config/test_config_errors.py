@@ -58,8 +58,8 @@ BAD_INPUTS = [
     ('controller', MASMC + '    switching_leakage_sigma: [0.01, 0.01, 0.01]\n',
      ['switching_leakage_sigma', 'only for', 'masmc_robust', "paper's law"]),
     # dt alpha2 sigma = 0.002 s * 150 * 5 s = 1.5: the Euler step overshoots the fixed point.
-    ('controller', MASMC_ROBUST.replace('switching_leakage_sigma: [0.002, 0.002, 0.002]',
-                                        'switching_leakage_sigma: [5.0, 0.002, 0.002]'),
+    ('controller', MASMC_ROBUST.replace('switching_leakage_sigma: [0.004, 0.004, 0.004]',
+                                        'switching_leakage_sigma: [5.0, 0.004, 0.004]'),
      ['switching_leakage_sigma', 'dt alpha sigma', '1.5']),
     ('controller', MASMC_ROBUST.replace('boundary_layer_rad_s: [1.0, 1.0, 1.0]',
                                         'boundary_layer_rad_s: [1.0, 0.0, 1.0]'),
