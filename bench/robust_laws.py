@@ -172,24 +172,38 @@ def cases(args, flown, world):
 
 
 def fault_end(args, flown, world):
-    """Print the roll peak after a fault's end, each law."""
+    """Print the roll peak after a fault's end, each law.
+
+    Two kinds of peak: the error a law still held when the fault ended (NASMC carries a 50 %
+    loss as a steady error), and the overshoot the other way as a learned estimate unlearns
+    (MASMC's W^T V of the fault is wrong the instant the rotor is whole again).
+    """
     case = fault_end_case(args.end_s)
     window_s = 6.0
-    print(f'case 2, fault removed at {args.end_s:g} s: largest |roll - roll_d| [deg] over '
-          f'[{args.end_s:g}, {args.end_s + window_s:g}] s')
-    print(f'| law | ideal | {world.name}, seeds 1..{args.seeds}: median [min, max] |')
-    print('|---|---|---|')
+    print(f'case 2, fault removed at {args.end_s:g} s: roll - roll_d [deg] over '
+          f'[{args.end_s:g}, {args.end_s + window_s:g}] s: the largest |error|; the error '
+          f'held over the 1 s before; the overshoot (largest error of the other sign)')
+    print(f'| law | ideal: peak | held | overshoot | {world.name}, seeds 1..{args.seeds}: peak '
+          '| held | overshoot |')
+    print('|---|---|---|---|---|---|---|')
 
-    def peak(log):
-        after = (log.t_s >= args.end_s) & (log.t_s <= args.end_s + window_s)
+    def peaks(log):
+        t = log.t_s
+        error = np.degrees(log.state[:, ROLL] - log.attitude_ref_rad[:, 0])
+        after = (t >= args.end_s) & (t <= args.end_s + window_s)
+        before = (t >= args.end_s - 1.0) & (t < args.end_s)
         if not after.any():
-            return None
-        error = log.state[after, ROLL] - log.attitude_ref_rad[after, 0]
-        return float(np.degrees(np.abs(error).max()))
+            return None, None, None
+        held = float(error[before].mean())
+        overshoot = float(np.max(-np.sign(held) * error[after]))
+        return float(np.abs(error[after]).max()), held, max(overshoot, 0.0)
     for law in PAPER + ROBUST:
-        ideal = peak(flown.fly(case, law, None, 0)[0])
-        seeds = [peak(flown.fly(case, law, world, seed)[0]) for seed in range(1, args.seeds + 1)]
-        print(f'| {law} | {ideal:.4g} | {_stats(seeds, 4)} |', flush=True)
+        ideal = peaks(flown.fly(case, law, None, 0)[0])
+        seeds = [peaks(flown.fly(case, law, world, seed)[0])
+                 for seed in range(1, args.seeds + 1)]
+        columns = [_stats([s[i] for s in seeds], 3) for i in range(3)]
+        print(f'| {law} | {ideal[0]:.3g} | {ideal[1]:.3g} | {ideal[2]:.3g} | '
+              f'{" | ".join(columns)} |', flush=True)
 
 
 def main():

@@ -14,7 +14,7 @@
     rbf_centres: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5]
     rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
     # Bounded adaptation (docs/model.md R1-R5), roll pitch yaw:
-    adaptation_dead_zone_rad_s: [0.02, 0.02, 0.02]  # R1 delta [rad/s]
+    adaptation_dead_zone_rad_s: [0.01, 0.01, 0.01]  # R1 delta [rad/s]
     switching_leakage_sigma: [0.004, 0.004, 0.004]  # R2 sigma [s]
     switching_gain_max: [15.0, 15.0, 15.0]          # R3 Gamma_max [rad/s^2]
     boundary_layer_rad_s: [1.0, 1.0, 1.0]           # phi: the paper's sat(s)

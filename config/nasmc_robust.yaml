@@ -11,7 +11,7 @@
     switching_adaptation_alpha2: [150.0, 150.0, 150.0]   # alpha_i2
     switching_gain_initial: [0.0, 0.0, 0.0]         # Gamma_hat_i(0)
     # Bounded adaptation (docs/model.md R1-R5), roll pitch yaw:
-    adaptation_dead_zone_rad_s: [0.02, 0.02, 0.02]  # R1 delta [rad/s]
+    adaptation_dead_zone_rad_s: [0.01, 0.01, 0.01]  # R1 delta [rad/s]
     switching_leakage_sigma: [0.002, 0.002, 0.002]  # R2 sigma [s]
     switching_gain_max: [30.0, 30.0, 30.0]          # R3 Gamma_max [rad/s^2]
     boundary_layer_rad_s: [1.0, 1.0, 1.0]           # phi: the paper's sat(s)

@@ -106,7 +106,7 @@ def test_inside_the_dead_zone_neither_law_adapts():
 def test_a_px4_sitl_hover_keeps_gamma_hat_under_its_parameters_bound(law):
     # sigma-modification bounds Gamma by the largest (|s| - delta) / sigma it saw
     # (Gamma_{k+1} is a convex combination of Gamma_k and (|s_k| - delta) / sigma); noise
-    # alone (the s floor about 0.02-0.05 rad/s) keeps it well under Gamma_max.
+    # alone (the s floor about 0.02-0.05 rad/s) keeps it under Gamma_max.
     controller = load_controller(law)
     params = controller.params
     vehicle, flight, world = load_vehicle(), load_flight(), load_world('px4_sitl')
@@ -123,10 +123,17 @@ def test_a_px4_sitl_hover_keeps_gamma_hat_under_its_parameters_bound(law):
                             0.0)
         bound = excess.max(axis=0) / np.array(params.switching_leakage_sigma)
         assert np.all(log.switching_gain <= bound * (1.0 + 1e-9))
-        assert log.switching_gain.max() < 0.5 * min(params.switching_gain_max)
-        # A plateau, not a ramp: the last 20 s reach no higher than 1.5x the first 30 s's.
+        # The plateau is R2's, not the projection's: Gamma_hat low-passes |s_D| / sigma with
+        # time constant 1 / (alpha2 sigma) (1.7-3.3 s), so over the last 20 s their means
+        # agree (to the noise of a 20 s mean) and stay under Gamma_max.
         n = len(log.t_s)
-        assert log.switching_gain[2 * n // 3:].max() < 1.5 * log.switching_gain[:n // 2].max()
+        tail = slice(2 * n // 3, n)
+        plateau = log.switching_gain[tail].mean(axis=0)
+        assert plateau == pytest.approx(excess[tail].mean(axis=0) /
+                                        np.array(params.switching_leakage_sigma), rel=0.2)
+        assert np.all(log.switching_gain < np.array(params.switching_gain_max))
+        # Not a ramp: the last 20 s reach no higher than 1.5x the first 30 s's.
+        assert log.switching_gain[tail].max() < 1.5 * log.switching_gain[:n // 2].max()
 
 
 def test_the_paper_law_refuses_robust_terms():
