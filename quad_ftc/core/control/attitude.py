@@ -65,8 +65,8 @@ def known_model_terms(rates, forces_n, airframe):
 
 
 # Rows of the gain matrix handed to the kernel (columns: roll, pitch, yaw): the paper's
-# gains, then the bounded-adaptation terms of the robust laws (docs/model.md, "Bounded
-# adaptation"). The paper's laws carry their neutral values (sigma 0, dead zone 0, bounds
+# gains, then the bounded-adaptation terms of the robust laws (docs/model.md §15). The
+# paper's laws carry their neutral values (sigma 0, dead zone 0, bounds
 # inf, boundary layer 1 rad/s), which leave every floating-point result as eq. 17 / 28 give it.
 (_C, _BETA, _ALPHA2, _ALPHA1, _INERTIA, _SIGMA, _DEAD_ZONE, _GAMMA_MAX, _LAYER, _SIGMA_W,
  _W_MAX) = range(11)
@@ -134,7 +134,9 @@ def smc_step(angles, rates, angles_d, rates_d, accels_d, known_terms, law):
         accel = (-known_terms[i] - gains[_C, i] * error_rate + accels_d[i] - estimate
                  - gamma * sat(s / gains[_LAYER, i]) - gains[_BETA, i] * s)
         law.torques_n_m[i] = accel * gains[_INERTIA, i]
-        # R2 (sigma-modification) and R3 (projection onto [0, Gamma_max])
+        # R2 (sigma-modification) and R3 (projection onto [0, Gamma_max]; the lower bound
+        # holds by itself: with dt alpha2 sigma <= 1, checked at construction, the step is a
+        # convex combination of Gamma_hat >= 0 and |s_D| / sigma >= 0)
         gamma_keep = 1.0 - dt_s * gains[_ALPHA2, i] * gains[_SIGMA, i]
         telemetry[SWITCHING_GAIN + i] = min(
             gamma * gamma_keep + dt_s * gains[_ALPHA2, i] * abs(s_adapt), gains[_GAMMA_MAX, i])
@@ -186,7 +188,7 @@ class SmcParams:
     rbf_centres: tuple = (-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5)  # same for e and e_dot
     # b_k: 2, the top of the 1-2 the literature uses; the rbf campaign chose it (README)
     rbf_widths: tuple = (2.0,) * 7
-    # The robust laws only (docs/model.md, "Bounded adaptation", R1-R5); these defaults are
+    # The robust laws only (docs/model.md §15, R1-R5); these defaults are
     # neutral: the paper's eq. 17 / 28 exactly. config/*_robust.yaml give the chosen values.
     switching_leakage_sigma: tuple = (0.0, 0.0, 0.0)   # sigma_i of R2 [s]
     adaptation_dead_zone_rad_s: tuple = (0.0, 0.0, 0.0)   # delta_i of R1, on |s|

@@ -299,7 +299,7 @@ MAX_GAIN = 1e6
 MAX_RBF_CENTRES = 64     # per-tick cost grows with them: 3 x K exp() a tick
 RBF_WIDTH_MIN = 1e-3     # 1 / (2 b^2) = 5e5: beyond it the network sees a delta, not a bump
 _GAIN = {'minimum': 0.0, 'maximum': MAX_GAIN}
-# The robust laws' bounded adaptation (docs/model.md, "Bounded adaptation", R1-R5). The
+# The robust laws' bounded adaptation (docs/model.md §15, R1-R5). The
 # defaults are neutral (the maxima's: MAX_GAIN, no bound a flight reaches); the paper's laws
 # refuse any other value and fly eq. 17 / 28 exactly (their bounds are inf).
 ROBUST_FIELDS = {

@@ -1,4 +1,4 @@
-"""The robust laws' bounded adaptation (docs/model.md, "Bounded adaptation", R1-R5).
+"""The robust laws' bounded adaptation (docs/model.md §15, R1-R5).
 
 Neutral parameters fly the paper's eq. 17 / 28 bit for bit; sigma-modification has the fixed
 point Gamma* = (|s| - delta) / sigma; projection holds Gamma_hat and W inside their bounds;
