@@ -16,7 +16,8 @@ from quad_ftc.core.model.dynamics import rotor_speeds_rad_s
 from quad_ftc.core.model.frames import odometry_to_state
 from quad_ftc.core.sim.build import make_attitude_controller
 from quad_ftc.core.sim.scenario import (CONTROLLER_FIELDS, controller_from_parameters,
-                                        FLIGHT_FIELDS, INPUT_FIELDS)
+                                        FLIGHT_FIELDS, INPUT_FIELDS, ROBUST_FIELDS,
+                                        ROBUST_LAWS)
 from quad_ftc.core.timing import is_position_tick, period_ns, stamp_to_s
 from quad_ftc.ros.common import QuadNode, run
 from quad_ftc.ros.messages import (active_law, detection_from_message, internals_writer,
@@ -56,8 +57,11 @@ class AttitudeControllerNode(QuadNode):
         self.subscribe('/quad/thrust_setpoint', self._on_thrust, raw=True)
         self._reset()
         self.controller.warm_up()   # its own kernels, before "ready" (see core/sim/runner.py)
-        self.publish_provenance()
-        self.get_logger().info(f'attitude law: {self.config["controller"].law}')
+        # A paper law's flight records what it did before the robust laws existed (its bag's
+        # bytes): their parameters are neutral there (refused otherwise) and left out.
+        law = self.config['controller'].law
+        self.publish_provenance(omit=() if law in ROBUST_LAWS else tuple(ROBUST_FIELDS))
+        self.get_logger().info(f'attitude law: {law}')
 
     def validate(self, values):
         """Build the law's configuration from the parameters."""
