@@ -7,17 +7,56 @@ source as plain Python (slower, same equations) for debugging.
 numba itself is imported only when a kernel is first called: importing it costs about
 0.2-0.3 s, which commands that never simulate (``score``, ``compare``, ``report``,
 ``replay``) would otherwise pay for nothing.
+
+numba's disk cache checks only the timestamp of the file a kernel is defined in, not those
+of the kernels it calls or inlines (numba issue #6845): after an edit or a ``git pull`` that
+changes ``smc_step`` in attitude.py, the flight kernel in flight_kernel.py would load its
+old machine code and fly the old law. So the cache lives in a folder named by a hash of
+every core source (``cache_dir``): any change there compiles afresh.
 """
 
 from contextlib import contextmanager
 import functools
+import hashlib
 import importlib.util
 import os
+from pathlib import Path
 import sys
 import time
 
 JIT_ENABLED = (os.environ.get('QUAD_FTC_NO_JIT') != '1'
                and importlib.util.find_spec('numba') is not None)
+
+
+CORE_DIR = Path(__file__).resolve().parent
+
+
+def source_hash():
+    """Return the first 16 hex digits of the SHA-256 of the core's sources (path and text)."""
+    digest = hashlib.sha256()
+    for path in sorted(CORE_DIR.rglob('*.py')):
+        digest.update(path.relative_to(CORE_DIR).as_posix().encode() + b'\0')
+        digest.update(path.read_bytes() + b'\0')
+    return digest.hexdigest()[:16]
+
+
+def cache_dir():
+    """Return the folder of numba's cache: NUMBA_CACHE_DIR if set, else one per core version.
+
+    ``$XDG_CACHE_HOME/quad_ftc/numba/<source_hash>`` (default ``~/.cache``); numba mirrors
+    each source's full path below it, so two checkouts of one version do not collide.
+    """
+    if os.environ.get('NUMBA_CACHE_DIR'):
+        return Path(os.environ['NUMBA_CACHE_DIR'])
+    base = Path(os.environ.get('XDG_CACHE_HOME') or Path.home() / '.cache')
+    return base / 'quad_ftc' / 'numba' / source_hash()
+
+
+def _use_cache_dir():
+    """Point numba's cache at ``cache_dir()`` (before its first ``njit(cache=True)``)."""
+    import numba
+    if not numba.config.CACHE_DIR:
+        numba.config.CACHE_DIR = str(cache_dir())
 
 
 class Kernel:
@@ -34,6 +73,7 @@ class Kernel:
         """Return the numba dispatcher, compiling (or loading from the cache) on first use."""
         if self._dispatcher is None:
             import numba
+            _use_cache_dir()
             # numba compiles a call to another kernel only if that global is a numba
             # dispatcher when it types this function: the kernels this function names get
             # theirs first (each puts it in place of itself, below).
