@@ -1,10 +1,12 @@
-"""The results table in a realistic world: cases 1-6, NASMC, MASMC and active_ftc, seeds.
+"""The results table in a realistic world: cases 1-6, every law, the ideal world and seeds.
 
 Flies every case with every law in the ideal world once (it has no noise) and in a world
 (default px4_sitl) with seeds 1..N, offline (`quad-ftc sim`'s code: the compiled kernel for
 NASMC and MASMC, the tick loop for active_ftc), and prints the README's table: per case and
 law, the case's key metric in the ideal world and its median [min, max] over the seeds in
-the world, with the outcome counts. Also the sim speed of the world against the ideal one,
+the world, with the outcome counts; then the README's compact table (a row per law, a
+column per case: the ideal world's metric, the world's median and how many seeds kept
+control). Also the sim speed of the world against the ideal one,
 measured in the same process (the figure issue 22 asks for: at least 0.7x).
 
 Run: .venv/bin/python bench/world_results.py [--world px4_sitl] [--seeds 10] [--json FILE]
@@ -19,13 +21,13 @@ import time
 
 from bench_offline import machine
 from quad_ftc.core.model.vehicle import load_vehicle
-from quad_ftc.core.score.metrics import scorecard
+from quad_ftc.core.score.metrics import LOSS_OUTCOMES, scorecard
 from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 from quad_ftc.core.sim.world import load_world
 
 CASES = ('case1', 'case2', 'case3', 'case4', 'case5', 'case6')
-LAWS = ('nasmc', 'masmc', 'active_ftc')
+LAWS = ('nasmc', 'masmc', 'nasmc_robust', 'masmc_robust', 'active_ftc')
 # The metric a case is about: the roll profile's error (cases 1-2), the position (3-6).
 KEY_METRIC = {'case1': 'roll_rmse_post_fault_deg', 'case2': 'roll_rmse_post_fault_deg',
               'case3': 'position_rmse_m', 'case4': 'position_rmse_m',
@@ -58,6 +60,20 @@ def _cell(cards, key):
     unit = UNIT[key]
     return (f'{_format(statistics.median(values), unit)} [{_format(min(values), unit)}, '
             f'{_format(max(values), unit)}] ({outcomes})')
+
+
+def _kept(cards):
+    return sum(c['outcome'] not in LOSS_OUTCOMES for c in cards)
+
+
+def _readme_cell(ideal, cards, key):
+    """Give the ideal world's metric · the world's median, and the seeds kept."""
+    unit = UNIT[key]
+    values = [c[key] for c in cards if c.get(key) is not None]
+    world = _format(statistics.median(values), unit) if values else 'n/a'
+    ideal_text = (_format(ideal.get(key), unit) if ideal['outcome'] not in LOSS_OUTCOMES
+                  else SHORT[ideal['outcome']])
+    return f'{ideal_text} · {world}, {_kept(cards)}/{len(cards)}'
 
 
 def _speed(world, repeat=5):
@@ -104,7 +120,7 @@ def main():
     if args.speed_only:
         return _print_speed(world)
     start = time.perf_counter()
-    rows, everything = [], []
+    rows, everything, compact = [], [], {}
     for case_name in CASES:
         case = load_case(case_name)
         key = KEY_METRIC[case_name]
@@ -112,6 +128,7 @@ def main():
             ideal = _card(case, law, None, 0)
             world_cards = [_card(case, law, world, seed) for seed in range(1, args.seeds + 1)]
             everything += [ideal] + world_cards
+            compact[law, case_name] = _readme_cell(ideal, world_cards, key)
             rows.append(f'| {case_name} | {law} | {_format(ideal.get(key), UNIT[key])} '
                         f'({SHORT[ideal["outcome"]]}) | {_cell(world_cards, key)} |')
     print(f'{len(everything)} flights in {time.perf_counter() - start:.0f} s wall')
@@ -120,6 +137,12 @@ def main():
           '(outcomes) |')
     print('|---|---|---|---|')
     print('\n'.join(rows))
+    print()
+    print(f'README: ideal · {world.name} median, seeds that kept control')
+    print('| law | ' + ' | '.join(CASES) + ' |')
+    print('|---|' + '---|' * len(CASES))
+    for law in LAWS:
+        print(f'| {law} | ' + ' | '.join(compact[law, c] for c in CASES) + ' |')
     print()
     _print_speed(world)
     if args.json:
