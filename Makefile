@@ -41,8 +41,12 @@ $(CHROMIUM):
 demo: $(STAMP)
 	$(VENV)/bin/quad-ftc fly --case case2 --controller nasmc --controller masmc --report
 
+# The suite in TEST_WORKERS pytest-xdist processes (this machine has 2 cores), a test
+# module to a worker (--dist loadscope): a module's shared flights are flown once. Each
+# graph test claims a ROS_DOMAIN_ID of its own (conftest), whatever its worker.
+TEST_WORKERS ?= 2
 test: $(STAMP) $(CHROMIUM)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadscope
 
 # The unit and property tiers: the pure core, the bag layer, decoding, the ROS-free graph
 # plumbing and the import layers; nothing spawns a node. Under a minute; run after each edit.

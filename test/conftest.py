@@ -55,21 +55,13 @@ def numba_cache_warm(request):
 
     On a clean clone numba's disk cache is empty, and the first graph flight's five node
     processes would each compile the same kernels at once on two cores; compiled here, they
-    all load them. Only when the session has a graph test (the fast tier pays nothing).
+    all load them. Only when the session has a graph test (the fast tier pays nothing); with
+    pytest-xdist, the first worker compiles and the others load (numba_warm.cache_lock).
     """
     if not any(item.get_closest_marker('graph') for item in request.session.items):
         return
-    from quad_ftc.core.sim.runner import (ClosedLoop, warm_up_active_ftc_kernels,
-                                          warm_up_kernels)
-    from quad_ftc.core.sim.world import load_world
-    warm_up_kernels()
-    warm_up_active_ftc_kernels()
-    world = load_world('px4_sitl')   # plant_sim's world tick, on either plant
-    for case, law in (('case2', 'masmc'), ('case5', 'active_ftc')):
-        loop = ClosedLoop(load_case(case), load_controller(law), load_flight(), load_vehicle(),
-                          world, (0,))
-        loop.step(0)
-        loop.step(1)
+    from numba_warm import warm_numba_cache
+    warm_numba_cache()
 
 
 @pytest.fixture

@@ -98,6 +98,17 @@ def installed(workspace):
         env=_env(), stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60)
     assert result.returncode == 0, result.stdout + result.stderr
     found = json.loads(result.stdout.strip().splitlines()[-1])
+    # The installed copy's numba cache (numba keys it by source path: the checkout's does
+    # not serve it), filled once here, as conftest fills the checkout's: each node below
+    # would otherwise compile the kernels at its start (fault_detector took over the 30 s
+    # READY_TIMEOUT_S of a loaded machine doing so), and the CLI's `sim` its flight kernel.
+    warm = subprocess.run(
+        _sourced(setup_bash, [sys.executable, str(Path(__file__).with_name('numba_warm.py')),
+                              'nasmc']),
+        cwd=workspace.parent, env=_env(), stdin=subprocess.DEVNULL, capture_output=True,
+        text=True, timeout=600)
+    assert warm.returncode == 0, warm.stdout + warm.stderr
+    assert any(Path(found['module']).parent.rglob('*.nbi')), 'no numba cache in the install'
     return {'setup_bash': setup_bash, 'install': workspace / 'install',
             'prefix': Path(found['prefix']), 'module': Path(found['module']),
             'config': Path(found['config']), 'tmp': workspace.parent}

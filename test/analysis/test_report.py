@@ -14,6 +14,7 @@ import subprocess
 from conftest import CHROMIUM, CHROMIUM_FLAGS, fly_composed_bags, offline_flight
 import numpy as np
 import pytest
+from quad_ftc.analysis.bag_log import read_flight
 from quad_ftc.analysis.progress import Progress
 from quad_ftc.analysis.report import (fault_estimate, FIGURES, group_by_case, load_flights,
                                       positions, roll_tracking)
@@ -59,6 +60,16 @@ def test_every_figure_of_every_case_is_written_and_drawn(report):
             # Drawn, not blank: a plotted figure has thousands of non-white pixels.
             ink = np.count_nonzero(np.min(pixels[:, :, :3], axis=2) < 0.9)
             assert ink > 5000, (path, ink)
+
+
+def test_every_composed_flight_is_the_offline_flight_to_the_bit(bags):
+    # Every node in one process, lockstep: the same core in the same step order as the
+    # offline runner, so the same log, every column (also what the report draws from).
+    for name, case_file, law in FLIGHTS:
+        flight = read_flight(bags[name])
+        log, _ = offline_flight(case_file.stem, law)
+        assert flight.log.equals(log), name
+        assert (flight.case_name, flight.controller_name) == (case_file.stem, law)
 
 
 def test_report_scorecards_equal_the_offline_flights(report):
@@ -155,8 +166,13 @@ def test_html_page_renders_every_figure_in_headless_chromium(report, tmp_path):
     assert 'class="figure-failed"' not in dom
 
 
-def test_same_bags_give_the_same_figures(bags, report, tmp_path):
+def test_same_bags_give_the_same_figures(bags, report, tmp_path, capfd):
+    capfd.readouterr()
     assert main(['report', str(bags['case1_masmc']), '--out', str(tmp_path)]) == 0
+    # The CLI under a test runner (stderr is a pipe): no progress bar, only the one summary
+    # line, on stdout (checked on this report rather than on a third one of the same bag).
+    captured = capfd.readouterr()
+    assert captured.err == '' and captured.out.startswith('report: ')
     for name in FIGURES:
         assert (tmp_path / f'case1_{name}.png').read_bytes() == \
             (report / f'case1_{name}.png').read_bytes(), name
@@ -170,7 +186,7 @@ def test_report_of_a_bad_bag_is_one_line_and_writes_nothing(tmp_path, capfd):
     assert not (tmp_path / 'out' / 'report.html').exists()
 
 
-def test_progress_bar_draws_on_a_terminal_and_is_silent_otherwise(bags, tmp_path, capfd):
+def test_progress_bar_draws_on_a_terminal_and_is_silent_otherwise():
     class Terminal(io.StringIO):
         def isatty(self):
             return True
@@ -185,11 +201,7 @@ def test_progress_bar_draws_on_a_terminal_and_is_silent_otherwise(bags, tmp_path
     piped = io.StringIO()
     with Progress(4, 'drawing', stream=piped) as bar:
         bar.advance(4)
-    assert piped.getvalue() == ''
-    # The CLI under a test runner (stderr is a pipe): only the one summary line, on stdout.
-    assert main(['report', str(bags['case1_masmc']), '--out', str(tmp_path)]) == 0
-    captured = capfd.readouterr()
-    assert captured.err == '' and captured.out.startswith('report: ')
+    assert piped.getvalue() == ''   # the CLI's report on a pipe: test_same_bags_give_...
 
 
 def test_fly_with_report_draws_the_flights_it_just_flew(tmp_path, domain_id, monkeypatch,

@@ -1,10 +1,7 @@
 """Nodes in one process: parameters, validation, and a composed flight (real rclpy/DDS)."""
 
-from pathlib import Path
-
-from conftest import offline_flight, ros_args
+from conftest import ros_args
 import pytest
-from quad_ftc.analysis.bag_log import read_flight
 from quad_ftc.core.config.parse import ConfigError
 from quad_ftc.core.config.paths import config_dir
 from quad_ftc.launcher import default_flight_file, FlightPlan
@@ -146,14 +143,9 @@ def test_read_only_parameters_cannot_change_in_flight(context):
         node.destroy_node()
 
 
-def test_a_composed_flight_in_one_process_matches_the_offline_runner(tmp_path, domain_id):
-    plan = FlightPlan(CONFIG / 'cases' / 'case2.yaml', CONFIG / 'nasmc.yaml',
-                      default_flight_file(), Path(tmp_path) / 'bag')
-    fly_composed(plan, domain_id=domain_id, timeout_s=1200, discovery_range='OFF')
-    flight = read_flight(tmp_path / 'bag')
-    offline, _ = offline_flight('case2', 'nasmc')
-    assert flight.log.equals(offline)
-    assert flight.controller_name == 'nasmc' and flight.case_name == 'case2'
+# A composed lockstep flight equals the offline runner to the bit: test/analysis/test_report.py
+# (its bags, case 2 with NASMC among them, are composed flights; one flight of that case
+# here too was 15 000 more ticks of the suite for the same check).
 
 
 def test_a_free_running_composed_flight_keeps_wall_time_and_accounts_for_every_tick(
