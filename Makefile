@@ -41,12 +41,14 @@ $(CHROMIUM):
 demo: $(STAMP)
 	$(VENV)/bin/quad-ftc fly --case case2 --controller nasmc --controller masmc --report
 
-# The suite in TEST_WORKERS pytest-xdist processes (this machine has 2 cores), a test
-# module to a worker (--dist loadscope): a module's shared flights are flown once. Each
-# graph test claims a ROS_DOMAIN_ID of its own (conftest), whatever its worker.
+# The suite in TEST_WORKERS pytest-xdist processes (this machine has 2 cores; 0: one
+# process, no xdist), a test module to a worker (--dist loadscope): a module's shared
+# flights are flown once. The modules that fly graphs go out first (conftest orders them;
+# xdist's own reorder, by test count, would leave them for the end). Each graph test claims
+# a ROS_DOMAIN_ID of its own (conftest), whatever its worker.
 TEST_WORKERS ?= 2
 test: $(STAMP) $(CHROMIUM)
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadscope
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadscope --no-loadscope-reorder
 
 # The unit and property tiers: the pure core, the bag layer, decoding, the ROS-free graph
 # plumbing and the import layers; nothing spawns a node. Under a minute; run after each edit.

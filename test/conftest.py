@@ -1,6 +1,7 @@
 """Shared fixtures: offline flights of the four cases, run once per session."""
 
 import functools
+import os
 
 import pytest
 from quad_ftc.core.model.vehicle import load_vehicle
@@ -49,19 +50,24 @@ def campaign_refused_in_one_line(path, tmp_path, capsys, words):
     assert not (tmp_path / 'never').exists()
 
 
-@pytest.fixture(scope='session', autouse=True)
-def numba_cache_warm(request):
+_NUMBA_CACHE_WARM = []
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
     """Compile the kernels every node compiles, once, here, before a graph test starts one.
 
     On a clean clone numba's disk cache is empty, and the first graph flight's five node
     processes would each compile the same kernels at once on two cores; compiled here, they
-    all load them. Only when the session has a graph test (the fast tier pays nothing); with
-    pytest-xdist, the first worker compiles and the others load (numba_warm.cache_lock).
+    all load them. Before the first graph test's fixtures (a module's shared flight), and
+    only if there is one (the fast tier pays nothing). With pytest-xdist, the first worker
+    to get there compiles and the others wait for it and load (numba_warm.cache_lock); a
+    worker that has only unit tests meanwhile runs them.
     """
-    if not any(item.get_closest_marker('graph') for item in request.session.items):
-        return
-    from numba_warm import warm_numba_cache
-    warm_numba_cache()
+    if not _NUMBA_CACHE_WARM and item.get_closest_marker('graph'):
+        from numba_warm import warm_numba_cache
+        warm_numba_cache()
+        _NUMBA_CACHE_WARM.append(True)
 
 
 @pytest.fixture
@@ -105,8 +111,6 @@ def fly_composed_bags(out_dir, flights, extra=None):
     ``--ros-args`` (FlightPlan.extra). The flights run on a claimed domain with discovery
     OFF (one process needs none), and the whole environment is restored.
     """
-    import os
-
     from quad_ftc.core.config.paths import config_dir
     from quad_ftc.launcher import default_flight_file, FlightPlan
     from quad_ftc.ros.composed import fly_composed
@@ -132,7 +136,6 @@ def restore_environment(saved):
     A flight in this process sets its ROS 2 environment here (domain, discovery range, the
     Fast DDS profile and transports): none of it may leak into the next test.
     """
-    import os
     os.environ.clear()
     os.environ.update(saved)
 
@@ -162,7 +165,16 @@ FLYING_FIXTURES = frozenset({'domain_id', 'bag', 'split_bag', 'active_ftc_bag', 
 
 
 def pytest_collection_modifyitems(items):
-    """Mark every test that takes a flying fixture ``graph``."""
+    """Mark every test that takes a flying fixture ``graph``; under xdist, long modules first.
+
+    `make test` hands each pytest-xdist worker a module at a time (--dist loadscope, in
+    this order): the modules that fly graphs or hold slow tests go out first, so that what
+    is left for the end, when one worker may already be idle, is short.
+    """
     for item in items:
         if FLYING_FIXTURES & set(getattr(item, 'fixturenames', ())):
             item.add_marker(pytest.mark.graph)
+    if os.environ.get('PYTEST_XDIST_WORKER'):
+        long_modules = {item.nodeid.split('::')[0] for item in items
+                        if item.get_closest_marker('graph') or item.get_closest_marker('slow')}
+        items.sort(key=lambda item: item.nodeid.split('::')[0] not in long_modules)   # stable
