@@ -41,12 +41,15 @@ $(CHROMIUM):
 demo: $(STAMP)
 	$(VENV)/bin/quad-ftc fly --case case2 --controller nasmc --controller masmc --report
 
-# The suite in TEST_WORKERS pytest-xdist processes (this machine has 2 cores; 0: one
-# process, no xdist), a test module to a worker (--dist loadscope): a module's shared
-# flights are flown once. The modules that fly graphs go out first (conftest orders them;
-# xdist's own reorder, by test count, would leave them for the end). Each graph test claims
-# a ROS_DOMAIN_ID of its own (conftest), whatever its worker.
-TEST_WORKERS ?= 2
+# TEST_WORKERS=2: the suite in two pytest-xdist processes, a test module to a worker
+# (--dist loadscope: a module's shared flights are flown once), the modules that fly graphs
+# first (conftest orders them; xdist's own reorder, by test count, would leave them for the
+# end). Each graph test claims a ROS_DOMAIN_ID of its own (conftest), whatever its worker.
+# 0 (the default): one process. Measured on this 2-core machine shared with other work
+# (load average 9-12): 19:48 in one process, 18:59 in two, for 16 % more CPU time (each
+# worker pays its own imports, offline flights and kernel loads): no gain while the cores
+# are busy; try 2 on an idle machine.
+TEST_WORKERS ?= 0
 test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadscope --no-loadscope-reorder
 
