@@ -6,6 +6,7 @@ by hand against a real `colcon build` of a copy of the sources (nothing is writt
 checkout).
 """
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -37,8 +38,9 @@ import json
 from ament_index_python.packages import get_package_prefix
 import quad_ftc
 from quad_ftc.core.config.paths import config_dir
+from quad_ftc.core.jit import cache_dir
 print(json.dumps({'prefix': get_package_prefix('quad_ftc'), 'module': quad_ftc.__file__,
-                  'config': str(config_dir())}))
+                  'config': str(config_dir()), 'cache': str(cache_dir())}))
 """
 
 
@@ -99,7 +101,7 @@ def installed(workspace):
     assert result.returncode == 0, result.stdout + result.stderr
     found = json.loads(result.stdout.strip().splitlines()[-1])
     # The installed copy's numba cache (numba keys it by source path: the checkout's does
-    # not serve it), filled once here, as conftest fills the checkout's: each node below
+    # not serve it; in the folder of its core's version, core/jit.py), filled once here, as conftest fills the checkout's: each node below
     # would otherwise compile the kernels at its start (fault_detector took over the 30 s
     # READY_TIMEOUT_S of a loaded machine doing so), and the CLI's `sim` its flight kernel.
     warm = subprocess.run(
@@ -108,7 +110,10 @@ def installed(workspace):
         cwd=workspace.parent, env=_env(), stdin=subprocess.DEVNULL, capture_output=True,
         text=True, timeout=600)
     assert warm.returncode == 0, warm.stdout + warm.stderr
-    assert any(Path(found['module']).parent.rglob('*.nbi')), 'no numba cache in the install'
+    # numba names a source folder's cache <name>_<SHA-1 of its absolute path>.
+    model = os.path.join(os.path.dirname(os.path.abspath(found['module'])), 'core', 'model')
+    folder = Path(found['cache']) / f'model_{hashlib.sha1(model.encode()).hexdigest()}'
+    assert any(folder.glob('*.nbi')), f'no numba cache for the install in {folder}'
     return {'setup_bash': setup_bash, 'install': workspace / 'install',
             'prefix': Path(found['prefix']), 'module': Path(found['module']),
             'config': Path(found['config']), 'tmp': workspace.parent}
