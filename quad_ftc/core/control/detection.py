@@ -1,30 +1,48 @@
-"""Fault detection and isolation: each rotor's effectiveness from the state and the commands.
+"""Fault detection and isolation: each rotor's effectiveness from the measurements and the commands.
 
-Nothing here reads the true fault. Over each attitude tick [t_{k-1}, t_k) the rotor commands
-F_{k-1} are held, so the change of the observed state over the tick measures the mean
-wrench the rotors gave:
+Nothing here reads the true fault. The detector knows what a controller may know: the
+vehicle model (the flight's plant model, ``paper`` or ``rigid_body``, as the controllers
+know d_i) and the world file's rotor time constants and delays (``world``), never the
+fault. Each attitude tick [t_{k-1}, t_k) it compares two wrenches, INDI-style (Sun et al.
+2018, "Incremental Nonlinear Fault-Tolerant Control of a Quadrotor with Complete Loss of Two
+Opposing Rotors"; Smeur et al. 2016, "Adaptive incremental nonlinear dynamic inversion for
+attitude control of micro air vehicles": the measured angular acceleration and the modelled
+input pass through the same low-pass filter, so the two stay synchronised):
 
-    T   = (m (v_k - v_{k-1}) / dt + K_t v_mid + m g e3) . n_mid      thrust along body z
-    tau = I (w_k - w_{k-1}) / dt + w x (I w) + w x (Jr Omega e3) + K_r w   (at mid-tick)
+- measured, from the IMU (gyro and accelerometer of the world's sample at t_k, undelayed as
+  a rate loop reads it) and the measured odometry (attitude and velocity, delayed):
 
-(for the paper's plant, eq. 1 in its own terms: Euler rates and accelerations with the d_i
-of eq. 8-11). The inverse mixer turns (T, tau) into the thrust each rotor delivered, f_i,
-and f_i = e_i F_i (eq. 5) is fitted by exponentially weighted least squares per rotor,
+      T   = m (a_z,k-1 + a_z,k) / 2 + (K v) . n - b_T                    thrust along body z
+      tau = I (w_k - w_k-1) / dt + w x (I w) + w x (Jr Omega e3) + K_r w   (mid-tick)
+
+  (Newton-Euler in the gyro's body rates for either plant: ``measured_wrench`` says why);
+  b_T is a slow estimate of the accelerometer's bias (frozen in alarm); in the
+  ideal world (no IMU) the tick's change of the odometry's velocity and rates instead;
+- modelled, from the rotor commands through the world's rotor model: the command that acts
+  over the tick (the world's command delay), its speed sqrt(F / b) and the first-order lag
+  on rotor speed with the world's spin-up and spin-down time constants (as the plant,
+  core/model/rotors.py), F_i = b w_i^2 averaged over the tick exactly.
+
+The inverse mixer turns the measured (T, tau) into the thrust each rotor delivered, f_i;
+both f_i and the modelled F_i go through the same second-order Butterworth low-pass
+(``filter_cutoff_hz``), and f_i = e_i F_i (eq. 5) is fitted by exponentially weighted
+least squares per rotor,
 
     e_i = sum_j lambda^(k-j) f_i,j F_i,j / sum_j lambda^(k-j) F_i,j^2,  lambda = exp(-dt / tau_e)
 
 starting from a healthy prior (e_i = 1), with a small pseudo-measurement of the current
-estimate each tick so that a rotor switched off keeps its estimate. PX4's motor-failure
-detector compares each ESC's current with a model of the current its command should draw
-(docs.px4.io, "Offline Motor Failure Replay"): it needs ESC telemetry and says failed or
-not; this needs only the state and says how much thrust is left, the quantity INDI-based
-FTC (Sun et al. 2018) relies on implicitly.
+estimate each tick so that a rotor switched off keeps its estimate. The fault's sign
+pattern is the isolation: a lost rotor's f_i falls while the others' do not.
 
-A rotor is in alarm when its loss 1 - e_i exceeds ``alarm_loss`` for ``persistence_s``
-(hysteresis: it clears below half of that); it is at or near total loss when e_i stays
-below ``total_loss_effectiveness``. Both use the same persistence. The model is the
-flight's plant model (``paper`` or ``rigid_body``): the detector knows the vehicle's model
-as the controllers know d_i, never the fault.
+A rotor is in alarm when its loss 1 - e_i exceeds the alarm threshold for
+``persistence_s`` (hysteresis: it clears below half of that); the threshold is the larger
+of ``alarm_loss`` and ``threshold_sigmas`` x the standard deviation the IMU's white noise
+gives the estimate of a healthy hovering rotor (``effectiveness_noise_sigma``, from the
+world's noise densities). A rotor is at or near total loss when e_i stays below
+``total_loss_effectiveness``. PX4's motor-failure detector compares each ESC's current
+with a model of the current its command should draw (docs.px4.io, "Offline Motor Failure
+Replay"): it needs ESC telemetry and says failed or not; this needs only the IMU and says
+how much thrust is left.
 """
 
 from dataclasses import dataclass
@@ -32,10 +50,8 @@ import math
 
 import numpy as np
 from quad_ftc.core.jit import jit
-from quad_ftc.core.model.dynamics import (allocate, clamp_thrust, plant_constants,
-                                          residual_rotor_speed)
-from quad_ftc.core.model.rotation import (body_z, euler_to_matrix, quaternion_to_matrix,
-                                          rotate)
+from quad_ftc.core.model.dynamics import allocate, clamp_thrust, plant_constants
+from quad_ftc.core.model.rotation import body_z, euler_to_matrix, quaternion_to_matrix, rotate
 
 PLANT_MODELS = ('paper', 'rigid_body')
 # Each tick also "measures" the current estimate with the weight of a command of this size:
@@ -48,81 +64,230 @@ _REGULARISING_COMMAND_N = 0.1
 class DetectorParams:
     """The detector's tuning (``config/active_ftc.yaml``)."""
 
-    time_constant_s: float = 0.005       # tau_e, memory of the least-squares fit
-    alarm_loss: float = 0.05             # 1 - e_i above this (held) raises an alarm
+    time_constant_s: float = 0.015       # tau_e, memory of the least-squares fit
+    alarm_loss: float = 0.05             # floor of the alarm threshold on 1 - e_i
     total_loss_effectiveness: float = 0.35  # e_i below this (held): at or near total loss
-    persistence_s: float = 0.004         # how long a condition must hold
+    persistence_s: float = 0.01          # how long a condition must hold
+    filter_cutoff_hz: float = 25.0       # the measured and modelled thrusts' low-pass
+    threshold_sigmas: float = 8.0        # alarm threshold >= this x the noise's sigma
+    accel_bias_time_constant_s: float = 1.0   # memory of the thrust-bias estimate b_T
 
 
-# The fit's bundles are plain tuples, unpacked to names on entry: numba takes a tuple of
-# floats and arrays from Python at no cost, a namedtuple at 1-3 us a call (measured: the
-# detector's update 5 -> 19 us), and the detector runs every tick.
-#   sample: (fields, state) of one tick: the Odometry fields (quaternion at 3:7, body
-#           velocity at 7:10, body rates at 10:13) and the Euler 12-state made from them
-#   model:  (rigid, dt_s, forgetting, constants): the plant model (True: the rigid body),
-#           the tick [s], lambda = exp(-dt / tau_e) and ``plant_constants(vehicle)``
-#   fit:    (numerator, denominator, delivered_n, estimate): 4 floats each, in place
+@dataclass(frozen=True)
+class DetectorWorld:
+    """What the detector knows of the world: rotor model, delays, IMU noise densities."""
+
+    rotor_time_constant_up_s: float = 0.0     # 0: the thrust follows the command at once
+    rotor_time_constant_down_s: float = 0.0
+    command_delay_ticks: int = 0
+    has_imu: bool = False
+    gyro_noise_density_rad_s_rthz: float = 0.0
+    accel_noise_density_m_s2_rthz: float = 0.0
+
+
+def detector_world(world, noise_scale=None):
+    """Return the DetectorWorld of a World (core/sim/world.py); None: the ideal world's."""
+    if world is None:
+        return DetectorWorld()
+    rotors = world.rotors
+    imu = world.imu
+    scale = world.noise_scale if noise_scale is None else noise_scale
+    return DetectorWorld(
+        0.0 if rotors is None else rotors['time_constant_up_s'],
+        0.0 if rotors is None else rotors['time_constant_down_s'],
+        world.command_delay_ticks, imu is not None,
+        0.0 if imu is None else scale * imu['gyro_noise_density_rad_s_rthz'],
+        0.0 if imu is None else scale * imu['accel_noise_density_m_s2_rthz'])
+
+
+def butterworth2(cutoff_hz, dt_s):
+    """Return (b0, b1, b2, a1, a2) of a second-order Butterworth low-pass (bilinear, prewarped).
+
+    y_k = b0 u_k + b1 u_k-1 + b2 u_k-2 - a1 y_k-1 - a2 y_k-2; unit gain at 0 Hz.
+    """
+    if not 0.0 < cutoff_hz < 0.5 / dt_s:
+        raise ValueError(f'filter cutoff must be in (0, {0.5 / dt_s:g}) Hz (Nyquist), '
+                         f'got {cutoff_hz!r}')
+    k = math.tan(math.pi * cutoff_hz * dt_s)
+    norm = 1.0 + math.sqrt(2.0) * k + k * k
+    b0 = k * k / norm
+    return (b0, 2.0 * b0, b0, 2.0 * (k * k - 1.0) / norm,
+            (1.0 - math.sqrt(2.0) * k + k * k) / norm)
+
+
+def _impulse_response(coefficients, n):
+    b0, b1, b2, a1, a2 = coefficients
+    h = np.zeros(n)
+    u = np.zeros(n)
+    u[0] = 1.0
+    for k in range(n):
+        h[k] = (b0 * u[k] + (b1 * u[k - 1] if k >= 1 else 0.0)
+                + (b2 * u[k - 2] if k >= 2 else 0.0)
+                - (a1 * h[k - 1] if k >= 1 else 0.0) - (a2 * h[k - 2] if k >= 2 else 0.0))
+    return h
+
+
+def effectiveness_noise_sigma(params, vehicle, dt_s, gyro_noise_density_rad_s_rthz,
+                              accel_noise_density_m_s2_rthz):
+    """Return the standard deviation of a healthy hovering rotor's e_i from the IMU's noise.
+
+    White noise of density N per sample has sigma N / sqrt(dt) (PX4's gazebo_imu_plugin).
+    The measured wrench takes the accelerometer as m (a_k-1 + a_k) / 2 and the gyro as
+    I (w_k - w_k-1) / dt; the inverse mixer A^-1 makes each rotor's thrust a weighted sum
+    of the four axes' noises; the low-pass h and, at a constant hover command F_h, the fit's
+    exponential mean g = (1 - lambda) lambda^j follow. So, for rotor i (the same for all
+    four of this symmetric mixer),
+
+        var(e_i) = sum_axis (A^-1_i,axis s_axis / F_h)^2 sum_n ((c_axis * h * g)_n)^2
+
+    with s = m sigma_a, I_x sigma_g / dt, ... and c = (1/2, 1/2) or (1, -1). Evaluated on
+    the impulse responses, so it is exact for the detector's own discrete filters.
+    """
+    forgetting = math.exp(-dt_s / params.time_constant_s)
+    n = int(20.0 * (params.time_constant_s + 1.0 / params.filter_cutoff_hz) / dt_s) + 8
+    h = _impulse_response(butterworth2(params.filter_cutoff_hz, dt_s), n)
+    g = (1.0 - forgetting) * forgetting ** np.arange(n)
+    hg = np.convolve(h, g)[:n]
+    sigma_gyro = gyro_noise_density_rad_s_rthz / math.sqrt(dt_s)
+    sigma_accel = accel_noise_density_m_s2_rthz / math.sqrt(dt_s)
+    mean_pair = np.convolve(hg, (0.5, 0.5))
+    difference = np.convolve(hg, (1.0, -1.0))
+    ix, iy, iz = vehicle.inertia_kg_m2
+    arm = vehicle.arm_length_m
+    yaw_arm = vehicle.drag_torque_coefficient_n_m_s2 / vehicle.thrust_coefficient_n_s2
+    # rotor 1's row of allocate(): 1/4 of U1, -1/(2 l) of U_pitch, 1/(4 d/b) of U_yaw
+    thrust = 0.25 * vehicle.mass_kg * sigma_accel
+    pitch = iy * sigma_gyro / dt_s / (2.0 * arm)
+    yaw = iz * sigma_gyro / dt_s / (4.0 * yaw_arm)
+    variance = (thrust ** 2 * float(np.sum(mean_pair ** 2))
+                + (pitch ** 2 + yaw ** 2) * float(np.sum(difference ** 2)))
+    return math.sqrt(variance) / vehicle.hover_rotor_thrust_n
+
+
+# The per-tick bundles are plain tuples (numba takes a tuple of floats and arrays from
+# Python at no cost, a namedtuple at 1-3 us a call; the detector runs every tick):
+#   model: (rigid, has_imu, dt_s, forgetting, constants, rotor, coefficients, bias_gain):
+#          the plant model (True: the rigid body), whether the IMU is read, the tick [s],
+#          lambda, ``plant_constants(vehicle)``, the rotor lag (tau up, tau down [s]; 0:
+#          instant), the Butterworth coefficients and the thrust-bias estimate's gain a tick
+#   state: arrays written in place: ``speeds`` (4) the model's rotor speeds; ``sample``
+#          (2, 10) this tick's and the last tick's (rates 3, specific force along z 1,
+#          thrust axis 3, world velocity 3); ``memory`` (4, 8) the filters' u_k-1, u_k-2,
+#          y_k-1, y_k-2 of f_1..4 then F_1..4; ``fit`` (5, 4) numerator, denominator,
+#          delivered f_i (filtered), modelled F_i (filtered), estimate; ``bias`` (2) the
+#          thrust bias b_T [N] and 1.0 while it adapts
 
 
 @jit
-def _velocity_and_thrust_axis(rigid, sample):
-    """(World velocity, body z in the world) of one sample, in the plant model's terms.
+def _mean_square_speed(w0, w_cmd, tau_s, dt_s):
+    """Return (mean of w^2 over the tick, w at its end) of w = c + (w0 - c) e^(-t/tau)."""
+    if tau_s <= 0.0:
+        return w_cmd * w_cmd, w_cmd
+    decay = math.exp(-dt_s / tau_s)
+    d = w0 - w_cmd
+    first = tau_s / dt_s * (1.0 - decay)
+    second = 0.5 * tau_s / dt_s * (1.0 - decay * decay)
+    return w_cmd * w_cmd + 2.0 * w_cmd * d * first + d * d * second, w_cmd + d * decay
 
-    Rigid body: R(quat) v_body and R(quat) e3 from the Odometry fields, no Euler angles in
-    between. Eq. 1: the 12-state's world velocity and R(phi, theta, psi) e3.
+
+@jit
+def model_thrusts(model, speeds, forces_cmd_n, out):
+    """Advance the model's rotor speeds over the tick; write each rotor's mean thrust to ``out``.
+
+    The plant's lag (core/model/rotors.py): the time constant chosen once a tick, up if the
+    speed command is above the speed. Returns the mean residual speed
+    Omega = -w1 + w2 - w3 + w4 [rad/s] (eq. 1) of the tick.
     """
-    fields, x = sample
+    dt_s = model[2]
+    p = model[4][0]
+    rotor = model[5]
+    b = p.thrust_coefficient_n_s2
+    omega = 0.0
+    for i in range(4):
+        w_cmd = math.sqrt(clamp_thrust(forces_cmd_n[i], p.rotor_thrust_max_n) / b)
+        w0 = speeds[i]
+        tau = rotor[0] if w_cmd > w0 else rotor[1]
+        mean_square, w1 = _mean_square_speed(w0, w_cmd, tau, dt_s)
+        speeds[i] = w1
+        out[i] = b * mean_square
+        mid = 0.5 * (w0 + w1)
+        omega += mid if i % 2 == 1 else -mid
+    return omega
+
+
+@jit
+def take_sample(model, fields, x, imu, out):
+    """Write what the wrench is measured from at t_k into ``out`` (10): see the bundles.
+
+    Rates: the gyro's body rates (whichever plant: the torque balance is then the rigid
+    body's, see ``measured_wrench``), or without an IMU the odometry's (body rates for the
+    rigid body, the 12-state's Euler rates for eq. 1); the accelerometer's z (0 without).
+    """
+    rigid = model[0]
+    if model[1]:
+        rates = (imu[0], imu[1], imu[2])
+        out[3] = imu[5]
+    elif rigid:
+        rates = (fields[10], fields[11], fields[12])
+    else:
+        rates = (x[9], x[10], x[11])
     if rigid:
         matrix = quaternion_to_matrix(fields[3], fields[4], fields[5], fields[6])
-        return rotate(matrix, (fields[7], fields[8], fields[9])), body_z(matrix)
-    return (x[6], x[7], x[8]), body_z(euler_to_matrix(x[3], x[4], x[5]))
+        axis = body_z(matrix)
+        velocity = rotate(matrix, (fields[7], fields[8], fields[9]))
+    else:
+        axis = body_z(euler_to_matrix(x[3], x[4], x[5]))
+        velocity = (x[6], x[7], x[8])
+    for j in range(3):
+        out[j] = rates[j]
+        out[4 + j] = axis[j]
+        out[7 + j] = velocity[j]
 
 
 @jit
-def _rates(rigid, sample):
-    """Return the rates the torque balance is written in: body rates (rigid) or Euler rates."""
-    fields, x = sample
-    if rigid:
-        return fields[10], fields[11], fields[12]
-    return x[9], x[10], x[11]
+def measured_wrench(model, before, after, omega):
+    """(T [N], tau_roll, tau_pitch, tau_yaw [N m]) the rotors gave over the tick.
 
-
-@jit
-def measured_wrench(model, before, after, forces_cmd_n):
-    """(T [N], tau_roll, tau_pitch, tau_yaw [N m]) the rotors gave over one tick.
-
-    ``model`` (above), rigid: Newton-Euler in body rates from the Odometry fields; otherwise
-    eq. 1 in Euler rates from the 12-states. ``before``, ``after``: the samples at either
-    end; ``forces_cmd_n``: the commands held over the tick.
+    ``before``, ``after``: the samples (``take_sample``) at either end; ``omega``: the
+    model's residual rotor speed. T: the accelerometer's mean m (a_z,k-1 + a_z,k) / 2 plus
+    the body-z drag of the measured velocity, or without an IMU the change of velocity:
+    (m dv / dt + K v + m g e3) . n. tau: the rates' change over the tick, at mid-tick
+    (the rigid body's Newton-Euler; eq. 1 in Euler rates only without an IMU). With the
+    gyro, the paper's plant too is balanced in body rates: converting them to Euler rates
+    needs the attitude, which the odometry gives 10 ms late and held at 100 Hz, and that
+    lag alone read a 29 % loss in case 3's waypoint step (measured, px4_sitl seed 2; 5 %
+    with Newton-Euler, the Euler-rate terms it leaves out being second order in the rates).
     """
-    rigid, dt_s, _, constants = model
-    p = constants[0]
+    rigid, has_imu, dt_s = model[0], model[1], model[2]
+    p = model[4][0]
     mass = p.mass_kg
-    v0, n0 = _velocity_and_thrust_axis(rigid, before)
-    v1, n1 = _velocity_and_thrust_axis(rigid, after)
-    nx = n0[0] + n1[0]
-    ny = n0[1] + n1[1]
-    nz = n0[2] + n1[2]
+    nx = before[4] + after[4]
+    ny = before[5] + after[5]
+    nz = before[6] + after[6]
     norm = math.sqrt(nx * nx + ny * ny + nz * nz)
-    fx = mass * (v1[0] - v0[0]) / dt_s + p.drag_x_n_s_m * 0.5 * (v0[0] + v1[0])
-    fy = mass * (v1[1] - v0[1]) / dt_s + p.drag_y_n_s_m * 0.5 * (v0[1] + v1[1])
-    fz = (mass * (v1[2] - v0[2]) / dt_s + p.drag_z_n_s_m * 0.5 * (v0[2] + v1[2])
-          + mass * p.gravity_m_s2)
-    thrust = (fx * nx + fy * ny + fz * nz) / norm
-    omega = residual_rotor_speed(forces_cmd_n, p.thrust_coefficient_n_s2, p.rotor_thrust_max_n)
+    vx = 0.5 * (before[7] + after[7])
+    vy = 0.5 * (before[8] + after[8])
+    vz = 0.5 * (before[9] + after[9])
+    drag_along_axis = (p.drag_x_n_s_m * vx * nx + p.drag_y_n_s_m * vy * ny
+                       + p.drag_z_n_s_m * vz * nz) / norm
+    if has_imu:   # the accelerometer reads (thrust - drag) / m along body z
+        thrust = mass * 0.5 * (before[3] + after[3]) + drag_along_axis
+    else:
+        fx = mass * (after[7] - before[7]) / dt_s
+        fy = mass * (after[8] - before[8]) / dt_s
+        fz = mass * (after[9] - before[9]) / dt_s + mass * p.gravity_m_s2
+        thrust = (fx * nx + fy * ny + fz * nz) / norm + drag_along_axis
     ix = p.inertia_x_kg_m2
     iy = p.inertia_y_kg_m2
     iz = p.inertia_z_kg_m2
     jr = p.rotor_inertia_kg_m2
-    w0 = _rates(rigid, before)
-    w1 = _rates(rigid, after)
-    a = 0.5 * (w0[0] + w1[0])
-    b = 0.5 * (w0[1] + w1[1])
-    c = 0.5 * (w0[2] + w1[2])
-    da = (w1[0] - w0[0]) / dt_s
-    db = (w1[1] - w0[1]) / dt_s
-    dc = (w1[2] - w0[2]) / dt_s
-    if rigid:   # I w' + w x (I w) + w x (Jr Omega e3) + K_r w
+    a = 0.5 * (before[0] + after[0])
+    b = 0.5 * (before[1] + after[1])
+    c = 0.5 * (before[2] + after[2])
+    da = (after[0] - before[0]) / dt_s
+    db = (after[1] - before[1]) / dt_s
+    dc = (after[2] - before[2]) / dt_s
+    if rigid or has_imu:   # I w' + w x (I w) + w x (Jr Omega e3) + K_r w (gyro: body rates)
         tau_roll = ix * da + (iz - iy) * b * c + jr * b * omega + p.drag_roll_n_m_s * a
         tau_pitch = iy * db + (ix - iz) * c * a - jr * a * omega + p.drag_pitch_n_m_s * b
         tau_yaw = iz * dc + (iy - ix) * a * b + p.drag_yaw_n_m_s * c
@@ -134,53 +299,100 @@ def measured_wrench(model, before, after, forces_cmd_n):
 
 
 @jit
-def fit_effectiveness(model, before, after, forces_cmd_n, fit):
-    """One least-squares step: writes each rotor's delivered thrust and its effectiveness.
+def _low_pass(coefficients, memory, column, u):
+    """One step of the Butterworth filter on ``memory``'s column; returns y_k."""
+    b0, b1, b2, a1, a2 = coefficients
+    y = (b0 * u + b1 * memory[0, column] + b2 * memory[1, column]
+         - a1 * memory[2, column] - a2 * memory[3, column])
+    memory[1, column] = memory[0, column]
+    memory[0, column] = u
+    memory[3, column] = memory[2, column]
+    memory[2, column] = y
+    return y
 
-    ``model``, ``before``, ``after``, ``fit``: the bundles above (``fit`` in place).
+
+@jit
+def fit_effectiveness(model, speeds, sample, memory, fit, bias, forces_cmd_n, adapt_bias):
+    """One tick of the detector: model, measurement, filters, bias and least squares.
+
+    ``sample[0]``: the last tick's sample, ``sample[1]``: this tick's; ``forces_cmd_n``: the
+    command that acted over the tick (after the world's command delay); ``adapt_bias``:
+    False while a rotor is in alarm (the bias must not learn the fault).
     """
-    _, _, forgetting, constants = model
-    numerator, denominator, delivered_n, estimate = fit
-    p = constants[0]
-    thrust, tau_roll, tau_pitch, tau_yaw = measured_wrench(model, before, after, forces_cmd_n)
+    forgetting = model[3]
+    p = model[4][0]
+    coefficients = model[6]
+    modelled = np.empty(4)
+    omega = model_thrusts(model, speeds, forces_cmd_n, modelled)
+    thrust, tau_roll, tau_pitch, tau_yaw = measured_wrench(model, sample[0], sample[1], omega)
+    collective = modelled[0] + modelled[1] + modelled[2] + modelled[3]
+    if model[1] and adapt_bias:   # the accelerometer's bias: the slow mean of the residual
+        bias[0] += model[7] * (thrust - collective - bias[0])
+    thrust -= bias[0]
     f = allocate(thrust, tau_roll, tau_pitch, tau_yaw, p.arm_length_m,
                  p.thrust_coefficient_n_s2, p.drag_torque_coefficient_n_m_s2)
+    weight = _REGULARISING_COMMAND_N * _REGULARISING_COMMAND_N
     for i in range(4):
-        command = clamp_thrust(forces_cmd_n[i], p.rotor_thrust_max_n)
-        delivered_n[i] = f[i]
-        weight = _REGULARISING_COMMAND_N * _REGULARISING_COMMAND_N
-        numerator[i] = forgetting * numerator[i] + f[i] * command + weight * estimate[i]
-        denominator[i] = forgetting * denominator[i] + command * command + weight
-        estimate[i] = min(1.0, max(0.0, numerator[i] / denominator[i]))
+        delivered = _low_pass(coefficients, memory, i, f[i])
+        command = _low_pass(coefficients, memory, 4 + i, modelled[i])
+        fit[2, i] = delivered
+        fit[3, i] = command
+        fit[0, i] = forgetting * fit[0, i] + delivered * command + weight * fit[4, i]
+        fit[1, i] = forgetting * fit[1, i] + command * command + weight
+        fit[4, i] = min(1.0, max(0.0, fit[0, i] / fit[1, i]))
 
 
 class FaultDetector:
     """Per-rotor effectiveness estimate, alarms and isolation; explicit dt and state.
 
-    ``update(fields, x, forces_cmd_n)`` takes tick k's Odometry fields and 12-state and the
-    commands held over the tick before; it returns ``estimate`` (4 fractions). Then
-    ``alarm`` (4 flags), ``isolated_rotor`` (1..4 of the lowest estimate in alarm, 0 if
-    none) and ``total_loss_rotor`` (1..4 at or near total loss, 0 if none) hold.
+    ``update(fields, x, forces_cmd_n, imu)`` takes tick k's measured Odometry fields and
+    12-state, the commands of tick k-1 and tick k's IMU sample (gyro, accelerometer: 6
+    floats; None in the ideal world); it returns ``estimate`` (4 fractions). Then ``alarm``
+    (4 flags), ``isolated_rotor`` (1..4 of the lowest estimate in alarm, 0 if none) and
+    ``total_loss_rotor`` (1..4 at or near total loss, 0 if none) hold. ``world``: a
+    DetectorWorld (None: the ideal world's).
     """
 
-    def __init__(self, params, vehicle, dt_s, plant_model='paper'):
+    def __init__(self, params, vehicle, dt_s, plant_model='paper', world=None):
         if not dt_s > 0.0:
             raise ValueError(f'detector step must be > 0 s, got {dt_s!r}')
         if plant_model not in PLANT_MODELS:
             raise ValueError(f'plant model must be one of {PLANT_MODELS}, got {plant_model!r}')
+        world = DetectorWorld() if world is None else world
         self.params = params
+        self.world = world
         self.dt_s = float(dt_s)
         self.rigid = plant_model == 'rigid_body'
         self._forgetting = math.exp(-self.dt_s / params.time_constant_s)
-        self._model = (self.rigid, self.dt_s, self._forgetting, plant_constants(vehicle))
-        # A healthy prior: as if the hover command had been fitted for ever.
+        bias_gain = 1.0 - math.exp(-self.dt_s / params.accel_bias_time_constant_s)
+        self._model = (self.rigid, bool(world.has_imu), self.dt_s, self._forgetting,
+                       plant_constants(vehicle),
+                       np.array([world.rotor_time_constant_up_s,
+                                 world.rotor_time_constant_down_s]),
+                       butterworth2(params.filter_cutoff_hz, self.dt_s), bias_gain)
+        self.noise_sigma = effectiveness_noise_sigma(
+            params, vehicle, self.dt_s, world.gyro_noise_density_rad_s_rthz,
+            world.accel_noise_density_m_s2_rthz)
+        # The alarm threshold: the configured floor, or the noise's k sigma if larger.
+        self.alarm_loss = max(params.alarm_loss, params.threshold_sigmas * self.noise_sigma)
         hover = vehicle.hover_rotor_thrust_n
+        self.hover_n = hover
+        # The model's rotors start at the hover command's steady speed, as the plant's.
+        self.speeds = np.full(4, math.sqrt(hover / vehicle.thrust_coefficient_n_s2))
+        self.sample = np.zeros((2, 10))
+        self.memory = np.full((4, 8), hover)   # the filters at rest on hover
+        # A healthy prior: as if the hover command had been fitted for ever.
         prior = hover * hover / (1.0 - self._forgetting)
-        self.numerator = np.full(4, prior)
-        self.denominator = np.full(4, prior)
-        self.estimate = np.ones(4)
-        self.delivered_n = np.zeros(4)
-        self._fit = (self.numerator, self.denominator, self.delivered_n, self.estimate)
+        self.fit = np.zeros((5, 4))
+        self.fit[0:2] = prior
+        self.fit[2:4] = hover
+        self.fit[4] = 1.0
+        self.estimate = self.fit[4]
+        self.delivered_n = self.fit[2]
+        self.modelled_n = self.fit[3]
+        self.bias = np.zeros(1)
+        # The commands not yet acting: the world's command delay (hover before the first).
+        self._commands = [(hover,) * 4] * world.command_delay_ticks
         self.alarm = np.zeros(4)
         self.isolated_rotor = 0
         self.total_loss_rotor = 0
@@ -188,32 +400,41 @@ class FaultDetector:
         self._alarm_count = [0, 0, 0, 0]
         self._clear_count = [0, 0, 0, 0]
         self._total_count = [0, 0, 0, 0]
-        self._previous = None
+        self._started = False
+        self._no_imu = (0.0,) * 6   # the ideal world's: unread (``has_imu`` False)
 
-    def update(self, fields, x, forces_cmd_n):
-        """Fit the tick that ended at this state; return the estimate (a view, 4 floats)."""
-        sample = (fields, x)
-        if self._previous is not None:
-            fit_effectiveness(self._model, self._previous, sample, tuple(forces_cmd_n),
-                              self._fit)
-        self._previous = sample
+    def update(self, fields, x, forces_cmd_n, imu=None):
+        """Fit the tick that ended at this sample; return the estimate (a view, 4 floats)."""
+        if self.world.has_imu and imu is None:
+            raise ValueError('this world has an IMU: the detector needs its sample')
+        sample = self.sample
+        sample[0] = sample[1]
+        take_sample(self._model, fields, x, self._no_imu if imu is None else tuple(imu),
+                    sample[1])
+        commands = self._commands
+        commands.append(tuple(forces_cmd_n))
+        acting = commands.pop(0)
+        if self._started:
+            fit_effectiveness(self._model, self.speeds, sample, self.memory, self.fit,
+                              self.bias, acting, not self.alarm.any())
+        self._started = True
         self._classify()
         return self.estimate
 
     def _classify(self):
         params = self.params
         n = self._persist_ticks
+        alarm_loss = self.alarm_loss
         for i, e in enumerate(self.estimate.tolist()):
             loss = 1.0 - e
             if self.alarm[i] == 0.0:
-                self._alarm_count[i] = self._alarm_count[i] + 1 if loss > params.alarm_loss \
-                    else 0
+                self._alarm_count[i] = self._alarm_count[i] + 1 if loss > alarm_loss else 0
                 if self._alarm_count[i] >= n:
                     self.alarm[i] = 1.0
                     self._clear_count[i] = 0
             else:
                 self._clear_count[i] = self._clear_count[i] + 1 \
-                    if loss < 0.5 * params.alarm_loss else 0
+                    if loss < 0.5 * alarm_loss else 0
                 if self._clear_count[i] >= n:
                     self.alarm[i] = 0.0
                     self._alarm_count[i] = 0

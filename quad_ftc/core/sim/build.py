@@ -9,7 +9,7 @@ whatever the law.
 from quad_ftc.core.config.parse import ConfigError
 from quad_ftc.core.control.active_ftc import ActiveFtc
 from quad_ftc.core.control.attitude import AttitudeController, SMC_LAWS
-from quad_ftc.core.control.detection import FaultDetector
+from quad_ftc.core.control.detection import detector_world, FaultDetector
 from quad_ftc.core.control.interface import Detection
 from quad_ftc.core.control.position import PositionController
 from quad_ftc.core.model.dynamics import Plant
@@ -41,12 +41,15 @@ class Detector:
     def __init__(self, fault_detector=None):
         self.fault_detector = fault_detector
 
-    def detect(self, odometry, state, forces_cmd_n):
-        """Fit the tick that ended at this state (commands ``forces_cmd_n`` held over it)."""
+    def detect(self, odometry, state, forces_cmd_n, imu=None):
+        """Fit the tick that ended at this state (commands ``forces_cmd_n`` held over it).
+
+        ``imu``: the tick's IMU sample (gyro, accelerometer) in a world with an IMU.
+        """
         detector = self.fault_detector
         if detector is None:
             return None
-        detector.update(odometry, state, forces_cmd_n)
+        detector.update(odometry, state, forces_cmd_n, imu)
         return detection_of(detector)
 
 
@@ -56,12 +59,20 @@ def detection_of(detector):
                      detector.total_loss_rotor)
 
 
-def make_detector(controller, case, vehicle, flight):
-    """Build the law's detector: active_ftc's on the case's plant model, else a null one."""
+def make_detector(controller, case, vehicle, flight, world=None):
+    """Build the law's detector: active_ftc's on the case's plant model, else a null one.
+
+    ``world``: the World the flight flies (``world_tick.flight_world``; None: the ideal
+    loop): its rotor time constants, delays and IMU are the detector's model of them.
+    """
     if controller.law != ActiveFtc.name:
         return Detector()
-    return Detector(FaultDetector(controller.active_ftc.detector, vehicle,
-                                  1.0 / flight.attitude_rate_hz, plant_model_of(case, flight)))
+    try:
+        return Detector(FaultDetector(controller.active_ftc.detector, vehicle,
+                                      1.0 / flight.attitude_rate_hz,
+                                      plant_model_of(case, flight), detector_world(world)))
+    except ValueError as exc:
+        raise ConfigError(f'{controller.source}: {exc}') from None
 
 
 def make_position_controller(case, vehicle, flight):

@@ -64,18 +64,21 @@ class ClosedLoop:
         self.plant = make_plant(case, vehicle, flight)
         self.position = make_position_controller(case, vehicle, flight)
         self.attitude = make_attitude_controller(controller, vehicle, flight)
-        self.detector = make_detector(controller, case, vehicle, flight)
         self.tick_period_ns = period_ns(flight.attitude_rate_hz)
         self.setpoint = None
         self.reference = None
         self.log = FlightLogBuilder(case.reference.regulates_xy, tick_count(case, flight))
         self.end = None   # (outcome, reason) once the flight has ended early
         self.world = flight_world(world, case, flight)
+        self.detector = make_detector(controller, case, vehicle, flight, self.world)
         if self.world is not None:
             self.in_world = WorldPlant(self.plant, self.world, flight_entropy(case, entropy),
                                        flight, vehicle, self.attitude.forces_n)
             self.plant = self.in_world.plant
             self.log.with_world()
+        # The detector reads the IMU sample of the tick (world_sense writes it in place).
+        self._imu = (self.in_world.arrays.imu_sample if self.world is not None
+                     and self.world.imu is not None else None)
 
     def step(self, k):
         """Run tick ``k`` (see the module docstring); return (outcome, reason) if it ends."""
@@ -91,7 +94,7 @@ class ClosedLoop:
             self.setpoint = through_message_call(self.position.update(
                 t_s, Observation(odometry, state), self.reference))
         detection = self.detector.detect(odometry, state,                 # 2b. detect
-                                         self.attitude.forces_n)
+                                         self.attitude.forces_n, self._imu)
         command = self.attitude.update(t_s, Observation(odometry, state, detection),
                                        self.setpoint)                     # 3. attitude
         if self.world is None:

@@ -245,6 +245,20 @@ DETECTOR_FIELDS = {
                                     minimum=0.0, maximum=10.0,
                                     description='how long an alarm or total-loss condition '
                                                 'must hold [s]'),
+    'detector_filter_cutoff_hz': Field('float', default=DetectorParams.filter_cutoff_hz,
+                                       minimum=0.0, maximum=1e4, exclusive_minimum=True,
+                                       description='cutoff of the second-order Butterworth '
+                                                   'low-pass on the measured and modelled '
+                                                   'rotor thrusts [Hz], below Nyquist'),
+    'detector_threshold_sigmas': Field('float', default=DetectorParams.threshold_sigmas,
+                                       minimum=0.0, maximum=1e3,
+                                       description="the alarm threshold is at least this "
+                                                   "many sigmas of the IMU noise's effect on "
+                                                   "the estimate"),
+    'detector_accel_bias_time_constant_s': Field(
+        'float', default=DetectorParams.accel_bias_time_constant_s, minimum=0.0,
+        maximum=1e4, exclusive_minimum=True,
+        description="memory of the accelerometer's thrust-bias estimate [s]"),
 }
 REDUCED_ATTITUDE_FIELDS = {
     'reduced_spin_rate_rad_s': Field(
@@ -288,7 +302,11 @@ def detector_params(values):
     return DetectorParams(time_constant_s=values['detector_time_constant_s'],
                           alarm_loss=values['detector_alarm_loss'],
                           total_loss_effectiveness=values['detector_total_loss_effectiveness'],
-                          persistence_s=values['detector_persistence_s'])
+                          persistence_s=values['detector_persistence_s'],
+                          filter_cutoff_hz=values['detector_filter_cutoff_hz'],
+                          threshold_sigmas=values['detector_threshold_sigmas'],
+                          accel_bias_time_constant_s=values[
+                              'detector_accel_bias_time_constant_s'])
 
 
 # Controller parameter files (ROS 2 form). Names are the attitude_controller's parameters.
