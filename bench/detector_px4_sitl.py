@@ -138,14 +138,14 @@ def _jobs(args):
     for seed in range(args.hovers):
         jobs.append(('hover', 'case5', 1000 + seed, None, paper, world))
     for case in ('case1', 'case2', 'case3', 'case4'):
-        for seed in range(args.seeds):
+        for seed in range(args.seeds if case in ('case1', 'case2') else args.long_seeds):
             jobs.append(('fault', case, 2000 + seed, None, paper, world))
     for rotor in (1, 2, 3, 4):
         for onset in args.onsets:
             for seed in range(args.loss_seeds):
                 jobs.append(('loss', 'case5', 3000 + seed, (rotor, onset), paper, world))
     for case in ('case5', 'case6'):
-        for seed in range(args.survival_seeds):
+        for seed in range(args.survival_seeds if case == 'case5' else args.case6_seeds):
             jobs.append(('survive', case, 4000 + seed, None, paper, world))
     return jobs
 
@@ -212,17 +212,20 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--world', default='px4_sitl')
     parser.add_argument('--workers', type=int, default=2)
-    parser.add_argument('--hovers', type=int, default=60)
-    parser.add_argument('--seeds', type=int, default=35, help='of each of cases 1-4')
+    parser.add_argument('--hovers', type=int, default=100)
+    parser.add_argument('--seeds', type=int, default=30, help='of each of cases 1-2')
+    parser.add_argument('--long-seeds', type=int, default=20, help='of each of cases 3-4')
     parser.add_argument('--onsets', type=float, nargs='+', default=(5.0, 6.37, 8.111))
     parser.add_argument('--loss-seeds', type=int, default=10)
-    parser.add_argument('--survival-seeds', type=int, default=100)
+    parser.add_argument('--survival-seeds', type=int, default=100, help='of case 5')
+    parser.add_argument('--case6-seeds', type=int, default=50)
     parser.add_argument('--paper-masmc', action='store_true')
     parser.add_argument('--only', choices=('clean', 'loss', 'survive'), default=None)
     parser.add_argument('--quick', action='store_true', help='a few of each (a smoke run)')
     args = parser.parse_args()
     if args.quick:
-        args.hovers, args.seeds, args.loss_seeds, args.survival_seeds = 2, 1, 1, 2
+        args.hovers, args.seeds, args.long_seeds = 2, 1, 1
+        args.loss_seeds, args.survival_seeds, args.case6_seeds = 1, 2, 2
     jobs = _jobs(args)
     if args.only:
         kinds = {'clean': ('hover', 'fault'), 'loss': ('loss',), 'survive': ('survive',)}

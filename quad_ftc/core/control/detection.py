@@ -38,7 +38,10 @@ A rotor is in alarm when its loss 1 - e_i exceeds the alarm threshold for
 ``persistence_s`` (hysteresis: it clears below half of that); the threshold is the larger
 of ``alarm_loss`` and ``threshold_sigmas`` x the standard deviation the IMU's white noise
 gives the estimate of a healthy hovering rotor (``effectiveness_noise_sigma``, from the
-world's noise densities). A rotor is at or near total loss when e_i stays below
+world's noise densities), scaled by F_hover / F_rms,i: the fit divides the noise by the
+rotor's recent rms modelled thrust, so a rotor the law has been commanding low (yaw
+chattering in a waypoint step: 0.1-0.3 N) reads noisier (without the scaling, 0.85 on a
+healthy rotor in case 3's 25 s step, px4_sitl). A rotor is at or near total loss when e_i stays below
 ``total_loss_effectiveness``. PX4's motor-failure detector compares each ESC's current
 with a model of the current its command should draw (docs.px4.io, "Offline Motor Failure
 Replay"): it needs ESC telemetry and says failed or not; this needs only the IMU and says
@@ -51,7 +54,8 @@ import math
 import numpy as np
 from quad_ftc.core.jit import jit
 from quad_ftc.core.model.dynamics import allocate, clamp_thrust, plant_constants
-from quad_ftc.core.model.rotation import body_z, euler_to_matrix, quaternion_to_matrix, rotate
+from quad_ftc.core.model.rotation import (body_rates_to_euler_rates, body_z, euler_to_matrix,
+                                          euler_trig, quaternion_to_matrix, rotate)
 
 PLANT_MODELS = ('paper', 'rigid_body')
 # Each tick also "measures" the current estimate with the weight of a command of this size:
@@ -80,12 +84,13 @@ class DetectorWorld:
     rotor_time_constant_up_s: float = 0.0     # 0: the thrust follows the command at once
     rotor_time_constant_down_s: float = 0.0
     command_delay_ticks: int = 0
+    measurement_delay_ticks: int = 0          # the odometry's delay [attitude ticks]
     has_imu: bool = False
     gyro_noise_density_rad_s_rthz: float = 0.0
     accel_noise_density_m_s2_rthz: float = 0.0
 
 
-def detector_world(world, noise_scale=None):
+def detector_world(world, attitude_rate_hz, noise_scale=None):
     """Return the DetectorWorld of a World (core/sim/world.py); None: the ideal world's."""
     if world is None:
         return DetectorWorld()
@@ -95,7 +100,8 @@ def detector_world(world, noise_scale=None):
     return DetectorWorld(
         0.0 if rotors is None else rotors['time_constant_up_s'],
         0.0 if rotors is None else rotors['time_constant_down_s'],
-        world.command_delay_ticks, imu is not None,
+        world.command_delay_ticks, world.measurement_delay_ticks(attitude_rate_hz),
+        imu is not None,
         0.0 if imu is None else scale * imu['gyro_noise_density_rad_s_rthz'],
         0.0 if imu is None else scale * imu['accel_noise_density_m_s2_rthz'])
 
@@ -216,8 +222,10 @@ def model_thrusts(model, speeds, forces_cmd_n, out):
 
 
 @jit
-def take_sample(model, fields, x, imu, out):
-    """Write what the wrench is measured from at t_k into ``out`` (10): see the bundles.
+def take_sample(model, fields, x, imu, attitude, out):
+    """Write what the wrench is measured from at t_k into ``out`` (12): see the bundles.
+
+    ``attitude``: (roll, pitch) [rad] of the gyro-propagated attitude (eq. 1 with an IMU).
 
     Rates: the gyro's body rates (whichever plant: the torque balance is then the rigid
     body's, see ``measured_wrench``), or without an IMU the odometry's (body rates for the
@@ -242,6 +250,8 @@ def take_sample(model, fields, x, imu, out):
         out[j] = rates[j]
         out[4 + j] = axis[j]
         out[7 + j] = velocity[j]
+    out[10] = attitude[0]
+    out[11] = attitude[1]
 
 
 @jit
@@ -252,11 +262,11 @@ def measured_wrench(model, before, after, omega):
     model's residual rotor speed. T: the accelerometer's mean m (a_z,k-1 + a_z,k) / 2 plus
     the body-z drag of the measured velocity, or without an IMU the change of velocity:
     (m dv / dt + K v + m g e3) . n. tau: the rates' change over the tick, at mid-tick
-    (the rigid body's Newton-Euler; eq. 1 in Euler rates only without an IMU). With the
-    gyro, the paper's plant too is balanced in body rates: converting them to Euler rates
-    needs the attitude, which the odometry gives 10 ms late and held at 100 Hz, and that
-    lag alone read a 29 % loss in case 3's waypoint step (measured, px4_sitl seed 2; 5 %
-    with Newton-Euler, the Euler-rate terms it leaves out being second order in the rates).
+    (the rigid body's Newton-Euler, or eq. 1 in Euler rates). With the gyro, eq. 1's Euler
+    rates and accelerations come from the body rates through W(eta) at an attitude the
+    gyro propagates over the odometry's delay: converting at the odometry's own attitude
+    (10 ms late, held at 100 Hz) read a 29 % loss in case 3's waypoint step (px4_sitl,
+    seed 2), and Newton-Euler on the body rates 12 % (eq. 1 is not a rigid body).
     """
     rigid, has_imu, dt_s = model[0], model[1], model[2]
     p = model[4][0]
@@ -287,7 +297,19 @@ def measured_wrench(model, before, after, omega):
     da = (after[0] - before[0]) / dt_s
     db = (after[1] - before[1]) / dt_s
     dc = (after[2] - before[2]) / dt_s
-    if rigid or has_imu:   # I w' + w x (I w) + w x (Jr Omega e3) + K_r w (gyro: body rates)
+    if has_imu and not rigid:
+        # eq. 1 from body rates: w = W(eta) eta', so eta'' = W^-1 (w' - W' eta'), at the
+        # gyro-propagated attitude (FaultDetector._propagate), which is not differentiated.
+        roll = 0.5 * (before[10] + after[10])
+        pitch = 0.5 * (before[11] + after[11])
+        trig = euler_trig(roll, pitch, 0.0)
+        sr, cr, sp, cp = trig[0], trig[1], trig[2], trig[3]
+        a, b, c = body_rates_to_euler_rates(trig, (a, b, c))
+        dw = (da - (-cp * b * c),
+              db - (-sr * a * b + (cr * cp * a - sr * sp * b) * c),
+              dc - (-cr * a * b + (-sr * cp * a - cr * sp * b) * c))
+        da, db, dc = body_rates_to_euler_rates(trig, dw)
+    if rigid:   # I w' + w x (I w) + w x (Jr Omega e3) + K_r w
         tau_roll = ix * da + (iz - iy) * b * c + jr * b * omega + p.drag_roll_n_m_s * a
         tau_pitch = iy * db + (ix - iz) * c * a - jr * a * omega + p.drag_pitch_n_m_s * b
         tau_yaw = iz * dc + (iy - ix) * a * b + p.drag_yaw_n_m_s * c
@@ -376,10 +398,12 @@ class FaultDetector:
         # The alarm threshold: the configured floor, or the noise's k sigma if larger.
         self.alarm_loss = max(params.alarm_loss, params.threshold_sigmas * self.noise_sigma)
         hover = vehicle.hover_rotor_thrust_n
+        self._noise_at_hover = params.threshold_sigmas * self.noise_sigma * hover
+        self.alarm_threshold = np.full(4, self.alarm_loss)   # per rotor, this tick
         self.hover_n = hover
         # The model's rotors start at the hover command's steady speed, as the plant's.
         self.speeds = np.full(4, math.sqrt(hover / vehicle.thrust_coefficient_n_s2))
-        self.sample = np.zeros((2, 10))
+        self.sample = np.zeros((2, 12))
         self.memory = np.full((4, 8), hover)   # the filters at rest on hover
         # A healthy prior: as if the hover command had been fitted for ever.
         prior = hover * hover / (1.0 - self._forgetting)
@@ -401,6 +425,12 @@ class FaultDetector:
         self._clear_count = [0, 0, 0, 0]
         self._total_count = [0, 0, 0, 0]
         self._started = False
+        # eq. 1 with an IMU: the attitude the gyro propagates over the odometry's delay.
+        self._propagates = world.has_imu and not self.rigid
+        self._attitude = None       # (roll, pitch) [rad]
+        self._increments = []       # its last N increments (N = the measurement delay)
+        self._pose = None
+        self._gyro = None
         self._no_imu = (0.0,) * 6   # the ideal world's: unread (``has_imu`` False)
 
     def update(self, fields, x, forces_cmd_n, imu=None):
@@ -409,8 +439,9 @@ class FaultDetector:
             raise ValueError('this world has an IMU: the detector needs its sample')
         sample = self.sample
         sample[0] = sample[1]
-        take_sample(self._model, fields, x, self._no_imu if imu is None else tuple(imu),
-                    sample[1])
+        imu = self._no_imu if imu is None else tuple(imu)
+        attitude = self._propagate(x, imu) if self._propagates else (0.0, 0.0)
+        take_sample(self._model, fields, x, imu, attitude, sample[1])
         commands = self._commands
         commands.append(tuple(forces_cmd_n))
         acting = commands.pop(0)
@@ -421,11 +452,45 @@ class FaultDetector:
         self._classify()
         return self.estimate
 
+    def _propagate(self, x, imu):
+        """Return (roll, pitch) [rad] now: the last pose, moved on by the gyro since it was taken.
+
+        A pose that differs from the last one is new, and N ticks old (the world's delay):
+        the attitude is that pose plus the last N increments W^-1 w dt; between poses it
+        moves on by one increment a tick (the gyro's turn-on bias, 0.0087 rad/s, drifts it
+        by 2e-4 rad over a 20 ms hold).
+        """
+        pose = (x[3], x[4])
+        gyro = (imu[0], imu[1], imu[2])
+        if self._attitude is None:
+            self._attitude, self._pose, self._gyro = pose, pose, gyro
+            return pose
+        roll, pitch = self._attitude
+        mid = tuple(0.5 * (a + b) for a, b in zip(self._gyro, gyro))
+        rates = body_rates_to_euler_rates(euler_trig(roll, pitch, 0.0), mid)
+        step = (rates[0] * self.dt_s, rates[1] * self.dt_s)
+        increments = self._increments
+        increments.append(step)
+        if len(increments) > self.world.measurement_delay_ticks:
+            increments.pop(0)
+        if pose != self._pose:
+            self._attitude = (pose[0] + sum(d[0] for d in increments),
+                              pose[1] + sum(d[1] for d in increments))
+        else:
+            self._attitude = (roll + step[0], pitch + step[1])
+        self._pose, self._gyro = pose, gyro
+        return self._attitude
+
     def _classify(self):
         params = self.params
         n = self._persist_ticks
-        alarm_loss = self.alarm_loss
+        # Per rotor, the noise's share grows as the fit's rms command falls (the fit divides
+        # by it): sigma_e F_hover / F_rms,i, F_rms,i^2 = (1 - lambda) x the denominator.
+        scale = self._noise_at_hover
+        denominator = (1.0 - self._forgetting) * self.fit[1]
         for i, e in enumerate(self.estimate.tolist()):
+            alarm_loss = max(params.alarm_loss, scale / math.sqrt(denominator[i]))
+            self.alarm_threshold[i] = alarm_loss
             loss = 1.0 - e
             if self.alarm[i] == 0.0:
                 self._alarm_count[i] = self._alarm_count[i] + 1 if loss > alarm_loss else 0

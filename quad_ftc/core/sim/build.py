@@ -70,7 +70,8 @@ def make_detector(controller, case, vehicle, flight, world=None):
     try:
         return Detector(FaultDetector(controller.active_ftc.detector, vehicle,
                                       1.0 / flight.attitude_rate_hz,
-                                      plant_model_of(case, flight), detector_world(world)))
+                                      plant_model_of(case, flight),
+                                      detector_world(world, flight.attitude_rate_hz)))
     except ValueError as exc:
         raise ConfigError(f'{controller.source}: {exc}') from None
 
