@@ -48,7 +48,7 @@ def _controller(paper_masmc):
 
 def fly(job):
     """Fly one job; return its figures (a dict)."""
-    kind, case_name, seed, extra, paper_masmc, world_name = job
+    kind, case_name, seed, extra, controller, world_name = job
     from quad_ftc.core.model.faults import fault_from_mapping, FaultSchedule
     from quad_ftc.core.model.vehicle import load_vehicle
     from quad_ftc.core.sim.build import tick_count
@@ -63,7 +63,7 @@ def fly(job):
         case = dataclasses.replace(case, duration_s=onset_s + 1.0, faults=FaultSchedule(
             [fault_from_mapping({'rotor': rotor, 'loss': 1.0, 'onset_s': onset_s}, '<bench>')]))
     faults = [(f.rotor, f.loss, f.onset_s) for f in case.faults.faults]
-    loop = ClosedLoop(case, _controller(paper_masmc), load_flight(), load_vehicle(),
+    loop = ClosedLoop(case, controller, load_flight(), load_vehicle(),
                       load_world(world_name), (seed,))
     n = tick_count(case, loop.flight)
     estimate = np.ones((n, 4))
@@ -134,7 +134,7 @@ def fly(job):
 
 def _jobs(args):
     jobs = []
-    paper, world = args.paper_masmc, args.world
+    paper, world = _controller(args.paper_masmc), args.world   # read once
     for seed in range(args.hovers):
         jobs.append(('hover', 'case5', 1000 + seed, None, paper, world))
     for case in ('case1', 'case2', 'case3', 'case4'):

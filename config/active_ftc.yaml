@@ -1,6 +1,6 @@
 # active_ftc: active fault-tolerant control beside the paper's passive one. MASMC (eq. 24-28,
 # the gains of config/masmc.yaml) flies while the fault_detector estimates each rotor's
-# effectiveness from the state and the rotor commands; once it isolates a rotor at or near
+# effectiveness from the IMU, the state and the rotor commands; once it isolates a rotor at or near
 # total loss, attitude_controller switches for good to the reduced-attitude law: it gives up
 # yaw, spins, and points the thrust axis where the position loop asks.
 # Use: quad-ftc sim --case case5 --controller active_ftc
@@ -17,13 +17,26 @@
     network_adaptation_alpha1: [50.0, 50.0, 50.0]   # alpha_i1
     rbf_centres: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5]
     rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
-    # Fault detection and isolation (quad_ftc/core/detection.py).
-    detector_time_constant_s: 0.005      # memory of the least-squares effectiveness fit [s]
-    detector_alarm_loss: 0.05            # an estimated loss above this (held) is an alarm
+    # Fault detection and isolation (quad_ftc/core/control/detection.py): the IMU's gyro and
+    # accelerometer against the commands through the world's rotor lag and delays.
+    detector_time_constant_s: 0.01       # memory tau_e of the least-squares effectiveness fit
+                                         # [s]: with the filter, a total loss is isolated
+                                         # in about 30 ms (px4_sitl)
+    detector_filter_cutoff_hz: 25.0      # second-order Butterworth on the measured and
+                                         # modelled rotor thrusts [Hz]: the gyro's
+                                         # differentiated noise grows with frequency; 25 Hz
+                                         # is above the rotors' lag (1/(2 pi 12.5 ms) = 13 Hz)
+    detector_threshold_sigmas: 8.0       # the alarm threshold is at least 8 sigma of the
+                                         # IMU noise's effect on the estimate (per rotor,
+                                         # scaled by hover / its rms command): 0.07 in px4_sitl
+    detector_alarm_loss: 0.05            # the threshold's floor (the ideal world's)
     detector_total_loss_effectiveness: 0.35   # effectiveness below this (held): near total
                                               # loss, the switch (MASMC cannot balance yaw
                                               # below 0.27 with 6 N rotors)
-    detector_persistence_s: 0.004        # how long a condition must hold [s]
+    detector_persistence_s: 0.01         # how long a condition must hold [s]
+    detector_accel_bias_time_constant_s: 1.0   # memory of the accelerometer's thrust-bias
+                                               # estimate [s] (turn-on bias: 0.196 m/s^2
+                                               # sigma, 0.13 N), frozen while in alarm
     # The reduced-attitude law (quad_ftc/core/control/reduced_attitude.py).
     reduced_spin_rate_rad_s: 25.0        # yaw rate of the relaxed hover the axis is designed
                                          # for (tilts the primary axis 12 deg on this vehicle)

@@ -100,12 +100,14 @@ TOPICS = (
           "world flights: the vehicle's true state at t_k, laid out as /quad/state; for the "
           'bag alone (the scorecard scores the vehicle): no controller or detector reads it',
           world_only=True),
-    Topic('/quad/imu', 'sensor_msgs/msg/Imu', 'plant_sim', ('recorder',), STREAM,
+    Topic('/quad/imu', 'sensor_msgs/msg/Imu', 'plant_sim', ('fault_detector', 'recorder'),
+          STREAM,
           'rad/s, m/s^2', BODY_FRAME,
           'world flights: the IMU sample of t_k (noise, bias): angular_velocity = gyro, '
           'linear_acceleration = accelerometer (specific force); orientation_covariance[0] '
           '= -1 (no orientation); each covariance diagonal = the per-sample white-noise '
-          'variance', world_only=True),
+          "variance; active_ftc's fault_detector fits it with tick k's state",
+          world_only=True),
     Topic('/quad/wind', 'geometry_msgs/msg/Vector3Stamped', 'plant_sim', ('recorder',), STREAM,
           'm/s', WORLD_FRAME,
           'world flights: the air velocity over [t_k, t_k+1) (steady plus gusts), in odom',

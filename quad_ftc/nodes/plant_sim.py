@@ -59,7 +59,7 @@ from quad_ftc.core.sim.build import make_plant, tick_count
 from quad_ftc.core.sim.runner import warm_up_active_ftc_kernels
 from quad_ftc.core.sim.scenario import CASE_FIELDS, check_run_length, FLIGHT_FIELDS, INPUT_FIELDS
 from quad_ftc.core.sim.termination import end_of_flight
-from quad_ftc.core.sim.world import DEFAULT_WORLD, load_world
+from quad_ftc.core.sim.world import load_world, WORLD_PARAMETER
 from quad_ftc.core.sim.world_tick import flight_entropy, flight_world, WorldPlant
 from quad_ftc.core.timing import NS_PER_S, period_ns, stamp_to_s
 from quad_ftc.graph.schedule import (FreeRun, gone_inputs, Lockstep, LONG_LATE_RUN_S,
@@ -99,10 +99,7 @@ FIELDS = {
     'controller': Field('str', default='masmc',
                         description="the flight's attitude law: which nodes must be up before "
                                     'tick 0 (active_ftc adds fault_detector)'),
-    'world': Field('str', default=DEFAULT_WORLD,
-                   description='the world flown in: a name under config/worlds/ (ideal, '
-                               'px4_sitl, harsh) or a YAML path (ideal: no sensors, delays, '
-                               'rotor dynamics or wind)'),
+    'world': WORLD_PARAMETER,
     'world_entropy': Field('ints', default=(), minimum=CASE_FIELDS['seed'].minimum,
                            maximum=CASE_FIELDS['seed'].maximum, max_length=MAX_ENTROPY_WORDS,
                            description="entropy of the world's noise, whole numbers >= 0 "

@@ -68,7 +68,7 @@ _REGULARISING_COMMAND_N = 0.1
 class DetectorParams:
     """The detector's tuning (``config/active_ftc.yaml``)."""
 
-    time_constant_s: float = 0.015       # tau_e, memory of the least-squares fit
+    time_constant_s: float = 0.01        # tau_e, memory of the least-squares fit
     alarm_loss: float = 0.05             # floor of the alarm threshold on 1 - e_i
     total_loss_effectiveness: float = 0.35  # e_i below this (held): at or near total loss
     persistence_s: float = 0.01          # how long a condition must hold

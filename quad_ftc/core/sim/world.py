@@ -88,6 +88,11 @@ WORLD_FIELDS = {
     'command_delay_ticks': Field('int', default=0, minimum=0, maximum=100),
     'wind': Field('any', default=None),
 }
+# The ``world`` parameter of the nodes that fly in one (plant_sim) or model it (fault_detector).
+WORLD_PARAMETER = Field('str', default=DEFAULT_WORLD,
+                        description='the world flown in: a name under config/worlds/ (ideal, '
+                                    'px4_sitl, harsh) or a YAML path (ideal: no sensors, '
+                                    'delays, rotor dynamics or wind)')
 SECTIONS = {'rotors': ROTORS_FIELDS, 'imu': IMU_FIELDS, 'odometry': ODOMETRY_FIELDS,
             'wind': WIND_FIELDS}
 
