@@ -179,21 +179,22 @@ def effectiveness_noise_sigma(params, vehicle, dt_s, gyro_noise_density_rad_s_rt
 #   state: arrays written in place: ``speeds`` (4) the model's rotor speeds; ``sample``
 #          (2, 10) this tick's and the last tick's (rates 3, specific force along z 1,
 #          thrust axis 3, world velocity 3); ``memory`` (4, 8) the filters' u_k-1, u_k-2,
-#          y_k-1, y_k-2 of f_1..4 then F_1..4; ``fit`` (5, 4) numerator, denominator,
-#          delivered f_i (filtered), modelled F_i (filtered), estimate; ``bias`` (2) the
+#          y_k-1, y_k-2 of f_1..4 then F_1..4; ``fit`` (6, 4) numerator, denominator,
+#          delivered f_i (filtered), modelled F_i (filtered), estimate, f_i unfiltered; ``bias`` (2) the
 #          thrust bias b_T [N] and 1.0 while it adapts
 
 
 @jit
-def _mean_square_speed(w0, w_cmd, tau_s, dt_s):
-    """Return (mean of w^2 over the tick, w at its end) of w = c + (w0 - c) e^(-t/tau)."""
+def _speed_over_tick(w0, w_cmd, tau_s, dt_s):
+    """(Mean of w, mean of w^2 over the tick, w at its end) of w = c + (w0 - c) e^(-t/tau)."""
     if tau_s <= 0.0:
-        return w_cmd * w_cmd, w_cmd
+        return w_cmd, w_cmd * w_cmd, w_cmd
     decay = math.exp(-dt_s / tau_s)
     d = w0 - w_cmd
     first = tau_s / dt_s * (1.0 - decay)
     second = 0.5 * tau_s / dt_s * (1.0 - decay * decay)
-    return w_cmd * w_cmd + 2.0 * w_cmd * d * first + d * d * second, w_cmd + d * decay
+    return (w_cmd + d * first, w_cmd * w_cmd + 2.0 * w_cmd * d * first + d * d * second,
+            w_cmd + d * decay)
 
 
 @jit
@@ -213,11 +214,10 @@ def model_thrusts(model, speeds, forces_cmd_n, out):
         w_cmd = math.sqrt(clamp_thrust(forces_cmd_n[i], p.rotor_thrust_max_n) / b)
         w0 = speeds[i]
         tau = rotor[0] if w_cmd > w0 else rotor[1]
-        mean_square, w1 = _mean_square_speed(w0, w_cmd, tau, dt_s)
+        mean, mean_square, w1 = _speed_over_tick(w0, w_cmd, tau, dt_s)
         speeds[i] = w1
         out[i] = b * mean_square
-        mid = 0.5 * (w0 + w1)
-        omega += mid if i % 2 == 1 else -mid
+        omega += mean if i % 2 == 1 else -mean
     return omega
 
 
@@ -355,6 +355,7 @@ def fit_effectiveness(model, speeds, sample, memory, fit, bias, forces_cmd_n, ad
                  p.thrust_coefficient_n_s2, p.drag_torque_coefficient_n_m_s2)
     weight = _REGULARISING_COMMAND_N * _REGULARISING_COMMAND_N
     for i in range(4):
+        fit[5, i] = f[i]
         delivered = _low_pass(coefficients, memory, i, f[i])
         command = _low_pass(coefficients, memory, 4 + i, modelled[i])
         fit[2, i] = delivered
@@ -407,13 +408,15 @@ class FaultDetector:
         self.memory = np.full((4, 8), hover)   # the filters at rest on hover
         # A healthy prior: as if the hover command had been fitted for ever.
         prior = hover * hover / (1.0 - self._forgetting)
-        self.fit = np.zeros((5, 4))
+        self.fit = np.zeros((6, 4))
         self.fit[0:2] = prior
         self.fit[2:4] = hover
         self.fit[4] = 1.0
+        self.fit[5] = hover
         self.estimate = self.fit[4]
         self.delivered_n = self.fit[2]
         self.modelled_n = self.fit[3]
+        self.measured_n = self.fit[5]   # this tick's, unfiltered (the bias removed)
         self.bias = np.zeros(1)
         # The commands not yet acting: the world's command delay (hover before the first).
         self._commands = [(hover,) * 4] * world.command_delay_ticks
