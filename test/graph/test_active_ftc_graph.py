@@ -19,8 +19,10 @@ from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.score.metrics import scorecard
 from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.sim.world import load_world
 from quad_ftc.graph.topics import recorded_in
 from quad_ftc.launcher import default_flight_file, FlightPlan, fly
+import yaml
 
 pytestmark = pytest.mark.graph
 
@@ -99,23 +101,27 @@ def test_the_report_draws_the_spinning_flight(case5_bags, tmp_path):
 
 def test_the_executables_fly_active_ftc_one_process_per_node(tmp_path, domain_id):
     # A total loss of rotor 3 at 1 s, through the real executables (fault_detector among
-    # them): the same flight as quad-ftc sim, to the bit.
+    # them) in px4_sitl: the detector node reads /quad/imu and models the world's rotor
+    # lag and delay, and the flight is quad-ftc sim's, to the bit.
     case = tmp_path / 'short_loss.yaml'
     case.write_text(SHORT_LOSS)
     plan = FlightPlan(case, config_dir() / 'active_ftc.yaml', default_flight_file(),
-                      tmp_path / 'bag')
+                      tmp_path / 'bag', world='px4_sitl', entropy=(1,))
     assert plan.nodes() == ('recorder', 'fault_injector', 'fault_detector',
                             'attitude_controller', 'position_controller', 'plant_sim')
     fly(plan, domain_id=domain_id, timeout_s=300)
     flight = read_flight(tmp_path / 'bag')
     vehicle = load_vehicle()
-    log, _ = run_case(load_case(case), load_controller('active_ftc'), load_flight(), vehicle)
+    log, _ = run_case(load_case(case), load_controller('active_ftc'), load_flight(), vehicle,
+                      world=load_world('px4_sitl'), entropy=(1,))
     assert flight.log.equals(log)
     card = scorecard(flight.log, vehicle, 'short_loss', 'active_ftc', has_network=True)
     assert card['faults'][0]['isolated_rotor'] == 3
-    assert card['reduced_attitude_from_s'] == pytest.approx(1.008)
+    assert 1.0 < card['reduced_attitude_from_s'] <= 1.05
+    assert card['false_alarms'] == 0
     with open_bag(tmp_path / 'bag') as bag:
-        assert 'quad_ftc/parameters/fault_detector' in bag.custom_data
+        detector = yaml.safe_load(bag.custom_data['quad_ftc/parameters/fault_detector'])
+    assert detector['parameters']['world'] == 'px4_sitl'
 
 
 def test_the_detector_node_reads_the_active_ftc_file_and_the_case_plant(context):

@@ -1,4 +1,4 @@
-"""active_ftc offline: the issue's targets on cases 5-6, and the detector on cases 1-4."""
+"""active_ftc offline: the issue's targets on cases 5-6, the detector on cases 1-4 and in px4_sitl."""
 
 import functools
 
@@ -9,6 +9,7 @@ from quad_ftc.core.model.vehicle import load_vehicle
 from quad_ftc.core.score.metrics import LOSS_OUTCOMES, scorecard
 from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import case_from_mapping, config_dir, load_controller, load_flight
+from quad_ftc.core.sim.world import load_world
 import yaml
 
 
@@ -41,8 +42,9 @@ def test_active_ftc_survives_the_total_loss_of_a_rotor(case):
     assert np.max(error[t >= onset + 10.0]) < 0.3
     # The detector isolated the right rotor within a few ticks, and the law switched.
     assert fault['isolated_rotor'] == fault['rotors'][0] and fault['isolated_correctly']
-    assert fault['detection_delay_s'] <= 0.01
-    assert card['reduced_attitude_from_s'] - onset <= 0.02
+    # (The filtered IMU detector: 14 ms to the alarm, 28 ms to the switch, ideal world.)
+    assert fault['detection_delay_s'] <= 0.03
+    assert card['reduced_attitude_from_s'] - onset <= 0.04
     assert card['false_alarms'] == 0
     # It flies by spinning: the yaw rate ends near the relaxed hover's 25 rad/s.
     assert 20.0 < abs(log.state[-1, 11]) < 35.0
@@ -69,7 +71,7 @@ def test_on_the_paper_cases_the_detector_watches_and_masmc_flies(case):
     assert card['false_alarms'] == 0
     for fault in card['faults']:
         assert fault['isolated_rotor'] == fault['rotors'][0]
-        assert fault['detection_delay_s'] <= 0.01
+        assert fault['detection_delay_s'] <= 0.03   # 16-26 ms (the filter and the fit)
         # Partial losses to within 0.2 % of effectiveness, 0.5 s after the onset on (case 2
         # flies a 1.2x inertia the detector does not know: its torques read 1/1.2 low, which
         # shows during manoeuvres only).
@@ -101,3 +103,36 @@ def test_a_partial_loss_is_estimated_and_left_to_masmc():
     assert card['faults'][0]['effectiveness_estimate_error'] < 1e-3
     assert card['faults'][0]['isolated_rotor'] == 3
     assert np.all(log.detector_alarm[-1] == (0.0, 0.0, 1.0, 0.0))
+
+
+def _px4_sitl_hover(duration_s, faults, seed=1):
+    """Case 5's hover in px4_sitl (noise, bias, 10 ms delay, rotor lag, gusts): the log."""
+    data = yaml.safe_load((config_dir() / 'cases' / 'case5.yaml').read_text())
+    data.update(name='px4_sitl_hover', duration_s=duration_s, faults=faults)
+    log, _ = run_case(case_from_mapping(data, '<test>'), load_controller('active_ftc'),
+                      load_flight(), load_vehicle(), world=load_world('px4_sitl'),
+                      entropy=(seed,))
+    return log
+
+
+def test_in_px4_sitl_a_total_loss_is_isolated_within_50_ms():
+    # Rotor 3 lost at 1.5 s: the detector reads the IMU (not the 10 ms late, 100 Hz pose)
+    # and models the rotors' 12.5/25 ms lag, so it names rotor 3 and the law switches
+    # about 30 ms later (bench/detector_px4_sitl.py: median 31 ms over 120 losses).
+    log = _px4_sitl_hover(2.0, [{'rotor': 3, 'loss': 1.0, 'onset_s': 1.5}])
+    t = log.t_s
+    switched = t[log.active_law == 1]
+    assert len(switched) and 0.0 < switched[0] - 1.5 <= 0.05
+    assert not log.detector_alarm[t < 1.5].any()
+    first_alarm = np.argmax(log.detector_alarm.any(axis=1))
+    assert list(log.detector_alarm[first_alarm]) == [0.0, 0.0, 1.0, 0.0]
+    assert log.effectiveness_estimate[-1, 2] < 0.35
+
+
+def test_in_px4_sitl_a_healthy_hover_raises_no_alarm():
+    # 4 s of hover with noise, turn-on biases, delay, lag and gusts: no alarm, no switch,
+    # every estimate within the threshold of 1 (the accelerometer's bias learnt).
+    log = _px4_sitl_hover(4.0, [])
+    assert not log.detector_alarm.any()
+    assert not log.active_law.any()
+    assert np.min(log.effectiveness_estimate[log.t_s > 0.5]) > 0.92
