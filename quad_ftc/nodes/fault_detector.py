@@ -3,11 +3,11 @@
 active_ftc's detector (quad_ftc/core/control/detection.py); it never reads
 /quad/rotor_effectiveness. In a world (``world``, as plant_sim's) it models the world's
 rotor lag and delays, and reads /quad/imu when the world has an IMU.
-Lockstep: the state (and IMU sample) of tick k and the rotor command of tick k-1 (held
-over [t_k-1, t_k)) give the fit of that tick; the estimate goes out stamped t_k (the attitude controller waits
-for it before computing tick k's command), a DiagnosticArray with one status per rotor on
-every change and every simulated second. Parameters: the detector_* ones of
-config/active_ftc.yaml (``--params-file``), the flight file, the case (its plant model).
+Lockstep: the state (and IMU sample) of tick k and the rotor command of tick k-1 (held over
+[t_k-1, t_k)) give the fit of that tick; the estimate goes out stamped t_k (the attitude
+controller waits for it before computing tick k's command), a DiagnosticArray with one
+status per rotor on every change and every simulated second. Parameters: the detector_* ones
+of config/active_ftc.yaml (``--params-file``), the flight file, the case (its plant model).
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue

@@ -1,4 +1,4 @@
-"""Fault detection and isolation: each rotor's effectiveness from the measurements and the commands.
+"""Fault detection and isolation: each rotor's effectiveness from the IMU and the commands.
 
 Nothing here reads the true fault. The detector knows what a controller may know: the
 vehicle model (the flight's plant model, ``paper`` or ``rigid_body``, as the controllers
@@ -34,16 +34,16 @@ starting from a healthy prior (e_i = 1), with a small pseudo-measurement of the 
 estimate each tick so that a rotor switched off keeps its estimate. The fault's sign
 pattern is the isolation: a lost rotor's f_i falls while the others' do not.
 
-A rotor is in alarm when its loss 1 - e_i exceeds the alarm threshold for
-``persistence_s`` (hysteresis: it clears below half of that); the threshold is the larger
-of ``alarm_loss`` and ``threshold_sigmas`` x the standard deviation the IMU's white noise
-gives the estimate of a healthy hovering rotor (``effectiveness_noise_sigma``, from the
-world's noise densities), scaled by F_hover / F_rms,i: the fit divides the noise by the
-rotor's recent rms modelled thrust, so a rotor the law has been commanding low (yaw
-chattering in a waypoint step: 0.1-0.3 N) reads noisier (without the scaling, 0.85 on a
-healthy rotor in case 3's 25 s step, px4_sitl). A rotor is at or near total loss when e_i stays below
-``total_loss_effectiveness``. PX4's motor-failure detector compares each ESC's current
-with a model of the current its command should draw (docs.px4.io, "Offline Motor Failure
+A rotor is in alarm when its loss 1 - e_i exceeds the alarm threshold for ``persistence_s``
+(hysteresis: it clears below half of that); the threshold is the larger of ``alarm_loss``
+and ``threshold_sigmas`` x the standard deviation the IMU's white noise gives the estimate
+of a healthy hovering rotor (``effectiveness_noise_sigma``, from the world's noise
+densities), scaled by F_hover / F_rms,i: the fit divides the noise by the rotor's recent rms
+modelled thrust, so a rotor the law has been commanding low (yaw chattering in a waypoint
+step: 0.1-0.3 N) reads noisier (without the scaling, 0.85 on a healthy rotor in case 3's 25
+s step, px4_sitl). A rotor is at or near total loss when e_i stays below
+``total_loss_effectiveness``. PX4's motor-failure detector compares each ESC's current with
+a model of the current its command should draw (docs.px4.io, "Offline Motor Failure
 Replay"): it needs ESC telemetry and says failed or not; this needs only the IMU and says
 how much thrust is left.
 """
@@ -180,8 +180,8 @@ def effectiveness_noise_sigma(params, vehicle, dt_s, gyro_noise_density_rad_s_rt
 #          (2, 10) this tick's and the last tick's (rates 3, specific force along z 1,
 #          thrust axis 3, world velocity 3); ``memory`` (4, 8) the filters' u_k-1, u_k-2,
 #          y_k-1, y_k-2 of f_1..4 then F_1..4; ``fit`` (6, 4) numerator, denominator,
-#          delivered f_i (filtered), modelled F_i (filtered), estimate, f_i unfiltered; ``bias`` (2) the
-#          thrust bias b_T [N] and 1.0 while it adapts
+#          delivered f_i (filtered), modelled F_i (filtered), estimate, f_i unfiltered;
+#          ``bias`` (1) the thrust bias b_T [N]
 
 
 @jit

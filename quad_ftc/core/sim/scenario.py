@@ -252,9 +252,9 @@ DETECTOR_FIELDS = {
                                                    'rotor thrusts [Hz], below Nyquist'),
     'detector_threshold_sigmas': Field('float', default=DetectorParams.threshold_sigmas,
                                        minimum=0.0, maximum=1e3,
-                                       description="the alarm threshold is at least this "
+                                       description='the alarm threshold is at least this '
                                                    "many sigmas of the IMU noise's effect on "
-                                                   "the estimate"),
+                                                   'the estimate'),
     'detector_accel_bias_time_constant_s': Field(
         'float', default=DetectorParams.accel_bias_time_constant_s, minimum=0.0,
         maximum=1e4, exclusive_minimum=True,

@@ -1,4 +1,4 @@
-"""active_ftc offline: the issue's targets on cases 5-6, the detector on cases 1-4 and in px4_sitl."""
+"""active_ftc offline: the targets on cases 5-6, the detector on cases 1-4 and in px4_sitl."""
 
 import functools
 

@@ -1,4 +1,4 @@
-"""The fault detector: the measured wrench, the filters and fit, the threshold, alarms, isolation."""
+"""The fault detector: the measured wrench, filters and fit, the threshold, alarms, isolation."""
 
 import math
 
@@ -70,7 +70,7 @@ def test_in_spinning_flight_the_measurement_stays_within_a_percent(vehicle):
 
 
 def _expected_estimate(params, remaining, n):
-    """The estimate after a step to ``remaining`` at a constant command: the chain by hand.
+    """Compute the estimate after a step to ``remaining`` at a constant command, by hand.
 
     The delivered thrust steps, the Butterworth low-pass filters it (the modelled thrust is
     constant, its filter at rest), and the fit is the exponential mean of their ratio from
