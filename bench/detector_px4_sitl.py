@@ -218,7 +218,7 @@ def main():
     parser.add_argument('--onsets', type=float, nargs='+', default=(5.0, 6.37, 8.111))
     parser.add_argument('--loss-seeds', type=int, default=10)
     parser.add_argument('--survival-seeds', type=int, default=100, help='of case 5')
-    parser.add_argument('--case6-seeds', type=int, default=50)
+    parser.add_argument('--case6-seeds', type=int, default=40)
     parser.add_argument('--paper-masmc', action='store_true')
     parser.add_argument('--only', choices=('clean', 'loss', 'survive'), default=None)
     parser.add_argument('--quick', action='store_true', help='a few of each (a smoke run)')
