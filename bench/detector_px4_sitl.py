@@ -121,9 +121,14 @@ def fly(job):
             if after.any() else None
         # Settled: from when on the vehicle stays within 0.3 m of the reference point, up to
         # the next reference change (or the end of the flight).
-        change = np.flatnonzero(np.any(np.diff(reference[:ended], axis=0) != 0.0, axis=1))
-        change = [c + 1 for c in change if c + 1 > k0]
-        stop = change[0] if change else ended
+        # (A reference change: 5 cm from where it was at the onset; the eq. 34 filter
+        # moves the reference a little on every tick.)
+        moved = np.flatnonzero(np.linalg.norm(reference[k0:ended] - reference[min(k0, ended - 1)],
+                                              axis=1) > 0.05)
+        stop = k0 + moved[0] if len(moved) else ended
+        # The drop of the loss itself: up to the next reference change (case 6: 60 s).
+        out['loss_drop_m'] = (float(position[k0, 2] - position[k0:stop, 2].min())
+                              if stop > k0 else None)
         error = np.linalg.norm(position[k0:stop] - reference[k0:stop], axis=1)
         outside = np.flatnonzero(error >= 0.3)
         out['settle_s'] = (0.0 if len(outside) == 0 else
@@ -200,15 +205,20 @@ def report(results):
         alive = sum(r['survived'] for r in rows)
         settled = [r['settle_s'] for r in rows if r['survived']]
         within = sum(1 for s in settled if s is not None and s <= 10.0)
-        print(f'{case} active_ftc: survived {alive}/{len(rows)}; altitude drop [m] '
-              f'{_percentiles([r["drop_m"] for r in rows])}; detection delay [s] '
+        print(f'{case} active_ftc: survived {alive}/{len(rows)}; altitude drop after the loss '
+              f'[m] {_percentiles([r["loss_drop_m"] for r in rows])}; over the rest of the '
+              f'flight {_percentiles([r["drop_m"] for r in rows])}; detection delay [s] '
               f'{_percentiles([r["delay_s"] for r in rows])}; right rotor '
               f'{sum(r["switch_rotor"] == r["lost_rotor"] for r in rows)}/{len(rows)}; '
               f'within 0.3 m in <= 10 s {within}/{len(rows)} (settle [s] '
               f'{_percentiles(settled)})')
+        for r in rows:
+            if not r['survived']:
+                print(f'  lost: {r["case"]} seed {r["seed"]} at {r["end_s"]:.3f} s')
 
 
 def main():
+    """Fly the jobs and print the figures."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--world', default='px4_sitl')
     parser.add_argument('--workers', type=int, default=2)

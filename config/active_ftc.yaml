@@ -44,7 +44,9 @@
     reduced_damping: 0.9
     reduced_min_axis_cos: 0.5            # thrust / cos(tilt) is capped at 2x
     reduced_demand_time_constant_s: 0.05   # low-pass of the position loop's direction [s]
-    reduced_max_tilt_rad: 0.35           # the demanded direction stays within 20 deg of up
+    reduced_max_tilt_rad: 0.25           # the demanded direction stays within 14 deg of up:
+                                         # 0.35 (20 deg) dropped 0.43-0.63 m after case 6's
+                                         # loss in px4_sitl (lag and delay), 0.25 0.17-0.29 m
     reduced_max_tilt_rate_rad_s: 3.0     # and turns at most this fast
     reduced_spin_up_share: 0.2           # below 0.2 x the spin rate: the two rotors beside
                                          # the lost one only (no tilting torque), spinning up
