@@ -382,6 +382,10 @@ class FaultDetector:
         if plant_model not in PLANT_MODELS:
             raise ValueError(f'plant model must be one of {PLANT_MODELS}, got {plant_model!r}')
         world = DetectorWorld() if world is None else world
+        try:
+            coefficients = butterworth2(params.filter_cutoff_hz, dt_s)
+        except ValueError as exc:
+            raise ValueError(f'detector_filter_cutoff_hz: {exc}') from None
         self.params = params
         self.world = world
         self.dt_s = float(dt_s)
@@ -392,7 +396,7 @@ class FaultDetector:
                        plant_constants(vehicle),
                        np.array([world.rotor_time_constant_up_s,
                                  world.rotor_time_constant_down_s]),
-                       butterworth2(params.filter_cutoff_hz, self.dt_s), bias_gain)
+                       coefficients, bias_gain)
         self.noise_sigma = effectiveness_noise_sigma(
             params, vehicle, self.dt_s, world.gyro_noise_density_rad_s_rthz,
             world.accel_noise_density_m_s2_rthz)
