@@ -67,7 +67,8 @@ class ReducedAttitudeParams:
     damping: float = 0.9
     min_axis_cos: float = 0.5           # thrust compensation 1 / (n_b . e3) is capped at 1/this
     demand_time_constant_s: float = 0.05   # low-pass on n_d: the spin's wobble feeds back
-    max_tilt_rad: float = 0.25          # n_d is kept within this of the vertical
+    max_tilt_rad: float = 0.35          # n_d is kept within this of the vertical (the
+    #                                     shipped active_ftc.yaml: 0.25, for px4_sitl)
     max_tilt_rate_rad_s: float = 3.0    # and turns no faster than this
     spin_up_share: float = 0.2          # below this share of the spin rate: spin up first
     tilt_full_share: float = 0.5        # n_p reaches its design tilt at this share
