@@ -28,10 +28,19 @@ def state_to_odometry(state):
     Position (3), quaternion x y z w (4), body velocity R^T v (3), body angular velocity
     W(roll, pitch) times the Euler rates (3).
     """
+    return state_to_odometry_trig(state, euler_trig(state[3], state[4], state[5]))
+
+
+@jit
+def state_to_odometry_trig(state, trig):
+    """Convert as ``state_to_odometry`` does, the state's ``euler_trig`` given.
+
+    A caller that needs the attitude's sines and cosines too computes them once (the world's
+    accelerometer, in the flight kernel).
+    """
     roll = state[3]
     pitch = state[4]
     yaw = state[5]
-    trig = euler_trig(roll, pitch, yaw)
     qx, qy, qz, qw = euler_to_quaternion(roll, pitch, yaw)
     vbx, vby, vbz = rotate_transposed(euler_matrix(trig), (state[6], state[7], state[8]))
     p, q, r = euler_rates_to_body_rates(trig, (state[9], state[10], state[11]))
@@ -41,12 +50,26 @@ def state_to_odometry(state):
 @jit
 def odometry_to_state(fields):
     """Invert ``state_to_odometry``: return the 12-state as a tuple."""
+    roll, pitch, yaw, vx, vy, vz, sr, cr, sp, cp = pose_to_state(fields)
+    droll, dpitch, dyaw = body_rates_to_euler_rates((sr, cr, sp, cp),
+                                                    (fields[10], fields[11], fields[12]))
+    return (fields[0], fields[1], fields[2], roll, pitch, yaw, vx, vy, vz,
+            droll, dpitch, dyaw)
+
+
+@jit
+def pose_to_state(fields):
+    """Return the part of ``odometry_to_state`` that reads the pose only (fields 3-9).
+
+    A 10-tuple: roll, pitch, yaw [rad], the world velocity [m/s], and sin, cos of roll and
+    pitch (what the body rates' conversion reads). A world's measured pose is held between
+    its samples (core/sim/world_tick.py), so this part is computed once a sample, not once
+    a tick.
+    """
     roll, pitch, yaw = quaternion_to_euler(fields[3], fields[4], fields[5], fields[6])
     trig = euler_trig(roll, pitch, yaw)
     vx, vy, vz = rotate(euler_matrix(trig), (fields[7], fields[8], fields[9]))
-    droll, dpitch, dyaw = body_rates_to_euler_rates(trig, (fields[10], fields[11], fields[12]))
-    return (fields[0], fields[1], fields[2], roll, pitch, yaw, vx, vy, vz,
-            droll, dpitch, dyaw)
+    return roll, pitch, yaw, vx, vy, vz, trig[0], trig[1], trig[2], trig[3]
 
 
 def observed_state(state):

@@ -106,16 +106,17 @@ def _speeds_at(x, base, command, decay, j):
 
 
 @jit(inline=True)
-def _stage_wrenches(x, base, command, decay, propeller, p):
+def _stage_wrenches(x, base, command, decay, start, propeller, p):
     """Return the rotors' wrench at a step's start, middle and end: three 5-tuples.
 
-    Tuples, not an array, so the RK4 step and its derivative take no array in their inputs
-    (each array a call passes costs two reference counts: 30 % of a world tick, measured).
+    ``start``: the wrench at the step's start (the end's of the step before: the speeds
+    there are the same expression of the same numbers). Tuples, not an array, so the RK4
+    step and its derivative take no array in their inputs (each array a call passes costs
+    two reference counts: 30 % of a world tick, measured).
     """
     mid = _speeds_at(x, base, command, decay, 0)
     end = _speeds_at(x, base, command, decay, 1)
-    return (rotor_wrench(x[base], x[base + 1], x[base + 2], x[base + 3], propeller, p),
-            rotor_wrench(mid[0], mid[1], mid[2], mid[3], propeller, p),
+    return (start, rotor_wrench(mid[0], mid[1], mid[2], mid[3], propeller, p),
             rotor_wrench(end[0], end[1], end[2], end[3], propeller, p))
 
 
@@ -162,8 +163,12 @@ def advance_in_world(x, forces_cmd_n, propeller_effectiveness, motor_effectivene
     set_speed_commands(x, base, forces_cmd_n, motor_effectiveness, p, rotors, command, decay)
     wind = (wind_m_s[0], wind_m_s[1], wind_m_s[2])
     work = scratch[:5]
+    start = rotor_wrench(x[base], x[base + 1], x[base + 2], x[base + 3],
+                         propeller_effectiveness, p)
     for _ in range(n_steps):
-        inputs = (_stage_wrenches(x, base, command, decay, propeller_effectiveness, p), wind, p)
+        wrenches = _stage_wrenches(x, base, command, decay, start, propeller_effectiveness, p)
+        start = wrenches[2]
+        inputs = (wrenches, wind, p)
         if base == STATE_SIZE:
             _eq1_rk4(body, dt_s, inputs, work)
         else:
@@ -174,22 +179,35 @@ def advance_in_world(x, forces_cmd_n, propeller_effectiveness, motor_effectivene
 
 
 @jit(inline=True)
+def body_to_world_matrix(x):
+    """Return the body -> world rotation of either plant's state ``x`` (Euler or quaternion)."""
+    if len(x) - ROTOR_COUNT == STATE_SIZE:
+        return euler_matrix(euler_trig(x[3], x[4], x[5]))
+    return quaternion_to_matrix(x[3], x[4], x[5], x[6])
+
+
+@jit(inline=True)
 def specific_force_m_s2(x, propeller_effectiveness, wind_m_s, constants):
     """Return what an accelerometer at the CoM reads, body frame [m/s^2]: (thrust + drag) / m.
 
     From the state and rotor speeds ``x`` (either plant with rotors) and the air's velocity:
     thrust along body z, plus R^T of the world drag -K (v - w); gravity is not felt.
     """
+    return specific_force_in_m_s2(x, body_to_world_matrix(x), propeller_effectiveness,
+                                  wind_m_s, constants)
+
+
+@jit(inline=True)
+def specific_force_in_m_s2(x, body_to_world, propeller_effectiveness, wind_m_s, constants):
+    """Return ``specific_force_m_s2``, with ``body_to_world_matrix(x)`` given.
+
+    The flight kernel has the attitude's sines and cosines from the truth's Odometry already.
+    """
     p = constants[0]
     base = len(x) - ROTOR_COUNT
     u1, _, _, _, _ = rotor_wrench(x[base], x[base + 1], x[base + 2], x[base + 3],
                                   propeller_effectiveness, p)
-    if base == STATE_SIZE:
-        body_to_world = euler_matrix(euler_trig(x[3], x[4], x[5]))
-        v = 6
-    else:
-        body_to_world = quaternion_to_matrix(x[3], x[4], x[5], x[6])
-        v = 7
+    v = 6 if base == STATE_SIZE else 7
     drag_x, drag_y, drag_z = rotate_transposed(body_to_world, (
         -p.drag_x_n_s_m * (x[v] - wind_m_s[0]), -p.drag_y_n_s_m * (x[v + 1] - wind_m_s[1]),
         -p.drag_z_n_s_m * (x[v + 2] - wind_m_s[2])))

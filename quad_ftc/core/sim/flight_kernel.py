@@ -25,7 +25,9 @@ from quad_ftc.core.control.position import (AttitudeSetpoint, position_step, Pos
 from quad_ftc.core.jit import jit, JIT_ENABLED
 from quad_ftc.core.model.dynamics import advance_with, plant_constants
 from quad_ftc.core.model.faults import schedule_effectiveness
-from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
+from quad_ftc.core.model.frames import (odometry_to_state, state_to_odometry,
+                                        state_to_odometry_trig)
+from quad_ftc.core.model.rotation import euler_matrix, euler_trig
 from quad_ftc.core.model.rotors import WithRotors
 from quad_ftc.core.sim.build import (make_attitude_controller, make_plant,
                                      make_position_controller, tick_count)
@@ -37,7 +39,7 @@ from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, streams_used,
                                           world_actuate, world_advance, world_arrays,
-                                          world_sense, WorldArrays)
+                                          world_measured_state, world_sense_in, WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -165,14 +167,18 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
                                 0.0)
     sample = ReferenceSample((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False,
                              (0.0, 0.0, 0.0))
+    normals = world.normals
     for k in range(ticks.count):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
-        truth = state_to_odometry(x)                                   # 1. sample
-        odometry = truth
-        if in_world:
-            normals = world.normals[k]
-            odometry = world_sense(k, full, truth, w, normals, constants)
-        state = odometry_to_state(odometry)
+        if in_world:                                                   # 1. sample
+            # The truth's sines and cosines once, for its Odometry and the accelerometer.
+            trig = euler_trig(x[3], x[4], x[5])
+            truth = state_to_odometry_trig(x, trig)
+            world_sense_in(k, full, euler_matrix(trig), truth, w, normals, k, constants)
+            state = world_measured_state(k, w)
+        else:
+            truth = state_to_odometry(x)
+            state = odometry_to_state(truth)
         if k % ticks.position_every == 0:                              # 2. position loop
             sample = sample_reference(t_s, reference)
             setpoint = through_message(position_step(t_s, state, sample, loop, integral))

@@ -92,10 +92,15 @@ class TickNoise:
         self._first = None
         self._chunk = None
 
-    def row(self, k):
-        """Return the normals of tick ``k`` (a TICK_NORMALS view)."""
+    def rows(self, k):
+        """Return (chunk, i): the normals of tick ``k`` are row i of the (C order) chunk."""
         if self._first is None or not self._first <= k < self._first + BLOCK_ROWS:
             self._first = k - k % BLOCK_ROWS
             self._chunk = tick_normals(self.entropy, self._first, self._first + BLOCK_ROWS,
                                        self.pose_every, self.used)
-        return self._chunk[k - self._first]
+        return self._chunk, k - self._first
+
+    def row(self, k):
+        """Return the normals of tick ``k`` (a TICK_NORMALS view)."""
+        chunk, i = self.rows(k)
+        return chunk[i]

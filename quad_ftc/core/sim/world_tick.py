@@ -31,8 +31,11 @@ from typing import NamedTuple
 
 import numpy as np
 from quad_ftc.core.jit import jit
-from quad_ftc.core.model.rotors import (advance_in_world, rotor_constants, ROTOR_COUNT,
-                                        SCRATCH_ROWS, specific_force_m_s2, WithRotors)
+from quad_ftc.core.model.frames import pose_to_state
+from quad_ftc.core.model.rotation import body_rates_to_euler_rates
+from quad_ftc.core.model.rotors import (advance_in_world, body_to_world_matrix,
+                                        rotor_constants, ROTOR_COUNT, SCRATCH_ROWS,
+                                        specific_force_in_m_s2, WithRotors)
 from quad_ftc.core.model.sensors import (imu_bias_start, imu_bias_walk, imu_constants,
                                          imu_measure, noisy_pose, pose_sigmas)
 from quad_ftc.core.model.wind import (dryden_constants, dryden_gust_m_s, dryden_start,
@@ -43,6 +46,9 @@ from quad_ftc.core.sim.termination import end_of_flight
 from quad_ftc.core.sim.world import World
 
 ODOMETRY_FIELDS = 13   # frames.state_to_odometry's tuple
+POSE_STATE_FIELDS = 10   # frames.pose_to_state's tuple
+# A measurement's row: its odometry fields, then the pose's part of its state.
+MEASURED_FIELDS = ODOMETRY_FIELDS + POSE_STATE_FIELDS
 IDEAL = World('ideal', '<ideal>', 'name: ideal\n')   # config/worlds/ideal.yaml's content
 
 
@@ -60,8 +66,9 @@ class WorldArrays(NamedTuple):
     imu_bias: np.ndarray      # (6,) gyro, accel [rad/s, m/s^2]: the random walk (from 0)
     imu_turn_on: np.ndarray   # (6,) the turn-on bias, constant over the flight
     pose_sigmas: np.ndarray   # (3,) position m, velocity m/s, attitude rad (per sample)
-    pose_hold: np.ndarray     # (13,) the last pose sample (odometry fields)
-    measured_ring: np.ndarray  # (N + 1, 13)
+    pose_hold: np.ndarray     # (MEASURED_FIELDS,) the last pose sample: odometry fields, then
+    #                           frames.pose_to_state of them
+    measured_ring: np.ndarray  # (N + 1, MEASURED_FIELDS), the same columns
     command_ring: np.ndarray   # (D + 1, 4) [N]: D = the command delay in ticks
     initial_forces_n: np.ndarray   # (4,) what acts before tick D
     dryden: np.ndarray        # wind.dryden_constants
@@ -106,7 +113,7 @@ def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
         odometry is not None and odometry['body_rates'] == 'gyro', wind is not None, gusts,
         n_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6), turn_on,
         sigmas,
-        np.zeros(ODOMETRY_FIELDS), np.zeros((n_delay + 1, ODOMETRY_FIELDS)),
+        np.zeros(MEASURED_FIELDS), np.zeros((n_delay + 1, MEASURED_FIELDS)),
         np.zeros((d_delay + 1, ROTOR_COUNT)), np.array(initial_forces_n, dtype=np.float64),
         dryden, np.zeros(5),
         np.array(wind['steady_m_s'] if wind else (0.0, 0.0, 0.0), dtype=np.float64),
@@ -188,8 +195,8 @@ class WorldPlant:
         at t_k (world_sense). Called once per tick, in tick order (the walks advance).
         """
         truth = self.plant.odometry_fields()
-        normals = self.noise.row(k)
-        measured = world_sense(k, self.plant.full_state, truth, self.arrays, normals,
+        normals, row = self.noise.rows(k)
+        measured = world_sense(k, self.plant.full_state, truth, self.arrays, normals, row,
                                self.plant.constants)
         return truth, measured
 
@@ -212,40 +219,66 @@ class WorldPlant:
 
 
 @jit
-def world_sense(k, x, truth, world, normals, constants):
+def world_sense(k, x, truth, world, normals, row, constants):
+    """Run steps 0-1 of tick k (``world_sense_in``); return the measured odometry (13-tuple).
+
+    For a caller that takes a tick at a time (WorldPlant): the attitude's matrix from ``x``.
+    """
+    world_sense_in(k, x, body_to_world_matrix(x), truth, world, normals, row, constants)
+    return world_measured(k, world)
+
+
+@jit(inline=True)
+def world_sense_in(k, x, body_to_world, truth, world, normals, row, constants):
     """Run steps 0-1: tick k's air, IMU sample and the measured odometry the controllers read.
 
-    ``x``: the plant state with rotor speeds; ``truth``: its odometry fields (13-tuple).
-    The air of tick k goes into ``world.wind_m_s`` (steady plus Dryden row k, held over
-    the tick). Returns the measured odometry of tick max(k - N, 0) (13-tuple).
+    ``x``: the plant state with rotor speeds, ``body_to_world`` its attitude's matrix
+    (rotors.body_to_world_matrix); ``truth``: its odometry fields (13-tuple); ``normals``:
+    tick k's normals are row ``row`` of it. The air of tick k goes into ``world.wind_m_s``
+    (steady plus Dryden row k, held over the tick), the measurement into the ring, whose
+    row of tick max(k - N, 0) the controllers read (``world_measured``,
+    ``world_measured_state``).
 
-    One call for the air and the sensors: each call that takes the bundle pays two
-    reference counts for each of its arrays (about 100 ns, measured).
+    Inlined into the flight kernel: a call that takes the bundle pays two reference counts
+    for each of its arrays (17). So it makes no view (numba freed a view made in a function
+    inlined with ``inline='always'`` twice: "double free"): the normals go to the models as
+    tuples, and the rings are read and written element by element.
     """
     if world.has_wind:
         gust_u = 0.0
         gust_v = 0.0
         gust_w = 0.0
         if world.has_gusts:
+            gust_normals = (normals[row, DRYDEN_AT], normals[row, DRYDEN_AT + 1],
+                            normals[row, DRYDEN_AT + 2], normals[row, DRYDEN_AT + 3],
+                            normals[row, DRYDEN_AT + 4])
             if k == 0:
-                dryden_start(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
+                dryden_start(world.dryden_state, gust_normals, world.dryden)
             else:
-                dryden_step(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
+                dryden_step(world.dryden_state, gust_normals, world.dryden)
             gust_u, gust_v, gust_w = dryden_gust_m_s(world.dryden_state, world.dryden)
         world.wind_m_s[0] = world.steady_wind_m_s[0] + gust_u
         world.wind_m_s[1] = world.steady_wind_m_s[1] + gust_v
         world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
-    accel = specific_force_m_s2(x, world.last_propeller, world.wind_m_s, constants)
+    accel = specific_force_in_m_s2(x, body_to_world, world.last_propeller, world.wind_m_s,
+                                   constants)
     gyro = (truth[10], truth[11], truth[12])
     sample = world.imu_sample
     if world.has_imu:
         if k > 0:
-            imu_bias_walk(world.imu_bias, normals[IMU_WALK_AT:IMU_WALK_AT + 6], world.imu)
+            imu_bias_walk(world.imu_bias, (
+                normals[row, IMU_WALK_AT], normals[row, IMU_WALK_AT + 1],
+                normals[row, IMU_WALK_AT + 2], normals[row, IMU_WALK_AT + 3],
+                normals[row, IMU_WALK_AT + 4], normals[row, IMU_WALK_AT + 5]), world.imu)
         on = world.imu_turn_on
         measured = imu_measure((gyro[0] + on[0], gyro[1] + on[1], gyro[2] + on[2]),
                                (accel[0] + on[3], accel[1] + on[4], accel[2] + on[5]),
-                               world.imu_bias, normals[IMU_WHITE_AT:IMU_WHITE_AT + 6],
-                               world.imu)
+                               world.imu_bias, (
+                                   normals[row, IMU_WHITE_AT], normals[row, IMU_WHITE_AT + 1],
+                                   normals[row, IMU_WHITE_AT + 2],
+                                   normals[row, IMU_WHITE_AT + 3],
+                                   normals[row, IMU_WHITE_AT + 4],
+                                   normals[row, IMU_WHITE_AT + 5]), world.imu)
         for j in range(6):
             sample[j] = measured[j]
     else:
@@ -255,49 +288,84 @@ def world_sense(k, x, truth, world, normals, constants):
     hold = world.pose_hold
     if k % world.pose_every == 0:
         if world.has_pose:
-            pose = noisy_pose(truth, normals[POSE_AT:POSE_AT + 9], world.pose_sigmas)
-            for j in range(ODOMETRY_FIELDS):
-                hold[j] = pose[j]
+            pose = noisy_pose(truth, (
+                normals[row, POSE_AT], normals[row, POSE_AT + 1], normals[row, POSE_AT + 2],
+                normals[row, POSE_AT + 3], normals[row, POSE_AT + 4],
+                normals[row, POSE_AT + 5], normals[row, POSE_AT + 6],
+                normals[row, POSE_AT + 7], normals[row, POSE_AT + 8]), world.pose_sigmas)
         else:
-            for j in range(ODOMETRY_FIELDS):
-                hold[j] = truth[j]
+            pose = truth
+        for j in range(ODOMETRY_FIELDS):
+            hold[j] = pose[j]
+        # The pose's part of the state (Euler angles, world velocity), once a sample.
+        converted = pose_to_state(pose)
+        for j in range(POSE_STATE_FIELDS):
+            hold[ODOMETRY_FIELDS + j] = converted[j]
     ring = world.measured_ring
-    size = world.measurement_delay + 1
-    row = ring[k % size]
+    slot = k % (world.measurement_delay + 1)
     for j in range(10):
-        row[j] = hold[j]
+        ring[slot, j] = hold[j]
     for j in range(3):
-        row[10 + j] = sample[j] if world.gyro_rates else truth[10 + j]
-    m = ring[max(k - world.measurement_delay, 0) % size]
-    return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], m[12])
+        ring[slot, 10 + j] = sample[j] if world.gyro_rates else truth[10 + j]
+    for j in range(ODOMETRY_FIELDS, MEASURED_FIELDS):
+        ring[slot, j] = hold[j]
 
 
-@jit
+@jit(inline=True)
+def world_measured(k, world):
+    """Return the odometry the controllers read at tick k: the ring's row of max(k - N, 0)."""
+    m = max(k - world.measurement_delay, 0) % (world.measurement_delay + 1)
+    ring = world.measured_ring
+    return (ring[m, 0], ring[m, 1], ring[m, 2], ring[m, 3], ring[m, 4], ring[m, 5],
+            ring[m, 6], ring[m, 7], ring[m, 8], ring[m, 9], ring[m, 10], ring[m, 11],
+            ring[m, 12])
+
+
+@jit(inline=True)
+def world_measured_state(k, world):
+    """Return ``frames.odometry_to_state(world_measured(k, world))``, to the bit, as a tuple.
+
+    The pose's part comes converted from the ring (``frames.pose_to_state`` of the sample);
+    only the body rates, new each tick, are converted here.
+    """
+    m = max(k - world.measurement_delay, 0) % (world.measurement_delay + 1)
+    r = world.measured_ring
+    at = ODOMETRY_FIELDS
+    droll, dpitch, dyaw = body_rates_to_euler_rates(
+        (r[m, at + 6], r[m, at + 7], r[m, at + 8], r[m, at + 9]),
+        (r[m, 10], r[m, 11], r[m, 12]))
+    return (r[m, 0], r[m, 1], r[m, 2], r[m, at], r[m, at + 1], r[m, at + 2], r[m, at + 3],
+            r[m, at + 4], r[m, at + 5], droll, dpitch, dyaw)
+
+
+@jit(inline=True)
 def world_actuate(k, forces_cmd_n, command_ring, initial_forces_n):
     """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple.
 
     ``command_ring``: (D + 1, 4), WorldArrays'; ``initial_forces_n`` acts before tick D.
+    Inlined (no view: see ``world_sense_in``).
     """
     size = command_ring.shape[0]
     delay = size - 1
-    slot = command_ring[k % size]
+    slot = k % size
     for j in range(ROTOR_COUNT):
-        slot[j] = forces_cmd_n[j]
+        command_ring[slot, j] = forces_cmd_n[j]
     if k < delay:
-        a = initial_forces_n
-    else:
-        a = command_ring[(k - delay) % size]
-    return (a[0], a[1], a[2], a[3])
+        return (initial_forces_n[0], initial_forces_n[1], initial_forces_n[2],
+                initial_forces_n[3])
+    a = (k - delay) % size
+    return (command_ring[a, 0], command_ring[a, 1], command_ring[a, 2], command_ring[a, 3])
 
 
-@jit
+@jit(inline=True)
 def world_advance(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants, rotors,
                   scratch, last_propeller):
     """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air.
 
     The bundle's arrays it needs, not the bundle (WorldArrays: ``wind_m_s``, ``rotors``,
     ``scratch``, ``last_propeller``, which keeps ``propeller`` for the next accelerometer
-    sample): a call pays two reference counts for each array it is passed.
+    sample): a call pays two reference counts for each array it is passed. Inlined (it
+    makes no view; advance_in_world, which does, is called).
     """
     advance_in_world(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants,
                      rotors, scratch)
