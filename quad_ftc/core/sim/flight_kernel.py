@@ -38,8 +38,9 @@ from quad_ftc.core.sim.scenario import check_run_length
 from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, streams_used,
-                                          world_actuate, world_advance, world_arrays,
-                                          world_measured_state, world_sense_in, WorldArrays)
+                                          sense_flags, world_actuate, world_advance,
+                                          world_arrays, world_measured_state, world_sense_in,
+                                          WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -168,14 +169,23 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
     sample = ReferenceSample((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False,
                              (0.0, 0.0, 0.0))
     normals = world.normals
+    flags = sense_flags(w)
+    delay = w.measurement_delay
+    dryden = w.dryden
+    dryden_state = w.dryden_state
+    imu = w.imu
+    imu_bias = w.imu_bias
+    floats = w.floats
+    ring = w.measured_ring
     for k in range(ticks.count):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
         if in_world:                                                   # 1. sample
             # The truth's sines and cosines once, for its Odometry and the accelerometer.
             trig = euler_trig(x[3], x[4], x[5])
             truth = state_to_odometry_trig(x, trig)
-            world_sense_in(k, full, euler_matrix(trig), truth, w, normals, k, constants)
-            state = world_measured_state(k, w)
+            world_sense_in(k, full, euler_matrix(trig), truth, normals, k, constants, flags,
+                           dryden, dryden_state, imu, imu_bias, floats, ring)
+            state = world_measured_state(k, ring, delay)
         else:
             truth = state_to_odometry(x)
             state = odometry_to_state(truth)

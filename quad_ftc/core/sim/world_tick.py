@@ -49,6 +49,12 @@ ODOMETRY_FIELDS = 13   # frames.state_to_odometry's tuple
 POSE_STATE_FIELDS = 10   # frames.pose_to_state's tuple
 # A measurement's row: its odometry fields, then the pose's part of its state.
 MEASURED_FIELDS = ODOMETRY_FIELDS + POSE_STATE_FIELDS
+# WorldArrays.floats: the small arrays the sensing step reads, packed in one (the named
+# fields are views of it), so that a tick binds one array, not seven (each array a call
+# binds costs two reference counts, about 7 ns, measured).
+STEADY_AT, WIND_AT, PROPELLER_AT, SAMPLE_AT, TURN_ON_AT, SIGMAS_AT, HOLD_AT = (
+    0, 3, 6, 10, 16, 22, 25)
+WORLD_FLOATS_SIZE = HOLD_AT + MEASURED_FIELDS
 IDEAL = World('ideal', '<ideal>', 'name: ideal\n')   # config/worlds/ideal.yaml's content
 
 
@@ -79,6 +85,8 @@ class WorldArrays(NamedTuple):
     last_propeller: np.ndarray   # (4,) propeller effectiveness of the tick before
     imu_sample: np.ndarray    # (6,) this tick's gyro [rad/s] and accel [m/s^2]
     scratch: np.ndarray       # (SCRATCH_ROWS, plant state + 4) advance_in_world's work space
+    floats: np.ndarray        # (WORLD_FLOATS_SIZE,): imu_turn_on, pose_sigmas, pose_hold,
+    #                           steady_wind_m_s, wind_m_s, last_propeller, imu_sample (views)
 
 
 def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
@@ -108,21 +116,24 @@ def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
                                wind['dryden_airspeed_m_s'], dt_s) if gusts
               else dryden_constants((0.0, 0.0, 0.0), 2.0, 1.0, dt_s))
     rotors = world.rotors
+    floats = np.zeros(WORLD_FLOATS_SIZE)
+    floats[STEADY_AT:STEADY_AT + 3] = wind['steady_m_s'] if wind else (0.0, 0.0, 0.0)
+    floats[PROPELLER_AT:PROPELLER_AT + ROTOR_COUNT] = 1.0
+    floats[TURN_ON_AT:TURN_ON_AT + 6] = turn_on
+    floats[SIGMAS_AT:SIGMAS_AT + 3] = sigmas
     return WorldArrays(
         world.imu is not None, odometry is not None,
         odometry is not None and odometry['body_rates'] == 'gyro', wind is not None, gusts,
-        n_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6), turn_on,
-        sigmas,
-        np.zeros(MEASURED_FIELDS), np.zeros((n_delay + 1, MEASURED_FIELDS)),
+        n_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6),
+        floats[TURN_ON_AT:TURN_ON_AT + 6], floats[SIGMAS_AT:SIGMAS_AT + 3],
+        floats[HOLD_AT:HOLD_AT + MEASURED_FIELDS], np.zeros((n_delay + 1, MEASURED_FIELDS)),
         np.zeros((d_delay + 1, ROTOR_COUNT)), np.array(initial_forces_n, dtype=np.float64),
-        dryden, np.zeros(5),
-        np.array(wind['steady_m_s'] if wind else (0.0, 0.0, 0.0), dtype=np.float64),
-        np.zeros(3),
+        dryden, np.zeros(5), floats[STEADY_AT:STEADY_AT + 3], floats[WIND_AT:WIND_AT + 3],
         rotor_constants('none') if rotors is None else rotor_constants(
             rotors['dynamics'], rotors['time_constant_up_s'], rotors['time_constant_down_s'],
             1.0 / flight.physics_rate_hz),
-        np.ones(ROTOR_COUNT), np.zeros(6),
-        np.zeros((SCRATCH_ROWS, state_size + ROTOR_COUNT)))
+        floats[PROPELLER_AT:PROPELLER_AT + ROTOR_COUNT], floats[SAMPLE_AT:SAMPLE_AT + 6],
+        np.zeros((SCRATCH_ROWS, state_size + ROTOR_COUNT)), floats)
 
 
 def flight_world(world, case, flight):
@@ -224,91 +235,109 @@ def world_sense(k, x, truth, world, normals, row, constants):
 
     For a caller that takes a tick at a time (WorldPlant): the attitude's matrix from ``x``.
     """
-    world_sense_in(k, x, body_to_world_matrix(x), truth, world, normals, row, constants)
+    world_sense_in(k, x, body_to_world_matrix(x), truth, normals, row, constants,
+                   sense_flags(world), world.dryden, world.dryden_state, world.imu,
+                   world.imu_bias, world.floats, world.measured_ring)
     return world_measured(k, world)
 
 
 @jit(inline=True)
-def world_sense_in(k, x, body_to_world, truth, world, normals, row, constants):
+def sense_flags(world):
+    """Return the sensing step's switches and counts (a tuple of scalars: no array to bind).
+
+    (has_wind, has_gusts, has_imu, has_pose, gyro_rates, pose_every, measurement_delay).
+    """
+    return (world.has_wind, world.has_gusts, world.has_imu, world.has_pose, world.gyro_rates,
+            world.pose_every, world.measurement_delay)
+
+
+@jit(inline=True)
+def world_sense_in(k, x, body_to_world, truth, normals, row, constants, flags, dryden,
+                   dryden_state, imu, imu_bias, floats, ring):
     """Run steps 0-1: tick k's air, IMU sample and the measured odometry the controllers read.
 
     ``x``: the plant state with rotor speeds, ``body_to_world`` its attitude's matrix
     (rotors.body_to_world_matrix); ``truth``: its odometry fields (13-tuple); ``normals``:
-    tick k's normals are row ``row`` of it. The air of tick k goes into ``world.wind_m_s``
-    (steady plus Dryden row k, held over the tick), the measurement into the ring, whose
-    row of tick max(k - N, 0) the controllers read (``world_measured``,
-    ``world_measured_state``).
+    tick k's normals are row ``row`` of it; ``flags``: ``sense_flags``; the rest are
+    WorldArrays' (``floats`` packs the small ones, at the ``*_AT`` offsets). The air of
+    tick k goes into the wind (steady plus Dryden row k, held over the tick), the
+    measurement into the ring, whose row of tick max(k - N, 0) the controllers read
+    (``world_measured``, ``world_measured_state``).
 
-    Inlined into the flight kernel: a call that takes the bundle pays two reference counts
-    for each of its arrays (17). So it makes no view (numba freed a view made in a function
-    inlined with ``inline='always'`` twice: "double free"): the normals go to the models as
-    tuples, and the rings are read and written element by element.
+    Inlined into the flight kernel, with the bundle's arrays, not the bundle: binding an
+    array to a parameter costs two reference counts (the 17 of WorldArrays, passed twice a
+    tick, were about 0.25 us, measured). So it makes no view (numba freed a view made in a
+    function inlined with ``inline='always'`` twice: "double free"): the normals go to the
+    models as tuples, and the arrays are read and written element by element.
     """
-    if world.has_wind:
+    has_wind, has_gusts, has_imu, has_pose, gyro_rates, pose_every, delay = flags
+    if has_wind:
         gust_u = 0.0
         gust_v = 0.0
         gust_w = 0.0
-        if world.has_gusts:
+        if has_gusts:
             gust_normals = (normals[row, DRYDEN_AT], normals[row, DRYDEN_AT + 1],
                             normals[row, DRYDEN_AT + 2], normals[row, DRYDEN_AT + 3],
                             normals[row, DRYDEN_AT + 4])
             if k == 0:
-                dryden_start(world.dryden_state, gust_normals, world.dryden)
+                dryden_start(dryden_state, gust_normals, dryden)
             else:
-                dryden_step(world.dryden_state, gust_normals, world.dryden)
-            gust_u, gust_v, gust_w = dryden_gust_m_s(world.dryden_state, world.dryden)
-        world.wind_m_s[0] = world.steady_wind_m_s[0] + gust_u
-        world.wind_m_s[1] = world.steady_wind_m_s[1] + gust_v
-        world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
-    accel = specific_force_in_m_s2(x, body_to_world, world.last_propeller, world.wind_m_s,
-                                   constants)
+                dryden_step(dryden_state, gust_normals, dryden)
+            gust_u, gust_v, gust_w = dryden_gust_m_s(dryden_state, dryden)
+        floats[WIND_AT] = floats[STEADY_AT] + gust_u
+        floats[WIND_AT + 1] = floats[STEADY_AT + 1] + gust_v
+        floats[WIND_AT + 2] = floats[STEADY_AT + 2] + gust_w
+    accel = specific_force_in_m_s2(
+        x, body_to_world, (floats[PROPELLER_AT], floats[PROPELLER_AT + 1],
+                           floats[PROPELLER_AT + 2], floats[PROPELLER_AT + 3]),
+        (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), constants)
     gyro = (truth[10], truth[11], truth[12])
-    sample = world.imu_sample
-    if world.has_imu:
+    if has_imu:
         if k > 0:
-            imu_bias_walk(world.imu_bias, (
+            imu_bias_walk(imu_bias, (
                 normals[row, IMU_WALK_AT], normals[row, IMU_WALK_AT + 1],
                 normals[row, IMU_WALK_AT + 2], normals[row, IMU_WALK_AT + 3],
-                normals[row, IMU_WALK_AT + 4], normals[row, IMU_WALK_AT + 5]), world.imu)
-        on = world.imu_turn_on
-        measured = imu_measure((gyro[0] + on[0], gyro[1] + on[1], gyro[2] + on[2]),
-                               (accel[0] + on[3], accel[1] + on[4], accel[2] + on[5]),
-                               world.imu_bias, (
+                normals[row, IMU_WALK_AT + 4], normals[row, IMU_WALK_AT + 5]), imu)
+        on = TURN_ON_AT
+        measured = imu_measure((gyro[0] + floats[on], gyro[1] + floats[on + 1],
+                                gyro[2] + floats[on + 2]),
+                               (accel[0] + floats[on + 3], accel[1] + floats[on + 4],
+                                accel[2] + floats[on + 5]),
+                               imu_bias, (
                                    normals[row, IMU_WHITE_AT], normals[row, IMU_WHITE_AT + 1],
                                    normals[row, IMU_WHITE_AT + 2],
                                    normals[row, IMU_WHITE_AT + 3],
                                    normals[row, IMU_WHITE_AT + 4],
-                                   normals[row, IMU_WHITE_AT + 5]), world.imu)
+                                   normals[row, IMU_WHITE_AT + 5]), imu)
         for j in range(6):
-            sample[j] = measured[j]
+            floats[SAMPLE_AT + j] = measured[j]
     else:
         for j in range(3):
-            sample[j] = gyro[j]
-            sample[3 + j] = accel[j]
-    hold = world.pose_hold
-    if k % world.pose_every == 0:
-        if world.has_pose:
+            floats[SAMPLE_AT + j] = gyro[j]
+            floats[SAMPLE_AT + 3 + j] = accel[j]
+    if k % pose_every == 0:
+        if has_pose:
             pose = noisy_pose(truth, (
                 normals[row, POSE_AT], normals[row, POSE_AT + 1], normals[row, POSE_AT + 2],
                 normals[row, POSE_AT + 3], normals[row, POSE_AT + 4],
                 normals[row, POSE_AT + 5], normals[row, POSE_AT + 6],
-                normals[row, POSE_AT + 7], normals[row, POSE_AT + 8]), world.pose_sigmas)
+                normals[row, POSE_AT + 7], normals[row, POSE_AT + 8]),
+                (floats[SIGMAS_AT], floats[SIGMAS_AT + 1], floats[SIGMAS_AT + 2]))
         else:
             pose = truth
         for j in range(ODOMETRY_FIELDS):
-            hold[j] = pose[j]
+            floats[HOLD_AT + j] = pose[j]
         # The pose's part of the state (Euler angles, world velocity), once a sample.
         converted = pose_to_state(pose)
         for j in range(POSE_STATE_FIELDS):
-            hold[ODOMETRY_FIELDS + j] = converted[j]
-    ring = world.measured_ring
-    slot = k % (world.measurement_delay + 1)
+            floats[HOLD_AT + ODOMETRY_FIELDS + j] = converted[j]
+    slot = k % (delay + 1)
     for j in range(10):
-        ring[slot, j] = hold[j]
+        ring[slot, j] = floats[HOLD_AT + j]
     for j in range(3):
-        ring[slot, 10 + j] = sample[j] if world.gyro_rates else truth[10 + j]
+        ring[slot, 10 + j] = floats[SAMPLE_AT + j] if gyro_rates else truth[10 + j]
     for j in range(ODOMETRY_FIELDS, MEASURED_FIELDS):
-        ring[slot, j] = hold[j]
+        ring[slot, j] = floats[HOLD_AT + j]
 
 
 @jit(inline=True)
@@ -322,14 +351,14 @@ def world_measured(k, world):
 
 
 @jit(inline=True)
-def world_measured_state(k, world):
+def world_measured_state(k, r, delay):
     """Return ``frames.odometry_to_state(world_measured(k, world))``, to the bit, as a tuple.
 
-    The pose's part comes converted from the ring (``frames.pose_to_state`` of the sample);
-    only the body rates, new each tick, are converted here.
+    ``r``: the world's measured_ring, ``delay`` its measurement_delay. The pose's part comes
+    converted from the ring (``frames.pose_to_state`` of the sample); only the body rates,
+    new each tick, are converted here.
     """
-    m = max(k - world.measurement_delay, 0) % (world.measurement_delay + 1)
-    r = world.measured_ring
+    m = max(k - delay, 0) % (delay + 1)
     at = ODOMETRY_FIELDS
     droll, dpitch, dyaw = body_rates_to_euler_rates(
         (r[m, at + 6], r[m, at + 7], r[m, at + 8], r[m, at + 9]),
