@@ -37,8 +37,8 @@ from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
 from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
-from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, streams_used,
-                                          sense_flags, world_actuate, world_advance,
+from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, sense_flags,
+                                          streams_used, world_actuate, world_advance,
                                           world_arrays, world_measured_state, world_sense_in,
                                           WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
