@@ -37,10 +37,10 @@ from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
 from quad_ftc.core.sim.streams import tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
-from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, sense_flags,
-                                          streams_used, world_actuate, world_advance,
-                                          world_arrays, world_measured_state, world_sense_in,
-                                          WorldArrays)
+from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, SAMPLE_AT,
+                                          sense_flags, streams_used, WIND_AT, world_actuate,
+                                          world_advance, world_arrays, world_measured_state,
+                                          world_sense_in, WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -158,11 +158,13 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
     w = world.arrays
     command_ring = w.command_ring
     initial_forces = w.initial_forces_n
-    wind = w.wind_m_s
     rotors = w.rotors
     world_scratch = w.scratch
-    last_propeller = w.last_propeller
-    imu_sample = w.imu_sample
+    p_rotor, p_loss, p_onset, p_ramp, p_end = world.propeller
+    m_rotor, m_loss, m_onset, m_ramp, m_end = world.motor
+    # No fault of a mode: its effectiveness is 1.0 (schedule_effectiveness's of no faults).
+    has_propeller = len(p_rotor) > 0
+    has_motor = len(m_rotor) > 0
     forces = attitude.initial_forces_n
     setpoint = AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
                                 0.0)
@@ -196,21 +198,27 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
                                        law, airframe)
         if in_world:
             applied = world_actuate(k, forces, command_ring, initial_forces)   # 4. delay
-            p_rotor, p_loss, p_onset, p_ramp, p_end = world.propeller  # 5. faults by mode
-            propeller = schedule_effectiveness(t_s, p_rotor, p_loss, p_onset, p_ramp, p_end)
-            m_rotor, m_loss, m_onset, m_ramp, m_end = world.motor
-            motor = schedule_effectiveness(t_s, m_rotor, m_loss, m_onset, m_ramp, m_end)
+            propeller = (1.0, 1.0, 1.0, 1.0)                          # 5. faults by mode
+            if has_propeller:
+                propeller = schedule_effectiveness(t_s, p_rotor, p_loss, p_onset, p_ramp,
+                                                   p_end)
+            motor = (1.0, 1.0, 1.0, 1.0)
+            if has_motor:
+                motor = schedule_effectiveness(t_s, m_rotor, m_loss, m_onset, m_ramp, m_end)
             eff = (propeller[0] * motor[0], propeller[1] * motor[1], propeller[2] * motor[2],
                    propeller[3] * motor[3])
             write_row(log, k, t_s, odometry_to_state(truth), sample.position_m, angles_d,
                       forces, eff, telemetry)
-            write_world_row(world.table, k, state, imu_sample, wind, full)
+            write_world_row(world.table, k, state, (
+                floats[SAMPLE_AT], floats[SAMPLE_AT + 1], floats[SAMPLE_AT + 2],
+                floats[SAMPLE_AT + 3], floats[SAMPLE_AT + 4], floats[SAMPLE_AT + 5]),
+                (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), full)
             code = end_code(x, applied, state)
             if code != FLYING:
                 return k + 1, code
-            world_advance(full, applied, propeller, motor, wind, ticks.physics_dt_s,  # 6.
-                          ticks.physics_substeps, constants, rotors, world_scratch,
-                          last_propeller)
+            world_advance(full, applied, propeller, motor, floats,             # 6.
+                          ticks.physics_dt_s, ticks.physics_substeps, constants, rotors,
+                          world_scratch)
             continue
         eff = schedule_effectiveness(t_s, rotor, loss, onset_s, ramp_s,   # 4. faults
                                      end_s)

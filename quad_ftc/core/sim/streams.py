@@ -31,11 +31,15 @@ TICK_NORMALS = 26
 _TICK_LAYOUT = ((1, 0), (3, 3), (2, 6), (4, 9), (7, 21))   # stream, first column
 
 
-def stream_block(entropy, stream, block):
-    """Block ``block`` of stream ``stream`` (BLOCK_ROWS x its width) for ``entropy``."""
+def stream_block(entropy, stream, block, rows=BLOCK_ROWS):
+    """Block ``block`` of stream ``stream`` (BLOCK_ROWS x its width) for ``entropy``.
+
+    ``rows`` < BLOCK_ROWS: only its first ``rows`` rows, the same numbers (the generator
+    fills the block row by row, in order: a flight's last block is drawn as far as it flies).
+    """
     width = STREAMS[stream][1]
     sequence = np.random.SeedSequence(list(entropy), spawn_key=(stream, block))
-    return np.random.Generator(np.random.PCG64(sequence)).standard_normal((BLOCK_ROWS, width))
+    return np.random.Generator(np.random.PCG64(sequence)).standard_normal((rows, width))
 
 
 def stream_rows(entropy, stream, start, stop, out=None):
@@ -47,8 +51,8 @@ def stream_rows(entropy, stream, start, stop, out=None):
     while row < stop:
         block, offset = divmod(row, BLOCK_ROWS)
         take = min(BLOCK_ROWS - offset, stop - row)
-        out[row - start:row - start + take] = stream_block(entropy, stream, block)[
-            offset:offset + take]
+        out[row - start:row - start + take] = stream_block(entropy, stream, block,
+                                                           offset + take)[offset:]
         row += take
     return out
 

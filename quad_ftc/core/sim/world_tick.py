@@ -223,9 +223,9 @@ class WorldPlant:
         applied = world_actuate(k, forces_cmd_n, arrays.command_ring, arrays.initial_forces_n)
         end = end_of_flight(self.plant.state, applied, measured_state)
         if end is None:
-            world_advance(self.plant.full_state, applied, propeller, motor, arrays.wind_m_s,
+            world_advance(self.plant.full_state, applied, propeller, motor, arrays.floats,
                           self.plant.dt_s, self.substeps, self.plant.constants, arrays.rotors,
-                          arrays.scratch, arrays.last_propeller)
+                          arrays.scratch)
         return end
 
 
@@ -387,16 +387,18 @@ def world_actuate(k, forces_cmd_n, command_ring, initial_forces_n):
 
 
 @jit(inline=True)
-def world_advance(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants, rotors,
-                  scratch, last_propeller):
+def world_advance(x, applied_n, propeller, motor, floats, dt_s, n_steps, constants, rotors,
+                  scratch):
     """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air.
 
-    The bundle's arrays it needs, not the bundle (WorldArrays: ``wind_m_s``, ``rotors``,
-    ``scratch``, ``last_propeller``, which keeps ``propeller`` for the next accelerometer
-    sample): a call pays two reference counts for each array it is passed. Inlined (it
-    makes no view; advance_in_world, which does, is called).
+    The bundle's arrays it needs, not the bundle (WorldArrays: ``floats``, whose wind it
+    reads and whose last_propeller keeps ``propeller`` for the next accelerometer sample,
+    ``rotors``, ``scratch``): a call pays two reference counts for each array it is passed.
+    Inlined (it makes no view; advance_in_world, which does, is called, with the wind as
+    a tuple).
     """
-    advance_in_world(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants,
-                     rotors, scratch)
+    advance_in_world(x, applied_n, propeller, motor,
+                     (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), dt_s,
+                     n_steps, constants, rotors, scratch)
     for j in range(ROTOR_COUNT):
-        last_propeller[j] = propeller[j]
+        floats[PROPELLER_AT + j] = propeller[j]
