@@ -16,6 +16,8 @@ tick before the call, TICK_NORMALS floats a tick). Anything else flies through C
 (``supports``).
 """
 
+from contextlib import contextmanager
+import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -35,7 +37,7 @@ from quad_ftc.core.sim.flight_log import (attach_world_columns, ROW_FLOATS, tabl
                                           WORLD_FLOATS, write_row, write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
-from quad_ftc.core.sim.streams import tick_normals
+from quad_ftc.core.sim.streams import TICK_NORMALS, tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, SAMPLE_AT,
                                           sense_flags, streams_used, WIND_AT, world_actuate,
@@ -263,12 +265,49 @@ def _filters(reference):
                             size, n, consts)
 
 
-def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks):
-    """Build the WorldFlight of a flight: the world's bundle and every tick's noise, or inert."""
+# The normals of a process's world flights, one array reused from flight to flight: a new
+# one a flight (3 MB for 30 s) cost its first writes' page faults, about a third of the
+# draw's time (measured). Up to _REUSED_TICKS ticks (13 MB), so an hour's flight keeps none;
+# a flight flown while another thread's holds it gets its own.
+_REUSED_TICKS = 1 << 16
+_normals_lock = threading.Lock()
+_reused = {}   # (pose_every, streams used) -> (ticks, TICK_NORMALS), the last layout's
+
+
+@contextmanager
+def _reusing(world, n_ticks):
+    """Tell (as the context's value) whether this flight may fill the reused normals."""
+    if world is None or n_ticks > _REUSED_TICKS or not _normals_lock.acquire(blocking=False):
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        _normals_lock.release()
+
+
+def _reused_normals(n_ticks, pose_every, used):
+    """Return the reused normals for a flight's ``tick_normals`` (its caller holds the lock)."""
+    key = (pose_every, used)
+    if key not in _reused or len(_reused[key]) < n_ticks:
+        _reused.clear()   # another layout's cells would not be 0
+        _reused[key] = np.zeros((n_ticks, TICK_NORMALS))
+    return _reused[key][:n_ticks]
+
+
+def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks, reuse):
+    """Build the WorldFlight of a flight: the world's bundle and every tick's noise, or inert.
+
+    ``reuse``: the noise goes into the process's reused array (``_reusing``).
+    """
     on = world is not None
     arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n, 12)
-    normals = (tick_normals(entropy, 0, n_ticks, arrays.pose_every, streams_used(arrays))
-               if on else np.zeros((1, 1)))
+    normals = np.zeros((1, 1))
+    if on:
+        used = streams_used(arrays)
+        normals = tick_normals(entropy, 0, n_ticks, arrays.pose_every, used,
+                               _reused_normals(n_ticks, arrays.pose_every, used) if reuse
+                               else None)
     table = np.empty((WORLD_FLOATS, n_ticks if on else 1))
     return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))
@@ -288,18 +327,20 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     table = np.empty((ROW_FLOATS, n_ticks))
     world = flight_world(world, case, flight)
     entropy = flight_entropy(case, entropy)
-    in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n, n_ticks)
     full = plant.state
     if world is not None:
         full = WithRotors(plant, attitude.forces_n).full_state
-    written, code = fly_kernel(
-        table,
-        Ticks(n_ticks, period_ns(flight.attitude_rate_hz), flight.position_every,
-              flight.physics_substeps, plant.dt_s),
-        PlantArrays(plant.state, plant_constants(plant.vehicle), np.empty((5, 12)), full),
-        AttitudeLoop(attitude.smc.bundle, attitude.airframe, attitude.forces_n),
-        PositionPid(position.loop, position.error_integral_m_s),
-        _filters(case.reference), FaultColumns(*case.faults.arrays), in_world)
+    with _reusing(world, n_ticks) as reuse:
+        in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n,
+                                 n_ticks, reuse)
+        written, code = fly_kernel(
+            table,
+            Ticks(n_ticks, period_ns(flight.attitude_rate_hz), flight.position_every,
+                  flight.physics_substeps, plant.dt_s),
+            PlantArrays(plant.state, plant_constants(plant.vehicle), np.empty((5, 12)), full),
+            AttitudeLoop(attitude.smc.bundle, attitude.airframe, attitude.forces_n),
+            PositionPid(position.loop, position.error_integral_m_s),
+            _filters(case.reference), FaultColumns(*case.faults.arrays), in_world)
     log = table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True)
     if world is not None:
         attach_world_columns(log, in_world.table[:, :written])

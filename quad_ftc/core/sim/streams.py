@@ -60,15 +60,20 @@ def stream_rows(entropy, stream, start, stop, out=None):
 ALL_STREAMS = frozenset(STREAMS)
 
 
-def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS):
+def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None):
     """Return the normals of ticks [start, stop): (stop - start, TICK_NORMALS), C order.
 
     Pose sample j (tick j * pose_every) reads row j of the pose stream; other ticks' pose
     columns are 0 (never read), and so are the columns of the streams not in ``used`` (a
     world without an IMU reads none of its four: drawing them would cost a third of its
     tick, and keyed blocks make leaving them out change nothing else).
+
+    ``out``: fill this array instead of a new one: zeros, or what an earlier call with the
+    same ``start``, ``pose_every`` and ``used`` left (it writes the same cells; the others
+    stay 0).
     """
-    out = np.zeros((max(stop - start, 0), TICK_NORMALS))
+    if out is None:
+        out = np.zeros((max(stop - start, 0), TICK_NORMALS))
     for stream, column in _TICK_LAYOUT:
         if stream in used:
             stream_rows(entropy, stream, start, stop,
