@@ -114,6 +114,32 @@ def test_stream_blocks_are_keyed_not_sequential():
     assert not np.array_equal(streams.tick_normals((8,), 0, 10, 5), whole[:10])
 
 
+def test_a_block_drawn_short_is_its_first_rows_and_out_refills_to_the_bit():
+    # A flight's last block is drawn only as far as it flies: the same numbers.
+    for stream in streams.STREAMS:
+        block = streams.stream_block((7, 2), stream, 3)
+        assert np.array_equal(streams.stream_block((7, 2), stream, 3, 1000), block[:1000])
+    whole = streams.tick_normals((7,), 0, 9000, 5)
+    # The flight kernel refills one array flight after flight (another seed, fewer ticks).
+    out = np.zeros((9000, streams.TICK_NORMALS))
+    streams.tick_normals((8,), 0, 9000, 5, out=out)
+    assert np.array_equal(streams.tick_normals((7,), 0, 5000, 5, out=out[:5000]), whole[:5000])
+    assert np.array_equal(streams.tick_normals((7,), 0, 9000, 5, out=out), whole)
+
+
+def test_world_flights_in_turn_reuse_the_noise_array_to_the_bit():
+    # Two worlds of other layouts (streams, pose rates) and lengths, in turn, against
+    # the tick loop, which draws its own.
+    px4 = load_world('px4_sitl')   # IMU, pose every fifth tick, gusts
+    gusts = _world(wind={'steady_m_s': [1.0, 0.0, 0.0], 'dryden_sigma_m_s': [1.0, 1.0, 1.0],
+                         'dryden_altitude_m': 2.0, 'dryden_airspeed_m_s': 1.0})
+    for world, duration_s, seed in ((px4, 3.0, 1), (gusts, 2.0, 2), (px4, 1.0, 3)):
+        case = _hover_case(duration_s)
+        compiled = _fly(case, world, (seed,), compiled=True)
+        loop = _fly(case, world, (seed,), compiled=False)
+        assert compiled.equals(loop)
+
+
 def test_the_streams_are_standard_normal():
     x = streams.stream_rows((2019,), 1, 0, 200_000).ravel()   # 6e5 draws
     n = x.size
