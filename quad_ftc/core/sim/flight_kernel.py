@@ -37,7 +37,7 @@ from quad_ftc.core.sim.flight_log import (attach_world_columns, ROW_FLOATS, tabl
                                           WORLD_FLOATS, write_row, write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
-from quad_ftc.core.sim.streams import TICK_NORMALS, tick_normals
+from quad_ftc.core.sim.streams import BLOCK_ROWS, TICK_NORMALS, tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, SAMPLE_AT,
                                           sense_flags, streams_used, WIND_AT, world_actuate,
@@ -137,11 +137,16 @@ def sample_reference(t_s, filters):
 
 
 @jit
-def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
-    """Fly every tick into ``log`` (ROW_FLOATS x ticks.count); return (ticks written, end code).
+def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, first, last,
+               carry):
+    """Fly ticks [first, last) into ``log`` (ROW_FLOATS x ticks.count).
 
-    The bundles are this module's; the plant's state, the law's adaptive state and the
-    position loop's integral advance in place (and, in a world, ``world``'s arrays).
+    Return (ticks written, end code, carry): ``carry`` is what the next tick reads of the
+    ones before (the rotor command, the attitude setpoint and the reference sample), for
+    the call that flies on from ``last``; the first call's is ``start_carry``'s. The bundles
+    are this module's; the plant's state, the law's adaptive state and the position loop's
+    integral advance in place (and, in a world, ``world``'s arrays). A world flight flies
+    a BLOCK_ROWS chunk a call: tick k's normals are row k - first of ``world.normals``.
     """
     # The bundles' parts, named once before the loop: the loop then holds the arrays
     # themselves (with smc_command inlined, about 7 % less a tick than reading them out of
@@ -167,11 +172,7 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
     # No fault of a mode: its effectiveness is 1.0 (schedule_effectiveness's of no faults).
     has_propeller = len(p_rotor) > 0
     has_motor = len(m_rotor) > 0
-    forces = attitude.initial_forces_n
-    setpoint = AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
-                                0.0)
-    sample = ReferenceSample((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False,
-                             (0.0, 0.0, 0.0))
+    forces, setpoint, sample = carry
     normals = world.normals
     flags = sense_flags(w)
     delay = w.measurement_delay
@@ -181,13 +182,14 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
     imu_bias = w.imu_bias
     floats = w.floats
     ring = w.measured_ring
-    for k in range(ticks.count):
+    for k in range(first, last):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
         if in_world:                                                   # 1. sample
             # The truth's sines and cosines once, for its Odometry and the accelerometer.
             trig = euler_trig(x[3], x[4], x[5])
             truth = state_to_odometry_trig(x, trig)
-            world_sense_in(k, full, euler_matrix(trig), truth, normals, k, constants, flags,
+            world_sense_in(k, full, euler_matrix(trig), truth, normals, k - first, constants,
+                           flags,
                            dryden, dryden_state, imu, imu_bias, floats, ring)
             state = world_measured_state(k, ring, delay)
         else:
@@ -217,7 +219,7 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
                 (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), full)
             code = end_code(x, applied, state)
             if code != FLYING:
-                return k + 1, code
+                return k + 1, code, (forces, setpoint, sample)
             world_advance(full, applied, propeller, motor, floats,             # 6.
                           ticks.physics_dt_s, ticks.physics_substeps, constants, rotors,
                           world_scratch)
@@ -227,10 +229,18 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
         write_row(log, k, t_s, state, sample.position_m, angles_d, forces, eff, telemetry)
         code = end_code(x, forces, state)
         if code != FLYING:
-            return k + 1, code
+            return k + 1, code, (forces, setpoint, sample)
         advance_with(x, forces, eff, ticks.physics_dt_s,               # 5. integrate
                      ticks.physics_substeps, constants, scratch)
-    return ticks.count, FLYING
+    return last, FLYING, (forces, setpoint, sample)
+
+
+def start_carry(initial_forces_n):
+    """Return ``fly_kernel``'s carry before tick 0: the initial command, zero setpoints."""
+    return (initial_forces_n,
+            AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0),
+            ReferenceSample((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False,
+                            (0.0, 0.0, 0.0)))
 
 
 def supports(controller, flight=None):
@@ -265,56 +275,44 @@ def _filters(reference):
                             size, n, consts)
 
 
-# The normals of a process's world flights, one array reused from flight to flight: a new
-# one a flight (3 MB for 30 s) cost its first writes' page faults, about a third of the
-# draw's time (measured). Up to _REUSED_TICKS ticks (13 MB), so an hour's flight keeps none;
-# a flight flown while another thread's holds it gets its own.
-_REUSED_TICKS = 1 << 16
+# A world flight flies a BLOCK_ROWS chunk of ticks a kernel call, its normals drawn just
+# before: a flight that ends early draws no further (the paper's laws lose attitude in
+# px4_sitl within seconds: drawing the whole duration first cost more than flying), and
+# the chunk's array is one per process, refilled from chunk to chunk and flight to flight
+# (a new one cost its page faults, a third of the draw, measured). A flight flown while
+# another thread's holds it gets its own.
 _normals_lock = threading.Lock()
-_reused = {}   # (pose_every, streams used) -> (ticks, TICK_NORMALS), the last layout's
+_reused = np.zeros((BLOCK_ROWS, TICK_NORMALS))
 
 
 @contextmanager
-def _reusing(world, n_ticks):
-    """Tell (as the context's value) whether this flight may fill the reused normals."""
-    if world is None or n_ticks > _REUSED_TICKS or not _normals_lock.acquire(blocking=False):
-        yield False
-        return
-    try:
-        yield True
-    finally:
-        _normals_lock.release()
+def _chunk_normals(world):
+    """Yield the array a world flight's chunks of normals go into, for the flight."""
+    if world is None:
+        yield np.zeros((1, 1))
+    elif not _normals_lock.acquire(blocking=False):
+        yield np.zeros((BLOCK_ROWS, TICK_NORMALS))
+    else:
+        try:
+            yield _reused
+        finally:
+            _normals_lock.release()
 
 
-def _reused_normals(n_ticks, pose_every, used):
-    """Return the reused normals for a flight's ``tick_normals`` (its caller holds the lock)."""
-    key = (pose_every, used)
-    if key not in _reused or len(_reused[key]) < n_ticks:
-        _reused.clear()   # another layout's cells would not be 0
-        _reused[key] = np.zeros((n_ticks, TICK_NORMALS))
-    return _reused[key][:n_ticks]
+def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks, normals):
+    """Build the WorldFlight of a flight: the world's bundle and its chunk's noise, or inert.
 
-
-def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks, reuse):
-    """Build the WorldFlight of a flight: the world's bundle and every tick's noise, or inert.
-
-    ``reuse``: the noise goes into the process's reused array (``_reusing``).
+    ``normals``: the array ``fly`` fills with each chunk's (``_chunk_normals``).
     """
     on = world is not None
     arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n, 12)
-    normals = np.zeros((1, 1))
-    if on:
-        used = streams_used(arrays)
-        normals = tick_normals(entropy, 0, n_ticks, arrays.pose_every, used,
-                               _reused_normals(n_ticks, arrays.pose_every, used) if reuse
-                               else None)
     table = np.empty((WORLD_FLOATS, n_ticks if on else 1))
     return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))
 
 
 def fly(case, controller, flight, vehicle, world=None, entropy=None):
-    """Fly ``case`` in one compiled call; return (FlightLog, end code).
+    """Fly ``case`` in compiled calls (one, or one a noise chunk); return (FlightLog, end code).
 
     The plant, law and position loop are built by the runner's own constructors, so their
     initial state is ClosedLoop's; ``world``, ``entropy`` are as ClosedLoop's.
@@ -330,17 +328,30 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     full = plant.state
     if world is not None:
         full = WithRotors(plant, attitude.forces_n).full_state
-    with _reusing(world, n_ticks) as reuse:
+    bundles = (
+        Ticks(n_ticks, period_ns(flight.attitude_rate_hz), flight.position_every,
+              flight.physics_substeps, plant.dt_s),
+        PlantArrays(plant.state, plant_constants(plant.vehicle), np.empty((5, 12)), full),
+        AttitudeLoop(attitude.smc.bundle, attitude.airframe, attitude.forces_n),
+        PositionPid(position.loop, position.error_integral_m_s),
+        _filters(case.reference), FaultColumns(*case.faults.arrays))
+    carry = start_carry(attitude.forces_n)
+    with _chunk_normals(world) as normals:
         in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n,
-                                 n_ticks, reuse)
-        written, code = fly_kernel(
-            table,
-            Ticks(n_ticks, period_ns(flight.attitude_rate_hz), flight.position_every,
-                  flight.physics_substeps, plant.dt_s),
-            PlantArrays(plant.state, plant_constants(plant.vehicle), np.empty((5, 12)), full),
-            AttitudeLoop(attitude.smc.bundle, attitude.airframe, attitude.forces_n),
-            PositionPid(position.loop, position.error_integral_m_s),
-            _filters(case.reference), FaultColumns(*case.faults.arrays), in_world)
+                                 n_ticks, normals)
+        if world is None:
+            written, code, _ = fly_kernel(table, *bundles, in_world, 0, n_ticks, carry)
+        else:
+            used = streams_used(in_world.arrays)
+            written, code = 0, FLYING
+            while code == FLYING and written < n_ticks:
+                last = min(written + BLOCK_ROWS, n_ticks)
+                # Cells it does not write (pose columns off pose ticks, streams not used)
+                # keep an earlier chunk's numbers: the kernel reads none of them.
+                tick_normals(entropy, written, last, in_world.arrays.pose_every, used,
+                             normals[:last - written])
+                written, code, carry = fly_kernel(table, *bundles, in_world, written, last,
+                                                  carry)
     log = table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True)
     if world is not None:
         attach_world_columns(log, in_world.table[:, :written])

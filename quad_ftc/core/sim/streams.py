@@ -68,9 +68,9 @@ def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None):
     world without an IMU reads none of its four: drawing them would cost a third of its
     tick, and keyed blocks make leaving them out change nothing else).
 
-    ``out``: fill this array instead of a new one: zeros, or what an earlier call with the
-    same ``start``, ``pose_every`` and ``used`` left (it writes the same cells; the others
-    stay 0).
+    ``out``: fill this array (stop - start rows) instead of a new one; the cells this call
+    does not write (the pose columns off pose ticks, the streams not in ``used``) keep what
+    they had: zeros, as a new one's, only if they were.
     """
     if out is None:
         out = np.zeros((max(stop - start, 0), TICK_NORMALS))
