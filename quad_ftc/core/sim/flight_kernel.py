@@ -11,9 +11,9 @@ calling the per-tick functions one at a time.
 
 Covered: the paper's plant (eq. 1) with a sliding-mode law (NASMC or MASMC) and the PID
 position loop, any case, flight, vehicle and world file (the world's steps are
-core/sim/world_tick.py's functions, as ClosedLoop calls them; its noise is drawn for every
-tick before the call, TICK_NORMALS floats a tick). Anything else flies through ClosedLoop
-(``supports``).
+core/sim/world_tick.py's functions, as ClosedLoop calls them; its noise, TICK_NORMALS floats
+a tick, is drawn a BLOCK_ROWS chunk of ticks before the call that flies them). Anything else
+flies through ClosedLoop (``supports``).
 """
 
 from contextlib import contextmanager

@@ -1,0 +1,107 @@
+"""World-flight speed against the ideal world's, same law, case and process (issue 22: >= 0.7x).
+
+Two figures, each flown alternately (ideal, world, ideal, world, ...) so that both see the
+same minute's load, best of ``--repeat``:
+
+- ``run_case`` of case 2 (30 s) with MASMC: the compiled kernel, the log and the world's
+  set-up and noise; the world is px4_sitl with ``noise_scale: 0`` (the same code and draws;
+  px4_sitl as it is makes the paper's laws lose attitude within seconds, and a flight cut
+  short flatters its speed), and px4_sitl as it is, as flights a second;
+- the px4_sitl_seeds campaign's rows (60 flights, cases 1-2) in one process
+  (``campaign.run.run_batch``), ideal world against px4_sitl, as flights a second.
+
+Each is timed by the wall clock and by the process's CPU time: on a machine shared with other
+jobs (this one's load average is printed) the CPU time is the steadier of the two.
+
+Run: .venv/bin/python bench/world_speed.py [--repeat 7]
+"""
+
+import argparse
+from dataclasses import replace
+import os
+from pathlib import Path
+import sys
+import time
+
+from quad_ftc.campaign.run import run_batch
+from quad_ftc.campaign.spec import campaign_from_mapping
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.sim.runner import run_case
+from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
+from quad_ftc.core.sim.world import load_world
+import yaml
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_offline import machine  # noqa: E402,I100
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _timed(function):
+    """Return (wall s, CPU s) of ``function()``."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    function()
+    return time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _best(runs, repeat):
+    """Fly ``runs`` (name -> function) alternately ``repeat`` times: name -> (wall, CPU) best."""
+    for function in runs.values():
+        function()   # warm-up: numba's cache, the campaign's case files
+    best = {name: [float('inf'), float('inf')] for name in runs}
+    for _ in range(repeat):
+        for name, function in runs.items():
+            wall, cpu = _timed(function)
+            best[name] = [min(best[name][0], wall), min(best[name][1], cpu)]
+    return best
+
+
+def kernel_speed(repeat):
+    """Case 2 MASMC through run_case: ideal, px4_sitl with noise_scale 0, px4_sitl."""
+    case, controller = load_case('case2'), load_controller('masmc')
+    flight, vehicle = load_flight(), load_vehicle()
+    world = load_world('px4_sitl')
+    worlds = {'ideal': None, 'px4_sitl noise_scale 0': replace(world, noise_scale=0.0),
+              'px4_sitl': world}
+    runs = {name: (lambda w=w: run_case(case, controller, flight, vehicle, world=w,
+                                        entropy=(1,)))
+            for name, w in worlds.items()}
+    best = _best(runs, repeat)
+    ideal_wall, ideal_cpu = best['ideal']
+    print(f'run_case, case 2 MASMC (30 s), best of {repeat}: ideal '
+          f'{case.duration_s / ideal_wall:.0f}x real time (wall), '
+          f'{case.duration_s / ideal_cpu:.0f}x (CPU)')
+    for name in ('px4_sitl noise_scale 0', 'px4_sitl'):
+        wall, cpu = best[name]
+        print(f'  {name}: {ideal_wall / wall:.2f} of ideal (wall), {ideal_cpu / cpu:.2f} (CPU)'
+              f'{"; flights end early: per flight" if name == "px4_sitl" else ""}')
+
+
+def campaign_speed(repeat):
+    """Fly the px4_sitl_seeds campaign's rows in one process, ideal world against px4_sitl."""
+    spec = yaml.safe_load((ROOT / 'config' / 'campaigns' / 'px4_sitl_seeds.yaml').read_text())
+    campaigns = {name: campaign_from_mapping({**spec, 'world': name}, f'<{name}>')
+                 for name in ('ideal', 'px4_sitl')}
+    runs = {name: (lambda c=c: run_batch(c, range(len(c)))) for name, c in campaigns.items()}
+    best = _best(runs, repeat)
+    n = len(campaigns['ideal'])
+    for name, (wall, cpu) in best.items():
+        print(f'  px4_sitl_seeds rows, {name}: {n / wall:.1f} flights/s (wall), '
+              f'{n / cpu:.1f} (CPU)')
+    print(f'  px4_sitl / ideal: {best["ideal"][0] / best["px4_sitl"][0]:.2f} (wall), '
+          f'{best["ideal"][1] / best["px4_sitl"][1]:.2f} (CPU)')
+
+
+def main():
+    """Print both figures, with the machine and its load."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--repeat', type=int, default=7)
+    args = parser.parse_args()
+    print(f'machine: {machine()}; load average {os.getloadavg()[0]:.1f}')
+    kernel_speed(args.repeat)
+    campaign_speed(max(3, args.repeat // 2))
+    print(f'load average after: {os.getloadavg()[0]:.1f}')
+
+
+if __name__ == '__main__':
+    main()
