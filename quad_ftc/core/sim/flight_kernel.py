@@ -11,11 +11,13 @@ calling the per-tick functions one at a time.
 
 Covered: the paper's plant (eq. 1) with a sliding-mode law (NASMC or MASMC) and the PID
 position loop, any case, flight, vehicle and world file (the world's steps are
-core/sim/world_tick.py's functions, as ClosedLoop calls them; its noise is drawn for every
-tick before the call, TICK_NORMALS floats a tick). Anything else flies through ClosedLoop
-(``supports``).
+core/sim/world_tick.py's functions, as ClosedLoop calls them; its noise, TICK_NORMALS floats
+a tick, is drawn a BLOCK_ROWS chunk of ticks before the call that flies them). Anything else
+flies through ClosedLoop (``supports``).
 """
 
+from contextlib import contextmanager
+import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -25,7 +27,9 @@ from quad_ftc.core.control.position import (AttitudeSetpoint, position_step, Pos
 from quad_ftc.core.jit import jit, JIT_ENABLED
 from quad_ftc.core.model.dynamics import advance_with, plant_constants
 from quad_ftc.core.model.faults import schedule_effectiveness
-from quad_ftc.core.model.frames import odometry_to_state, state_to_odometry
+from quad_ftc.core.model.frames import (odometry_to_state, state_to_odometry,
+                                        state_to_odometry_trig)
+from quad_ftc.core.model.rotation import euler_matrix, euler_trig
 from quad_ftc.core.model.rotors import WithRotors
 from quad_ftc.core.sim.build import (make_attitude_controller, make_plant,
                                      make_position_controller, tick_count)
@@ -33,11 +37,12 @@ from quad_ftc.core.sim.flight_log import (attach_world_columns, ROW_FLOATS, tabl
                                           WORLD_FLOATS, write_row, write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length
-from quad_ftc.core.sim.streams import tick_normals
+from quad_ftc.core.sim.streams import BLOCK_ROWS, TICK_NORMALS, tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
-from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, streams_used,
-                                          world_actuate, world_advance, world_arrays,
-                                          world_sense, WorldArrays)
+from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, SAMPLE_AT,
+                                          sense_flags, streams_used, WIND_AT, world_actuate,
+                                          world_advance, world_arrays, world_measured_state,
+                                          world_sense_in, WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -132,11 +137,16 @@ def sample_reference(t_s, filters):
 
 
 @jit
-def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
-    """Fly every tick into ``log`` (ROW_FLOATS x ticks.count); return (ticks written, end code).
+def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, first, last,
+               carry):
+    """Fly ticks [first, last) into ``log`` (ROW_FLOATS x ticks.count).
 
-    The bundles are this module's; the plant's state, the law's adaptive state and the
-    position loop's integral advance in place (and, in a world, ``world``'s arrays).
+    Return (ticks written, end code, carry): ``carry`` is what the next tick reads of the
+    ones before (the rotor command, the attitude setpoint and the reference sample), for
+    the call that flies on from ``last``; the first call's is ``start_carry``'s. The bundles
+    are this module's; the plant's state, the law's adaptive state and the position loop's
+    integral advance in place (and, in a world, ``world``'s arrays). A world flight flies
+    a BLOCK_ROWS chunk a call: tick k's normals are row k - first of ``world.normals``.
     """
     # The bundles' parts, named once before the loop: the loop then holds the arrays
     # themselves (with smc_command inlined, about 7 % less a tick than reading them out of
@@ -155,24 +165,36 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
     w = world.arrays
     command_ring = w.command_ring
     initial_forces = w.initial_forces_n
-    wind = w.wind_m_s
     rotors = w.rotors
     world_scratch = w.scratch
-    last_propeller = w.last_propeller
-    imu_sample = w.imu_sample
-    forces = attitude.initial_forces_n
-    setpoint = AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0,
-                                0.0)
-    sample = ReferenceSample((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False,
-                             (0.0, 0.0, 0.0))
-    for k in range(ticks.count):
+    p_rotor, p_loss, p_onset, p_ramp, p_end = world.propeller
+    m_rotor, m_loss, m_onset, m_ramp, m_end = world.motor
+    # No fault of a mode: its effectiveness is 1.0 (schedule_effectiveness's of no faults).
+    has_propeller = len(p_rotor) > 0
+    has_motor = len(m_rotor) > 0
+    forces, setpoint, sample = carry
+    normals = world.normals
+    flags = sense_flags(w)
+    delay = w.measurement_delay
+    dryden = w.dryden
+    dryden_state = w.dryden_state
+    imu = w.imu
+    imu_bias = w.imu_bias
+    floats = w.floats
+    ring = w.measured_ring
+    for k in range(first, last):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
-        truth = state_to_odometry(x)                                   # 1. sample
-        odometry = truth
-        if in_world:
-            normals = world.normals[k]
-            odometry = world_sense(k, full, truth, w, normals, constants)
-        state = odometry_to_state(odometry)
+        if in_world:                                                   # 1. sample
+            # The truth's sines and cosines once, for its Odometry and the accelerometer.
+            trig = euler_trig(x[3], x[4], x[5])
+            truth = state_to_odometry_trig(x, trig)
+            world_sense_in(k, full, euler_matrix(trig), truth, normals, k - first, constants,
+                           flags,
+                           dryden, dryden_state, imu, imu_bias, floats, ring)
+            state = world_measured_state(k, ring, delay)
+        else:
+            truth = state_to_odometry(x)
+            state = odometry_to_state(truth)
         if k % ticks.position_every == 0:                              # 2. position loop
             sample = sample_reference(t_s, reference)
             setpoint = through_message(position_step(t_s, state, sample, loop, integral))
@@ -180,31 +202,45 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world):
                                        law, airframe)
         if in_world:
             applied = world_actuate(k, forces, command_ring, initial_forces)   # 4. delay
-            p_rotor, p_loss, p_onset, p_ramp, p_end = world.propeller  # 5. faults by mode
-            propeller = schedule_effectiveness(t_s, p_rotor, p_loss, p_onset, p_ramp, p_end)
-            m_rotor, m_loss, m_onset, m_ramp, m_end = world.motor
-            motor = schedule_effectiveness(t_s, m_rotor, m_loss, m_onset, m_ramp, m_end)
+            propeller = (1.0, 1.0, 1.0, 1.0)                          # 5. faults by mode
+            if has_propeller:
+                propeller = schedule_effectiveness(t_s, p_rotor, p_loss, p_onset, p_ramp,
+                                                   p_end)
+            motor = (1.0, 1.0, 1.0, 1.0)
+            if has_motor:
+                motor = schedule_effectiveness(t_s, m_rotor, m_loss, m_onset, m_ramp, m_end)
             eff = (propeller[0] * motor[0], propeller[1] * motor[1], propeller[2] * motor[2],
                    propeller[3] * motor[3])
             write_row(log, k, t_s, odometry_to_state(truth), sample.position_m, angles_d,
                       forces, eff, telemetry)
-            write_world_row(world.table, k, state, imu_sample, wind, full)
+            write_world_row(world.table, k, state, (
+                floats[SAMPLE_AT], floats[SAMPLE_AT + 1], floats[SAMPLE_AT + 2],
+                floats[SAMPLE_AT + 3], floats[SAMPLE_AT + 4], floats[SAMPLE_AT + 5]),
+                (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), full)
             code = end_code(x, applied, state)
             if code != FLYING:
-                return k + 1, code
-            world_advance(full, applied, propeller, motor, wind, ticks.physics_dt_s,  # 6.
-                          ticks.physics_substeps, constants, rotors, world_scratch,
-                          last_propeller)
+                return k + 1, code, (forces, setpoint, sample)
+            world_advance(full, applied, propeller, motor, floats,             # 6.
+                          ticks.physics_dt_s, ticks.physics_substeps, constants, rotors,
+                          world_scratch)
             continue
         eff = schedule_effectiveness(t_s, rotor, loss, onset_s, ramp_s,   # 4. faults
                                      end_s)
         write_row(log, k, t_s, state, sample.position_m, angles_d, forces, eff, telemetry)
         code = end_code(x, forces, state)
         if code != FLYING:
-            return k + 1, code
+            return k + 1, code, (forces, setpoint, sample)
         advance_with(x, forces, eff, ticks.physics_dt_s,               # 5. integrate
                      ticks.physics_substeps, constants, scratch)
-    return ticks.count, FLYING
+    return last, FLYING, (forces, setpoint, sample)
+
+
+def start_carry(initial_forces_n):
+    """Return ``fly_kernel``'s carry before tick 0: the initial command, zero setpoints."""
+    return (initial_forces_n,
+            AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0),
+            ReferenceSample((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, False,
+                            (0.0, 0.0, 0.0)))
 
 
 def supports(controller, flight=None):
@@ -239,19 +275,44 @@ def _filters(reference):
                             size, n, consts)
 
 
-def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks):
-    """Build the WorldFlight of a flight: the world's bundle and every tick's noise, or inert."""
+# A world flight flies a BLOCK_ROWS chunk of ticks a kernel call, its normals drawn just
+# before: a flight that ends early draws no further (the paper's laws lose attitude in
+# px4_sitl within seconds: drawing the whole duration first cost more than flying), and
+# the chunk's array is one per process, refilled from chunk to chunk and flight to flight
+# (a new one cost its page faults, a third of the draw, measured). A flight flown while
+# another thread's holds it gets its own.
+_normals_lock = threading.Lock()
+_reused = np.zeros((BLOCK_ROWS, TICK_NORMALS))
+
+
+@contextmanager
+def _chunk_normals(world):
+    """Yield the array a world flight's chunks of normals go into, for the flight."""
+    if world is None:
+        yield np.zeros((1, 1))
+    elif not _normals_lock.acquire(blocking=False):
+        yield np.zeros((BLOCK_ROWS, TICK_NORMALS))
+    else:
+        try:
+            yield _reused
+        finally:
+            _normals_lock.release()
+
+
+def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks, normals):
+    """Build the WorldFlight of a flight: the world's bundle and its chunk's noise, or inert.
+
+    ``normals``: the array ``fly`` fills with each chunk's (``_chunk_normals``).
+    """
     on = world is not None
     arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n, 12)
-    normals = (tick_normals(entropy, 0, n_ticks, arrays.pose_every, streams_used(arrays))
-               if on else np.zeros((1, 1)))
     table = np.empty((WORLD_FLOATS, n_ticks if on else 1))
     return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))
 
 
 def fly(case, controller, flight, vehicle, world=None, entropy=None):
-    """Fly ``case`` in one compiled call; return (FlightLog, end code).
+    """Fly ``case`` in compiled calls (one, or one a noise chunk); return (FlightLog, end code).
 
     The plant, law and position loop are built by the runner's own constructors, so their
     initial state is ClosedLoop's; ``world``, ``entropy`` are as ClosedLoop's.
@@ -264,18 +325,33 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     table = np.empty((ROW_FLOATS, n_ticks))
     world = flight_world(world, case, flight)
     entropy = flight_entropy(case, entropy)
-    in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n, n_ticks)
     full = plant.state
     if world is not None:
         full = WithRotors(plant, attitude.forces_n).full_state
-    written, code = fly_kernel(
-        table,
+    bundles = (
         Ticks(n_ticks, period_ns(flight.attitude_rate_hz), flight.position_every,
               flight.physics_substeps, plant.dt_s),
         PlantArrays(plant.state, plant_constants(plant.vehicle), np.empty((5, 12)), full),
         AttitudeLoop(attitude.smc.bundle, attitude.airframe, attitude.forces_n),
         PositionPid(position.loop, position.error_integral_m_s),
-        _filters(case.reference), FaultColumns(*case.faults.arrays), in_world)
+        _filters(case.reference), FaultColumns(*case.faults.arrays))
+    carry = start_carry(attitude.forces_n)
+    with _chunk_normals(world) as normals:
+        in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n,
+                                 n_ticks, normals)
+        if world is None:
+            written, code, _ = fly_kernel(table, *bundles, in_world, 0, n_ticks, carry)
+        else:
+            used = streams_used(in_world.arrays)
+            written, code = 0, FLYING
+            while code == FLYING and written < n_ticks:
+                last = min(written + BLOCK_ROWS, n_ticks)
+                # Cells it does not write (pose columns off pose ticks, streams not used)
+                # keep an earlier chunk's numbers: the kernel reads none of them.
+                tick_normals(entropy, written, last, in_world.arrays.pose_every, used,
+                             normals[:last - written])
+                written, code, carry = fly_kernel(table, *bundles, in_world, written, last,
+                                                  carry)
     log = table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True)
     if world is not None:
         attach_world_columns(log, in_world.table[:, :written])

@@ -31,11 +31,15 @@ TICK_NORMALS = 26
 _TICK_LAYOUT = ((1, 0), (3, 3), (2, 6), (4, 9), (7, 21))   # stream, first column
 
 
-def stream_block(entropy, stream, block):
-    """Block ``block`` of stream ``stream`` (BLOCK_ROWS x its width) for ``entropy``."""
+def stream_block(entropy, stream, block, rows=BLOCK_ROWS):
+    """Block ``block`` of stream ``stream`` (BLOCK_ROWS x its width) for ``entropy``.
+
+    ``rows`` < BLOCK_ROWS: only its first ``rows`` rows, the same numbers (the generator
+    fills the block row by row, in order: a flight's last block is drawn as far as it flies).
+    """
     width = STREAMS[stream][1]
     sequence = np.random.SeedSequence(list(entropy), spawn_key=(stream, block))
-    return np.random.Generator(np.random.PCG64(sequence)).standard_normal((BLOCK_ROWS, width))
+    return np.random.Generator(np.random.PCG64(sequence)).standard_normal((rows, width))
 
 
 def stream_rows(entropy, stream, start, stop, out=None):
@@ -47,8 +51,8 @@ def stream_rows(entropy, stream, start, stop, out=None):
     while row < stop:
         block, offset = divmod(row, BLOCK_ROWS)
         take = min(BLOCK_ROWS - offset, stop - row)
-        out[row - start:row - start + take] = stream_block(entropy, stream, block)[
-            offset:offset + take]
+        out[row - start:row - start + take] = stream_block(entropy, stream, block,
+                                                           offset + take)[offset:]
         row += take
     return out
 
@@ -56,15 +60,20 @@ def stream_rows(entropy, stream, start, stop, out=None):
 ALL_STREAMS = frozenset(STREAMS)
 
 
-def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS):
+def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None):
     """Return the normals of ticks [start, stop): (stop - start, TICK_NORMALS), C order.
 
     Pose sample j (tick j * pose_every) reads row j of the pose stream; other ticks' pose
     columns are 0 (never read), and so are the columns of the streams not in ``used`` (a
     world without an IMU reads none of its four: drawing them would cost a third of its
     tick, and keyed blocks make leaving them out change nothing else).
+
+    ``out``: fill this array (stop - start rows) instead of a new one; the cells this call
+    does not write (the pose columns off pose ticks, the streams not in ``used``) keep what
+    they had: zeros, as a new one's, only if they were.
     """
-    out = np.zeros((max(stop - start, 0), TICK_NORMALS))
+    if out is None:
+        out = np.zeros((max(stop - start, 0), TICK_NORMALS))
     for stream, column in _TICK_LAYOUT:
         if stream in used:
             stream_rows(entropy, stream, start, stop,
@@ -92,10 +101,15 @@ class TickNoise:
         self._first = None
         self._chunk = None
 
-    def row(self, k):
-        """Return the normals of tick ``k`` (a TICK_NORMALS view)."""
+    def rows(self, k):
+        """Return (chunk, i): the normals of tick ``k`` are row i of the (C order) chunk."""
         if self._first is None or not self._first <= k < self._first + BLOCK_ROWS:
             self._first = k - k % BLOCK_ROWS
             self._chunk = tick_normals(self.entropy, self._first, self._first + BLOCK_ROWS,
                                        self.pose_every, self.used)
-        return self._chunk[k - self._first]
+        return self._chunk, k - self._first
+
+    def row(self, k):
+        """Return the normals of tick ``k`` (a TICK_NORMALS view)."""
+        chunk, i = self.rows(k)
+        return chunk[i]

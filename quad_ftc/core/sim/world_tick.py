@@ -31,8 +31,11 @@ from typing import NamedTuple
 
 import numpy as np
 from quad_ftc.core.jit import jit
-from quad_ftc.core.model.rotors import (advance_in_world, rotor_constants, ROTOR_COUNT,
-                                        SCRATCH_ROWS, specific_force_m_s2, WithRotors)
+from quad_ftc.core.model.frames import pose_to_state
+from quad_ftc.core.model.rotation import body_rates_to_euler_rates
+from quad_ftc.core.model.rotors import (advance_in_world, body_to_world_matrix,
+                                        rotor_constants, ROTOR_COUNT, SCRATCH_ROWS,
+                                        specific_force_in_m_s2, WithRotors)
 from quad_ftc.core.model.sensors import (imu_bias_start, imu_bias_walk, imu_constants,
                                          imu_measure, noisy_pose, pose_sigmas)
 from quad_ftc.core.model.wind import (dryden_constants, dryden_gust_m_s, dryden_start,
@@ -43,6 +46,15 @@ from quad_ftc.core.sim.termination import end_of_flight
 from quad_ftc.core.sim.world import World
 
 ODOMETRY_FIELDS = 13   # frames.state_to_odometry's tuple
+POSE_STATE_FIELDS = 10   # frames.pose_to_state's tuple
+# A measurement's row: its odometry fields, then the pose's part of its state.
+MEASURED_FIELDS = ODOMETRY_FIELDS + POSE_STATE_FIELDS
+# WorldArrays.floats: the small arrays the sensing step reads, packed in one (the named
+# fields are views of it), so that a tick binds one array, not seven (each array a call
+# binds costs two reference counts, about 7 ns, measured).
+STEADY_AT, WIND_AT, PROPELLER_AT, SAMPLE_AT, TURN_ON_AT, SIGMAS_AT, HOLD_AT = (
+    0, 3, 6, 10, 16, 22, 25)
+WORLD_FLOATS_SIZE = HOLD_AT + MEASURED_FIELDS
 IDEAL = World('ideal', '<ideal>', 'name: ideal\n')   # config/worlds/ideal.yaml's content
 
 
@@ -60,8 +72,9 @@ class WorldArrays(NamedTuple):
     imu_bias: np.ndarray      # (6,) gyro, accel [rad/s, m/s^2]: the random walk (from 0)
     imu_turn_on: np.ndarray   # (6,) the turn-on bias, constant over the flight
     pose_sigmas: np.ndarray   # (3,) position m, velocity m/s, attitude rad (per sample)
-    pose_hold: np.ndarray     # (13,) the last pose sample (odometry fields)
-    measured_ring: np.ndarray  # (N + 1, 13)
+    pose_hold: np.ndarray     # (MEASURED_FIELDS,) the last pose sample: odometry fields, then
+    #                           frames.pose_to_state of them
+    measured_ring: np.ndarray  # (N + 1, MEASURED_FIELDS), the same columns
     command_ring: np.ndarray   # (D + 1, 4) [N]: D = the command delay in ticks
     initial_forces_n: np.ndarray   # (4,) what acts before tick D
     dryden: np.ndarray        # wind.dryden_constants
@@ -72,6 +85,8 @@ class WorldArrays(NamedTuple):
     last_propeller: np.ndarray   # (4,) propeller effectiveness of the tick before
     imu_sample: np.ndarray    # (6,) this tick's gyro [rad/s] and accel [m/s^2]
     scratch: np.ndarray       # (SCRATCH_ROWS, plant state + 4) advance_in_world's work space
+    floats: np.ndarray        # (WORLD_FLOATS_SIZE,): imu_turn_on, pose_sigmas, pose_hold,
+    #                           steady_wind_m_s, wind_m_s, last_propeller, imu_sample (views)
 
 
 def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
@@ -101,21 +116,24 @@ def world_arrays(world, entropy, flight, vehicle, initial_forces_n, state_size):
                                wind['dryden_airspeed_m_s'], dt_s) if gusts
               else dryden_constants((0.0, 0.0, 0.0), 2.0, 1.0, dt_s))
     rotors = world.rotors
+    floats = np.zeros(WORLD_FLOATS_SIZE)
+    floats[STEADY_AT:STEADY_AT + 3] = wind['steady_m_s'] if wind else (0.0, 0.0, 0.0)
+    floats[PROPELLER_AT:PROPELLER_AT + ROTOR_COUNT] = 1.0
+    floats[TURN_ON_AT:TURN_ON_AT + 6] = turn_on
+    floats[SIGMAS_AT:SIGMAS_AT + 3] = sigmas
     return WorldArrays(
         world.imu is not None, odometry is not None,
         odometry is not None and odometry['body_rates'] == 'gyro', wind is not None, gusts,
-        n_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6), turn_on,
-        sigmas,
-        np.zeros(ODOMETRY_FIELDS), np.zeros((n_delay + 1, ODOMETRY_FIELDS)),
+        n_delay, world.pose_every(flight.attitude_rate_hz), imu, np.zeros(6),
+        floats[TURN_ON_AT:TURN_ON_AT + 6], floats[SIGMAS_AT:SIGMAS_AT + 3],
+        floats[HOLD_AT:HOLD_AT + MEASURED_FIELDS], np.zeros((n_delay + 1, MEASURED_FIELDS)),
         np.zeros((d_delay + 1, ROTOR_COUNT)), np.array(initial_forces_n, dtype=np.float64),
-        dryden, np.zeros(5),
-        np.array(wind['steady_m_s'] if wind else (0.0, 0.0, 0.0), dtype=np.float64),
-        np.zeros(3),
+        dryden, np.zeros(5), floats[STEADY_AT:STEADY_AT + 3], floats[WIND_AT:WIND_AT + 3],
         rotor_constants('none') if rotors is None else rotor_constants(
             rotors['dynamics'], rotors['time_constant_up_s'], rotors['time_constant_down_s'],
             1.0 / flight.physics_rate_hz),
-        np.ones(ROTOR_COUNT), np.zeros(6),
-        np.zeros((SCRATCH_ROWS, state_size + ROTOR_COUNT)))
+        floats[PROPELLER_AT:PROPELLER_AT + ROTOR_COUNT], floats[SAMPLE_AT:SAMPLE_AT + 6],
+        np.zeros((SCRATCH_ROWS, state_size + ROTOR_COUNT)), floats)
 
 
 def flight_world(world, case, flight):
@@ -188,8 +206,8 @@ class WorldPlant:
         at t_k (world_sense). Called once per tick, in tick order (the walks advance).
         """
         truth = self.plant.odometry_fields()
-        normals = self.noise.row(k)
-        measured = world_sense(k, self.plant.full_state, truth, self.arrays, normals,
+        normals, row = self.noise.rows(k)
+        measured = world_sense(k, self.plant.full_state, truth, self.arrays, normals, row,
                                self.plant.constants)
         return truth, measured
 
@@ -205,101 +223,182 @@ class WorldPlant:
         applied = world_actuate(k, forces_cmd_n, arrays.command_ring, arrays.initial_forces_n)
         end = end_of_flight(self.plant.state, applied, measured_state)
         if end is None:
-            world_advance(self.plant.full_state, applied, propeller, motor, arrays.wind_m_s,
+            world_advance(self.plant.full_state, applied, propeller, motor, arrays.floats,
                           self.plant.dt_s, self.substeps, self.plant.constants, arrays.rotors,
-                          arrays.scratch, arrays.last_propeller)
+                          arrays.scratch)
         return end
 
 
 @jit
-def world_sense(k, x, truth, world, normals, constants):
+def world_sense(k, x, truth, world, normals, row, constants):
+    """Run steps 0-1 of tick k (``world_sense_in``); return the measured odometry (13-tuple).
+
+    For a caller that takes a tick at a time (WorldPlant): the attitude's matrix from ``x``.
+    """
+    world_sense_in(k, x, body_to_world_matrix(x), truth, normals, row, constants,
+                   sense_flags(world), world.dryden, world.dryden_state, world.imu,
+                   world.imu_bias, world.floats, world.measured_ring)
+    return world_measured(k, world)
+
+
+@jit(inline=True)
+def sense_flags(world):
+    """Return the sensing step's switches and counts (a tuple of scalars: no array to bind).
+
+    (has_wind, has_gusts, has_imu, has_pose, gyro_rates, pose_every, measurement_delay).
+    """
+    return (world.has_wind, world.has_gusts, world.has_imu, world.has_pose, world.gyro_rates,
+            world.pose_every, world.measurement_delay)
+
+
+@jit(inline=True)
+def world_sense_in(k, x, body_to_world, truth, normals, row, constants, flags, dryden,
+                   dryden_state, imu, imu_bias, floats, ring):
     """Run steps 0-1: tick k's air, IMU sample and the measured odometry the controllers read.
 
-    ``x``: the plant state with rotor speeds; ``truth``: its odometry fields (13-tuple).
-    The air of tick k goes into ``world.wind_m_s`` (steady plus Dryden row k, held over
-    the tick). Returns the measured odometry of tick max(k - N, 0) (13-tuple).
+    ``x``: the plant state with rotor speeds, ``body_to_world`` its attitude's matrix
+    (rotors.body_to_world_matrix); ``truth``: its odometry fields (13-tuple); ``normals``:
+    tick k's normals are row ``row`` of it; ``flags``: ``sense_flags``; the rest are
+    WorldArrays' (``floats`` packs the small ones, at the ``*_AT`` offsets). The air of
+    tick k goes into the wind (steady plus Dryden row k, held over the tick), the
+    measurement into the ring, whose row of tick max(k - N, 0) the controllers read
+    (``world_measured``, ``world_measured_state``).
 
-    One call for the air and the sensors: each call that takes the bundle pays two
-    reference counts for each of its arrays (about 100 ns, measured).
+    Inlined into the flight kernel, with the bundle's arrays, not the bundle: binding an
+    array to a parameter costs two reference counts (the 17 of WorldArrays, passed twice a
+    tick, were about 0.25 us, measured). So it makes no view (numba freed a view made in a
+    function inlined with ``inline='always'`` twice: "double free"): the normals go to the
+    models as tuples, and the arrays are read and written element by element.
     """
-    if world.has_wind:
+    has_wind, has_gusts, has_imu, has_pose, gyro_rates, pose_every, delay = flags
+    if has_wind:
         gust_u = 0.0
         gust_v = 0.0
         gust_w = 0.0
-        if world.has_gusts:
+        if has_gusts:
+            gust_normals = (normals[row, DRYDEN_AT], normals[row, DRYDEN_AT + 1],
+                            normals[row, DRYDEN_AT + 2], normals[row, DRYDEN_AT + 3],
+                            normals[row, DRYDEN_AT + 4])
             if k == 0:
-                dryden_start(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
+                dryden_start(dryden_state, gust_normals, dryden)
             else:
-                dryden_step(world.dryden_state, normals[DRYDEN_AT:DRYDEN_AT + 5], world.dryden)
-            gust_u, gust_v, gust_w = dryden_gust_m_s(world.dryden_state, world.dryden)
-        world.wind_m_s[0] = world.steady_wind_m_s[0] + gust_u
-        world.wind_m_s[1] = world.steady_wind_m_s[1] + gust_v
-        world.wind_m_s[2] = world.steady_wind_m_s[2] + gust_w
-    accel = specific_force_m_s2(x, world.last_propeller, world.wind_m_s, constants)
+                dryden_step(dryden_state, gust_normals, dryden)
+            gust_u, gust_v, gust_w = dryden_gust_m_s(dryden_state, dryden)
+        floats[WIND_AT] = floats[STEADY_AT] + gust_u
+        floats[WIND_AT + 1] = floats[STEADY_AT + 1] + gust_v
+        floats[WIND_AT + 2] = floats[STEADY_AT + 2] + gust_w
+    accel = specific_force_in_m_s2(
+        x, body_to_world, (floats[PROPELLER_AT], floats[PROPELLER_AT + 1],
+                           floats[PROPELLER_AT + 2], floats[PROPELLER_AT + 3]),
+        (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), constants)
     gyro = (truth[10], truth[11], truth[12])
-    sample = world.imu_sample
-    if world.has_imu:
+    if has_imu:
         if k > 0:
-            imu_bias_walk(world.imu_bias, normals[IMU_WALK_AT:IMU_WALK_AT + 6], world.imu)
-        on = world.imu_turn_on
-        measured = imu_measure((gyro[0] + on[0], gyro[1] + on[1], gyro[2] + on[2]),
-                               (accel[0] + on[3], accel[1] + on[4], accel[2] + on[5]),
-                               world.imu_bias, normals[IMU_WHITE_AT:IMU_WHITE_AT + 6],
-                               world.imu)
+            imu_bias_walk(imu_bias, (
+                normals[row, IMU_WALK_AT], normals[row, IMU_WALK_AT + 1],
+                normals[row, IMU_WALK_AT + 2], normals[row, IMU_WALK_AT + 3],
+                normals[row, IMU_WALK_AT + 4], normals[row, IMU_WALK_AT + 5]), imu)
+        on = TURN_ON_AT
+        measured = imu_measure((gyro[0] + floats[on], gyro[1] + floats[on + 1],
+                                gyro[2] + floats[on + 2]),
+                               (accel[0] + floats[on + 3], accel[1] + floats[on + 4],
+                                accel[2] + floats[on + 5]),
+                               imu_bias, (
+                                   normals[row, IMU_WHITE_AT], normals[row, IMU_WHITE_AT + 1],
+                                   normals[row, IMU_WHITE_AT + 2],
+                                   normals[row, IMU_WHITE_AT + 3],
+                                   normals[row, IMU_WHITE_AT + 4],
+                                   normals[row, IMU_WHITE_AT + 5]), imu)
         for j in range(6):
-            sample[j] = measured[j]
+            floats[SAMPLE_AT + j] = measured[j]
     else:
         for j in range(3):
-            sample[j] = gyro[j]
-            sample[3 + j] = accel[j]
-    hold = world.pose_hold
-    if k % world.pose_every == 0:
-        if world.has_pose:
-            pose = noisy_pose(truth, normals[POSE_AT:POSE_AT + 9], world.pose_sigmas)
-            for j in range(ODOMETRY_FIELDS):
-                hold[j] = pose[j]
+            floats[SAMPLE_AT + j] = gyro[j]
+            floats[SAMPLE_AT + 3 + j] = accel[j]
+    if k % pose_every == 0:
+        if has_pose:
+            pose = noisy_pose(truth, (
+                normals[row, POSE_AT], normals[row, POSE_AT + 1], normals[row, POSE_AT + 2],
+                normals[row, POSE_AT + 3], normals[row, POSE_AT + 4],
+                normals[row, POSE_AT + 5], normals[row, POSE_AT + 6],
+                normals[row, POSE_AT + 7], normals[row, POSE_AT + 8]),
+                (floats[SIGMAS_AT], floats[SIGMAS_AT + 1], floats[SIGMAS_AT + 2]))
         else:
-            for j in range(ODOMETRY_FIELDS):
-                hold[j] = truth[j]
-    ring = world.measured_ring
-    size = world.measurement_delay + 1
-    row = ring[k % size]
+            pose = truth
+        for j in range(ODOMETRY_FIELDS):
+            floats[HOLD_AT + j] = pose[j]
+        # The pose's part of the state (Euler angles, world velocity), once a sample.
+        converted = pose_to_state(pose)
+        for j in range(POSE_STATE_FIELDS):
+            floats[HOLD_AT + ODOMETRY_FIELDS + j] = converted[j]
+    slot = k % (delay + 1)
     for j in range(10):
-        row[j] = hold[j]
+        ring[slot, j] = floats[HOLD_AT + j]
     for j in range(3):
-        row[10 + j] = sample[j] if world.gyro_rates else truth[10 + j]
-    m = ring[max(k - world.measurement_delay, 0) % size]
-    return (m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7], m[8], m[9], m[10], m[11], m[12])
+        ring[slot, 10 + j] = floats[SAMPLE_AT + j] if gyro_rates else truth[10 + j]
+    for j in range(ODOMETRY_FIELDS, MEASURED_FIELDS):
+        ring[slot, j] = floats[HOLD_AT + j]
 
 
-@jit
+@jit(inline=True)
+def world_measured(k, world):
+    """Return the odometry the controllers read at tick k: the ring's row of max(k - N, 0)."""
+    m = max(k - world.measurement_delay, 0) % (world.measurement_delay + 1)
+    ring = world.measured_ring
+    return (ring[m, 0], ring[m, 1], ring[m, 2], ring[m, 3], ring[m, 4], ring[m, 5],
+            ring[m, 6], ring[m, 7], ring[m, 8], ring[m, 9], ring[m, 10], ring[m, 11],
+            ring[m, 12])
+
+
+@jit(inline=True)
+def world_measured_state(k, r, delay):
+    """Return ``frames.odometry_to_state(world_measured(k, world))``, to the bit, as a tuple.
+
+    ``r``: the world's measured_ring, ``delay`` its measurement_delay. The pose's part comes
+    converted from the ring (``frames.pose_to_state`` of the sample); only the body rates,
+    new each tick, are converted here.
+    """
+    m = max(k - delay, 0) % (delay + 1)
+    at = ODOMETRY_FIELDS
+    droll, dpitch, dyaw = body_rates_to_euler_rates(
+        (r[m, at + 6], r[m, at + 7], r[m, at + 8], r[m, at + 9]),
+        (r[m, 10], r[m, 11], r[m, 12]))
+    return (r[m, 0], r[m, 1], r[m, 2], r[m, at], r[m, at + 1], r[m, at + 2], r[m, at + 3],
+            r[m, at + 4], r[m, at + 5], droll, dpitch, dyaw)
+
+
+@jit(inline=True)
 def world_actuate(k, forces_cmd_n, command_ring, initial_forces_n):
     """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple.
 
     ``command_ring``: (D + 1, 4), WorldArrays'; ``initial_forces_n`` acts before tick D.
+    Inlined (no view: see ``world_sense_in``).
     """
     size = command_ring.shape[0]
     delay = size - 1
-    slot = command_ring[k % size]
+    slot = k % size
     for j in range(ROTOR_COUNT):
-        slot[j] = forces_cmd_n[j]
+        command_ring[slot, j] = forces_cmd_n[j]
     if k < delay:
-        a = initial_forces_n
-    else:
-        a = command_ring[(k - delay) % size]
-    return (a[0], a[1], a[2], a[3])
+        return (initial_forces_n[0], initial_forces_n[1], initial_forces_n[2],
+                initial_forces_n[3])
+    a = (k - delay) % size
+    return (command_ring[a, 0], command_ring[a, 1], command_ring[a, 2], command_ring[a, 3])
 
 
-@jit
-def world_advance(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants, rotors,
-                  scratch, last_propeller):
+@jit(inline=True)
+def world_advance(x, applied_n, propeller, motor, floats, dt_s, n_steps, constants, rotors,
+                  scratch):
     """Step 6: integrate the plant with rotor speeds over the tick, in the tick's air.
 
-    The bundle's arrays it needs, not the bundle (WorldArrays: ``wind_m_s``, ``rotors``,
-    ``scratch``, ``last_propeller``, which keeps ``propeller`` for the next accelerometer
-    sample): a call pays two reference counts for each array it is passed.
+    The bundle's arrays it needs, not the bundle (WorldArrays: ``floats``, whose wind it
+    reads and whose last_propeller keeps ``propeller`` for the next accelerometer sample,
+    ``rotors``, ``scratch``): a call pays two reference counts for each array it is passed.
+    Inlined (it makes no view; advance_in_world, which does, is called, with the wind as
+    a tuple).
     """
-    advance_in_world(x, applied_n, propeller, motor, wind_m_s, dt_s, n_steps, constants,
-                     rotors, scratch)
+    advance_in_world(x, applied_n, propeller, motor,
+                     (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), dt_s,
+                     n_steps, constants, rotors, scratch)
     for j in range(ROTOR_COUNT):
-        last_propeller[j] = propeller[j]
+        floats[PROPELLER_AT + j] = propeller[j]
