@@ -18,9 +18,9 @@ compiled kernel), ``--workers`` processes (default 2):
   and the time after the onset from which the vehicle stays within 0.3 m of the reference
   point (until the next waypoint, or the end).
 
-The nominal law is MASMC with switching_adaptation_alpha2 = [0, 0, 0] unless
-``--paper-masmc``: the paper's MASMC lets Gamma_hat grow without bound under noise and loses
-a healthy px4_sitl hover at 30-43 s (issue 23); the robust MASMC replaces both.
+The nominal law is config/active_ftc.yaml's, MASMC with masmc_robust's bounded adaptation;
+``--alpha2-zero``: the same with switching_adaptation_alpha2 = [0, 0, 0] (what the detector
+was first measured with, before the robust MASMC).
 
 Usage: .venv/bin/python bench/detector_px4_sitl.py [--quick] [--workers 2]
 """
@@ -36,10 +36,10 @@ import numpy as np
 TICK_S = 0.002
 
 
-def _controller(paper_masmc):
+def _controller(alpha2_zero):
     from quad_ftc.core.sim.scenario import load_controller
     controller = load_controller('active_ftc')
-    if paper_masmc:
+    if not alpha2_zero:
         return controller
     active = controller.active_ftc
     smc = dataclasses.replace(active.smc, alpha2=(0.0, 0.0, 0.0))
@@ -139,19 +139,19 @@ def fly(job):
 
 def _jobs(args):
     jobs = []
-    paper, world = _controller(args.paper_masmc), args.world   # read once
+    controller, world = _controller(args.alpha2_zero), args.world   # read once
     for seed in range(args.hovers):
-        jobs.append(('hover', 'case5', 1000 + seed, None, paper, world))
+        jobs.append(('hover', 'case5', 1000 + seed, None, controller, world))
     for case in ('case1', 'case2', 'case3', 'case4'):
         for seed in range(args.seeds if case in ('case1', 'case2') else args.long_seeds):
-            jobs.append(('fault', case, 2000 + seed, None, paper, world))
+            jobs.append(('fault', case, 2000 + seed, None, controller, world))
     for rotor in (1, 2, 3, 4):
         for onset in args.onsets:
             for seed in range(args.loss_seeds):
-                jobs.append(('loss', 'case5', 3000 + seed, (rotor, onset), paper, world))
+                jobs.append(('loss', 'case5', 3000 + seed, (rotor, onset), controller, world))
     for case in ('case5', 'case6'):
         for seed in range(args.survival_seeds if case == 'case5' else args.case6_seeds):
-            jobs.append(('survive', case, 4000 + seed, None, paper, world))
+            jobs.append(('survive', case, 4000 + seed, None, controller, world))
     return jobs
 
 
@@ -229,7 +229,7 @@ def main():
     parser.add_argument('--loss-seeds', type=int, default=10)
     parser.add_argument('--survival-seeds', type=int, default=100, help='of case 5')
     parser.add_argument('--case6-seeds', type=int, default=40)
-    parser.add_argument('--paper-masmc', action='store_true')
+    parser.add_argument('--alpha2-zero', action='store_true')
     parser.add_argument('--only', choices=('clean', 'loss', 'survive'), default=None)
     parser.add_argument('--quick', action='store_true', help='a few of each (a smoke run)')
     args = parser.parse_args()
@@ -246,7 +246,7 @@ def main():
     wall = time.perf_counter() - start
     print(f'{len(jobs)} flights in {wall:.0f} s wall, {args.workers} workers, '
           f'load average {os.getloadavg()[0]:.1f}, world {args.world}, nominal '
-          f'{"MASMC (paper)" if args.paper_masmc else "MASMC, alpha2 = 0"}')
+          f'{"MASMC, alpha2 = 0" if args.alpha2_zero else "robust MASMC (config/active_ftc.yaml)"}')
     report(results)
 
 

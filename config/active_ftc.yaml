@@ -1,8 +1,9 @@
 # active_ftc: active fault-tolerant control beside the paper's passive one. MASMC (eq. 24-28,
-# the gains of config/masmc.yaml) flies while the fault_detector estimates each rotor's
-# effectiveness from the IMU, the state and the rotor commands; once it isolates a rotor at or near
-# total loss, attitude_controller switches for good to the reduced-attitude law: it gives up
-# yaw, spins, and points the thrust axis where the position loop asks.
+# the gains of config/masmc.yaml, with masmc_robust's bounded adaptation) flies while the
+# fault_detector estimates each rotor's effectiveness from the IMU, the state and the rotor
+# commands; once it isolates a rotor at or near total loss, attitude_controller switches for
+# good to the reduced-attitude law: it gives up yaw, spins, and points the thrust axis where
+# the position loop asks.
 # Use: quad-ftc sim --case case5 --controller active_ftc
 #      ros2 run quad_ftc attitude_controller --ros-args --params-file config/active_ftc.yaml
 #      (and the fault_detector node with the same file)
@@ -12,11 +13,23 @@
     # MASMC, the nominal law (the paper's gains, as config/masmc.yaml).
     surface_slope_c: [5.0, 5.0, 5.0]                # c_i [1/s], roll pitch yaw
     reaching_gain_beta: [50.0, 50.0, 50.0]          # beta_i [1/s]
-    switching_adaptation_alpha2: [150.0, 150.0, 150.0]   # alpha_i2
+    # alpha_i2 = 0: Gamma_hat stays 0 (the switching term off). With masmc_robust's 150 and
+    # Gamma_max 15, case 6's waypoint flight in px4_sitl was lost at 27-36 s in 100 of 100
+    # seeds (before and after the loss); with 0, 100 of 100 fly (docs/results.md). MASMC's
+    # network, bounded (R1, R4, R5 below), carries a partial fault.
+    switching_adaptation_alpha2: [0.0, 0.0, 0.0]
     switching_gain_initial: [0.0, 0.0, 0.0]         # Gamma_hat_i(0)
     network_adaptation_alpha1: [50.0, 50.0, 50.0]   # alpha_i1
     rbf_centres: [-1.5, -1.0, -0.5, 0.0, 0.5, 1.0, 1.5]
     rbf_widths: [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0]
+    # Its bounded adaptation: masmc_robust's (config/masmc_robust.yaml has each value's
+    # source; docs/model.md §15). The paper's MASMC loses a healthy px4_sitl hover at 30-43 s.
+    adaptation_dead_zone_rad_s: [0.01, 0.01, 0.01]   # R1 delta [rad/s]
+    switching_leakage_sigma: [0.004, 0.004, 0.004]   # R2 sigma [s]
+    switching_gain_max: [15.0, 15.0, 15.0]           # R3 Gamma_max [rad/s^2]
+    boundary_layer_rad_s: [1.0, 1.0, 1.0]            # phi [rad/s], the paper's
+    network_leakage_sigma: [0.001, 0.001, 0.001]     # R4 sigma_W [s]
+    network_weight_max: [20.0, 20.0, 20.0]           # R5 W_max [rad/s^2]
     # Fault detection and isolation (quad_ftc/core/control/detection.py): the IMU's gyro and
     # accelerometer against the commands through the world's rotor lag and delays.
     detector_time_constant_s: 0.01       # memory tau_e of the least-squares effectiveness fit

@@ -1,4 +1,4 @@
-"""active_ftc: MASMC as the nominal law, the reduced-attitude law once a rotor is lost.
+"""active_ftc: robust MASMC as the nominal law, the reduced-attitude law once a rotor is lost.
 
 Active fault-tolerant control beside the paper's passive one: the fault detector
 (``quad_ftc.core.control.detection``) estimates each rotor's effectiveness; while every rotor can
@@ -6,12 +6,15 @@ still balance the yaw torque, MASMC flies (it absorbs partial losses, as the pap
 once the detector isolates a rotor at or near total loss, the reduced-attitude law
 (``reduced_attitude``) takes over for good: it abandons yaw, spins, and points the thrust
 axis where the position loop asks. The switch is one-way (a lost propeller does not grow
-back).
+back). The nominal law is MASMC with the bounded adaptation of masmc_robust (docs/model.md
+§15; config/active_ftc.yaml gives masmc_robust's values): the paper's MASMC loses a healthy
+vehicle in px4_sitl before any fault (its Gamma_hat grows without bound under noise). With
+the robust terms neutral it is the paper's MASMC to the bit.
 """
 
 from dataclasses import dataclass, field
 
-from quad_ftc.core.control.attitude import AttitudeController, Masmc, SmcParams
+from quad_ftc.core.control.attitude import AttitudeController, MasmcRobust, SmcParams
 from quad_ftc.core.control.detection import DetectorParams
 from quad_ftc.core.control.interface import AttitudeCommand
 from quad_ftc.core.control.reduced_attitude import (ReducedAttitude, ReducedAttitudeParams,
@@ -45,13 +48,14 @@ class ActiveFtc:
     name = 'active_ftc'
     uses_network = True   # MASMC flies until the switch
     uses_detector = True
+    robust = True         # its MASMC's bounded-adaptation terms may be set (masmc_robust's)
 
     def __init__(self, params, vehicle, dt_s):
         self.params = params
         self.vehicle = vehicle
         self.dt_s = float(dt_s)
-        self.nominal = AttitudeController(Masmc(params.smc, vehicle.inertia_kg_m2, dt_s),
-                                          vehicle)
+        self.nominal = AttitudeController(
+            MasmcRobust(params.smc, vehicle.inertia_kg_m2, dt_s), vehicle)
         self.reduced = None
         self.active_law = 0
         self.abandoned_rotor = 0
