@@ -188,9 +188,9 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
             # The truth's sines and cosines once, for its Odometry and the accelerometer.
             trig = euler_trig(x[3], x[4], x[5])
             truth = state_to_odometry_trig(x, trig)
-            world_sense_in(k, full, euler_matrix(trig), truth, normals, k - first, constants,
-                           flags,
-                           dryden, dryden_state, imu, imu_bias, floats, ring)
+            world_sense_in((k, k - first), full, (euler_matrix(trig), truth), normals,
+                           constants, flags, dryden, dryden_state, imu, imu_bias, floats,
+                           ring)
             state = world_measured_state(k, ring, delay)
         else:
             truth = state_to_odometry(x)

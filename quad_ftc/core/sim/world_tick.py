@@ -235,7 +235,7 @@ def world_sense(k, x, truth, world, normals, row, constants):
 
     For a caller that takes a tick at a time (WorldPlant): the attitude's matrix from ``x``.
     """
-    world_sense_in(k, x, body_to_world_matrix(x), truth, normals, row, constants,
+    world_sense_in((k, row), x, (body_to_world_matrix(x), truth), normals, constants,
                    sense_flags(world), world.dryden, world.dryden_state, world.imu,
                    world.imu_bias, world.floats, world.measured_ring)
     return world_measured(k, world)
@@ -252,13 +252,14 @@ def sense_flags(world):
 
 
 @jit(inline=True)
-def world_sense_in(k, x, body_to_world, truth, normals, row, constants, flags, dryden,
-                   dryden_state, imu, imu_bias, floats, ring):
+def world_sense_in(tick, x, seen, normals, constants, flags, dryden, dryden_state, imu,
+                   imu_bias, floats, ring):
     """Run steps 0-1: tick k's air, IMU sample and the measured odometry the controllers read.
 
-    ``x``: the plant state with rotor speeds, ``body_to_world`` its attitude's matrix
-    (rotors.body_to_world_matrix); ``truth``: its odometry fields (13-tuple); ``normals``:
-    tick k's normals are row ``row`` of it; ``flags``: ``sense_flags``; the rest are
+    ``tick``: (k, row), tick k's normals are row ``row`` of ``normals``; ``x``: the plant
+    state with rotor speeds; ``seen``: (body_to_world, truth), its attitude's matrix
+    (rotors.body_to_world_matrix) and its odometry fields (13-tuple), tuples of floats
+    packed so that no array is bound twice; ``flags``: ``sense_flags``; the rest are
     WorldArrays' (``floats`` packs the small ones, at the ``*_AT`` offsets). The air of
     tick k goes into the wind (steady plus Dryden row k, held over the tick), the
     measurement into the ring, whose row of tick max(k - N, 0) the controllers read
@@ -270,6 +271,8 @@ def world_sense_in(k, x, body_to_world, truth, normals, row, constants, flags, d
     function inlined with ``inline='always'`` twice: "double free"): the normals go to the
     models as tuples, and the arrays are read and written element by element.
     """
+    k, row = tick
+    body_to_world, truth = seen
     has_wind, has_gusts, has_imu, has_pose, gyro_rates, pose_every, delay = flags
     if has_wind:
         gust_u = 0.0
