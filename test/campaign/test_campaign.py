@@ -471,7 +471,8 @@ MALFORMED = [
     ({'grd': {}}, ['grd', 'unknown key', "did you mean 'grid'"]),
     ({'base': {}}, ['base', "missing required key 'case'"]),
     ({'base': {'case': 'case9'}}, ['base', "unknown case 'case9'"]),
-    ({'controllers': ['pid']}, ['controllers', "unknown controller 'pid'", 'masmc, nasmc']),
+    ({'controllers': ['pid']}, ['controllers', "unknown controller 'pid'",
+                                'masmc, masmc_robust, nasmc, nasmc_robust']),
     ({'controllers': []}, ['controllers', 'non-empty list']),
     ({'controllers': ['masmc', 'masmc']}, ['controllers', 'listed twice']),
     ({'grid': {'plant.mass': {'values': [1.0]}}}, ['plant.mass', 'starts with one of']),
@@ -537,7 +538,8 @@ def test_rows_of_the_papers_cases_are_their_offline_scorecards(tmp_path):
 
 
 # The campaigns docs/campaigns.md ships, with the number of flights it gives for each.
-SHIPPED = {'severity': 504, 'mismatch': 336, 'rbf': 120, 'rotor_loss': 88, 'px4_sitl_seeds': 60}
+SHIPPED = {'severity': 504, 'mismatch': 336, 'rbf': 120, 'rotor_loss': 88, 'px4_sitl_seeds': 60,
+           'realistic': 600, 'harsh': 90}
 
 
 def test_every_shipped_campaign_loads_with_the_flights_the_docs_give():
