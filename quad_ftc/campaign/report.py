@@ -257,13 +257,21 @@ def _heatmap(plt, rows, x, y, facet, controllers, value, cmap, label, log_scale=
     return fig
 
 
-def _curves(plt, rows, x, facet, controllers, value, label, log_scale, cats, blank):
-    """Draw the metric over x, a line per controller, a panel per facet (a 1-D campaign)."""
+def _line_panels(plt, rows, x, facet, cats):
+    """Return (figure, axes, facet values, x values, their positions) of a row of panels.
+
+    One panel per facet value, sharing y; a categorical x axis is drawn at 0, 1, 2, ...
+    """
     facets = sorted({r[facet] for r in rows}, key=str) if facet else [None]
     fig, axes = plt.subplots(1, len(facets), squeeze=False, sharey=True,
                              figsize=(2.8 * len(facets) + 1.2, 3.0), layout='constrained')
     xs = sorted({r[x] for r in rows})
-    where = list(range(len(xs))) if x in cats else xs
+    return fig, axes, facets, xs, (list(range(len(xs))) if x in cats else xs)
+
+
+def _curves(plt, rows, x, facet, controllers, value, label, log_scale, cats, blank):
+    """Draw the metric over x, a line per controller, a panel per facet (a 1-D campaign)."""
+    fig, axes, facets, xs, where = _line_panels(plt, rows, x, facet, cats)
     for j, facet_value in enumerate(facets):
         ax = axes[0, j]
         drawn = False
@@ -325,11 +333,7 @@ def outcome_figure(plt, rows, x, y, facet, controllers, cats=()):
 
 def survival_figure(plt, rows, x, facet, controllers, cats=()):
     """Fraction of flights that kept control over x, one line per controller."""
-    facets = sorted({r[facet] for r in rows}, key=str) if facet else [None]
-    fig, axes = plt.subplots(1, len(facets), squeeze=False, sharey=True,
-                             figsize=(2.8 * len(facets) + 1.2, 3.0), layout='constrained')
-    xs = sorted({r[x] for r in rows})
-    where = list(range(len(xs))) if x in cats else xs
+    fig, axes, facets, xs, where = _line_panels(plt, rows, x, facet, cats)
     for j, value in enumerate(facets):
         ax = axes[0, j]
         for controller in controllers:
