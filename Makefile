@@ -72,11 +72,11 @@ demo: $(STAMP)
 # (--dist loadscope: a module's shared flights are flown once), the modules that fly graphs
 # first (conftest orders them; xdist's own reorder, by test count, would leave them for the
 # end). Each graph test claims a ROS_DOMAIN_ID of its own (conftest), whatever its worker.
-# 0 (the default): one process. Measured on this 2-core machine shared with other work
-# (load average 9-12): 19:48 in one process, 18:59 in two, for 16 % more CPU time (each
-# worker pays its own imports, offline flights and kernel loads): no gain while the cores
-# are busy; try 2 on an idle machine.
-TEST_WORKERS ?= 0
+# 2 (the default; 0: one process). On this 2-core machine one process took 12:11 of pytest
+# (load about 2: 760 tests), over the 10 minutes the suite may take; two workers pay 16 %
+# more CPU (each its own imports, offline flights and kernel loads) and gain where a test
+# waits on DDS or a node's start. docs/speed.md has the figures.
+TEST_WORKERS ?= 2
 test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadscope --no-loadscope-reorder
 

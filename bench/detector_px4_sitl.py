@@ -244,9 +244,10 @@ def main():
     with Pool(args.workers) as pool:
         results = pool.map(fly, jobs, chunksize=1)
     wall = time.perf_counter() - start
+    nominal = ('MASMC, alpha2 = 0' if args.alpha2_zero
+               else 'robust MASMC (config/active_ftc.yaml)')
     print(f'{len(jobs)} flights in {wall:.0f} s wall, {args.workers} workers, '
-          f'load average {os.getloadavg()[0]:.1f}, world {args.world}, nominal '
-          f'{"MASMC, alpha2 = 0" if args.alpha2_zero else "robust MASMC (config/active_ftc.yaml)"}')
+          f'load average {os.getloadavg()[0]:.1f}, world {args.world}, nominal {nominal}')
     report(results)
 
 

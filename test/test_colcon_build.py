@@ -101,7 +101,8 @@ def installed(workspace):
     assert result.returncode == 0, result.stdout + result.stderr
     found = json.loads(result.stdout.strip().splitlines()[-1])
     # The installed copy's numba cache (numba keys it by source path: the checkout's does
-    # not serve it; in the folder of its core's version, core/jit.py), filled once here, as conftest fills the checkout's: each node below
+    # not serve it; in the folder of its core's version, core/jit.py), filled once here,
+    # as conftest fills the checkout's: each node below
     # would otherwise compile the kernels at its start (fault_detector took over the 30 s
     # READY_TIMEOUT_S of a loaded machine doing so), and the CLI's `sim` its flight kernel.
     warm = subprocess.run(

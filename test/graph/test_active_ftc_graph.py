@@ -62,13 +62,14 @@ def test_the_bag_records_the_estimate_the_diagnostics_and_the_active_law(case5_b
     ticks = 15000
     assert set(summary['topics']) == {t.name for t in recorded_in('active_ftc')}
     assert summary['topics']['/quad/rotor_effectiveness_estimate'] == ticks
-    # The law at start, and once at the switch (8 ms after the loss at 5 s).
+    # The law at start, and once at the switch, 28 ms after the loss at 5 s (the IMU
+    # detector's filter, fit and persistence: docs/model.md §12).
     with open_bag(case5_bags['active_ftc']) as bag:
         laws = [(t, list(m.position)) for topic, t, m in bag.decoded()
                 if topic == '/quad/attitude_controller/active_law']
         statuses = [m for topic, _, m in bag.decoded()
                     if topic == '/quad/fault_detector/status']
-    assert laws == [(0, [0.0, 0.0]), (5_008_000_000, [1.0, 2.0])]
+    assert laws == [(0, [0.0, 0.0]), (5_028_000_000, [1.0, 2.0])]
     # A status each simulated second and on each change; the last: rotor 2 at total loss.
     assert 31 <= len(statuses) <= 40
     levels = [int.from_bytes(s.level, 'little') if isinstance(s.level, bytes) else int(s.level)
@@ -86,7 +87,7 @@ def test_the_report_draws_the_spinning_flight(case5_bags, tmp_path):
     assert tuple(figures['case5']) == figures_for(group)   # the paper's six and this one
     assert figures['case5']['spinning_flight'].is_file()
     assert 'spinning_flight' in Path(page).read_text()
-    assert [c['reduced_attitude_from_s'] for c in cards] == [5.008, None]
+    assert [c['reduced_attitude_from_s'] for c in cards] == [5.028, None]
     # The curves are the bag's numbers: rotor 2's estimate and its applied effectiveness.
     from quad_ftc.analysis.report import load_pyplot
     plt = load_pyplot()
