@@ -75,7 +75,7 @@ demo: $(STAMP)
 # 2 (the default; 0: one process). On this 2-core machine one process took 12:11 of pytest
 # (load about 2: 760 tests), over the 10 minutes the suite may take; two workers pay 16 %
 # more CPU (each its own imports, offline flights and kernel loads) and gain where a test
-# waits on DDS or a node's start. docs/speed.md has the figures.
+# waits on DDS or a node's start: 6:48 of pytest on a clean clone (docs/speed.md).
 TEST_WORKERS ?= 2
 test: $(STAMP) $(CHROMIUM)
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadscope --no-loadscope-reorder
