@@ -39,7 +39,8 @@ IDENTITY_COLUMNS = (
                                 'flight'),
     ('controller', 'string', "the campaign's label of the law: its name (``masmc``) or its "
                              "parameter file's stem"),
-    ('law', 'string', 'the attitude law the parameter file names (nasmc, masmc, active_ftc)'),
+    ('law', 'string', 'the attitude law the parameter file names (nasmc, masmc, nasmc_robust, '
+                      'masmc_robust, active_ftc)'),
     ('case', 'string', "the case's name"),
     ('grid_index', 'int64', "which grid point: 0 .. product of the grid axes' lengths - 1"),
     ('sample_index', 'int64', 'which draw of the random axes at that grid point: 0 .. '
