@@ -14,12 +14,16 @@ the robust terms neutral it is the paper's MASMC to the bit.
 
 from dataclasses import dataclass, field
 
-from quad_ftc.core.control.attitude import AttitudeController, MasmcRobust, SmcParams
+import numpy as np
+from quad_ftc.core.control.attitude import (AttitudeController, MasmcRobust, smc_command,
+                                            SmcParams)
 from quad_ftc.core.control.detection import DetectorParams
 from quad_ftc.core.control.interface import AttitudeCommand
-from quad_ftc.core.control.reduced_attitude import (ReducedAttitude, ReducedAttitudeParams,
+from quad_ftc.core.control.position import AttitudeSetpoint, extrapolate_compiled
+from quad_ftc.core.control.reduced_attitude import (geometry_of, law_bundle, reduced_tick,
+                                                    ReducedAttitudeParams, relaxed_hover,
                                                     thrust_demand)
-from quad_ftc.core.jit import JIT_ENABLED
+from quad_ftc.core.jit import jit, JIT_ENABLED
 
 # Values of the active law (the FlightLog's active_law column, /quad/attitude_controller/
 # active_law): index -> name.
@@ -35,14 +39,46 @@ class ActiveFtcParams:
     reduced: ReducedAttitudeParams = field(default_factory=ReducedAttitudeParams)
 
 
+@jit
+def active_ftc_command(t_s, fields, state, setpoint, forces_prev_n, detection, law, airframe,
+                       active):
+    """One attitude tick of active_ftc: the switch, then MASMC or the reduced-attitude law.
+
+    ``fields``, ``state``: the observation's Odometry fields and 12-state; ``detection``:
+    (the detector's estimate, 4 floats; its total-loss rotor 1..4, 0 if none); ``law``,
+    ``airframe``: MASMC's (``smc_command``); ``active``: ActiveFtc.bundle, (``switch``:
+    active law index and abandoned rotor 1..4, ``switched_at_s`` (1), the reduced-attitude
+    law's ``law_bundle`` with its geometry by failed rotor). Returns (F1..F4 [N], the
+    attitude reference [rad]). ActiveFtc.update and the flight kernel both call it.
+    """
+    estimate, total_loss_rotor = detection
+    switch, switched_at_s, reduced = active
+    if switch[0] == 0 and total_loss_rotor != 0:   # one way: a lost propeller stays lost
+        switch[0] = 1
+        switch[1] = total_loss_rotor
+        switched_at_s[0] = t_s
+    if switch[0] == 0:
+        return smc_command(t_s, state, setpoint, forces_prev_n, law, airframe)
+    # The demand is the setpoint's roll and pitch about the yaw the position loop saw
+    # (eq. 33): that is the reference the thrust axis is scored against.
+    yaw_rad = setpoint.yaw_used_rad
+    angles, _, _ = extrapolate_compiled(setpoint, t_s)
+    n_d, thrust_vertical_n = thrust_demand(setpoint.angles_rad, setpoint.thrust_n, yaw_rad)
+    failed = switch[1] - 1
+    forces = reduced_tick(fields, n_d, thrust_vertical_n, forces_prev_n, estimate, failed,
+                          reduced[0][failed], reduced)
+    return (forces[0], forces[1], forces[2], forces[3]), (angles[0], angles[1], yaw_rad)
+
+
 class ActiveFtc:
     """The switching attitude controller: MASMC or the reduced-attitude law, by the detector.
 
     The controller interface's ``update(t_s, observation, setpoint)``; the observation
     carries the fault detector's Detection of the tick (``uses_detector``). ``nominal`` is
-    MASMC in its AttitudeController (its telemetry, frozen after the switch), ``reduced``
-    the reduced-attitude law once engaged (None before), ``active_law`` an index into
-    ACTIVE_LAWS and ``abandoned_rotor`` 1..4 (0 before).
+    MASMC in its AttitudeController (its telemetry, frozen after the switch); ``bundle``
+    the state ``active_ftc_command`` advances; ``active_law`` an index into ACTIVE_LAWS
+    and ``abandoned_rotor`` 1..4 (0 before). The relaxed hover of every rotor is solved
+    here (ValueError if one has none): the tick after a loss solves nothing.
     """
 
     name = 'active_ftc'
@@ -56,37 +92,39 @@ class ActiveFtc:
         self.dt_s = float(dt_s)
         self.nominal = AttitudeController(
             MasmcRobust(params.smc, vehicle.inertia_kg_m2, dt_s), vehicle)
-        self.reduced = None
-        self.active_law = 0
-        self.abandoned_rotor = 0
-        self.switched_at_s = None
+        geometry = np.array([geometry_of(relaxed_hover(rotor, vehicle,
+                                                       params.reduced.spin_rate_rad_s),
+                                         params.reduced) for rotor in (1, 2, 3, 4)])
+        self.bundle = (np.zeros(2, dtype=np.int64), np.zeros(1),
+                       law_bundle(params.reduced, vehicle, self.dt_s, geometry))
         self.forces_n = self.nominal.forces_n   # the last rotor command
+
+    @property
+    def active_law(self):
+        """Return the law in force: an index into ACTIVE_LAWS."""
+        return int(self.bundle[0][0])
+
+    @property
+    def abandoned_rotor(self):
+        """Return the rotor 1..4 the reduced-attitude law abandoned (0 before the switch)."""
+        return int(self.bundle[0][1])
+
+    @property
+    def switched_at_s(self):
+        """Return the time of the switch [s], or None before it."""
+        return float(self.bundle[1][0]) if self.active_law else None
 
     def update(self, t_s, observation, setpoint):
         """Give the AttitudeCommand of tick ``t_s``: MASMC's, or the reduced-attitude law's."""
         detection = observation.detection
-        if self.reduced is None and detection.total_loss_rotor:
-            self.reduced = ReducedAttitude(self.params.reduced, self.vehicle, self.dt_s,
-                                           detection.total_loss_rotor)
-            self.active_law = 1
-            self.abandoned_rotor = int(detection.total_loss_rotor)
-            self.switched_at_s = t_s
-        if self.reduced is None:
-            command = self.nominal.update(t_s, observation, setpoint)
-            self.forces_n = command.rotor_forces_n
-            return AttitudeCommand(command.rotor_forces_n, command.attitude_ref_rad,
-                                   command.telemetry, self.active_law, self.abandoned_rotor)
-        # The demand is the setpoint's roll and pitch about the yaw the position loop saw
-        # (eq. 33): that is the reference the thrust axis is scored against.
-        yaw_rad = setpoint.yaw_used_rad
-        angles, _, _ = setpoint.at(t_s)
-        n_d, thrust_vertical_n = thrust_demand(setpoint.angles_rad, setpoint.thrust_n, yaw_rad)
-        self.forces_n = tuple(self.reduced.update(observation.odometry, n_d, thrust_vertical_n,
-                                                  self.forces_n,
-                                                  detection.effectiveness).tolist())
-        return AttitudeCommand(self.forces_n, (angles[0], angles[1], yaw_rad),
-                               tuple(self.nominal.smc.telemetry.tolist()), self.active_law,
-                               self.abandoned_rotor)
+        nominal = self.nominal
+        smc = nominal.smc
+        self.forces_n, angles = active_ftc_command(
+            t_s, tuple(observation.odometry), tuple(observation.euler_state), setpoint,
+            self.forces_n, (detection.effectiveness, int(detection.total_loss_rotor)),
+            smc.bundle, nominal.airframe, self.bundle)
+        return AttitudeCommand(self.forces_n, angles, tuple(smc.telemetry.tolist()),
+                               self.active_law, self.abandoned_rotor)
 
     def warm_up(self):
         """Call the kernels only a switch reaches (the reduced-attitude law's), now.
@@ -97,8 +135,12 @@ class ActiveFtc:
         if not JIT_ENABLED:
             return
         vehicle = self.vehicle
-        law = ReducedAttitude(self.params.reduced, vehicle, self.dt_s, 2)
+        law = ActiveFtc(self.params, vehicle, self.dt_s)
+        hover = vehicle.hover_rotor_thrust_n
+        setpoint = AttitudeSetpoint(0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                    vehicle.hover_thrust_n, 0.0)   # a level hover
         at_rest = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # Odometry
         for spin in (0.0, 30.0):
-            law.update(at_rest + (spin,), (0.0, 0.0, 1.0), vehicle.hover_thrust_n,
-                       (vehicle.hover_rotor_thrust_n,) * 4, (1.0, 0.0, 1.0, 1.0))
+            active_ftc_command(0.0, at_rest + (spin,), (0.0,) * 12, setpoint, (hover,) * 4,
+                               ((1.0, 0.0, 1.0, 1.0), 2), law.nominal.smc.bundle,
+                               law.nominal.airframe, law.bundle)

@@ -365,6 +365,154 @@ def fit_effectiveness(model, speeds, sample, memory, fit, bias, forces_cmd_n, ad
         fit[4, i] = min(1.0, max(0.0, fit[0, i] / fit[1, i]))
 
 
+# The rest of the detector's tick (``detector_step``), after the fit: the bundles below are
+# plain tuples as the model's. ``limits``: (alarm_loss floor, k sigma x F_hover [N], the
+# total-loss effectiveness, persistence [ticks], lambda, the measurement delay N [ticks],
+# whether the gyro propagates the attitude (eq. 1 with an IMU), dt [s]). ``arrays``: the
+# fit's (speeds, sample, memory, fit, bias) then ``commands`` (D + 1, 4) the command ring
+# (hover before the first), ``alarm`` (4), ``threshold`` (4) the alarm threshold of the
+# tick, ``counts`` (3, 4) ticks each rotor's alarm, clear and total-loss condition has
+# held, ``status`` (STATUS_SIZE ints, the ``*_AT`` offsets), ``propagation`` (7): the
+# propagated (roll, pitch), the last pose's (roll, pitch) and the last gyro sample, and
+# ``increments`` (max(N, 1), 2) its last N increments, a ring.
+TICK_AT, STARTED_AT, ISOLATED_AT, TOTAL_AT, PROPAGATING_AT, INCREMENTS_AT = range(6)
+STATUS_SIZE = 6
+
+
+@jit
+def _acting_command(commands, tick, forces_cmd_n):
+    """Put tick ``tick``'s command in the ring; return the one that acted (D ticks before)."""
+    size = commands.shape[0]
+    slot = tick % size
+    for j in range(4):
+        commands[slot, j] = forces_cmd_n[j]
+    # Before tick D this slot has never been written: it still holds the hover command.
+    a = (tick + 1) % size
+    return (commands[a, 0], commands[a, 1], commands[a, 2], commands[a, 3])
+
+
+@jit
+def _propagate(limits, propagation, increments, status, x, imu):
+    """Return (roll, pitch) [rad] now: the last pose, moved on by the gyro since it was taken.
+
+    A pose that differs from the last one is new, and N ticks old (the world's delay):
+    the attitude is that pose plus the last N increments W^-1 w dt; between poses it
+    moves on by one increment a tick (the gyro's turn-on bias, 0.0087 rad/s, drifts it
+    by 2e-4 rad over a 20 ms hold).
+    """
+    pose_roll = x[3]
+    pose_pitch = x[4]
+    if status[PROPAGATING_AT] == 0:
+        status[PROPAGATING_AT] = 1
+        propagation[0] = pose_roll
+        propagation[1] = pose_pitch
+        propagation[2] = pose_roll
+        propagation[3] = pose_pitch
+        for j in range(3):
+            propagation[4 + j] = imu[j]
+        return pose_roll, pose_pitch
+    roll = propagation[0]
+    pitch = propagation[1]
+    mid = (0.5 * (propagation[4] + imu[0]), 0.5 * (propagation[5] + imu[1]),
+           0.5 * (propagation[6] + imu[2]))
+    rates = body_rates_to_euler_rates(euler_trig(roll, pitch, 0.0), mid)
+    dt_s = limits[7]
+    step_roll = rates[0] * dt_s
+    step_pitch = rates[1] * dt_s
+    delay = limits[5]
+    count = status[INCREMENTS_AT]
+    if delay > 0:
+        increments[count % delay, 0] = step_roll
+        increments[count % delay, 1] = step_pitch
+        count += 1
+        status[INCREMENTS_AT] = count
+    if pose_roll != propagation[2] or pose_pitch != propagation[3]:
+        held_roll = 0.0
+        held_pitch = 0.0
+        for j in range(max(0, count - delay), count):   # oldest first
+            held_roll += increments[j % delay, 0]
+            held_pitch += increments[j % delay, 1]
+        roll = pose_roll + held_roll
+        pitch = pose_pitch + held_pitch
+    else:
+        roll += step_roll
+        pitch += step_pitch
+    propagation[0] = roll
+    propagation[1] = pitch
+    propagation[2] = pose_roll
+    propagation[3] = pose_pitch
+    for j in range(3):
+        propagation[4 + j] = imu[j]
+    return roll, pitch
+
+
+@jit
+def _classify(limits, fit, alarm, threshold, counts, status):
+    """Alarms (with hysteresis), the isolated rotor and the rotor at or near total loss."""
+    floor = limits[0]
+    scale = limits[1]
+    total_loss = limits[2]
+    n = limits[3]
+    keep = 1.0 - limits[4]
+    for i in range(4):
+        e = fit[4, i]
+        # Per rotor, the noise's share grows as the fit's rms command falls (the fit
+        # divides by it): sigma_e F_hover / F_rms,i, F_rms,i^2 = (1 - lambda) x the
+        # denominator.
+        noise = scale / math.sqrt(keep * fit[1, i])
+        alarm_loss = noise if noise > floor else floor
+        threshold[i] = alarm_loss
+        loss = 1.0 - e
+        if alarm[i] == 0.0:
+            counts[0, i] = counts[0, i] + 1 if loss > alarm_loss else 0
+            if counts[0, i] >= n:
+                alarm[i] = 1.0
+                counts[1, i] = 0
+        else:
+            counts[1, i] = counts[1, i] + 1 if loss < 0.5 * alarm_loss else 0
+            if counts[1, i] >= n:
+                alarm[i] = 0.0
+                counts[0, i] = 0
+        counts[2, i] = counts[2, i] + 1 if e < total_loss else 0
+    isolated = -1   # the lowest estimate in alarm (the first of equals)
+    total = -1
+    for i in range(4):
+        if alarm[i] != 0.0 and (isolated < 0 or fit[4, i] < fit[4, isolated]):
+            isolated = i
+        if counts[2, i] >= n and (total < 0 or fit[4, i] < fit[4, total]):
+            total = i
+    status[ISOLATED_AT] = isolated + 1
+    status[TOTAL_AT] = total + 1
+
+
+@jit
+def detector_step(model, limits, arrays, fields, x, forces_cmd_n, imu):
+    """One tick of the detector: fit the tick that ended at this sample, then classify.
+
+    ``fields``, ``x``: tick k's measured Odometry fields and 12-state; ``forces_cmd_n``:
+    the command of tick k-1; ``imu``: tick k's IMU sample (6 floats, unread without an
+    IMU). FaultDetector.update and the flight kernel both call it.
+    """
+    (speeds, sample, memory, fit, bias, commands, alarm, threshold, counts, status,
+     propagation, increments) = arrays
+    for j in range(sample.shape[1]):
+        sample[0, j] = sample[1, j]
+    attitude = (0.0, 0.0)
+    if limits[6]:
+        attitude = _propagate(limits, propagation, increments, status, x, imu)
+    take_sample(model, fields, x, imu, attitude, sample[1])
+    acting = _acting_command(commands, status[TICK_AT], forces_cmd_n)
+    status[TICK_AT] += 1
+    if status[STARTED_AT]:
+        adapt_bias = True   # the bias must not learn a fault
+        for i in range(4):
+            if alarm[i] != 0.0:
+                adapt_bias = False
+        fit_effectiveness(model, speeds, sample, memory, fit, bias, acting, adapt_bias)
+    status[STARTED_AT] = 1
+    _classify(limits, fit, alarm, threshold, counts, status)
+
+
 class FaultDetector:
     """Per-rotor effectiveness estimate, alarms and isolation; explicit dt and state.
 
@@ -373,7 +521,8 @@ class FaultDetector:
     floats; None in the ideal world); it returns ``estimate`` (4 fractions). Then ``alarm``
     (4 flags), ``isolated_rotor`` (1..4 of the lowest estimate in alarm, 0 if none) and
     ``total_loss_rotor`` (1..4 at or near total loss, 0 if none) hold. ``world``: a
-    DetectorWorld (None: the ideal world's).
+    DetectorWorld (None: the ideal world's). Its tick is ``detector_step`` on ``bundle``
+    (the flight kernel calls the same on the same bundle).
     """
 
     def __init__(self, params, vehicle, dt_s, plant_model='paper', world=None):
@@ -403,13 +552,11 @@ class FaultDetector:
         # The alarm threshold: the configured floor, or the noise's k sigma if larger.
         self.alarm_loss = max(params.alarm_loss, params.threshold_sigmas * self.noise_sigma)
         hover = vehicle.hover_rotor_thrust_n
-        self._noise_at_hover = params.threshold_sigmas * self.noise_sigma * hover
         self.alarm_threshold = np.full(4, self.alarm_loss)   # per rotor, this tick
         self.hover_n = hover
         # The model's rotors start at the hover command's steady speed, as the plant's.
         self.speeds = np.full(4, math.sqrt(hover / vehicle.thrust_coefficient_n_s2))
-        self.sample = np.zeros((2, 12))
-        self.memory = np.full((4, 8), hover)   # the filters at rest on hover
+        memory = np.full((4, 8), hover)   # the filters at rest on hover
         # A healthy prior: as if the hover command had been fitted for ever.
         prior = hover * hover / (1.0 - self._forgetting)
         self.fit = np.zeros((6, 4))
@@ -422,98 +569,39 @@ class FaultDetector:
         self.modelled_n = self.fit[3]
         self.measured_n = self.fit[5]   # this tick's, unfiltered (the bias removed)
         self.bias = np.zeros(1)
-        # The commands not yet acting: the world's command delay (hover before the first).
-        self._commands = [(hover,) * 4] * world.command_delay_ticks
         self.alarm = np.zeros(4)
-        self.isolated_rotor = 0
-        self.total_loss_rotor = 0
-        self._persist_ticks = max(1, int(round(params.persistence_s / self.dt_s)))
-        self._alarm_count = [0, 0, 0, 0]
-        self._clear_count = [0, 0, 0, 0]
-        self._total_count = [0, 0, 0, 0]
-        self._started = False
-        # eq. 1 with an IMU: the attitude the gyro propagates over the odometry's delay.
-        self._propagates = world.has_imu and not self.rigid
-        self._attitude = None       # (roll, pitch) [rad]
-        self._increments = []       # its last N increments (N = the measurement delay)
-        self._pose = None
-        self._gyro = None
+        self._status = np.zeros(STATUS_SIZE, dtype=np.int64)
+        delay = world.measurement_delay_ticks
+        self._limits = (params.alarm_loss, params.threshold_sigmas * self.noise_sigma * hover,
+                        params.total_loss_effectiveness,
+                        max(1, int(round(params.persistence_s / self.dt_s))),
+                        self._forgetting, int(delay),
+                        # eq. 1 with an IMU: the gyro propagates the attitude over the delay
+                        bool(world.has_imu and not self.rigid), self.dt_s)
+        self.bundle = (self._model, self._limits, (
+            self.speeds, np.zeros((2, 12)), memory, self.fit, self.bias,
+            # The commands not yet acting: the world's command delay (hover before the first).
+            np.full((world.command_delay_ticks + 1, 4), hover), self.alarm,
+            self.alarm_threshold, np.zeros((3, 4), dtype=np.int64), self._status,
+            np.zeros(7), np.zeros((max(delay, 1), 2))))
         self._no_imu = (0.0,) * 6   # the ideal world's: unread (``has_imu`` False)
+
+    @property
+    def isolated_rotor(self):
+        """Return 1..4, the rotor in alarm with the lowest estimate, or 0 if none."""
+        return int(self._status[ISOLATED_AT])
+
+    @property
+    def total_loss_rotor(self):
+        """Return 1..4, the rotor at or near total loss (the lowest estimate), or 0 if none."""
+        return int(self._status[TOTAL_AT])
 
     def update(self, fields, x, forces_cmd_n, imu=None):
         """Fit the tick that ended at this sample; return the estimate (a view, 4 floats)."""
         if self.world.has_imu and imu is None:
             raise ValueError('this world has an IMU: the detector needs its sample')
-        sample = self.sample
-        sample[0] = sample[1]
-        imu = self._no_imu if imu is None else tuple(imu)
-        attitude = self._propagate(x, imu) if self._propagates else (0.0, 0.0)
-        take_sample(self._model, fields, x, imu, attitude, sample[1])
-        commands = self._commands
-        commands.append(tuple(forces_cmd_n))
-        acting = commands.pop(0)
-        if self._started:
-            fit_effectiveness(self._model, self.speeds, sample, self.memory, self.fit,
-                              self.bias, acting, not self.alarm.any())
-        self._started = True
-        self._classify()
+        model, limits, arrays = self.bundle
+        detector_step(model, limits, arrays, tuple(fields), tuple(x),
+                      tuple(float(f) for f in forces_cmd_n),
+                      self._no_imu if imu is None else tuple(float(v) for v in imu))
         return self.estimate
-
-    def _propagate(self, x, imu):
-        """Return (roll, pitch) [rad] now: the last pose, moved on by the gyro since it was taken.
-
-        A pose that differs from the last one is new, and N ticks old (the world's delay):
-        the attitude is that pose plus the last N increments W^-1 w dt; between poses it
-        moves on by one increment a tick (the gyro's turn-on bias, 0.0087 rad/s, drifts it
-        by 2e-4 rad over a 20 ms hold).
-        """
-        pose = (x[3], x[4])
-        gyro = (imu[0], imu[1], imu[2])
-        if self._attitude is None:
-            self._attitude, self._pose, self._gyro = pose, pose, gyro
-            return pose
-        roll, pitch = self._attitude
-        mid = tuple(0.5 * (a + b) for a, b in zip(self._gyro, gyro))
-        rates = body_rates_to_euler_rates(euler_trig(roll, pitch, 0.0), mid)
-        step = (rates[0] * self.dt_s, rates[1] * self.dt_s)
-        increments = self._increments
-        increments.append(step)
-        if len(increments) > self.world.measurement_delay_ticks:
-            increments.pop(0)
-        if pose != self._pose:
-            self._attitude = (pose[0] + sum(d[0] for d in increments),
-                              pose[1] + sum(d[1] for d in increments))
-        else:
-            self._attitude = (roll + step[0], pitch + step[1])
-        self._pose, self._gyro = pose, gyro
-        return self._attitude
-
-    def _classify(self):
-        params = self.params
-        n = self._persist_ticks
-        # Per rotor, the noise's share grows as the fit's rms command falls (the fit divides
-        # by it): sigma_e F_hover / F_rms,i, F_rms,i^2 = (1 - lambda) x the denominator.
-        scale = self._noise_at_hover
-        denominator = (1.0 - self._forgetting) * self.fit[1]
-        for i, e in enumerate(self.estimate.tolist()):
-            alarm_loss = max(params.alarm_loss, scale / math.sqrt(denominator[i]))
-            self.alarm_threshold[i] = alarm_loss
-            loss = 1.0 - e
-            if self.alarm[i] == 0.0:
-                self._alarm_count[i] = self._alarm_count[i] + 1 if loss > alarm_loss else 0
-                if self._alarm_count[i] >= n:
-                    self.alarm[i] = 1.0
-                    self._clear_count[i] = 0
-            else:
-                self._clear_count[i] = self._clear_count[i] + 1 \
-                    if loss < 0.5 * alarm_loss else 0
-                if self._clear_count[i] >= n:
-                    self.alarm[i] = 0.0
-                    self._alarm_count[i] = 0
-            self._total_count[i] = self._total_count[i] + 1 \
-                if e < params.total_loss_effectiveness else 0
-        in_alarm = [i for i in range(4) if self.alarm[i] != 0.0]
-        self.isolated_rotor = (1 + min(in_alarm, key=lambda i: self.estimate[i])
-                               if in_alarm else 0)
-        total = [i for i in range(4) if self._total_count[i] >= n]
-        self.total_loss_rotor = 1 + min(total, key=lambda i: self.estimate[i]) if total else 0

@@ -142,6 +142,7 @@ def primary_frame(arm_x, arm_y, tilt_rad):
                      [sin_a * arm_x, sin_a * arm_y, cos_a]])
 
 
+@jit
 def thrust_demand(angles_rad, thrust_n, yaw_used_rad):
     """(n_d world unit vector, vertical thrust m (Z_bar + g) [N]) of an eq. 33 setpoint.
 
@@ -412,6 +413,48 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
     telemetry[3] = wp[2]
 
 
+def geometry_of(hover, params):
+    """Return the law's ``geometry`` row (``reduced_attitude_step``) of a RelaxedHover."""
+    ex, ey = hover.opposite_arm
+    return np.array([ex, ey, hover.tilt_rad, params.spin_rate_rad_s, params.spin_up_share,
+                     params.tilt_full_share])
+
+
+def law_bundle(params, vehicle, dt_s, geometry):
+    """Return the law's constants and state, as ``reduced_tick`` takes them (a tuple).
+
+    (geometry, gains (k_p, k_d, min_axis_cos), ``plant_constants``, shaping (blend, max
+    step [rad], cos of the max tilt, dt [s]): ``shape_demand``'s, then the state: the
+    demand n_d (world, unit) and its rate, the telemetry (5) and the command F1..F4 [N]).
+    ``geometry``: ``geometry_of``'s row, or a (4, 6) table of them by failed rotor.
+    """
+    if not dt_s > 0.0:
+        raise ValueError(f'attitude loop step must be > 0 s, got {dt_s!r}')
+    wn = params.natural_frequency_rad_s
+    shaping = (-math.expm1(-dt_s / params.demand_time_constant_s),
+               params.max_tilt_rate_rad_s * dt_s, math.cos(params.max_tilt_rad), float(dt_s))
+    return (geometry, np.array([wn * wn, 2.0 * params.damping * wn, params.min_axis_cos]),
+            plant_constants(vehicle), shaping, np.array([0.0, 0.0, 1.0]), np.zeros(3),
+            np.zeros(5), np.zeros(4))
+
+
+@jit
+def reduced_tick(fields, n_d, thrust_vertical_n, forces_prev_n, effectiveness, failed,
+                 geometry, bundle):
+    """One tick of the law: shape the demand, then ``reduced_attitude_step``.
+
+    ``bundle``: ``law_bundle``'s (its own ``geometry`` unread: ``geometry`` is the failed
+    rotor's row); ``failed``: the abandoned rotor's index 0..3. Writes and returns the
+    bundle's command F1..F4 [N].
+    """
+    _, gains, constants, shaping, demand, demand_rate, telemetry, forces = bundle
+    shape_demand(n_d, demand, shaping[0], shaping[1], shaping[2], demand_rate, shaping[3])
+    reduced_attitude_step(fields, demand, demand_rate, thrust_vertical_n, forces_prev_n,
+                          effectiveness, failed, geometry, gains, constants, telemetry,
+                          forces)
+    return forces
+
+
 class ReducedAttitude:
     """The reduced-attitude law for one abandoned rotor: explicit dt, state and update().
 
@@ -429,26 +472,11 @@ class ReducedAttitude:
         self.dt_s = float(dt_s)
         self.failed_rotor = int(failed_rotor)
         self.hover = relaxed_hover(failed_rotor, vehicle, params.spin_rate_rad_s)
-        ex, ey = self.hover.opposite_arm
-        self._geometry = np.array([ex, ey, self.hover.tilt_rad, params.spin_rate_rad_s,
-                                   params.spin_up_share, params.tilt_full_share])
-        wn = params.natural_frequency_rad_s
-        self._gains = np.array([wn * wn, 2.0 * params.damping * wn, params.min_axis_cos])
-        self._constants = plant_constants(vehicle)
-        self.telemetry = np.zeros(5)
-        self.forces_n = np.zeros(4)
-        self._blend = -math.expm1(-self.dt_s / params.demand_time_constant_s)
-        self._max_step_rad = params.max_tilt_rate_rad_s * self.dt_s
-        self._min_cos_tilt = math.cos(params.max_tilt_rad)
-        self.demand = np.array([0.0, 0.0, 1.0])   # n_d as the law follows it (world, unit)
-        self.demand_rate = np.zeros(3)
+        self.bundle = law_bundle(params, vehicle, dt_s, geometry_of(self.hover, params))
+        self.demand, self.demand_rate, self.telemetry, self.forces_n = self.bundle[4:]
 
     def update(self, fields, n_d, thrust_vertical_n, forces_prev_n, effectiveness):
         """Rotor thrusts F1..F4 [N] (a view) for Odometry ``fields`` and the demand."""
-        shape_demand(n_d, self.demand, self._blend, self._max_step_rad, self._min_cos_tilt,
-                     self.demand_rate, self.dt_s)
-        reduced_attitude_step(fields, self.demand, self.demand_rate, thrust_vertical_n,
-                              tuple(forces_prev_n), tuple(effectiveness),
-                              self.failed_rotor - 1, self._geometry, self._gains,
-                              self._constants, self.telemetry, self.forces_n)
-        return self.forces_n
+        return reduced_tick(tuple(fields), tuple(n_d), float(thrust_vertical_n),
+                            tuple(forces_prev_n), tuple(effectiveness), self.failed_rotor - 1,
+                            self.bundle[0], self.bundle)

@@ -87,12 +87,18 @@ def advance_rigid(x, forces_cmd_n, effectiveness, dt_s, n_steps, constants):
     Same actuator model as ``dynamics.advance`` (``delivered_wrench``); the quaternion is
     renormalised after each step. Returns the true wrench applied.
     """
+    return advance_rigid_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, constants,
+                              np.empty((5, RIGID_STATE_SIZE)))
+
+
+@jit
+def advance_rigid_with(x, forces_cmd_n, effectiveness, dt_s, n_steps, constants, scratch):
+    """``advance_rigid`` with caller-owned work space (5 x 13 floats): the flight kernel's."""
     p = constants[0]
     omega_res = residual_rotor_speed(forces_cmd_n, p.thrust_coefficient_n_s2,
                                      p.rotor_thrust_max_n)
     u1, u_roll, u_pitch, u_yaw = delivered_wrench(forces_cmd_n, effectiveness, p)
     inputs = (u1, u_roll, u_pitch, u_yaw, omega_res, p)
-    scratch = np.empty((5, RIGID_STATE_SIZE))
     for _ in range(n_steps):
         if p.euler:
             _euler(x, dt_s, inputs, scratch)

@@ -9,12 +9,15 @@ bit-identical to ClosedLoop's (tests on cases 1-4 and on generated cases) at wel
 microsecond a tick. Campaigns and ``quad-ftc sim`` fly through it; the graph nodes keep
 calling the per-tick functions one at a time.
 
-Covered: the paper's plant (eq. 1) with a sliding-mode law (NASMC or MASMC, or an outside
-law with a compiled ``command``: ``law_kernel``) and the PID position loop, any case,
-flight, vehicle and world file (the world's steps are
-core/sim/world_tick.py's functions, as ClosedLoop calls them; its noise, TICK_NORMALS floats
-a tick, is drawn a BLOCK_ROWS chunk of ticks before the call that flies them). Anything else
-flies through ClosedLoop (``supports``).
+Covered: either plant (eq. 1, or the rigid body of core/model/rigid_body.py) with a
+sliding-mode law (NASMC or MASMC, or an outside law with a compiled ``command``:
+``law_kernel``), or with active_ftc (the fault detector's ``detector_step`` and
+``active_ftc_command``: MASMC, the switch and the reduced-attitude law, on the bundles the
+fault_detector and attitude_controller nodes advance), and the PID position loop, any case,
+flight, vehicle and world file (the world's steps are core/sim/world_tick.py's functions,
+as ClosedLoop calls them; its noise, TICK_NORMALS floats a tick, is drawn a BLOCK_ROWS
+chunk of ticks before the call that flies them). An outside position law, or a plain
+Python attitude law, flies through ClosedLoop (``supports``).
 """
 
 from contextlib import contextmanager
@@ -28,7 +31,9 @@ import threading
 from typing import NamedTuple
 
 import numpy as np
+from quad_ftc.core.control.active_ftc import active_ftc_command, ActiveFtc, ActiveFtcParams
 from quad_ftc.core.control.attitude import Airframe, smc_command, SMC_LAWS, SmcLaw
+from quad_ftc.core.control.detection import detector_step, FaultDetector, TOTAL_AT
 from quad_ftc.core.control.external import import_file, is_compiled, resolve_law
 from quad_ftc.core.control.position import (AttitudeSetpoint, position_step, PositionLoop,
                                             ReferenceSample, through_message)
@@ -37,11 +42,14 @@ from quad_ftc.core.model.dynamics import advance_with, plant_constants
 from quad_ftc.core.model.faults import schedule_effectiveness
 from quad_ftc.core.model.frames import (odometry_to_state, state_to_odometry,
                                         state_to_odometry_trig)
-from quad_ftc.core.model.rotation import euler_matrix, euler_trig
+from quad_ftc.core.model.rigid_body import advance_rigid_with, rigid_state_to_odometry
+from quad_ftc.core.model.rotation import euler_matrix, euler_trig, quaternion_to_matrix
 from quad_ftc.core.model.rotors import WithRotors
-from quad_ftc.core.sim.build import (make_attitude_controller, make_plant,
+from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.sim.build import (make_attitude_controller, make_detector, make_plant,
                                      make_position_controller, tick_count)
-from quad_ftc.core.sim.flight_log import (attach_world_columns, ROW_FLOATS, table_to_log,
+from quad_ftc.core.sim.flight_log import (attach_detection_columns, attach_world_columns,
+                                          DETECTION_FLOATS, ROW_FLOATS, table_to_log,
                                           WORLD_FLOATS, write_row, write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length, PID
@@ -49,8 +57,8 @@ from quad_ftc.core.sim.streams import BLOCK_ROWS, TICK_NORMALS, tick_normals
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, SAMPLE_AT,
                                           sense_flags, streams_used, WIND_AT, world_actuate,
-                                          world_advance, world_arrays, world_measured_state,
-                                          world_sense_in, WorldArrays)
+                                          world_advance, world_arrays, world_measured_fields,
+                                          world_measured_state, world_sense_in, WorldArrays)
 from quad_ftc.core.timing import NS_PER_S, period_ns
 
 
@@ -65,13 +73,25 @@ class Ticks(NamedTuple):
 
 
 class PlantArrays(NamedTuple):
-    """The plant of eq. 1 as the kernel advances it."""
+    """The plant (eq. 1, or the rigid body) as the kernel advances it."""
 
-    state: np.ndarray        # the 12-state, advanced in place
+    state: np.ndarray        # the 12-state (13: the rigid body's), advanced in place
     constants: np.ndarray    # ``dynamics.plant_constants``
-    scratch: np.ndarray      # (5, 12) RK4 work space
-    full_state: np.ndarray   # in a world: the 12-state then the rotor speeds (``state`` is
+    scratch: np.ndarray      # (5, state size) RK4 work space
+    full_state: np.ndarray   # in a world: the state then the rotor speeds (``state`` is
     #                          its view); in the ideal world ``state`` itself
+    rigid: bool              # the rigid body (core/model/rigid_body.py), else eq. 1
+
+
+class ActiveLoop(NamedTuple):
+    """active_ftc's detector and switch (``on``), or an inert pair (every other law)."""
+
+    on: bool
+    detector: tuple          # FaultDetector.bundle: (model, limits, arrays)
+    law: tuple               # ActiveFtc.bundle
+    nominal: SmcLaw          # its MASMC's bundle and airframe (AttitudeLoop's are an outside
+    airframe: Airframe       # law's in a law_kernel: of other types)
+    table: np.ndarray        # (DETECTION_FLOATS, ticks): the log's detection columns
 
 
 class WorldFlight(NamedTuple):
@@ -156,8 +176,8 @@ def sample_reference(t_s, filters):
 
 
 @jit
-def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, first, last,
-               carry):
+def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, active, first,
+               last, carry):
     """Fly ticks [first, last) into ``log`` (ROW_FLOATS x ticks.count).
 
     Return (ticks written, end code, carry): ``carry`` is what the next tick reads of the
@@ -179,6 +199,14 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     telemetry = attitude.telemetry
     loop = position.loop
     integral = position.error_integral_m_s
+    rigid = plant.rigid
+    active_on = active.on
+    detector_model, detector_limits, detector_arrays = active.detector
+    fit = detector_arrays[3]
+    alarm = detector_arrays[6]
+    detector_status = detector_arrays[9]
+    switch = active.law[0]
+    detection_table = active.table
     rotor, loss, onset_s, ramp_s, end_s = faults
     in_world = world.on
     w = world.arrays
@@ -204,21 +232,45 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     for k in range(first, last):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
         if in_world:                                                   # 1. sample
-            # The truth's sines and cosines once, for its Odometry and the accelerometer.
-            trig = euler_trig(x[3], x[4], x[5])
-            truth = state_to_odometry_trig(x, trig)
-            world_sense_in((k, k - first), full, (euler_matrix(trig), truth), normals,
-                           constants, flags, dryden, dryden_state, imu, imu_bias, floats,
-                           ring)
+            if rigid:
+                matrix = quaternion_to_matrix(x[3], x[4], x[5], x[6])
+                truth = rigid_state_to_odometry(x)
+            else:   # the truth's sines and cosines once, for its Odometry and the IMU
+                trig = euler_trig(x[3], x[4], x[5])
+                matrix = euler_matrix(trig)
+                truth = state_to_odometry_trig(x, trig)
+            world_sense_in((k, k - first), full, (matrix, truth), normals, constants, flags,
+                           dryden, dryden_state, imu, imu_bias, floats, ring)
             state = world_measured_state(k, ring, delay)
+            seen = truth
+            if active_on:   # the detector and the reduced-attitude law read the Odometry
+                seen = world_measured_fields(k, ring, delay)
         else:
-            truth = state_to_odometry(x)
+            truth = rigid_state_to_odometry(x) if rigid else state_to_odometry(x)
             state = odometry_to_state(truth)
+            seen = truth
         if k % ticks.position_every == 0:                              # 2. position loop
             sample = sample_reference(t_s, reference)
             setpoint = through_message(position_step(t_s, state, sample, loop, integral))
-        forces, angles_d = attitude_command(t_s, state, setpoint,      # 3. attitude law
-                                            forces, law, airframe)
+        if active_on:   # 2b. the detector fits [t_k-1, t_k); 3. the switch and the law
+            sensed = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # unread without an IMU
+            if flags[2]:
+                sensed = (floats[SAMPLE_AT], floats[SAMPLE_AT + 1], floats[SAMPLE_AT + 2],
+                          floats[SAMPLE_AT + 3], floats[SAMPLE_AT + 4], floats[SAMPLE_AT + 5])
+            detector_step(detector_model, detector_limits, detector_arrays, seen, state,
+                          forces, sensed)
+            estimate = (fit[4, 0], fit[4, 1], fit[4, 2], fit[4, 3])
+            forces, angles_d = active_ftc_command(t_s, seen, state, setpoint, forces,
+                                                  (estimate, detector_status[TOTAL_AT]),
+                                                  active.nominal, active.airframe,
+                                                  active.law)
+            for j in range(4):
+                detection_table[j, k] = estimate[j]
+                detection_table[4 + j, k] = alarm[j]
+            detection_table[8, k] = switch[0]
+        else:
+            forces, angles_d = attitude_command(t_s, state, setpoint,  # 3. attitude law
+                                                forces, law, airframe)
         if in_world:
             applied = world_actuate(k, forces, command_ring, initial_forces)   # 4. delay
             propeller = (1.0, 1.0, 1.0, 1.0)                          # 5. faults by mode
@@ -249,8 +301,12 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
         code = end_code(x, forces, state)
         if code != FLYING:
             return k + 1, code, (forces, setpoint, sample)
-        advance_with(x, forces, eff, ticks.physics_dt_s,               # 5. integrate
-                     ticks.physics_substeps, constants, scratch)
+        if rigid:                                                      # 5. integrate
+            advance_rigid_with(x, forces, eff, ticks.physics_dt_s, ticks.physics_substeps,
+                               constants, scratch)
+        else:
+            advance_with(x, forces, eff, ticks.physics_dt_s, ticks.physics_substeps,
+                         constants, scratch)
     return last, FLYING, (forces, setpoint, sample)
 
 
@@ -265,15 +321,29 @@ def start_carry(initial_forces_n):
 def supports(controller, flight=None):
     """Tell whether ``fly`` covers this flight (else ClosedLoop flies it).
 
-    The paper's plant with a sliding-mode law, or with an outside law that has a compiled
-    ``command`` (core/control/external.py's CompiledLaw).
+    Either plant with a sliding-mode law, active_ftc, or an outside law that has a compiled
+    ``command`` (core/control/external.py's CompiledLaw), with the PID position loop.
     """
-    if not JIT_ENABLED or getattr(flight, 'plant_model', 'paper') != 'paper' or \
-            getattr(flight, 'position_law', PID) != PID:   # an outside position law: Python
-        return False
+    if not JIT_ENABLED or getattr(flight, 'position_law', PID) != PID:   # an outside
+        return False                                                       # one: Python
     if controller.external:
         return is_compiled(resolve_law(controller.law))
-    return controller.law in SMC_LAWS
+    return controller.law in SMC_LAWS or controller.law == ActiveFtc.name
+
+
+@functools.lru_cache(maxsize=1)
+def _inert_active():
+    """Return an ActiveLoop that is off: the kernel's types for a law without a detector.
+
+    Built once a process, on the default vehicle (never advanced).
+    """
+    vehicle = load_vehicle()
+    params = ActiveFtcParams()
+    dt_s = 0.002
+    law = ActiveFtc(params, vehicle, dt_s)
+    return ActiveLoop(False, FaultDetector(params.detector, vehicle, dt_s).bundle, law.bundle,
+                      law.nominal.smc.bundle, law.nominal.airframe,
+                      np.zeros((DETECTION_FLOATS, 1)))
 
 
 def _law_sources_digest(law):
@@ -368,13 +438,16 @@ def _chunk_normals(world):
             _normals_lock.release()
 
 
-def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, n_ticks, normals):
+def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, shape, normals):
     """Build the WorldFlight of a flight: the world's bundle and its chunk's noise, or inert.
 
-    ``normals``: the array ``fly`` fills with each chunk's (``_chunk_normals``).
+    ``shape``: (the plant's state size, the flight's ticks); ``normals``: the array ``fly``
+    fills with each chunk's (``_chunk_normals``).
     """
     on = world is not None
-    arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n, 12)
+    state_size, n_ticks = shape
+    arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n,
+                          state_size)
     table = np.empty((WORLD_FLOATS, n_ticks if on else 1))
     return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))
@@ -397,28 +470,36 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     full = plant.state
     if world is not None:
         full = WithRotors(plant, attitude.forces_n).full_state
+    kernel = fly_kernel
+    active = _inert_active()
     if controller.external:   # a CompiledLaw: its bundle, in its own kernel
         law = attitude.law
         kernel = law_kernel(controller.law)
         loop = AttitudeLoop(law.bundle, law.airframe, attitude.forces_n, law.telemetry)
+    elif controller.law == ActiveFtc.name:   # MASMC, the detector and the switch
+        nominal = attitude.nominal
+        loop = AttitudeLoop(nominal.smc.bundle, nominal.airframe, attitude.forces_n,
+                            nominal.smc.telemetry)
+        detector = make_detector(controller, case, vehicle, flight, world).fault_detector
+        active = ActiveLoop(True, detector.bundle, attitude.bundle, nominal.smc.bundle,
+                            nominal.airframe, np.empty((DETECTION_FLOATS, n_ticks)))
     else:
-        kernel = fly_kernel
         loop = AttitudeLoop(attitude.smc.bundle, attitude.airframe, attitude.forces_n,
                             attitude.smc.telemetry)
     bundles = (
         Ticks(n_ticks, period_ns(flight.attitude_rate_hz), flight.position_every,
               flight.physics_substeps, plant.dt_s),
         PlantArrays(plant.state, plant_constants(plant.vehicle, plant.integrator),
-                    np.empty((5, 12)), full),
+                    np.empty((5, len(plant.state))), full, plant.model == 'rigid_body'),
         loop,
         PositionPid(position.loop, position.error_integral_m_s),
         _filters(case.reference), FaultColumns(*case.faults.arrays))
     carry = start_carry(attitude.forces_n)
     with _chunk_normals(world) as normals:
         in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n,
-                                 n_ticks, normals)
+                                 (len(plant.state), n_ticks), normals)
         if world is None:
-            written, code, _ = kernel(table, *bundles, in_world, 0, n_ticks, carry)
+            written, code, _ = kernel(table, *bundles, in_world, active, 0, n_ticks, carry)
         else:
             used = streams_used(in_world.arrays)
             written, code = 0, FLYING
@@ -428,9 +509,11 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
                 # keep an earlier chunk's numbers: the kernel reads none of them.
                 tick_normals(entropy, written, last, in_world.arrays.pose_every, used,
                              normals[:last - written])
-                written, code, carry = kernel(table, *bundles, in_world, written, last,
-                                              carry)
+                written, code, carry = kernel(table, *bundles, in_world, active, written,
+                                              last, carry)
     log = table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True)
+    if active.on:
+        attach_detection_columns(log, active.table[:, :written])
     if world is not None:
         attach_world_columns(log, in_world.table[:, :written])
     return log, code

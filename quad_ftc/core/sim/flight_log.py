@@ -150,8 +150,17 @@ def write_world_row(table, k, measured_state, imu, wind_m_s, x):
 
 def attach_world_columns(log, table):
     """Set a FlightLog's world columns from a (WORLD_FLOATS, ticks) table (views)."""
-    for name, array in zip((name for name, _ in WORLD_COLUMNS),
-                           _split(table, WORLD_COLUMNS, column_major=True)):
+    return _attach(log, table, WORLD_COLUMNS)
+
+
+def attach_detection_columns(log, table):
+    """Set a FlightLog's detection columns from a (DETECTION_FLOATS, ticks) table (views)."""
+    return _attach(log, table, DETECTION_COLUMNS)
+
+
+def _attach(log, table, columns):
+    for name, array in zip((name for name, _ in columns),
+                           _split(table, columns, column_major=True)):
         setattr(log, name, array)
     return log
 
@@ -167,7 +176,7 @@ class FlightLogBuilder:
         self.regulates_xy = regulates_xy
         self._table = np.empty((ROW_FLOATS, int(capacity)))
         self._n = 0
-        self._detection = None   # (capacity, DETECTION_FLOATS): on first use
+        self._detection = None   # (DETECTION_FLOATS, capacity): on first use
         self.world_table = None  # (WORLD_FLOATS, capacity): a world flight's (``with_world``)
 
     def with_world(self):
@@ -186,18 +195,16 @@ class FlightLogBuilder:
                         command.telemetry)
         if detection is not None:
             if self._detection is None:
-                self._detection = np.zeros((self._table.shape[1], DETECTION_FLOATS))
-            self._detection[self._n] = (detection.effectiveness + detection.alarm
-                                        + (command.active_law,))
+                self._detection = np.zeros((DETECTION_FLOATS, self._table.shape[1]))
+            self._detection[:, self._n] = (detection.effectiveness + detection.alarm
+                                           + (command.active_law,))
         self._n += 1
 
     def build(self):
         """Return the FlightLog of every appended tick."""
         log = table_to_log(self._table[:, :self._n], self.regulates_xy, column_major=True)
         if self._detection is not None:
-            for name, array in zip((name for name, _ in DETECTION_COLUMNS),
-                                   _split(self._detection[:self._n], DETECTION_COLUMNS)):
-                setattr(log, name, array)
+            attach_detection_columns(log, self._detection[:, :self._n])
         if self.world_table is not None:
             attach_world_columns(log, self.world_table[:, :self._n])
         return log

@@ -12,8 +12,8 @@ Each attitude-loop tick k (time t_k = k * T_att):
      non-finite state or command); tick k is logged either way.
 The node graph follows the same order over topics (plant_sim publishes 1 and does 4-5,
 position_controller does 2, attitude_controller 3), so both give the same numbers. The
-compiled kernel (flight_kernel.py) is this loop for the sliding-mode laws on the paper's
-plant, calling the same per-tick functions.
+compiled kernel (flight_kernel.py) is this loop for every built-in law on either plant (and
+an outside law with a compiled command), calling the same per-tick functions.
 
 In a world (core/sim/world.py; not the ideal one) the world's steps enter this order as
 core/sim/world_tick.py says: the air first, the sensors in step 1 (the controllers read the
@@ -27,7 +27,6 @@ where the switch to the reduced-attitude law is. Every other law's detector dete
 (``build.make_detector``): the loop is the same for all.
 """
 
-from dataclasses import replace
 import time
 
 from quad_ftc.core.control.active_ftc import ActiveFtc
@@ -43,7 +42,7 @@ from quad_ftc.core.sim.build import (make_attitude_controller, make_detector, ma
                                      make_position_controller, tick_count)
 from quad_ftc.core.sim.flight_log import FlightLogBuilder, write_world_row
 from quad_ftc.core.sim.scenario import (case_from_mapping, check_run_length, load_controller,
-                                        load_flight, PID, plant_model_of)
+                                        load_flight, PID)
 from quad_ftc.core.sim.termination import end_of_flight
 from quad_ftc.core.sim.world_tick import flight_entropy, flight_world, WorldPlant
 from quad_ftc.core.timing import period_ns, stamp_to_s
@@ -123,9 +122,8 @@ class ClosedLoop:
 
 
 def kernel_covers(case, controller, flight):
-    """Tell whether the compiled kernel flies this flight (the plant is the case's, if any)."""
-    return flight_kernel.supports(controller,
-                                  replace(flight, plant_model=plant_model_of(case, flight)))
+    """Tell whether the compiled kernel flies this flight of ``case`` (either plant)."""
+    return flight_kernel.supports(controller, flight)
 
 
 def has_outside_law(controller, flight):
@@ -144,7 +142,7 @@ def flown_by(case, controller, flight):
         return 'an outside position law: flown tick by tick in Python'
     if controller.external:
         return 'plain Python: flown tick by tick in Python (a CompiledLaw flies in the kernel)'
-    return "flown tick by tick in Python (the kernel covers the paper's plant only)"
+    return 'flown tick by tick in Python (numba is off or missing)'
 
 
 def run_case(case, controller, flight, vehicle, compiled=None, world=None, entropy=None,

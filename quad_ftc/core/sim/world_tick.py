@@ -346,11 +346,15 @@ def world_sense_in(tick, x, seen, normals, constants, flags, dryden, dryden_stat
 @jit(inline=True)
 def world_measured(k, world):
     """Return the odometry the controllers read at tick k: the ring's row of max(k - N, 0)."""
-    m = max(k - world.measurement_delay, 0) % (world.measurement_delay + 1)
-    ring = world.measured_ring
-    return (ring[m, 0], ring[m, 1], ring[m, 2], ring[m, 3], ring[m, 4], ring[m, 5],
-            ring[m, 6], ring[m, 7], ring[m, 8], ring[m, 9], ring[m, 10], ring[m, 11],
-            ring[m, 12])
+    return world_measured_fields(k, world.measured_ring, world.measurement_delay)
+
+
+@jit(inline=True)
+def world_measured_fields(k, r, delay):
+    """Return ``world_measured(k, world)`` from the world's measured_ring ``r`` and delay."""
+    m = max(k - delay, 0) % (delay + 1)
+    return (r[m, 0], r[m, 1], r[m, 2], r[m, 3], r[m, 4], r[m, 5], r[m, 6], r[m, 7], r[m, 8],
+            r[m, 9], r[m, 10], r[m, 11], r[m, 12])
 
 
 @jit(inline=True)
