@@ -8,9 +8,14 @@ Prints:
   ClosedLoop in the same process (the ratio is what a noisy machine cannot blur);
 - where a tick goes: the kernel with NASMC (no network) against MASMC (21 exp a tick), the
   scorecard, and the per-row overhead of building the scenario;
-- the severity campaign (504 flights of 30 s), the mismatch campaign (336) and severity
-  with four inertia draws per point (2016) on 1 and on 2 local workers: simulated
-  drone-seconds per wall second;
+- active_ftc on the rigid body (case 6, a rotor lost at 30 s) against MASMC on the paper's
+  plant (case 3, the same waypoints), both compiled, in this process (issue 25: >= 0.5x);
+- the severity campaign (504 flights of 30 s), the mismatch campaign (336), severity
+  with four inertia draws per point (2016) and rotor_loss (88 flights of 20 s: MASMC and
+  active_ftc on the rigid body) on 1 and on 2 local workers: simulated drone-seconds per
+  wall second, beside the floor: the same flights' kernel calls alone, back to back on one
+  core in this process (no building, scoring or writing), times the workers (issue 25:
+  severity >= 0.8 of two cores' floor, rotor_loss >= 2000 drone-s/s on 2 workers);
 - px4_sitl_seeds (60 flights of cases 1-2 in the px4_sitl world) against the same rows in
   the ideal world, in this process, each best of 3, interleaved (the same minute of the
   machine): flights per second and flown drone-seconds per second (a crashed flight ends
@@ -32,7 +37,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from quad_ftc.campaign.run import run_batch, run_campaign  # noqa: E402
+from quad_ftc.campaign.run import run_batch, run_campaign, warm_up  # noqa: E402
 from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign  # noqa: E402
 from quad_ftc.core.model.vehicle import load_vehicle  # noqa: E402
 from quad_ftc.core.score.metrics import scorecard  # noqa: E402
@@ -77,6 +82,49 @@ def single_flight():
           f'{(results["masmc"] - results["nasmc"]) / ticks * 1e6:.3f} us a tick')
 
 
+def law_speed():
+    """active_ftc on the rigid body against MASMC on the paper's plant, per tick."""
+    vehicle, flight = load_vehicle(), load_flight()
+    flights = {'masmc, paper plant (case 3)': (load_case('case3'), load_controller('masmc')),
+               'active_ftc, rigid body (case 6)': (load_case('case6'),
+                                                   load_controller('active_ftc'))}
+    best = {}
+    for label, (case, controller) in flights.items():
+        run_case(case, controller, flight, vehicle)   # compile or load the kernels
+    for _ in range(5):   # interleaved: both see the same minutes
+        for label, (case, controller) in flights.items():
+            _, wall_s = run_case(case, controller, flight, vehicle)
+            best[label] = min(best.get(label, wall_s), wall_s)
+    ticks = round(100.0 * flight.attitude_rate_hz)
+    for label, wall_s in best.items():
+        print(f'  {label}: {wall_s * 1e3:.0f} ms a 100 s flight, {wall_s / ticks * 1e6:.2f} us '
+              f'a tick, {100.0 / wall_s:.0f}x real time')
+    paper, rigid = best.values()
+    print(f'  active_ftc on the rigid body at {paper / rigid:.2f}x the speed of MASMC on the '
+          "paper's plant (best of 5, interleaved)")
+
+
+def kernel_floor(campaign, repeats=2):
+    """Drone-s per second of ``campaign``'s flights, their kernel calls alone, on one core.
+
+    Every row is built first (out of the clock); each flight is then flown by ``run_case``
+    (the compiled kernel), whose own wall time excludes numba's loads: the fused loop's
+    floor, with nothing of a campaign around it (no scoring, no table, no process).
+    """
+    built = [campaign.build(row) for row in range(len(campaign))]
+    best = float('inf')
+    flown = 0.0
+    for _ in range(repeats):
+        total = flown = 0.0
+        for scenario, case, controller, flight, vehicle, world in built:
+            log, wall_s = run_case(case, controller, flight, vehicle, world=world,
+                                   entropy=None if world is None else scenario.entropy)
+            total += wall_s
+            flown += len(log) / flight.attitude_rate_hz
+        best = min(best, total)
+    return flown / best, flown
+
+
 def campaign_speed():
     campaign = load_campaign('severity')
     seconds = campaign.simulated_seconds()
@@ -93,9 +141,13 @@ def campaign_speed():
     spec.update(name='severity_x4', samples=4,
                 random={'case.inertia_scale': {'uniform': [0.95, 1.05]}})
     for campaign in (load_campaign('severity'), load_campaign('mismatch'),
-                     campaign_from_mapping(spec, '<severity x4>')):
+                     campaign_from_mapping(spec, '<severity x4>'), load_campaign('rotor_loss')):
         seconds = campaign.simulated_seconds()
-        print(f'{campaign.name}: {len(campaign)} flights, {seconds:.0f} drone-s')
+        warm_up(campaign)
+        floor, flown = kernel_floor(campaign)
+        print(f'{campaign.name}: {len(campaign)} flights, {seconds:.0f} drone-s ({flown:.0f} '
+              f'flown: a crash ends a flight); floor {floor:.0f} flown drone-s per s a core, '
+              f'{2 * floor:.0f} on two')
         for workers in (1, 2):
             with tempfile.TemporaryDirectory() as tmp:
                 start = time.perf_counter()
@@ -105,8 +157,10 @@ def campaign_speed():
             # median says what a worker's first flight still pays (issue 25: <= 3x).
             rows_s = table.column('wall_time_s').to_numpy()
             print(f'  {workers} worker{"s" if workers > 1 else ""}: {wall:.1f} s, '
-                  f'{seconds / wall:.0f} drone-s per wall s (start-up included); slowest '
-                  f'row {rows_s.max() / np.median(rows_s):.1f}x the median')
+                  f'{seconds / wall:.0f} drone-s per wall s (start-up included), '
+                  f'{flown / wall:.0f} flown: {flown / wall / (workers * floor):.2f} of '
+                  f'{workers} core{"s" if workers > 1 else ""}\' floor; slowest row '
+                  f'{rows_s.max() / np.median(rows_s):.1f}x the median')
 
 
 def world_speed():
@@ -161,6 +215,8 @@ def main():
     args = parser.parse_args()
     print(f'machine: {os.cpu_count()} cores; load average {os.getloadavg()[0]:.2f}')
     single_flight()
+    print('laws side by side, 100 s flights, best of 5')
+    law_speed()
     campaign_speed()
     world_speed()
     memory(args.flights)

@@ -39,7 +39,7 @@ class ActiveFtcParams:
     reduced: ReducedAttitudeParams = field(default_factory=ReducedAttitudeParams)
 
 
-@jit
+@jit(inline=True)
 def active_ftc_command(t_s, fields, state, setpoint, forces_prev_n, detection, law, airframe,
                        active):
     """One attitude tick of active_ftc: the switch, then MASMC or the reduced-attitude law.
@@ -50,6 +50,7 @@ def active_ftc_command(t_s, fields, state, setpoint, forces_prev_n, detection, l
     active law index and abandoned rotor 1..4, ``switched_at_s`` (1), the reduced-attitude
     law's ``law_bundle`` with its geometry by failed rotor). Returns (F1..F4 [N], the
     attitude reference [rad]). ActiveFtc.update and the flight kernel both call it.
+    Inlined, as ``detection.detector_step`` (no view made here either).
     """
     estimate, total_loss_rotor = detection
     switch, switched_at_s, reduced = active
@@ -66,7 +67,7 @@ def active_ftc_command(t_s, fields, state, setpoint, forces_prev_n, detection, l
     n_d, thrust_vertical_n = thrust_demand(setpoint.angles_rad, setpoint.thrust_n, yaw_rad)
     failed = switch[1] - 1
     forces = reduced_tick(fields, n_d, thrust_vertical_n, forces_prev_n, estimate, failed,
-                          reduced[0][failed], reduced)
+                          reduced)
     return (forces[0], forces[1], forces[2], forces[3]), (angles[0], angles[1], yaw_rad)
 
 

@@ -198,32 +198,43 @@ def _speed_over_tick(w0, w_cmd, tau_s, dt_s):
 
 
 @jit
-def model_thrusts(model, speeds, forces_cmd_n, out):
-    """Advance the model's rotor speeds over the tick; write each rotor's mean thrust to ``out``.
-
-    The plant's lag (core/model/rotors.py): the time constant chosen once a tick, up if the
-    speed command is above the speed. Returns the mean residual speed
-    Omega = -w1 + w2 - w3 + w4 [rad/s] (eq. 1) of the tick.
-    """
+def _model_rotor(model, speeds, i, force_cmd_n):
+    """Advance rotor ``i``'s model speed over the tick; return (its mean speed, F_i [N])."""
     dt_s = model[2]
     p = model[4][0]
     rotor = model[5]
     b = p.thrust_coefficient_n_s2
-    omega = 0.0
-    for i in range(4):
-        w_cmd = math.sqrt(clamp_thrust(forces_cmd_n[i], p.rotor_thrust_max_n) / b)
-        w0 = speeds[i]
-        tau = rotor[0] if w_cmd > w0 else rotor[1]
-        mean, mean_square, w1 = _speed_over_tick(w0, w_cmd, tau, dt_s)
-        speeds[i] = w1
-        out[i] = b * mean_square
-        omega += mean if i % 2 == 1 else -mean
-    return omega
+    w_cmd = math.sqrt(clamp_thrust(force_cmd_n, p.rotor_thrust_max_n) / b)
+    w0 = speeds[i]
+    tau = rotor[0] if w_cmd > w0 else rotor[1]
+    mean, mean_square, w1 = _speed_over_tick(w0, w_cmd, tau, dt_s)
+    speeds[i] = w1
+    return mean, b * mean_square
 
 
 @jit
-def take_sample(model, fields, x, imu, attitude, out):
-    """Write what the wrench is measured from at t_k into ``out`` (12): see the bundles.
+def model_thrusts(model, speeds, forces_cmd_n):
+    """Advance the model's rotor speeds over the tick; return (Omega, each rotor's mean thrust).
+
+    The plant's lag (core/model/rotors.py): the time constant chosen once a tick, up if the
+    speed command is above the speed. Omega = -w1 + w2 - w3 + w4 [rad/s] (eq. 1) is the
+    tick's mean residual speed; the thrusts F_1..F_4 [N] a tuple (no array a tick).
+    """
+    mean_1, thrust_1 = _model_rotor(model, speeds, 0, forces_cmd_n[0])
+    mean_2, thrust_2 = _model_rotor(model, speeds, 1, forces_cmd_n[1])
+    mean_3, thrust_3 = _model_rotor(model, speeds, 2, forces_cmd_n[2])
+    mean_4, thrust_4 = _model_rotor(model, speeds, 3, forces_cmd_n[3])
+    omega = 0.0
+    omega += -mean_1
+    omega += mean_2
+    omega += -mean_3
+    omega += mean_4
+    return omega, (thrust_1, thrust_2, thrust_3, thrust_4)
+
+
+@jit
+def take_sample(model, fields, x, imu, attitude, sample):
+    """Write what the wrench is measured from at t_k into ``sample[1]``: see the bundles.
 
     ``attitude``: (roll, pitch) [rad] of the gyro-propagated attitude (eq. 1 with an IMU).
 
@@ -234,7 +245,7 @@ def take_sample(model, fields, x, imu, attitude, out):
     rigid = model[0]
     if model[1]:
         rates = (imu[0], imu[1], imu[2])
-        out[3] = imu[5]
+        sample[1, 3] = imu[5]
     elif rigid:
         rates = (fields[10], fields[11], fields[12])
     else:
@@ -247,11 +258,11 @@ def take_sample(model, fields, x, imu, attitude, out):
         axis = body_z(euler_to_matrix(x[3], x[4], x[5]))
         velocity = (x[6], x[7], x[8])
     for j in range(3):
-        out[j] = rates[j]
-        out[4 + j] = axis[j]
-        out[7 + j] = velocity[j]
-    out[10] = attitude[0]
-    out[11] = attitude[1]
+        sample[1, j] = rates[j]
+        sample[1, 4 + j] = axis[j]
+        sample[1, 7 + j] = velocity[j]
+    sample[1, 10] = attitude[0]
+    sample[1, 11] = attitude[1]
 
 
 @jit
@@ -344,8 +355,7 @@ def fit_effectiveness(model, speeds, sample, memory, fit, bias, forces_cmd_n, ad
     forgetting = model[3]
     p = model[4][0]
     coefficients = model[6]
-    modelled = np.empty(4)
-    omega = model_thrusts(model, speeds, forces_cmd_n, modelled)
+    omega, modelled = model_thrusts(model, speeds, forces_cmd_n)
     thrust, tau_roll, tau_pitch, tau_yaw = measured_wrench(model, sample[0], sample[1], omega)
     collective = modelled[0] + modelled[1] + modelled[2] + modelled[3]
     if model[1] and adapt_bias:   # the accelerometer's bias: the slow mean of the residual
@@ -485,13 +495,15 @@ def _classify(limits, fit, alarm, threshold, counts, status):
     status[TOTAL_AT] = total + 1
 
 
-@jit
+@jit(inline=True)
 def detector_step(model, limits, arrays, fields, x, forces_cmd_n, imu):
     """One tick of the detector: fit the tick that ended at this sample, then classify.
 
     ``fields``, ``x``: tick k's measured Odometry fields and 12-state; ``forces_cmd_n``:
     the command of tick k-1; ``imu``: tick k's IMU sample (6 floats, unread without an
-    IMU). FaultDetector.update and the flight kernel both call it.
+    IMU). FaultDetector.update and the flight kernel both call it. Inlined: a call would
+    pay two reference counts for each of its bundles' 15 arrays, a third of its time
+    (measured); so it makes no view (see world_tick.world_sense_in).
     """
     (speeds, sample, memory, fit, bias, commands, alarm, threshold, counts, status,
      propagation, increments) = arrays
@@ -500,7 +512,7 @@ def detector_step(model, limits, arrays, fields, x, forces_cmd_n, imu):
     attitude = (0.0, 0.0)
     if limits[6]:
         attitude = _propagate(limits, propagation, increments, status, x, imu)
-    take_sample(model, fields, x, imu, attitude, sample[1])
+    take_sample(model, fields, x, imu, attitude, sample)
     acting = _acting_command(commands, status[TICK_AT], forces_cmd_n)
     status[TICK_AT] += 1
     if status[STARTED_AT]:

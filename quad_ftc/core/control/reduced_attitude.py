@@ -130,16 +130,22 @@ def relaxed_hover(failed_rotor, vehicle, spin_rate_rad_s, iterations=50):
 
 
 @jit
-def primary_frame(arm_x, arm_y, tilt_rad):
+def primary_rows(arm_x, arm_y, tilt_rad):
     """P: rows e_1, e_2, n_p (body coordinates), right-handed, n_p the primary axis.
 
     (``arm_x``, ``arm_y``): e_o, the body-xy direction of the rotor opposite the failed one
-    (``RelaxedHover.opposite_arm``); n_p leans from body z toward it by ``tilt_rad``.
+    (``RelaxedHover.opposite_arm``); n_p leans from body z toward it by ``tilt_rad``. A
+    tuple of rows (the law's tick allocates no array); ``primary_frame`` as an array.
     """
     sin_a = math.sin(tilt_rad)
     cos_a = math.cos(tilt_rad)
-    return np.array([[cos_a * arm_x, cos_a * arm_y, -sin_a], [-arm_y, arm_x, 0.0],
-                     [sin_a * arm_x, sin_a * arm_y, cos_a]])
+    return ((cos_a * arm_x, cos_a * arm_y, -sin_a), (-arm_y, arm_x, 0.0),
+            (sin_a * arm_x, sin_a * arm_y, cos_a))
+
+
+def primary_frame(arm_x, arm_y, tilt_rad):
+    """Return ``primary_rows`` as a 3 x 3 array."""
+    return np.array(primary_rows(arm_x, arm_y, tilt_rad))
 
 
 @jit
@@ -171,30 +177,28 @@ def _feasible_offsets(particular, null, force_max_n):
 
 
 @jit
-def _axis_solution(m, gram, base, nu0, nu1, sigma, null, thrust_row, thrust_n, force_max_n,
-                   out):
+def _axis_solution(m, gram, base, nu, sigma, null, thrust_row, thrust_n, force_max_n):
     """F with m F = base + sigma nu, thrust row nearest ``thrust_n`` within [0, max]^3.
 
-    Writes ``out`` and returns True if such an F exists; otherwise writes the exact
-    solution (thrust row = ``thrust_n``) and returns False.
+    Returns (True, F) if such an F exists; otherwise (False, the exact solution: thrust
+    row = ``thrust_n``). ``gram``: (m m^T's three entries, its determinant); ``nu``, ``null``
+    and F are tuples (no array a call: the bisection calls it up to 14 times a tick).
     """
-    g00, g01, g11, det = gram[0], gram[1], gram[2], gram[3]
-    r0 = base[0] + sigma * nu0
-    r1 = base[1] + sigma * nu1
+    g00, g01, g11, det = gram
+    r0 = base[0] + sigma * nu[0]
+    r1 = base[1] + sigma * nu[1]
     l0 = (g11 * r0 - g01 * r1) / det
     l1 = (g00 * r1 - g01 * r0) / det
-    particular = np.empty(3)
-    for i in range(3):
-        particular[i] = m[0, i] * l0 + m[1, i] * l1
+    particular = (m[0, 0] * l0 + m[1, 0] * l1, m[0, 1] * l0 + m[1, 1] * l1,
+                  m[0, 2] * l0 + m[1, 2] * l1)
     thrust_p = (thrust_row[0] * particular[0] + thrust_row[1] * particular[1]
                 + thrust_row[2] * particular[2])
     thrust_null = thrust_row[0] * null[0] + thrust_row[1] * null[1] + thrust_row[2] * null[2]
     wanted = (thrust_n - thrust_p) / thrust_null
     lo, hi = _feasible_offsets(particular, null, force_max_n)
     offset = min(hi, max(lo, wanted)) if lo <= hi else wanted
-    for i in range(3):
-        out[i] = particular[i] + offset * null[i]
-    return lo <= hi
+    return lo <= hi, (particular[0] + offset * null[0], particular[1] + offset * null[1],
+                      particular[2] + offset * null[2])
 
 
 @jit
@@ -208,24 +212,27 @@ def allocate_axis_first(m, base, nu0, nu1, thrust_row, thrust_n, force_max_n, ou
     exact solution of sigma = 1 is written for the caller to clamp, and -1 returned.
     """
     # Null direction of m (the cross product of its rows); m m^T for least-norm solutions.
-    null = np.array([m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1],
-                     m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2],
-                     m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]])
+    null = (m[0, 1] * m[1, 2] - m[0, 2] * m[1, 1], m[0, 2] * m[1, 0] - m[0, 0] * m[1, 2],
+            m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])
     g00 = m[0, 0] * m[0, 0] + m[0, 1] * m[0, 1] + m[0, 2] * m[0, 2]
     g01 = m[0, 0] * m[1, 0] + m[0, 1] * m[1, 1] + m[0, 2] * m[1, 2]
     g11 = m[1, 0] * m[1, 0] + m[1, 1] * m[1, 1] + m[1, 2] * m[1, 2]
-    gram = np.array([g00, g01, g11, g00 * g11 - g01 * g01])
+    gram = (g00, g01, g11, g00 * g11 - g01 * g01)
     thrust_null = thrust_row[0] * null[0] + thrust_row[1] * null[1] + thrust_row[2] * null[2]
     if abs(gram[3]) < 1e-300 or abs(thrust_null) < 1e-300:
         for i in range(3):
             out[i] = thrust_n / 3.0
         return -1.0
-    if _axis_solution(m, gram, base, nu0, nu1, 1.0, null, thrust_row, thrust_n, force_max_n,
-                      out):
+    nu = (nu0, nu1)
+    feasible_at_one, solution = _axis_solution(m, gram, base, nu, 1.0, null, thrust_row,
+                                               thrust_n, force_max_n)
+    for i in range(3):
+        out[i] = solution[i]
+    if feasible_at_one:
         return 1.0
-    trial = np.empty(3)
-    if not _axis_solution(m, gram, base, nu0, nu1, 0.0, null, thrust_row, thrust_n,
-                          force_max_n, trial):
+    feasible_at_zero, trial = _axis_solution(m, gram, base, nu, 0.0, null, thrust_row,
+                                             thrust_n, force_max_n)
+    if not feasible_at_zero:
         return -1.0
     for i in range(3):
         out[i] = trial[i]
@@ -233,8 +240,9 @@ def allocate_axis_first(m, base, nu0, nu1, thrust_row, thrust_n, force_max_n, ou
     infeasible = 1.0
     for _ in range(12):
         sigma = 0.5 * (feasible + infeasible)
-        if _axis_solution(m, gram, base, nu0, nu1, sigma, null, thrust_row, thrust_n,
-                          force_max_n, trial):
+        ok, trial = _axis_solution(m, gram, base, nu, sigma, null, thrust_row, thrust_n,
+                                   force_max_n)
+        if ok:
             feasible = sigma
             for i in range(3):
                 out[i] = trial[i]
@@ -304,19 +312,33 @@ def _spin_up(fields, thrust_vertical_n, effectiveness, failed, gains, force_max_
         out[side] = clamp_thrust(0.5 * thrust_n / e, force_max_n)
 
 
+@jit(inline=True)
+def _dot_from_zero(row, v):
+    """Return row . v summed from 0.0 in order, as a loop accumulating into zeros does."""
+    acc = 0.0
+    acc += row[0] * v[0]
+    acc += row[1] * v[1]
+    acc += row[2] * v[2]
+    return acc
+
+
 @jit
-def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_n,
-                          effectiveness, failed, geometry, gains, constants, telemetry,
-                          forces_out):
+def reduced_attitude_step(fields, thrust_vertical_n, forces_prev_n, effectiveness, failed,
+                          bundle):
     """One step of the law (module docstring); writes F1..F4 [N] and telemetry.
 
     ``fields``: Odometry fields (quaternion at 3:7, body rates at 10:13); ``failed``: the
-    abandoned rotor's index 0..3; ``geometry``: (e_o x, e_o y, design tilt [rad], design
-    spin rate [rad/s], spin-up share, full-tilt share); ``gains``: (k_p, k_d,
-    min_axis_cos); ``constants``: ``plant_constants``. ``telemetry``: y_1, y_2, angle of
-    n_p from n_d [rad], spin rate about n_p [rad/s], the share of the axis feedback the
-    rotors gave (0 while spinning up).
+    abandoned rotor's index 0..3; ``bundle``: ``law_bundle``'s, whose geometry row
+    ``failed`` (e_o x, e_o y, design tilt [rad], design spin rate [rad/s], spin-up share,
+    full-tilt share), demand n_d and its rate, and gains (k_p, k_d, min_axis_cos) it
+    reads, and whose telemetry (y_1, y_2, angle of n_p from n_d [rad], spin rate about
+    n_p [rad/s], the share of the axis feedback the rotors gave: 0 while spinning up) and
+    command it writes. Small vectors are tuples and scalars (a dozen small arrays a tick
+    were half of its time, measured), each sum in the order of the loops it replaced.
     """
+    table, gains, constants, _, n_d, n_d_rate, telemetry, forces_out, work = bundle
+    geometry = (table[failed, 0], table[failed, 1], table[failed, 2], table[failed, 3],
+                table[failed, 4], table[failed, 5])
     p = constants[0]
     spin = abs(fields[12])
     design_spin = geometry[3]
@@ -334,22 +356,21 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
     # gyroscopic terms can give).
     share = min(1.0, spin / (geometry[5] * design_spin))
     tilt = geometry[2] * share * share
-    frame = primary_frame(geometry[0], geometry[1], tilt)
-    w = np.array([fields[10], fields[11], fields[12]])
+    frame = primary_rows(geometry[0], geometry[1], tilt)
+    w = (fields[10], fields[11], fields[12])
     r = quaternion_to_matrix(fields[3], fields[4], fields[5], fields[6])   # body -> world
-    n_b = rotate_transposed(r, n_d)
-    n_b_rate = rotate_transposed(r, n_d_rate)
-    h = np.zeros(3)    # P n_b, P R^T n_d' and P w, written out (numba's @ needs SciPy's BLAS)
-    h_ff = np.zeros(3)
-    wp = np.zeros(3)
-    for i in range(3):
-        for j in range(3):
-            h[i] += frame[i, j] * n_b[j]
-            h_ff[i] += frame[i, j] * n_b_rate[j]
-            wp[i] += frame[i, j] * w[j]
+    n_b = rotate_transposed(r, (n_d[0], n_d[1], n_d[2]))
+    n_b_rate = rotate_transposed(r, (n_d_rate[0], n_d_rate[1], n_d_rate[2]))
+    # P n_b, P R^T n_d' and P w, written out (numba's @ needs SciPy's BLAS)
+    h = (_dot_from_zero(frame[0], n_b), _dot_from_zero(frame[1], n_b),
+         _dot_from_zero(frame[2], n_b))
+    h_ff = (_dot_from_zero(frame[0], n_b_rate), _dot_from_zero(frame[1], n_b_rate),
+            _dot_from_zero(frame[2], n_b_rate))
+    wp = (_dot_from_zero(frame[0], w), _dot_from_zero(frame[1], w),
+          _dot_from_zero(frame[2], w))
     # h' = h x w' + P R^T n_d' (the demand's own rate, from its filter, in y' only)
-    hd = np.array([h[1] * wp[2] - h[2] * wp[1], h[2] * wp[0] - h[0] * wp[2],
-                   h[0] * wp[1] - h[1] * wp[0]])
+    hd = (h[1] * wp[2] - h[2] * wp[1], h[2] * wp[0] - h[0] * wp[2],
+          h[0] * wp[1] - h[1] * wp[0])
     kp = gains[0]
     kd = gains[1]
     nu0 = -kp * h[0] - kd * (hd[0] + h_ff[0])
@@ -357,33 +378,31 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
     c0 = hd[1] * wp[2] - hd[2] * wp[1]
     c1 = hd[2] * wp[0] - hd[0] * wp[2]
     # A P: the two output rows acting on body angular accelerations.
-    a = np.empty((2, 3))
-    for j in range(3):
-        a[0, j] = -h[2] * frame[1, j] + h[1] * frame[2, j]
-        a[1, j] = h[2] * frame[0, j] - h[0] * frame[2, j]
+    a = ((-h[2] * frame[1][0] + h[1] * frame[2][0], -h[2] * frame[1][1] + h[1] * frame[2][1],
+          -h[2] * frame[1][2] + h[1] * frame[2][2]),
+         (h[2] * frame[0][0] - h[0] * frame[2][0], h[2] * frame[0][1] - h[0] * frame[2][1],
+          h[2] * frame[0][2] - h[0] * frame[2][2]))
     ix = p.inertia_x_kg_m2
     iy = p.inertia_y_kg_m2
     iz = p.inertia_z_kg_m2
     jr = p.rotor_inertia_kg_m2
     omega = residual_rotor_speed(forces_prev_n, p.thrust_coefficient_n_s2, p.rotor_thrust_max_n)
     # Known torques w x (I w) + w x (Jr Omega e3) + K_r w.
-    known = np.array([(iz - iy) * w[1] * w[2] + jr * omega * w[1] + p.drag_roll_n_m_s * w[0],
-                      (ix - iz) * w[2] * w[0] - jr * omega * w[0] + p.drag_pitch_n_m_s * w[1],
-                      (iy - ix) * w[0] * w[1] + p.drag_yaw_n_m_s * w[2]])
-    inertia = np.array([ix, iy, iz])
+    known = ((iz - iy) * w[1] * w[2] + jr * omega * w[1] + p.drag_roll_n_m_s * w[0],
+             (ix - iz) * w[2] * w[0] - jr * omega * w[0] + p.drag_pitch_n_m_s * w[1],
+             (iy - ix) * w[0] * w[1] + p.drag_yaw_n_m_s * w[2])
+    inertia = (ix, iy, iz)
     arm = p.arm_length_m
     kappa = p.drag_torque_coefficient_n_m_s2 / p.thrust_coefficient_n_s2
-    torque = np.array([[0.0, -arm, 0.0, arm], [-arm, 0.0, arm, 0.0],
-                       [kappa, -kappa, kappa, -kappa]])
+    # The mixer's torque rows, by rotor (roll, pitch, yaw).
+    torque = ((0.0, -arm, 0.0, arm), (-arm, 0.0, arm, 0.0), (kappa, -kappa, kappa, -kappa))
     # Rows of the two output equations on the three rotors left, and the thrust row.
-    m = np.empty((2, 3))
-    thrust_row = np.empty(3)
-    base = np.empty(2)
-    base[0] = -c0
-    base[1] = -c1
+    m, thrust_row, base, solution = work
     for row in range(2):
+        acc = -c0 if row == 0 else -c1
         for j in range(3):
-            base[row] += a[row, j] * known[j] / inertia[j]
+            acc += a[row][j] * known[j] / inertia[j]
+        base[row] = acc
     col = 0
     for rotor in range(4):
         if rotor == failed:
@@ -391,12 +410,11 @@ def reduced_attitude_step(fields, n_d, n_d_rate, thrust_vertical_n, forces_prev_
         for row in range(2):
             acc = 0.0
             for j in range(3):
-                acc += a[row, j] * torque[j, rotor] / inertia[j]
+                acc += a[row][j] * torque[j][rotor] / inertia[j]
             m[row, col] = acc * effectiveness[rotor]
         thrust_row[col] = effectiveness[rotor]
         col += 1
     thrust_n = thrust_vertical_n / max(r[2][2], gains[2])
-    solution = np.empty(3)
     scale = allocate_axis_first(m, base, nu0, nu1, thrust_row, thrust_n, p.rotor_thrust_max_n,
                                 solution)
     col = 0
@@ -425,8 +443,10 @@ def law_bundle(params, vehicle, dt_s, geometry):
 
     (geometry, gains (k_p, k_d, min_axis_cos), ``plant_constants``, shaping (blend, max
     step [rad], cos of the max tilt, dt [s]): ``shape_demand``'s, then the state: the
-    demand n_d (world, unit) and its rate, the telemetry (5) and the command F1..F4 [N]).
-    ``geometry``: ``geometry_of``'s row, or a (4, 6) table of them by failed rotor.
+    demand n_d (world, unit) and its rate, the telemetry (5), the command F1..F4 [N] and
+    the allocation's work arrays: the output rows m (2, 3), the thrust row, their right
+    side and the solution).
+    ``geometry``: a (4, 6) table of ``geometry_of``'s rows by failed rotor (0..3).
     """
     if not dt_s > 0.0:
         raise ValueError(f'attitude loop step must be > 0 s, got {dt_s!r}')
@@ -435,23 +455,21 @@ def law_bundle(params, vehicle, dt_s, geometry):
                params.max_tilt_rate_rad_s * dt_s, math.cos(params.max_tilt_rad), float(dt_s))
     return (geometry, np.array([wn * wn, 2.0 * params.damping * wn, params.min_axis_cos]),
             plant_constants(vehicle), shaping, np.array([0.0, 0.0, 1.0]), np.zeros(3),
-            np.zeros(5), np.zeros(4))
+            np.zeros(5), np.zeros(4), (np.zeros((2, 3)), np.zeros(3), np.zeros(2), np.zeros(3)))
 
 
 @jit
 def reduced_tick(fields, n_d, thrust_vertical_n, forces_prev_n, effectiveness, failed,
-                 geometry, bundle):
+                 bundle):
     """One tick of the law: shape the demand, then ``reduced_attitude_step``.
 
-    ``bundle``: ``law_bundle``'s (its own ``geometry`` unread: ``geometry`` is the failed
-    rotor's row); ``failed``: the abandoned rotor's index 0..3. Writes and returns the
-    bundle's command F1..F4 [N].
+    ``bundle``: ``law_bundle``'s; ``failed``: the abandoned rotor's index 0..3 (its row of
+    the bundle's geometry). Writes and returns the bundle's command F1..F4 [N].
     """
-    _, gains, constants, shaping, demand, demand_rate, telemetry, forces = bundle
+    shaping, demand, demand_rate, forces = bundle[3], bundle[4], bundle[5], bundle[7]
     shape_demand(n_d, demand, shaping[0], shaping[1], shaping[2], demand_rate, shaping[3])
-    reduced_attitude_step(fields, demand, demand_rate, thrust_vertical_n, forces_prev_n,
-                          effectiveness, failed, geometry, gains, constants, telemetry,
-                          forces)
+    reduced_attitude_step(fields, thrust_vertical_n, forces_prev_n, effectiveness, failed,
+                          bundle)
     return forces
 
 
@@ -472,11 +490,13 @@ class ReducedAttitude:
         self.dt_s = float(dt_s)
         self.failed_rotor = int(failed_rotor)
         self.hover = relaxed_hover(failed_rotor, vehicle, params.spin_rate_rad_s)
-        self.bundle = law_bundle(params, vehicle, dt_s, geometry_of(self.hover, params))
-        self.demand, self.demand_rate, self.telemetry, self.forces_n = self.bundle[4:]
+        geometry = np.zeros((4, 6))   # the failed rotor's row: the only one read
+        geometry[self.failed_rotor - 1] = geometry_of(self.hover, params)
+        self.bundle = law_bundle(params, vehicle, dt_s, geometry)
+        self.demand, self.demand_rate, self.telemetry, self.forces_n = self.bundle[4:8]
 
     def update(self, fields, n_d, thrust_vertical_n, forces_prev_n, effectiveness):
         """Rotor thrusts F1..F4 [N] (a view) for Odometry ``fields`` and the demand."""
         return reduced_tick(tuple(fields), tuple(n_d), float(thrust_vertical_n),
                             tuple(forces_prev_n), tuple(effectiveness), self.failed_rotor - 1,
-                            self.bundle[0], self.bundle)
+                            self.bundle)

@@ -112,13 +112,19 @@ def test_generated_flights_fly_bit_identically(faults, reference, law, inertia_s
     assert compiled.equals(ticked)
 
 
+def _with_mode(pair):
+    return {**pair[0], 'mode': pair[1]}
+
+
+modes = st.sampled_from(['propeller', 'motor'])
+
+
 @settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck))
-@given(faults=st.lists(st.tuples(fault, st.sampled_from(['propeller', 'motor'])).map(
-    lambda pair: {**pair[0], 'mode': pair[1]}), max_size=2), reference=references,
-       plant=st.sampled_from(['paper', 'rigid_body']),
+@given(faults=st.lists(st.tuples(fault, modes).map(_with_mode), max_size=2),
+       reference=references, plant=st.sampled_from(['paper', 'rigid_body']),
        world=st.sampled_from([None, 'px4_sitl', 'harsh']), seed=st.integers(0, 2 ** 31))
 def test_generated_active_ftc_flights_fly_bit_identically(faults, reference, plant, world,
-                                                           seed):
+                                                          seed):
     case = case_from_mapping({'name': 'generated', 'duration_s': 1.5, 'reference': reference,
                               'plant_model': plant,
                               'initial_state': {'position_m': [0.0, 0.0, 1.0]},
