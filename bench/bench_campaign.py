@@ -37,7 +37,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from quad_ftc.campaign.run import run_batch, run_campaign, warm_up  # noqa: E402
+from quad_ftc.campaign.run import (LocalWorkers, run_batch, run_campaign,  # noqa: E402
+                                   warm_up)
 from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign  # noqa: E402
 from quad_ftc.core.model.vehicle import load_vehicle  # noqa: E402
 from quad_ftc.core.score.metrics import scorecard  # noqa: E402
@@ -148,19 +149,25 @@ def campaign_speed():
         print(f'{campaign.name}: {len(campaign)} flights, {seconds:.0f} drone-s ({flown:.0f} '
               f'flown: a crash ends a flight); floor {floor:.0f} flown drone-s per s a core, '
               f'{2 * floor:.0f} on two')
-        for workers in (1, 2):
-            with tempfile.TemporaryDirectory() as tmp:
-                start = time.perf_counter()
-                table = run_campaign(campaign, Path(tmp) / 'out', workers=workers)
-                wall = time.perf_counter() - start
-            # A row's own wall time (numba's loads left out): the slowest against the
-            # median says what a worker's first flight still pays (issue 25: <= 3x).
-            rows_s = table.column('wall_time_s').to_numpy()
-            print(f'  {workers} worker{"s" if workers > 1 else ""}: {wall:.1f} s, '
-                  f'{seconds / wall:.0f} drone-s per wall s (start-up included), '
-                  f'{flown / wall:.0f} flown: {flown / wall / (workers * floor):.2f} of '
-                  f'{workers} core{"s" if workers > 1 else ""}\' floor; slowest row '
-                  f'{rows_s.max() / np.median(rows_s):.1f}x the median')
+        with LocalWorkers(2) as pool:
+            for workers, how in ((1, 'this process'), (2, 'started for the run'),
+                                 (2, 'warm: started and run once before the clock')):
+                with tempfile.TemporaryDirectory() as tmp:
+                    warm = how.startswith('warm')
+                    if warm:
+                        run_campaign(campaign, Path(tmp) / 'first', pool=pool)
+                    start = time.perf_counter()
+                    table = run_campaign(campaign, Path(tmp) / 'out', workers=workers,
+                                         pool=pool if warm else None)
+                    wall = time.perf_counter() - start
+                # A row's own wall time (numba's loads left out): the slowest against the
+                # median says what a worker's first flight still pays (issue 25: <= 3x).
+                rows_s = table.column('wall_time_s').to_numpy()
+                print(f'  {workers} worker{"s" if workers > 1 else ""} ({how}): {wall:.1f} s, '
+                      f'{seconds / wall:.0f} drone-s per wall s, {flown / wall:.0f} flown: '
+                      f'{flown / wall / (workers * floor):.2f} of {workers} '
+                      f'core{"s" if workers > 1 else ""}\' floor; slowest row '
+                      f'{rows_s.max() / np.median(rows_s):.1f}x the median')
 
 
 def world_speed():

@@ -1,7 +1,8 @@
 """Running a campaign: batches of rows, locally or on a Dask cluster, landing atomically.
 
 Every row is flown by ``run_case`` (the compiled flight kernel, core/sim/flight_kernel.py,
-where it covers the flight; ClosedLoop for active_ftc), in the row's world with its noise
+where it covers the flight: every built-in law on either plant; ClosedLoop for a plain
+Python law of your own), in the row's world with its noise
 seeded by the row's (seed, grid point, sample, replicate), and scored by the one
 scorecard; only the row of scalars is kept, never the flight log, so memory does not grow
 with the campaign. Rows are computed in batches (contiguous ranges of rows); each
@@ -34,6 +35,7 @@ import yaml
 # A batch is about this many simulated seconds: long enough that scheduling costs nothing
 # (a Dask task costs about a millisecond), short enough that an interruption loses little.
 BATCH_DRONE_S = 600.0
+BATCHES_PER_WORKER = 4
 # For the estimate printed before a run starts (measured on this project's machine, one
 # worker; bench/bench_campaign.py measures it again).
 ESTIMATED_DRONE_S_PER_WORKER_S = 2000.0
@@ -167,6 +169,16 @@ def run_batch(campaign, rows):
                          has_network=controller.uses_network)
         out.append(row_of(campaign, scenario, case, card, world))
     return out
+
+
+def warm_batch(campaign, rows):
+    """Run ``rows`` as ``run_batch`` does, ``warm_up`` first if this process has not yet.
+
+    What a worker runs (local or Dask): its first batch of a campaign flies the warm-up
+    rows before its own, so no row's time carries a process's first calls.
+    """
+    warm_up(campaign)
+    return run_batch(campaign, rows)
 
 
 def warm_up(campaign):
@@ -394,13 +406,18 @@ def _prepare(campaign, out_dir):
     return [row for row in range(len(campaign)) if row not in done]
 
 
-def batches(campaign, rows, size=None):
+def batches(campaign, rows, size=None, workers=1):
     """Group ``rows`` (sorted) into contiguous batches of ``size`` rows.
 
-    Default: about BATCH_DRONE_S simulated seconds each.
+    Default: about BATCH_DRONE_S simulated seconds each, and at least BATCHES_PER_WORKER
+    for each of ``workers`` where there are rows enough: the workers then finish within
+    a small batch of each other (rotor_loss's 88 rows were 3 batches for 2 workers, one
+    of which flew two: 0.56 of two cores' floor).
     """
     per_row = campaign.simulated_seconds() / max(len(campaign), 1)
-    size = size or max(1, int(BATCH_DRONE_S / max(per_row, 1e-3)))
+    if not size:
+        size = max(1, min(int(BATCH_DRONE_S / max(per_row, 1e-3)),
+                          -(-len(rows) // (BATCHES_PER_WORKER * max(1, workers)))))
     out, current = [], []
     for row in rows:
         if current and (row != current[-1] + 1 or len(current) >= size):
@@ -427,10 +444,9 @@ class _InProcess:
         pass
 
 
-def _worker_init(campaign):
+def _worker_init():
     # The runner handles Ctrl-C; a worker dies with its pool.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
-    warm_up(campaign)
 
 
 class _SpawnKeepingHandles:
@@ -454,27 +470,58 @@ class _SpawnKeepingHandles:
         return getattr(self.context, name)
 
 
-class _LocalPool:
-    """N local worker processes (spawned: a clean interpreter each, numba loaded once)."""
+class LocalWorkers:
+    """N local worker processes (spawned: a clean interpreter each, numba loaded once).
 
-    def __init__(self, workers, campaign):
+    ``run_campaign`` starts its own for a run; given one (``pool=``), it leaves it running
+    at the end, so the next campaign's clock starts with workers whose interpreter,
+    numba's kernels and pyarrow are loaded, as a Dask cluster's are (bench_campaign.py
+    measures both). A context manager; ``close`` ends its processes, by handle.
+    """
+
+    def __init__(self, workers):
+        self.workers = workers
         self.context = _SpawnKeepingHandles()
         self.pool = concurrent.futures.ProcessPoolExecutor(
-            workers, mp_context=self.context, initializer=_worker_init,
-            initargs=(campaign,))
+            workers, mp_context=self.context, initializer=_worker_init)
 
     def run(self, campaign, work):
-        futures = {self.pool.submit(run_batch, campaign, rows): rows for rows in work}
-        for future in concurrent.futures.as_completed(futures):
-            yield futures[future], future.result()
+        """Yield (rows, results) as the workers finish batches (any order)."""
+        futures = {self.pool.submit(warm_batch, campaign, rows): rows for rows in work}
+        try:
+            for future in concurrent.futures.as_completed(futures):
+                yield futures[future], future.result()
+        finally:   # an interrupted run's batches not yet started are dropped
+            for future in futures:
+                future.cancel()
 
     def close(self):
+        """End the workers (a batch in flight is dropped: nothing of it was written)."""
         processes = list(self.context.processes)
         self.pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:   # ours, by handle: an interrupted batch is dropped
+        for process in processes:   # ours, by handle
             if process.is_alive():
                 process.terminate()
             process.join(5.0)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class _Borrowed:
+    """A caller's LocalWorkers for one run: not closed at its end."""
+
+    def __init__(self, pool):
+        self.pool = pool
+
+    def run(self, campaign, work):
+        return self.pool.run(campaign, work)
+
+    def close(self):
+        pass
 
 
 class _Dask:
@@ -490,6 +537,11 @@ class _Dask:
                                 f'{" ".join(str(exc).split())[:160]}') from None
         if not self.client.scheduler_info().get('workers'):
             self.client.wait_for_workers(1, timeout=timeout_s)
+
+    def threads(self):
+        """Return how many batches the cluster runs at once now (its workers' threads)."""
+        workers = self.client.scheduler_info().get('workers', {})
+        return max(1, sum(int(w.get('nthreads', 1)) for w in workers.values()))
 
     def run(self, campaign, work):
         """Yield (rows, results) as the cluster finishes batches; CampaignError if it fails.
@@ -514,7 +566,7 @@ class _Dask:
         # 8.8 kB), not scattered: Dask's active memory manager trims scattered data to one
         # replica within seconds (broadcast or not), and data nobody can recompute dies
         # with that worker, failing every batch still to run (FutureCancelledError).
-        futures = {self.client.submit(run_batch, campaign, rows, pure=False, retries=3,
+        futures = {self.client.submit(warm_batch, campaign, rows, pure=False, retries=3,
                                       key=f'quad_ftc-{campaign.fingerprint()}-{rows[0]}'):
                    rows for rows in work}
         for future in as_completed(futures):
@@ -534,7 +586,7 @@ def _interrupted(signum, _frame):
 
 
 def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None, log=None,
-                 batch_rows=None, estimate=None):
+                 batch_rows=None, estimate=None, pool=None):
     """Compute every missing row of ``campaign`` into ``out_dir``; return the results table.
 
     ``workers``: local worker processes (default: every core); ``scheduler``: a Dask
@@ -543,7 +595,8 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
     messages (default: none). ``batch_rows``: rows per batch (default: about BATCH_DRONE_S
     of flight). ``estimate``: a function called with (seconds, {label: seconds a row})
     once the first missing row of each controller has flown here (``calibrate``), before
-    the others start. Raises CampaignError; KeyboardInterrupt after what was written is
+    the others start. ``pool``: LocalWorkers to run on (``workers`` is then theirs), left
+    running at the end. Raises CampaignError; KeyboardInterrupt after what was written is
     safe on disk.
     """
     out_dir = Path(out_dir)
@@ -557,16 +610,22 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
         seconds, flown, jit_s = calibrate(campaign, out_dir, missing)
         done_here = {row for rows in flown.values() for row in rows}
         rest = [row for row in missing if row not in done_here]
-        planned = min(local_workers(workers), len(batches(campaign, rest, batch_rows)) or 1)
+        wanted = pool.workers if pool is not None else local_workers(workers)
+        planned = min(wanted, len(batches(campaign, rest, batch_rows, wanted)) or 1)
         estimate(time.monotonic() - start
                  + calibrated_estimate_s(campaign, rest, seconds, planned, jit_s), seconds)
-    work = batches(campaign, rest, batch_rows)
     if scheduler:
         executor = _Dask(scheduler)
         where = f'the Dask cluster at {scheduler}'
+        work = batches(campaign, rest, batch_rows, executor.threads())
+    elif pool is not None:
+        executor = _Borrowed(pool)
+        where = f'{pool.workers} local worker{"s" if pool.workers > 1 else ""} (started before)'
+        work = batches(campaign, rest, batch_rows, pool.workers)
     else:
+        work = batches(campaign, rest, batch_rows, local_workers(workers))
         workers = max(1, min(local_workers(workers), len(work) or 1))
-        executor = _InProcess() if workers == 1 else _LocalPool(workers, campaign)
+        executor = _InProcess() if workers == 1 else LocalWorkers(workers)
         where = f'{workers} local worker{"s" if workers > 1 else ""}'
     done = len(campaign) - len(rest)
     if progress is not None:

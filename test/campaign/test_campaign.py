@@ -23,10 +23,10 @@ from quad_ftc.analysis.progress import Progress
 from quad_ftc.campaign.results import (axis_paths, load_results, outcome_summary,
                                        results_schema_markdown, row_at, row_differences,
                                        worst_row, write_row_files)
-from quad_ftc.campaign.run import (calibrated_estimate_s, CampaignError, done_rows,
-                                   ESTIMATED_DRONE_S_PER_WORKER_S, estimated_wall_s,
-                                   load_resolved, local_workers, resolved, run_campaign,
-                                   WORKER_START_S)
+from quad_ftc.campaign.run import (batches, BATCHES_PER_WORKER, calibrated_estimate_s,
+                                   CampaignError, done_rows, ESTIMATED_DRONE_S_PER_WORKER_S,
+                                   estimated_wall_s, load_resolved, local_workers,
+                                   LocalWorkers, resolved, run_campaign, WORKER_START_S)
 from quad_ftc.campaign.spec import campaign_from_mapping, load_campaign
 from quad_ftc.cli import main
 from quad_ftc.core.config.parse import ConfigError
@@ -137,6 +137,27 @@ def test_two_local_workers_give_the_same_table(small, tmp_path):
     path, reference = small
     run_campaign(load_campaign(path), tmp_path / 'two', workers=2, batch_rows=3)
     assert _table(tmp_path / 'two').equals(reference)
+
+
+def test_workers_started_before_run_campaign_after_campaign(small, tmp_path):
+    # LocalWorkers outlive a run (what bench_campaign's warm figure measures): the same
+    # processes fly two runs, and each gives the table one process gives.
+    path, reference = small
+    with LocalWorkers(2) as pool:
+        for name in ('first', 'second'):
+            run_campaign(load_campaign(path), tmp_path / name, pool=pool, batch_rows=3)
+            assert _table(tmp_path / name).equals(reference)
+        processes = list(pool.context.processes)
+        assert len(processes) == 2 and all(p.is_alive() for p in processes)
+    assert not any(p.is_alive() for p in processes)   # closed with the context
+
+
+def test_each_worker_gets_several_batches_where_rows_allow(small):
+    campaign = load_campaign(small[0])   # 32 rows, far fewer drone-s than one batch's
+    for workers in (1, 2, 8):
+        work = batches(campaign, list(range(len(campaign))), workers=workers)
+        assert len(work) == min(len(campaign), BATCHES_PER_WORKER * workers)
+        assert sum(work, []) == list(range(len(campaign)))
 
 
 class _Cluster(tuple):

@@ -53,9 +53,11 @@ BATCH_FLIGHTS = 2
 BATCHES_BEFORE_KILL = 4
 
 # The hover of test_campaign.py, 20 s long, flown by MASMC (the compiled kernel:
-# milliseconds a flight) and active_ftc (its Python tick loop: 0.43 s of wall time per
-# 10 s flight measured), so a batch (one of each) takes about a second and worker A has
-# most of the campaign still ahead when B dies.
+# milliseconds a flight) and the example's plain Python PD law (a law of one's own, tick by
+# tick in Python: about 0.45 s of wall time a flight), so a batch (one of each) takes about
+# half a second, B is in the middle of one when it dies, and worker A has most of the
+# campaign still ahead. (Every built-in law now flies compiled: active_ftc's batches took
+# 30 ms, and B died between two.)
 HOVER = {'name': 'hover', 'duration_s': 20.0,
          'reference': {'kind': 'roll_profile', 'position_m': [0.0, 0.0, 1.0],
                        'roll_steps_deg': [[0.0, 0.0], [0.3, 3.0]]},
@@ -179,10 +181,17 @@ def three_hosts():
             _ip('netns', 'del', namespace, check=False)
 
 
+PD_LAW = Path(__file__).resolve().parents[2] / 'examples' / 'pd_law'
+
+
 def _campaign_file(tmp_path):
     case = tmp_path / 'hover.yaml'
     case.write_text(yaml.safe_dump(HOVER))
-    spec = {'name': 'hosts', 'base': {'case': str(case)}, 'controllers': ['masmc', 'active_ftc'],
+    # The example's parameter file, naming its law by file: every worker reads the same.
+    pd = tmp_path / 'pd.yaml'
+    pd.write_text((PD_LAW / 'pd.yaml').read_text().replace(
+        'pd_law.laws:PdLaw', str(PD_LAW / 'pd_law' / 'laws.py') + ':PdLaw'))
+    spec = {'name': 'hosts', 'base': {'case': str(case)}, 'controllers': ['masmc', str(pd)],
             'seed': 7,
             'grid': {'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
                      'case.faults[0].loss': {'linspace': [0.0, 0.9, 6]}}}
