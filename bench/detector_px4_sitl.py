@@ -1,7 +1,8 @@
 """The fault detector and active_ftc in px4_sitl: every figure of issue 23's targets, printed.
 
-Flies through the offline Python loop (core/sim/runner.ClosedLoop: active_ftc is not in the
-compiled kernel), ``--workers`` processes (default 2):
+Flies through the offline tick loop (core/sim/runner.ClosedLoop, the compiled kernel's
+reference, to the bit: it reads the detector's state every tick, whose total-loss rotor the
+log does not keep), ``--workers`` processes (default 2):
 
 * fault-free and partial-fault flights: ``--hovers`` hovers (case 5 without its fault,
   30 s) and cases 1-4 (their partial faults) x ``--seeds``: a false alarm is an alarm on a

@@ -49,6 +49,7 @@ how much thrust is left.
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -133,6 +134,7 @@ def _impulse_response(coefficients, n):
     return h
 
 
+@functools.lru_cache(maxsize=64)   # a pure function of frozen values: once a campaign point
 def effectiveness_noise_sigma(params, vehicle, dt_s, gyro_noise_density_rad_s_rthz,
                               accel_noise_density_m_s2_rthz):
     """Return the standard deviation of a healthy hovering rotor's e_i from the IMU's noise.

@@ -44,6 +44,7 @@ thrust nearest the demand. The failed rotor is commanded 0.
 """
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -91,6 +92,7 @@ class RelaxedHover:
         return ROTOR_ARMS[(self.failed_rotor + 1) % 4]
 
 
+@functools.lru_cache(maxsize=256)   # a pure function of frozen values (RelaxedHover is too)
 def relaxed_hover(failed_rotor, vehicle, spin_rate_rad_s, iterations=50):
     """Solve the relaxed hover for ``failed_rotor`` (1..4) at |r| = ``spin_rate_rad_s``.
 
