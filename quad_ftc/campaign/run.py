@@ -487,10 +487,16 @@ class LocalWorkers:
 
     def run(self, campaign, work):
         """Yield (rows, results) as the workers finish batches (any order)."""
-        futures = {self.pool.submit(warm_batch, campaign, rows): rows for rows in work}
+        from concurrent.futures.process import BrokenProcessPool
+        futures = {}
         try:
+            for rows in work:
+                futures[self.pool.submit(warm_batch, campaign, rows)] = rows
             for future in concurrent.futures.as_completed(futures):
                 yield futures[future], future.result()
+        except BrokenProcessPool as exc:   # a worker killed (the OOM killer, by hand)
+            raise CampaignError(f'a local worker process died ({cut(str(exc), 120)})') \
+                from None
         finally:   # an interrupted run's batches not yet started are dropped
             for future in futures:
                 future.cancel()
@@ -500,6 +506,8 @@ class LocalWorkers:
         processes = list(self.context.processes)
         self.pool.shutdown(wait=False, cancel_futures=True)
         for process in processes:   # ours, by handle
+            if process.pid is None:   # never started (a pool that broke while starting)
+                continue
             if process.is_alive():
                 process.terminate()
             process.join(5.0)

@@ -292,6 +292,39 @@ def _catch(errors, function, *args, **kwargs):
 
 
 @pytest.mark.graph
+def test_a_dead_local_worker_ends_the_run_in_one_line_and_a_rerun_finishes(tmp_path):
+    # A local worker killed mid-run (the OOM killer, a user's kill -9): the run ends in one
+    # line (no BrokenProcessPool traceback), what was written stays, the rerun finishes.
+    path = _files(tmp_path, duration_s=30.0, name='killed_worker',
+                  grid={'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
+                        'case.faults[0].loss': {'linspace': [0.0, 0.9, 10]}})
+    campaign = load_campaign(path)
+    out = tmp_path / 'out'
+    errors = []
+    with LocalWorkers(2) as pool:
+        runner = threading.Thread(target=lambda: _catch(errors, run_campaign, campaign, out,
+                                                        pool=pool, batch_rows=2))
+        runner.start()
+        _wait_for(lambda: errors or len(list((out / 'parts').glob('rows-*.parquet'))) >= 2,
+                  120.0, 'two batches from the workers')
+        victim = pool.context.processes[0]
+        os.kill(victim.pid, signal.SIGKILL)   # ours, by handle
+        runner.join(120)
+        assert not runner.is_alive()
+    assert victim.exitcode == -signal.SIGKILL
+    written = len(done_rows(out))
+    assert len(errors) == 1 and isinstance(errors[0], CampaignError), errors
+    message = str(errors[0])
+    assert '\n' not in message and message.startswith('a local worker process died'), message
+    assert message.endswith(f'{written} of {len(campaign)} flights are written in {out}/: '
+                            'run the same command again to finish'), message
+    assert 0 < written < len(campaign)
+    run_campaign(campaign, out, workers=2)
+    run_campaign(campaign, tmp_path / 'whole', workers=1)
+    assert _table(out).equals(_table(tmp_path / 'whole'))
+
+
+@pytest.mark.graph
 def test_sigkill_of_the_runner_then_a_rerun_loses_and_duplicates_nothing(tmp_path):
     path = _files(tmp_path, duration_s=10.0, name='resume', samples=1, random={},
                   grid={'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
