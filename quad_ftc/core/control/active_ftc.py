@@ -15,15 +15,18 @@ the robust terms neutral it is the paper's MASMC to the bit.
 from dataclasses import dataclass, field
 
 import numpy as np
-from quad_ftc.core.control.attitude import (AttitudeController, MasmcRobust, smc_command,
-                                            SmcParams)
+from quad_ftc.core.control.attitude import (Airframe, AttitudeController, GAIN_ROWS,
+                                            MasmcRobust, smc_command, SmcLaw, SmcParams,
+                                            TELEMETRY_SIZE)
 from quad_ftc.core.control.detection import DetectorParams
 from quad_ftc.core.control.interface import AttitudeCommand
-from quad_ftc.core.control.position import AttitudeSetpoint, extrapolate_compiled
+from quad_ftc.core.control.position import (AttitudeSetpoint, extrapolate_compiled,
+                                            SETPOINT_TYPES, STATE_TYPES)
 from quad_ftc.core.control.reduced_attitude import (geometry_of, law_bundle, reduced_tick,
                                                     ReducedAttitudeParams, relaxed_hover,
                                                     thrust_demand)
-from quad_ftc.core.jit import jit, JIT_ENABLED
+from quad_ftc.core.jit import jit, JIT_ENABLED, specialised
+from quad_ftc.core.model.dynamics import PLANT_CONSTANTS
 
 # Values of the active law (the FlightLog's active_law column, /quad/attitude_controller/
 # active_law): index -> name.
@@ -69,6 +72,20 @@ def active_ftc_command(t_s, fields, state, setpoint, forces_prev_n, detection, l
     forces = reduced_tick(fields, n_d, thrust_vertical_n, forces_prev_n, estimate, failed,
                           reduced)
     return (forces[0], forces[1], forces[2], forces[3]), (angles[0], angles[1], yaw_rad)
+
+
+# ActiveFtc.update's call (ClosedLoop's and the attitude_controller node's, every tick),
+# for these types (``jit.specialised``): a tick's floats and tuples, the bundles' arrays.
+active_ftc_command_call = specialised(
+    active_ftc_command, 0.0, (0.0,) * 13, STATE_TYPES, SETPOINT_TYPES, (0.0,) * 4,
+    ((0.0,) * 4, 0),
+    SmcLaw(np.zeros((GAIN_ROWS, 3)), np.zeros((2, 0)), 0.0, np.zeros((3, 0)),
+           np.zeros(TELEMETRY_SIZE), np.zeros(3)),
+    Airframe((0.0,) * 3, 0.0, 0.0, 0.0, 0.0, 0.0),
+    (np.zeros(2, dtype=np.int64), np.zeros(1), (
+        np.zeros((4, 6)), np.zeros(3), np.zeros(1, dtype=PLANT_CONSTANTS), (0.0,) * 4,
+        np.zeros(3), np.zeros(3), np.zeros(5), np.zeros(4),
+        (np.zeros((2, 3)), np.zeros(3), np.zeros(2), np.zeros(3)))))
 
 
 class ActiveFtc:
@@ -120,7 +137,7 @@ class ActiveFtc:
         detection = observation.detection
         nominal = self.nominal
         smc = nominal.smc
-        self.forces_n, angles = active_ftc_command(
+        self.forces_n, angles = active_ftc_command_call(
             t_s, tuple(observation.odometry), tuple(observation.euler_state), setpoint,
             self.forces_n, (detection.effectiveness, int(detection.total_loss_rotor)),
             smc.bundle, nominal.airframe, self.bundle)
@@ -142,6 +159,6 @@ class ActiveFtc:
                                     vehicle.hover_thrust_n, 0.0)   # a level hover
         at_rest = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # Odometry
         for spin in (0.0, 30.0):
-            active_ftc_command(0.0, at_rest + (spin,), (0.0,) * 12, setpoint, (hover,) * 4,
-                               ((1.0, 0.0, 1.0, 1.0), 2), law.nominal.smc.bundle,
-                               law.nominal.airframe, law.bundle)
+            active_ftc_command_call(0.0, at_rest + (spin,), (0.0,) * 12, setpoint,
+                                    (hover,) * 4, ((1.0, 0.0, 1.0, 1.0), 2),
+                                    law.nominal.smc.bundle, law.nominal.airframe, law.bundle)
