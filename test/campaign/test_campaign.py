@@ -212,6 +212,18 @@ def dask_cluster(tmp_path):
             log.close()
 
 
+# 4 rotors x 10 losses: a campaign long enough to be interrupted mid-run.
+FORTY_ROWS = {'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
+              'case.faults[0].loss': {'linspace': [0.0, 0.9, 10]}}
+
+
+def _running(errors, *args, **kwargs):
+    """Start ``run_campaign(*args, **kwargs)`` in a thread; its exception goes to ``errors``."""
+    runner = threading.Thread(target=lambda: _catch(errors, run_campaign, *args, **kwargs))
+    runner.start()
+    return runner
+
+
 def _wait_for(condition, timeout_s, what):
     deadline = time.monotonic() + timeout_s
     while not condition():
@@ -232,15 +244,11 @@ def test_a_dask_cluster_gives_the_same_table(small, tmp_path, dask_cluster, caps
 @pytest.mark.graph
 def test_killing_a_dask_worker_loses_and_duplicates_nothing(tmp_path, dask_cluster):
     address, workers = dask_cluster
-    path = _files(tmp_path, duration_s=6.0, name='long',
-                  grid={'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
-                        'case.faults[0].loss': {'linspace': [0.0, 0.9, 10]}})
+    path = _files(tmp_path, duration_s=6.0, name='long', grid=FORTY_ROWS)
     campaign = load_campaign(path)
     out = tmp_path / 'killed'
     errors = []
-    runner = threading.Thread(target=lambda: _catch(errors, run_campaign, campaign, out,
-                                                    scheduler=address, batch_rows=2))
-    runner.start()
+    runner = _running(errors, campaign, out, scheduler=address, batch_rows=2)
     _wait_for(lambda: errors or len(list((out / 'parts').glob('rows-*.parquet'))) >= 3,
               120.0, 'three batches from the cluster')
     assert not errors, errors
@@ -258,9 +266,7 @@ def test_killing_a_dask_worker_loses_and_duplicates_nothing(tmp_path, dask_clust
 def test_a_dead_scheduler_ends_the_run_in_one_line_and_the_same_command_finishes(
         tmp_path, dask_cluster, capsys):
     address, _ = dask_cluster
-    path = _files(tmp_path, duration_s=6.0, name='orphaned',
-                  grid={'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
-                        'case.faults[0].loss': {'linspace': [0.0, 0.9, 10]}})
+    path = _files(tmp_path, duration_s=6.0, name='orphaned', grid=FORTY_ROWS)
     out = tmp_path / 'orphaned_out'
     codes = []
     runner = threading.Thread(target=lambda: codes.append(main(
@@ -295,16 +301,12 @@ def _catch(errors, function, *args, **kwargs):
 def test_a_dead_local_worker_ends_the_run_in_one_line_and_a_rerun_finishes(tmp_path):
     # A local worker killed mid-run (the OOM killer, a user's kill -9): the run ends in one
     # line (no BrokenProcessPool traceback), what was written stays, the rerun finishes.
-    path = _files(tmp_path, duration_s=30.0, name='killed_worker',
-                  grid={'case.faults[0].rotor': {'values': [1, 2, 3, 4]},
-                        'case.faults[0].loss': {'linspace': [0.0, 0.9, 10]}})
+    path = _files(tmp_path, duration_s=30.0, name='killed_worker', grid=FORTY_ROWS)
     campaign = load_campaign(path)
     out = tmp_path / 'out'
     errors = []
     with LocalWorkers(2) as pool:
-        runner = threading.Thread(target=lambda: _catch(errors, run_campaign, campaign, out,
-                                                        pool=pool, batch_rows=2))
-        runner.start()
+        runner = _running(errors, campaign, out, pool=pool, batch_rows=2)
         _wait_for(lambda: errors or len(list((out / 'parts').glob('rows-*.parquet'))) >= 2,
                   120.0, 'two batches from the workers')
         victim = pool.context.processes[0]

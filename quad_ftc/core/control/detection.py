@@ -416,13 +416,7 @@ def _propagate(limits, propagation, increments, status, x, imu):
     pose_pitch = x[4]
     if status[PROPAGATING_AT] == 0:
         status[PROPAGATING_AT] = 1
-        propagation[0] = pose_roll
-        propagation[1] = pose_pitch
-        propagation[2] = pose_roll
-        propagation[3] = pose_pitch
-        for j in range(3):
-            propagation[4 + j] = imu[j]
-        return pose_roll, pose_pitch
+        return _propagated(propagation, (pose_roll, pose_pitch), (pose_roll, pose_pitch), imu)
     roll = propagation[0]
     pitch = propagation[1]
     mid = (0.5 * (propagation[4] + imu[0]), 0.5 * (propagation[5] + imu[1]),
@@ -449,13 +443,19 @@ def _propagate(limits, propagation, increments, status, x, imu):
     else:
         roll += step_roll
         pitch += step_pitch
-    propagation[0] = roll
-    propagation[1] = pitch
-    propagation[2] = pose_roll
-    propagation[3] = pose_pitch
+    return _propagated(propagation, (roll, pitch), (pose_roll, pose_pitch), imu)
+
+
+@jit(inline=True)
+def _propagated(propagation, attitude, pose, imu):
+    """Keep the propagated attitude, the pose and the gyro sample of this tick; return it."""
+    propagation[0] = attitude[0]
+    propagation[1] = attitude[1]
+    propagation[2] = pose[0]
+    propagation[3] = pose[1]
     for j in range(3):
         propagation[4 + j] = imu[j]
-    return roll, pitch
+    return attitude
 
 
 @jit
