@@ -80,7 +80,11 @@ class Kernel:
             for name in self.py_func.__code__.co_names:
                 callee = self.py_func.__globals__.get(name)
                 if isinstance(callee, Kernel) and callee is not self:
-                    callee.dispatcher()
+                    # This module's own name for it too: a callee already dispatched
+                    # rebinds nothing more (an outside law's ``command``, flown tick by
+                    # tick before flight_kernel.law_kernel's module named it, stayed a
+                    # Kernel there, which numba cannot type).
+                    self.py_func.__globals__[name] = callee.dispatcher()
             # A kernel made by a factory (``integrate.rk4_step``) names its callee in a
             # closure cell: numba reads the cell, so the cell gets the dispatcher.
             for cell in self.py_func.__closure__ or ():
