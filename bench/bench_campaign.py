@@ -151,15 +151,18 @@ def campaign_speed():
               f'{2 * floor:.0f} on two')
         with LocalWorkers(2) as pool:
             for workers, how in ((1, 'this process'), (2, 'started for the run'),
-                                 (2, 'warm: started and run once before the clock')):
+                                 (2, 'warm: started and run once before the clock, best '
+                                     'of 3')):
                 with tempfile.TemporaryDirectory() as tmp:
                     warm = how.startswith('warm')
                     if warm:
                         run_campaign(campaign, Path(tmp) / 'first', pool=pool)
-                    start = time.perf_counter()
-                    table = run_campaign(campaign, Path(tmp) / 'out', workers=workers,
-                                         pool=pool if warm else None)
-                    wall = time.perf_counter() - start
+                    wall = float('inf')
+                    for repeat in range(3 if warm else 1):
+                        start = time.perf_counter()
+                        table = run_campaign(campaign, Path(tmp) / f'out{repeat}',
+                                             workers=workers, pool=pool if warm else None)
+                        wall = min(wall, time.perf_counter() - start)
                 # A row's own wall time (numba's loads left out): the slowest against the
                 # median says what a worker's first flight still pays (issue 25: <= 3x).
                 rows_s = table.column('wall_time_s').to_numpy()

@@ -35,7 +35,7 @@ import yaml
 # A batch is about this many simulated seconds: long enough that scheduling costs nothing
 # (a Dask task costs about a millisecond), short enough that an interruption loses little.
 BATCH_DRONE_S = 600.0
-BATCHES_PER_WORKER = 4
+BATCHES_PER_WORKER = 2   # of the rows left: batches shrink as the run ends
 # For the estimate printed before a run starts (measured on this project's machine, one
 # worker; bench/bench_campaign.py measures it again).
 ESTIMATED_DRONE_S_PER_WORKER_S = 2000.0
@@ -409,18 +409,23 @@ def _prepare(campaign, out_dir):
 def batches(campaign, rows, size=None, workers=1):
     """Group ``rows`` (sorted) into contiguous batches of ``size`` rows.
 
-    Default: about BATCH_DRONE_S simulated seconds each, and at least BATCHES_PER_WORKER
-    for each of ``workers`` where there are rows enough: the workers then finish within
-    a small batch of each other (rotor_loss's 88 rows were 3 batches for 2 workers, one
-    of which flew two: 0.56 of two cores' floor).
+    Default: about BATCH_DRONE_S simulated seconds each, shrinking toward the end (each
+    batch at most the rows left over BATCHES_PER_WORKER x ``workers``, guided
+    self-scheduling, but no smaller than an eighth of a full one or of an even share):
+    the workers finish
+    within a small batch of each other (rotor_loss's 88 rows were 3 batches for 2 workers,
+    one of which flew two: 0.56 of two cores' floor; severity's last batch of 20 rows was
+    5 % of its run).
     """
     per_row = campaign.simulated_seconds() / max(len(campaign), 1)
-    if not size:
-        size = max(1, min(int(BATCH_DRONE_S / max(per_row, 1e-3)),
-                          -(-len(rows) // (BATCHES_PER_WORKER * max(1, workers)))))
+    cap = size or max(1, int(BATCH_DRONE_S / max(per_row, 1e-3)))
+    share = BATCHES_PER_WORKER * max(1, workers)
+    least = max(1, min(cap // 8, -(-len(rows) // (4 * share))))
     out, current = [], []
-    for row in rows:
-        if current and (row != current[-1] + 1 or len(current) >= size):
+    for i, row in enumerate(rows):
+        left = len(rows) - i + len(current)   # the rows of this batch and after
+        limit = cap if size else max(least, min(cap, -(-left // share)))
+        if current and (row != current[-1] + 1 or len(current) >= limit):
             out.append(current)
             current = []
         current.append(row)

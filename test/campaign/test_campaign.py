@@ -152,12 +152,16 @@ def test_workers_started_before_run_campaign_after_campaign(small, tmp_path):
     assert not any(p.is_alive() for p in processes)   # closed with the context
 
 
-def test_each_worker_gets_several_batches_where_rows_allow(small):
+def test_each_worker_gets_several_batches_shrinking_toward_the_end(small):
     campaign = load_campaign(small[0])   # 32 rows, far fewer drone-s than one batch's
     for workers in (1, 2, 8):
         work = batches(campaign, list(range(len(campaign))), workers=workers)
-        assert len(work) == min(len(campaign), BATCHES_PER_WORKER * workers)
-        assert sum(work, []) == list(range(len(campaign)))
+        sizes = [len(rows) for rows in work]
+        assert sum(work, []) == list(range(len(campaign)))   # every row once, in order
+        assert len(work) >= min(len(campaign), BATCHES_PER_WORKER * workers)
+        assert sizes == sorted(sizes, reverse=True) and sizes[-1] <= max(1, sizes[0] // 2)
+    assert [len(rows) for rows in batches(campaign, list(range(32)), size=5)] == \
+        [5] * 6 + [2]   # a size asked for is kept
 
 
 class _Cluster(tuple):
