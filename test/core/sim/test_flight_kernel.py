@@ -50,7 +50,9 @@ def test_every_built_in_law_flies_compiled_on_either_plant(law):
             'compiled: flown in the flight kernel'
 
 
-@pytest.mark.parametrize('case', ['case3', 'case5', 'case6'])
+# The 100 s cases are for `make test` (the fast tier's minute); case 5 (30 s) is in both.
+@pytest.mark.parametrize('case', [pytest.param('case3', marks=pytest.mark.slow), 'case5',
+                                  pytest.param('case6', marks=pytest.mark.slow)])
 def test_active_ftc_flies_bit_identically(case):
     # Case 3: MASMC throughout, the detector fitting every tick on eq. 1; cases 5-6 (the
     # rigid body): the total loss of a rotor, the switch and the reduced-attitude law.
@@ -66,6 +68,7 @@ def test_active_ftc_flies_bit_identically(case):
         assert np.all(compiled.active_law[switched[0]:] == 1)
 
 
+@pytest.mark.slow   # the generated flights below fly worlds in the fast tier
 @pytest.mark.parametrize('world_name, seed', [('px4_sitl', 1), ('harsh', 2)])
 @pytest.mark.parametrize('case_name', ['case3', 'case6'])
 def test_active_ftc_flies_a_world_bit_identically(world_name, seed, case_name):
