@@ -100,8 +100,9 @@ def calibrate(campaign, out_dir, missing):
 
     Returns ({label: wall seconds of one row}, {label: [rows flown]}, numba's compile and
     cache-load seconds); a row faster than CALIBRATE_AGAIN_BELOW_S is flown twice (the
-    faster counts). A row's cost is its law's and plant's (the compiled kernel or the Python
-    tick loop: active_ftc, the rigid body, 10x apart) plus building and scoring it, so a
+    faster counts). A row's cost is its law's and plant's (active_ftc on the rigid body
+    costs 1.5x MASMC on eq. 1 in the kernel; a plain Python law of one's own 10-50x) plus
+    building and scoring it, so a
     measured row predicts the others of its controller far better than the simulated time
     does (issue 24: "about 0 s" for 2 min 17 s). The rows flown are results like any other.
     """
