@@ -413,10 +413,9 @@ def batches(campaign, rows, size=None, workers=1):
     Default: about BATCH_DRONE_S simulated seconds each, shrinking toward the end (each
     batch at most the rows left over BATCHES_PER_WORKER x ``workers``, guided
     self-scheduling, but no smaller than an eighth of a full one or of an even share):
-    the workers finish
-    within a small batch of each other (rotor_loss's 88 rows were 3 batches for 2 workers,
-    one of which flew two: 0.56 of two cores' floor; severity's last batch of 20 rows was
-    5 % of its run).
+    the workers finish within a small batch of each other (rotor_loss's 88 rows were 3
+    batches for 2 workers, one of which flew two: 0.56 of two cores' floor; severity's last
+    batch of 20 rows was 5 % of its run).
     """
     per_row = campaign.simulated_seconds() / max(len(campaign), 1)
     cap = size or max(1, int(BATCH_DRONE_S / max(per_row, 1e-3)))
@@ -441,10 +440,8 @@ class _InProcess:
     """One worker: this process (no pool, nothing pickled)."""
 
     def run(self, campaign, work):
-        if work:
-            warm_up(campaign)   # as a pool's worker does (``_worker_init``)
-        for rows in work:
-            yield rows, run_batch(campaign, rows)
+        for rows in work:   # as a pool's worker runs them
+            yield rows, warm_batch(campaign, rows)
 
     def close(self):
         pass
@@ -523,19 +520,6 @@ class LocalWorkers:
 
     def __exit__(self, *exc):
         self.close()
-
-
-class _Borrowed:
-    """A caller's LocalWorkers for one run: not closed at its end."""
-
-    def __init__(self, pool):
-        self.pool = pool
-
-    def run(self, campaign, work):
-        return self.pool.run(campaign, work)
-
-    def close(self):
-        pass
 
 
 class _Dask:
@@ -632,8 +616,8 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
         executor = _Dask(scheduler)
         where = f'the Dask cluster at {scheduler}'
         work = batches(campaign, rest, batch_rows, executor.threads())
-    elif pool is not None:
-        executor = _Borrowed(pool)
+    elif pool is not None:   # the caller's: left running at the end
+        executor = pool
         where = f'{pool.workers} local worker{"s" if pool.workers > 1 else ""} (started before)'
         work = batches(campaign, rest, batch_rows, pool.workers)
     else:
@@ -658,7 +642,8 @@ def run_campaign(campaign, out_dir, workers=None, scheduler=None, progress=None,
         raise CampaignError(f'{exc}; {done} of {len(campaign)} flights are written in '
                             f'{out_dir}/: run the same command again to finish') from None
     finally:
-        executor.close()
+        if executor is not pool:
+            executor.close()
         if main_thread:
             signal.signal(signal.SIGTERM, previous)
     if progress is not None:
