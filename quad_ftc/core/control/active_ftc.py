@@ -15,9 +15,8 @@ the robust terms neutral it is the paper's MASMC to the bit.
 from dataclasses import dataclass, field
 
 import numpy as np
-from quad_ftc.core.control.attitude import (Airframe, AttitudeController, GAIN_ROWS,
-                                            MasmcRobust, smc_command, SmcLaw, SmcParams,
-                                            TELEMETRY_SIZE)
+from quad_ftc.core.control.attitude import (AIRFRAME_TYPES, AttitudeController, MasmcRobust,
+                                            smc_command, SMC_LAW_TYPES, SmcParams)
 from quad_ftc.core.control.detection import DetectorParams
 from quad_ftc.core.control.interface import AttitudeCommand
 from quad_ftc.core.control.position import (AttitudeSetpoint, extrapolate_compiled,
@@ -78,10 +77,7 @@ def active_ftc_command(t_s, fields, state, setpoint, forces_prev_n, detection, l
 # for these types (``jit.specialised``): a tick's floats and tuples, the bundles' arrays.
 active_ftc_command_call = specialised(
     active_ftc_command, 0.0, (0.0,) * 13, STATE_TYPES, SETPOINT_TYPES, (0.0,) * 4,
-    ((0.0,) * 4, 0),
-    SmcLaw(np.zeros((GAIN_ROWS, 3)), np.zeros((2, 0)), 0.0, np.zeros((3, 0)),
-           np.zeros(TELEMETRY_SIZE), np.zeros(3)),
-    Airframe((0.0,) * 3, 0.0, 0.0, 0.0, 0.0, 0.0),
+    ((0.0,) * 4, 0), SMC_LAW_TYPES, AIRFRAME_TYPES,
     (np.zeros(2, dtype=np.int64), np.zeros(1), (
         np.zeros((4, 6)), np.zeros(3), np.zeros(1, dtype=PLANT_CONSTANTS), (0.0,) * 4,
         np.zeros(3), np.zeros(3), np.zeros(5), np.zeros(4),

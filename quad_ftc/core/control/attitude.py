@@ -165,14 +165,14 @@ def smc_command(t_s, state, setpoint, forces_prev_n, law, airframe):
     return forces, angles_d
 
 
+# The types of a law's bundle and airframe, for ``jit.specialised`` call sites.
+SMC_LAW_TYPES = SmcLaw(np.zeros((GAIN_ROWS, 3)), np.zeros((2, 0)), 0.0, np.zeros((3, 0)),
+                       np.zeros(TELEMETRY_SIZE), np.zeros(3))
+AIRFRAME_TYPES = Airframe((0.0,) * 3, 0.0, 0.0, 0.0, 0.0, 0.0)
 # AttitudeController.update's call (ClosedLoop's and the nodes', every tick), for these
 # types: a tick's floats and tuples, a law's own bundles (see ``jit.specialised``).
-smc_command_call = specialised(
-    smc_command, 0.0, STATE_TYPES, SETPOINT_TYPES, (0.0,) * 4,
-    SmcLaw(np.zeros((GAIN_ROWS, 3)), np.zeros((2, 0)), 0.0, np.zeros((3, 0)),
-           np.zeros(TELEMETRY_SIZE),
-           np.zeros(3)),
-    Airframe((0.0,) * 3, 0.0, 0.0, 0.0, 0.0, 0.0))
+smc_command_call = specialised(smc_command, 0.0, STATE_TYPES, SETPOINT_TYPES, (0.0,) * 4,
+                               SMC_LAW_TYPES, AIRFRAME_TYPES)
 
 
 @dataclass(frozen=True)
