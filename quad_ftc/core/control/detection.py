@@ -57,6 +57,7 @@ from quad_ftc.core.jit import jit
 from quad_ftc.core.model.dynamics import allocate, clamp_thrust, plant_constants
 from quad_ftc.core.model.rotation import (body_rates_to_euler_rates, body_z, euler_to_matrix,
                                           euler_trig, quaternion_to_matrix, rotate)
+from quad_ftc.core.model.rotors import delayed_command
 
 PLANT_MODELS = ('paper', 'rigid_body')
 # Each tick also "measures" the current estimate with the weight of a command of this size:
@@ -380,27 +381,16 @@ def fit_effectiveness(model, speeds, sample, memory, fit, bias, forces_cmd_n, ad
 # The rest of the detector's tick (``detector_step``), after the fit: the bundles below are
 # plain tuples as the model's. ``limits``: (alarm_loss floor, k sigma x F_hover [N], the
 # total-loss effectiveness, persistence [ticks], lambda, the measurement delay N [ticks],
-# whether the gyro propagates the attitude (eq. 1 with an IMU), dt [s]). ``arrays``: the
-# fit's (speeds, sample, memory, fit, bias) then ``commands`` (D + 1, 4) the command ring
-# (hover before the first), ``alarm`` (4), ``threshold`` (4) the alarm threshold of the
-# tick, ``counts`` (3, 4) ticks each rotor's alarm, clear and total-loss condition has
-# held, ``status`` (STATUS_SIZE ints, the ``*_AT`` offsets), ``propagation`` (7): the
-# propagated (roll, pitch), the last pose's (roll, pitch) and the last gyro sample, and
-# ``increments`` (max(N, 1), 2) its last N increments, a ring.
+# whether the gyro propagates the attitude (eq. 1 with an IMU), dt [s], the hover command
+# [N] acting before the first). ``arrays``: the fit's (speeds, sample, memory, fit, bias)
+# then ``commands`` (D + 1, 4) the command ring (``rotors.delayed_command``), ``alarm``
+# (4), ``threshold`` (4) the alarm threshold of the tick, ``counts`` (3, 4) ticks each
+# rotor's alarm, clear and total-loss condition has held, ``status`` (STATUS_SIZE ints,
+# the ``*_AT`` offsets), ``propagation`` (7): the propagated (roll, pitch), the last
+# pose's (roll, pitch) and the last gyro sample, and ``increments`` (max(N, 1), 2) its
+# last N increments, a ring. ``detector_output`` reads the estimate, alarms and status.
 TICK_AT, STARTED_AT, ISOLATED_AT, TOTAL_AT, PROPAGATING_AT, INCREMENTS_AT = range(6)
 STATUS_SIZE = 6
-
-
-@jit
-def _acting_command(commands, tick, forces_cmd_n):
-    """Put tick ``tick``'s command in the ring; return the one that acted (D ticks before)."""
-    size = commands.shape[0]
-    slot = tick % size
-    for j in range(4):
-        commands[slot, j] = forces_cmd_n[j]
-    # Before tick D this slot has never been written: it still holds the hover command.
-    a = (tick + 1) % size
-    return (commands[a, 0], commands[a, 1], commands[a, 2], commands[a, 3])
 
 
 @jit
@@ -515,7 +505,9 @@ def detector_step(model, limits, arrays, fields, x, forces_cmd_n, imu):
     if limits[6]:
         attitude = _propagate(limits, propagation, increments, status, x, imu)
     take_sample(model, fields, x, imu, attitude, sample)
-    acting = _acting_command(commands, status[TICK_AT], forces_cmd_n)
+    hover = limits[8]   # the command before the first: the plant's world_actuate's ring
+    acting = delayed_command(status[TICK_AT], forces_cmd_n, commands,
+                             (hover, hover, hover, hover))
     status[TICK_AT] += 1
     if status[STARTED_AT]:
         adapt_bias = True   # the bias must not learn a fault
@@ -525,6 +517,19 @@ def detector_step(model, limits, arrays, fields, x, forces_cmd_n, imu):
         fit_effectiveness(model, speeds, sample, memory, fit, bias, acting, adapt_bias)
     status[STARTED_AT] = 1
     _classify(limits, fit, alarm, threshold, counts, status)
+
+
+@jit(inline=True)
+def detector_output(arrays):
+    """Return ``detector_step``'s output from its arrays: (estimate, alarm, total-loss rotor).
+
+    The estimate e_1..e_4 and the alarms (4-tuples), and the rotor 1..4 at or near total
+    loss (0 if none): what FaultDetector's ``estimate``, ``alarm`` and
+    ``total_loss_rotor`` read.
+    """
+    fit, alarm, status = arrays[3], arrays[6], arrays[9]
+    return ((fit[4, 0], fit[4, 1], fit[4, 2], fit[4, 3]),
+            (alarm[0], alarm[1], alarm[2], alarm[3]), status[TOTAL_AT])
 
 
 class FaultDetector:
@@ -591,11 +596,11 @@ class FaultDetector:
                         max(1, int(round(params.persistence_s / self.dt_s))),
                         self._forgetting, int(delay),
                         # eq. 1 with an IMU: the gyro propagates the attitude over the delay
-                        bool(world.has_imu and not self.rigid), self.dt_s)
+                        bool(world.has_imu and not self.rigid), self.dt_s, hover)
         self.bundle = (self._model, self._limits, (
             self.speeds, np.zeros((2, 12)), memory, self.fit, self.bias,
-            # The commands not yet acting: the world's command delay (hover before the first).
-            np.full((world.command_delay_ticks + 1, 4), hover), self.alarm,
+            # The commands not yet acting: the world's command delay.
+            np.zeros((world.command_delay_ticks + 1, 4)), self.alarm,
             self.alarm_threshold, np.zeros((3, 4), dtype=np.int64), self._status,
             np.zeros(7), np.zeros((max(delay, 1), 2))))
         self._no_imu = (0.0,) * 6   # the ideal world's: unread (``has_imu`` False)

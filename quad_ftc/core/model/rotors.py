@@ -187,6 +187,24 @@ def advance_in_world(x, forces_cmd_n, propeller_effectiveness, motor_effectivene
 
 
 @jit(inline=True)
+def delayed_command(k, forces_cmd_n, ring, before_n):
+    """Put tick k's rotor command in ``ring``; return the one that acts: tick k - D's.
+
+    ``ring``: (D + 1, 4), a command delay of D ticks; ``before_n`` (4) acts before tick D.
+    A 4-tuple. Inlined (no view: see world_tick.world_sense_in).
+    """
+    size = ring.shape[0]
+    delay = size - 1
+    slot = k % size
+    for j in range(ROTOR_COUNT):
+        ring[slot, j] = forces_cmd_n[j]
+    if k < delay:
+        return (before_n[0], before_n[1], before_n[2], before_n[3])
+    a = (k - delay) % size
+    return (ring[a, 0], ring[a, 1], ring[a, 2], ring[a, 3])
+
+
+@jit(inline=True)
 def body_to_world_matrix(x):
     """Return the body -> world rotation of either plant's state ``x`` (Euler or quaternion)."""
     if len(x) - ROTOR_COUNT == STATE_SIZE:

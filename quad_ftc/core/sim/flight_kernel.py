@@ -33,7 +33,7 @@ from typing import NamedTuple
 import numpy as np
 from quad_ftc.core.control.active_ftc import active_ftc_command, ActiveFtc, ActiveFtcParams
 from quad_ftc.core.control.attitude import Airframe, smc_command, SMC_LAWS, SmcLaw
-from quad_ftc.core.control.detection import detector_step, FaultDetector, TOTAL_AT
+from quad_ftc.core.control.detection import detector_output, detector_step, FaultDetector
 from quad_ftc.core.control.external import import_file, is_compiled, resolve_law
 from quad_ftc.core.control.position import (AttitudeSetpoint, position_step, PositionLoop,
                                             ReferenceSample, through_message)
@@ -50,7 +50,8 @@ from quad_ftc.core.sim.build import (make_attitude_controller, make_detector, ma
                                      make_position_controller, tick_count)
 from quad_ftc.core.sim.flight_log import (attach_detection_columns, attach_world_columns,
                                           DETECTION_FLOATS, ROW_FLOATS, table_to_log,
-                                          WORLD_FLOATS, write_row, write_world_row)
+                                          WORLD_FLOATS, write_detection_row, write_row,
+                                          write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length, PID
 from quad_ftc.core.sim.streams import BLOCK_ROWS, TICK_NORMALS, tick_normals
@@ -202,9 +203,6 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     rigid = plant.rigid
     active_on = active.on
     detector_model, detector_limits, detector_arrays = active.detector
-    fit = detector_arrays[3]
-    alarm = detector_arrays[6]
-    detector_status = detector_arrays[9]
     switch = active.law[0]
     detection_table = active.table
     rotor, loss, onset_s, ramp_s, end_s = faults
@@ -242,6 +240,9 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
             world_sense_in((k, k - first), full, (matrix, truth), normals, constants, flags,
                            dryden, dryden_state, imu, imu_bias, floats, ring)
             state = world_measured_state(k, ring, delay)
+            # The tick's IMU sample (without an IMU: the truth's rates and specific force).
+            sampled = (floats[SAMPLE_AT], floats[SAMPLE_AT + 1], floats[SAMPLE_AT + 2],
+                       floats[SAMPLE_AT + 3], floats[SAMPLE_AT + 4], floats[SAMPLE_AT + 5])
             seen = truth
             if active_on:   # the detector and the reduced-attitude law read the Odometry
                 seen = world_measured_fields(k, ring, delay)
@@ -249,25 +250,21 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
             truth = rigid_state_to_odometry(x) if rigid else state_to_odometry(x)
             state = odometry_to_state(truth)
             seen = truth
+            sampled = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         if k % ticks.position_every == 0:                              # 2. position loop
             sample = sample_reference(t_s, reference)
             setpoint = through_message(position_step(t_s, state, sample, loop, integral))
         if active_on:   # 2b. the detector fits [t_k-1, t_k); 3. the switch and the law
-            sensed = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # unread without an IMU
-            if flags[2]:
-                sensed = (floats[SAMPLE_AT], floats[SAMPLE_AT + 1], floats[SAMPLE_AT + 2],
-                          floats[SAMPLE_AT + 3], floats[SAMPLE_AT + 4], floats[SAMPLE_AT + 5])
+            # Without an IMU the detector reads none (ClosedLoop's: zeros).
+            sensed = sampled if flags[2] else (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             detector_step(detector_model, detector_limits, detector_arrays, seen, state,
                           forces, sensed)
-            estimate = (fit[4, 0], fit[4, 1], fit[4, 2], fit[4, 3])
+            estimate, alarm, total_loss_rotor = detector_output(detector_arrays)
             forces, angles_d = active_ftc_command(t_s, seen, state, setpoint, forces,
-                                                  (estimate, detector_status[TOTAL_AT]),
+                                                  (estimate, total_loss_rotor),
                                                   active.nominal, active.airframe,
                                                   active.law)
-            for j in range(4):
-                detection_table[j, k] = estimate[j]
-                detection_table[4 + j, k] = alarm[j]
-            detection_table[8, k] = switch[0]
+            write_detection_row(detection_table, k, estimate, alarm, switch[0])
         else:
             forces, angles_d = attitude_command(t_s, state, setpoint,  # 3. attitude law
                                                 forces, law, airframe)
@@ -284,10 +281,8 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
                    propeller[3] * motor[3])
             write_row(log, k, t_s, odometry_to_state(truth), sample.position_m, angles_d,
                       forces, eff, telemetry)
-            write_world_row(world.table, k, state, (
-                floats[SAMPLE_AT], floats[SAMPLE_AT + 1], floats[SAMPLE_AT + 2],
-                floats[SAMPLE_AT + 3], floats[SAMPLE_AT + 4], floats[SAMPLE_AT + 5]),
-                (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), full)
+            write_world_row(world.table, k, state, sampled,
+                            (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), full)
             code = end_code(x, applied, state)
             if code != FLYING:
                 return k + 1, code, (forces, setpoint, sample)

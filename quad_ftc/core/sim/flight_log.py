@@ -105,7 +105,7 @@ def _offsets(columns):
 # A law's telemetry (s, Gamma_hat, W^T V: AttitudeCommand.telemetry) is the row's last
 # three columns, in its own order.
 TELEMETRY = SURFACE
-_, DETECTION_FLOATS = _offsets(DETECTION_COLUMNS)
+(ESTIMATE, ALARM, ACTIVE_LAW), DETECTION_FLOATS = _offsets(DETECTION_COLUMNS)
 (MEASURED_STATE, IMU, WIND, ROTOR_SPEED), WORLD_FLOATS = _offsets(WORLD_COLUMNS)
 
 
@@ -132,6 +132,15 @@ def write_row(log, k, t_s, state, position_ref_m, attitude_ref_rad, forces_n, ef
 # The builder's per-tick call, for a tick's floats and tuples (``jit.specialised``).
 _write_row_call = specialised(write_row, np.zeros((ROW_FLOATS, 1)), 0, 0.0, (0.0,) * 12,
                               (0.0,) * 3, (0.0,) * 3, (0.0,) * 4, (0.0,) * 4, (0.0,) * 9)
+
+
+@jit(inline=True)
+def write_detection_row(table, k, estimate, alarm, active_law):
+    """Write tick ``k``'s detection columns (DETECTION_FLOATS x ticks)."""
+    for j in range(4):
+        table[ESTIMATE + j, k] = estimate[j]
+        table[ALARM + j, k] = alarm[j]
+    table[ACTIVE_LAW, k] = active_law
 
 
 @jit(inline=True)

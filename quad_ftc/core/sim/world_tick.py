@@ -33,9 +33,12 @@ import numpy as np
 from quad_ftc.core.jit import jit
 from quad_ftc.core.model.frames import pose_to_state
 from quad_ftc.core.model.rotation import body_rates_to_euler_rates
+# Step 4: the rotor command that acts over tick k (that of tick k - D); the detector's
+# model of the delay is the same ring (core/control/detection.py).
 from quad_ftc.core.model.rotors import (advance_in_world, body_to_world_matrix,
-                                        rotor_constants, ROTOR_COUNT, SCRATCH_ROWS,
-                                        specific_force_in_m_s2, WithRotors)
+                                        delayed_command as world_actuate, rotor_constants,
+                                        ROTOR_COUNT, SCRATCH_ROWS, specific_force_in_m_s2,
+                                        WithRotors)
 from quad_ftc.core.model.sensors import (imu_bias_start, imu_bias_walk, imu_constants,
                                          imu_measure, noisy_pose, pose_sigmas)
 from quad_ftc.core.model.wind import (dryden_constants, dryden_gust_m_s, dryden_start,
@@ -372,25 +375,6 @@ def world_measured_state(k, r, delay):
         (r[m, 10], r[m, 11], r[m, 12]))
     return (r[m, 0], r[m, 1], r[m, 2], r[m, at], r[m, at + 1], r[m, at + 2], r[m, at + 3],
             r[m, at + 4], r[m, at + 5], droll, dpitch, dyaw)
-
-
-@jit(inline=True)
-def world_actuate(k, forces_cmd_n, command_ring, initial_forces_n):
-    """Step 4: the rotor command that acts over tick k (that of tick k - D), a 4-tuple.
-
-    ``command_ring``: (D + 1, 4), WorldArrays'; ``initial_forces_n`` acts before tick D.
-    Inlined (no view: see ``world_sense_in``).
-    """
-    size = command_ring.shape[0]
-    delay = size - 1
-    slot = k % size
-    for j in range(ROTOR_COUNT):
-        command_ring[slot, j] = forces_cmd_n[j]
-    if k < delay:
-        return (initial_forces_n[0], initial_forces_n[1], initial_forces_n[2],
-                initial_forces_n[3])
-    a = (k - delay) % size
-    return (command_ring[a, 0], command_ring[a, 1], command_ring[a, 2], command_ring[a, 3])
 
 
 @jit(inline=True)
