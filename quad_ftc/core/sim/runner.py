@@ -121,11 +121,6 @@ class ClosedLoop:
         return self.end
 
 
-def kernel_covers(case, controller, flight):
-    """Tell whether the compiled kernel flies this flight of ``case`` (either plant)."""
-    return flight_kernel.supports(controller, flight)
-
-
 def has_outside_law(controller, flight):
     """Tell whether an outside attitude or position law flies (docs/laws.md)."""
     return controller.external or flight.position_law != PID
@@ -136,7 +131,7 @@ def flown_by(case, controller, flight):
 
     A plain Python law (docs/laws.md) flies correctly at Python speed, tick by tick.
     """
-    if kernel_covers(case, controller, flight):
+    if flight_kernel.supports(controller, flight):
         return 'compiled: flown in the flight kernel'
     if flight.position_law != PID:
         return 'an outside position law: flown tick by tick in Python'
@@ -157,8 +152,8 @@ def run_case(case, controller, flight, vehicle, compiled=None, world=None, entro
     covers the flight) or tick by tick through ClosedLoop (False). Both give the same log,
     to the bit.
     """
-    if compiled is None:   # the plant is the case's if it names one (cases 5-6)
-        compiled = kernel_covers(case, controller, flight)
+    if compiled is None:   # the kernel covers either plant
+        compiled = flight_kernel.supports(controller, flight)
     start = time.perf_counter()   # before numba's import, which compile_s counts too
     with compile_timer() as compile_s:
         if compiled:
