@@ -60,10 +60,18 @@ def single_flight():
     vehicle, flight, case = load_vehicle(), load_flight(), load_case('case3')
     ticks = round(case.duration_s * flight.attitude_rate_hz)
     print(f'case 3, 100 s, {ticks} ticks, default rates; best / median of 5')
-    results = {}
-    for law in ('nasmc', 'masmc'):
-        controller = load_controller(law)
+    laws = ('nasmc', 'masmc')
+    controllers = {law: load_controller(law) for law in laws}
+    for controller in controllers.values():
         run_case(case, controller, flight, vehicle)   # compile or load the kernels
+    # The kernels interleaved, law after law: both see the same minutes (measured one law
+    # after the other, the first read 50 % slower at the start of a run, once).
+    kernel = {law: float('inf') for law in laws}
+    for _ in range(5):
+        for law, controller in controllers.items():
+            _, wall_s = run_case(case, controller, flight, vehicle)
+            kernel[law] = min(kernel[law], wall_s)
+    for law, controller in controllers.items():
         log = run_case(case, controller, flight, vehicle)[0]
 
         def flown(compiled=True):
@@ -71,16 +79,14 @@ def single_flight():
             scorecard(log, vehicle, case.name, law)
 
         best, median = _best(flown, 5)
-        kernel, _ = _best(lambda: run_case(case, controller, flight, vehicle), 5)
         card, _ = _best(lambda: scorecard(log, vehicle, case.name, law), 5)
         ticked, _ = _best(lambda: flown(False), 1)
-        results[law] = kernel
         print(f'  {law}: sim {case.duration_s / best:.0f}x / {case.duration_s / median:.0f}x '
-              f'real time ({best * 1e3:.1f} ms); kernel {kernel / ticks * 1e6:.3f} us a tick, '
-              f'scorecard {card / ticks * 1e6:.3f} us a tick; tick by tick (ClosedLoop) '
+              f'real time ({best * 1e3:.1f} ms); kernel {kernel[law] / ticks * 1e6:.3f} us a '
+              f'tick, scorecard {card / ticks * 1e6:.3f} us a tick; tick by tick (ClosedLoop) '
               f'{ticked * 1e3:.0f} ms: the kernel is {ticked / best:.0f}x faster')
     print(f'  the RBF network (MASMC - NASMC): '
-          f'{(results["masmc"] - results["nasmc"]) / ticks * 1e6:.3f} us a tick')
+          f'{(kernel["masmc"] - kernel["nasmc"]) / ticks * 1e6:.3f} us a tick')
 
 
 def law_speed():

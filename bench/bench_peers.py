@@ -20,8 +20,9 @@ The flight: hover at 1 m, at rest, no fault, no wind, no noise, ``--seconds`` lo
   ``run_campaign`` on ``--workers`` local workers (start-up, scorecards and the Parquet file
   included, as a user runs it), the same flights one after another in this process
   (``run_case``: the compiled flight kernel and its log), and one flight (best of 5); then
-  the last two again at crazyflow's default, Euler at 500 Hz (the flight file's
-  ``integrator`` and ``physics_rate_hz``).
+  at crazyflow's default, Euler at 500 Hz (the flight file's ``integrator`` and
+  ``physics_rate_hz``): the campaign on warm workers (started and run once before the
+  clock), the flights in this process, one flight.
 
 Each row: simulated drone-seconds per wall second; integrator evaluations (calls of the
 dynamics' derivative: RK4 4 a step, Euler 1, RotorPy's adaptive RK45 counted) per wall
@@ -63,6 +64,15 @@ def _cpu_s():
     own = resource.getrusage(resource.RUSAGE_SELF)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def _live_cpu_s(pids):
+    """CPU seconds of running processes ``pids`` so far (/proc: user and system time)."""
+    ticks = 0
+    for pid in pids:
+        fields = Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        ticks += int(fields[11]) + int(fields[12])   # utime, stime: fields 14 and 15
+    return ticks / os.sysconf('SC_CLK_TCK')
 
 
 class Row:
@@ -292,15 +302,30 @@ def _in_process_rows(case, controller, flight, vehicle, flights, law):
     return [row, best]
 
 
+def _euler_flight_file(folder):
+    """Write config/flight.yaml at crazyflow's default (Euler, 500 Hz) into ``folder``."""
+    from quad_ftc.core.config.paths import config_dir
+
+    parameters = yaml.safe_load((config_dir() / 'flight.yaml').read_text())
+    section = parameters['/**']['ros__parameters']
+    section['integrator'] = 'euler'
+    section['physics_rate_hz'] = section['attitude_rate_hz']
+    path = Path(folder) / 'flight_euler.yaml'
+    path.write_text(yaml.safe_dump(parameters))
+    return path
+
+
 def quad_ftc_rows(seconds, flights, workers, law):
     """Fly the hover in quad-ftc: a campaign on workers, the same here, one flight.
 
-    At the flight file's defaults (RK4 at 1 kHz), then in-process at crazyflow's default
-    (Euler at 500 Hz: the flight file's ``integrator``, ``physics_rate_hz``).
+    At the flight file's defaults (RK4 at 1 kHz), then at crazyflow's default (Euler at
+    500 Hz: the flight file's ``integrator``, ``physics_rate_hz``): in-process, and as a
+    campaign on warm workers (started and run once before the clock, as crazyflow's scan
+    is compiled before its).
     """
     from dataclasses import replace
 
-    from quad_ftc.campaign.run import run_campaign
+    from quad_ftc.campaign.run import LocalWorkers, run_campaign
     from quad_ftc.campaign.spec import campaign_from_mapping
     from quad_ftc.core.model.vehicle import load_vehicle
     from quad_ftc.core.sim.runner import run_case
@@ -317,24 +342,46 @@ def quad_ftc_rows(seconds, flights, workers, law):
     with tempfile.TemporaryDirectory() as tmp:
         case_file = Path(tmp) / 'hover.yaml'
         case_file.write_text(yaml.safe_dump(hover_case_mapping(seconds)))
-        # ``flights`` identical rows: a grid over the start's x, which the hover case does not
-        # regulate (x, y free, as in cases 1-2), held at 0 m.
-        campaign = campaign_from_mapping({
-            'name': 'peers_hover', 'base': {'case': str(case_file)}, 'controllers': [law],
-            'grid': {'case.initial_state.position_m[0]': {'values': [0.0] * flights}}},
-            '<peers hover>')
+
+        def campaign(flight_file=''):
+            # ``flights`` identical rows: a grid over the start's x, which the hover case does
+            # not regulate (x, y free, as in cases 1-2), held at 0 m.
+            return campaign_from_mapping({
+                'name': 'peers_hover', 'base': {'case': str(case_file), 'flight': flight_file},
+                'controllers': [law],
+                'grid': {'case.initial_state.position_m[0]': {'values': [0.0] * flights}}},
+                '<peers hover>')
+
+        hover = campaign()
         row = Row('quad-ftc', f'{integrator} {flight.physics_rate_hz:g} Hz, campaign '
                   f'(run_campaign, {workers} workers, {law})', flights, integrator, dt_s)
         with row:
-            run_campaign(campaign, Path(tmp) / 'out', workers=workers)
-        row.drone_s = float(campaign.simulated_seconds())
+            run_campaign(hover, Path(tmp) / 'out', workers=workers)
+        row.drone_s = float(hover.simulated_seconds())
         row.evaluations = flights * steps * EVALUATIONS_PER_STEP[integrator]
         _say(row)
         rows.append(row)
 
+        euler_hover = campaign(str(_euler_flight_file(tmp)))
+        euler_steps = round(seconds * flight.attitude_rate_hz)
+        with LocalWorkers(workers) as pool:
+            run_campaign(euler_hover, Path(tmp) / 'warm', pool=pool)   # before the clock
+            row = Row('quad-ftc', f'euler {flight.attitude_rate_hz:g} Hz, campaign '
+                      f'(run_campaign, {workers} warm workers, {law})', flights, 'euler',
+                      1 / flight.attitude_rate_hz)
+            pids = [process.pid for process in pool.context.processes]
+            workers_cpu_s = _live_cpu_s(pids)
+            with row:
+                run_campaign(euler_hover, Path(tmp) / 'euler', pool=pool)
+            row.cpu_s += _live_cpu_s(pids) - workers_cpu_s   # they have not ended: theirs
+        row.drone_s = float(euler_hover.simulated_seconds())
+        row.evaluations = flights * euler_steps * EVALUATIONS_PER_STEP['euler']
+        _say(row)
+        euler_row = row
+
     rows += _in_process_rows(case, controller, flight, vehicle, flights, law)
     euler = replace(flight, integrator='euler', physics_rate_hz=flight.attitude_rate_hz)
-    rows += _in_process_rows(case, controller, euler, vehicle, flights, law)
+    rows += [euler_row] + _in_process_rows(case, controller, euler, vehicle, flights, law)
     return rows
 
 

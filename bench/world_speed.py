@@ -8,12 +8,15 @@ same minute's load, best of ``--repeat``:
   px4_sitl as it is makes the paper's laws lose attitude within seconds, and a flight cut
   short flatters its speed), and px4_sitl as it is, as flights a second;
 - the px4_sitl_seeds campaign's rows (60 flights, cases 1-2) in one process
-  (``campaign.run.run_batch``), ideal world against px4_sitl, as flights a second.
+  (``campaign.run.run_batch``), ideal world against px4_sitl, as flights a second;
+- where a world tick goes (``--parts``): the same flight per tick in worlds made of
+  px4_sitl's parts, one at a time, beside a world of none of them but a one-tick command
+  delay (what the world path costs by itself: its sensing, rings, rotor-speed plant, log).
 
 Each is timed by the wall clock and by the process's CPU time: on a machine shared with other
 jobs (this one's load average is printed) the CPU time is the steadier of the two.
 
-Run: .venv/bin/python bench/world_speed.py [--repeat 7]
+Run: .venv/bin/python bench/world_speed.py [--repeat 7] [--parts]
 """
 
 import argparse
@@ -92,14 +95,51 @@ def campaign_speed(repeat):
           f'{best["ideal"][1] / best["px4_sitl"][1]:.2f} (CPU)')
 
 
+def world_parts(repeat):
+    """CPU ns a tick of case 2 MASMC in worlds of px4_sitl's parts (noise_scale 0), interleaved."""
+    case, controller = load_case('case2'), load_controller('masmc')
+    flight, vehicle = load_flight(), load_vehicle()
+    full = replace(load_world('px4_sitl'), noise_scale=0.0)
+    none = {'imu': None, 'wind': None, 'odometry': None, 'rotors': None}
+    bare = replace(full, **none, command_delay_ticks=1)
+    worlds = {'ideal': None,
+              'the world path alone (a one-tick command delay)': bare,
+              '+ rotor lag only': replace(full, **{**none, 'rotors': full.rotors}),
+              '+ IMU only': replace(full, **{**none, 'imu': full.imu}),
+              '+ wind and gusts only': replace(full, **{**none, 'wind': full.wind}),
+              '+ odometry only (noise, delay)': replace(
+                  full, **{**none, 'odometry': full.odometry}),
+              'px4_sitl, noise_scale 0 (every part; the same draws)': full}
+    best = {name: float('inf') for name in worlds}
+
+    def per_tick(world):
+        cpu = time.process_time()
+        log, _ = run_case(case, controller, flight, vehicle, world=world, entropy=(1,))
+        return (time.process_time() - cpu) / len(log)
+
+    for world in worlds.values():
+        per_tick(world)   # warm-up
+    for _ in range(repeat):
+        for name, world in worlds.items():
+            best[name] = min(best[name], per_tick(world))
+    ideal = best['ideal']
+    print(f'where a world tick goes: case 2 MASMC, CPU per tick, best of {repeat}, interleaved')
+    for name, seconds in best.items():
+        print(f'  {name}: {seconds * 1e9:.0f} ns ({(seconds - ideal) * 1e9:+.0f}), '
+              f'{ideal / seconds:.2f} of ideal')
+
+
 def main():
     """Print both figures, with the machine and its load."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeat', type=int, default=7)
+    parser.add_argument('--parts', action='store_true', help='also: where a world tick goes')
     args = parser.parse_args()
     print(f'machine: {machine()}; load average {os.getloadavg()[0]:.1f}')
     kernel_speed(args.repeat)
     campaign_speed(max(3, args.repeat // 2))
+    if args.parts:
+        world_parts(args.repeat)
     print(f'load average after: {os.getloadavg()[0]:.1f}')
 
 

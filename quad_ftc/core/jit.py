@@ -153,6 +153,16 @@ def specialised(kernel, *examples):
     return call
 
 
+def compiled_in_process():
+    """Tell whether this process already runs compiled kernels (jit on, numba imported).
+
+    Where a NumPy expression and a kernel give the same bits (tested), a process that flies
+    takes the kernel, and one that does not (the bag scorer) the NumPy expression: it would
+    pay numba's import and cache loads, 0.3-0.5 s, for one scorecard.
+    """
+    return JIT_ENABLED and 'numba' in sys.modules
+
+
 def source(function):
     """Return the plain Python source of a kernel (``function`` itself when the jit is off).
 

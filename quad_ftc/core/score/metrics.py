@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from quad_ftc.core.jit import compiled_in_process, jit
 from quad_ftc.core.model.dynamics import mix, PITCH, ROLL, ROLL_RATE, VX, X, YAW, Z
 from quad_ftc.core.sim.termination import CRASHED, DIVERGED, GROUND_TOLERANCE_M, GROUND_Z_M
 
@@ -580,15 +581,12 @@ MEASUREMENT_KEYS = tuple(f'measured_{name}_error_{stat}_{unit}'
 
 def measurement_errors(measured_state, true_state):
     """Compute the measured-vs-true keys of a world flight (DEFINITIONS) from two (n, 12) logs."""
-    errors = {
-        'position': np.linalg.norm(measured_state[:, X:X + 3] - true_state[:, X:X + 3], axis=1),
-        'velocity': np.linalg.norm(measured_state[:, VX:VX + 3] - true_state[:, VX:VX + 3],
-                                   axis=1),
-        'attitude': attitude_difference_deg(measured_state[:, ROLL:ROLL + 3],
-                                            true_state[:, ROLL:ROLL + 3]),
-        'rate': np.linalg.norm(measured_state[:, ROLL_RATE:ROLL_RATE + 3]
-                               - true_state[:, ROLL_RATE:ROLL_RATE + 3], axis=1),
-    }
+    if compiled_in_process():   # the same bits (test/core/score/test_measurement_errors.py)
+        columns = np.empty((len(MEASUREMENT_UNITS), len(true_state)))
+        _measurement_error_pass(measured_state, true_state, columns)
+        errors = dict(zip(MEASUREMENT_UNITS, columns))
+    else:
+        errors = measurement_error_columns(measured_state, true_state)
     card = {}
     for name, error in errors.items():
         unit = MEASUREMENT_UNITS[name]
@@ -597,6 +595,64 @@ def measurement_errors(measured_state, true_state):
         card[f'measured_{name}_error_max_{unit}'] = (_finite_or_none(float(np.max(error)))
                                                      if len(error) else None)
     return card
+
+
+def measurement_error_columns(measured_state, true_state):
+    """Return the measured-vs-true error of every tick, by quantity (MEASUREMENT_UNITS' order).
+
+    Position, velocity and body-rate errors are the norms of the differences; the attitude
+    error is ``attitude_difference_deg``.
+    """
+    return {
+        'position': np.linalg.norm(measured_state[:, X:X + 3] - true_state[:, X:X + 3], axis=1),
+        'velocity': np.linalg.norm(measured_state[:, VX:VX + 3] - true_state[:, VX:VX + 3],
+                                   axis=1),
+        'attitude': attitude_difference_deg(measured_state[:, ROLL:ROLL + 3],
+                                            true_state[:, ROLL:ROLL + 3]),
+        'rate': np.linalg.norm(measured_state[:, ROLL_RATE:ROLL_RATE + 3]
+                               - true_state[:, ROLL_RATE:ROLL_RATE + 3], axis=1),
+    }
+
+
+@jit(inline=True)
+def _difference_norm(a, b, k, first):
+    """|a[k, first:first + 3] - b[k, ...]| as np.linalg.norm sums it: (x^2 + y^2) + z^2."""
+    dx = a[k, first] - b[k, first]
+    dy = a[k, first + 1] - b[k, first + 1]
+    dz = a[k, first + 2] - b[k, first + 2]
+    return math.sqrt((dx * dx + dy * dy) + dz * dz)
+
+
+@jit(inline=True)
+def _half_angle_quaternion(euler, k):
+    """``_half_angle_quaternions`` of row k of an (n, 12) state: (w, x, y, z)."""
+    roll, pitch, yaw = 0.5 * euler[k, ROLL], 0.5 * euler[k, PITCH], 0.5 * euler[k, YAW]
+    cr, cp, cy = math.cos(roll), math.cos(pitch), math.cos(yaw)
+    sr, sp, sy = math.sin(roll), math.sin(pitch), math.sin(yaw)
+    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
+
+
+@jit
+def _measurement_error_pass(measured, true, out):
+    """Fill ``out`` (4, n) with ``measurement_error_columns``, tick by tick.
+
+    The NumPy expressions' operations in their order (a 30 s px4_sitl flight: 4.3 ms in
+    NumPy, about 60 whole-array passes and 12 of sines and cosines; 1.4 ms here).
+    """
+    to_degrees = 180.0 / math.pi   # np.degrees' factor
+    for k in range(true.shape[0]):
+        out[0, k] = _difference_norm(measured, true, k, X)
+        out[1, k] = _difference_norm(measured, true, k, VX)
+        aw, ax, ay, az = _half_angle_quaternion(measured, k)
+        bw, bx, by, bz = _half_angle_quaternion(true, k)
+        w = aw * bw + ax * bx + ay * by + az * bz
+        vx = aw * bx - ax * bw - ay * bz + az * by
+        vy = aw * by + ax * bz - ay * bw - az * bx
+        vz = aw * bz - ax * by + ay * bx - az * bw
+        out[2, k] = (2.0 * math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz), abs(w))
+                     * to_degrees)
+        out[3, k] = _difference_norm(measured, true, k, ROLL_RATE)
 
 
 def detection_metrics(log, events, rows, t_end):

@@ -498,12 +498,13 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
         else:
             used = streams_used(in_world.arrays)
             written, code = 0, FLYING
+            resume = {}   # where each noise block's generator stopped (tick_normals)
             while code == FLYING and written < n_ticks:
                 last = min(written + BLOCK_ROWS, n_ticks)
                 # Cells it does not write (pose columns off pose ticks, streams not used)
                 # keep an earlier chunk's numbers: the kernel reads none of them.
                 tick_normals(entropy, written, last, in_world.arrays.pose_every, used,
-                             normals[:last - written])
+                             normals[:last - written], resume)
                 written, code, carry = kernel(table, *bundles, in_world, active, written,
                                               last, carry)
     log = table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True)

@@ -1,9 +1,13 @@
-"""The random numbers of a world flight: keyed blocks of standard normals, drawn by NumPy.
+"""The random numbers of a world flight: keyed blocks of NumPy's standard normals.
 
-No compiled function draws a random number. numba's generators may differ from NumPy's by
-ULPs and cannot be shared with a node or with QUAD_FTC_NO_JIT=1; here every path (the
-offline loop, the compiled kernel, plant_sim) reads the same arrays, so the same seed gives
-the same flight to the bit.
+Every path (the offline loop, the compiled kernel, plant_sim) reads the same arrays, so the
+same seed gives the same flight to the bit. They are NumPy's numbers: with numba, a block
+is filled by ``_fill_standard_normal``, NumPy's own algorithm (its PCG64 and ziggurat)
+from the state NumPy's PCG64 seeds itself with, to the bit (test/core/sim/test_streams.py,
+against NumPy's Generator); without numba (QUAD_FTC_NO_JIT=1), by NumPy (``stream_block``).
+Not numba's ``np.random``: its generators keep a state of their own; nor NumPy's Generator
+called from compiled code, which draws through a function pointer a number, about as
+slowly as NumPy (measured: 235 ns a px4_sitl tick against NumPy's 266, this 150-170).
 
 Block b of stream s is ``PCG64(SeedSequence(entropy, spawn_key=(s, b)))``'s next
 BLOCK_ROWS x width standard normals: a pure function of (entropy, stream, block). Blocks
@@ -16,7 +20,11 @@ noise and bias walk, the pose noise (on pose ticks; zeros between), the Dryden f
 The turn-on bias is drawn once (``turn_on_normals``).
 """
 
+import functools
+import math
+
 import numpy as np
+from quad_ftc.core.jit import jit, JIT_ENABLED
 
 BLOCK_ROWS = 4096
 # stream id: (name, width)
@@ -42,8 +50,13 @@ def stream_block(entropy, stream, block, rows=BLOCK_ROWS):
     return np.random.Generator(np.random.PCG64(sequence)).standard_normal((rows, width))
 
 
-def stream_rows(entropy, stream, start, stop, out=None):
-    """Rows [start, stop) of a stream, across its blocks (into ``out`` if given, a view)."""
+def stream_rows(entropy, stream, start, stop, out=None, resume=None):
+    """Rows [start, stop) of a stream, across its blocks (into ``out`` if given, a view).
+
+    ``resume``: a dict a caller keeps for one flight (``tick_normals``' callers): where a
+    block's generator stopped, so that the block's next rows go on from there instead of
+    drawing its first rows again (the pose stream, read a chunk of ticks at a time).
+    """
     width = STREAMS[stream][1]
     if out is None:
         out = np.empty((max(stop - start, 0), width))
@@ -51,16 +64,267 @@ def stream_rows(entropy, stream, start, stop, out=None):
     while row < stop:
         block, offset = divmod(row, BLOCK_ROWS)
         take = min(BLOCK_ROWS - offset, stop - row)
-        out[row - start:row - start + take] = stream_block(entropy, stream, block,
-                                                           offset + take)[offset:]
+        rows = out[row - start:row - start + take]
+        if _compiled_draws():   # NumPy's numbers, compiled
+            saved = None if resume is None else resume.get((stream, block))
+            if saved is not None and saved[0] == offset:
+                state, skip = saved[1], 0
+            else:   # from the block's start: its first ``offset`` rows drawn, not kept
+                state, skip = block_state(entropy, stream, block), offset * width
+            state = _fill_standard_normal(rows, state, skip)
+            if resume is not None:
+                resume[(stream, block)] = (offset + take, state)
+        else:
+            rows[...] = stream_block(entropy, stream, block, offset + take)[offset:]
         row += take
     return out
+
+
+# -- NumPy's standard normals, compiled ----------------------------------------------------
+# A px4_sitl tick reads 17-19 normals. NumPy drew them at 12-16 ns each here (through the
+# bit generator's function pointer a number, into a block copied into the tick layout): 0.31
+# us of a 2.1 us tick. Here: NumPy's PCG64 step and ziggurat inlined, into the layout.
+_MULTIPLIER_HI = np.uint64(0x2360ED051FC65DA4)   # PCG64's 128-bit LCG multiplier
+_MULTIPLIER_LO = np.uint64(0x4385DF649FCCF645)
+_LOW_32 = np.uint64(0xFFFFFFFF)
+_U1, _U8, _U11, _U32 = np.uint64(1), np.uint64(8), np.uint64(11), np.uint64(32)
+_LAYER, _MANTISSA = np.uint64(0xff), np.uint64(0x000fffffffffffff)
+_TO_DOUBLE = 1.0 / 9007199254740992.0   # 2^-53: NumPy's next_double of 53 bits
+
+
+def block_state(entropy, stream, block):
+    """Return the PCG64 state block ``block`` of ``stream`` starts from: (4,) uint64.
+
+    (state high, low, increment high, low 64 bits), as NumPy's PCG64 seeds itself from the
+    block's SeedSequence (``stream_block``).
+    """
+    sequence = np.random.SeedSequence(list(entropy), spawn_key=(stream, block))
+    state = np.random.PCG64(sequence).state['state']
+    mask = (1 << 64) - 1
+    return np.array([state['state'] >> 64, state['state'] & mask, state['inc'] >> 64,
+                     state['inc'] & mask], dtype=np.uint64)
+
+
+# NumPy's ziggurat tables for doubles (ki, wi, fi) and its tail's r, 1 / r: numba's copy of
+# them (numba.np.random._constants; numba is pinned in requirements.txt, and a table that
+# drifted from NumPy's fails the bit-for-bit tests). Module globals, which numba compiles in
+# as constants: passed as arguments, each array cost its reference counts a normal (433 ns a
+# tick against 166, measured). Set by ``_compiled_draws`` before the first compiled draw.
+_KI = _WI = _FI = None
+_TAIL_R = _TAIL_INV_R = 0.0
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled_draws():
+    """Set the ziggurat's globals; tell whether the compiled draws are on (numba, its tables).
+
+    Imports numba: only a process that draws pays for it. A numba whose tables are not
+    where this one's are (not the pinned version) leaves NumPy to draw: the same numbers.
+    """
+    global _KI, _WI, _FI, _TAIL_R, _TAIL_INV_R
+    if not JIT_ENABLED:
+        return False
+    try:
+        from numba.np.random import _constants as ziggurat
+        tables = (ziggurat.ki_double, ziggurat.wi_double, ziggurat.fi_double,
+                  float(ziggurat.ziggurat_nor_r), float(ziggurat.ziggurat_nor_inv_r))
+    except (ImportError, AttributeError):
+        return False
+    if [len(t) for t in tables[:3]] != [256, 256, 256]:
+        return False
+    _KI, _WI, _FI, _TAIL_R, _TAIL_INV_R = tables
+    return True
+
+
+@jit(inline=True)
+def _high_product(a, b):
+    """Return the high 64 bits of the 128-bit product of uint64 ``a`` and ``b``."""
+    a_lo, a_hi = a & _LOW_32, a >> _U32
+    b_lo, b_hi = b & _LOW_32, b >> _U32
+    cross_1, cross_2 = a_lo * b_hi, a_hi * b_lo
+    middle = ((a_lo * b_lo) >> _U32) + (cross_1 & _LOW_32) + (cross_2 & _LOW_32)
+    return a_hi * b_hi + (cross_1 >> _U32) + (cross_2 >> _U32) + (middle >> _U32)
+
+
+@jit(inline=True)
+def _pcg64_next(state_hi, state_lo, inc_hi, inc_lo):
+    """One step of NumPy's PCG64 (pcg64_random_r): (new state high, low, the uint64 drawn).
+
+    state = state x multiplier + increment (mod 2^128); the output is the new state's
+    XSL-RR: (high ^ low) rotated right by the state's top 6 bits.
+    """
+    low = state_lo * _MULTIPLIER_LO
+    high = (_high_product(state_lo, _MULTIPLIER_LO) + state_hi * _MULTIPLIER_LO
+            + state_lo * _MULTIPLIER_HI)
+    state_lo = low + inc_lo
+    state_hi = high + inc_hi + (_U1 if state_lo < low else np.uint64(0))
+    rotation = state_hi >> np.uint64(58)
+    folded = state_hi ^ state_lo
+    drawn = (folded >> rotation) | (folded << ((np.uint64(64) - rotation) & np.uint64(63)))
+    return state_hi, state_lo, drawn
+
+
+@jit(inline=True)
+def _in_layer(r):
+    """Split a drawn uint64 as NumPy's ziggurat does: (layer, magnitude, +-magnitude wi).
+
+    The low 8 bits pick one of 256 layers, the next the sign, the 52 above the magnitude.
+    """
+    layer = r & _LAYER
+    r >>= _U8
+    magnitude = (r >> _U1) & _MANTISSA
+    x = magnitude * _WI[layer]
+    return layer, magnitude, -x if r & _U1 else x
+
+
+@jit
+def _beyond_the_box(s_hi, s_lo, inc_hi, inc_lo, layer, magnitude, x):
+    """Go on with NumPy's loop from a draw outside its layer's box: (s_hi, s_lo, normal).
+
+    ``s_hi`` .. ``inc_lo``: the PCG64 after that draw. Layer 0's is the tail beyond r,
+    drawn with log1p; another's the wedge, kept if under the density (exp), else the loop
+    draws again. Each operation in NumPy's order.
+    """
+    while True:
+        if layer == 0:
+            while True:
+                s_hi, s_lo, r = _pcg64_next(s_hi, s_lo, inc_hi, inc_lo)
+                xx = -_TAIL_INV_R * math.log1p(-((r >> _U11) * _TO_DOUBLE))
+                s_hi, s_lo, r = _pcg64_next(s_hi, s_lo, inc_hi, inc_lo)
+                yy = -math.log1p(-((r >> _U11) * _TO_DOUBLE))
+                if yy + yy > xx * xx:
+                    x = -(_TAIL_R + xx) if (magnitude >> _U8) & _U1 else _TAIL_R + xx
+                    return s_hi, s_lo, x
+        s_hi, s_lo, r = _pcg64_next(s_hi, s_lo, inc_hi, inc_lo)
+        if ((_FI[layer - _U1] - _FI[layer]) * ((r >> _U11) * _TO_DOUBLE) + _FI[layer]
+                < math.exp(-0.5 * x * x)):
+            return s_hi, s_lo, x
+        s_hi, s_lo, r = _pcg64_next(s_hi, s_lo, inc_hi, inc_lo)   # again, from the top
+        layer, magnitude, x = _in_layer(r)
+        if magnitude < _KI[layer]:
+            return s_hi, s_lo, x
+
+
+@jit(inline=True)
+def _standard_normal(s_hi, s_lo, inc_hi, inc_lo):
+    """Draw NumPy's random_standard_normal: (the state high, low after it, the normal).
+
+    A draw inside its layer's box (99 % of them) is the normal; the others go on in
+    ``_beyond_the_box``.
+    """
+    s_hi, s_lo, r = _pcg64_next(s_hi, s_lo, inc_hi, inc_lo)
+    layer, magnitude, x = _in_layer(r)
+    if not magnitude < _KI[layer]:
+        s_hi, s_lo, x = _beyond_the_box(s_hi, s_lo, inc_hi, inc_lo, layer, magnitude, x)
+    return s_hi, s_lo, x
+
+
+@jit(inline=True)
+def _skipped(generator, count):
+    """Return the generator (state high, low, increment high, low) after ``count`` normals."""
+    s_hi, s_lo, inc_hi, inc_lo = generator
+    for _ in range(count):
+        s_hi, s_lo, _x = _standard_normal(s_hi, s_lo, inc_hi, inc_lo)
+    return s_hi, s_lo, inc_hi, inc_lo
+
+
+@jit(inline=True)
+def _draw_into(out, i, column, width, generator):
+    """Draw ``width`` normals into out[i, column:column + width]; the generator after them."""
+    s_hi, s_lo, inc_hi, inc_lo = generator
+    for j in range(width):
+        s_hi, s_lo, out[i, column + j] = _standard_normal(s_hi, s_lo, inc_hi, inc_lo)
+    return s_hi, s_lo, inc_hi, inc_lo
+
+
+@jit(inline=True)
+def _generator(states, j):
+    """Row j of a (n, 4) array of generators, as the tuple the draws carry."""
+    return states[j, 0], states[j, 1], states[j, 2], states[j, 3]
+
+
+@jit
+def _fill_standard_normal(out, state, skip):
+    """Fill ``out`` (rows x width) row by row with the normals after the first ``skip``.
+
+    The generator starts at ``state`` (``block_state``); returns it after the last normal,
+    in the same form.
+    """
+    generator = _skipped(_generator(state.reshape(1, 4), 0), skip)
+    rows, width = out.shape
+    for i in range(rows):
+        generator = _draw_into(out, i, 0, width, generator)
+    after = np.empty(4, dtype=np.uint64)
+    after[0], after[1], after[2], after[3] = generator
+    return after
+
+
+@jit
+def _fill_tick_rows(out, states, skips, on):
+    """Fill the tick streams' columns of ``out`` (rows x TICK_NORMALS), row after row.
+
+    The five streams of _TICK_LAYOUT, in its order (row j of ``states``: a stream's
+    generator, ``block_state``'s form, skipping ``skips[j]`` normals first; ``on[j]``:
+    drawn at all). Each row is written once, the streams interleaved: one pass over the
+    chunk, where a stream at a time made five over its strided columns (20 ns a normal
+    against 9, measured). Returns the generators after (``states``' form).
+    """
+    g0 = _skipped(_generator(states, 0), skips[0])
+    g1 = _skipped(_generator(states, 1), skips[1])
+    g2 = _skipped(_generator(states, 2), skips[2])
+    g3 = _skipped(_generator(states, 3), skips[3])
+    g4 = _skipped(_generator(states, 4), skips[4])
+    for i in range(out.shape[0]):
+        if on[0]:
+            g0 = _draw_into(out, i, IMU_WHITE_AT, 3, g0)        # gyro white
+        if on[1]:
+            g1 = _draw_into(out, i, IMU_WHITE_AT + 3, 3, g1)    # accel white
+        if on[2]:
+            g2 = _draw_into(out, i, IMU_WALK_AT, 3, g2)         # gyro walk
+        if on[3]:
+            g3 = _draw_into(out, i, IMU_WALK_AT + 3, 3, g3)     # accel walk
+        if on[4]:
+            g4 = _draw_into(out, i, DRYDEN_AT, 5, g4)           # Dryden
+    after = np.empty((5, 4), dtype=np.uint64)
+    for j, g in enumerate((g0, g1, g2, g3, g4)):
+        after[j, 0], after[j, 1], after[j, 2], after[j, 3] = g
+    return after
+
+
+def _tick_stream_rows(entropy, start, stop, used, out, resume):
+    """Fill the tick streams of ticks [start, stop) into ``out`` (compiled, block by block)."""
+    layout = [(stream, column) for stream, column in _TICK_LAYOUT]
+    assert [c for _, c in layout] == [IMU_WHITE_AT, IMU_WHITE_AT + 3, IMU_WALK_AT,
+                                      IMU_WALK_AT + 3, DRYDEN_AT]   # _fill_tick_rows' order
+    row = start
+    while row < stop:
+        block, offset = divmod(row, BLOCK_ROWS)
+        take = min(BLOCK_ROWS - offset, stop - row)
+        states = np.zeros((5, 4), dtype=np.uint64)
+        skips = np.zeros(5, dtype=np.int64)
+        on = np.zeros(5, dtype=np.bool_)
+        for j, (stream, _) in enumerate(layout):
+            if stream not in used:
+                continue
+            on[j] = True
+            saved = None if resume is None else resume.get((stream, block))
+            if saved is not None and saved[0] == offset:
+                states[j] = saved[1]
+            else:
+                states[j] = block_state(entropy, stream, block)
+                skips[j] = offset * STREAMS[stream][1]
+        after = _fill_tick_rows(out[row - start:row - start + take], states, skips, on)
+        if resume is not None:
+            for j, (stream, _) in enumerate(layout):
+                if on[j]:
+                    resume[(stream, block)] = (offset + take, after[j])
+        row += take
 
 
 ALL_STREAMS = frozenset(STREAMS)
 
 
-def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None):
+def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None, resume=None):
     """Return the normals of ticks [start, stop): (stop - start, TICK_NORMALS), C order.
 
     Pose sample j (tick j * pose_every) reads row j of the pose stream; other ticks' pose
@@ -70,19 +334,23 @@ def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None):
 
     ``out``: fill this array (stop - start rows) instead of a new one; the cells this call
     does not write (the pose columns off pose ticks, the streams not in ``used``) keep what
-    they had: zeros, as a new one's, only if they were.
+    they had: zeros, as a new one's, only if they were. ``resume``: ``stream_rows``' (one
+    dict a flight, for calls in tick order).
     """
     if out is None:
         out = np.zeros((max(stop - start, 0), TICK_NORMALS))
-    for stream, column in _TICK_LAYOUT:
-        if stream in used:
-            stream_rows(entropy, stream, start, stop,
-                        out[:, column:column + STREAMS[stream][1]])
+    if _compiled_draws():
+        _tick_stream_rows(entropy, start, stop, used, out, resume)
+    else:
+        for stream, column in _TICK_LAYOUT:
+            if stream in used:
+                stream_rows(entropy, stream, start, stop,
+                            out[:, column:column + STREAMS[stream][1]], resume)
     first = -(-start // pose_every)           # the first pose sample at or after ``start``
     last = -(-stop // pose_every)             # one past the last before ``stop``
     if last > first and 6 in used:
         stream_rows(entropy, 6, first, last,
-                    out[first * pose_every - start::pose_every, POSE_AT:POSE_AT + 9])
+                    out[first * pose_every - start::pose_every, POSE_AT:POSE_AT + 9], resume)
     return out
 
 
@@ -100,13 +368,14 @@ class TickNoise:
         self.used = used
         self._first = None
         self._chunk = None
+        self._resume = {}
 
     def rows(self, k):
         """Return (chunk, i): the normals of tick ``k`` are row i of the (C order) chunk."""
         if self._first is None or not self._first <= k < self._first + BLOCK_ROWS:
             self._first = k - k % BLOCK_ROWS
             self._chunk = tick_normals(self.entropy, self._first, self._first + BLOCK_ROWS,
-                                       self.pose_every, self.used)
+                                       self.pose_every, self.used, resume=self._resume)
         return self._chunk, k - self._first
 
     def row(self, k):
