@@ -14,7 +14,8 @@ Prints:
   with four inertia draws per point (2016) and rotor_loss (88 flights of 20 s: MASMC and
   active_ftc on the rigid body) on 1 and on 2 local workers: simulated drone-seconds per
   wall second, beside the floor: the same flights' kernel calls alone, back to back on one
-  core in this process (no building, scoring or writing), times the workers (issue 25:
+  core in this process (no building, scoring or writing; the best of a pass before the
+  runs and one before each warm run), times the workers (issue 25:
   severity >= 0.8 of two cores' floor, rotor_loss >= 2000 drone-s/s on 2 workers);
 - px4_sitl_seeds (60 flights of cases 1-2 in the px4_sitl world) against the same rows in
   the ideal world, in this process, each best of 3, interleaved (the same minute of the
@@ -151,20 +152,25 @@ def campaign_speed():
                      campaign_from_mapping(spec, '<severity x4>'), load_campaign('rotor_loss')):
         seconds = campaign.simulated_seconds()
         warm_up(campaign)
+        # The floor is flown again before each warm run and its best taken, as the runs'
+        # best is: this machine's speed drifts by 20 % within minutes, and a floor measured
+        # once, minutes from the runs, made their share 0.7 or 1.1 (the same code).
+        floors = []
         floor, flown = kernel_floor(campaign)
-        print(f'{campaign.name}: {len(campaign)} flights, {seconds:.0f} drone-s ({flown:.0f} '
-              f'flown: a crash ends a flight); floor {floor:.0f} flown drone-s per s a core, '
-              f'{2 * floor:.0f} on two')
+        floors.append(floor)
+        results = []
         with LocalWorkers(2) as pool:
             for workers, how in ((1, 'this process'), (2, 'started for the run'),
                                  (2, 'warm: started and run once before the clock, best '
-                                     'of 3')):
+                                     'of 3, each after a floor pass')):
                 with tempfile.TemporaryDirectory() as tmp:
                     warm = how.startswith('warm')
                     if warm:
                         run_campaign(campaign, Path(tmp) / 'first', pool=pool)
                     wall = float('inf')
                     for repeat in range(3 if warm else 1):
+                        if warm:
+                            floors.append(kernel_floor(campaign, repeats=1)[0])
                         start = time.perf_counter()
                         table = run_campaign(campaign, Path(tmp) / f'out{repeat}',
                                              workers=workers, pool=pool if warm else None)
@@ -172,11 +178,18 @@ def campaign_speed():
                 # A row's own wall time (numba's loads left out): the slowest against the
                 # median says what a worker's first flight still pays (issue 25: <= 3x).
                 rows_s = table.column('wall_time_s').to_numpy()
-                print(f'  {workers} worker{"s" if workers > 1 else ""} ({how}): {wall:.1f} s, '
-                      f'{seconds / wall:.0f} drone-s per wall s, {flown / wall:.0f} flown: '
-                      f'{flown / wall / (workers * floor):.2f} of {workers} '
-                      f'core{"s" if workers > 1 else ""}\' floor; slowest row '
-                      f'{rows_s.max() / np.median(rows_s):.1f}x the median')
+                results.append((workers, how, wall, rows_s.max() / np.median(rows_s)))
+        floor = max(floors)
+        print(f'{campaign.name}: {len(campaign)} flights, {seconds:.0f} drone-s ({flown:.0f} '
+              f'flown: a crash ends a flight); floor {floor:.0f} flown drone-s per s a core '
+              f'(best of {len(floors)} passes, {min(floors):.0f} the slowest), '
+              f'{2 * floor:.0f} on two')
+        for workers, how, wall, slowest in results:
+            print(f'  {workers} worker{"s" if workers > 1 else ""} ({how}): {wall:.1f} s, '
+                  f'{seconds / wall:.0f} drone-s per wall s, {flown / wall:.0f} flown: '
+                  f'{flown / wall / (workers * floor):.2f} of {workers} '
+                  f'core{"s" if workers > 1 else ""}\' floor; slowest row {slowest:.1f}x '
+                  'the median')
 
 
 def world_speed():
