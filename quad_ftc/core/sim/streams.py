@@ -106,10 +106,13 @@ def block_state(entropy, stream, block):
 
 
 # NumPy's ziggurat tables for doubles (ki, wi, fi) and its tail's r, 1 / r: numba's copy of
-# them (numba.np.random._constants; numba is pinned in requirements.txt, and a table that
-# drifted from NumPy's fails the bit-for-bit tests). Module globals, which numba compiles in
-# as constants: passed as arguments, each array cost its reference counts a normal (433 ns a
-# tick against 166, measured). Set by ``_compiled_draws`` before the first compiled draw.
+# them, as its translation of NumPy's distributions (numba.np.random.distributions) reads
+# them. An implementation module of numba's, not its documented API: numba is pinned in
+# requirements.txt, a test asserts the tables are there, without them NumPy draws (the same
+# numbers), and a table that drifted from NumPy's fails the bit-for-bit tests. Module
+# globals, which numba compiles in as constants: passed as arguments, each array cost its
+# reference counts a normal (433 ns a tick against 166, measured). Set by ``_compiled_draws``
+# before the first compiled draw.
 _KI = _WI = _FI = None
 _TAIL_R = _TAIL_INV_R = 0.0
 
@@ -125,7 +128,7 @@ def _compiled_draws():
     if not JIT_ENABLED:
         return False
     try:
-        from numba.np.random import _constants as ziggurat
+        from numba.np.random import distributions as ziggurat   # NumPy's, translated
         tables = (ziggurat.ki_double, ziggurat.wi_double, ziggurat.fi_double,
                   float(ziggurat.ziggurat_nor_r), float(ziggurat.ziggurat_nor_inv_r))
     except (ImportError, AttributeError):
