@@ -343,6 +343,25 @@ def _tilt_runs(ticks):
     return np.r_[ticks[0], ticks[breaks + 1]], np.r_[ticks[breaks], ticks[-1]]
 
 
+def _first_tilt_beyond(log, ticks):
+    """Return (tick, angle) of the first of ``ticks`` whose thrust axis is beyond the bound.
+
+    (None, None) if none is. Looked at in chunks that double from 64: in a flight that lost
+    attitude every tick after the loss is a suspect (a px4_sitl flight: 1 ms of NumPy's
+    trigonometry for one answer). A tick's angle is the same whatever chunk it is in
+    (test/core/score/test_outcomes.py).
+    """
+    start, size = 0, 64
+    while start < len(ticks):
+        part = ticks[start:start + size]
+        tilt = thrust_axis_error_deg(log.state[part], log.attitude_ref_rad[part])
+        hits = np.flatnonzero(tilt > ATTITUDE_LOSS_DEG)
+        if len(hits):
+            return part[hits[0]], tilt[hits[0]]
+        start, size = start + size, 2 * size
+    return None, None
+
+
 def flight_outcome(log, events, recovery_time_s, t_end_s, abs_error_sum_deg=None):
     """(outcome, time [s] or None, reason) of a flight; see DEFINITIONS.
 
@@ -369,13 +388,16 @@ def flight_outcome(log, events, recovery_time_s, t_end_s, abs_error_sum_deg=None
         abs_error_sum_deg = np.abs(np.degrees(_wrapped(log.state[:, ROLL:ROLL + 3]
                                                        - log.attitude_ref_rad))).sum(axis=1)
     suspect = np.flatnonzero(~(abs_error_sum_deg <= ATTITUDE_LOSS_DEG))
-    tilt = thrust_axis_error_deg(log.state[suspect], log.attitude_ref_rad[suspect])
     spin_k = yaw_abandoned_k(log)
-    beyond = tilt > ATTITUDE_LOSS_DEG
     # Before a law gave up yaw (and in every other flight): the first tick beyond the bound.
-    k = _first(beyond if spin_k is None else beyond & (suspect < spin_k))
+    if spin_k is None:
+        k, angle = _first_tilt_beyond(log, suspect)
+    else:
+        tilt = thrust_axis_error_deg(log.state[suspect], log.attitude_ref_rad[suspect])
+        beyond = tilt > ATTITUDE_LOSS_DEG
+        first = _first(beyond & (suspect < spin_k))
+        k, angle = (None, None) if first is None else (suspect[first], tilt[first])
     if k is not None:
-        k, angle = suspect[k], tilt[k]
         return 'lost_attitude', float(t[k]), (f'thrust axis {angle:.1f} deg from its '
                                               f'setpoint at t = {t[k]:g} s (bound '
                                               f'{ATTITUDE_LOSS_DEG:g} deg)')

@@ -12,7 +12,8 @@ import pytest
 from quad_ftc.cli import main
 from quad_ftc.core.score.metrics import ALTITUDE_LOSS_M, ATTITUDE_LOSS_DEG, fault_events, scorecard
 from quad_ftc.core.sim.runner import run_case
-from quad_ftc.core.sim.scenario import case_from_mapping, load_controller, load_flight
+from quad_ftc.core.sim.scenario import (case_from_mapping, load_case, load_controller,
+                                        load_flight)
 from quad_ftc.core.sim.termination import end_of_flight, GROUND_TOLERANCE_M
 import yaml
 
@@ -247,3 +248,32 @@ def test_a_fault_and_a_fault_end_on_one_tick_are_scored_each_to_the_next_instant
     peaks = {e['peak_attitude_error_deg'] for e in same}
     assert len(peaks) == 1 and math.isfinite(peaks.pop())
     strict_json(card)
+
+
+def test_the_first_tilt_beyond_the_bound_is_found_in_chunks_as_in_one_pass():
+    # flight_outcome looks for the first suspect tick beyond 60 deg in chunks doubling from
+    # 64: the same tick and angle as one pass over every tick, since a tick's angle does not
+    # depend on its chunk (to the bit). A px4_sitl flight of MASMC loses attitude early, and
+    # every tick after is a suspect.
+    from quad_ftc.core.model.vehicle import load_vehicle
+    from quad_ftc.core.score.metrics import thrust_axis_error_deg
+    from quad_ftc.core.sim.world import load_world
+    vehicle = load_vehicle()
+    log, wall_s = run_case(load_case('case2'), load_controller('masmc'), load_flight(),
+                           vehicle, world=load_world('px4_sitl'), entropy=(1,))
+    card = scorecard(log, vehicle, 'case2', 'masmc', wall_s)
+    assert card['outcome'] == 'lost_attitude'
+    tilt = thrust_axis_error_deg(log.state, log.attitude_ref_rad)
+    difference = log.state[:, 3:6] - log.attitude_ref_rad   # wrapped the short way round
+    difference = np.where(np.abs(difference) > np.pi,
+                          np.mod(difference + np.pi, 2.0 * np.pi) - np.pi, difference)
+    errors = np.abs(np.degrees(difference))
+    suspect = np.flatnonzero(~(errors[:, 0] + errors[:, 1] + errors[:, 2] <= ATTITUDE_LOSS_DEG))
+    first = suspect[np.flatnonzero(tilt[suspect] > ATTITUDE_LOSS_DEG)[0]]
+    assert card['outcome_time_s'] == float(log.t_s[first])
+    assert f'thrust axis {tilt[first]:.1f} deg' in card['outcome_reason']
+    assert len(suspect) > 1000   # the chunks are many
+    for start, stop in ((0, 64), (64, 192), (192, 448), (448, len(suspect))):
+        part = suspect[start:stop]
+        assert np.array_equal(thrust_axis_error_deg(log.state[part], log.attitude_ref_rad[part]),
+                              tilt[part])
