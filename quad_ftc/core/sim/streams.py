@@ -37,6 +37,9 @@ POSE_AT = 12         # 9 (sensors.noisy_pose)
 DRYDEN_AT = 21       # 5 (wind.dryden_start / dryden_step)
 TICK_NORMALS = 26
 _TICK_LAYOUT = ((1, 0), (3, 3), (2, 6), (4, 9), (7, 21))   # stream, first column
+# _fill_tick_rows draws the five in this order, into these columns.
+assert [c for _, c in _TICK_LAYOUT] == [IMU_WHITE_AT, IMU_WHITE_AT + 3, IMU_WALK_AT,
+                                        IMU_WALK_AT + 3, DRYDEN_AT]
 
 
 def stream_block(entropy, stream, block, rows=BLOCK_ROWS):
@@ -66,11 +69,7 @@ def stream_rows(entropy, stream, start, stop, out=None, resume=None):
         take = min(BLOCK_ROWS - offset, stop - row)
         rows = out[row - start:row - start + take]
         if _compiled_draws():   # NumPy's numbers, compiled
-            saved = None if resume is None else resume.get((stream, block))
-            if saved is not None and saved[0] == offset:
-                state, skip = saved[1], 0
-            else:   # from the block's start: its first ``offset`` rows drawn, not kept
-                state, skip = block_state(entropy, stream, block), offset * width
+            state, skip = _start_at(entropy, stream, block, offset, resume)
             state = _fill_standard_normal(rows, state, skip)
             if resume is not None:
                 resume[(stream, block)] = (offset + take, state)
@@ -90,6 +89,18 @@ _LOW_32 = np.uint64(0xFFFFFFFF)
 _U1, _U8, _U11, _U32 = np.uint64(1), np.uint64(8), np.uint64(11), np.uint64(32)
 _LAYER, _MANTISSA = np.uint64(0xff), np.uint64(0x000fffffffffffff)
 _TO_DOUBLE = 1.0 / 9007199254740992.0   # 2^-53: NumPy's next_double of 53 bits
+
+
+def _start_at(entropy, stream, block, offset, resume):
+    """Return (generator, normals to skip) to draw a block's rows from ``offset`` on.
+
+    Where ``resume`` has the block's generator stopped at ``offset``, from there; else from
+    the block's start (``block_state``), its first ``offset`` rows drawn and not kept.
+    """
+    saved = None if resume is None else resume.get((stream, block))
+    if saved is not None and saved[0] == offset:
+        return saved[1], 0
+    return block_state(entropy, stream, block), offset * STREAMS[stream][1]
 
 
 def block_state(entropy, stream, block):
@@ -253,7 +264,7 @@ def _fill_standard_normal(out, state, skip):
     The generator starts at ``state`` (``block_state``); returns it after the last normal,
     in the same form.
     """
-    generator = _skipped(_generator(state.reshape(1, 4), 0), skip)
+    generator = _skipped((state[0], state[1], state[2], state[3]), skip)
     rows, width = out.shape
     for i in range(rows):
         generator = _draw_into(out, i, 0, width, generator)
@@ -296,9 +307,6 @@ def _fill_tick_rows(out, states, skips, on):
 
 def _tick_stream_rows(entropy, start, stop, used, out, resume):
     """Fill the tick streams of ticks [start, stop) into ``out`` (compiled, block by block)."""
-    layout = [(stream, column) for stream, column in _TICK_LAYOUT]
-    assert [c for _, c in layout] == [IMU_WHITE_AT, IMU_WHITE_AT + 3, IMU_WALK_AT,
-                                      IMU_WALK_AT + 3, DRYDEN_AT]   # _fill_tick_rows' order
     row = start
     while row < stop:
         block, offset = divmod(row, BLOCK_ROWS)
@@ -306,19 +314,13 @@ def _tick_stream_rows(entropy, start, stop, used, out, resume):
         states = np.zeros((5, 4), dtype=np.uint64)
         skips = np.zeros(5, dtype=np.int64)
         on = np.zeros(5, dtype=np.bool_)
-        for j, (stream, _) in enumerate(layout):
-            if stream not in used:
-                continue
-            on[j] = True
-            saved = None if resume is None else resume.get((stream, block))
-            if saved is not None and saved[0] == offset:
-                states[j] = saved[1]
-            else:
-                states[j] = block_state(entropy, stream, block)
-                skips[j] = offset * STREAMS[stream][1]
+        for j, (stream, _) in enumerate(_TICK_LAYOUT):
+            if stream in used:
+                on[j] = True
+                states[j], skips[j] = _start_at(entropy, stream, block, offset, resume)
         after = _fill_tick_rows(out[row - start:row - start + take], states, skips, on)
         if resume is not None:
-            for j, (stream, _) in enumerate(layout):
+            for j, (stream, _) in enumerate(_TICK_LAYOUT):
                 if on[j]:
                     resume[(stream, block)] = (offset + take, after[j])
         row += take
