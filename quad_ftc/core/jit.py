@@ -79,7 +79,7 @@ class Kernel:
             # theirs first (each puts it in place of itself, below).
             for name in self.py_func.__code__.co_names:
                 callee = self.py_func.__globals__.get(name)
-                if isinstance(callee, Kernel) and callee is not self:
+                if isinstance(callee, (Kernel, _Intrinsic)) and callee is not self:
                     # This module's own name for it too: a callee already dispatched
                     # rebinds nothing more (an outside law's ``command``, flown tick by
                     # tick before flight_kernel.law_kernel's module named it, stayed a
@@ -122,6 +122,83 @@ def jit(function=None, *, inline=False):
     if function is None:
         return functools.partial(jit, inline=inline)
     return Kernel(function, inline) if JIT_ENABLED else function
+
+
+class _Intrinsic:
+    """A numba intrinsic built on first use (numba is imported only then), like a Kernel."""
+
+    def __init__(self, function, build):
+        functools.update_wrapper(self, function)
+        self.py_func = function
+        self._build = build
+        self._intrinsic = None
+
+    def dispatcher(self):
+        """Return the intrinsic, building it on first use."""
+        if self._intrinsic is None:
+            self._intrinsic = self._build()
+        return self._intrinsic
+
+
+def _holds_array(numba_type):
+    """Tell whether a numba type is an array or a tuple holding one (at any depth)."""
+    from numba import types
+    if isinstance(numba_type, types.Array):
+        return True
+    if isinstance(numba_type, types.UniTuple):
+        return _holds_array(numba_type.dtype)
+    if isinstance(numba_type, types.BaseTuple):
+        return any(_holds_array(t) for t in numba_type.types)
+    return False
+
+
+def _borrow(context, builder, numba_type, value):
+    """Return ``value`` with every array in it (at any depth) without its memory owner."""
+    from numba import types
+    from numba.core import cgutils
+    if isinstance(numba_type, types.Array):
+        array = context.make_array(numba_type)(context, builder, value=value)
+        array.meminfo = cgutils.get_null_value(array.meminfo.type)
+        array.parent = cgutils.get_null_value(array.parent.type)
+        return array._getvalue()
+    if isinstance(numba_type, types.BaseTuple):
+        members = ([numba_type.dtype] * numba_type.count
+                   if isinstance(numba_type, types.UniTuple) else numba_type.types)
+        for i, member in enumerate(members):
+            if _holds_array(member):
+                part = _borrow(context, builder, member, builder.extract_value(value, i))
+                value = builder.insert_value(value, part, i)
+    return value
+
+
+def _build_borrowed():
+    """Build ``borrowed``'s intrinsic."""
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def borrowed_intrinsic(typing_context, value):
+        def codegen(context, builder, signature, args):
+            return _borrow(context, builder, signature.args[0], args[0])
+        return value(value), codegen
+    return borrowed_intrinsic
+
+
+def borrowed(value):
+    """Return ``value`` (an array, or a tuple or bundle holding arrays) for use within a call.
+
+    In a kernel, its arrays come back without their memory's owner: the same data, shape
+    and strides, so every read and write is the same, but passing one to a call or taking a
+    view of it no longer counts references. numba counts them with an atomic instruction,
+    two a call for each array it passes, 15 % of a realistic-world tick and 10 % of an
+    ideal one (perf, measured). Only for arrays that outlive the kernel's call (its
+    arguments' own) and never leave it (never returned, never stored): nothing keeps their
+    memory alive. In plain Python (the jit off) it is ``value`` itself.
+    """
+    return value
+
+
+if JIT_ENABLED:
+    borrowed = _Intrinsic(borrowed, _build_borrowed)
 
 
 def specialised(kernel, *examples):

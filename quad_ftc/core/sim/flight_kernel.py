@@ -37,7 +37,7 @@ from quad_ftc.core.control.detection import detector_output, detector_step, Faul
 from quad_ftc.core.control.external import import_file, is_compiled, resolve_law
 from quad_ftc.core.control.position import (AttitudeSetpoint, position_step, PositionLoop,
                                             ReferenceSample, through_message)
-from quad_ftc.core.jit import cache_dir, jit, JIT_ENABLED
+from quad_ftc.core.jit import borrowed, cache_dir, jit, JIT_ENABLED
 from quad_ftc.core.model.dynamics import advance_with, plant_constants
 from quad_ftc.core.model.faults import schedule_effectiveness
 from quad_ftc.core.model.frames import (odometry_to_state, state_to_odometry,
@@ -188,6 +188,10 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     integral advance in place (and, in a world, ``world``'s arrays). A world flight flies
     a BLOCK_ROWS chunk a call: tick k's normals are row k - first of ``world.normals``.
     """
+    # Every array the loop passes on, without reference counting (jit.borrowed: the call's
+    # arguments own them for its length, and none leaves it).
+    log, plant, attitude, position, reference, faults, world, active = borrowed(
+        (log, plant, attitude, position, reference, faults, world, active))
     # The bundles' parts, named once before the loop: the loop then holds the arrays
     # themselves (with smc_command inlined, about 7 % less a tick than reading them out of
     # the bundles every tick; an in-process A/B on case 3).
