@@ -170,7 +170,7 @@ def eq1_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind_x, wind_y, wind
                      - p.drag_yaw_n_m_s * yaw_rate) / iz
 
 
-@jit
+@jit(inline=True)
 def _derivative(x, inputs, stage, out):
     """Eq. 1 in still air; ``inputs``: (U1, U_roll, U_pitch, U_yaw, Omega, constants record)."""
     u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs

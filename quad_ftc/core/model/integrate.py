@@ -26,7 +26,11 @@ def rk4_step(derivative):
     steps allocates nothing.
 
     One factory, one compiled step per derivative (numba specialises a closure on the
-    function it names; it cannot cache a function that takes another as an argument).
+    function it names; it cannot cache a function that takes another as an argument). The
+    plants' derivatives are ``jit(inline=True)``: each of the four calls a step passed the
+    state, its output and the inputs tuple (with the constants record), and a world's
+    derivative picked its stage's wrench by a run-time index; inlined, the stage is a
+    constant (a world tick 1.57 -> 1.51 us, an ideal one 0.98 -> 0.96, alternated).
     """
     def step(x, dt_s, inputs, scratch):
         k1 = scratch[0]

@@ -69,7 +69,7 @@ def rigid_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind_x, wind_y, wi
     out[12] = (u_yaw - (iy - ix) * wx * wy - p.drag_yaw_n_m_s * wz) / iz
 
 
-@jit
+@jit(inline=True)
 def _rigid_derivative(x, inputs, stage, out):
     """Give d/dt of the 13-state in still air; ``inputs``: (U1, torques, Omega, p)."""
     u1, u_roll, u_pitch, u_yaw, omega_res, p = inputs

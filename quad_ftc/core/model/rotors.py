@@ -120,7 +120,7 @@ def _stage_wrenches(x, base, command, decay, start, propeller, p):
             rotor_wrench(end[0], end[1], end[2], end[3], propeller, p))
 
 
-@jit
+@jit(inline=True)
 def _eq1_world_derivative(x, inputs, stage, out):
     """Give d/dt of eq. 1 in moving air; ``inputs``: (stage wrenches, wind, p)."""
     wrench, wind, p = inputs
@@ -128,7 +128,7 @@ def _eq1_world_derivative(x, inputs, stage, out):
     eq1_motion(x, u1, u_roll, u_pitch, u_yaw, omega_res, p, wind[0], wind[1], wind[2], out)
 
 
-@jit
+@jit(inline=True)
 def _rigid_world_derivative(x, inputs, stage, out):
     """Give d/dt of the rigid body in moving air; ``inputs`` as eq. 1's."""
     wrench, wind, p = inputs
