@@ -24,7 +24,7 @@ import functools
 import math
 
 import numpy as np
-from quad_ftc.core.jit import jit, JIT_ENABLED
+from quad_ftc.core.jit import high_product_u64, jit, JIT_ENABLED
 
 BLOCK_ROWS = 4096
 # stream id: (name, width)
@@ -85,8 +85,7 @@ def stream_rows(entropy, stream, start, stop, out=None, resume=None):
 # us of a 2.1 us tick. Here: NumPy's PCG64 step and ziggurat inlined, into the layout.
 _MULTIPLIER_HI = np.uint64(0x2360ED051FC65DA4)   # PCG64's 128-bit LCG multiplier
 _MULTIPLIER_LO = np.uint64(0x4385DF649FCCF645)
-_LOW_32 = np.uint64(0xFFFFFFFF)
-_U1, _U8, _U11, _U32 = np.uint64(1), np.uint64(8), np.uint64(11), np.uint64(32)
+_U1, _U8, _U11 = np.uint64(1), np.uint64(8), np.uint64(11)
 _LAYER, _MANTISSA = np.uint64(0xff), np.uint64(0x000fffffffffffff)
 _TO_DOUBLE = 1.0 / 9007199254740992.0   # 2^-53: NumPy's next_double of 53 bits
 
@@ -151,16 +150,6 @@ def _compiled_draws():
 
 
 @jit(inline=True)
-def _high_product(a, b):
-    """Return the high 64 bits of the 128-bit product of uint64 ``a`` and ``b``."""
-    a_lo, a_hi = a & _LOW_32, a >> _U32
-    b_lo, b_hi = b & _LOW_32, b >> _U32
-    cross_1, cross_2 = a_lo * b_hi, a_hi * b_lo
-    middle = ((a_lo * b_lo) >> _U32) + (cross_1 & _LOW_32) + (cross_2 & _LOW_32)
-    return a_hi * b_hi + (cross_1 >> _U32) + (cross_2 >> _U32) + (middle >> _U32)
-
-
-@jit(inline=True)
 def _pcg64_next(state_hi, state_lo, inc_hi, inc_lo):
     """One step of NumPy's PCG64 (pcg64_random_r): (new state high, low, the uint64 drawn).
 
@@ -168,7 +157,7 @@ def _pcg64_next(state_hi, state_lo, inc_hi, inc_lo):
     XSL-RR: (high ^ low) rotated right by the state's top 6 bits.
     """
     low = state_lo * _MULTIPLIER_LO
-    high = (_high_product(state_lo, _MULTIPLIER_LO) + state_hi * _MULTIPLIER_LO
+    high = (high_product_u64(state_lo, _MULTIPLIER_LO) + state_hi * _MULTIPLIER_LO
             + state_lo * _MULTIPLIER_HI)
     state_lo = low + inc_lo
     state_hi = high + inc_hi + (_U1 if state_lo < low else np.uint64(0))

@@ -1,10 +1,10 @@
-"""jit.borrowed: a kernel's arrays without reference counting read and write the same memory."""
+"""core/jit.py's intrinsics: ``borrowed`` arrays are the same memory; the high product exact."""
 
 from typing import NamedTuple
 
 import numpy as np
 from quad_ftc.core import jit
-from quad_ftc.core.jit import borrowed
+from quad_ftc.core.jit import borrowed, high_product_u64
 
 
 class Inner(NamedTuple):
@@ -57,3 +57,28 @@ def test_borrowed_arrays_are_the_arguments_own_memory():
 def test_borrowed_is_identity_in_plain_python():
     value = (np.zeros(2), 1.0)
     assert getattr(jit.borrowed, 'py_func', jit.borrowed)(value) is value
+
+
+@jit.jit
+def _high_products(a, b, out):
+    """Fill ``out`` with high_product_u64 of each pair (the intrinsic, in a kernel)."""
+    for i in range(a.shape[0]):
+        out[i] = high_product_u64(a[i], b[i])
+
+
+def test_high_product_is_the_top_of_the_exact_128_bit_product():
+    top = 2 ** 64 - 1
+    edges = [0, 1, 2, 2 ** 32 - 1, 2 ** 32, 2 ** 63 - 1, 2 ** 63, top - 1, top,
+             0x2360ED051FC65DA4, 0x4385DF649FCCF645]   # and PCG64's multiplier
+    rng = np.random.default_rng(64)
+    a = np.array(edges * len(edges) + list(rng.integers(0, 2 ** 64, 5000, dtype=np.uint64,
+                                                        endpoint=False)), dtype=np.uint64)
+    b = np.array([e for e in edges for _ in edges] + list(rng.integers(
+        0, 2 ** 64, 5000, dtype=np.uint64, endpoint=False)), dtype=np.uint64)
+    out = np.empty_like(a)
+    _high_products(a, b, out)
+    assert [int(v) for v in out] == [(int(x) * int(y)) >> 64 for x, y in zip(a, b)]
+    # Plain Python (the jit off): Python's integers, as the same type.
+    plain = getattr(jit.high_product_u64, 'py_func', jit.high_product_u64)
+    assert plain(np.uint64(top), np.uint64(top)) == np.uint64(top - 1)
+    assert isinstance(plain(np.uint64(3), np.uint64(5)), np.uint64)
