@@ -101,7 +101,7 @@ class WorldFlight(NamedTuple):
     on: bool
     arrays: WorldArrays
     normals: np.ndarray      # (ticks, TICK_NORMALS): streams.tick_normals
-    table: np.ndarray        # (WORLD_FLOATS, ticks): the log's world columns
+    table: np.ndarray        # (ticks, WORLD_FLOATS): the log's world columns
     propeller: tuple         # FaultColumns of the propeller faults
     motor: tuple             # and of the motor faults
 
@@ -447,7 +447,7 @@ def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, shape
     state_size, n_ticks = shape
     arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n,
                           state_size)
-    table = np.empty((WORLD_FLOATS, n_ticks if on else 1))
+    table = np.empty((n_ticks if on else 1, WORLD_FLOATS))
     return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))
 
@@ -515,5 +515,5 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     if active.on:
         attach_detection_columns(log, active.table[:, :written])
     if world is not None:
-        attach_world_columns(log, in_world.table[:, :written])
+        attach_world_columns(log, in_world.table[:written])
     return log, code

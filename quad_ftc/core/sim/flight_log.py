@@ -145,21 +145,26 @@ def write_detection_row(table, k, estimate, alarm, active_law):
 
 @jit(inline=True)
 def write_world_row(table, k, measured_state, imu, wind_m_s, x):
-    """Write tick ``k``'s world columns (WORLD_FLOATS x ticks); rotor speeds end ``x``."""
+    """Write tick ``k``'s world columns (ticks x WORLD_FLOATS); rotor speeds end ``x``.
+
+    Row-major, unlike the log's table: the scorecard reads these tick by tick (the measured
+    state against the truth), and a row's 25 floats are three cache lines where 25 columns
+    were 25 (a px4_sitl tick 50-70 ns faster, alternated processes).
+    """
     for j in range(12):
-        table[MEASURED_STATE + j, k] = measured_state[j]
+        table[k, MEASURED_STATE + j] = measured_state[j]
     for j in range(6):
-        table[IMU + j, k] = imu[j]
+        table[k, IMU + j] = imu[j]
     for j in range(3):
-        table[WIND + j, k] = wind_m_s[j]
+        table[k, WIND + j] = wind_m_s[j]
     base = len(x) - 4
     for j in range(4):
-        table[ROTOR_SPEED + j, k] = x[base + j]
+        table[k, ROTOR_SPEED + j] = x[base + j]
 
 
 def attach_world_columns(log, table):
-    """Set a FlightLog's world columns from a (WORLD_FLOATS, ticks) table (views)."""
-    return _attach(log, table, WORLD_COLUMNS)
+    """Set a FlightLog's world columns from a (ticks, WORLD_FLOATS) table (views)."""
+    return _attach(log, table.T, WORLD_COLUMNS)
 
 
 def attach_detection_columns(log, table):
@@ -186,11 +191,11 @@ class FlightLogBuilder:
         self._table = np.empty((ROW_FLOATS, int(capacity)))
         self._n = 0
         self._detection = None   # (DETECTION_FLOATS, capacity): on first use
-        self.world_table = None  # (WORLD_FLOATS, capacity): a world flight's (``with_world``)
+        self.world_table = None  # (capacity, WORLD_FLOATS): a world flight's (``with_world``)
 
     def with_world(self):
         """Keep the world columns too (the caller writes them with ``write_world_row``)."""
-        self.world_table = np.empty((WORLD_FLOATS, self._table.shape[1]))
+        self.world_table = np.empty((self._table.shape[1], WORLD_FLOATS))
         return self
 
     def append(self, t_s, state, position_ref_m, command, effectiveness, detection=None):
@@ -215,7 +220,7 @@ class FlightLogBuilder:
         if self._detection is not None:
             attach_detection_columns(log, self._detection[:, :self._n])
         if self.world_table is not None:
-            attach_world_columns(log, self.world_table[:, :self._n])
+            attach_world_columns(log, self.world_table[:self._n])
         return log
 
 
