@@ -149,7 +149,7 @@ def write_world_row(table, k, measured_state, imu, wind_m_s, x):
 
     Row-major, unlike the log's table: the scorecard reads these tick by tick (the measured
     state against the truth), and a row's 25 floats are three cache lines where 25 columns
-    were 25 (a px4_sitl tick 50-70 ns faster, alternated processes).
+    were 25 (a px4_sitl tick 30-70 ns faster, alternated processes).
     """
     for j in range(12):
         table[k, MEASURED_STATE + j] = measured_state[j]
