@@ -79,7 +79,7 @@ class Kernel:
             # theirs first (each puts it in place of itself, below).
             for name in self.py_func.__code__.co_names:
                 callee = self.py_func.__globals__.get(name)
-                if isinstance(callee, (Kernel, _Intrinsic)) and callee is not self:
+                if isinstance(callee, Kernel) and callee is not self:
                     # This module's own name for it too: a callee already dispatched
                     # rebinds nothing more (an outside law's ``command``, flown tick by
                     # tick before flight_kernel.law_kernel's module named it, stayed a
@@ -124,20 +124,18 @@ def jit(function=None, *, inline=False):
     return Kernel(function, inline) if JIT_ENABLED else function
 
 
-class _Intrinsic:
-    """A numba intrinsic built on first use (numba is imported only then), like a Kernel."""
+class _Intrinsic(Kernel):
+    """A numba intrinsic built by ``build()`` on first use: a kernel that names it gets it."""
 
     def __init__(self, function, build):
-        functools.update_wrapper(self, function)
-        self.py_func = function
+        super().__init__(function)
         self._build = build
-        self._intrinsic = None
 
     def dispatcher(self):
-        """Return the intrinsic, building it on first use."""
-        if self._intrinsic is None:
-            self._intrinsic = self._build()
-        return self._intrinsic
+        """Return the intrinsic, building it on first use (numba is imported only then)."""
+        if self._dispatcher is None:
+            self._dispatcher = self._build()
+        return self._dispatcher
 
 
 def _holds_array(numba_type):
