@@ -252,7 +252,8 @@ def _assemble(path, rows, custom, counts):
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
     # What the controllers read: the state itself, or in a world its measurement.
     seen = odometry_to_state_arrays(states.values[state_at])
-    world = _world_columns(path, rows, ticks_ns, seen) if in_world else {}
+    world = _world_columns(path, rows, ticks_ns, seen, states.values[state_at]) \
+        if in_world else {}
     detection = _detection_columns(path, rows, ticks_ns, seen, setpoint_ns[used][held],
                                    att_ref)
     log = FlightLog(t_s, world.pop('state', seen), pos_ref, att_ref,
@@ -281,8 +282,11 @@ def _applied_effectiveness(position, effort):
     return values
 
 
-def _world_columns(path, rows, ticks_ns, measured):
-    """Return a world flight's columns at each tick: the truth as ``state``, WORLD_COLUMNS'."""
+def _world_columns(path, rows, ticks_ns, measured, measured_fields):
+    """Return a world flight's columns at each tick: the truth as ``state``, WORLD_COLUMNS'.
+
+    ``measured``: the measured 12-states, from ``measured_fields``, their Odometry fields.
+    """
     columns = {}
     for topic, what in zip(WORLD, ('13 odometry values', '6 gyro and accelerometer values',
                                    '3 air velocity values', '4 velocity values (rotor speeds)')):
@@ -291,7 +295,9 @@ def _world_columns(path, rows, ticks_ns, measured):
         columns[topic] = rows[topic].values[at]
     return {'state': odometry_to_state_arrays(columns[TRUTH]), 'measured_state': measured,
             'imu': columns['/quad/imu'], 'wind_m_s': columns['/quad/wind'],
-            'rotor_speed_rad_s': columns['/quad/rotor_speed']}
+            'rotor_speed_rad_s': columns['/quad/rotor_speed'],
+            'measured_quaternion_xyzw': np.ascontiguousarray(measured_fields[:, 3:7]),
+            'true_quaternion_xyzw': np.ascontiguousarray(columns[TRUTH][:, 3:7])}
 
 
 def _detection_columns(path, rows, ticks_ns, state, setpoint_stamps_ns, att_ref):

@@ -117,7 +117,8 @@ DEFINITIONS = (
      '(absent in the ideal world, where the controllers read the truth): what the controllers '
      'read at each tick (`measured_state`: noisy, held between pose samples, delayed) against '
      'the truth at that tick. Position |p̂ − p| [m], velocity |v̂ − v| [m/s], attitude the '
-     'angle of the rotation between the measured and the true attitude [deg], rate |η̂̇ − η̇| '
+     'angle of the rotation between the measured and the true attitude quaternions, as '
+     'their Odometry messages carry them [deg], rate |η̂̇ − η̇| '
      'of the Euler rates [rad/s]; RMS and largest over the flight. The other metrics score '
      'the truth'),
     ('sim_time_s, wall_time_s', 'simulated and wall-clock duration of the loop; the wall '
@@ -567,27 +568,19 @@ def _scorecard(log, vehicle, case_name, controller_name, wall_time_s, has_networ
                      'position_band_m': POSITION_BAND_M}
     card['finite'] = outcome != DIVERGED
     if log.measured_state is not None:
-        card.update(measurement_errors(log.measured_state, log.state))
+        card.update(measurement_errors(log))
     return card
 
 
-def _half_angle_quaternions(euler_rad):
-    """Quaternions (w, x, y, z) of ZYX Euler angle rows (n, 3), as arrays."""
-    half = 0.5 * euler_rad
-    cr, cp, cy = np.cos(half).T
-    sr, sp, sy = np.sin(half).T
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
-
-
-def attitude_difference_deg(euler_a_rad, euler_b_rad):
-    """Angle of the rotation between two attitudes, per row of Euler angles [deg].
+def attitude_difference_deg(quaternion_a_xyzw, quaternion_b_xyzw):
+    """Angle of the rotation between two attitudes, per row of (n, 4) quaternions [deg].
 
     2 atan2(|vector part|, |w|) of q_a^-1 q_b: accurate at small angles, where the arccos
-    of a dot product loses half the digits.
+    of a dot product loses half the digits; the same for q and -q, and for quaternions of
+    any norm (both parts scale alike), as a bag's may be.
     """
-    aw, ax, ay, az = _half_angle_quaternions(euler_a_rad)
-    bw, bx, by, bz = _half_angle_quaternions(euler_b_rad)
+    ax, ay, az, aw = quaternion_a_xyzw.T
+    bx, by, bz, bw = quaternion_b_xyzw.T
     w = aw * bw + ax * bx + ay * by + az * bz
     vx = aw * bx - ax * bw - ay * bz + az * by
     vy = aw * by + ax * bz - ay * bw - az * bx
@@ -601,14 +594,16 @@ MEASUREMENT_KEYS = tuple(f'measured_{name}_error_{stat}_{unit}'
                          for name, unit in MEASUREMENT_UNITS.items() for stat in ('rms', 'max'))
 
 
-def measurement_errors(measured_state, true_state):
-    """Compute the measured-vs-true keys of a world flight (DEFINITIONS) from two (n, 12) logs."""
+def measurement_errors(log):
+    """Compute the measured-vs-true keys of a world flight's FlightLog (DEFINITIONS)."""
+    views = (log.measured_state, log.state, log.measured_quaternion_xyzw,
+             log.true_quaternion_xyzw)
     if compiled_in_process():   # the same bits (test/core/score/test_measurement_errors.py)
-        columns = np.empty((len(MEASUREMENT_UNITS), len(true_state)))
-        _measurement_error_pass(measured_state, true_state, columns)
+        columns = np.empty((len(MEASUREMENT_UNITS), len(log.state)))
+        _measurement_error_pass(*views, columns)
         errors = dict(zip(MEASUREMENT_UNITS, columns))
     else:
-        errors = measurement_error_columns(measured_state, true_state)
+        errors = measurement_error_columns(*views)
     card = {}
     for name, error in errors.items():
         unit = MEASUREMENT_UNITS[name]
@@ -619,18 +614,17 @@ def measurement_errors(measured_state, true_state):
     return card
 
 
-def measurement_error_columns(measured_state, true_state):
+def measurement_error_columns(measured_state, true_state, measured_xyzw, true_xyzw):
     """Return the measured-vs-true error of every tick, by quantity (MEASUREMENT_UNITS' order).
 
-    Position, velocity and body-rate errors are the norms of the differences; the attitude
-    error is ``attitude_difference_deg``.
+    Position, velocity and body-rate errors are the norms of the differences of the (n, 12)
+    states; the attitude error is ``attitude_difference_deg`` of the (n, 4) quaternions.
     """
     return {
         'position': np.linalg.norm(measured_state[:, X:X + 3] - true_state[:, X:X + 3], axis=1),
         'velocity': np.linalg.norm(measured_state[:, VX:VX + 3] - true_state[:, VX:VX + 3],
                                    axis=1),
-        'attitude': attitude_difference_deg(measured_state[:, ROLL:ROLL + 3],
-                                            true_state[:, ROLL:ROLL + 3]),
+        'attitude': attitude_difference_deg(measured_xyzw, true_xyzw),
         'rate': np.linalg.norm(measured_state[:, ROLL_RATE:ROLL_RATE + 3]
                                - true_state[:, ROLL_RATE:ROLL_RATE + 3], axis=1),
     }
@@ -645,29 +639,22 @@ def _difference_norm(a, b, k, first):
     return math.sqrt((dx * dx + dy * dy) + dz * dz)
 
 
-@jit(inline=True)
-def _half_angle_quaternion(euler, k):
-    """``_half_angle_quaternions`` of row k of an (n, 12) state: (w, x, y, z)."""
-    roll, pitch, yaw = 0.5 * euler[k, ROLL], 0.5 * euler[k, PITCH], 0.5 * euler[k, YAW]
-    cr, cp, cy = math.cos(roll), math.cos(pitch), math.cos(yaw)
-    sr, sp, sy = math.sin(roll), math.sin(pitch), math.sin(yaw)
-    return (cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
-            cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
-
-
 @jit
-def _measurement_error_pass(measured, true, out):
+def _measurement_error_pass(measured, true, measured_xyzw, true_xyzw, out):
     """Fill ``out`` (4, n) with ``measurement_error_columns``, tick by tick.
 
-    The NumPy expressions' operations in their order (a 30 s px4_sitl flight: 4.3 ms in
-    NumPy, about 60 whole-array passes and 12 of sines and cosines; 1.4 ms here).
+    The NumPy expressions' operations in their order (a 30 s px4_sitl flight: about 30
+    whole-array passes in NumPy; one here). The attitudes come as their messages' quaternions:
+    Euler angles would cost 12 sines and cosines a tick, most of this pass (3.3 against 0.6 ms
+    for 30 000 ticks, measured).
     """
     to_degrees = 180.0 / math.pi   # np.degrees' factor
     for k in range(true.shape[0]):
         out[0, k] = _difference_norm(measured, true, k, X)
         out[1, k] = _difference_norm(measured, true, k, VX)
-        aw, ax, ay, az = _half_angle_quaternion(measured, k)
-        bw, bx, by, bz = _half_angle_quaternion(true, k)
+        ax, ay, az, aw = (measured_xyzw[k, 0], measured_xyzw[k, 1], measured_xyzw[k, 2],
+                          measured_xyzw[k, 3])
+        bx, by, bz, bw = true_xyzw[k, 0], true_xyzw[k, 1], true_xyzw[k, 2], true_xyzw[k, 3]
         w = aw * bw + ax * bx + ay * by + az * bz
         vx = aw * bx - ax * bw - ay * bz + az * by
         vy = aw * by + ax * bz - ay * bw - az * bx

@@ -247,9 +247,9 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
             # The tick's IMU sample (without an IMU: the truth's rates and specific force).
             sampled = (floats[SAMPLE_AT], floats[SAMPLE_AT + 1], floats[SAMPLE_AT + 2],
                        floats[SAMPLE_AT + 3], floats[SAMPLE_AT + 4], floats[SAMPLE_AT + 5])
-            seen = truth
-            if active_on:   # the detector and the reduced-attitude law read the Odometry
-                seen = world_measured_fields(k, ring, delay)
+            measured = world_measured_fields(k, ring, delay)
+            # The detector and the reduced-attitude law read the Odometry.
+            seen = measured if active_on else truth
         else:
             truth = rigid_state_to_odometry(x) if rigid else state_to_odometry(x)
             state = odometry_to_state(truth)
@@ -285,8 +285,9 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
                    propeller[3] * motor[3])
             write_row(log, k, t_s, odometry_to_state(truth), sample.position_m, angles_d,
                       forces, eff, telemetry)
-            write_world_row(world.table, k, state, sampled,
-                            (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2]), full)
+            write_world_row(world.table, k, measured, truth, (
+                state, sampled, (floats[WIND_AT], floats[WIND_AT + 1], floats[WIND_AT + 2])),
+                full)
             code = end_code(x, applied, state)
             if code != FLYING:
                 return k + 1, code, (forces, setpoint, sample)

@@ -40,6 +40,10 @@ class FlightLog:
     imu: np.ndarray = None                      # (n, 6): gyro [rad/s], accel [m/s^2], body
     wind_m_s: np.ndarray = None                 # (n, 3): air velocity over the tick, world
     rotor_speed_rad_s: np.ndarray = None        # (n, 4): at t_s[k]
+    # The attitudes as their Odometry messages carry them (x, y, z, w): the measured-vs-true
+    # attitude error is their angle, with no sines and cosines of Euler angles a tick.
+    measured_quaternion_xyzw: np.ndarray = None   # (n, 4): measured_state's (/quad/state)
+    true_quaternion_xyzw: np.ndarray = None       # (n, 4): the truth's (/quad/state/truth)
 
     def __len__(self):
         return len(self.t_s)
@@ -86,7 +90,8 @@ LOG_COLUMNS = (('t_s', 1), ('state', 12), ('position_ref_m', 3), ('attitude_ref_
 # active_ftc's columns (a second table: a flight without a detector has none).
 DETECTION_COLUMNS = (('effectiveness_estimate', 4), ('detector_alarm', 4), ('active_law', 1))
 # A world flight's columns (a third table: an ideal flight has none).
-WORLD_COLUMNS = (('measured_state', 12), ('imu', 6), ('wind_m_s', 3), ('rotor_speed_rad_s', 4))
+WORLD_COLUMNS = (('measured_state', 12), ('imu', 6), ('wind_m_s', 3), ('rotor_speed_rad_s', 4),
+                 ('measured_quaternion_xyzw', 4), ('true_quaternion_xyzw', 4))
 
 
 def _offsets(columns):
@@ -106,7 +111,8 @@ def _offsets(columns):
 # three columns, in its own order.
 TELEMETRY = SURFACE
 (ESTIMATE, ALARM, ACTIVE_LAW), DETECTION_FLOATS = _offsets(DETECTION_COLUMNS)
-(MEASURED_STATE, IMU, WIND, ROTOR_SPEED), WORLD_FLOATS = _offsets(WORLD_COLUMNS)
+(MEASURED_STATE, IMU, WIND, ROTOR_SPEED, MEASURED_QUATERNION, TRUE_QUATERNION), WORLD_FLOATS = \
+    _offsets(WORLD_COLUMNS)
 
 
 @jit
@@ -144,13 +150,18 @@ def write_detection_row(table, k, estimate, alarm, active_law):
 
 
 @jit(inline=True)
-def write_world_row(table, k, measured_state, imu, wind_m_s, x):
+def write_world_row(table, k, measured, truth, state_imu_wind, x):
     """Write tick ``k``'s world columns (ticks x WORLD_FLOATS); rotor speeds end ``x``.
 
+    ``measured``, ``truth``: the tick's measured and true Odometry fields (13-tuples: their
+    quaternions are logged); ``state_imu_wind``: the measured 12-state, the IMU sample (6)
+    and the air velocity (3), tuples.
+
     Row-major, unlike the log's table: the scorecard reads these tick by tick (the measured
-    state against the truth), and a row's 25 floats are three cache lines where 25 columns
-    were 25 (a px4_sitl tick 30-70 ns faster, alternated processes).
+    state against the truth), and a row's floats are a few cache lines where the columns
+    were 33 (a px4_sitl tick 30-70 ns faster, alternated processes).
     """
+    measured_state, imu, wind_m_s = state_imu_wind
     for j in range(12):
         table[k, MEASURED_STATE + j] = measured_state[j]
     for j in range(6):
@@ -160,6 +171,10 @@ def write_world_row(table, k, measured_state, imu, wind_m_s, x):
     base = len(x) - 4
     for j in range(4):
         table[k, ROTOR_SPEED + j] = x[base + j]
+    q = MEASURED_QUATERNION
+    table[k, q], table[k, q + 1], table[k, q + 2], table[k, q + 3] = measured[3:7]
+    q = TRUE_QUATERNION
+    table[k, q], table[k, q + 1], table[k, q + 2], table[k, q + 3] = truth[3:7]
 
 
 def attach_world_columns(log, table):

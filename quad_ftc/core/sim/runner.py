@@ -101,8 +101,8 @@ class ClosedLoop:
         propeller, motor = self.case.faults.split_effectiveness(t_s)     # 5. faults
         effectiveness = tuple(a * b for a, b in zip(propeller, motor))
         arrays = self.in_world.arrays
-        write_world_row(self.log.world_table, k, state, arrays.imu_sample, arrays.wind_m_s,
-                        self.plant.full_state)
+        write_world_row(self.log.world_table, k, odometry, truth,
+                        (state, arrays.imu_sample, arrays.wind_m_s), self.plant.full_state)
         self.log.append(t_s, odometry_to_state(truth), self.reference.position_m, command,
                         effectiveness, detection)
         # 4. the command delay, the end of the flight, 6. integrate (world_tick.WorldPlant)
