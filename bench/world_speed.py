@@ -8,7 +8,9 @@ same minute's load, best of ``--repeat``:
   px4_sitl as it is makes the paper's laws lose attitude within seconds, and a flight cut
   short flatters its speed), and px4_sitl as it is, as flights a second;
 - the px4_sitl_seeds campaign's rows (60 flights, cases 1-2) in one process
-  (``campaign.run.run_batch``), ideal world against px4_sitl, as flights a second;
+  (``campaign.run.run_batch``), ideal world against px4_sitl, as flights a second; and,
+  beside them, the kernel's time a tick over the rows that kept their attitude in both
+  worlds (a flight that loses it costs more a tick in any world: the world alone);
 - where a world tick goes (``--parts``): the same flight per tick in worlds made of
   px4_sitl's parts, one at a time, beside a world of none of them but a one-tick command
   delay (what the world path costs by itself: its sensing, rings, rotor-speed plant, log).
@@ -26,9 +28,11 @@ from pathlib import Path
 import sys
 import time
 
+import numpy as np
 from quad_ftc.campaign.run import run_batch
 from quad_ftc.campaign.spec import campaign_from_mapping
 from quad_ftc.core.model.vehicle import load_vehicle
+from quad_ftc.core.score.metrics import LOSS_OUTCOMES
 from quad_ftc.core.sim.runner import run_case
 from quad_ftc.core.sim.scenario import load_case, load_controller, load_flight
 from quad_ftc.core.sim.world import load_world
@@ -93,6 +97,27 @@ def campaign_speed(repeat):
               f'{n / cpu:.1f} (CPU)')
     print(f'  px4_sitl / ideal: {best["ideal"][0] / best["px4_sitl"][0]:.2f} (wall), '
           f'{best["ideal"][1] / best["px4_sitl"][1]:.2f} (CPU)')
+    # A flight that loses attitude or crashes costs more a tick in any world (glibc's sincos
+    # beyond 0.86 rad, exp where it is subnormal), and noise makes losses more frequent: the
+    # rows' ratio counts that against the world. Beside it, the world alone: the kernel's time
+    # a tick over the rows that kept their attitude to the end in both worlds.
+    rows = {name: {} for name in campaigns}   # world -> row -> (outcome, best s a tick)
+    rate_hz = load_flight().attitude_rate_hz
+    for _ in range(repeat):
+        for name, campaign in campaigns.items():
+            for row in run_batch(campaign, range(len(campaign))):
+                s_a_tick = row['wall_time_s'] / (row['sim_time_s'] * rate_hz)
+                before = rows[name].get(row['row'], (None, s_a_tick))[1]
+                rows[name][row['row']] = (row['outcome'], min(before, s_a_tick))
+    kept = [k for k in rows['ideal']
+            if all(rows[name][k][0] not in LOSS_OUTCOMES for name in rows)]
+    if kept:
+        tick_ns = {name: 1e9 * float(np.median([rows[name][k][1] for k in kept]))
+                   for name in rows}
+        print(f'  the {len(kept)} rows kept in both worlds, median kernel time a tick (each '
+              f'row its best of {repeat}): ideal {tick_ns["ideal"]:.0f} ns, px4_sitl '
+              f'{tick_ns["px4_sitl"]:.0f} ns: {tick_ns["ideal"] / tick_ns["px4_sitl"]:.2f} '
+              'of ideal')
 
 
 def world_parts(repeat):
