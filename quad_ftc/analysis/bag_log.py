@@ -251,9 +251,9 @@ def _assemble(path, rows, custom, counts):
     if regulates_xy is None:   # a bag without provenance: cases 1-2 hold x, y and pitch
         regulates_xy = bool(np.ptp(pos_ref[:, :2]) > 0.0 or np.any(att_ref[:, 1] != 0.0))
     # What the controllers read: the state itself, or in a world its measurement.
-    seen = odometry_to_state_arrays(states.values[state_at])
-    world = _world_columns(path, rows, ticks_ns, seen, states.values[state_at]) \
-        if in_world else {}
+    seen_fields = states.values[state_at]
+    seen = odometry_to_state_arrays(seen_fields)
+    world = _world_columns(path, rows, ticks_ns, seen, seen_fields) if in_world else {}
     detection = _detection_columns(path, rows, ticks_ns, seen, setpoint_ns[used][held],
                                    att_ref)
     log = FlightLog(t_s, world.pop('state', seen), pos_ref, att_ref,
