@@ -176,8 +176,9 @@ def _in_layer(r):
     layer = r & _LAYER
     r >>= _U8
     magnitude = (r >> _U1) & _MANTISSA
-    x = magnitude * _WI[layer]
-    return layer, magnitude, -x if r & _U1 else x
+    # The sign as a factor of -1.0 or 1.0 (exact: it flips the sign bit, of a zero too), not
+    # a branch: the sign is a coin toss, so a branch on it was mispredicted every other normal.
+    return layer, magnitude, (magnitude * _WI[layer]) * (1.0 - 2.0 * (r & _U1))
 
 
 @jit
