@@ -54,7 +54,8 @@ from quad_ftc.core.sim.flight_log import (attach_detection_columns, attach_world
                                           write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length, PID
-from quad_ftc.core.sim.streams import BLOCK_ROWS, TICK_NORMALS, tick_normals
+from quad_ftc.core.sim.streams import (BLOCK_ROWS, compiled_draws, entropy_words, fill_chunk,
+                                       POSE_RESUME_SIZE, streams_on, TICK_NORMALS)
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, SAMPLE_AT,
                                           sense_flags, streams_used, WIND_AT, world_actuate,
@@ -100,7 +101,10 @@ class WorldFlight(NamedTuple):
 
     on: bool
     arrays: WorldArrays
-    normals: np.ndarray      # (ticks, TICK_NORMALS): streams.tick_normals
+    normals: np.ndarray      # (BLOCK_ROWS, TICK_NORMALS): a chunk's (streams.fill_chunk)
+    entropy_words: np.ndarray   # (n,) uint32: streams.entropy_words of the flight's entropy
+    streams_on: np.ndarray   # (6,) bool: streams.streams_on of the streams the world reads
+    pose_resume: np.ndarray  # (POSE_RESUME_SIZE,) uint64: fill_chunk's pose generator
     table: np.ndarray        # (ticks, WORLD_FLOATS): the log's world columns
     propeller: tuple         # FaultColumns of the propeller faults
     motor: tuple             # and of the motor faults
@@ -185,8 +189,9 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     ones before (the rotor command, the attitude setpoint and the reference sample), for
     the call that flies on from ``last``; the first call's is ``start_carry``'s. The bundles
     are this module's; the plant's state, the law's adaptive state and the position loop's
-    integral advance in place (and, in a world, ``world``'s arrays). A world flight flies
-    a BLOCK_ROWS chunk a call: tick k's normals are row k - first of ``world.normals``.
+    integral advance in place (and, in a world, ``world``'s arrays). A world flight draws
+    its normals a BLOCK_ROWS chunk at a time into ``world.normals`` as it reaches each chunk
+    (streams.fill_chunk), so a flight that ends early draws no further.
     """
     # Every array the loop passes on, without reference counting (jit.borrowed: the call's
     # arguments own them for its length, and none leaves it).
@@ -223,6 +228,10 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     has_motor = len(m_rotor) > 0
     forces, setpoint, sample = carry
     normals = world.normals
+    words = world.entropy_words
+    drawn = world.streams_on
+    pose_resume = world.pose_resume
+    chunk_start = first
     flags = sense_flags(w)
     delay = w.measurement_delay
     dryden = w.dryden
@@ -234,6 +243,10 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     for k in range(first, last):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
         if in_world:                                                   # 1. sample
+            if k == first or k % BLOCK_ROWS == 0:   # the chunk's normals, as it starts
+                chunk_start = k
+                fill_chunk(normals, words, k, min(k - k % BLOCK_ROWS + BLOCK_ROWS, last),
+                           w.pose_every, drawn, pose_resume)
             if rigid:
                 matrix = quaternion_to_matrix(x[3], x[4], x[5], x[6])
                 truth = rigid_state_to_odometry(x)
@@ -241,7 +254,7 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
                 trig = euler_trig(x[3], x[4], x[5])
                 matrix = euler_matrix(trig)
                 truth = state_to_odometry_trig(x, trig)
-            world_sense_in((k, k - first), full, (matrix, truth), normals, constants, flags,
+            world_sense_in((k, k - chunk_start), full, (matrix, truth), normals, constants, flags,
                            dryden, dryden_state, imu, imu_bias, floats, ring)
             state = world_measured_state(k, ring, delay)
             # The tick's IMU sample (without an IMU: the truth's rates and specific force).
@@ -326,6 +339,8 @@ def supports(controller, flight=None):
     """
     if not JIT_ENABLED or getattr(flight, 'position_law', PID) != PID:   # an outside
         return False                                                       # one: Python
+    if not compiled_draws():   # the kernel draws its noise: numba's ziggurat tables
+        return False
     if controller.external:
         return is_compiled(resolve_law(controller.law))
     return controller.law in SMC_LAWS or controller.law == ActiveFtc.name
@@ -414,9 +429,9 @@ def _filters(reference):
                             size, n, consts)
 
 
-# A world flight flies a BLOCK_ROWS chunk of ticks a kernel call, its normals drawn just
-# before: a flight that ends early draws no further (the paper's laws lose attitude in
-# px4_sitl within seconds: drawing the whole duration first cost more than flying), and
+# A world flight draws its normals a BLOCK_ROWS chunk of ticks at a time, as the kernel
+# reaches each: a flight that ends early draws no further (the paper's laws lose attitude
+# in px4_sitl within seconds: drawing the whole duration first cost more than flying), and
 # the chunk's array is one per process, refilled from chunk to chunk and flight to flight
 # (a new one cost its page faults, a third of the draw, measured). A flight flown while
 # another thread's holds it gets its own.
@@ -449,7 +464,13 @@ def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, shape
     arrays = world_arrays(world or IDEAL, entropy, flight, vehicle, initial_forces_n,
                           state_size)
     table = np.empty((n_ticks if on else 1, WORLD_FLOATS))
-    return WorldFlight(on, arrays, normals, table, FaultColumns(*case.faults.propeller_arrays),
+    # Cells a chunk does not write (pose columns off pose ticks, streams not used) keep an
+    # earlier chunk's or flight's numbers: the kernel reads none of them.
+    return WorldFlight(on, arrays, normals,
+                       entropy_words(entropy) if on else np.zeros(0, dtype=np.uint32),
+                       streams_on(streams_used(arrays) if on else ()),
+                       np.zeros(POSE_RESUME_SIZE, dtype=np.uint64), table,
+                       FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))
 
 
@@ -460,6 +481,7 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     initial state is ClosedLoop's; ``world``, ``entropy`` are as ClosedLoop's.
     """
     check_run_length(case, flight)
+    compiled_draws()   # the ziggurat's tables in place before the kernel compiles
     plant = make_plant(case, vehicle, flight)
     attitude = make_attitude_controller(controller, vehicle, flight)
     position = make_position_controller(case, vehicle, flight)
@@ -498,20 +520,7 @@ def fly(case, controller, flight, vehicle, world=None, entropy=None):
     with _chunk_normals(world) as normals:
         in_world = _world_flight(world, case, flight, vehicle, entropy, attitude.forces_n,
                                  (len(plant.state), n_ticks), normals)
-        if world is None:
-            written, code, _ = kernel(table, *bundles, in_world, active, 0, n_ticks, carry)
-        else:
-            used = streams_used(in_world.arrays)
-            written, code = 0, FLYING
-            resume = {}   # where each noise block's generator stopped (tick_normals)
-            while code == FLYING and written < n_ticks:
-                last = min(written + BLOCK_ROWS, n_ticks)
-                # Cells it does not write (pose columns off pose ticks, streams not used)
-                # keep an earlier chunk's numbers: the kernel reads none of them.
-                tick_normals(entropy, written, last, in_world.arrays.pose_every, used,
-                             normals[:last - written], resume)
-                written, code, carry = kernel(table, *bundles, in_world, active, written,
-                                              last, carry)
+        written, code, _ = kernel(table, *bundles, in_world, active, 0, n_ticks, carry)
     log = table_to_log(table[:, :written], case.reference.regulates_xy, column_major=True)
     if active.on:
         attach_detection_columns(log, active.table[:, :written])

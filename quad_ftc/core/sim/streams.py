@@ -37,6 +37,8 @@ POSE_AT = 12         # 9 (sensors.noisy_pose)
 DRYDEN_AT = 21       # 5 (wind.dryden_start / dryden_step)
 TICK_NORMALS = 26
 _TICK_LAYOUT = ((1, 0), (3, 3), (2, 6), (4, 9), (7, 21))   # stream, first column
+_TICK_STREAM_WIDTH = tuple((stream, STREAMS[stream][1]) for stream, _ in _TICK_LAYOUT)
+POSE_STREAM, POSE_WIDTH = 6, 9
 # _fill_tick_rows draws the five in this order, into these columns.
 assert [c for _, c in _TICK_LAYOUT] == [IMU_WHITE_AT, IMU_WHITE_AT + 3, IMU_WALK_AT,
                                         IMU_WALK_AT + 3, DRYDEN_AT]
@@ -68,7 +70,7 @@ def stream_rows(entropy, stream, start, stop, out=None, resume=None):
         block, offset = divmod(row, BLOCK_ROWS)
         take = min(BLOCK_ROWS - offset, stop - row)
         rows = out[row - start:row - start + take]
-        if _compiled_draws():   # NumPy's numbers, compiled
+        if compiled_draws():   # NumPy's numbers, compiled
             state, skip = _start_at(entropy, stream, block, offset, resume)
             state = _fill_standard_normal(rows, state, skip)
             if resume is not None:
@@ -106,13 +108,124 @@ def block_state(entropy, stream, block):
     """Return the PCG64 state block ``block`` of ``stream`` starts from: (4,) uint64.
 
     (state high, low, increment high, low 64 bits), as NumPy's PCG64 seeds itself from the
-    block's SeedSequence (``stream_block``).
+    block's SeedSequence (``stream_block``): compiled (``_seeded``) where the draws are.
     """
+    if compiled_draws():
+        return np.array(_seeded(entropy_words(entropy), stream, block), dtype=np.uint64)
+    return numpy_block_state(entropy, stream, block)
+
+
+def numpy_block_state(entropy, stream, block):
+    """``block_state`` by NumPy itself: its SeedSequence, then its PCG64's state."""
     sequence = np.random.SeedSequence(list(entropy), spawn_key=(stream, block))
     state = np.random.PCG64(sequence).state['state']
     mask = (1 << 64) - 1
     return np.array([state['state'] >> 64, state['state'] & mask, state['inc'] >> 64,
                      state['inc'] & mask], dtype=np.uint64)
+
+
+def entropy_words(entropy):
+    """Return the entropy as NumPy's SeedSequence reads it: uint32 words, (n,) uint32.
+
+    Each integer little-endian in 32-bit words (0 is one word), concatenated
+    (numpy/random/bit_generator.pyx ``_coerce_to_uint32_array``). ValueError names a
+    negative or non-integer entry.
+    """
+    words = []
+    for value in entropy:
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            raise ValueError(f'entropy entries must be integers >= 0, got {value!r}')
+        value = int(value)
+        if value < 0:
+            raise ValueError(f'entropy entries must be integers >= 0, got {value!r}')
+        words.append(value & _MASK32)
+        value >>= 32
+        while value:
+            words.append(value & _MASK32)
+            value >>= 32
+    return np.array(words, dtype=np.uint32)
+
+
+# -- NumPy's SeedSequence and PCG64 seeding, compiled ------------------------------------
+# A flight of 15 000 ticks starts 22 blocks (five tick streams and the pose stream, 4 096
+# rows each, and the turn-on draw); NumPy's SeedSequence and PCG64 took 24 us a block, 0.5
+# ms a flight, 35 ns a tick. The same arithmetic compiled (bit_generator.pyx's hashmix, mix,
+# mix_entropy and generate_state, pool of 4 words; pcg64.c's pcg64_set_seed) takes well
+# under a microsecond; test/core/sim/test_streams.py holds it to NumPy's for many keys.
+_MASK32 = 0xFFFFFFFF
+_POOL_SIZE = 4
+_INIT_A, _MULT_A = np.uint64(0x43b0d7e5), np.uint64(0x931e8875)
+_INIT_B, _MULT_B = np.uint64(0x8b51f9dd), np.uint64(0x58f38ded)
+_MIX_MULT_L, _MIX_MULT_R = np.uint64(0xca01f9dd), np.uint64(0x4973f715)
+_WORD = np.uint64(_MASK32)
+_U16, _U32 = np.uint64(16), np.uint64(32)
+
+
+@jit(inline=True)
+def _hashmix(value, hash_const):
+    """bit_generator.pyx's hashmix on uint32s (in uint64s): (hashed value, next constant)."""
+    value = value ^ hash_const
+    hash_const = (hash_const * _MULT_A) & _WORD
+    value = (value * hash_const) & _WORD
+    return value ^ (value >> _U16), hash_const
+
+
+@jit(inline=True)
+def _mix(x, y):
+    """bit_generator.pyx's mix of two uint32s (in uint64s)."""
+    result = (_MIX_MULT_L * x - _MIX_MULT_R * y) & _WORD
+    return result ^ (result >> _U16)
+
+
+@jit
+def _seeded(words, stream, block):
+    """Return NumPy's PCG64(SeedSequence(entropy, spawn_key=(stream, block))).state.
+
+    ``words``: ``entropy_words(entropy)``; ``stream``, ``block`` >= 0 and < 2^32 (one word
+    each, as SeedSequence coerces them). A 4-tuple of uint64: state high, low, increment
+    high, low.
+    """
+    # The assembled entropy: the run's words, zero-padded to the pool's size (a spawn key
+    # is given), then the spawn key's two words.
+    n_run = max(len(words), _POOL_SIZE)
+    assembled = np.zeros(n_run + 2, dtype=np.uint64)
+    for i in range(len(words)):
+        assembled[i] = words[i]
+    assembled[n_run] = stream
+    assembled[n_run + 1] = block
+    pool = np.zeros(_POOL_SIZE, dtype=np.uint64)
+    hash_const = _INIT_A
+    for i in range(_POOL_SIZE):   # mix_entropy: the pool's words
+        pool[i], hash_const = _hashmix(assembled[i], hash_const)
+    for i_src in range(_POOL_SIZE):
+        for i_dst in range(_POOL_SIZE):
+            if i_src != i_dst:
+                hashed, hash_const = _hashmix(pool[i_src], hash_const)
+                pool[i_dst] = _mix(pool[i_dst], hashed)
+    for i_src in range(_POOL_SIZE, len(assembled)):
+        for i_dst in range(_POOL_SIZE):
+            hashed, hash_const = _hashmix(assembled[i_src], hash_const)
+            pool[i_dst] = _mix(pool[i_dst], hashed)
+    # generate_state(4, uint64): 8 words, the pool cycled, paired little-endian.
+    hash_const = _INIT_B
+    state = np.zeros(8, dtype=np.uint64)
+    for i in range(8):
+        value = pool[i % _POOL_SIZE] ^ hash_const
+        hash_const = (hash_const * _MULT_B) & _WORD
+        value = (value * hash_const) & _WORD
+        state[i] = value ^ (value >> _U16)
+    seed_hi = state[0] | (state[1] << _U32)
+    seed_lo = state[2] | (state[3] << _U32)
+    seq_hi = state[4] | (state[5] << _U32)
+    seq_lo = state[6] | (state[7] << _U32)
+    # pcg_setseq_128_srandom_r: inc = seq << 1 | 1; state = 0, step, += seed, step.
+    inc_hi = (seq_hi << _U1) | (seq_lo >> np.uint64(63))
+    inc_lo = (seq_lo << _U1) | _U1
+    s_hi, s_lo, _ = _pcg64_next(np.uint64(0), np.uint64(0), inc_hi, inc_lo)
+    s_lo_sum = s_lo + seed_lo
+    s_hi = s_hi + seed_hi + (_U1 if s_lo_sum < s_lo else np.uint64(0))
+    s_hi, s_lo, _ = _pcg64_next(s_hi, s_lo_sum, inc_hi, inc_lo)
+    return s_hi, s_lo, inc_hi, inc_lo
 
 
 # NumPy's ziggurat tables for doubles (ki, wi, fi) and its tail's r, 1 / r: numba's copy of
@@ -121,14 +234,14 @@ def block_state(entropy, stream, block):
 # requirements.txt, a test asserts the tables are there, without them NumPy draws (the same
 # numbers), and a table that drifted from NumPy's fails the bit-for-bit tests. Module
 # globals, which numba compiles in as constants: passed as arguments, each array cost its
-# reference counts a normal (433 ns a tick against 166, measured). Set by ``_compiled_draws``
+# reference counts a normal (433 ns a tick against 166, measured). Set by ``compiled_draws``
 # before the first compiled draw.
 _KI = _WI = _FI = None
 _TAIL_R = _TAIL_INV_R = 0.0
 
 
 @functools.lru_cache(maxsize=1)
-def _compiled_draws():
+def compiled_draws():
     """Set the ziggurat's globals; tell whether the compiled draws are on (numba, its tables).
 
     Imports numba: only a process that draws pays for it. A numba whose tables are not
@@ -295,28 +408,71 @@ def _fill_tick_rows(out, states, skips, on):
     return after
 
 
-def _tick_stream_rows(entropy, start, stop, used, out, resume):
-    """Fill the tick streams of ticks [start, stop) into ``out`` (compiled, block by block)."""
+# fill_chunk's ``pose``: where the pose stream's generator stopped (POSE_NEXT: the next
+# sample + 1, 0 before the first; POSE_BLOCK: its block), then the generator (4 words).
+POSE_NEXT, POSE_BLOCK, POSE_GENERATOR = 0, 1, 2
+POSE_RESUME_SIZE = 6
+
+
+@jit
+def fill_chunk(out, words, start, stop, pose_every, on, pose):
+    """Fill rows [0, stop - start) of ``out`` (C order, TICK_NORMALS wide): ticks [start, stop).
+
+    ``words``: ``entropy_words`` of the flight's entropy; ``on``: (6,) bool, the five tick
+    streams of _TICK_LAYOUT then the pose stream, each drawn at all; ``pose``: (6,) uint64,
+    the pose generator left by the call before (POSE_*; zeros for a flight's first), kept
+    in place for the next: its samples are a fifth of the ticks', so a block of them spans
+    chunks. Pose sample j is tick j * pose_every's row; every other cell of a pose column,
+    and each column of a stream not drawn, keeps what it had.
+
+    Compiled from end to end, so the flight kernel draws each chunk itself when it reaches
+    it (one kernel call a flight: a call types the kernel's bundles, about 150 us).
+    """
     row = start
-    while row < stop:
-        block, offset = divmod(row, BLOCK_ROWS)
+    states = np.zeros((5, 4), dtype=np.uint64)
+    skips = np.zeros(5, dtype=np.int64)
+    while row < stop:   # the tick streams, a block at a time
+        block = row // BLOCK_ROWS
+        offset = row - block * BLOCK_ROWS
         take = min(BLOCK_ROWS - offset, stop - row)
-        states = np.zeros((5, 4), dtype=np.uint64)
-        skips = np.zeros(5, dtype=np.int64)
-        on = np.zeros(5, dtype=np.bool_)
-        for j, (stream, _) in enumerate(_TICK_LAYOUT):
-            if stream in used:
-                on[j] = True
-                states[j], skips[j] = _start_at(entropy, stream, block, offset, resume)
-        after = _fill_tick_rows(out[row - start:row - start + take], states, skips, on)
-        if resume is not None:
-            for j, (stream, _) in enumerate(_TICK_LAYOUT):
-                if on[j]:
-                    resume[(stream, block)] = (offset + take, after[j])
+        for j in range(5):
+            if on[j]:
+                stream, width = _TICK_STREAM_WIDTH[j]
+                states[j, 0], states[j, 1], states[j, 2], states[j, 3] = _seeded(
+                    words, stream, block)
+                skips[j] = offset * width
+        _fill_tick_rows(out[row - start:row - start + take], states, skips, on)
         row += take
+    if not on[5]:
+        return
+    sample = -(-start // pose_every)          # the first pose sample at or after ``start``
+    last = -(-stop // pose_every)             # one past the last before ``stop``
+    while sample < last:
+        block = sample // BLOCK_ROWS
+        offset = sample - block * BLOCK_ROWS
+        take = min(BLOCK_ROWS - offset, last - sample)
+        if pose[POSE_NEXT] == sample + 1 and pose[POSE_BLOCK] == block:
+            generator = (pose[POSE_GENERATOR], pose[POSE_GENERATOR + 1],
+                         pose[POSE_GENERATOR + 2], pose[POSE_GENERATOR + 3])
+        else:
+            generator = _skipped(_seeded(words, POSE_STREAM, block), offset * POSE_WIDTH)
+        for i in range(take):
+            generator = _draw_into(out, (sample + i) * pose_every - start, POSE_AT,
+                                   POSE_WIDTH, generator)
+        sample += take
+        pose[POSE_NEXT] = sample + 1
+        pose[POSE_BLOCK] = block
+        for i in range(4):
+            pose[POSE_GENERATOR + i] = generator[i]
 
 
 ALL_STREAMS = frozenset(STREAMS)
+
+
+def streams_on(used=ALL_STREAMS):
+    """Return ``fill_chunk``'s ``on`` for the streams in ``used``: (6,) bool."""
+    return np.array([stream in used for stream, _ in _TICK_LAYOUT] + [POSE_STREAM in used],
+                    dtype=np.bool_)
 
 
 def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None, resume=None):
@@ -329,23 +485,29 @@ def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None, r
 
     ``out``: fill this array (stop - start rows) instead of a new one; the cells this call
     does not write (the pose columns off pose ticks, the streams not in ``used``) keep what
-    they had: zeros, as a new one's, only if they were. ``resume``: ``stream_rows``' (one
-    dict a flight, for calls in tick order).
+    they had: zeros, as a new one's, only if they were. ``resume``: one dict a flight, for
+    calls in tick order (where the pose stream's generator stopped: ``fill_chunk``'s ``pose``;
+    without numba, ``stream_rows``').
     """
     if out is None:
         out = np.zeros((max(stop - start, 0), TICK_NORMALS))
-    if _compiled_draws():
-        _tick_stream_rows(entropy, start, stop, used, out, resume)
-    else:
-        for stream, column in _TICK_LAYOUT:
-            if stream in used:
-                stream_rows(entropy, stream, start, stop,
-                            out[:, column:column + STREAMS[stream][1]], resume)
+    if compiled_draws():
+        pose = np.zeros(POSE_RESUME_SIZE, dtype=np.uint64)
+        if resume is not None:
+            pose = resume.setdefault('pose', pose)
+        fill_chunk(out, entropy_words(entropy), start, stop, pose_every, streams_on(used),
+                   pose)
+        return out
+    for stream, column in _TICK_LAYOUT:
+        if stream in used:
+            stream_rows(entropy, stream, start, stop,
+                        out[:, column:column + STREAMS[stream][1]], resume)
     first = -(-start // pose_every)           # the first pose sample at or after ``start``
     last = -(-stop // pose_every)             # one past the last before ``stop``
-    if last > first and 6 in used:
-        stream_rows(entropy, 6, first, last,
-                    out[first * pose_every - start::pose_every, POSE_AT:POSE_AT + 9], resume)
+    if last > first and POSE_STREAM in used:
+        stream_rows(entropy, POSE_STREAM, first, last,
+                    out[first * pose_every - start::pose_every, POSE_AT:POSE_AT + POSE_WIDTH],
+                    resume)
     return out
 
 

@@ -19,7 +19,7 @@ ENTROPIES = ((1,), (7, 2, 3, 4), (2019, 0, 5, 1))
 
 def test_the_pinned_numba_carries_the_tables():
     # Else NumPy draws (the same numbers, slower): a numba upgrade must not do that unseen.
-    assert streams._compiled_draws()
+    assert streams.compiled_draws()
     assert streams._KI.dtype == np.uint64 and streams._WI.shape == streams._FI.shape == (256,)
 
 
@@ -76,3 +76,39 @@ def test_tick_rows_are_the_streams_side_by_side(pose_every):
     gusts = streams.tick_normals(entropy, 100, 300, pose_every, used=frozenset({7}))
     assert np.all(gusts[:, :12] == 0.0)
     assert np.array_equal(gusts[:, streams.DRYDEN_AT:], whole[100:300, streams.DRYDEN_AT:])
+
+
+@pytest.mark.parametrize('entropy', ENTROPIES + ((0,), (), (2 ** 32,), (2 ** 64 + 5, 0, 7),
+                                                 (123456789012345678901234567890,),
+                                                 (0, 0, 0, 0, 0, 0)))
+def test_the_compiled_seeding_is_numpys_seedsequence_and_pcg64(entropy):
+    # Every block's generator starts where NumPy's PCG64(SeedSequence(entropy, spawn_key))
+    # does: entropy words of one and of several 32-bit words, fewer and more than the pool's
+    # four, block numbers of one word up to 2^32 - 1.
+    for stream in streams.STREAMS:
+        for block in (0, 1, 4095, 2 ** 31, 2 ** 32 - 1):
+            assert np.array_equal(streams.block_state(entropy, stream, block),
+                                  streams.numpy_block_state(entropy, stream, block))
+
+
+@pytest.mark.parametrize('bad', [(-1,), (1.0,), (True,), ('7',)])
+def test_entropy_words_name_a_bad_entry(bad):
+    with pytest.raises(ValueError, match='entropy entries must be integers >= 0'):
+        streams.entropy_words(bad)
+
+
+def test_chunks_from_any_tick_and_across_a_block_are_the_same_numbers():
+    # fill_chunk from a tick that is not a block's start (its generators skip the block's
+    # first rows) and over a block's end (it starts the next block), with the pose stream's
+    # generator carried from call to call: the rows a whole-flight fill gives.
+    entropy, ticks, pose_every = (9, 1), 9000, 5
+    whole = streams.tick_normals(entropy, 0, ticks, pose_every)
+    resume, pieces = {}, np.zeros((ticks, streams.TICK_NORMALS))
+    for start, stop in ((0, 1001), (1001, 5000), (5000, 5003), (5003, ticks)):
+        streams.tick_normals(entropy, start, stop, pose_every, out=pieces[start:stop],
+                             resume=resume)
+    assert np.array_equal(pieces, whole)
+    for stream, column in streams._TICK_LAYOUT:
+        numpy = np.concatenate([streams.stream_block(entropy, stream, b) for b in range(3)])
+        width = streams.STREAMS[stream][1]
+        assert np.array_equal(whole[:, column:column + width], numpy[:ticks])
