@@ -8,7 +8,8 @@ same minute's load, best of ``--repeat``:
   px4_sitl as it is makes the paper's laws lose attitude within seconds, and a flight cut
   short flatters its speed), and px4_sitl as it is, as flights a second;
 - the px4_sitl_seeds campaign's rows (60 flights, cases 1-2) in one process
-  (``campaign.run.run_batch``), ideal world against px4_sitl, as flights a second; and,
+  (``campaign.run.run_batch``), ideal world against px4_sitl, alternated row by row, as
+  flights a second; and,
   beside them, the kernel's time a tick over the rows that kept their attitude in both
   worlds (a flight that loses it costs more a tick in any world: the world alone);
 - where a world tick goes (``--parts``): the same flight per tick in worlds made of
@@ -85,34 +86,47 @@ def kernel_speed(repeat):
 
 
 def campaign_speed(repeat):
-    """Fly the px4_sitl_seeds campaign's rows in one process, ideal world against px4_sitl."""
+    """Fly the px4_sitl_seeds campaign's rows in one process, ideal world against px4_sitl.
+
+    Row by row: each row flown in the ideal world and then in px4_sitl, ``repeat`` rounds,
+    each row's best kept in each world. This machine's speed swings by up to 2x from one
+    half-minute to the next; whole campaigns flown one after the other (the first version of
+    this figure) let a slow spell fall on one world's runs and not the other's.
+    """
     spec = yaml.safe_load((ROOT / 'config' / 'campaigns' / 'px4_sitl_seeds.yaml').read_text())
     campaigns = {name: campaign_from_mapping({**spec, 'world': name}, f'<{name}>')
                  for name in ('ideal', 'px4_sitl')}
-    runs = {name: (lambda c=c: run_batch(c, range(len(c)))) for name, c in campaigns.items()}
-    best = _best(runs, repeat)
     n = len(campaigns['ideal'])
-    for name, (wall, cpu) in best.items():
+    rate_hz = load_flight().attitude_rate_hz
+    # world -> row -> [best wall s, best CPU s, outcome, best kernel s a tick]
+    rows = {name: {} for name in campaigns}
+    for campaign in campaigns.values():
+        run_batch(campaign, [0])   # warm-up: numba's cache, the campaign's case files
+    for _ in range(repeat):
+        for k in range(n):
+            for name, campaign in campaigns.items():
+                wall, cpu = time.perf_counter(), time.process_time()
+                [row] = run_batch(campaign, [k])
+                wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+                s_a_tick = row['wall_time_s'] / (row['sim_time_s'] * rate_hz)
+                best = rows[name].get(k, [wall, cpu, row['outcome'], s_a_tick])
+                rows[name][k] = [min(best[0], wall), min(best[1], cpu), row['outcome'],
+                                 min(best[3], s_a_tick)]
+    total = {name: (sum(r[0] for r in rows[name].values()),
+                    sum(r[1] for r in rows[name].values())) for name in rows}
+    for name, (wall, cpu) in total.items():
         print(f'  px4_sitl_seeds rows, {name}: {n / wall:.1f} flights/s (wall), '
-              f'{n / cpu:.1f} (CPU)')
-    print(f'  px4_sitl / ideal: {best["ideal"][0] / best["px4_sitl"][0]:.2f} (wall), '
-          f'{best["ideal"][1] / best["px4_sitl"][1]:.2f} (CPU)')
+              f'{n / cpu:.1f} (CPU), each row its best of {repeat}, worlds alternated row by row')
+    print(f'  px4_sitl / ideal: {total["ideal"][0] / total["px4_sitl"][0]:.2f} (wall), '
+          f'{total["ideal"][1] / total["px4_sitl"][1]:.2f} (CPU)')
     # A flight that loses attitude or crashes costs more a tick in any world (glibc's sincos
     # beyond 0.86 rad, exp where it is subnormal), and noise makes losses more frequent: the
     # rows' ratio counts that against the world. Beside it, the world alone: the kernel's time
     # a tick over the rows that kept their attitude to the end in both worlds.
-    rows = {name: {} for name in campaigns}   # world -> row -> (outcome, best s a tick)
-    rate_hz = load_flight().attitude_rate_hz
-    for _ in range(repeat):
-        for name, campaign in campaigns.items():
-            for row in run_batch(campaign, range(len(campaign))):
-                s_a_tick = row['wall_time_s'] / (row['sim_time_s'] * rate_hz)
-                before = rows[name].get(row['row'], (None, s_a_tick))[1]
-                rows[name][row['row']] = (row['outcome'], min(before, s_a_tick))
     kept = [k for k in rows['ideal']
-            if all(rows[name][k][0] not in LOSS_OUTCOMES for name in rows)]
+            if all(rows[name][k][2] not in LOSS_OUTCOMES for name in rows)]
     if kept:
-        tick_ns = {name: 1e9 * float(np.median([rows[name][k][1] for k in kept]))
+        tick_ns = {name: 1e9 * float(np.median([rows[name][k][3] for k in kept]))
                    for name in rows}
         print(f'  the {len(kept)} rows kept in both worlds, median kernel time a tick (each '
               f'row its best of {repeat}): ideal {tick_ns["ideal"]:.0f} ns, px4_sitl '

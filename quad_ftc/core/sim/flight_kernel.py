@@ -15,9 +15,10 @@ sliding-mode law (NASMC or MASMC, or an outside law with a compiled ``command``:
 ``active_ftc_command``: MASMC, the switch and the reduced-attitude law, on the bundles the
 fault_detector and attitude_controller nodes advance), and the PID position loop, any case,
 flight, vehicle and world file (the world's steps are core/sim/world_tick.py's functions,
-as ClosedLoop calls them; its noise, TICK_NORMALS floats a tick, is drawn a BLOCK_ROWS
-chunk of ticks before the call that flies them). An outside position law, or a plain
-Python attitude law, flies through ClosedLoop (``supports``).
+as ClosedLoop calls them; its noise, TICK_NORMALS floats a tick, is drawn by the kernel
+itself a CHUNK_TICKS chunk of ticks at a time, as it reaches each: streams.fill_chunk). An
+outside position law, or a plain Python attitude law, flies through ClosedLoop
+(``supports``).
 """
 
 from contextlib import contextmanager
@@ -54,8 +55,8 @@ from quad_ftc.core.sim.flight_log import (attach_detection_columns, attach_world
                                           write_world_row)
 from quad_ftc.core.sim.reference import filter_sample, RollProfileReference
 from quad_ftc.core.sim.scenario import check_run_length, PID
-from quad_ftc.core.sim.streams import (BLOCK_ROWS, compiled_draws, entropy_words, fill_chunk,
-                                       POSE_RESUME_SIZE, streams_on, TICK_NORMALS)
+from quad_ftc.core.sim.streams import (CHUNK_TICKS, compiled_draws, entropy_words, fill_chunk,
+                                       RESUME_SHAPE, streams_on, TICK_NORMALS)
 from quad_ftc.core.sim.termination import end_code, FLYING
 from quad_ftc.core.sim.world_tick import (flight_entropy, flight_world, IDEAL, SAMPLE_AT,
                                           sense_flags, streams_used, WIND_AT, world_actuate,
@@ -101,10 +102,10 @@ class WorldFlight(NamedTuple):
 
     on: bool
     arrays: WorldArrays
-    normals: np.ndarray      # (BLOCK_ROWS, TICK_NORMALS): a chunk's (streams.fill_chunk)
+    normals: np.ndarray      # (CHUNK_TICKS, TICK_NORMALS): a chunk's (streams.fill_chunk)
     entropy_words: np.ndarray   # (n,) uint32: streams.entropy_words of the flight's entropy
     streams_on: np.ndarray   # (6,) bool: streams.streams_on of the streams the world reads
-    pose_resume: np.ndarray  # (POSE_RESUME_SIZE,) uint64: fill_chunk's pose generator
+    noise_resume: np.ndarray   # RESUME_SHAPE uint64: where fill_chunk's generators stopped
     table: np.ndarray        # (ticks, WORLD_FLOATS): the log's world columns
     propeller: tuple         # FaultColumns of the propeller faults
     motor: tuple             # and of the motor faults
@@ -190,7 +191,7 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     the call that flies on from ``last``; the first call's is ``start_carry``'s. The bundles
     are this module's; the plant's state, the law's adaptive state and the position loop's
     integral advance in place (and, in a world, ``world``'s arrays). A world flight draws
-    its normals a BLOCK_ROWS chunk at a time into ``world.normals`` as it reaches each chunk
+    its normals a CHUNK_TICKS chunk at a time into ``world.normals`` as it reaches each chunk
     (streams.fill_chunk), so a flight that ends early draws no further.
     """
     # Every array the loop passes on, without reference counting (jit.borrowed: the call's
@@ -230,7 +231,7 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     normals = world.normals
     words = world.entropy_words
     drawn = world.streams_on
-    pose_resume = world.pose_resume
+    noise_resume = world.noise_resume
     chunk_start = first
     flags = sense_flags(w)
     delay = w.measurement_delay
@@ -243,10 +244,10 @@ def fly_kernel(log, ticks, plant, attitude, position, reference, faults, world, 
     for k in range(first, last):
         t_s = (k * ticks.period_ns) / NS_PER_S                         # timing.stamp_to_s
         if in_world:                                                   # 1. sample
-            if k == first or k % BLOCK_ROWS == 0:   # the chunk's normals, as it starts
+            if k == first or k % CHUNK_TICKS == 0:   # the chunk's normals, as it starts
                 chunk_start = k
-                fill_chunk(normals, words, k, min(k - k % BLOCK_ROWS + BLOCK_ROWS, last),
-                           w.pose_every, drawn, pose_resume)
+                fill_chunk(normals, words, k, min(k - k % CHUNK_TICKS + CHUNK_TICKS, last),
+                           w.pose_every, drawn, noise_resume)
             if rigid:
                 matrix = quaternion_to_matrix(x[3], x[4], x[5], x[6])
                 truth = rigid_state_to_odometry(x)
@@ -429,14 +430,14 @@ def _filters(reference):
                             size, n, consts)
 
 
-# A world flight draws its normals a BLOCK_ROWS chunk of ticks at a time, as the kernel
+# A world flight draws its normals a CHUNK_TICKS chunk of ticks at a time, as the kernel
 # reaches each: a flight that ends early draws no further (the paper's laws lose attitude
 # in px4_sitl within seconds: drawing the whole duration first cost more than flying), and
 # the chunk's array is one per process, refilled from chunk to chunk and flight to flight
 # (a new one cost its page faults, a third of the draw, measured). A flight flown while
 # another thread's holds it gets its own.
 _normals_lock = threading.Lock()
-_reused = np.zeros((BLOCK_ROWS, TICK_NORMALS))
+_reused = np.zeros((CHUNK_TICKS, TICK_NORMALS))
 
 
 @contextmanager
@@ -445,7 +446,7 @@ def _chunk_normals(world):
     if world is None:
         yield np.zeros((1, 1))
     elif not _normals_lock.acquire(blocking=False):
-        yield np.zeros((BLOCK_ROWS, TICK_NORMALS))
+        yield np.zeros((CHUNK_TICKS, TICK_NORMALS))
     else:
         try:
             yield _reused
@@ -469,13 +470,13 @@ def _world_flight(world, case, flight, vehicle, entropy, initial_forces_n, shape
     return WorldFlight(on, arrays, normals,
                        entropy_words(entropy) if on else np.zeros(0, dtype=np.uint32),
                        streams_on(streams_used(arrays) if on else ()),
-                       np.zeros(POSE_RESUME_SIZE, dtype=np.uint64), table,
+                       np.zeros(RESUME_SHAPE, dtype=np.uint64), table,
                        FaultColumns(*case.faults.propeller_arrays),
                        FaultColumns(*case.faults.motor_arrays))
 
 
 def fly(case, controller, flight, vehicle, world=None, entropy=None):
-    """Fly ``case`` in compiled calls (one, or one a noise chunk); return (FlightLog, end code).
+    """Fly ``case`` in one compiled call; return (FlightLog, end code).
 
     The plant, law and position loop are built by the runner's own constructors, so their
     initial state is ClosedLoop's; ``world``, ``entropy`` are as ClosedLoop's.

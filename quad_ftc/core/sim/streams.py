@@ -27,6 +27,10 @@ import numpy as np
 from quad_ftc.core.jit import high_product_u64, jit, JIT_ENABLED
 
 BLOCK_ROWS = 4096
+# The flight kernel draws a chunk of ticks' normals at a time (fill_chunk), as it reaches
+# it: 1 024 rows (213 kB) stay in a core's L2 (512 kB on the AMD EPYC measured), and a flight
+# that ends early has drawn at most a chunk beyond its end. 4 096 and 512 ran as fast.
+CHUNK_TICKS = 1024
 # stream id: (name, width)
 STREAMS = {1: ('gyro_white', 3), 2: ('gyro_walk', 3), 3: ('accel_white', 3),
            4: ('accel_walk', 3), 5: ('turn_on', 6), 6: ('pose', 9), 7: ('dryden', 5)}
@@ -408,62 +412,76 @@ def _fill_tick_rows(out, states, skips, on):
     return after
 
 
-# fill_chunk's ``pose``: where the pose stream's generator stopped (POSE_NEXT: the next
-# sample + 1, 0 before the first; POSE_BLOCK: its block), then the generator (4 words).
-POSE_NEXT, POSE_BLOCK, POSE_GENERATOR = 0, 1, 2
-POSE_RESUME_SIZE = 6
+# fill_chunk's ``resume``: a row a stream (the five tick streams of _TICK_LAYOUT, then the
+# pose stream), where its generator stopped: RESUME_NEXT the next row + 1 (0: nowhere yet),
+# RESUME_BLOCK its block, then the generator (RESUME_GENERATOR: 4 words).
+RESUME_NEXT, RESUME_BLOCK, RESUME_GENERATOR = 0, 1, 2
+RESUME_SHAPE = (6, 6)
+
+
+@jit(inline=True)
+def _resumed(resume, j, words, stream, width, row):
+    """Return stream ``stream``'s generator at ``row``: where ``resume[j]`` left it, if there.
+
+    Else from its block's start, the block's rows before ``row`` drawn and dropped.
+    """
+    block = row // BLOCK_ROWS
+    if resume[j, RESUME_NEXT] == row + 1 and resume[j, RESUME_BLOCK] == block:
+        g = RESUME_GENERATOR
+        return resume[j, g], resume[j, g + 1], resume[j, g + 2], resume[j, g + 3]
+    return _skipped(_seeded(words, stream, block), (row - block * BLOCK_ROWS) * width)
+
+
+@jit(inline=True)
+def _keep(resume, j, row, generator):
+    """Record in ``resume[j]`` that the stream's generator is ``generator`` at ``row``."""
+    resume[j, RESUME_NEXT] = row + 1
+    resume[j, RESUME_BLOCK] = (row - 1) // BLOCK_ROWS   # the block it drew last
+    for i in range(4):
+        resume[j, RESUME_GENERATOR + i] = generator[i]
 
 
 @jit
-def fill_chunk(out, words, start, stop, pose_every, on, pose):
+def fill_chunk(out, words, start, stop, pose_every, on, resume):
     """Fill rows [0, stop - start) of ``out`` (C order, TICK_NORMALS wide): ticks [start, stop).
 
     ``words``: ``entropy_words`` of the flight's entropy; ``on``: (6,) bool, the five tick
-    streams of _TICK_LAYOUT then the pose stream, each drawn at all; ``pose``: (6,) uint64,
-    the pose generator left by the call before (POSE_*; zeros for a flight's first), kept
-    in place for the next: its samples are a fifth of the ticks', so a block of them spans
-    chunks. Pose sample j is tick j * pose_every's row; every other cell of a pose column,
-    and each column of a stream not drawn, keeps what it had.
+    streams of _TICK_LAYOUT then the pose stream, each drawn at all; ``resume``
+    (RESUME_SHAPE uint64, zeros for a flight's first call): where each stream's generator
+    stopped, from the call before, kept in place for the next, so chunks of any length go
+    on from one another. Pose sample j is tick j * pose_every's row; every other cell of a
+    pose column, and each column of a stream not drawn, keeps what it had.
 
-    Compiled from end to end, so the flight kernel draws each chunk itself when it reaches
-    it (one kernel call a flight: a call types the kernel's bundles, about 150 us).
+    Compiled from end to end: the flight kernel draws each chunk itself when it reaches it
+    (one kernel call a flight: a call types the kernel's bundles, about 150 us).
     """
     row = start
     states = np.zeros((5, 4), dtype=np.uint64)
     skips = np.zeros(5, dtype=np.int64)
     while row < stop:   # the tick streams, a block at a time
-        block = row // BLOCK_ROWS
-        offset = row - block * BLOCK_ROWS
-        take = min(BLOCK_ROWS - offset, stop - row)
+        take = min(BLOCK_ROWS - row % BLOCK_ROWS, stop - row)
         for j in range(5):
             if on[j]:
                 stream, width = _TICK_STREAM_WIDTH[j]
-                states[j, 0], states[j, 1], states[j, 2], states[j, 3] = _seeded(
-                    words, stream, block)
-                skips[j] = offset * width
-        _fill_tick_rows(out[row - start:row - start + take], states, skips, on)
+                states[j, 0], states[j, 1], states[j, 2], states[j, 3] = _resumed(
+                    resume, j, words, stream, width, row)
+        after = _fill_tick_rows(out[row - start:row - start + take], states, skips, on)
         row += take
+        for j in range(5):
+            if on[j]:
+                _keep(resume, j, row, (after[j, 0], after[j, 1], after[j, 2], after[j, 3]))
     if not on[5]:
         return
     sample = -(-start // pose_every)          # the first pose sample at or after ``start``
     last = -(-stop // pose_every)             # one past the last before ``stop``
     while sample < last:
-        block = sample // BLOCK_ROWS
-        offset = sample - block * BLOCK_ROWS
-        take = min(BLOCK_ROWS - offset, last - sample)
-        if pose[POSE_NEXT] == sample + 1 and pose[POSE_BLOCK] == block:
-            generator = (pose[POSE_GENERATOR], pose[POSE_GENERATOR + 1],
-                         pose[POSE_GENERATOR + 2], pose[POSE_GENERATOR + 3])
-        else:
-            generator = _skipped(_seeded(words, POSE_STREAM, block), offset * POSE_WIDTH)
+        take = min(BLOCK_ROWS - sample % BLOCK_ROWS, last - sample)
+        generator = _resumed(resume, 5, words, POSE_STREAM, POSE_WIDTH, sample)
         for i in range(take):
             generator = _draw_into(out, (sample + i) * pose_every - start, POSE_AT,
                                    POSE_WIDTH, generator)
         sample += take
-        pose[POSE_NEXT] = sample + 1
-        pose[POSE_BLOCK] = block
-        for i in range(4):
-            pose[POSE_GENERATOR + i] = generator[i]
+        _keep(resume, 5, sample, generator)
 
 
 ALL_STREAMS = frozenset(STREAMS)
@@ -486,17 +504,17 @@ def tick_normals(entropy, start, stop, pose_every, used=ALL_STREAMS, out=None, r
     ``out``: fill this array (stop - start rows) instead of a new one; the cells this call
     does not write (the pose columns off pose ticks, the streams not in ``used``) keep what
     they had: zeros, as a new one's, only if they were. ``resume``: one dict a flight, for
-    calls in tick order (where the pose stream's generator stopped: ``fill_chunk``'s ``pose``;
+    calls in tick order (where each stream's generator stopped: ``fill_chunk``'s ``resume``;
     without numba, ``stream_rows``').
     """
     if out is None:
         out = np.zeros((max(stop - start, 0), TICK_NORMALS))
     if compiled_draws():
-        pose = np.zeros(POSE_RESUME_SIZE, dtype=np.uint64)
+        kept = np.zeros(RESUME_SHAPE, dtype=np.uint64)
         if resume is not None:
-            pose = resume.setdefault('pose', pose)
+            kept = resume.setdefault('fill_chunk', kept)
         fill_chunk(out, entropy_words(entropy), start, stop, pose_every, streams_on(used),
-                   pose)
+                   kept)
         return out
     for stream, column in _TICK_LAYOUT:
         if stream in used:
