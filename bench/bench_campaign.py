@@ -18,9 +18,9 @@ Prints:
   runs and one before each warm run), times the workers (issue 25:
   severity >= 0.8 of two cores' floor, rotor_loss >= 2000 drone-s/s on 2 workers);
 - px4_sitl_seeds (60 flights of cases 1-2 in the px4_sitl world) against the same rows in
-  the ideal world, in this process, each best of 3, interleaved (the same minute of the
-  machine): flights per second and flown drone-seconds per second (a crashed flight ends
-  early, so both are given);
+  the ideal world, in this process, row by row, each row's best of 3 in each world
+  (bench/world_speed.py's ``campaign_speed``): flights per second and flown drone-seconds
+  per second (a crashed flight ends early, so both are given);
 - the runner's RSS before and after a campaign of ``--flights`` short flights (rows only,
   no flight logs kept).
 """
@@ -193,25 +193,10 @@ def campaign_speed():
 
 
 def world_speed():
-    spec = yaml.safe_load((ROOT / 'config' / 'campaigns' / 'px4_sitl_seeds.yaml').read_text())
-    campaigns = {name: campaign_from_mapping({**spec, 'world': name}, f'<{name}>')
-                 for name in ('ideal', 'px4_sitl')}
-    for campaign in campaigns.values():
-        run_batch(campaign, [0, 1])   # compile or load the kernels
-    best = {name: float('inf') for name in campaigns}
-    flown = {}
-    for _ in range(3):
-        for name, campaign in campaigns.items():
-            start = time.perf_counter()
-            rows = run_batch(campaign, range(len(campaign)))
-            best[name] = min(best[name], time.perf_counter() - start)
-            flown[name] = sum(r['sim_time_s'] for r in rows)
-    n = len(campaigns['ideal'])
-    for name in campaigns:
-        print(f'px4_sitl_seeds rows in {name}: {n} flights in {best[name]:.2f} s, '
-              f'{n / best[name]:.1f} flights/s, {flown[name] / best[name]:.0f} flown drone-s '
-              f'per wall s ({flown[name]:.0f} s flown)')
-    print(f'  px4_sitl / ideal: {best["ideal"] / best["px4_sitl"]:.2f}x the flights per second')
+    """px4_sitl_seeds in px4_sitl against the ideal world: world_speed.py's figure, its way."""
+    sys.path.insert(0, str(ROOT / 'bench'))
+    from world_speed import campaign_speed
+    campaign_speed(3)
 
 
 def memory(flights):

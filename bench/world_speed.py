@@ -109,14 +109,17 @@ def campaign_speed(repeat):
                 [row] = run_batch(campaign, [k])
                 wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
                 s_a_tick = row['wall_time_s'] / (row['sim_time_s'] * rate_hz)
-                best = rows[name].get(k, [wall, cpu, row['outcome'], s_a_tick])
+                best = rows[name].get(k, [wall, cpu, row['outcome'], s_a_tick, 0.0])
                 rows[name][k] = [min(best[0], wall), min(best[1], cpu), row['outcome'],
-                                 min(best[3], s_a_tick)]
+                                 min(best[3], s_a_tick), row['sim_time_s']]
     total = {name: (sum(r[0] for r in rows[name].values()),
                     sum(r[1] for r in rows[name].values())) for name in rows}
+    print(f'  px4_sitl_seeds rows (each row its best of {repeat}, worlds alternated row by row):')
     for name, (wall, cpu) in total.items():
-        print(f'  px4_sitl_seeds rows, {name}: {n / wall:.1f} flights/s (wall), '
-              f'{n / cpu:.1f} (CPU), each row its best of {repeat}, worlds alternated row by row')
+        # A crashed flight ends early: flown drone-seconds a second beside flights a second.
+        flown_s = sum(r[4] for r in rows[name].values())
+        print(f'    {name}: {n / wall:.1f} flights/s (wall), {n / cpu:.1f} (CPU); '
+              f'{flown_s / wall:.0f} flown drone-s per wall s ({flown_s:.0f} s flown)')
     print(f'  px4_sitl / ideal: {total["ideal"][0] / total["px4_sitl"][0]:.2f} (wall), '
           f'{total["ideal"][1] / total["px4_sitl"][1]:.2f} (CPU)')
     # A flight that loses attitude or crashes costs more a tick in any world (glibc's sincos
