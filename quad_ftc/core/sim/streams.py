@@ -381,20 +381,17 @@ def _fill_standard_normal(out, state, skip):
 
 
 @jit
-def _fill_tick_rows(out, states, skips, on):
+def _fill_tick_rows(out, states, on):
     """Fill the tick streams' columns of ``out`` (rows x TICK_NORMALS), row after row.
 
     The five streams of _TICK_LAYOUT, in its order (row j of ``states``: a stream's
-    generator, ``block_state``'s form, skipping ``skips[j]`` normals first; ``on[j]``:
-    drawn at all). Each row is written once, the streams interleaved: one pass over the
+    generator, ``block_state``'s form, where its rows go on: ``fill_chunk``'s ``_resumed``;
+    ``on[j]``: drawn at all). Each row is written once, the streams interleaved: one pass over the
     chunk, where a stream at a time made five over its strided columns (20 ns a normal
     against 9, measured). Returns the generators after (``states``' form).
     """
-    g0 = _skipped(_generator(states, 0), skips[0])
-    g1 = _skipped(_generator(states, 1), skips[1])
-    g2 = _skipped(_generator(states, 2), skips[2])
-    g3 = _skipped(_generator(states, 3), skips[3])
-    g4 = _skipped(_generator(states, 4), skips[4])
+    g0, g1, g2, g3, g4 = (_generator(states, 0), _generator(states, 1), _generator(states, 2),
+                          _generator(states, 3), _generator(states, 4))
     for i in range(out.shape[0]):
         if on[0]:
             g0 = _draw_into(out, i, IMU_WHITE_AT, 3, g0)        # gyro white
@@ -457,7 +454,6 @@ def fill_chunk(out, words, start, stop, pose_every, on, resume):
     """
     row = start
     states = np.zeros((5, 4), dtype=np.uint64)
-    skips = np.zeros(5, dtype=np.int64)
     while row < stop:   # the tick streams, a block at a time
         take = min(BLOCK_ROWS - row % BLOCK_ROWS, stop - row)
         for j in range(5):
@@ -465,7 +461,7 @@ def fill_chunk(out, words, start, stop, pose_every, on, resume):
                 stream, width = _TICK_STREAM_WIDTH[j]
                 states[j, 0], states[j, 1], states[j, 2], states[j, 3] = _resumed(
                     resume, j, words, stream, width, row)
-        after = _fill_tick_rows(out[row - start:row - start + take], states, skips, on)
+        after = _fill_tick_rows(out[row - start:row - start + take], states, on)
         row += take
         for j in range(5):
             if on[j]:
